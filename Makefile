@@ -1,0 +1,72 @@
+# cncnet — one Makefile. Targets: all test asan bench demo deps clean (see README).
+CC      ?= gcc
+CXX     ?= g++
+OPT     ?= -O2
+CFLAGS  ?= $(OPT) -g
+CXXFLAGS?= $(OPT) -g
+WARN     = -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wpointer-arith \
+           -Wformat-security -Wno-unused-parameter
+ALL_CFLAGS   = -std=c11 -D_POSIX_C_SOURCE=200809L $(WARN) -fopenmp -Iinclude -Isrc $(CFLAGS) $(SAN)
+ALL_CXXFLAGS = -std=c++17 -Wall -Wextra -Wno-unused-parameter -fopenmp -Iinclude -Isrc $(CXXFLAGS) $(SAN)
+LDLIBS   = -lOpenMeshCore -lcjson -lstdc++ -lm
+LDFLAGS += -fopenmp $(SAN)
+
+B       ?= build
+LIB_C    = $(filter-out src/cli/%,$(wildcard src/*/*.c))
+LIB_CXX  = $(wildcard src/*/*.cpp)
+CLI_C    = $(wildcard src/cli/*.c)
+LIB_OBJ  = $(LIB_C:%.c=$(B)/obj/%.o) $(LIB_CXX:%.cpp=$(B)/obj/%.o)
+CLI_OBJ  = $(CLI_C:%.c=$(B)/obj/%.o)
+TESTS_C  = $(wildcard tests/test_*.c)
+TESTS    = $(TESTS_C:tests/%.c=$(B)/tests/%)
+LIBA     = $(B)/libcncnet.a
+BIN      = $(B)/cncnet
+
+.PHONY: all test asan bench demo deps clean check-deps
+all: $(BIN) $(TESTS)
+
+$(B)/obj/%.o: %.c
+	@mkdir -p $(dir $@)
+	$(CC) $(ALL_CFLAGS) -MMD -MP -c $< -o $@
+$(B)/obj/%.o: %.cpp
+	@mkdir -p $(dir $@)
+	$(CXX) $(ALL_CXXFLAGS) -MMD -MP -c $< -o $@
+$(LIBA): $(LIB_OBJ)
+	@mkdir -p $(dir $@)
+	rm -f $@ && ar rcs $@ $^
+$(BIN): $(CLI_OBJ) $(LIBA)
+	$(CC) $(LDFLAGS) -o $@ $(CLI_OBJ) $(LIBA) $(LDLIBS)
+$(B)/tests/%: tests/%.c tests/testlib.h $(LIBA)
+	@mkdir -p $(dir $@)
+	$(CC) $(ALL_CFLAGS) -Itests -o $@ $< $(LIBA) $(LDFLAGS) $(LDLIBS)
+$(B)/bench: tests/bench/bench.c $(LIBA)
+	$(CC) $(ALL_CFLAGS) -o $@ $< $(LIBA) $(LDFLAGS) $(LDLIBS)
+
+# Installs the Debian packages when one is missing (a no-op otherwise).
+deps:
+	@scripts/install-deps.sh
+
+# The test suite: unit tests (each binary exits non-zero on failure), then CLI tests.
+test: deps
+	@$(MAKE) --no-print-directory all
+	@B=$(B) tests/run-tests.sh
+
+# The same suite under AddressSanitizer and UndefinedBehaviorSanitizer.
+asan: deps
+	@$(MAKE) --no-print-directory B=build-asan OPT=-O1 \
+	    SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" all
+	@ASAN_OPTIONS=detect_leaks=1 B=build-asan tests/run-tests.sh
+
+bench: deps
+	@$(MAKE) --no-print-directory $(BIN) $(B)/bench
+	$(B)/bench
+
+# The main job on a bundled sample: generate, carve a hand-written plan, evaluate.
+demo: deps
+	@$(MAKE) --no-print-directory $(BIN)
+	@B=$(B) scripts/demo.sh
+
+clean:
+	rm -rf build build-asan
+
+-include $(shell find $(B)/obj -name '*.d' 2>/dev/null)

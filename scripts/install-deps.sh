@@ -1,0 +1,15 @@
+#!/bin/sh
+# Installs the Debian 12 packages cncnet needs to build and test. Idempotent: when every package
+# is present it prints nothing and exits 0. Needs root (or sudo) only when something is missing.
+set -eu
+PKGS="gcc g++ make libopenmesh-dev libcjson-dev"
+missing=""
+for p in $PKGS; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"
+done
+[ -z "$missing" ] && exit 0
+echo "install-deps: installing:$missing"
+SUDO=""
+[ "$(id -u)" -eq 0 ] || SUDO=sudo
+$SUDO env DEBIAN_FRONTEND=noninteractive apt-get update -q
+$SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends $missing

@@ -1,0 +1,23 @@
+/* cli.h — the subcommands of the cncnet binary and their shared helpers.
+ * Each cmd_* takes the arguments after the subcommand name (argv[0] is the subcommand) and
+ * returns the process exit status (README "Exit status"). */
+#ifndef CLI_H
+#define CLI_H
+
+int cmd_info(int argc, char **argv);
+int cmd_gen(int argc, char **argv);
+int cmd_eval(int argc, char **argv);
+int cmd_carve(int argc, char **argv);
+int cmd_voxel(int argc, char **argv);
+
+/* Print "cncnet CMD: <last error>" to stderr and return the exit status for rc. */
+int cli_fail(const char *cmd, int rc);
+/* Print "cncnet CMD: <message>" and a pointer to --help; return 2 (usage error). */
+int cli_usage(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+/* True if argv[i] is "-h" or "--help". */
+int cli_is_help(const char *arg);
+/* Fetch the value of option argv[*i] (advancing *i); NULL (after printing a usage error)
+ * if it is missing. */
+const char *cli_value(const char *cmd, int argc, char **argv, int *i);
+
+#endif

@@ -1,0 +1,82 @@
+/* main.c — the cncnet binary: dispatch to subcommands (cli.h). Only main() exits. */
+#include "cli.h"
+#include "cnc_error.h"
+
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+typedef struct {
+    const char *name;
+    int (*fn)(int argc, char **argv);
+    const char *summary;
+} command_t;
+
+static const command_t commands[] = {
+    {"info", cmd_info, "report a mesh's counts, bounding box, defects and components"},
+    {"gen", cmd_gen, "generate a procedural CAD-like part"},
+    {"voxel", cmd_voxel, "voxelise a mesh (inside/outside at cell centres)"},
+    {"carve", cmd_carve, "apply a plan to its stock and write the machined part"},
+    {"eval", cmd_eval, "compare a result mesh with a target (IoU, F1, CD, NC)"},
+};
+#define N_COMMANDS (sizeof commands / sizeof commands[0])
+
+int cli_fail(const char *cmd, int rc)
+{
+    fprintf(stderr, "cncnet %s: %s\n", cmd, cnc_last_error()[0] ? cnc_last_error() : cnc_strerror(rc));
+    return cnc_exit_status(rc);
+}
+
+int cli_usage(const char *cmd, const char *fmt, ...)
+{
+    va_list ap;
+    fprintf(stderr, "cncnet %s: ", cmd);
+    va_start(ap, fmt);
+    vfprintf(stderr, fmt, ap);
+    va_end(ap);
+    fprintf(stderr, " (see 'cncnet %s --help')\n", cmd);
+    return 2;
+}
+
+int cli_is_help(const char *arg)
+{
+    return strcmp(arg, "-h") == 0 || strcmp(arg, "--help") == 0;
+}
+
+const char *cli_value(const char *cmd, int argc, char **argv, int *i)
+{
+    if (*i + 1 >= argc) {
+        cli_usage(cmd, "option %s needs a value", argv[*i]);
+        return NULL;
+    }
+    return argv[++*i];
+}
+
+static void usage(FILE *f)
+{
+    fprintf(f, "usage: cncnet COMMAND [ARGS...]\n\n"
+               "Learns the CNC operations (milling, drilling, A/B rotations) that carve a part out\n"
+               "of its bounding-box stock (CNC-Net).\n\ncommands:\n");
+    for (size_t i = 0; i < N_COMMANDS; i++)
+        fprintf(f, "  %-10s %s\n", commands[i].name, commands[i].summary);
+    fprintf(f, "\n'cncnet COMMAND --help' describes each command.\n"
+               "exit status: 0 success, 1 a finding, 2 bad input or usage, 3 runtime failure,\n"
+               "130 interrupted.\n");
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2) {
+        usage(stderr);
+        return 2;
+    }
+    if (cli_is_help(argv[1]) || strcmp(argv[1], "help") == 0) {
+        usage(stdout);
+        return 0;
+    }
+    for (size_t i = 0; i < N_COMMANDS; i++)
+        if (strcmp(argv[1], commands[i].name) == 0)
+            return commands[i].fn(argc - 1, argv + 1);
+    fprintf(stderr, "cncnet: unknown command '%s' (see 'cncnet --help')\n", argv[1]);
+    return 2;
+}
