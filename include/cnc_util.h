@@ -10,6 +10,10 @@
 #include <stdint.h>
 #include <stdio.h>
 
+#ifndef M_PI
+#define M_PI 3.14159265358979323846 /* not in strict C11 */
+#endif
+
 /* ---- allocation ------------------------------------------------------------------------ */
 /* calloc(n, size) with an overflow check; records CNC_ENOMEM and returns NULL on failure. */
 void *cnc_calloc(size_t n, size_t size);

@@ -11,6 +11,10 @@
 
 #include <stddef.h>
 
+#ifdef __cplusplus
+extern "C" { /* included by the C++ OpenMesh adapter */
+#endif
+
 typedef struct {
     int nv;    /* number of vertices */
     int nt;    /* number of triangles */
@@ -37,6 +41,10 @@ typedef struct {
     double bbmin[3], bbmax[3]; /* bounding box (mm) */
     double area;               /* surface area (mm²) */
     double volume;             /* signed enclosed volume (mm³), meaningful when closed */
+    /* Added by the mesh module (filled by mesh_read; 0 from mesh_compute_stats): */
+    int n_dropped;             /* faces the reader discarded: STL facets with a repeated corner
+                                  (OpenMesh's STL reader skips them), faces with bad indices */
+    double weld_tol;           /* weld tolerance actually used (mm) */
 } mesh_stats_t;
 
 /* Default options: mm, automatic weld tolerance. */
@@ -72,4 +80,7 @@ int mesh_alloc(mesh_t *m, int nv, int nt);
 int mesh_append(mesh_t *a, const mesh_t *b);
 void mesh_free(mesh_t *m); /* frees and zeroes; NULL or empty is fine */
 
+#ifdef __cplusplus
+}
+#endif
 #endif

@@ -43,4 +43,19 @@ int metrics_sample_surface(const mesh_t *m, int n, cnc_rng_t *rng, double *pts, 
 int metrics_chamfer_nc(const double *pa, const double *na, int n_a, const double *pb,
                        const double *nb, int n_b, double *cd, double *nc);
 
+/* ---- nearest neighbours ------------------------------------------------------------------ */
+/* A kd-tree over a fixed point set (exact nearest neighbour, Euclidean). Ties between equally
+ * near points go to the smallest index, so the answer equals the brute-force one exactly. */
+typedef struct metrics_kdtree metrics_kdtree_t;
+
+/* Build over n >= 1 points pts (n, 3), which are copied. CNC_EINVAL if n < 1 or a coordinate is
+ * not finite, CNC_ENOMEM on allocation failure. Free with metrics_kdtree_free. */
+int metrics_kdtree_build(const double *pts, int n, metrics_kdtree_t **out);
+/* Index of the point nearest to q; its squared distance in *d2 (may be NULL). Thread-safe. */
+int metrics_kdtree_nearest(const metrics_kdtree_t *t, const double q[3], double *d2);
+void metrics_kdtree_free(metrics_kdtree_t *t); /* NULL is fine */
+
+/* The naive twin: index of the nearest of n points by brute force, smallest index on ties. */
+int metrics_nearest_brute(const double *pts, int n, const double q[3], double *d2);
+
 #endif

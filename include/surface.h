@@ -14,6 +14,13 @@
 
 #include "mesh.h"
 
+/* Extract the iso-surface field == iso into *out (caller frees with mesh_free), in the lattice's
+ * coordinates. n[a] >= 2, step[a] > 0. A border node with a material value v < iso is taken as
+ * iso + |v - iso| (outside), so the closing cap passes between the border layer and the next
+ * one; a value within 1e-7 × (largest |field - iso|) of iso is moved to just outside, so no
+ * triangle collapses onto a node. CNC_EINVAL on a NaN or infinite field value (naming the
+ * node) or a bad size/step; CNC_ENOMEM if the mesh would not fit. Serial and deterministic:
+ * 257³ takes about 0.2 s for a typical part surface (~1 M triangles). */
 int surface_extract(const float *field, const int n[3], const double origin[3],
                     const double step[3], float iso, mesh_t *out);
 

@@ -1,4 +1,77 @@
-/* placeholder until the module lands */
+/* cmd_carve.c — `cncnet carve PLAN -o part.stl`: apply a plan to its stock (machine.h) and
+ * write the machined part in the part's own units and placement. */
 #include "cli.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+#include "plan.h"
+
 #include <stdio.h>
-int cmd_carve(int argc, char **argv) { (void)argc; (void)argv; fprintf(stderr, "cncnet carve: not built yet\n"); return 3; }
+#include <string.h>
+
+static const char *help =
+    "usage: cncnet carve PLAN -o RESULT [--res N] [--ascii] [--quiet]\n\n"
+    "Applies the plan's operations to its stock and writes the machined part as a mesh\n"
+    "(STL, OBJ, OFF or PLY by extension) in millimetres, placed over the source part.\n"
+    "The surface is extracted from the continuous carved field, so flat faces stay flat.\n\n"
+    "options:\n"
+    "  -o, --output FILE  the machined part (required; written atomically)\n"
+    "  --res N            lattice cells along the stock's longest side (8..1016, default 256)\n"
+    "  --ascii            write ASCII STL instead of binary\n"
+    "  --quiet            print nothing on success\n\n"
+    "exit status: 0 written, 2 bad plan or option, 3 I/O failure.\n";
+
+int cmd_carve(int argc, char **argv)
+{
+    const char *plan_path = NULL, *out = NULL;
+    long res = 256;
+    int ascii = 0, quiet = 0;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *v;
+        if (cli_is_help(a)) {
+            fputs(help, stdout);
+            return 0;
+        } else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
+            if (!(out = cli_value("carve", argc, argv, &i)))
+                return 2;
+        } else if (!strcmp(a, "--res")) {
+            if (!(v = cli_value("carve", argc, argv, &i)))
+                return 2;
+            int rc = cnc_parse_int(v, "--res", 8, 1016, &res);
+            if (rc < 0)
+                return cli_fail("carve", rc);
+        } else if (!strcmp(a, "--ascii")) {
+            ascii = 1;
+        } else if (!strcmp(a, "--quiet")) {
+            quiet = 1;
+        } else if (a[0] == '-' && a[1]) {
+            return cli_usage("carve", "unknown option '%s'", a);
+        } else if (!plan_path) {
+            plan_path = a;
+        } else {
+            return cli_usage("carve", "unexpected argument '%s'", a);
+        }
+    }
+    if (!plan_path)
+        return cli_usage("carve", "missing PLAN");
+    if (!out)
+        return cli_usage("carve", "missing -o RESULT");
+    plan_t plan;
+    int rc = plan_read(plan_path, &plan);
+    if (rc < 0)
+        return cli_fail("carve", rc);
+    double t0 = cnc_now();
+    mesh_t m = {0};
+    rc = plan_carve_mesh(&plan, (int)res, &m);
+    if (rc == 0)
+        rc = mesh_write(out, &m, ascii);
+    if (rc == 0 && !quiet) {
+        double size[3];
+        plan_stock_size_mm(&plan, size);
+        printf("carved %d operations from %.3f x %.3f x %.3f mm stock at %ld cells: %d triangles "
+               "-> %s (%.2f s)\n",
+               plan.n_ops, size[0], size[1], size[2], res, m.nt, out, cnc_now() - t0);
+    }
+    mesh_free(&m);
+    plan_free(&plan);
+    return rc < 0 ? cli_fail("carve", rc) : 0;
+}

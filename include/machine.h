@@ -1,0 +1,72 @@
+/* machine.h — the CNC machining model of CNC-Net §3.1 (eqs. 1–6 and 9), as exact implicit
+ * functions that can be evaluated at any point: the 256³ evaluation, the simulator, and the
+ * carving state that the training stage differentiates.
+ *
+ * Frames and sign conventions (docs/machining-model.md):
+ *  - Part frame: normalised units (norm.h), origin at the part's bounding-box centre.
+ *  - An operation first rotates the WORKPIECE by Rot(θx, θy) = Ry(θy) · Rx(θx): counter-clockwise
+ *    (right-hand rule) by θx about the machine X axis, then by θy about the machine Y axis, both
+ *    about the part centre. A part point p sits at q = R p in the machine frame during the cut.
+ *    The tool points down machine −Z and cuts from above. After the cut the inverse rotation Rᵀ
+ *    restores the orientation (eq. 9), so in the part frame the tool axis is Rᵀ e_z.
+ *  - Field values: negative is material, positive is air (the paper's S_s).
+ *
+ *   stock  (eq. 1):  S_0(p) = max(|p_x| − l, |p_y| − w, |p_z| − h), l, w, h HALF-extents (the
+ *                    paper's max(|x/l|, |y/w|, |z/h|) − 1 scaled per axis: same zero set, but in
+ *                    length units so it is 1-Lipschitz like the depth term)
+ *   tool   (eq. 2):  T(c, r)(q) = max(d² − r², c_z − q_z), d the xy distance from q to c
+ *   mill   (eq. 4):  O(q) = max(min_k dseg_k(q)² − r², c_z − q_z), dseg_k the xy distance to the
+ *                    path SEGMENT [c_k, c_k+1]: the continuous sweep of the cutter, not a union of
+ *                    cylinders at the path points (equal to eq. 4's min over all t in [0,1] for a
+ *                    piecewise-linear path)
+ *   drill  (eq. 5):  O(q) = T(c, r)(q), a path of one point
+ *   carve  (eq. 9):  S_s(p) = max(S_{s−1}(p), −O_s(R_s p))
+ * The tool solid runs from its tip upward without end, so a cut never undercuts.
+ */
+#ifndef MACHINE_H
+#define MACHINE_H
+
+#include <stddef.h>
+#include "voxel.h"
+
+typedef enum { MACHINE_OP_MILL = 0, MACHINE_OP_DRILL = 1 } machine_op_type_t;
+
+typedef struct {
+    machine_op_type_t type;
+    double theta[2]; /* θx, θy in radians (eq. 6) */
+    double R[9];     /* Rot(θx, θy), row-major: q = R p (machine_rotation) */
+    double radius;   /* tool radius r (normalised) */
+    double depth;    /* c_z, the tool-tip height in the machine frame (normalised) */
+    int n_path;      /* path points; 1 for a drill */
+    double *path;    /* (n_path, 2): c_x, c_y in the machine frame (normalised) */
+} machine_op_t;
+
+/* Where an operation's value came from, for the training stage's subgradients. */
+typedef struct {
+    int term;    /* 0: lateral term (d² − r²) is the max; 1: depth term (c_z − q_z) */
+    int seg;     /* closest segment k (its end points are path[k], path[k+1]); 0 for a point */
+    double u;    /* closest point = (1−u) c_k + u c_k+1 */
+    double q[3]; /* the point in the machine frame */
+} machine_hit_t;
+
+/* R = Ry(ty) · Rx(tx), row-major. */
+void machine_rotation(double tx, double ty, double R[9]);
+/* Fill op->R from op->theta. */
+void machine_op_update_rotation(machine_op_t *op);
+
+/* Eq. 1 with half-extents `half`. */
+double machine_stock_eval(const double half[3], const double p[3]);
+/* O_s at a part-frame point p (the rotation is applied inside). hit may be NULL. */
+double machine_op_eval(const machine_op_t *op, const double p[3], machine_hit_t *hit);
+/* S_n(p) after all n ops, exactly, with no index or clamping: the naive reference. */
+double machine_eval_point(const double half[3], const machine_op_t *ops, int n_ops,
+                          const double p[3]);
+
+/* The carved field at the cell centres of grid g, clamped to [−tau, tau] (tau = INFINITY for
+ * exact values). Clamping is exact where |S| < tau, since clamp(max(a, b)) = max(clamp a,
+ * clamp b); it lets each operation touch only the points within reach of its path, which makes
+ * 256³ carving fast. field has grid_count(g) floats, x slowest. */
+int machine_carve_grid(const double half[3], const machine_op_t *ops, int n_ops, const grid_t *g,
+                       double tau, float *field);
+
+#endif

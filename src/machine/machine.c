@@ -1,0 +1,287 @@
+/* machine.c — the CNC machining model (machine.h; CNC-Net §3.1, eqs. 1–6 and 9). */
+#include "machine.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* ---- rotation (eq. 6) ------------------------------------------------------------------------ */
+
+/* Counter-clockwise about X by tx, then about Y by ty (fixed machine axes): R = Ry · Rx. */
+void machine_rotation(double tx, double ty, double R[9])
+{
+    double cx = cos(tx), sx = sin(tx), cy = cos(ty), sy = sin(ty);
+    /* Rx = [1 0 0; 0 cx -sx; 0 sx cx],  Ry = [cy 0 sy; 0 1 0; -sy 0 cy] */
+    R[0] = cy;  R[1] = sy * sx; R[2] = sy * cx;
+    R[3] = 0;   R[4] = cx;      R[5] = -sx;
+    R[6] = -sy; R[7] = cy * sx; R[8] = cy * cx;
+}
+
+void machine_op_update_rotation(machine_op_t *op)
+{
+    machine_rotation(op->theta[0], op->theta[1], op->R);
+}
+
+static inline void rotate(const double R[9], const double p[3], double q[3])
+{
+    q[0] = R[0] * p[0] + R[1] * p[1] + R[2] * p[2];
+    q[1] = R[3] * p[0] + R[4] * p[1] + R[5] * p[2];
+    q[2] = R[6] * p[0] + R[7] * p[1] + R[8] * p[2];
+}
+
+/* ---- primitives (eqs. 1, 2, 4, 5) ---------------------------------------------------------- */
+
+double machine_stock_eval(const double half[3], const double p[3])
+{
+    double a = fabs(p[0]) - half[0], b = fabs(p[1]) - half[1], c = fabs(p[2]) - half[2];
+    return fmax(a, fmax(b, c));
+}
+
+/* Squared xy distance from (px, py) to the segment [a, b]; *u is the closest point's parameter. */
+static inline double seg_dist2(double px, double py, const double *a, const double *b, double *u)
+{
+    double dx = b[0] - a[0], dy = b[1] - a[1];
+    double L2 = dx * dx + dy * dy;
+    double t = 0;
+    if (L2 > 0) {
+        t = ((px - a[0]) * dx + (py - a[1]) * dy) / L2;
+        t = t < 0 ? 0 : (t > 1 ? 1 : t);
+    }
+    double ex = a[0] + t * dx - px, ey = a[1] + t * dy - py;
+    *u = t;
+    return ex * ex + ey * ey;
+}
+
+/* Smallest squared distance from (px, py) to the path's segments (or its single point). */
+static double path_dist2(const machine_op_t *op, double px, double py, int *seg, double *u)
+{
+    double best = INFINITY, t;
+    *seg = 0;
+    *u = 0;
+    if (op->n_path == 1)
+        return seg_dist2(px, py, op->path, op->path, u);
+    for (int k = 0; k + 1 < op->n_path; k++) {
+        double d2 = seg_dist2(px, py, op->path + 2 * k, op->path + 2 * k + 2, &t);
+        if (d2 < best) {
+            best = d2;
+            *seg = k;
+            *u = t;
+        }
+    }
+    return best;
+}
+
+double machine_op_eval(const machine_op_t *op, const double p[3], machine_hit_t *hit)
+{
+    double q[3];
+    int seg;
+    double u;
+    rotate(op->R, p, q);
+    double lat = path_dist2(op, q[0], q[1], &seg, &u) - op->radius * op->radius;
+    double dep = op->depth - q[2];
+    if (hit) {
+        hit->term = dep > lat;
+        hit->seg = seg;
+        hit->u = u;
+        memcpy(hit->q, q, sizeof q);
+    }
+    return fmax(lat, dep);
+}
+
+double machine_eval_point(const double half[3], const machine_op_t *ops, int n_ops,
+                          const double p[3])
+{
+    double s = machine_stock_eval(half, p);
+    for (int i = 0; i < n_ops; i++)
+        s = fmax(s, -machine_op_eval(ops + i, p, NULL)); /* eq. 9: subtraction */
+    return s;
+}
+
+/* ---- fast carving on a grid ------------------------------------------------------------------ */
+
+/* A 2D bucket grid over an operation's path in the machine xy plane: each bucket lists the
+ * segments that pass within `reach` of it, so a point looks only at nearby segments. */
+typedef struct {
+    double lo[2], cell;
+    int nx, ny;
+    int *start; /* (nx*ny + 1) CSR offsets */
+    int *segs;  /* segment indices */
+} seg_index_t;
+
+static void seg_index_free(seg_index_t *ix)
+{
+    free(ix->start);
+    free(ix->segs);
+    memset(ix, 0, sizeof *ix);
+}
+
+static int seg_index_build(seg_index_t *ix, const machine_op_t *op, double reach)
+{
+    int ns = op->n_path > 1 ? op->n_path - 1 : 1;
+    double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+    for (int k = 0; k < op->n_path; k++)
+        for (int a = 0; a < 2; a++) {
+            lo[a] = fmin(lo[a], op->path[2 * k + a]);
+            hi[a] = fmax(hi[a], op->path[2 * k + a]);
+        }
+    for (int a = 0; a < 2; a++) {
+        lo[a] -= reach;
+        hi[a] += reach;
+    }
+    double ext = fmax(hi[0] - lo[0], hi[1] - lo[1]);
+    ix->cell = fmax(reach, ext / 128.0);
+    ix->nx = (int)ceil((hi[0] - lo[0]) / ix->cell) + 1;
+    ix->ny = (int)ceil((hi[1] - lo[1]) / ix->cell) + 1;
+    ix->lo[0] = lo[0];
+    ix->lo[1] = lo[1];
+    size_t nb = (size_t)ix->nx * ix->ny;
+    ix->start = cnc_calloc(nb + 1, sizeof *ix->start);
+    if (!ix->start)
+        return CNC_ENOMEM;
+    /* two passes: count, then fill */
+    for (int pass = 0; pass < 2; pass++) {
+        int *fill = NULL;
+        if (pass == 1) {
+            for (size_t b = 0; b < nb; b++)
+                ix->start[b + 1] += ix->start[b];
+            ix->segs = cnc_calloc((size_t)ix->start[nb] + 1, sizeof *ix->segs);
+            fill = cnc_calloc(nb, sizeof *fill);
+            if (!ix->segs || !fill) {
+                free(fill);
+                return CNC_ENOMEM;
+            }
+        }
+        for (int s = 0; s < ns; s++) {
+            const double *a = op->path + 2 * s, *b = op->path + 2 * (op->n_path > 1 ? s + 1 : s);
+            int x0 = (int)floor((fmin(a[0], b[0]) - reach - lo[0]) / ix->cell);
+            int x1 = (int)floor((fmax(a[0], b[0]) + reach - lo[0]) / ix->cell);
+            int y0 = (int)floor((fmin(a[1], b[1]) - reach - lo[1]) / ix->cell);
+            int y1 = (int)floor((fmax(a[1], b[1]) + reach - lo[1]) / ix->cell);
+            x0 = x0 < 0 ? 0 : x0;
+            y0 = y0 < 0 ? 0 : y0;
+            x1 = x1 >= ix->nx ? ix->nx - 1 : x1;
+            y1 = y1 >= ix->ny ? ix->ny - 1 : y1;
+            for (int x = x0; x <= x1; x++)
+                for (int y = y0; y <= y1; y++) {
+                    /* skip buckets farther than reach from the segment (cheap test on the
+                     * bucket centre, padded by the bucket's half-diagonal) */
+                    double cx = lo[0] + (x + 0.5) * ix->cell, cy = lo[1] + (y + 0.5) * ix->cell, u;
+                    double lim = reach + 0.7072 * ix->cell;
+                    if (seg_dist2(cx, cy, a, b, &u) > lim * lim)
+                        continue;
+                    size_t bi = (size_t)x * ix->ny + y;
+                    if (pass == 0)
+                        ix->start[bi + 1]++;
+                    else
+                        ix->segs[ix->start[bi] + fill[bi]++] = s;
+                }
+        }
+        free(fill);
+    }
+    return 0;
+}
+
+static inline float clampf(double v, double tau)
+{
+    return (float)(v < -tau ? -tau : (v > tau ? tau : v));
+}
+
+/* Apply one operation to the clamped field (tau finite). */
+static int carve_op_banded(const machine_op_t *op, const grid_t *g, double tau, float *field)
+{
+    double r2 = op->radius * op->radius;
+    double reach = sqrt(r2 + tau); /* beyond it d² − r² ≥ tau, so −O ≤ −tau changes nothing */
+    seg_index_t ix;
+    memset(&ix, 0, sizeof ix);
+    if (seg_index_build(&ix, op, reach) < 0) {
+        seg_index_free(&ix);
+        return cnc_error_set(CNC_ENOMEM, "out of memory carving an operation");
+    }
+    const int ny = g->n[1], nz = g->n[2];
+    double reach2 = reach * reach;
+    /* Cull to the part-frame bounding box of the op's reach: the machine-frame box (path xy box
+     * ± reach) × [c_z − tau, top of the grid], whose corners are turned back with Rᵀ. */
+    double mlo[3] = {ix.lo[0], ix.lo[1], op->depth - tau};
+    double mhi[3] = {ix.lo[0] + ix.nx * ix.cell, ix.lo[1] + ix.ny * ix.cell, -INFINITY};
+    for (int c = 0; c < 8; c++) { /* highest machine z of the grid box */
+        double p[3] = {c & 1 ? g->hi[0] : g->lo[0], c & 2 ? g->hi[1] : g->lo[1], c & 4 ? g->hi[2] : g->lo[2]};
+        mhi[2] = fmax(mhi[2], op->R[6] * p[0] + op->R[7] * p[1] + op->R[8] * p[2]);
+    }
+    int ilo[3], ihi[3];
+    for (int a = 0; a < 3; a++) {
+        double lo = INFINITY, hi = -INFINITY;
+        for (int c = 0; c < 8; c++) {
+            double q[3] = {c & 1 ? mhi[0] : mlo[0], c & 2 ? mhi[1] : mlo[1], c & 4 ? mhi[2] : mlo[2]};
+            double v = op->R[a] * q[0] + op->R[3 + a] * q[1] + op->R[6 + a] * q[2]; /* (Rᵀ q)_a */
+            lo = fmin(lo, v);
+            hi = fmax(hi, v);
+        }
+        double h = (g->hi[a] - g->lo[a]) / g->n[a];
+        ilo[a] = (int)fmax(0, floor((lo - g->lo[a]) / h - 1));
+        ihi[a] = (int)fmin(g->n[a] - 1, ceil((hi - g->lo[a]) / h + 1));
+    }
+#pragma omp parallel for schedule(dynamic, 1)
+    for (int i = ilo[0]; i <= ihi[0]; i++) {
+        double p[3], q[3];
+        for (int j = ilo[1]; j <= ihi[1]; j++) {
+            float *row = field + ((size_t)i * ny + j) * nz;
+            for (int k = ilo[2]; k <= ihi[2]; k++) {
+                if (row[k] >= tau)
+                    continue; /* already air beyond the band */
+                grid_point(g, i, j, k, p);
+                rotate(op->R, p, q);
+                double dep = op->depth - q[2];
+                if (dep >= tau)
+                    continue; /* below the tool tip by more than the band */
+                int bx = (int)floor((q[0] - ix.lo[0]) / ix.cell);
+                int by = (int)floor((q[1] - ix.lo[1]) / ix.cell);
+                if (bx < 0 || by < 0 || bx >= ix.nx || by >= ix.ny)
+                    continue;
+                size_t bi = (size_t)bx * ix.ny + by;
+                double best = reach2, u;
+                for (int s = ix.start[bi]; s < ix.start[bi + 1]; s++) {
+                    int k0 = ix.segs[s];
+                    const double *a = op->path + 2 * k0;
+                    const double *b = op->n_path > 1 ? a + 2 : a;
+                    double d2 = seg_dist2(q[0], q[1], a, b, &u);
+                    if (d2 < best)
+                        best = d2;
+                }
+                if (best >= reach2)
+                    continue;
+                double v = -fmax(best - r2, dep);
+                float c = clampf(v, tau);
+                if (c > row[k])
+                    row[k] = c;
+            }
+        }
+    }
+    seg_index_free(&ix);
+    return 0;
+}
+
+int machine_carve_grid(const double half[3], const machine_op_t *ops, int n_ops, const grid_t *g,
+                       double tau, float *field)
+{
+    CNC_CHECK(tau > 0, CNC_EINVAL, "carving band must be positive");
+    const int ny = g->n[1], nz = g->n[2];
+#pragma omp parallel for schedule(static)
+    for (int i = 0; i < g->n[0]; i++) {
+        double p[3];
+        for (int j = 0; j < ny; j++)
+            for (int k = 0; k < nz; k++) {
+                grid_point(g, i, j, k, p);
+                double s = machine_stock_eval(half, p);
+                if (isinf(tau)) /* exact: the naive evaluator */
+                    s = machine_eval_point(half, ops, n_ops, p);
+                field[((size_t)i * ny + j) * nz + k] = isinf(tau) ? (float)s : clampf(s, tau);
+            }
+    }
+    if (isinf(tau))
+        return 0;
+    for (int o = 0; o < n_ops; o++)
+        CNC_TRY(carve_op_banded(ops + o, g, tau, field));
+    return 0;
+}

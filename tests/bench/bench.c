@@ -1,0 +1,129 @@
+/* bench.c — `make bench`: the ground floor's speed figures, measured in one run.
+ *   voxelisation of a ~50k-triangle part at 64³ and 256³;
+ *   carving a 20-operation plan at 256³ (banded) against the naive exact evaluator (ratio);
+ *   surface extraction at 256 cells; metrics_eval (IoU/F1 at 256³ + CD/NC on 8192 points).
+ * Times are wall-clock seconds with the machine's OpenMP threads (OMP_NUM_THREADS). */
+#include "cnc_util.h"
+#include "machine.h"
+#include "mesh.h"
+#include "metrics.h"
+#include "plan.h"
+#include "voxel.h"
+
+#include <math.h>
+#include <omp.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* A closed UV "sphere" squashed into a plate-like ellipsoid with about 2·nu·(nv−1) triangles. */
+static void ellipsoid(mesh_t *m, int nu, int nv, const double ax[3])
+{
+    mesh_alloc(m, nu * (nv - 1) + 2, 2 * nu * (nv - 1));
+    m->v[2] = ax[2];
+    m->v[3 * (m->nv - 1) + 2] = -ax[2];
+    for (int j = 1; j < nv; j++)
+        for (int i = 0; i < nu; i++) {
+            double th = M_PI * j / nv, ph = 2 * M_PI * i / nu;
+            double *v = m->v + 3 * (1 + (j - 1) * nu + i);
+            v[0] = ax[0] * sin(th) * cos(ph);
+            v[1] = ax[1] * sin(th) * sin(ph);
+            v[2] = ax[2] * cos(th);
+        }
+    int t = 0;
+#define V(j, i) (1 + ((j) - 1) * nu + ((i) % nu))
+#define TRI(a, b, c) (m->t[3 * t] = (a), m->t[3 * t + 1] = (b), m->t[3 * t + 2] = (c), t++)
+    for (int i = 0; i < nu; i++) {
+        TRI(0, V(1, i), V(1, i + 1));
+        TRI(m->nv - 1, V(nv - 1, i + 1), V(nv - 1, i));
+    }
+    for (int j = 1; j < nv - 1; j++)
+        for (int i = 0; i < nu; i++) {
+            TRI(V(j, i), V(j + 1, i), V(j + 1, i + 1));
+            TRI(V(j, i), V(j + 1, i + 1), V(j, i + 1));
+        }
+#undef TRI
+#undef V
+}
+
+static double time_voxel(const mesh_t *m, int n)
+{
+    double lo[3], hi[3];
+    mesh_bbox(m, lo, hi);
+    grid_t g;
+    grid_init_cube(&g, lo, hi, n);
+    uint8_t *in = malloc(grid_count(&g));
+    double t0 = cnc_now();
+    voxel_inside(m, &g, in);
+    double t = cnc_now() - t0;
+    free(in);
+    return t;
+}
+
+int main(void)
+{
+    printf("cncnet bench (%d OpenMP threads)\n", omp_get_max_threads());
+    mesh_t part = {0};
+    double ax[3] = {60, 40, 12};
+    ellipsoid(&part, 250, 101, ax);
+    printf("part: ellipsoid 120 x 80 x 24 mm, %d triangles\n", part.nt);
+    printf("%-44s %8.3f s\n", "voxelise 64^3", time_voxel(&part, 64));
+    printf("%-44s %8.3f s\n", "voxelise 256^3", time_voxel(&part, 256));
+
+    /* a 20-operation plan: 18 milling passes of 100 points, 2 drills, assorted rotations */
+    plan_t p;
+    plan_init_for_mesh(&p, &part, "bench", 1, 0);
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 42);
+    for (int o = 0; o < 20; o++) {
+        double path[200];
+        int drill = o >= 18, n = drill ? 1 : 100;
+        double x0 = cnc_rng_range(&rng, -0.3, 0.3), y0 = cnc_rng_range(&rng, -0.2, 0.2);
+        for (int k = 0; k < n; k++) {
+            double t = (double)k / 100;
+            path[2 * k] = x0 + 0.2 * cos(6.28 * t + o);
+            path[2 * k + 1] = y0 + 0.15 * sin(6.28 * t * 2 + o);
+        }
+        double th = o % 3 ? 0 : cnc_rng_range(&rng, -1.5, 1.5);
+        plan_add_op(&p, drill ? MACHINE_OP_DRILL : MACHINE_OP_MILL, th, o % 4 ? 0 : th / 2,
+                    drill ? p.drill_radii[o % 4] : p.mill_radii[o % 4],
+                    cnc_rng_range(&rng, 0, 0.1), path, n);
+    }
+    double lo[3], hi[3];
+    for (int a = 0; a < 3; a++) {
+        lo[a] = -p.stock_half[a];
+        hi[a] = p.stock_half[a];
+    }
+    grid_t g64, g256;
+    grid_init_cube(&g64, lo, hi, 64);
+    grid_init_cube(&g256, lo, hi, 256);
+    float *f = malloc(grid_count(&g256) * sizeof *f);
+    double t0 = cnc_now();
+    machine_carve_grid(p.stock_half, p.ops, p.n_ops, &g64, INFINITY, f);
+    double t_naive64 = cnc_now() - t0;
+    t0 = cnc_now();
+    machine_carve_grid(p.stock_half, p.ops, p.n_ops, &g64, 4.0 / 64, f);
+    double t_band64 = cnc_now() - t0;
+    t0 = cnc_now();
+    machine_carve_grid(p.stock_half, p.ops, p.n_ops, &g256, 4.0 / 256, f);
+    double t_band256 = cnc_now() - t0;
+    printf("%-44s %8.3f s\n", "carve 20 ops 64^3, naive exact", t_naive64);
+    printf("%-44s %8.3f s  (%.1fx faster)\n", "carve 20 ops 64^3, banded", t_band64, t_naive64 / t_band64);
+    printf("%-44s %8.3f s\n", "carve 20 ops 256^3, banded", t_band256);
+    free(f);
+    mesh_t res = {0};
+    t0 = cnc_now();
+    plan_carve_mesh(&p, 256, &res);
+    printf("%-44s %8.3f s  (%d triangles)\n", "carve + surface at 256 cells", cnc_now() - t0, res.nt);
+    metrics_opts_t mo;
+    metrics_opts_default(&mo);
+    metrics_t mt;
+    t0 = cnc_now();
+    metrics_eval(&part, &res, &mo, &mt);
+    printf("%-44s %8.3f s  (iou %.3f cd %.3f)\n", "eval: IoU/F1 256^3 + CD/NC 8192 pts", cnc_now() - t0,
+           mt.iou, mt.cd);
+    mesh_free(&res);
+    plan_free(&p);
+    mesh_free(&part);
+    return 0;
+}
