@@ -8,7 +8,7 @@ WARN     = -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wpoi
            -Wformat-security -Wno-unused-parameter
 ALL_CFLAGS   = -std=c11 -D_POSIX_C_SOURCE=200809L $(WARN) -fopenmp -Iinclude -Isrc $(CFLAGS) $(SAN)
 ALL_CXXFLAGS = -std=c++17 -Wall -Wextra -Wno-unused-parameter -fopenmp -Iinclude -Isrc $(CXXFLAGS) $(SAN)
-LDLIBS   = -lOpenMeshCore -lcjson -lstdc++ -lm
+LDLIBS   = -lOpenMeshTools -lOpenMeshCore -lcjson -ldnnl -lopenblas -lstdc++ -lm
 LDFLAGS += -fopenmp $(SAN)
 
 B       ?= build
@@ -39,6 +39,12 @@ $(BIN): $(CLI_OBJ) $(LIBA)
 $(B)/tests/%: tests/%.c tests/testlib.h $(LIBA)
 	@mkdir -p $(dir $@)
 	$(CC) $(ALL_CFLAGS) -Itests -o $@ $< $(LIBA) $(LDFLAGS) $(LDLIBS)
+# Finite-difference tests compile the network and training code again in double precision
+# (-DNN_DOUBLE); those objects take precedence over the float ones in the library.
+NN_SRC   = $(wildcard src/nn/*.c src/train/*.c)
+$(B)/tests/test_fd_%: tests/test_fd_%.c tests/testlib.h $(NN_SRC) $(LIBA)
+	@mkdir -p $(dir $@)
+	$(CC) $(ALL_CFLAGS) -DNN_DOUBLE -Itests -o $@ $< $(NN_SRC) $(LIBA) $(LDFLAGS) $(LDLIBS)
 $(B)/bench: tests/bench/bench.c $(LIBA)
 	$(CC) $(ALL_CFLAGS) -o $@ $< $(LIBA) $(LDFLAGS) $(LDLIBS)
 

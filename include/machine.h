@@ -62,6 +62,19 @@ double machine_op_eval(const machine_op_t *op, const double p[3], machine_hit_t 
 double machine_eval_point(const double half[3], const machine_op_t *ops, int n_ops,
                           const double p[3]);
 
+/* An operation's reach for banded evaluation: a bucket index of its path segments, so that
+ * O_s can be found quickly wherever O_s < tau, which is all that a clamped field or a loss of
+ * tanh(w·O) needs (beyond tau = ~20/w, tanh is ±1 and its derivative 0). */
+typedef struct machine_reach machine_reach_t;
+machine_reach_t *machine_reach_new(const machine_op_t *op, double tau); /* NULL: out of memory */
+void machine_reach_free(machine_reach_t *rx);
+/* If O_s(p) < tau: store it (and the hit) and return 1. Otherwise return 0: O_s(p) >= tau. */
+int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *rx, const double p[3],
+                         double *value, machine_hit_t *hit);
+/* The part-frame box of the points where O_s can be < tau, clipped to [lo, hi]. */
+void machine_reach_bounds(const machine_op_t *op, const machine_reach_t *rx, const double lo[3],
+                          const double hi[3], double blo[3], double bhi[3]);
+
 /* The carved field at the cell centres of grid g, clamped to [−tau, tau] (tau = INFINITY for
  * exact values). Clamping is exact where |S| < tau, since clamp(max(a, b)) = max(clamp a,
  * clamp b); it lets each operation touch only the points within reach of its path, which makes

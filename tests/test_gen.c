@@ -78,22 +78,28 @@ static double volume(const mesh_t *m)
     return v / 6;
 }
 
-static double min_area(const mesh_t *m, int *n_repeat)
+/* Smallest triangle area, and smallest height / longest edge (2 area / longest edge^2). */
+static double min_area(const mesh_t *m, int *n_repeat, double *min_q)
 {
     double mn = INFINITY;
     *n_repeat = 0;
+    *min_q = INFINITY;
     for (int t = 0; t < m->nt; t++) {
         const int *i = m->t + 3 * t;
         if (i[0] == i[1] || i[1] == i[2] || i[0] == i[2])
             (*n_repeat)++;
         const double *a = m->v + 3 * i[0], *b = m->v + 3 * i[1], *c = m->v + 3 * i[2];
         double u[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]},
-               w[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+               w[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]},
+               e[3] = {c[0] - b[0], c[1] - b[1], c[2] - b[2]};
         double x = u[1] * w[2] - u[2] * w[1], y = u[2] * w[0] - u[0] * w[2],
                z = u[0] * w[1] - u[1] * w[0];
         double ar = 0.5 * sqrt(x * x + y * y + z * z);
-        if (ar < mn)
-            mn = ar;
+        double l2 = fmax(u[0] * u[0] + u[1] * u[1] + u[2] * u[2],
+                         fmax(w[0] * w[0] + w[1] * w[1] + w[2] * w[2],
+                              e[0] * e[0] + e[1] * e[1] + e[2] * e[2]));
+        mn = fmin(mn, ar);
+        *min_q = fmin(*min_q, 2 * ar / l2);
     }
     return mn;
 }
@@ -107,7 +113,7 @@ static void check_part(const char *kind, int ki, uint64_t seed, int verbose)
     if (rc != 0)
         return;
     int nb = bad_edges(&m), nrep;
-    double v = volume(&m), amin = min_area(&m, &nrep);
+    double qmin, v = volume(&m), amin = min_area(&m, &nrep, &qmin);
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (int i = 0; i < m.nv; i++)
         for (int a = 0; a < 3; a++) {
@@ -121,8 +127,11 @@ static void check_part(const char *kind, int ki, uint64_t seed, int verbose)
     double box = (hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
     CHECK(v <= box * (1 + 1e-12), "%s seed %llu: volume %g exceeds its bounding box %g", kind,
           (unsigned long long)seed, v, box);
-    CHECK(nrep == 0 && amin > 1e-6, "%s seed %llu: degenerate triangles (%d repeated corners, "
-          "smallest area %g mm^2)", kind, (unsigned long long)seed, nrep, amin);
+    /* No degenerate or needle triangles: the generator adds no vertex closer than ~1 mm to
+     * another on a loop, and flips its faces to Delaunay (docs/gen.md, "Mesh"). */
+    CHECK(nrep == 0 && amin > 1e-3 && qmin > 1e-5,
+          "%s seed %llu: degenerate triangles (%d repeated corners, smallest area %g mm^2, "
+          "smallest height/edge %g)", kind, (unsigned long long)seed, nrep, amin, qmin);
     CHECK(m.nt <= 30000, "%s seed %llu: %d triangles", kind, (unsigned long long)seed, m.nt);
     for (int a = 0; a < 3; a++) {
         CHECK(fabs(lo[a]) < 1e-9, "%s seed %llu: bbox min[%d] = %g, expected 0", kind,

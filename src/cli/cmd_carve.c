@@ -3,19 +3,25 @@
 #include "cli.h"
 #include "cnc_error.h"
 #include "cnc_util.h"
+#include "mesh_decimate.h"
 #include "plan.h"
 
+#include <math.h>
 #include <stdio.h>
 #include <string.h>
 
 static const char *help =
-    "usage: cncnet carve PLAN -o RESULT [--res N] [--ascii] [--quiet]\n\n"
+    "usage: cncnet carve PLAN -o RESULT [--res N] [--tolerance MM] [--ascii] [--quiet]\n\n"
     "Applies the plan's operations to its stock and writes the machined part as a mesh\n"
     "(STL, OBJ, OFF or PLY by extension) in millimetres, placed over the source part.\n"
     "The surface is extracted from the continuous carved field, so flat faces stay flat.\n\n"
     "options:\n"
     "  -o, --output FILE  the machined part (required; written atomically)\n"
     "  --res N            lattice cells along the stock's longest side (8..1016, default 256)\n"
+    "  --tolerance MM     simplify the mesh (flat faces need few triangles) while keeping it\n"
+    "                     closed and within about MM of the extracted surface; 'auto' is 1e-4 x\n"
+    "                     the part's bounding-box diagonal. Default 0: keep every triangle (the\n"
+    "                     simplifier is slow: ~45 s at --res 128, minutes at 256)\n"
     "  --ascii            write ASCII STL instead of binary\n"
     "  --quiet            print nothing on success\n\n"
     "exit status: 0 written, 2 bad plan or option, 3 I/O failure.\n";
@@ -24,6 +30,7 @@ int cmd_carve(int argc, char **argv)
 {
     const char *plan_path = NULL, *out = NULL;
     long res = 256;
+    double tol = 0; /* 0: no simplification (default); < 0: 'auto', relative to the part */
     int ascii = 0, quiet = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v;
@@ -39,6 +46,17 @@ int cmd_carve(int argc, char **argv)
             int rc = cnc_parse_int(v, "--res", 8, 1016, &res);
             if (rc < 0)
                 return cli_fail("carve", rc);
+        } else if (!strcmp(a, "--tolerance")) {
+            if (!(v = cli_value("carve", argc, argv, &i)))
+                return 2;
+            int rc = strcmp(v, "auto") ? cnc_parse_double(v, "--tolerance", &tol) : 0;
+            if (rc < 0)
+                return cli_fail("carve", rc);
+            if (!strcmp(v, "auto"))
+                tol = -1;
+            else if (!(tol >= 0) || !isfinite(tol))
+                return cli_usage("carve", "--tolerance must be 0, auto or a positive number of mm, "
+                                          "not '%s'", v);
         } else if (!strcmp(a, "--ascii")) {
             ascii = 1;
         } else if (!strcmp(a, "--quiet")) {
@@ -62,14 +80,27 @@ int cmd_carve(int argc, char **argv)
     double t0 = cnc_now();
     mesh_t m = {0};
     rc = plan_carve_mesh(&plan, (int)res, &m);
+    int nt_carved = m.nt;
+    if (rc == 0 && tol != 0) {
+        if (tol < 0) { /* auto, 1e-4 x diagonal: far below a lattice step (1/res of the side) */
+            double lo[3], hi[3];
+            mesh_bbox(&m, lo, hi);
+            tol = 1e-4 * sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
+                              (hi[2] - lo[2]) * (hi[2] - lo[2]));
+        }
+        if (tol > 0)
+            rc = mesh_decimate(&m, tol, 0, NULL);
+    }
     if (rc == 0)
         rc = mesh_write(out, &m, ascii);
     if (rc == 0 && !quiet) {
         double size[3];
         plan_stock_size_mm(&plan, size);
-        printf("carved %d operations from %.3f x %.3f x %.3f mm stock at %ld cells: %d triangles "
-               "-> %s (%.2f s)\n",
-               plan.n_ops, size[0], size[1], size[2], res, m.nt, out, cnc_now() - t0);
+        printf("carved %d operations from %.3f x %.3f x %.3f mm stock at %ld cells: %d triangles",
+               plan.n_ops, size[0], size[1], size[2], res, nt_carved);
+        if (m.nt != nt_carved)
+            printf(", %d after simplifying to %g mm", m.nt, tol);
+        printf(" -> %s (%.2f s)\n", out, cnc_now() - t0);
     }
     mesh_free(&m);
     plan_free(&plan);

@@ -130,7 +130,9 @@ int cmd_gen(int argc, char **argv)
         }
     }
     if (!kind)
-        return cli_usage(CMD, "missing --kind (one of the kinds in --help, or see --list)");
+        return cli_usage(CMD, "missing --kind KIND (--list prints the kinds)");
+    /* Checked here rather than left to gen_part so the message can list the kinds and the
+     * exit status is 2 before anything is generated or written. */
     if (!gen_kind_help(kind)) {
         char list[256] = "";
         for (const char *const *k = gen_kinds(); *k; k++)
@@ -140,6 +142,8 @@ int cmd_gen(int argc, char **argv)
     }
     if (!out)
         return cli_usage(CMD, "missing -o PART (the output mesh file)");
+    /* Seeds are non-negative longs: what a shell loop (seq) produces, and what fits JSON's
+     * exactly representable integers for the usual corpus sizes. */
     long seed = 1;
     if (seed_s) {
         int rc = cnc_parse_int(seed_s, "--seed", 0, LONG_MAX, &seed);
@@ -147,6 +151,7 @@ int cmd_gen(int argc, char **argv)
             return cli_fail(CMD, rc);
     }
     mesh_t m = {0};
+    /* gen_info_t holds up to GEN_MAX_FEATURES features (~5 kB): keep it off the stack. */
     gen_info_t *info = cnc_calloc(1, sizeof *info);
     if (!info)
         return cli_fail(CMD, CNC_ENOMEM);

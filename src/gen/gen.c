@@ -382,6 +382,8 @@ static double material(const gen_t *g, int k, double u1, double u2, int inward, 
             ta2 = ta + (tb - ta) * (c1 - sa) / (sb - sa);
             tb2 = ta + (tb - ta) * (c2 - sa) / (sb - sa);
         }
+        /* t is the distance along the sweep direction; the edge blocks the strip at its
+         * nearest point inside it. An edge entirely at t <= 0 lies behind the face. */
         double tmin = fmin(ta2, tb2), tmax = fmax(ta2, tb2);
         if (tmax <= 1e-9)
             continue; /* behind the face */
@@ -396,6 +398,9 @@ static double material(const gen_t *g, int k, double u1, double u2, int inward, 
             n_hit++;
         }
     }
+    /* A through cut exits cleanly only onto one edge parallel to the start face that spans
+     * the whole strip: then its exit outline lies inside that face and becomes a hole in it.
+     * Anything else (a corner, a step in the way) allows blind cuts only. */
     if (inward && hit >= 0 && n_hit == 1 && covers)
         *exit_face = hit;
     return D;
@@ -477,7 +482,10 @@ static int place(gen_t *g, int face, int parent, const spec_t *sp, double cu, do
                 return -1;
         }
     }
-    /* Keep its volume clear of every other feature (its own ancestors excepted). */
+    /* Keep its volume clear of every other feature (its own ancestors excepted). Boxes are
+     * conservative (they reject some placements that would fit) but they make
+     * "non-interacting" certain, and the exact face-by-face meshing depends on it: two
+     * features that touched would need real boolean operations. */
     for (int a = 0; a < 3; a++) {
         F->lo[a] = INFINITY;
         F->hi[a] = -INFINITY;
@@ -563,10 +571,13 @@ static spec_t spec_hole(double d, int through, double depth)
 static spec_t spec_rrect(const char *type, double hx, double hy, double rc, double ang,
                          int through, double depth)
 {
-    if (rc > hx)
-        rc = hx;
-    if (rc > hy)
-        rc = hy;
+    /* Straight edges between the corner arcs are either absent or at least 1 mm long: a
+     * sliver of an edge would make needle triangles. Snapping moves a side by < 0.5 mm. */
+    if (hy > hx - 0.5 && hy < hx + 0.5)
+        hy = hx;
+    double m = fmin(hx, hy);
+    if (rc > m - 0.5)
+        rc = m;
     return (spec_t){type, SH_RRECT, hx, hy, rc, ang, 0, through, depth};
 }
 
@@ -659,6 +670,9 @@ static int emit_face(gen_t *g, const face_t *fr, const loops_t *L)
     return rc;
 }
 
+/* Vertices: the profile corners (2 np), then two copies of each feature outline (start and
+ * end level). Triangles: feature walls, then every planar face. A loop's vertices are created
+ * once and referenced by both faces that meet there, which is what makes the mesh closed. */
 static int build_mesh(gen_t *g)
 {
     int n = g->np, rc = 0;
@@ -722,6 +736,9 @@ static int build_mesh(gen_t *g)
 }
 
 /* ---- recipes ------------------------------------------------------------------------------- */
+/* Stock twist-drill diameters (mm): tap drills for M4..M10 (3.3 rounded, 5, 6.8, 8.5) and the
+ * common whole sizes, so holes look like a shop's and the learning stage sees diameters that
+ * repeat across parts, as real tool sets do. */
 static const double drill_d[] = {3, 4, 5, 6, 6.8, 8, 8.5, 10, 12, 14, 16, 18, 20};
 #define N_DRILL (int)(sizeof drill_d / sizeof drill_d[0])
 
@@ -765,6 +782,8 @@ static int random_feature(gen_t *g, int k, int parent, const char *t, double sca
             s = spec_hole(2 * rng_r(g, 5, fmax(5, lim / 4)), 0, -rng_r(g, 0.2, 0.6));
             s.type = "pocket";
         } else {
+            /* Corner radius 2-6 mm: an end mill leaves its own radius in an inside corner,
+             * so a CAD pocket meant to be milled never has sharp ones. */
             s = spec_rrect("pocket", rng_r(g, 5, fmax(5, 0.3 * lim)),
                            rng_r(g, 5, fmax(5, 0.3 * lim)), rng_r(g, 2, 6), 0, 0,
                            -rng_r(g, 0.2, 0.6));
@@ -818,6 +837,11 @@ static int recipe_plate(gen_t *g)
     while (n < 6 && clear_d[n] <= W / 5)
         n++;
     double d = clear_d[rng_i(g, 0, n - 1)];
+    /* Inset at least d/2 + 3 leaves a 3 mm wall to the edge; at most W/4 keeps neighbouring
+     * centres >= W/2 apart across y, >= L/2 along x, and >= 45 - W/4 >= 15 from the middle
+     * pair: all more than d + WALL for every allowed d (<= W/5, <= 11). So the pattern always
+     * fits and a plate has exactly 4 or 6 holes (the volume test relies on it). This recipe's draws must not change: samples/demo-plate.plan.json is written
+     * against plate seed 1. */
     double e = rng_r(g, d / 2 + 3, W / 4);
     spec_t s = spec_hole(d, 1, 0);
     int k = top_face(g), six = L >= 90 && chance(g, 0.5);
@@ -836,7 +860,7 @@ static int recipe_holes(gen_t *g)
     base_box(g, "block", L, W, T);
     faces_build(g);
     int k = top_face(g), n = rng_i(g, 2, 8), placed = 0;
-    for (int i = 0; i < n; i++)
+    for (int i = 0; placed < n && i < 4 * n; i++)
         placed += random_feature(g, k, -1, chance(g, 0.25) ? "counterbore" : "hole",
                                  fmin(fmin(L, W), 3 * T)) >= 0;
     if (!placed) /* always at least one: a small through hole in the middle fits any block */
@@ -854,7 +878,7 @@ static int recipe_pocket(gen_t *g)
     base_box(g, "plate", L, W, T);
     faces_build(g);
     int k = top_face(g), n = rng_i(g, 1, 3), placed = 0;
-    for (int i = 0; i < n; i++) {
+    for (int i = 0; placed < n && i < 4 * n; i++) {
         int p = random_feature(g, k, -1, "pocket", fmin(L, W));
         if (p < 0)
             continue;
@@ -888,7 +912,7 @@ static int recipe_slot(gen_t *g)
     base_box(g, "plate", L, W, T);
     faces_build(g);
     int k = top_face(g), n = rng_i(g, 1, 4), placed = 0;
-    for (int i = 0; i < n; i++)
+    for (int i = 0; placed < n && i < 4 * n; i++)
         placed += random_feature(g, k, -1, "slot", fmin(L, W)) >= 0;
     if (!placed) {
         spec_t s = spec_rrect("slot", L / 4, 4, 4, 0, 1, 0);
@@ -905,7 +929,7 @@ static int recipe_boss(gen_t *g)
     base_box(g, "plate", L, W, T);
     faces_build(g);
     int k = top_face(g), n = rng_i(g, 1, 4), placed = 0;
-    for (int i = 0; i < n; i++) {
+    for (int i = 0; placed < n && i < 4 * n; i++) {
         int b = random_feature(g, k, -1, "boss", fmin(L, W));
         if (b < 0)
             continue;
@@ -967,9 +991,9 @@ static int recipe_step(gen_t *g)
     int n = rng_i(g, 1, 3), ntread = 0;
     while (face_find(g, 0, 0, 1, ntread) >= 0)
         ntread++;
-    for (int i = 0; i < n; i++) {
+    for (int i = 0, placed = 0; placed < n && i < 4 * n; i++) {
         int k = face_find(g, 0, 0, 1, rng_i(g, 0, ntread - 1));
-        random_feature(g, k, -1, types[rng_i(g, 0, 3)], face_scale(g, k));
+        placed += random_feature(g, k, -1, types[rng_i(g, 0, 3)], face_scale(g, k)) >= 0;
     }
     /* At least one: a small blind hole on the widest tread always fits (tread >= 10 mm). */
     for (int i = 0; g->nf == 0 && i < ntread; i++) {
@@ -1027,7 +1051,7 @@ static int recipe_side(gen_t *g)
     static const double nrm[4][3] = {{-1, 0, 0}, {1, 0, 0}, {0, -1, 0}, {0, 1, 0}};
     static const char *types[4] = {"hole", "hole", "slot", "pocket"};
     int n = rng_i(g, 1, 4), placed = 0;
-    for (int i = 0; i < n; i++) {
+    for (int i = 0; placed < n && i < 4 * n; i++) {
         const double *d = nrm[rng_i(g, 0, 3)];
         int k = face_find(g, d[0], d[1], d[2], 0);
         placed += random_feature(g, k, -1, types[rng_i(g, 0, 3)], face_scale(g, k)) >= 0;
@@ -1064,15 +1088,18 @@ static int recipe_mixed(gen_t *g)
     }
     faces_build(g);
     static const char *cuts[6] = {"hole", "hole", "counterbore", "pocket", "slot", "window"};
-    int n = rng_i(g, 3, 10);
-    for (int i = 0; i < n; i++) {
+    int n = rng_i(g, 3, 10), placed = 0;
+    for (int i = 0; placed < n && i < 5 * n; i++) {
         int k = rng_i(g, 0, g->nface - 1);
         double up = g->face[k].N[2];
-        if (up < 0.5 && chance(g, 0.4)) /* favour the faces a top-down tool reaches */
+        /* Favour the faces a top-down tool reaches: most real parts are mostly machined
+         * from one side, and a redraw keeps side and bottom features common but fewer. */
+        if (up < 0.5 && chance(g, 0.4))
             k = rng_i(g, 0, g->nface - 1);
         up = g->face[k].N[2];
         const char *t = (up > 0.5 && chance(g, 0.2)) ? "boss" : cuts[rng_i(g, 0, 5)];
         int f = random_feature(g, k, -1, t, face_scale(g, k));
+        placed += f >= 0;
         if (f >= 0 && chance(g, 0.3) && !g->f[f].sp.through && strcmp(t, "counterbore")) {
             const feat_t *P = &g->f[f];
             double room = P->sp.shape == SH_CIRCLE ? P->sp.hx : fmin(P->sp.hx, P->sp.hy);

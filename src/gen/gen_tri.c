@@ -13,6 +13,7 @@
 
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 
 typedef struct {
     double x, y;
@@ -170,18 +171,28 @@ static int in_triangle_strict(const tnode_t *a, const tnode_t *b, const tnode_t 
 }
 
 /* An ear: convex at b, and no other vertex (other than copies of a, b, c) in the triangle
- * (on its boundary counts as in, unless `relaxed`). */
-static int is_ear(const tnode_t *nd, int b, int relaxed)
+ * (on its boundary counts as in, unless level 2). At level 0 the ear must also not be a
+ * sliver: twice its area over its longest edge squared (height / base) at least SLIVER. */
+#define SLIVER 1e-4
+static int is_ear(const tnode_t *nd, int b, int level)
 {
     int ia = nd[b].prev, ic = nd[b].next;
     const tnode_t *A = &nd[ia], *B = &nd[b], *C = &nd[ic];
-    if (area2(A, B, C) <= 0)
+    double ar = area2(A, B, C);
+    if (ar <= 0)
         return 0;
+    if (level == 0) {
+        double l1 = (B->x - A->x) * (B->x - A->x) + (B->y - A->y) * (B->y - A->y);
+        double l2 = (C->x - B->x) * (C->x - B->x) + (C->y - B->y) * (C->y - B->y);
+        double l3 = (A->x - C->x) * (A->x - C->x) + (A->y - C->y) * (A->y - C->y);
+        if (ar < SLIVER * fmax(l1, fmax(l2, l3)))
+            return 0;
+    }
     for (int q = C->next; q != ia; q = nd[q].next) {
         const tnode_t *P = &nd[q];
         if (P->key == A->key || P->key == B->key || P->key == C->key)
             continue;
-        if (relaxed ? in_triangle_strict(A, B, C, P) : in_triangle(A, B, C, P))
+        if (level == 2 ? in_triangle_strict(A, B, C, P) : in_triangle(A, B, C, P))
             return 0;
     }
     return 1;
@@ -200,6 +211,91 @@ static int cmp_hole(const void *a, const void *b)
     if (p->y != q->y)
         return p->y < q->y ? -1 : 1;
     return p->k - q->k;
+}
+
+typedef struct {
+    int lo, hi; /* keys, lo < hi */
+    int t, e;   /* triangle and its edge (from corner e to e + 1) */
+} tedge_t;
+
+static int cmp_tedge(const void *a, const void *b)
+{
+    const tedge_t *p = a, *q = b;
+    if (p->lo != q->lo)
+        return p->lo < q->lo ? -1 : 1;
+    if (p->hi != q->hi)
+        return p->hi < q->hi ? -1 : 1;
+    return p->t - q->t;
+}
+
+static double xy_area2(const double *xy, int a, int b, int c)
+{
+    return (xy[2 * b] - xy[2 * a]) * (xy[2 * c + 1] - xy[2 * a + 1]) -
+           (xy[2 * b + 1] - xy[2 * a + 1]) * (xy[2 * c] - xy[2 * a]);
+}
+
+/* > 0 when d lies inside the circumcircle of the counter-clockwise triangle (a, b, c), with a
+ * relative dead band so cocircular points (every outline is a regular polygon) never flip back
+ * and forth. */
+static int in_circle(const double *xy, int a, int b, int c, int d)
+{
+    double ax = xy[2 * a] - xy[2 * d], ay = xy[2 * a + 1] - xy[2 * d + 1];
+    double bx = xy[2 * b] - xy[2 * d], by = xy[2 * b + 1] - xy[2 * d + 1];
+    double cx = xy[2 * c] - xy[2 * d], cy = xy[2 * c + 1] - xy[2 * d + 1];
+    double a2 = ax * ax + ay * ay, b2 = bx * bx + by * by, c2 = cx * cx + cy * cy;
+    double t1 = a2 * (bx * cy - cx * by), t2 = b2 * (cx * ay - ax * cy),
+           t3 = c2 * (ax * by - bx * ay);
+    return t1 + t2 + t3 > 1e-9 * (fabs(t1) + fabs(t2) + fabs(t3));
+}
+
+/* Lawson flips to the constrained Delaunay triangulation: ear clipping gives a valid but often
+ * sliver-ridden triangulation; flipping every interior diagonal whose opposite corner lies in
+ * the other triangle's circumcircle maximises the smallest angle. Loop edges (used by one
+ * triangle) are never flipped, so the face keeps exactly its boundary. Diagonals are matched
+ * by key, so the two sides of a hole bridge, made of copies of the same vertices, pair up. */
+static int delaunay_flip(const double *xy, const int *key, int *tri, int nt)
+{
+    tedge_t *e = cnc_calloc((size_t)nt * 3, sizeof *e);
+    unsigned char *touched = cnc_calloc((size_t)nt, 1);
+    if (!e || !touched) {
+        free(e);
+        free(touched);
+        return CNC_ENOMEM;
+    }
+    for (int pass = 0; pass < 200; pass++) {
+        int n = 0, flips = 0;
+        for (int t = 0; t < nt; t++)
+            for (int k = 0; k < 3; k++) {
+                int a = key[tri[3 * t + k]], b = key[tri[3 * t + (k + 1) % 3]];
+                e[n++] = (tedge_t){a < b ? a : b, a < b ? b : a, t, k};
+            }
+        qsort(e, (size_t)n, sizeof *e, cmp_tedge);
+        memset(touched, 0, (size_t)nt);
+        for (int i = 0; i + 1 < n; i++) {
+            if (e[i].lo != e[i + 1].lo || e[i].hi != e[i + 1].hi)
+                continue;
+            int t1 = e[i].t, t2 = e[i + 1].t;
+            if (t1 == t2 || touched[t1] || touched[t2])
+                continue;
+            /* t1 = (a, b, c) with the shared edge a-b; t2 has it as b-a, opposite corner d. */
+            int *T1 = tri + 3 * t1, *T2 = tri + 3 * t2, k1 = e[i].e, k2 = e[i + 1].e;
+            int a = T1[k1], b = T1[(k1 + 1) % 3], c = T1[(k1 + 2) % 3], d = T2[(k2 + 2) % 3];
+            if (key[c] == key[d] || !in_circle(xy, a, b, c, d))
+                continue;
+            /* The quad a d b c must be strictly convex for the flip to stay inside it. */
+            if (xy_area2(xy, c, a, d) <= 0 || xy_area2(xy, d, b, c) <= 0)
+                continue;
+            T1[0] = c, T1[1] = a, T1[2] = d;
+            T2[0] = d, T2[1] = b, T2[2] = c;
+            touched[t1] = touched[t2] = 1;
+            flips++;
+        }
+        if (!flips)
+            break;
+    }
+    free(e);
+    free(touched);
+    return 0;
 }
 
 int gen_tri_polygon(const double *xy, const int *key, const int *start, int n_loops, int *tri)
@@ -235,13 +331,13 @@ int gen_tri_polygon(const double *xy, const int *key, const int *start, int n_lo
             goto done;
 
     /* Ear clipping. After an ear is cut the walk skips ahead one vertex, which spreads the cuts
-     * around the polygon and gives fewer slivers (as earcut does). If a full lap finds no ear
-     * (only possible with rounding on near-degenerate input) the test is relaxed once to
-     * strictly-inside points before giving up. */
-    int remaining = n_nodes, cur = start[0], stop = cur, relaxed = 0;
+     * around the polygon and gives fewer slivers (as earcut does). A lap that finds no ear
+     * lowers the bar one level: first slivers become acceptable, then (only possible with
+     * rounding on near-degenerate input) points on an ear's boundary stop blocking it. */
+    int remaining = n_nodes, cur = start[0], stop = cur, level = 0;
     while (remaining > 3) {
         int a = nd[cur].prev, c = nd[cur].next;
-        if (is_ear(nd, cur, relaxed)) {
+        if (is_ear(nd, cur, level)) {
             tri[3 * n_tri] = nd[a].id;
             tri[3 * n_tri + 1] = nd[cur].id;
             tri[3 * n_tri + 2] = nd[c].id;
@@ -251,17 +347,14 @@ int gen_tri_polygon(const double *xy, const int *key, const int *start, int n_lo
             remaining--;
             cur = nd[c].next;
             stop = cur;
-            relaxed = 0;
+            level = 0;
             continue;
         }
         cur = c;
-        if (cur == stop) {
-            if (relaxed) {
-                rc = cnc_error_set(CNC_EINTERNAL, "gen: triangulation: no ear left (%d points)",
-                                   remaining);
-                goto done;
-            }
-            relaxed = 1;
+        if (cur == stop && ++level > 2) {
+            rc = cnc_error_set(CNC_EINTERNAL, "gen: triangulation: no ear left (%d points)",
+                               remaining);
+            goto done;
         }
     }
     {
@@ -275,7 +368,9 @@ int gen_tri_polygon(const double *xy, const int *key, const int *start, int n_lo
         tri[3 * n_tri + 2] = nd[c].id;
         n_tri++;
     }
-    rc = n_tri;
+    rc = delaunay_flip(xy, key, tri, n_tri);
+    if (rc == 0)
+        rc = n_tri;
 done:
     free(nd);
     free(holes);

@@ -99,26 +99,36 @@ double machine_eval_point(const double half[3], const machine_op_t *ops, int n_o
     return s;
 }
 
-/* ---- fast carving on a grid ------------------------------------------------------------------ */
+/* ---- banded evaluation: an operation's reach ------------------------------------------------ */
 
 /* A 2D bucket grid over an operation's path in the machine xy plane: each bucket lists the
  * segments that pass within `reach` of it, so a point looks only at nearby segments. */
-typedef struct {
+struct machine_reach {
+    double tau, reach2, r2;
     double lo[2], cell;
     int nx, ny;
     int *start; /* (nx*ny + 1) CSR offsets */
     int *segs;  /* segment indices */
-} seg_index_t;
+};
 
-static void seg_index_free(seg_index_t *ix)
+void machine_reach_free(machine_reach_t *ix)
 {
+    if (!ix)
+        return;
     free(ix->start);
     free(ix->segs);
-    memset(ix, 0, sizeof *ix);
+    free(ix);
 }
 
-static int seg_index_build(seg_index_t *ix, const machine_op_t *op, double reach)
+machine_reach_t *machine_reach_new(const machine_op_t *op, double tau)
 {
+    machine_reach_t *ix = cnc_calloc(1, sizeof *ix);
+    if (!ix)
+        return NULL;
+    ix->tau = tau;
+    ix->r2 = op->radius * op->radius;
+    double reach = sqrt(ix->r2 + tau); /* beyond it d² − r² ≥ tau */
+    ix->reach2 = reach * reach;
     int ns = op->n_path > 1 ? op->n_path - 1 : 1;
     double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
     for (int k = 0; k < op->n_path; k++)
@@ -138,8 +148,10 @@ static int seg_index_build(seg_index_t *ix, const machine_op_t *op, double reach
     ix->lo[1] = lo[1];
     size_t nb = (size_t)ix->nx * ix->ny;
     ix->start = cnc_calloc(nb + 1, sizeof *ix->start);
-    if (!ix->start)
-        return CNC_ENOMEM;
+    if (!ix->start) {
+        machine_reach_free(ix);
+        return NULL;
+    }
     /* two passes: count, then fill */
     for (int pass = 0; pass < 2; pass++) {
         int *fill = NULL;
@@ -150,7 +162,8 @@ static int seg_index_build(seg_index_t *ix, const machine_op_t *op, double reach
             fill = cnc_calloc(nb, sizeof *fill);
             if (!ix->segs || !fill) {
                 free(fill);
-                return CNC_ENOMEM;
+                machine_reach_free(ix);
+                return NULL;
             }
         }
         for (int s = 0; s < ns; s++) {
@@ -165,8 +178,8 @@ static int seg_index_build(seg_index_t *ix, const machine_op_t *op, double reach
             y1 = y1 >= ix->ny ? ix->ny - 1 : y1;
             for (int x = x0; x <= x1; x++)
                 for (int y = y0; y <= y1; y++) {
-                    /* skip buckets farther than reach from the segment (cheap test on the
-                     * bucket centre, padded by the bucket's half-diagonal) */
+                    /* skip buckets farther than reach from the segment (test on the bucket
+                     * centre, padded by the bucket's half-diagonal) */
                     double cx = lo[0] + (x + 0.5) * ix->cell, cy = lo[1] + (y + 0.5) * ix->cell, u;
                     double lim = reach + 0.7072 * ix->cell;
                     if (seg_dist2(cx, cy, a, b, &u) > lim * lim)
@@ -180,8 +193,73 @@ static int seg_index_build(seg_index_t *ix, const machine_op_t *op, double reach
         }
         free(fill);
     }
-    return 0;
+    return ix;
 }
+
+int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, const double p[3],
+                         double *value, machine_hit_t *hit)
+{
+    double q[3];
+    rotate(op->R, p, q);
+    double dep = op->depth - q[2];
+    if (dep >= ix->tau)
+        return 0; /* below the tool tip by more than the band */
+    int bx = (int)floor((q[0] - ix->lo[0]) / ix->cell);
+    int by = (int)floor((q[1] - ix->lo[1]) / ix->cell);
+    if (bx < 0 || by < 0 || bx >= ix->nx || by >= ix->ny)
+        return 0;
+    size_t bi = (size_t)bx * ix->ny + by;
+    double best = ix->reach2, u, bu = 0;
+    int bs = -1;
+    for (int s = ix->start[bi]; s < ix->start[bi + 1]; s++) {
+        int k0 = ix->segs[s];
+        const double *a = op->path + 2 * k0;
+        const double *b = op->n_path > 1 ? a + 2 : a;
+        double d2 = seg_dist2(q[0], q[1], a, b, &u);
+        if (d2 < best || (d2 == best && bs >= 0 && k0 < bs)) { /* ties: lowest segment */
+            best = d2;
+            bs = k0;
+            bu = u;
+        }
+    }
+    if (bs < 0)
+        return 0;
+    double lat = best - ix->r2;
+    *value = fmax(lat, dep);
+    if (hit) {
+        hit->term = dep > lat;
+        hit->seg = bs;
+        hit->u = bu;
+        memcpy(hit->q, q, sizeof q);
+    }
+    return 1;
+}
+
+void machine_reach_bounds(const machine_op_t *op, const machine_reach_t *ix, const double lo[3],
+                          const double hi[3], double blo[3], double bhi[3])
+{
+    /* the machine-frame box (path xy box ± reach) × [c_z − tau, top of the box], whose corners
+     * are turned back to the part frame with Rᵀ */
+    double mlo[3] = {ix->lo[0], ix->lo[1], op->depth - ix->tau};
+    double mhi[3] = {ix->lo[0] + ix->nx * ix->cell, ix->lo[1] + ix->ny * ix->cell, -INFINITY};
+    for (int c = 0; c < 8; c++) { /* highest machine z of the box */
+        double p[3] = {c & 1 ? hi[0] : lo[0], c & 2 ? hi[1] : lo[1], c & 4 ? hi[2] : lo[2]};
+        mhi[2] = fmax(mhi[2], op->R[6] * p[0] + op->R[7] * p[1] + op->R[8] * p[2]);
+    }
+    for (int a = 0; a < 3; a++) {
+        double l = INFINITY, h = -INFINITY;
+        for (int c = 0; c < 8; c++) {
+            double q[3] = {c & 1 ? mhi[0] : mlo[0], c & 2 ? mhi[1] : mlo[1], c & 4 ? mhi[2] : mlo[2]};
+            double v = op->R[a] * q[0] + op->R[3 + a] * q[1] + op->R[6 + a] * q[2]; /* (Rᵀ q)_a */
+            l = fmin(l, v);
+            h = fmax(h, v);
+        }
+        blo[a] = fmax(lo[a], l);
+        bhi[a] = fmin(hi[a], h);
+    }
+}
+
+/* ---- fast carving on a grid ------------------------------------------------------------------ */
 
 static inline float clampf(double v, double tau)
 {
@@ -191,74 +269,36 @@ static inline float clampf(double v, double tau)
 /* Apply one operation to the clamped field (tau finite). */
 static int carve_op_banded(const machine_op_t *op, const grid_t *g, double tau, float *field)
 {
-    double r2 = op->radius * op->radius;
-    double reach = sqrt(r2 + tau); /* beyond it d² − r² ≥ tau, so −O ≤ −tau changes nothing */
-    seg_index_t ix;
-    memset(&ix, 0, sizeof ix);
-    if (seg_index_build(&ix, op, reach) < 0) {
-        seg_index_free(&ix);
+    machine_reach_t *ix = machine_reach_new(op, tau);
+    if (!ix)
         return cnc_error_set(CNC_ENOMEM, "out of memory carving an operation");
-    }
     const int ny = g->n[1], nz = g->n[2];
-    double reach2 = reach * reach;
-    /* Cull to the part-frame bounding box of the op's reach: the machine-frame box (path xy box
-     * ± reach) × [c_z − tau, top of the grid], whose corners are turned back with Rᵀ. */
-    double mlo[3] = {ix.lo[0], ix.lo[1], op->depth - tau};
-    double mhi[3] = {ix.lo[0] + ix.nx * ix.cell, ix.lo[1] + ix.ny * ix.cell, -INFINITY};
-    for (int c = 0; c < 8; c++) { /* highest machine z of the grid box */
-        double p[3] = {c & 1 ? g->hi[0] : g->lo[0], c & 2 ? g->hi[1] : g->lo[1], c & 4 ? g->hi[2] : g->lo[2]};
-        mhi[2] = fmax(mhi[2], op->R[6] * p[0] + op->R[7] * p[1] + op->R[8] * p[2]);
-    }
+    double blo[3], bhi[3];
+    machine_reach_bounds(op, ix, g->lo, g->hi, blo, bhi);
     int ilo[3], ihi[3];
     for (int a = 0; a < 3; a++) {
-        double lo = INFINITY, hi = -INFINITY;
-        for (int c = 0; c < 8; c++) {
-            double q[3] = {c & 1 ? mhi[0] : mlo[0], c & 2 ? mhi[1] : mlo[1], c & 4 ? mhi[2] : mlo[2]};
-            double v = op->R[a] * q[0] + op->R[3 + a] * q[1] + op->R[6 + a] * q[2]; /* (Rᵀ q)_a */
-            lo = fmin(lo, v);
-            hi = fmax(hi, v);
-        }
         double h = (g->hi[a] - g->lo[a]) / g->n[a];
-        ilo[a] = (int)fmax(0, floor((lo - g->lo[a]) / h - 1));
-        ihi[a] = (int)fmin(g->n[a] - 1, ceil((hi - g->lo[a]) / h + 1));
+        ilo[a] = (int)fmax(0, floor((blo[a] - g->lo[a]) / h - 1));
+        ihi[a] = (int)fmin(g->n[a] - 1, ceil((bhi[a] - g->lo[a]) / h + 1));
     }
 #pragma omp parallel for schedule(dynamic, 1)
     for (int i = ilo[0]; i <= ihi[0]; i++) {
-        double p[3], q[3];
+        double p[3], o;
         for (int j = ilo[1]; j <= ihi[1]; j++) {
             float *row = field + ((size_t)i * ny + j) * nz;
             for (int k = ilo[2]; k <= ihi[2]; k++) {
                 if (row[k] >= tau)
                     continue; /* already air beyond the band */
                 grid_point(g, i, j, k, p);
-                rotate(op->R, p, q);
-                double dep = op->depth - q[2];
-                if (dep >= tau)
-                    continue; /* below the tool tip by more than the band */
-                int bx = (int)floor((q[0] - ix.lo[0]) / ix.cell);
-                int by = (int)floor((q[1] - ix.lo[1]) / ix.cell);
-                if (bx < 0 || by < 0 || bx >= ix.nx || by >= ix.ny)
-                    continue;
-                size_t bi = (size_t)bx * ix.ny + by;
-                double best = reach2, u;
-                for (int s = ix.start[bi]; s < ix.start[bi + 1]; s++) {
-                    int k0 = ix.segs[s];
-                    const double *a = op->path + 2 * k0;
-                    const double *b = op->n_path > 1 ? a + 2 : a;
-                    double d2 = seg_dist2(q[0], q[1], a, b, &u);
-                    if (d2 < best)
-                        best = d2;
-                }
-                if (best >= reach2)
-                    continue;
-                double v = -fmax(best - r2, dep);
-                float c = clampf(v, tau);
+                if (!machine_op_eval_band(op, ix, p, &o, NULL))
+                    continue; /* O ≥ tau: −O ≤ −tau changes nothing */
+                float c = clampf(-o, tau);
                 if (c > row[k])
                     row[k] = c;
             }
         }
     }
-    seg_index_free(&ix);
+    machine_reach_free(ix);
     return 0;
 }
 

@@ -496,10 +496,11 @@ static int stl_precheck(const char *path, long long size, int *binary, long long
     return stl_check_finite(path, n);
 }
 
-/* Scan a text mesh file: every number on a data line must be finite ("nan", "inf", "1e999"
- * would otherwise become 0 in OpenMesh's stream parsing, or poison every later figure).
- * `skip_header` = lines up to and including "end_header" (PLY) or the first line (OFF) are not
- * data. For ASCII STL also counts "endloop" lines (= facets in the file). */
+/* Scan a text mesh file: every number on a coordinate line must be finite ("nan", "inf",
+ * "1e999" would otherwise become 0 in OpenMesh's stream parsing, or poison every later figure).
+ * Data lines: STL "vertex", OBJ "v"; for PLY everything after "end_header", for OFF everything
+ * after the first line; '#' comments never. For ASCII STL also counts "endloop" lines (= the
+ * facets in the file, to tell how many OpenMesh's reader skipped). */
 static int text_scan(const char *path, mesh_fmt_t fmt, long long *facets)
 {
     FILE *f = fopen(path, "rb");

@@ -130,6 +130,27 @@ check_json "$T/l_cm.obj" --units cm
 "$CNCNET" info "$T/l_ascii.stl" --json | grep -q '"vertices_raw":[[:space:]]*12' \
     || fail "ASCII STL raw vertex count"
 
+# Binary OFF and PLY (written here, not by OpenMesh): the unit right tetrahedron, volume 1/6.
+python3 - "$T" <<'PY'
+import struct, sys, os
+d = sys.argv[1]
+V = [(0, 0, 0), (1, 0, 0), (0, 1, 0), (0, 0, 1)]
+F = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+b = b"OFF BINARY\n" + struct.pack("<3i", 4, 4, 0)
+b += b"".join(struct.pack("<3f", *v) for v in V) + b"".join(struct.pack("<4i", 3, *f) for f in F)
+open(os.path.join(d, "tet.off"), "wb").write(b)
+h = (b"ply\nformat binary_little_endian 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+     b"property float z\nelement face 4\nproperty list uchar int vertex_indices\nend_header\n")
+h += b"".join(struct.pack("<3f", *v) for v in V) + b"".join(struct.pack("<B3i", 3, *f) for f in F)
+open(os.path.join(d, "tet.ply"), "wb").write(h)
+PY
+for f in tet.off tet.ply; do
+    "$CNCNET" info "$T/$f" --json > "$T/j" || { fail "$f: exit $?"; continue; }
+    python3 -c 'import json, sys; j = json.load(open(sys.argv[1]))
+assert j["triangles"] == 4 and j["vertices"] == 4 and abs(j["volume_mm3"] - 1 / 6) < 1e-7 and j["watertight"], j' "$T/j" \
+        && echo "ok   $f (binary)" || fail "$f: binary read"
+done
+
 # Human table: exit 0, the main rows present.
 "$CNCNET" info "$T/l_binary_solid.stl" > "$T/table" 2> "$T/err" || fail "table: exit $?"
 for row in "triangles            20 raw" "bbox size (mm)       3 2 1.5" "volume (mm^3)        6" \

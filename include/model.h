@@ -1,0 +1,86 @@
+/* model.h — CNC-Net (paper §3.2–3.4): encoder → 2-layer LSTM → operation decoders → CSG, trained
+ * self-supervised on one part (plan) or a corpus (train).
+ *
+ * One training iteration (model_forward_backward):
+ *   S = stock; LSTM state = 0
+ *   milling steps s = 1..m (m ≤ max_mill, stopping when an op changes fewer than stop_voxels
+ *   voxels): V_{s−1} (eq. 8) → encoder → [feat, l, w, h] → LSTM → heads θ^M (π·tanh), R^M
+ *   (softmax over the tool set · radii, or straight-through Gumbel), P^M (depth c_z from the
+ *   LSTM features; (c_x, c_y) from the features and t = k/n_path) → carve (csg.h)
+ *   L^M on S_m
+ *   drilling steps s = m+1..m+d, the LSTM state carried on, heads θ^D, R^D, C^D
+ *   L^T = L^M + L^D + L^S + L^C (eq. 14), each switchable
+ *   backward through everything: the drilling losses reach the milling steps through the LSTM
+ *   state (the reference code detaches them); the ROI voxels are data (no gradient).
+ * Parameters, gradients, Adam moments are one slab each; activations one slab per step.
+ */
+#ifndef MODEL_H
+#define MODEL_H
+
+#include <stddef.h>
+#include <stdint.h>
+#include "csg.h"
+#include "encoder.h"
+#include "mesh.h"
+#include "nn.h"
+#include "plan.h"
+
+#define MODEL_MAX_TOOLS 16
+#define MODEL_MAX_STEPS 40
+
+typedef struct {
+    encoder_config_t enc;   /* the encoder (its res is the training grid N) */
+    int hidden;             /* LSTM hidden size (256) */
+    int head_width;         /* decoder width (256) */
+    int n_res;              /* ResNet blocks per decoder (5) */
+    int n_path;             /* path samples t = 0, 1/n, ..., (n−1)/n (100) */
+    int max_mill, max_drill;/* step caps (20, 20) */
+    int stop_voxels;        /* stop a phase when an op changes fewer voxels (8) */
+    int fixed_steps;        /* 1: always run max_mill + max_drill steps (tests) */
+    double w;               /* σ(x) = tanh(w x) (1000) */
+    int use_mill, use_drill, use_rot;        /* operation switches (tables 4, 5) */
+    int loss_m, loss_d, loss_s, loss_c;      /* loss switches */
+    int gumbel;             /* straight-through Gumbel tool choice in training (else softmax) */
+    int chamfer_points;     /* L^C point cap (csg.h) */
+    int n_mill_tools, n_drill_tools;
+    double mill_radii[MODEL_MAX_TOOLS], drill_radii[MODEL_MAX_TOOLS]; /* normalised */
+    double lr, beta1, beta2, eps, lr_decay; /* Adam (1e-4, 0.5, 0.999, 1e-8), lr × decay ... */
+    long lr_step;                           /* ... every lr_step iterations (0.8, 10000) */
+} model_config_t;
+
+typedef struct {
+    double loss, lm, ld, ls, lc; /* total and terms */
+    double iou;                  /* training-grid IoU after all steps */
+    int n_mill, n_drill;
+} model_stats_t;
+
+typedef struct model model_t;
+/* A part as the model trains on it: the training grid over its stock, its labels. */
+typedef struct model_target model_target_t;
+
+void model_config_default(model_config_t *c);
+int model_config_check(const model_config_t *c);
+
+model_t *model_new(const model_config_t *c, uint64_t seed);
+void model_free(model_t *m);
+const model_config_t *model_config(const model_t *m);
+size_t model_num_params(const model_t *m);
+nn_real *model_params(model_t *m);
+nn_real *model_grads(model_t *m);
+long model_iterations(const model_t *m);
+
+/* part_unit: the part mesh in normalised units (norm.h); half: stock half-extents (normalised). */
+model_target_t *model_target_new(const model_t *m, const mesh_t *part_unit, const double half[3]);
+void model_target_free(model_target_t *t);
+
+/* Forward (and, unless no_backward, backward into the gradient slab, which is zeroed first).
+ * rng drives Gumbel noise when the config asks for it (may be NULL otherwise). */
+int model_forward_backward(model_t *m, model_target_t *t, cnc_rng_t *rng, int no_backward,
+                           model_stats_t *st);
+/* One Adam step over the whole slab (with the lr schedule). */
+void model_update(model_t *m);
+/* Inference: argmax tools, no noise; appends the operations to plan (whose normalisation, stock
+ * and tool sets are already set) and returns the training-grid IoU in st. */
+int model_infer(model_t *m, model_target_t *t, plan_t *plan, model_stats_t *st);
+
+#endif

@@ -1,0 +1,666 @@
+/* model.c — CNC-Net: the network, one training iteration's forward and backward, inference
+ * (model.h). Layers are nn.h / encoder.h; the carving and the losses are csg.h. */
+#include "model.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+#include "voxel.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define MAX_RES 8
+
+enum { H_MROT, H_MRAD, H_MXY, H_MZ, H_DROT, H_DRAD, H_DXYZ, N_HEADS };
+
+/* A decoder: FC(in→W) + ReLU, n_res ResNet FC blocks of W, FC(W→out) (reference heads). */
+typedef struct {
+    nn_real *w_in, *b_in;
+    nn_real *w0[MAX_RES], *b0[MAX_RES], *w1[MAX_RES], *b1[MAX_RES];
+    nn_real *w_out, *b_out;
+    int in, out;
+} head_t;
+
+typedef struct {
+    encoder_params_t enc;
+    nn_real *w_ih[2], *w_hh[2], *b_ih[2], *b_hh[2];
+    head_t head[N_HEADS];
+} params_t;
+
+/* What one operation step keeps for its backward. */
+typedef struct {
+    int type;
+    nn_real *acts;                  /* encoder activations */
+    nn_real *x;                     /* LSTM input (F + 3) */
+    nn_real *h1, *c1, *k1, *h2, *c2, *k2; /* LSTM states and caches (k: 5H) */
+    nn_real *hc[N_HEADS];           /* head caches */
+    nn_real *xin;                   /* xy head input (n_path, H + 1) */
+    nn_real *o_rot, *theta, *logits, *probs, *hard, *o_pos; /* head outputs */
+    double radius_w[MODEL_MAX_TOOLS];
+    machine_op_t op;
+    double *path;                   /* (n_path, 2) */
+    csg_grad_t g[4];                /* M, S, D, C */
+    double *gpath;                  /* (4, n_path, 2) */
+} step_t;
+
+struct model {
+    model_config_t c;
+    size_t n_params;
+    nn_real *params, *grads, *m, *v;
+    params_t P, G;
+    nn_adam_t adam;
+    long iters;
+    encoder_t *enc;
+    step_t steps[MODEL_MAX_STEPS];
+    int steps_ready;
+    nn_real *roi, *scratch, *dbuf;  /* work buffers */
+    float *roi_f;
+    size_t scratch_n;
+};
+
+struct model_target {
+    double *pts;
+    float *labels;
+    size_t n;
+    double half[3];
+    csg_t *csg;
+};
+
+/* ---- configuration --------------------------------------------------------------------------- */
+
+void model_config_default(model_config_t *c)
+{
+    memset(c, 0, sizeof *c);
+    encoder_config_default(&c->enc);
+    c->hidden = 256;
+    c->head_width = 256;
+    c->n_res = 5;
+    c->n_path = 100;
+    c->max_mill = 20;
+    c->max_drill = 20;
+    c->stop_voxels = 8;
+    c->w = 1000;
+    c->use_mill = c->use_drill = c->use_rot = 1;
+    c->loss_m = c->loss_d = c->loss_s = c->loss_c = 1;
+    c->chamfer_points = 4096;
+    static const double mr[] = {0.025, 0.05, 0.075, 0.1}, dr[] = {0.01, 0.02, 0.03, 0.04};
+    c->n_mill_tools = c->n_drill_tools = 4;
+    memcpy(c->mill_radii, mr, sizeof mr);
+    memcpy(c->drill_radii, dr, sizeof dr);
+    c->lr = 1e-4;
+    c->beta1 = 0.5;
+    c->beta2 = 0.999;
+    c->eps = 1e-8;
+    c->lr_decay = 0.8;
+    c->lr_step = 10000;
+}
+
+int model_config_check(const model_config_t *c)
+{
+    CNC_TRY(encoder_config_check(&c->enc));
+    CNC_CHECK(c->hidden >= 1 && c->head_width >= 1, CNC_EINVAL, "model: hidden and head width must be >= 1");
+    CNC_CHECK(c->n_res >= 0 && c->n_res <= MAX_RES, CNC_EINVAL, "model: n_res must be 0..%d", MAX_RES);
+    CNC_CHECK(c->n_path >= 2 && c->n_path <= 200, CNC_EINVAL, "model: n_path must be 2..200");
+    CNC_CHECK(c->max_mill >= 0 && c->max_drill >= 0 && c->max_mill + c->max_drill <= MODEL_MAX_STEPS &&
+                  c->max_mill + c->max_drill >= 1,
+              CNC_EINVAL, "model: step caps must total 1..%d", MODEL_MAX_STEPS);
+    CNC_CHECK(c->w > 0, CNC_EINVAL, "model: w must be > 0");
+    CNC_CHECK(c->n_mill_tools >= 1 && c->n_mill_tools <= MODEL_MAX_TOOLS && c->n_drill_tools >= 1 &&
+                  c->n_drill_tools <= MODEL_MAX_TOOLS,
+              CNC_EINVAL, "model: 1..%d tools of each type", MODEL_MAX_TOOLS);
+    for (int i = 0; i < c->n_mill_tools; i++)
+        CNC_CHECK(c->mill_radii[i] > 0, CNC_EINVAL, "model: milling radius %g must be > 0", c->mill_radii[i]);
+    for (int i = 0; i < c->n_drill_tools; i++)
+        CNC_CHECK(c->drill_radii[i] > 0, CNC_EINVAL, "model: drilling radius %g must be > 0", c->drill_radii[i]);
+    return 0;
+}
+
+const model_config_t *model_config(const model_t *m) { return &m->c; }
+size_t model_num_params(const model_t *m) { return m->n_params; }
+nn_real *model_params(model_t *m) { return m->params; }
+nn_real *model_grads(model_t *m) { return m->grads; }
+long model_iterations(const model_t *m) { return m->iters; }
+
+/* ---- parameter layout: one slab ------------------------------------------------------------- */
+
+typedef struct {
+    nn_real *base;
+    size_t off;
+} cursor_t;
+
+static nn_real *take(cursor_t *c, size_t n)
+{
+    nn_real *p = c->base ? c->base + c->off : NULL;
+    c->off += n;
+    return p;
+}
+
+static void layout_head(cursor_t *cu, head_t *h, int in, int out, int W, int nr)
+{
+    h->in = in;
+    h->out = out;
+    h->w_in = take(cu, (size_t)W * in);
+    h->b_in = take(cu, (size_t)W);
+    for (int k = 0; k < nr; k++) {
+        h->w0[k] = take(cu, (size_t)W * W);
+        h->b0[k] = take(cu, (size_t)W);
+        h->w1[k] = take(cu, (size_t)W * W);
+        h->b1[k] = take(cu, (size_t)W);
+    }
+    h->w_out = take(cu, (size_t)out * W);
+    h->b_out = take(cu, (size_t)out);
+}
+
+/* Lay the parameters out in `slab` (NULL: just count). Returns the number of reals. */
+static size_t layout(params_t *p, const model_config_t *c, nn_real *slab)
+{
+    cursor_t cu = {slab, 0};
+    size_t ne = encoder_num_params(&c->enc);
+    nn_real *e = take(&cu, ne);
+    if (slab)
+        encoder_point_params(&p->enc, &c->enc, e);
+    int F = encoder_feat_dim(&c->enc), H = c->hidden, W = c->head_width, nr = c->n_res;
+    for (int l = 0; l < 2; l++) {
+        int in = l == 0 ? F + 3 : H;
+        p->w_ih[l] = take(&cu, (size_t)4 * H * in);
+        p->w_hh[l] = take(&cu, (size_t)4 * H * H);
+        p->b_ih[l] = take(&cu, (size_t)4 * H);
+        p->b_hh[l] = take(&cu, (size_t)4 * H);
+    }
+    layout_head(&cu, &p->head[H_MROT], H, 2, W, nr);
+    layout_head(&cu, &p->head[H_MRAD], H, c->n_mill_tools, W, nr);
+    layout_head(&cu, &p->head[H_MXY], H + 1, 2, W, nr);
+    layout_head(&cu, &p->head[H_MZ], H, 1, W, nr);
+    layout_head(&cu, &p->head[H_DROT], H, 2, W, nr);
+    layout_head(&cu, &p->head[H_DRAD], H, c->n_drill_tools, W, nr);
+    layout_head(&cu, &p->head[H_DXYZ], H, 3, W, nr);
+    return cu.off;
+}
+
+static void init_head(const head_t *h, int W, int nr, cnc_rng_t *rng)
+{
+    /* PyTorch's default Linear init; the blocks' second layer starts at zero (reference
+     * ResnetBlockFC), so every decoder starts as FC → ReLU → FC */
+    nn_init_uniform_fan(h->w_in, (size_t)W * h->in, h->in, rng);
+    nn_init_uniform_fan(h->b_in, (size_t)W, h->in, rng);
+    for (int k = 0; k < nr; k++) {
+        nn_init_uniform_fan(h->w0[k], (size_t)W * W, W, rng);
+        nn_init_uniform_fan(h->b0[k], (size_t)W, W, rng);
+        memset(h->w1[k], 0, (size_t)W * W * sizeof(nn_real));
+        nn_init_uniform_fan(h->b1[k], (size_t)W, W, rng);
+    }
+    nn_init_uniform_fan(h->w_out, (size_t)h->out * W, W, rng);
+    nn_init_uniform_fan(h->b_out, (size_t)h->out, W, rng);
+}
+
+static size_t head_cache_size(const model_config_t *c, int B)
+{
+    return (size_t)(2 + 4 * c->n_res) * B * c->head_width;
+}
+
+/* ---- lifecycle --------------------------------------------------------------------------------- */
+
+static void step_free(step_t *s)
+{
+    free(s->acts);
+    free(s->x);
+    free(s->h1);
+    for (int h = 0; h < N_HEADS; h++)
+        free(s->hc[h]);
+    free(s->xin);
+    free(s->o_rot);
+    free(s->path);
+    free(s->gpath);
+    memset(s, 0, sizeof *s);
+}
+
+void model_free(model_t *m)
+{
+    if (!m)
+        return;
+    for (int s = 0; s < MODEL_MAX_STEPS; s++)
+        step_free(&m->steps[s]);
+    encoder_free(m->enc);
+    free(m->params);
+    free(m->grads);
+    free(m->m);
+    free(m->v);
+    free(m->roi);
+    free(m->roi_f);
+    free(m->scratch);
+    free(m->dbuf);
+    free(m);
+}
+
+static int step_alloc(const model_config_t *c, step_t *s)
+{
+    int F = encoder_feat_dim(&c->enc), H = c->hidden, np = c->n_path, nt = MODEL_MAX_TOOLS;
+    s->acts = cnc_calloc(encoder_num_acts(&c->enc), sizeof(nn_real));
+    s->x = cnc_calloc((size_t)F + 3, sizeof(nn_real));
+    s->h1 = cnc_calloc((size_t)H * 14, sizeof(nn_real));
+    for (int h = 0; h < N_HEADS; h++)
+        s->hc[h] = cnc_calloc(head_cache_size(c, h == H_MXY ? np : 1), sizeof(nn_real));
+    s->xin = cnc_calloc((size_t)np * (H + 1), sizeof(nn_real));
+    s->o_rot = cnc_calloc((size_t)(2 + 2 + 3 * nt + 2 * np + 3), sizeof(nn_real));
+    s->path = cnc_calloc((size_t)np * 2, sizeof(double));
+    s->gpath = cnc_calloc((size_t)4 * np * 2, sizeof(double));
+    if (!s->acts || !s->x || !s->h1 || !s->xin || !s->o_rot || !s->path || !s->gpath)
+        return CNC_ENOMEM;
+    for (int h = 0; h < N_HEADS; h++)
+        if (!s->hc[h])
+            return CNC_ENOMEM;
+    s->c1 = s->h1 + H;
+    s->k1 = s->c1 + H;      /* 5H */
+    s->h2 = s->k1 + 5 * H;
+    s->c2 = s->h2 + H;
+    s->k2 = s->c2 + H;      /* 5H: total 14H */
+    s->theta = s->o_rot + 2;
+    s->logits = s->theta + 2;
+    s->probs = s->logits + nt;
+    s->hard = s->probs + nt;
+    s->o_pos = s->hard + nt;  /* (np, 2) or 3 */
+    for (int k = 0; k < 4; k++)
+        s->g[k].path = s->gpath + (size_t)k * np * 2;
+    return 0;
+}
+
+model_t *model_new(const model_config_t *c, uint64_t seed)
+{
+    if (model_config_check(c) < 0)
+        return NULL;
+    model_t *m = cnc_calloc(1, sizeof *m);
+    if (!m)
+        return NULL;
+    m->c = *c;
+    m->n_params = layout(&m->P, c, NULL);
+    m->params = cnc_calloc(m->n_params, sizeof(nn_real));
+    m->grads = cnc_calloc(m->n_params, sizeof(nn_real));
+    m->m = cnc_calloc(m->n_params, sizeof(nn_real));
+    m->v = cnc_calloc(m->n_params, sizeof(nn_real));
+    int H = c->hidden, W = c->head_width, np = c->n_path, F = encoder_feat_dim(&c->enc);
+    size_t nvox = (size_t)c->enc.res * c->enc.res * c->enc.res;
+    m->roi = cnc_calloc(nvox, sizeof(nn_real));
+    m->roi_f = cnc_calloc(nvox, sizeof(float));
+    /* scratch: resblock (2, np, W) + two (np, W) gradient buffers + LSTM (4H) */
+    m->scratch_n = (size_t)4 * np * W + 4 * (size_t)H + (size_t)np * (H + 1);
+    m->scratch = cnc_calloc(m->scratch_n, sizeof(nn_real));
+    m->dbuf = cnc_calloc((size_t)16 * H + F + 3 + (size_t)np * 2 + 64, sizeof(nn_real));
+    m->enc = encoder_new(&c->enc);
+    if (!m->params || !m->grads || !m->m || !m->v || !m->roi || !m->roi_f || !m->scratch || !m->dbuf || !m->enc) {
+        model_free(m);
+        return NULL;
+    }
+    layout(&m->P, c, m->params);
+    layout(&m->G, c, m->grads);
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, seed);
+    encoder_init_params(&m->P.enc, &c->enc, &rng);
+    for (int l = 0; l < 2; l++) { /* PyTorch LSTM init: U(±1/sqrt(H)) for every tensor */
+        int in = l == 0 ? F + 3 : H;
+        nn_init_uniform_fan(m->P.w_ih[l], (size_t)4 * H * in, H, &rng);
+        nn_init_uniform_fan(m->P.w_hh[l], (size_t)4 * H * H, H, &rng);
+        nn_init_uniform_fan(m->P.b_ih[l], (size_t)4 * H, H, &rng);
+        nn_init_uniform_fan(m->P.b_hh[l], (size_t)4 * H, H, &rng);
+    }
+    for (int h = 0; h < N_HEADS; h++)
+        init_head(&m->P.head[h], W, c->n_res, &rng);
+    nn_adam_init(&m->adam, c->lr, c->beta1, c->beta2, c->eps);
+    return m;
+}
+
+/* ---- heads ------------------------------------------------------------------------------------ */
+
+/* cache: h0 (B,W), a0 (B,W), then per block: cache (3,B,W), out (B,W). */
+static void head_forward(const head_t *h, const model_config_t *c, nn_real *cache, const nn_real *x,
+                         nn_real *out, int B)
+{
+    int W = c->head_width;
+    size_t bw = (size_t)B * W;
+    nn_real *h0 = cache, *a0 = cache + bw, *cur = a0;
+    nn_linear_forward(h0, x, h->w_in, h->b_in, B, h->in, W);
+    nn_relu_forward(a0, h0, bw);
+    for (int k = 0; k < c->n_res; k++) {
+        nn_real *bc = cache + 2 * bw + (size_t)k * 4 * bw, *bo = bc + 3 * bw;
+        nn_resblock_forward(bo, bc, cur, h->w0[k], h->b0[k], h->w1[k], h->b1[k], B, W);
+        cur = bo;
+    }
+    nn_linear_forward(out, cur, h->w_out, h->b_out, B, W, h->out);
+}
+
+/* dx (B, in) += ∂/∂x; parameter gradients into g. Uses m->scratch. */
+static void head_backward(model_t *m, const head_t *h, const head_t *g, const nn_real *cache,
+                          const nn_real *x, const nn_real *dout, nn_real *dx, int B)
+{
+    const model_config_t *c = &m->c;
+    int W = c->head_width;
+    size_t bw = (size_t)B * W;
+    nn_real *d_cur = m->scratch, *d_prev = d_cur + bw, *rs = d_prev + bw;
+    const nn_real *a0 = cache + bw;
+    const nn_real *last = c->n_res ? cache + 2 * bw + (size_t)(c->n_res - 1) * 4 * bw + 3 * bw : a0;
+    memset(d_cur, 0, bw * sizeof *d_cur);
+    nn_linear_backward(d_cur, g->w_out, g->b_out, dout, last, h->w_out, B, W, h->out);
+    for (int k = c->n_res - 1; k >= 0; k--) {
+        const nn_real *bc = cache + 2 * bw + (size_t)k * 4 * bw;
+        const nn_real *bin = k ? cache + 2 * bw + (size_t)(k - 1) * 4 * bw + 3 * bw : a0;
+        memset(d_prev, 0, bw * sizeof *d_prev);
+        nn_resblock_backward(d_prev, g->w0[k], g->b0[k], g->w1[k], g->b1[k], rs, d_cur, bc, bin,
+                             h->w0[k], h->w1[k], B, W);
+        nn_real *t = d_cur;
+        d_cur = d_prev;
+        d_prev = t;
+    }
+    memset(d_prev, 0, bw * sizeof *d_prev);
+    nn_relu_backward(d_prev, d_cur, cache, bw); /* through the ReLU on h0 */
+    nn_linear_backward(dx, g->w_in, g->b_in, d_prev, x, h->w_in, B, h->in, W);
+}
+
+/* ---- target ----------------------------------------------------------------------------------- */
+
+model_target_t *model_target_new(const model_t *m, const mesh_t *part, const double half[3])
+{
+    model_target_t *t = cnc_calloc(1, sizeof *t);
+    if (!t)
+        return NULL;
+    int N = m->c.enc.res;
+    grid_t g;
+    double lo[3] = {-half[0], -half[1], -half[2]}, hi[3] = {half[0], half[1], half[2]};
+    if (grid_init_cube(&g, lo, hi, N) < 0)
+        goto fail;
+    t->n = grid_count(&g);
+    t->pts = cnc_calloc(t->n * 3, sizeof *t->pts);
+    t->labels = cnc_calloc(t->n, sizeof *t->labels);
+    if (!t->pts || !t->labels)
+        goto fail;
+    grid_points(&g, t->pts);
+    if (voxel_labels(part, &g, t->labels) < 0)
+        goto fail;
+    memcpy(t->half, half, sizeof t->half);
+    csg_config_t cc = {.w = m->c.w, .chamfer_points = m->c.chamfer_points};
+    t->csg = csg_new(t->pts, t->labels, t->n, half, &cc);
+    if (!t->csg)
+        goto fail;
+    return t;
+fail:
+    model_target_free(t);
+    return NULL;
+}
+
+void model_target_free(model_target_t *t)
+{
+    if (!t)
+        return;
+    csg_free(t->csg);
+    free(t->pts);
+    free(t->labels);
+    free(t);
+}
+
+/* ---- one pass over the operation steps ---------------------------------------------------------- */
+
+enum { RUN_TRAIN, RUN_EVAL, RUN_INFER };
+
+/* Forward one step: encoder, LSTM, heads, carve. prev: the previous step (NULL at the start). */
+static int step_forward(model_t *m, model_target_t *t, int s, int type, const step_t *prev, int mode,
+                        cnc_rng_t *rng, csg_step_t *cs)
+{
+    const model_config_t *c = &m->c;
+    step_t *st = &m->steps[s];
+    int F = encoder_feat_dim(&c->enc), H = c->hidden, np = c->n_path;
+    int drill = type == MACHINE_OP_DRILL;
+    st->type = type;
+    /* V_{s−1} (eq. 8) → encoder */
+    csg_roi(t->csg, m->roi_f);
+    for (size_t i = 0; i < t->n; i++)
+        m->roi[i] = m->roi_f[i];
+    CNC_TRY(encoder_forward(m->enc, &m->P.enc, m->roi, st->x, st->acts));
+    for (int a = 0; a < 3; a++)
+        st->x[F + a] = (nn_real)(2 * t->half[a]); /* the bounding-box size [l, w, h] */
+    /* two LSTM layers, one time step */
+    static const nn_real zeros[1024];
+    nn_real *zh = NULL;
+    if (!prev && H > 1024) {
+        zh = cnc_calloc((size_t)H, sizeof *zh);
+        if (!zh)
+            return CNC_ENOMEM;
+    }
+    const nn_real *z = zh ? zh : zeros;
+    nn_lstm_forward(st->h1, st->c1, st->k1, st->x, prev ? prev->h1 : z, prev ? prev->c1 : z,
+                    m->P.w_ih[0], m->P.w_hh[0], m->P.b_ih[0], m->P.b_hh[0], 1, F + 3, H);
+    nn_lstm_forward(st->h2, st->c2, st->k2, st->h1, prev ? prev->h2 : z, prev ? prev->c2 : z,
+                    m->P.w_ih[1], m->P.w_hh[1], m->P.b_ih[1], m->P.b_hh[1], 1, H, H);
+    free(zh);
+    /* heads */
+    const head_t *hd = m->P.head;
+    int hr = drill ? H_DROT : H_MROT, hk = drill ? H_DRAD : H_MRAD;
+    int ntools = drill ? c->n_drill_tools : c->n_mill_tools;
+    const double *radii = drill ? c->drill_radii : c->mill_radii;
+    if (c->use_rot) {
+        head_forward(&hd[hr], c, st->hc[hr], st->h2, st->o_rot, 1);
+        nn_scaled_tanh_forward(st->theta, st->o_rot, 2, (nn_real)M_PI);
+    } else {
+        st->theta[0] = st->theta[1] = 0;
+    }
+    head_forward(&hd[hk], c, st->hc[hk], st->h2, st->logits, 1);
+    double radius = 0;
+    if (mode == RUN_INFER) {
+        int k = nn_argmax(st->logits, ntools);
+        radius = radii[k];
+    } else if (c->gumbel && rng) {
+        nn_gumbel_forward(st->hard, st->probs, st->logits, ntools, 1, rng);
+        for (int k = 0; k < ntools; k++)
+            radius += st->hard[k] * radii[k];
+    } else {
+        nn_softmax_forward(st->probs, st->logits, ntools);
+        for (int k = 0; k < ntools; k++)
+            radius += st->probs[k] * radii[k];
+    }
+    double depth;
+    int n_path;
+    if (drill) {
+        head_forward(&hd[H_DXYZ], c, st->hc[H_DXYZ], st->h2, st->o_pos, 1);
+        st->path[0] = st->o_pos[0];
+        st->path[1] = st->o_pos[1];
+        depth = st->o_pos[2];
+        n_path = 1;
+    } else {
+        nn_real zc;
+        head_forward(&hd[H_MZ], c, st->hc[H_MZ], st->h2, &zc, 1);
+        depth = zc;
+        for (int k = 0; k < np; k++) { /* (c_x, c_y) from the features and t = k / n */
+            memcpy(st->xin + (size_t)k * (H + 1), st->h2, (size_t)H * sizeof(nn_real));
+            st->xin[(size_t)k * (H + 1) + H] = (nn_real)k / np;
+        }
+        head_forward(&hd[H_MXY], c, st->hc[H_MXY], st->xin, st->o_pos, np);
+        for (int k = 0; k < 2 * np; k++)
+            st->path[k] = st->o_pos[k];
+        n_path = np;
+    }
+    machine_op_t *op = &st->op;
+    memset(op, 0, sizeof *op);
+    op->type = drill ? MACHINE_OP_DRILL : MACHINE_OP_MILL;
+    op->theta[0] = st->theta[0];
+    op->theta[1] = st->theta[1];
+    op->radius = radius;
+    op->depth = depth;
+    op->n_path = n_path;
+    op->path = st->path;
+    machine_op_update_rotation(op);
+    for (int k = 0; k < 4; k++) {
+        memset(st->g[k].theta, 0, sizeof st->g[k].theta);
+        st->g[k].radius = st->g[k].depth = 0;
+        memset(st->g[k].path, 0, (size_t)np * 2 * sizeof(double));
+    }
+    int grads = mode == RUN_TRAIN;
+    return csg_apply(t->csg, s, op, cs, grads && c->loss_s ? &st->g[1] : NULL,
+                     grads && c->loss_d ? &st->g[2] : NULL, grads && c->loss_c ? &st->g[3] : NULL);
+}
+
+/* Backward one step; dh2/dc2/dh1/dc1 carry the recurrent gradients (updated in place). */
+static void step_backward(model_t *m, int s, const double sc[4], nn_real *dh2, nn_real *dc2,
+                          nn_real *dh1, nn_real *dc1)
+{
+    const model_config_t *c = &m->c;
+    step_t *st = &m->steps[s];
+    const step_t *prev = s > 0 ? &m->steps[s - 1] : NULL;
+    int F = encoder_feat_dim(&c->enc), H = c->hidden, np = c->n_path;
+    int drill = st->type == MACHINE_OP_DRILL;
+    const head_t *hd = m->P.head, *gd = m->G.head;
+    /* dL/d(op parameters): M, S, D, C terms with their factors */
+    double dth[2] = {0, 0}, dr = 0, dz = 0;
+    nn_real *dpos = m->dbuf + 16 * H + F + 3; /* (np, 2) or 3 */
+    memset(dpos, 0, (size_t)(2 * np + 3) * sizeof *dpos);
+    for (int k = 0; k < 4; k++) {
+        if (sc[k] == 0)
+            continue;
+        const csg_grad_t *g = &st->g[k];
+        dth[0] += sc[k] * g->theta[0];
+        dth[1] += sc[k] * g->theta[1];
+        dr += sc[k] * g->radius;
+        dz += sc[k] * g->depth;
+        for (int i = 0; i < 2 * st->op.n_path; i++)
+            dpos[i] += (nn_real)(sc[k] * g->path[i]);
+    }
+    /* heads → dh2 */
+    if (c->use_rot) {
+        nn_real dt[2] = {(nn_real)dth[0], (nn_real)dth[1]}, dor[2] = {0, 0};
+        nn_scaled_tanh_backward(dor, dt, st->theta, 2, (nn_real)M_PI);
+        int hr = drill ? H_DROT : H_MROT;
+        head_backward(m, &hd[hr], &gd[hr], st->hc[hr], st->h2, dor, dh2, 1);
+    }
+    int hk = drill ? H_DRAD : H_MRAD, ntools = drill ? c->n_drill_tools : c->n_mill_tools;
+    const double *radii = drill ? c->drill_radii : c->mill_radii;
+    nn_real dp[MODEL_MAX_TOOLS], dl[MODEL_MAX_TOOLS];
+    for (int k = 0; k < ntools; k++) {
+        dp[k] = (nn_real)(dr * radii[k]);
+        dl[k] = 0;
+    }
+    if (c->gumbel)
+        nn_gumbel_backward(dl, dp, st->probs, ntools, 1);
+    else
+        nn_softmax_backward(dl, dp, st->probs, ntools);
+    head_backward(m, &hd[hk], &gd[hk], st->hc[hk], st->h2, dl, dh2, 1);
+    if (drill) {
+        dpos[2] = (nn_real)dz;
+        head_backward(m, &hd[H_DXYZ], &gd[H_DXYZ], st->hc[H_DXYZ], st->h2, dpos, dh2, 1);
+    } else {
+        nn_real dzz = (nn_real)dz;
+        head_backward(m, &hd[H_MZ], &gd[H_MZ], st->hc[H_MZ], st->h2, &dzz, dh2, 1);
+        nn_real *dxin = m->scratch + 4 * (size_t)np * c->head_width + 4 * (size_t)H;
+        memset(dxin, 0, (size_t)np * (H + 1) * sizeof *dxin);
+        head_backward(m, &hd[H_MXY], &gd[H_MXY], st->hc[H_MXY], st->xin, dpos, dxin, np);
+        for (int k = 0; k < np; k++)
+            for (int j = 0; j < H; j++)
+                dh2[j] += dxin[(size_t)k * (H + 1) + j];
+    }
+    /* LSTM layer 2, then layer 1 (carrying dh, dc to the previous step) */
+    nn_real *dh2p = m->dbuf, *dc2p = dh2p + H, *dh1p = dc2p + H, *dc1p = dh1p + H;
+    nn_real *dx = dc1p + H, *ls = m->scratch + 4 * (size_t)np * c->head_width; /* 4H */
+    static const nn_real zeros[1024];
+    const nn_real *z = zeros; /* H ≤ 1024 is checked in model_forward_backward */
+    memset(dh2p, 0, (size_t)4 * H * sizeof *dh2p);
+    memset(dx, 0, (size_t)(F + 3) * sizeof *dx);
+    nn_lstm_backward(dh1, dh2p, dc2p, m->G.w_ih[1], m->G.w_hh[1], m->G.b_ih[1], m->G.b_hh[1], ls, dh2,
+                     dc2, st->k2, st->h1, prev ? prev->h2 : z, prev ? prev->c2 : z, m->P.w_ih[1],
+                     m->P.w_hh[1], 1, H, H);
+    nn_lstm_backward(dx, dh1p, dc1p, m->G.w_ih[0], m->G.w_hh[0], m->G.b_ih[0], m->G.b_hh[0], ls, dh1,
+                     dc1, st->k1, st->x, prev ? prev->h1 : z, prev ? prev->c1 : z, m->P.w_ih[0],
+                     m->P.w_hh[0], 1, F + 3, H);
+    /* encoder (the ROI voxels are data: no gradient to them) */
+    encoder_backward(m->enc, &m->P.enc, dx, &m->G.enc, NULL, st->acts);
+    memcpy(dh2, dh2p, (size_t)H * sizeof *dh2);
+    memcpy(dc2, dc2p, (size_t)H * sizeof *dc2);
+    memcpy(dh1, dh1p, (size_t)H * sizeof *dh1);
+    memcpy(dc1, dc1p, (size_t)H * sizeof *dc1);
+}
+
+static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_stats_t *stats,
+               plan_t *plan)
+{
+    const model_config_t *c = &m->c;
+    CNC_CHECK(c->hidden <= 1024, CNC_EINVAL, "model: hidden size above 1024 is not supported");
+    memset(stats, 0, sizeof *stats);
+    if (!m->steps_ready) {
+        for (int s = 0; s < c->max_mill + c->max_drill; s++)
+            CNC_TRY(step_alloc(c, &m->steps[s]));
+        m->steps_ready = 1;
+    }
+    if (mode == RUN_TRAIN)
+        memset(m->grads, 0, m->n_params * sizeof *m->grads);
+    csg_reset(t->csg);
+    int s = 0, nm = 0, nd = 0;
+    double ls = 0, ld = 0, lc = 0, lm = 0;
+    machine_op_t ops[MODEL_MAX_STEPS];
+    for (int phase = 0; phase < 2; phase++) {
+        int type = phase ? MACHINE_OP_DRILL : MACHINE_OP_MILL;
+        int cap = phase ? (c->use_drill ? c->max_drill : 0) : (c->use_mill ? c->max_mill : 0);
+        for (int k = 0; k < cap; k++, s++) {
+            csg_step_t cs;
+            CNC_TRY(step_forward(m, t, s, type, s ? &m->steps[s - 1] : NULL, mode, rng, &cs));
+            ops[s] = m->steps[s].op;
+            ls += cs.ls;
+            ld += cs.ld;
+            lc += cs.lc;
+            if (phase)
+                nd++;
+            else
+                nm++;
+            if (plan)
+                CNC_TRY(plan_add_op(plan, ops[s].type, ops[s].theta[0], ops[s].theta[1],
+                                    ops[s].radius, ops[s].depth, ops[s].path, ops[s].n_path));
+            if (!c->fixed_steps && cs.changed < c->stop_voxels)
+                break; /* this phase has stopped improving the occupancy */
+        }
+        if (phase == 0 && c->loss_m && nm > 0) {
+            /* eq. 10 on S_m, its gradients to the winning milling ops (accumulated into the
+             * steps' M-term gradients, which step_forward zeroed) */
+            csg_grad_t gm[MODEL_MAX_STEPS];
+            for (int k = 0; k < nm; k++)
+                gm[k] = m->steps[k].g[0];
+            lm = csg_loss_mill(t->csg, ops, mode == RUN_TRAIN ? gm : NULL, 1.0);
+            for (int k = 0; k < nm && mode == RUN_TRAIN; k++)
+                m->steps[k].g[0] = gm[k];
+        }
+    }
+    int total = nm + nd;
+    stats->n_mill = nm;
+    stats->n_drill = nd;
+    stats->lm = lm;
+    stats->ls = c->loss_s ? ls : 0;
+    stats->ld = c->loss_d && nd ? ld / nd : 0;
+    stats->lc = c->loss_c && total ? lc / total : 0;
+    stats->loss = stats->lm + stats->ls + stats->ld + stats->lc;
+    stats->iou = csg_iou(t->csg);
+    if (mode != RUN_TRAIN)
+        return 0;
+    int H = c->hidden;
+    nn_real *carry = cnc_calloc((size_t)4 * H, sizeof *carry);
+    if (!carry)
+        return CNC_ENOMEM;
+    for (int k = total - 1; k >= 0; k--) {
+        int drill = m->steps[k].type == MACHINE_OP_DRILL;
+        double sc[4] = {drill ? 0 : 1, 1, drill && nd ? 1.0 / nd : 0, 1.0 / total};
+        step_backward(m, k, sc, carry, carry + H, carry + 2 * H, carry + 3 * H);
+    }
+    free(carry);
+    return 0;
+}
+
+int model_forward_backward(model_t *m, model_target_t *t, cnc_rng_t *rng, int no_backward,
+                           model_stats_t *st)
+{
+    return run(m, t, rng, no_backward ? RUN_EVAL : RUN_TRAIN, st, NULL);
+}
+
+int model_infer(model_t *m, model_target_t *t, plan_t *plan, model_stats_t *st)
+{
+    return run(m, t, NULL, RUN_INFER, st, plan);
+}
+
+void model_update(model_t *m)
+{
+    const model_config_t *c = &m->c;
+    long k = c->lr_step > 0 ? m->iters / c->lr_step : 0;
+    m->adam.lr = c->lr * pow(c->lr_decay, (double)k);
+    nn_adam_update(&m->adam, m->params, m->grads, m->m, m->v, m->n_params);
+    m->iters++;
+}

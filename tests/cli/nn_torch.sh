@@ -1,0 +1,17 @@
+#!/bin/sh
+# Optional oracle: the linear layer and the LSTM cell of nn.h against PyTorch with the same
+# weights (outputs and gradients). Skipped, with a message, where /usr/bin/python3 has no torch
+# (Debian python3-torch); it is not a build dependency.
+set -eu
+CNCNET=${CNCNET:-build/cncnet}
+if ! /usr/bin/python3 -c 'import torch' 2>/dev/null; then
+    echo "skip: /usr/bin/python3 has no torch (Debian python3-torch); PyTorch oracle not run"
+    exit 0
+fi
+B=$(dirname "$CNCNET")
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT INT TERM
+${CC:-cc} -std=c11 -O1 -fopenmp -Iinclude -o "$T/nn_dump" tests/oracle/nn_dump.c "$B/libcncnet.a" \
+    -lOpenMeshTools -lOpenMeshCore -lcjson -ldnnl -lopenblas -lstdc++ -lm
+"$T/nn_dump" "$T/dump.txt"
+/usr/bin/python3 tests/oracle/torch_nn.py "$T/dump.txt"
