@@ -74,4 +74,10 @@ int encoder_forward(encoder_t *e, const encoder_params_t *p, const nn_real *vox,
 int encoder_backward(encoder_t *e, const encoder_params_t *p, const nn_real *dfeat,
                      encoder_params_t *grads, nn_real *dvox, const nn_real *acts);
 
+/* The reordered-weights cache of every layer (nn_conv3d_cache_weights; off by default). With it
+ * on, call encoder_params_changed after every write into the encoder's parameters (Adam step,
+ * checkpoint load), before the next forward/backward. */
+void encoder_cache_weights(encoder_t *e, int on);
+void encoder_params_changed(encoder_t *e);
+
 #endif

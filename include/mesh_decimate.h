@@ -10,7 +10,7 @@
  *     which makes its bound depend on triangle size, so we use our own module).
  * The plane bound is the usual quadric heuristic, not a strict Hausdorff bound; the tests check
  * the real distances on a box with a hole. Speed: OpenMesh's decimater is slow here — about
- * 9 s for 90 k triangles and 46 s for 360 k on one core (a 2-core box shared with other jobs),
+ * 5-9 s for 90 k triangles and ~40 s for 360 k on one core (a 2-core box shared with other jobs),
  * superlinear; the 1.4 M-triangle demo plate at 256 cells did not finish in 2 minutes.
  * Collapses are halfedge collapses: the surviving vertices are original vertices, unmoved.
  * Serial and deterministic (same input, same output).

@@ -52,6 +52,8 @@ typedef struct {
     double loss, lm, ld, ls, lc; /* total and terms */
     double iou;                  /* training-grid IoU after all steps */
     int n_mill, n_drill;
+    /* seconds spent by stage in this call (make bench's breakdown) */
+    double t_encoder, t_lstm, t_heads, t_csg, t_backward_encoder, t_backward_rest;
 } model_stats_t;
 
 typedef struct model model_t;
@@ -82,5 +84,21 @@ void model_update(model_t *m);
 /* Inference: argmax tools, no noise; appends the operations to plan (whose normalisation, stock
  * and tool sets are already set) and returns the training-grid IoU in st. */
 int model_infer(model_t *m, model_target_t *t, plan_t *plan, model_stats_t *st);
+
+/* ---- checkpoints (docs/checkpoint.md) ---------------------------------------------------------
+ * "CNCNETCK" magic, format version, a JSON header (the configuration, the tool sets, the
+ * parameter count, the iterations done, whether Adam's moments follow), the float32 parameters,
+ * optionally Adam's m and v, and a CRC-32 of everything before it. Written atomically. */
+#define MODEL_CKPT_VERSION 1
+int model_save(const model_t *m, const char *path, int with_adam);
+/* Load a checkpoint into a new model. A foreign, truncated or corrupted file, or an unknown
+ * version, is refused with a message naming the file and the problem. */
+int model_load(const char *path, model_t **out);
+/* 0 if the checkpoint's configuration can fine-tune with `want`'s tool sets and grid, else
+ * CNC_EINVAL with the reason. */
+int model_check_compatible(const model_t *m, const model_config_t *want);
+/* Take want's run-time options (step caps and stop rule, w, switches, Gumbel, Adam settings),
+ * keep the architecture, and restart the optimiser (fine-tuning from a checkpoint). */
+int model_set_options(model_t *m, const model_config_t *want);
 
 #endif

@@ -105,7 +105,9 @@ void nn_conv3d_backward_naive(nn_real *dinp, nn_real *dw, nn_real *db, const nn_
                               int W, int Cout, int K, int stride, int pad);
 
 /* A convolution layer with its optimised kernels (oneDNN in float builds, the naive twin in
- * double builds). Opaque; created once per layer shape. */
+ * double builds). Opaque; created once per layer shape (NULL with cnc_error_set on a bad shape
+ * or a oneDNN failure); forward/backward return 0 or a negative CNC_E* code. The layers share
+ * one oneDNN stream: do not call them from several threads at once (each call is parallel). */
 typedef struct nn_conv3d nn_conv3d_t;
 nn_conv3d_t *nn_conv3d_new(int B, int Cin, int D, int H, int W, int Cout, int K, int stride,
                            int pad);
@@ -115,6 +117,14 @@ int nn_conv3d_forward(nn_conv3d_t *c, nn_real *out, const nn_real *inp, const nn
 /* dinp may be NULL (first layer). Accumulates into dinp, dw, db. */
 int nn_conv3d_backward(nn_conv3d_t *c, nn_real *dinp, nn_real *dw, nn_real *db,
                        const nn_real *dout, const nn_real *inp, const nn_real *w);
+/* Opt-in cache of the weights reordered into oneDNN's layout (off by default). While on, a
+ * forward or backward call given the same weights pointer as the previous one reuses the
+ * reordered copy, so the caller MUST call nn_conv3d_weights_changed after writing into the
+ * weights (an optimiser step, a checkpoint load, a test's perturbation). Saves ~3 ms per
+ * encoder step at 64³ when the weights are fixed over an iteration's 2–40 steps.
+ * No-ops in double builds. */
+void nn_conv3d_cache_weights(nn_conv3d_t *c, int on);
+void nn_conv3d_weights_changed(nn_conv3d_t *c);
 
 /* ---- Adam (one loop over the whole parameter slab) -------------------------------------------- */
 typedef struct {

@@ -8,7 +8,10 @@ int cmd_info(int argc, char **argv);
 int cmd_gen(int argc, char **argv);
 int cmd_eval(int argc, char **argv);
 int cmd_carve(int argc, char **argv);
+int cmd_plan(int argc, char **argv);
+int cmd_train(int argc, char **argv);
 int cmd_voxel(int argc, char **argv);
+int cmd_post(int argc, char **argv);
 
 /* Print "cncnet CMD: <last error>" to stderr and return the exit status for rc. */
 int cli_fail(const char *cmd, int rc);

@@ -21,7 +21,7 @@ static const char *help =
     "  --tolerance MM     simplify the mesh (flat faces need few triangles) while keeping it\n"
     "                     closed and within about MM of the extracted surface; 'auto' is 1e-4 x\n"
     "                     the part's bounding-box diagonal. Default 0: keep every triangle (the\n"
-    "                     simplifier is slow: ~45 s at --res 128, minutes at 256)\n"
+    "                     simplifier is slow: ~40 s at --res 128, minutes at 256)\n"
     "  --ascii            write ASCII STL instead of binary\n"
     "  --quiet            print nothing on success\n\n"
     "exit status: 0 written, 2 bad plan or option, 3 I/O failure.\n";

@@ -16,6 +16,9 @@ static const command_t commands[] = {
     {"info", cmd_info, "report a mesh's counts, bounding box, defects and components"},
     {"gen", cmd_gen, "generate a procedural CAD-like part"},
     {"voxel", cmd_voxel, "voxelise a mesh (inside/outside at cell centres)"},
+    {"post", cmd_post, "post-process a plan into G-code for a controller (3+2 five-axis)"},
+    {"plan", cmd_plan, "learn the operations that carve a part (CNC-Net training on that part)"},
+    {"train", cmd_train, "pretrain one model over a corpus of parts"},
     {"carve", cmd_carve, "apply a plan to its stock and write the machined part"},
     {"eval", cmd_eval, "compare a result mesh with a target (IoU, F1, CD, NC)"},
 };

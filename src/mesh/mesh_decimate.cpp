@@ -3,6 +3,12 @@
 // mesh_t -> TriMesh (double precision) -> DecimaterT with an error bound -> compacted mesh_t.
 // Everything is caught at the extern "C" boundary: no C++ exception may unwind into C.
 
+// OpenMesh checks the type name of a property (building a std::string) in an assert on EVERY
+// point()/normal() access; with asserts on, that was ~35% of the decimation time. Only
+// OpenMesh's own asserts are affected: this file uses none of its own.
+#ifndef NDEBUG
+#define NDEBUG
+#endif
 #include "mesh_decimate.h"
 
 extern "C" {

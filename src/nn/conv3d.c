@@ -7,8 +7,11 @@
  *  - nn_conv3d_t: in float builds, oneDNN 2.6 primitives (forward, backward-data,
  *    backward-weights) created once per layer shape with format_tag_any, so oneDNN picks its
  *    blocked layouts (nCdhw16c, OIdhw16i16o, ...) for its AVX-512 JIT kernels; our arrays stay
- *    plain NCDHW / OIDHW and are reordered at the edges of each call. Issue 3 §8: this is about
- *    twice as fast as running the JIT on plain layouts.
+ *    plain NCDHW / OIDHW and are reordered at the edges of each call (issue 3 §8: the encoder's
+ *    forward takes ~17 ms this way against ~30 ms with plain layouts). Exception: a layer with
+ *    a 1³ output (conv_5) keeps plain weights, see conv_build.
+ *  - One process-wide oneDNN stream: calls on layer objects must not run concurrently from
+ *    several threads (each call is itself parallel through oneDNN's OpenMP).
  *
  * Backward ACCUMULATES (nn.h): oneDNN overwrites its diff buffers, so the diffs are computed in
  * oneDNN-owned buffers and added into ours by a reorder with a "sum" post-op (dst = src + dst),
@@ -227,6 +230,10 @@ struct nn_conv3d {
     conv_edge_t w_src, w_ddst, w_dw;
     dnnl_memory_t w_db;
     int share_ddst; /* backward-weights takes diff_dst in the same layout as backward-data */
+    /* Reordered-weights cache (opt-in, nn_conv3d_cache_weights): the weights array last
+     * reordered for the forward / backward-data primitive, NULL when stale. */
+    int wcache;
+    const nn_real *f_w_cached, *d_w_cached;
 };
 
 #define DNNL_TRY(call, what)                                                                     \
@@ -350,7 +357,14 @@ static int conv_build(nn_conv3d_t *c)
 
     DNNL_TRY(dnnl_memory_desc_init_by_tag(&src_any, 5, src_dims, dnnl_f32, dnnl_format_tag_any),
              "md");
-    DNNL_TRY(dnnl_memory_desc_init_by_tag(&w_any, 5, w_dims, dnnl_f32, dnnl_format_tag_any), "md");
+    /* Weights: oneDNN's blocked layout, except where the output has at most 8 points (conv_5,
+     * 1³): there the layer is a matrix-vector product, the weights are touched once per call,
+     * and the reorders in and out (2.4 + 2.7 + 3.7 ms for conv_5's 4.2 M weights, against
+     * 0.4–1.3 ms of arithmetic) would dominate; oneDNN's GEMM kernels take plain weights. */
+    const int plain_w = (long)c->B * Do * Ho * Wo <= 8;
+    DNNL_TRY(dnnl_memory_desc_init_by_tag(&w_any, 5, w_dims, dnnl_f32,
+                                          plain_w ? dnnl_oidhw : dnnl_format_tag_any),
+             "md");
     DNNL_TRY(dnnl_memory_desc_init_by_tag(&dst_any, 5, dst_dims, dnnl_f32, dnnl_format_tag_any),
              "md");
     DNNL_TRY(dnnl_memory_desc_init_by_tag(&b_md, 1, b_dims, dnnl_f32, dnnl_x), "md");
@@ -368,7 +382,7 @@ static int conv_build(nn_conv3d_t *c)
     if (edge_init(&c->f_src, &src_plain, pd_md(fpd, dnnl_query_src_md), 1) < 0 ||
         edge_init(&c->f_w, &w_plain, pd_md(fpd, dnnl_query_weights_md), 1) < 0 ||
         edge_init(&c->f_dst, &dst_plain, pd_md(fpd, dnnl_query_dst_md), -1) < 0)
-        goto fail_quiet;
+        goto fail;
     DNNL_TRY(dnnl_memory_create(&c->f_bias, &b_md, conv_engine, DNNL_MEMORY_NONE), "bias memory");
 
     /* backward-data */
@@ -380,7 +394,7 @@ static int conv_build(nn_conv3d_t *c)
     if (edge_init(&c->d_ddst, &dst_plain, pd_md(dpd, dnnl_query_diff_dst_md), 1) < 0 ||
         edge_init(&c->d_w, &w_plain, pd_md(dpd, dnnl_query_weights_md), 1) < 0 ||
         edge_init(&c->d_dsrc, &src_plain, pd_md(dpd, dnnl_query_diff_src_md), -2) < 0)
-        goto fail_quiet;
+        goto fail;
 
     /* backward-weights (with bias) */
     DNNL_TRY(dnnl_convolution_backward_weights_desc_init(&cd, dnnl_convolution_direct, &src_any,
@@ -395,7 +409,7 @@ static int conv_build(nn_conv3d_t *c)
         (!c->share_ddst &&
          edge_init(&c->w_ddst, &dst_plain, pd_md(wpd, dnnl_query_diff_dst_md), 1) < 0) ||
         edge_init(&c->w_dw, &w_plain, pd_md(wpd, dnnl_query_diff_weights_md), -2) < 0)
-        goto fail_quiet;
+        goto fail;
     DNNL_TRY(dnnl_memory_create(&c->w_db, &b_md, conv_engine, DNNL_MEMORY_ALLOCATE),
              "diff bias memory");
 
@@ -404,7 +418,6 @@ static int conv_build(nn_conv3d_t *c)
     dnnl_primitive_desc_destroy(wpd);
     return 0;
 fail:
-fail_quiet:
     if (fpd)
         dnnl_primitive_desc_destroy(fpd);
     if (dpd)
@@ -483,7 +496,10 @@ int nn_conv3d_forward(nn_conv3d_t *c, nn_real *out, const nn_real *inp, const nn
 #else
     CNC_CHECK(b, CNC_EINVAL, "conv3d: the oneDNN path needs a bias array");
     CNC_TRY(edge_in(&c->f_src, inp));
-    CNC_TRY(edge_in(&c->f_w, w));
+    if (!c->f_w.reorder || !c->wcache || c->f_w_cached != w) {
+        CNC_TRY(edge_in(&c->f_w, w));
+        c->f_w_cached = c->wcache ? w : NULL;
+    }
     DNNL_TRY(dnnl_memory_set_data_handle(c->f_bias, (void *)b), "set_data_handle");
     DNNL_TRY(dnnl_memory_set_data_handle(c->f_dst.user, out), "set_data_handle");
     {
@@ -511,7 +527,10 @@ int nn_conv3d_backward(nn_conv3d_t *c, nn_real *dinp, nn_real *dw, nn_real *db,
 #else
     CNC_TRY(edge_in(&c->d_ddst, dout));
     if (dinp) {
-        CNC_TRY(edge_in(&c->d_w, w));
+        if (!c->d_w.reorder || !c->wcache || c->d_w_cached != w) {
+            CNC_TRY(edge_in(&c->d_w, w));
+            c->d_w_cached = c->wcache ? w : NULL;
+        }
         dnnl_exec_arg_t args[3] = {{DNNL_ARG_DIFF_DST, c->d_ddst.prim},
                                    {DNNL_ARG_WEIGHTS, c->d_w.prim},
                                    {DNNL_ARG_DIFF_SRC, c->d_dsrc.prim}};
@@ -545,5 +564,24 @@ int nn_conv3d_backward(nn_conv3d_t *c, nn_real *dinp, nn_real *dw, nn_real *db,
     return 0;
 fail:
     return CNC_EINTERNAL;
+#endif
+}
+
+void nn_conv3d_cache_weights(nn_conv3d_t *c, int on)
+{
+#ifndef NN_DOUBLE
+    c->wcache = on != 0;
+    c->f_w_cached = c->d_w_cached = NULL;
+#else
+    (void)c, (void)on;
+#endif
+}
+
+void nn_conv3d_weights_changed(nn_conv3d_t *c)
+{
+#ifndef NN_DOUBLE
+    c->f_w_cached = c->d_w_cached = NULL;
+#else
+    (void)c;
 #endif
 }

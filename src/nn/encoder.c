@@ -221,3 +221,15 @@ int encoder_backward(encoder_t *e, const encoder_params_t *p, const nn_real *dfe
     }
     return 0;
 }
+
+void encoder_cache_weights(encoder_t *e, int on)
+{
+    for (int l = 0; l < ENCODER_LAYERS; l++)
+        nn_conv3d_cache_weights(e->conv[l], on);
+}
+
+void encoder_params_changed(encoder_t *e)
+{
+    for (int l = 0; l < ENCODER_LAYERS; l++)
+        nn_conv3d_weights_changed(e->conv[l]);
+}

@@ -1,6 +1,7 @@
 /* model.c — CNC-Net: the network, one training iteration's forward and backward, inference
  * (model.h). Layers are nn.h / encoder.h; the carving and the losses are csg.h. */
 #include "model.h"
+#include "model_internal.h"
 #include "cnc_error.h"
 #include "cnc_util.h"
 #include "voxel.h"
@@ -55,6 +56,7 @@ struct model {
     int steps_ready;
     nn_real *roi, *scratch, *dbuf;  /* work buffers */
     float *roi_f;
+    double tm[6];  /* stage timers of the current call */
     size_t scratch_n;
 };
 
@@ -412,7 +414,10 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
     csg_roi(t->csg, m->roi_f);
     for (size_t i = 0; i < t->n; i++)
         m->roi[i] = m->roi_f[i];
+    double t0 = cnc_now();
     CNC_TRY(encoder_forward(m->enc, &m->P.enc, m->roi, st->x, st->acts));
+    double t1 = cnc_now();
+    m->tm[0] += t1 - t0;
     for (int a = 0; a < 3; a++)
         st->x[F + a] = (nn_real)(2 * t->half[a]); /* the bounding-box size [l, w, h] */
     /* two LSTM layers, one time step */
@@ -429,6 +434,8 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
     nn_lstm_forward(st->h2, st->c2, st->k2, st->h1, prev ? prev->h2 : z, prev ? prev->c2 : z,
                     m->P.w_ih[1], m->P.w_hh[1], m->P.b_ih[1], m->P.b_hh[1], 1, H, H);
     free(zh);
+    double t2 = cnc_now();
+    m->tm[1] += t2 - t1;
     /* heads */
     const head_t *hd = m->P.head;
     int hr = drill ? H_DROT : H_MROT, hk = drill ? H_DRAD : H_MRAD;
@@ -491,8 +498,12 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
         memset(st->g[k].path, 0, (size_t)np * 2 * sizeof(double));
     }
     int grads = mode == RUN_TRAIN;
-    return csg_apply(t->csg, s, op, cs, grads && c->loss_s ? &st->g[1] : NULL,
+    double t3 = cnc_now();
+    m->tm[2] += t3 - t2;
+    int rc = csg_apply(t->csg, s, op, cs, grads && c->loss_s ? &st->g[1] : NULL,
                      grads && c->loss_d ? &st->g[2] : NULL, grads && c->loss_c ? &st->g[3] : NULL);
+    m->tm[3] += cnc_now() - t3;
+    return rc;
 }
 
 /* Backward one step; dh2/dc2/dh1/dc1 carry the recurrent gradients (updated in place). */
@@ -566,7 +577,9 @@ static void step_backward(model_t *m, int s, const double sc[4], nn_real *dh2, n
                      dc1, st->k1, st->x, prev ? prev->h1 : z, prev ? prev->c1 : z, m->P.w_ih[0],
                      m->P.w_hh[0], 1, F + 3, H);
     /* encoder (the ROI voxels are data: no gradient to them) */
+    double t0 = cnc_now();
     encoder_backward(m->enc, &m->P.enc, dx, &m->G.enc, NULL, st->acts);
+    m->tm[4] += cnc_now() - t0;
     memcpy(dh2, dh2p, (size_t)H * sizeof *dh2);
     memcpy(dc2, dc2p, (size_t)H * sizeof *dc2);
     memcpy(dh1, dh1p, (size_t)H * sizeof *dh1);
@@ -579,6 +592,8 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
     const model_config_t *c = &m->c;
     CNC_CHECK(c->hidden <= 1024, CNC_EINVAL, "model: hidden size above 1024 is not supported");
     memset(stats, 0, sizeof *stats);
+    memset(m->tm, 0, sizeof m->tm);
+    double t_start = cnc_now();
     if (!m->steps_ready) {
         for (int s = 0; s < c->max_mill + c->max_drill; s++)
             CNC_TRY(step_alloc(c, &m->steps[s]));
@@ -630,8 +645,14 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
     stats->lc = c->loss_c && total ? lc / total : 0;
     stats->loss = stats->lm + stats->ls + stats->ld + stats->lc;
     stats->iou = csg_iou(t->csg);
+    stats->t_encoder = m->tm[0];
+    stats->t_lstm = m->tm[1];
+    stats->t_heads = m->tm[2];
+    stats->t_csg = m->tm[3];
     if (mode != RUN_TRAIN)
         return 0;
+    double t_bw = cnc_now();
+    (void)t_start;
     int H = c->hidden;
     nn_real *carry = cnc_calloc((size_t)4 * H, sizeof *carry);
     if (!carry)
@@ -642,6 +663,8 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
         step_backward(m, k, sc, carry, carry + H, carry + 2 * H, carry + 3 * H);
     }
     free(carry);
+    stats->t_backward_encoder = m->tm[4];
+    stats->t_backward_rest = cnc_now() - t_bw - m->tm[4];
     return 0;
 }
 
@@ -663,4 +686,49 @@ void model_update(model_t *m)
     m->adam.lr = c->lr * pow(c->lr_decay, (double)k);
     nn_adam_update(&m->adam, m->params, m->grads, m->m, m->v, m->n_params);
     m->iters++;
+}
+
+/* ---- for checkpoint.c ------------------------------------------------------------------------ */
+
+size_t model_slab_n(const model_t *m) { return m->n_params; }
+nn_real *model_slab(model_t *m, int which) { return which == 0 ? m->params : which == 1 ? m->m : m->v; }
+void model_set_iterations(model_t *m, long iters, long adam_step)
+{
+    m->iters = iters;
+    m->adam.step = adam_step;
+}
+long model_adam_step(const model_t *m) { return m->adam.step; }
+
+int model_set_options(model_t *m, const model_config_t *w)
+{
+    model_config_t c = m->c;
+    c.max_mill = w->max_mill;
+    c.max_drill = w->max_drill;
+    c.stop_voxels = w->stop_voxels;
+    c.fixed_steps = w->fixed_steps;
+    c.w = w->w;
+    c.use_mill = w->use_mill;
+    c.use_drill = w->use_drill;
+    c.use_rot = w->use_rot;
+    c.loss_m = w->loss_m;
+    c.loss_d = w->loss_d;
+    c.loss_s = w->loss_s;
+    c.loss_c = w->loss_c;
+    c.gumbel = w->gumbel;
+    c.chamfer_points = w->chamfer_points;
+    c.lr = w->lr;
+    c.beta1 = w->beta1;
+    c.beta2 = w->beta2;
+    c.eps = w->eps;
+    c.lr_decay = w->lr_decay;
+    c.lr_step = w->lr_step;
+    CNC_TRY(model_config_check(&c));
+    if (c.max_mill + c.max_drill > m->c.max_mill + m->c.max_drill && m->steps_ready)
+        return cnc_error_set(CNC_EINVAL, "model: more steps than were allocated");
+    m->c = c;
+    memset(m->m, 0, m->n_params * sizeof *m->m);
+    memset(m->v, 0, m->n_params * sizeof *m->v);
+    nn_adam_init(&m->adam, c.lr, c.beta1, c.beta2, c.eps);
+    m->iters = 0;
+    return 0;
 }

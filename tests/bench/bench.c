@@ -7,6 +7,9 @@
 #include "machine.h"
 #include "mesh.h"
 #include "metrics.h"
+#include "model.h"
+#include "norm.h"
+#include "gen.h"
 #include "plan.h"
 #include "voxel.h"
 
@@ -125,5 +128,41 @@ int main(void)
     mesh_free(&res);
     plan_free(&p);
     mesh_free(&part);
+
+    /* training: the paper's configuration (64³, 100 path points, 20 + 20 step caps) */
+    mesh_t br = {0};
+    gen_part("bracket", 3, &br);
+    norm_t nm;
+    norm_from_mesh(&br, &nm);
+    norm_mesh_to_unit(&nm, &br);
+    model_config_t mc;
+    model_config_default(&mc);
+    model_t *m = model_new(&mc, 1);
+    model_target_t *t = model_target_new(m, &br, nm.half);
+    cnc_rng_t r2;
+    cnc_rng_seed(&r2, 1);
+    double tot[7] = {0};
+    int steps = 0, iters = 3;
+    t0 = cnc_now();
+    for (int it = 0; it < iters; it++) {
+        model_stats_t st;
+        model_forward_backward(m, t, &r2, 0, &st);
+        model_update(m);
+        double parts[7] = {st.t_encoder, st.t_lstm, st.t_heads, st.t_csg, st.t_backward_encoder,
+                           st.t_backward_rest, 0};
+        for (int k = 0; k < 6; k++)
+            tot[k] += parts[k];
+        steps += st.n_mill + st.n_drill;
+    }
+    double ti = (cnc_now() - t0) / iters;
+    printf("%-44s %8.3f s  (%.1f steps/iter, %.3f s/step)\n", "training iteration, paper config", ti,
+           (double)steps / iters, ti * iters / (steps ? steps : 1));
+    static const char *names[6] = {"encoder fwd", "lstm fwd", "heads fwd", "csg + losses fwd",
+                                   "encoder bwd", "heads + lstm bwd"};
+    for (int k = 0; k < 6; k++)
+        printf("    %-40s %8.3f s/step\n", names[k], tot[k] / (steps ? steps : 1));
+    model_target_free(t);
+    model_free(m);
+    mesh_free(&br);
     return 0;
 }

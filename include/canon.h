@@ -1,0 +1,102 @@
+/* canon.h — the canonical move stream: plan operations lowered to machine moves in the spirit of
+ * RS274's canonical machining functions (traverse, feed, arc, tool change, spindle, coolant,
+ * rotary index, canned drill, comment, dwell, stop), independent of any controller's dialect.
+ *
+ * All positions are tool-tip positions in mm in the work frame (G54: by default the stock's top
+ * centre at A = B = 0), XYZ already transformed into the machine frame after indexing (FreeCAD's
+ * "post-transform" / DWO style), angles in degrees, feeds in mm/min. The post (post.h) turns the
+ * stream into text.
+ *
+ * Safety rules the stream obeys (tests/test_post.c checks each one):
+ *  - before every index and tool change the tool is at the index clearance (above the sphere
+ *    the stock sweeps turning about the pivot) or at machine Z0 (G53);
+ *  - rapids across XY happen only at or above the rapid height (rotated stock top + margin);
+ *  - each milling pass is at most the tool's max depth of cut below the previous one.
+ */
+#ifndef CANON_H
+#define CANON_H
+
+#include "machfile.h"
+#include "plan.h"
+#include "tools.h"
+
+typedef enum {
+    CANON_COMMENT = 0,
+    CANON_TRAVERSE,     /* G0 to p[] (XYZ; A, B unchanged) */
+    CANON_FEED,         /* G1 to p[] at f */
+    CANON_ARC,          /* G2/G3 in XY: end p[], centre c[], dir +1 ccw (reserved: not produced yet) */
+    CANON_HOME_Z,       /* G53 G0 Z0: retract to the machine's top */
+    CANON_TOOL_CHANGE,  /* tool (index into canon_prog_t.tools) */
+    CANON_SPINDLE,      /* s rev/min clockwise, or off when s == 0 */
+    CANON_COOLANT,      /* on = 1 flood, 0 off */
+    CANON_INDEX,        /* G0 A B to p[3], p[4] */
+    CANON_DRILL,        /* canned drill at p[] (bottom), retract plane r, peck q (0: G81) */
+    CANON_DWELL,        /* s seconds */
+    CANON_STOP,         /* M0 program stop (manual set-up: text says how to turn the part) */
+} canon_kind_t;
+
+typedef struct {
+    canon_kind_t kind;
+    double p[5];        /* x y z a b (the full state after the move) */
+    double c[2];        /* arc centre */
+    double f;           /* feed, mm/min */
+    double r, q;        /* drill retract plane (z) and peck depth */
+    double s;           /* spindle speed / dwell seconds */
+    int on, dir;
+    int tool;           /* tool change: index into prog->tools */
+    int op;             /* plan operation index (-1 for set-up moves) */
+    char *text;         /* comments and stops (owned) */
+} canon_move_t;
+
+typedef struct {
+    int keep_order;      /* 1: the plan's order; 0: group by rotation, then by tool */
+    int rotary;          /* the controller drives A/B (else tilted ops need manual_setup) */
+    int manual_setup;    /* unreachable / non-rotary tilts become M0 set-up stops */
+    double tool_tol_mm;  /* radius tolerance when matching tools (default 0.05) */
+    double work_zero[3]; /* work zero relative to the stock's top centre, mm */
+    double merge_tol_mm; /* collinear merge tolerance (default 1e-4 mm) */
+} canon_opts_t;
+
+typedef struct {
+    int n, cap;
+    canon_move_t *m;
+    int n_tools;
+    tool_t tools[64];       /* the tools used, in order of first use */
+    int n_ops;
+    int index_plan, index_out;  /* index moves in the plan's order / in the output */
+    int tc_plan, tc_out;        /* tool changes in the plan's order / in the output */
+    int n_setup_stops;
+    double cycle_s;         /* estimated cycle time */
+    double stock_mm[3];     /* stock size */
+    double part_centre[3];  /* the part centre in the work frame at A = B = 0, mm */
+    double index_z;         /* index clearance height (work frame) */
+} canon_prog_t;
+
+void canon_opts_default(canon_opts_t *o);
+
+/* Lower a plan. Errors (an op's radius with no tool, an unreachable rotation, a tilted op on a
+ * 3-axis controller) name the operation. */
+int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mach,
+                const canon_opts_t *opt, canon_prog_t *prog);
+void canon_free(canon_prog_t *prog);
+
+/* The index clearance: the top of the sphere (about the pivot) that holds the whole stock in
+ * every orientation, plus the machine's margin, in the work frame (the one "retracted" rule the
+ * simulator shares). */
+double canon_index_height(const plan_t *plan, const machfile_t *mach, const double work_zero[3]);
+/* The rapid height for one table orientation: the top of the turned stock plus the margin. */
+double canon_rapid_height(const plan_t *plan, const machfile_t *mach, const double work_zero[3],
+                          double a_deg, double b_deg);
+
+/* Map a plan machine-frame point q (mm, relative to the part centre, after the plan's rotation R)
+ * to the work frame for table angles A, B and residual phi (machfile_solve_index). */
+void canon_plan_to_work(const plan_t *plan, const machfile_t *mach, const double work_zero[3],
+                        double a_deg, double b_deg, double phi, const double q[3], double w[3]);
+
+/* The motion as rs274 prints it, one line per move "TRAVERSE|FEED x y z a b", in mm or inches:
+ * canned cycles expanded the way LinuxCNC does and G53 moves given relative to the tool length
+ * offset (rs274 prints tool-tip positions). Cycle pecks are derived from R, Q and Z rounded to
+ * `dec` decimals (what the controller reads; dec < 0: unrounded). For the acceptance tests. */
+int canon_write_motion(FILE *f, const canon_prog_t *prog, int inch, int dec);
+
+#endif

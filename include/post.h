@@ -1,0 +1,72 @@
+/* post.h — dialects: the canonical stream (canon.h) written as G-code for one controller, driven
+ * by a post file posts/<name>.post (data, not code: docs/posts.md "Post files").
+ *
+ * Output goes through a writer callback, so the same emitter fills a file, a memory buffer (the
+ * tests) or a stream.
+ */
+#ifndef POST_H
+#define POST_H
+
+#include <stddef.h>
+#include <stdio.h>
+#include "canon.h"
+
+typedef int (*post_write_fn)(void *ctx, const char *data, size_t n);
+typedef struct {
+    post_write_fn fn;
+    void *ctx;
+} post_writer_t;
+
+/* A growable memory buffer (data is NUL-terminated, owned). */
+typedef struct {
+    char *data;
+    size_t n, cap;
+} post_buf_t;
+int post_buf_write(void *ctx, const char *data, size_t n); /* ctx: post_buf_t* */
+int post_file_write(void *ctx, const char *data, size_t n); /* ctx: FILE* */
+void post_buf_free(post_buf_t *b);
+
+#define POST_TXT 96
+
+typedef struct {
+    char name[64], path[1024], description[POST_TXT];
+    int percent;               /* '%' first and last line */
+    int program_number;        /* O number (0: none) */
+    int line_numbers, line_start, line_step;
+    int comment_paren;         /* 1: (...)  0: ; ... */
+    int comment_upper;
+    int max_line;              /* longest line (comments are cut to fit) */
+    int dec_mm, dec_in, dec_angle, dec_feed;
+    int rotary;                /* drives A and B */
+    int canned;                /* G81/G83 (else expanded to G0/G1) */
+    int arcs;                  /* G2/G3 */
+    int atc;                   /* automatic tool changer: T M6 (else a manual M0 stop) */
+    int tlo;                   /* G43 H after a tool change */
+    int coolant;               /* M8/M9 */
+    int modal;                 /* omit unchanged axis words and repeated G0/G1 */
+    char safe_start[POST_TXT]; /* e.g. "G17 G90 G94 G40 G49 G80" */
+    char work_offset[16];      /* "G54" */
+    char home_z[POST_TXT];     /* retract to the machine top, e.g. "G53 G0 Z0" */
+    char tool_change[POST_TXT];/* template: {T} tool number, e.g. "T{T} M6" */
+    char program_end[16];      /* "M2" or "M30" */
+    char rotation[16];         /* "dwo" (transformed XYZ + G0 A B) or "none" */
+} post_dialect_t;
+
+/* The dialect named `name`: a path if it contains '/' or ends in ".post", else
+ * <dir>/<name>.post for dir in `dirs` (a ':'-separated list). */
+int post_dialect_find(const char *name, const char *dirs, post_dialect_t *d);
+int post_dialect_parse(const char *text, const char *fname, post_dialect_t *d);
+int post_dialect_read(const char *path, post_dialect_t *d);
+
+typedef struct {
+    const char *plan_path;
+    const char *machine_name;
+    const char *tools_path;
+    int inch;                  /* --output-units in: G20, lengths and feeds in inches */
+} post_info_t;
+
+/* Emit the program. */
+int post_emit(const post_dialect_t *d, const canon_prog_t *prog, const plan_t *plan,
+              const post_info_t *info, post_writer_t *w);
+
+#endif

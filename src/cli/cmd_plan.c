@@ -1,0 +1,353 @@
+/* cmd_plan.c — `cncnet plan PART -o DIR`: learn the operations that carve one part (zero-shot:
+ * the model is trained on this part alone, CNC-Net §4.3), keep the best plan, and write the plan,
+ * the machined part, a metrics report and the training curve. */
+#include "cli.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+#include "mesh.h"
+#include "metrics.h"
+#include "model.h"
+#include "norm.h"
+#include "plan.h"
+#include "trainer.h"
+
+#include <cjson/cJSON.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+static const char *help =
+    "usage: cncnet plan PART -o DIR [--time S] [--iters N] [--model CKPT] [--seed N] [--units U]\n"
+    "                   [--quiet] [--grid N] [--steps M,D] [--no-drill] [--no-rotation] [--gumbel]\n"
+    "                   [--losses MDSC] [--w W] [--lr LR] [--res N]\n\n"
+    "Learns, for this one part, the sequence of operations (workpiece rotations, tool radii,\n"
+    "milling paths and depths, drill points) that carves it out of its bounding-box stock\n"
+    "(CNC-Net, self-supervised), and writes into DIR, with NAME the part's file name:\n"
+    "  NAME.plan.json    the best plan seen (judged on the training grid, argmax tools)\n"
+    "  NAME.result.stl   the machined part (carved from the plan at --res cells), in mm\n"
+    "  NAME.report.json  iou f1 cd nc (256^3 / 8192 points against the part), seconds, ops, iters\n"
+    "  NAME.curve.csv    the training curve, one line per iteration\n\n"
+    "options:\n"
+    "  -o DIR          output directory (created if missing)\n"
+    "  --time S        wall-clock training budget in seconds (default 300)\n"
+    "  --iters N       run exactly N iterations (wins over --time; with --seed it reproduces\n"
+    "                  a run exactly for the same thread count)\n"
+    "  --model CKPT    fine-tune a pretrained model (cncnet train) instead of starting from\n"
+    "                  scratch; its grid and tool set must match\n"
+    "  --seed N        seed of the initial weights and of Gumbel noise (default 1)\n"
+    "  --units U       the part's units: mm (default), cm, m, in\n"
+    "  --grid N        training grid and encoder input N^3, a multiple of 16 (default 64)\n"
+    "  --steps M,D     caps on milling and drilling steps (default 20,20)\n"
+    "  --no-drill, --no-rotation   switch operations off (the paper's ablations)\n"
+    "  --losses SET    loss terms to use, letters of MDSC (default MDSC: milling, drilling,\n"
+    "                  shape, centre; eqs. 10-13)\n"
+    "  --w W           sigma(x) = tanh(W x) (default 1000)\n"
+    "  --lr LR         Adam learning rate (default 1e-4)\n"
+    "  --gumbel        straight-through Gumbel tool choice in training (default: softmax)\n"
+    "  --res N         lattice cells of the result mesh along the longest side (default 256)\n"
+    "  --quiet         no progress output\n\n"
+    "Progress goes to stderr: a live line on a terminal, a line every 10 s otherwise. SIGINT\n"
+    "(Ctrl-C) stops training and writes the best plan so far (exit status 130).\n"
+    "exit status: 0 done, 2 bad part or option, 3 I/O failure, 130 interrupted.\n";
+
+static volatile sig_atomic_t stop_flag;
+
+static void on_sigint(int sig)
+{
+    (void)sig;
+    stop_flag = 1;
+}
+
+typedef struct {
+    int quiet, tty;
+    double last;
+} prog_t;
+
+static void progress(void *ctx, const trainer_progress_t *p)
+{
+    prog_t *g = ctx;
+    if (g->quiet)
+        return;
+    if (!g->tty && p->seconds - g->last < 10)
+        return;
+    g->last = p->seconds;
+    const model_stats_t *s = &p->train;
+    fprintf(stderr,
+            "%siter %ld  loss %.4f (M %.4f D %.4f S %.4f C %.4f)  ops %d+%d  iou %.3f best %.3f  "
+            "%.0fs%s",
+            g->tty ? "\r" : "", p->iter, s->loss, s->lm, s->ld, s->ls, s->lc, s->n_mill, s->n_drill,
+            p->infer_iou, p->best_iou, p->seconds, g->tty ? "" : "\n");
+    if (p->eta >= 0)
+        fprintf(stderr, "%s  eta %.0fs   ", g->tty ? "" : "", p->eta);
+    if (g->tty)
+        fflush(stderr);
+    else if (p->eta >= 0)
+        fprintf(stderr, "\n");
+}
+
+static int write_report(const char *path, const metrics_t *mt, double secs, int ops, long iters,
+                        double train_iou, const char *part, uint64_t seed)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "part", part);
+    cJSON_AddNumberToObject(o, "iou", mt->iou);
+    cJSON_AddNumberToObject(o, "f1", mt->f1);
+    cJSON_AddNumberToObject(o, "cd", mt->cd);
+    cJSON_AddNumberToObject(o, "nc", mt->nc);
+    cJSON_AddNumberToObject(o, "train_iou", train_iou);
+    cJSON_AddNumberToObject(o, "seconds", secs);
+    cJSON_AddNumberToObject(o, "ops", ops);
+    cJSON_AddNumberToObject(o, "iters", (double)iters);
+    cJSON_AddNumberToObject(o, "seed", (double)seed);
+    char *s = cJSON_Print(o);
+    cJSON_Delete(o);
+    cnc_afile_t f;
+    int rc = cnc_afile_open(&f, path, "w");
+    if (rc == 0) {
+        fprintf(f.fp, "%s\n", s);
+        rc = cnc_afile_commit(&f);
+    }
+    free(s);
+    return rc;
+}
+
+int cmd_plan(int argc, char **argv)
+{
+    const char *part_path = NULL, *dir = NULL;
+    double seconds = 300, w = -1, lr = -1;
+    long iters = 0, seed = 1, grid = 64, res = 256;
+    int quiet = 0, no_drill = 0, no_rot = 0, gumbel = 0;
+    const char *losses = NULL, *steps = NULL, *model_path = NULL;
+    mesh_read_opts_t ro;
+    mesh_read_opts_default(&ro);
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *v = NULL;
+        int rc = 0;
+#define VAL()                                                                                      \
+    do {                                                                                           \
+        if (!(v = cli_value("plan", argc, argv, &i)))                                              \
+            return 2;                                                                              \
+    } while (0)
+        if (cli_is_help(a)) {
+            fputs(help, stdout);
+            return 0;
+        } else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
+            VAL();
+            dir = v;
+        } else if (!strcmp(a, "--time")) {
+            VAL();
+            rc = cnc_parse_double(v, "--time", &seconds);
+            if (rc == 0 && seconds <= 0)
+                return cli_usage("plan", "--time must be > 0");
+        } else if (!strcmp(a, "--iters")) {
+            VAL();
+            rc = cnc_parse_int(v, "--iters", 1, 100000000, &iters);
+        } else if (!strcmp(a, "--seed")) {
+            VAL();
+            rc = cnc_parse_int(v, "--seed", 0, 2147483647, &seed);
+        } else if (!strcmp(a, "--units")) {
+            VAL();
+            rc = mesh_units_parse(v, &ro.mm_per_unit);
+        } else if (!strcmp(a, "--grid")) {
+            VAL();
+            rc = cnc_parse_int(v, "--grid", 16, 128, &grid);
+            if (rc == 0 && grid % 16)
+                return cli_usage("plan", "--grid %ld is not a multiple of 16", grid);
+        } else if (!strcmp(a, "--steps")) {
+            VAL();
+            steps = v;
+        } else if (!strcmp(a, "--losses")) {
+            VAL();
+            losses = v;
+        } else if (!strcmp(a, "--w")) {
+            VAL();
+            rc = cnc_parse_double(v, "--w", &w);
+            if (rc == 0 && w <= 0)
+                return cli_usage("plan", "--w must be > 0");
+        } else if (!strcmp(a, "--lr")) {
+            VAL();
+            rc = cnc_parse_double(v, "--lr", &lr);
+            if (rc == 0 && lr <= 0)
+                return cli_usage("plan", "--lr must be > 0");
+        } else if (!strcmp(a, "--res")) {
+            VAL();
+            rc = cnc_parse_int(v, "--res", 8, 1016, &res);
+        } else if (!strcmp(a, "--model")) {
+            VAL();
+            model_path = v;
+        } else if (!strcmp(a, "--no-drill")) {
+            no_drill = 1;
+        } else if (!strcmp(a, "--no-rotation")) {
+            no_rot = 1;
+        } else if (!strcmp(a, "--gumbel")) {
+            gumbel = 1;
+        } else if (!strcmp(a, "--quiet")) {
+            quiet = 1;
+        } else if (a[0] == '-' && a[1]) {
+            return cli_usage("plan", "unknown option '%s'", a);
+        } else if (!part_path) {
+            part_path = a;
+        } else {
+            return cli_usage("plan", "unexpected argument '%s'", a);
+        }
+        if (rc < 0)
+            return cli_fail("plan", rc);
+#undef VAL
+    }
+    if (!part_path)
+        return cli_usage("plan", "missing PART");
+    if (!dir)
+        return cli_usage("plan", "missing -o DIR");
+
+    model_config_t mc;
+    model_config_default(&mc);
+    mc.enc.res = (int)grid;
+    if (steps) {
+        int nm, nd;
+        char extra;
+        if (sscanf(steps, "%d,%d%c", &nm, &nd, &extra) != 2 || nm < 0 || nd < 0 || nm + nd < 1 ||
+            nm + nd > MODEL_MAX_STEPS)
+            return cli_usage("plan", "--steps '%s' must be M,D with 1 <= M+D <= %d", steps,
+                             MODEL_MAX_STEPS);
+        mc.max_mill = nm;
+        mc.max_drill = nd;
+    }
+    if (losses) {
+        if (strspn(losses, "MDSC") != strlen(losses) || !*losses)
+            return cli_usage("plan", "--losses '%s' must be letters of MDSC", losses);
+        mc.loss_m = !!strchr(losses, 'M');
+        mc.loss_d = !!strchr(losses, 'D');
+        mc.loss_s = !!strchr(losses, 'S');
+        mc.loss_c = !!strchr(losses, 'C');
+    }
+    if (w > 0)
+        mc.w = w;
+    if (lr > 0)
+        mc.lr = lr;
+    mc.use_drill = !no_drill;
+    mc.use_rot = !no_rot;
+    mc.gumbel = gumbel;
+
+    mesh_t part = {0}, unit = {0}, result = {0};
+    plan_t best = {0};
+    model_t *m = NULL;
+    model_target_t *t = NULL;
+    FILE *curve = NULL;
+    char stem[256], p_plan[4096], p_mesh[4096], p_rep[4096], p_curve[4096], p_tmp[4200];
+    int rc = mesh_read(part_path, &ro, &part, NULL);
+    if (rc < 0)
+        goto done;
+    if (mkdir(dir, 0777) != 0) {
+        struct stat st;
+        if (stat(dir, &st) != 0 || !S_ISDIR(st.st_mode)) {
+            rc = cnc_error_set(CNC_EIO, "%s: cannot create the output directory", dir);
+            goto done;
+        }
+    }
+    cnc_path_stem(part_path, stem, sizeof stem);
+    snprintf(p_plan, sizeof p_plan, "%s/%s.plan.json", dir, stem);
+    snprintf(p_mesh, sizeof p_mesh, "%s/%s.result.stl", dir, stem);
+    snprintf(p_rep, sizeof p_rep, "%s/%s.report.json", dir, stem);
+    snprintf(p_curve, sizeof p_curve, "%s/%s.curve.csv", dir, stem);
+    if ((rc = plan_init_for_mesh(&best, &part, part_path, ro.mm_per_unit, 0)) < 0)
+        goto done;
+    /* the plan's tools are the model's tool set */
+    best.n_mill_tools = mc.n_mill_tools;
+    best.n_drill_tools = mc.n_drill_tools;
+    memcpy(best.mill_radii, mc.mill_radii, sizeof best.mill_radii);
+    memcpy(best.drill_radii, mc.drill_radii, sizeof best.drill_radii);
+    if (mesh_alloc(&unit, part.nv, part.nt) < 0) {
+        rc = CNC_ENOMEM;
+        goto done;
+    }
+    memcpy(unit.v, part.v, (size_t)part.nv * 3 * sizeof *unit.v);
+    memcpy(unit.t, part.t, (size_t)part.nt * 3 * sizeof *unit.t);
+    norm_mesh_to_unit(&best.norm, &unit);
+    if (model_path) { /* fine-tune a pretrained model */
+        if ((rc = model_load(model_path, &m)) < 0)
+            goto done;
+        if ((rc = model_check_compatible(m, &mc)) < 0 || (rc = model_set_options(m, &mc)) < 0) {
+            char msg[1024];
+            snprintf(msg, sizeof msg, "%s", cnc_last_error());
+            rc = cnc_error_set(CNC_EINVAL, "%s: %s", model_path, msg);
+            goto done;
+        }
+    } else if (!(m = model_new(&mc, (uint64_t)seed))) {
+        rc = CNC_ENOMEM;
+        goto done;
+    }
+    if (!(t = model_target_new(m, &unit, best.stock_half))) {
+        rc = CNC_ENOMEM;
+        goto done;
+    }
+    cnc_tmp_path(p_tmp, sizeof p_tmp, p_curve);
+    curve = fopen(p_tmp, "w");
+    if (!curve) {
+        rc = cnc_error_set(CNC_EIO, "%s: cannot create", p_curve);
+        goto done;
+    }
+    prog_t pg = {quiet, isatty(2), 0};
+    trainer_opts_t to = {.iters = iters, .seconds = iters ? 0 : seconds, .seed = (uint64_t)seed,
+                         .eval_every = 1, .stop = &stop_flag, .progress = progress, .ctx = &pg,
+                         .curve = curve};
+    struct sigaction sa, old;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_sigint;
+    sigaction(SIGINT, &sa, &old);
+    trainer_progress_t pr;
+    if (!quiet)
+        fprintf(stderr, "cncnet plan: %s, %zu parameters, grid %ld^3, %s\n", part_path,
+                model_num_params(m), grid, iters ? "fixed iterations" : "time budget");
+    int trc = trainer_fit(m, t, &best, &to, &pr);
+    sigaction(SIGINT, &old, NULL);
+    if (pg.tty && !quiet)
+        fprintf(stderr, "\n");
+    fclose(curve);
+    curve = NULL;
+    if (trc < 0 && trc != CNC_EINTR) {
+        rc = trc;
+        remove(p_tmp);
+        goto done;
+    }
+    if ((rc = cnc_rename_commit(p_tmp, p_curve)) < 0)
+        goto done;
+    if ((rc = plan_write(p_plan, &best)) < 0)
+        goto done;
+    if ((rc = plan_carve_mesh(&best, (int)res, &result)) < 0 || (rc = mesh_write(p_mesh, &result, 0)) < 0)
+        goto done;
+    /* judge the mesh as written (float32 STL, welded on reading), exactly what
+     * `cncnet eval PART NAME.result.stl` and `cncnet carve` + `eval` see */
+    mesh_free(&result);
+    if ((rc = mesh_read(p_mesh, NULL, &result, NULL)) < 0)
+        goto done;
+    metrics_opts_t mo;
+    metrics_opts_default(&mo);
+    metrics_t mt;
+    if ((rc = metrics_eval(&part, &result, &mo, &mt)) < 0)
+        goto done;
+    if ((rc = write_report(p_rep, &mt, pr.seconds, best.n_ops, pr.iter, pr.best_iou, part_path,
+                           (uint64_t)seed)) < 0)
+        goto done;
+    if (!quiet)
+        printf("%s: %d ops after %ld iterations (%.0f s): iou %.4f f1 %.4f cd %.4f nc %.4f -> %s\n",
+               part_path, best.n_ops, pr.iter, pr.seconds, mt.iou, mt.f1, mt.cd, mt.nc, dir);
+    if (trc == CNC_EINTR) {
+        fprintf(stderr, "cncnet plan: interrupted; the best plan so far is written\n");
+        rc = CNC_EINTR;
+    }
+done:
+    if (curve)
+        fclose(curve);
+    model_target_free(t);
+    model_free(m);
+    plan_free(&best);
+    mesh_free(&part);
+    mesh_free(&unit);
+    mesh_free(&result);
+    if (rc == CNC_EINTR)
+        return 130;
+    return rc < 0 ? cli_fail("plan", rc) : 0;
+}

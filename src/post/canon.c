@@ -1,0 +1,667 @@
+/* canon.c — plan operations lowered to the canonical move stream (canon.h): tool matching, 3+2
+ * indexing (machfile_solve_index), grouping, clearance rules, step-down passes, drilling. */
+#include "canon.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define DEG (180.0 / M_PI)
+
+void canon_opts_default(canon_opts_t *o)
+{
+    memset(o, 0, sizeof *o);
+    o->rotary = 1;
+    o->tool_tol_mm = 0.05;
+    o->merge_tol_mm = 1e-4;
+}
+
+void canon_free(canon_prog_t *prog)
+{
+    for (int i = 0; i < prog->n; i++)
+        free(prog->m[i].text);
+    free(prog->m);
+    memset(prog, 0, sizeof *prog);
+}
+
+/* ---- geometry -------------------------------------------------------------------------- */
+
+/* Part centre and pivot in the work frame at A = B = 0. The stock is centred on the part
+ * centre (plan-format.md), so with the work zero at the stock's top centre the part centre is
+ * H/2 below it. */
+static void frame_setup(const plan_t *plan, const machfile_t *m, const double wz[3], double c0[3],
+                        double P[3])
+{
+    double size[3];
+    plan_stock_size_mm(plan, size);
+    c0[0] = -wz[0], c0[1] = -wz[1], c0[2] = -0.5 * size[2] - wz[2];
+    if (m->pivot_at_part)
+        memcpy(P, c0, 3 * sizeof *P);
+    else
+        memcpy(P, m->pivot, 3 * sizeof *P);
+}
+
+static void mat_vec(const double M[9], const double v[3], double o[3])
+{
+    for (int i = 0; i < 3; i++)
+        o[i] = M[3 * i] * v[0] + M[3 * i + 1] * v[1] + M[3 * i + 2] * v[2];
+}
+
+/* Where the table puts a part-frame point x (mm, relative to the part centre): the work frame
+ * position P + Rt (c0 + x − P). */
+static void place(const double Rt[9], const double c0[3], const double P[3], const double x[3],
+                  double w[3])
+{
+    double v[3] = {c0[0] + x[0] - P[0], c0[1] + x[1] - P[1], c0[2] + x[2] - P[2]};
+    mat_vec(Rt, v, w);
+    for (int i = 0; i < 3; i++)
+        w[i] += P[i];
+}
+
+double canon_index_height(const plan_t *plan, const machfile_t *mach, const double wz[3])
+{
+    double c0[3], P[3], size[3];
+    frame_setup(plan, mach, wz, c0, P);
+    plan_stock_size_mm(plan, size);
+    /* The stock turning about the pivot stays inside the sphere through its farthest corner. */
+    double r2 = 0;
+    for (int k = 0; k < 8; k++) {
+        double d2 = 0;
+        for (int a = 0; a < 3; a++) {
+            double x = c0[a] + ((k >> a) & 1 ? 0.5 : -0.5) * size[a] - P[a];
+            d2 += x * x;
+        }
+        r2 = fmax(r2, d2);
+    }
+    return P[2] + sqrt(r2) + mach->clearance_mm;
+}
+
+double canon_rapid_height(const plan_t *plan, const machfile_t *mach, const double wz[3],
+                          double a_deg, double b_deg)
+{
+    double c0[3], P[3], size[3], Rt[9];
+    frame_setup(plan, mach, wz, c0, P);
+    plan_stock_size_mm(plan, size);
+    machfile_table_rotation(mach, a_deg, b_deg, Rt);
+    double top = -INFINITY;
+    for (int k = 0; k < 8; k++) {
+        double x[3], w[3];
+        for (int a = 0; a < 3; a++)
+            x[a] = ((k >> a) & 1 ? 0.5 : -0.5) * size[a];
+        place(Rt, c0, P, x, w);
+        top = fmax(top, w[2]);
+    }
+    return top + mach->rapid_clear_mm;
+}
+
+void canon_plan_to_work(const plan_t *plan, const machfile_t *mach, const double wz[3],
+                        double a_deg, double b_deg, double phi, const double q[3], double w[3])
+{
+    /* Rt = Rz(phi)·R, so Rt p = Rz(phi) q for the plan's q = R p: w = Rz(phi) q + P + Rt(c0 − P). */
+    double c0[3], P[3], Rt[9], zero[3] = {0, 0, 0}, d[3];
+    frame_setup(plan, mach, wz, c0, P);
+    machfile_table_rotation(mach, a_deg, b_deg, Rt);
+    place(Rt, c0, P, zero, d);
+    double c = cos(phi), s = sin(phi);
+    w[0] = c * q[0] - s * q[1] + d[0];
+    w[1] = s * q[0] + c * q[1] + d[1];
+    w[2] = q[2] + d[2];
+}
+
+/* ---- the stream ------------------------------------------------------------------------ */
+
+typedef struct {
+    canon_prog_t *p;
+    double st[5];   /* current x y z a b; z = NAN at the machine top (after G53 Z0) */
+    int tool;       /* current tool (index into p->tools), -1 none */
+    int spindle, coolant;
+} em_t;
+
+static canon_move_t *push(em_t *e, canon_kind_t k, int op)
+{
+    canon_prog_t *p = e->p;
+    if (p->n == p->cap) {
+        int nc = p->cap ? 2 * p->cap : 256;
+        canon_move_t *m = cnc_realloc(p->m, (size_t)nc, sizeof *m);
+        if (!m)
+            return NULL;
+        p->m = m;
+        p->cap = nc;
+    }
+    canon_move_t *m = &p->m[p->n++];
+    memset(m, 0, sizeof *m);
+    m->kind = k;
+    m->op = op;
+    memcpy(m->p, e->st, sizeof m->p);
+    return m;
+}
+
+static int push_text(em_t *e, canon_kind_t k, int op, const char *text)
+{
+    canon_move_t *m = push(e, k, op);
+    if (!m || !(m->text = cnc_calloc(strlen(text) + 1, 1)))
+        return CNC_ENOMEM;
+    strcpy(m->text, text);
+    return 0;
+}
+
+static int move_to(em_t *e, canon_kind_t k, int op, double x, double y, double z, double f)
+{
+    e->st[0] = x, e->st[1] = y, e->st[2] = z;
+    canon_move_t *m = push(e, k, op);
+    if (!m)
+        return CNC_ENOMEM;
+    m->f = f;
+    return 0;
+}
+
+typedef struct {
+    int op, tool, group, setup;
+    double ab[2], phi;
+} opinfo_t;
+
+/* Drop points that lie on the segment between their neighbours (within tol) and repeats: the
+ * cutter sweeps the same volume (machining-model.md: the sweep is the union over segments). */
+static int merge_collinear(double *xy, int n, double tol)
+{
+    int k = 0;
+    for (int i = 0; i < n; i++) {
+        double x = xy[2 * i], y = xy[2 * i + 1];
+        if (k > 0 && fabs(x - xy[2 * (k - 1)]) <= tol && fabs(y - xy[2 * (k - 1) + 1]) <= tol)
+            continue;
+        if (k >= 2) {
+            double ax = xy[2 * (k - 2)], ay = xy[2 * (k - 2) + 1];
+            double bx = xy[2 * (k - 1)], by = xy[2 * (k - 1) + 1];
+            double dx = x - ax, dy = y - ay, L = hypot(dx, dy);
+            double dist = L > 0 ? fabs((bx - ax) * dy - (by - ay) * dx) / L : hypot(bx - ax, by - ay);
+            double fwd = (bx - ax) * (x - bx) + (by - ay) * (y - by);
+            if (dist <= tol && fwd >= 0)
+                k--; /* b is on [a, c]: replace it by c */
+        }
+        xy[2 * k] = x, xy[2 * k + 1] = y;
+        k++;
+    }
+    return k;
+}
+
+static int check_limits(const machfile_t *m, int op, const double w[3])
+{
+    static const char ax[] = "XYZ";
+    for (int a = 0; a < 3; a++)
+        if (w[a] < m->lim[a][0] - 1e-9 || w[a] > m->lim[a][1] + 1e-9)
+            return cnc_error_set(CNC_EINVAL,
+                                 "operation %d: %c=%.3f mm is outside %s's %c travel (%g..%g mm "
+                                 "from the work zero)",
+                                 op, ax[a], w[a], m->name, ax[a], m->lim[a][0], m->lim[a][1]);
+    return 0;
+}
+
+static int same_ab(const double a[2], const double b[2])
+{
+    return fabs(a[0] - b[0]) < 1e-6 && fabs(a[1] - b[1]) < 1e-6;
+}
+
+/* Index moves and tool changes when the ops run in order `ord`. */
+static void count_changes(const opinfo_t *oi, const int *ord, int n, int *idx, int *tc)
+{
+    double ab[2] = {0, 0};
+    int tool = -1;
+    *idx = *tc = 0;
+    for (int i = 0; i < n; i++) {
+        const opinfo_t *o = &oi[ord[i]];
+        if (!same_ab(o->ab, ab))
+            (*idx)++;
+        if (o->tool != tool)
+            (*tc)++;
+        memcpy(ab, o->ab, sizeof ab);
+        tool = o->tool;
+    }
+}
+
+static int tool_slot(canon_prog_t *p, const tool_t *t)
+{
+    for (int i = 0; i < p->n_tools; i++)
+        if (p->tools[i].number == t->number)
+            return i;
+    if (p->n_tools == (int)(sizeof p->tools / sizeof p->tools[0]))
+        return cnc_error_set(CNC_EINVAL, "more than %d different tools in one program",
+                             (int)(sizeof p->tools / sizeof p->tools[0]));
+    p->tools[p->n_tools] = *t;
+    return p->n_tools++;
+}
+
+/* Order ops so that each orientation is visited once (fewest index moves), choosing greedily
+ * the next orientation and the tool order inside it to save tool changes: the next group is the
+ * first (in order of first appearance) that uses the current tool, else the first left; inside a
+ * group the current tool goes first, the others follow in order of first appearance.
+ * Subtraction commutes (eq. 9 takes a max), so the carved part does not change. */
+static int group_order(const opinfo_t *oi, int n, int *ord)
+{
+    int n_groups = 0, n_tools = 0;
+    for (int i = 0; i < n; i++) {
+        n_groups = oi[i].group + 1 > n_groups ? oi[i].group + 1 : n_groups;
+        n_tools = oi[i].tool + 1 > n_tools ? oi[i].tool + 1 : n_tools;
+    }
+    char *done = cnc_calloc((size_t)n_groups, 1);
+    int *tl = cnc_calloc((size_t)n_tools + 1, sizeof *tl);
+    if (!done || !tl) {
+        free(done);
+        free(tl);
+        return CNC_ENOMEM;
+    }
+    int cur = -1, k = 0;
+    for (int step = 0; step < n_groups; step++) {
+        int g = -1;
+        for (int i = 0; i < n && g < 0; i++)
+            if (!done[oi[i].group] && oi[i].tool == cur)
+                g = oi[i].group;
+        for (int i = 0; i < n && g < 0; i++)
+            if (!done[oi[i].group])
+                g = oi[i].group;
+        done[g] = 1;
+        int nr = 0;
+        for (int i = 0; i < n; i++)
+            if (oi[i].group == g && oi[i].tool == cur) {
+                tl[nr++] = cur;
+                break;
+            }
+        for (int i = 0; i < n; i++) {
+            if (oi[i].group != g)
+                continue;
+            int seen = 0;
+            for (int j = 0; j < nr; j++)
+                seen |= tl[j] == oi[i].tool;
+            if (!seen)
+                tl[nr++] = oi[i].tool;
+        }
+        for (int r = 0; r < nr; r++)
+            for (int i = 0; i < n; i++)
+                if (oi[i].group == g && oi[i].tool == tl[r])
+                    ord[k++] = i; /* plan order inside (group, tool) */
+        cur = tl[nr - 1];
+    }
+    free(done);
+    free(tl);
+    return k == n ? 0 : cnc_error_set(CNC_EINTERNAL, "grouping lost operations");
+}
+
+static int emit_tool_change(em_t *e, int slot, const machfile_t *m)
+{
+    /* retract (G53 Z0), M9, M5, T M6, G43 H, S M3, M8 (the issue's sequence). */
+    canon_move_t *mv;
+    if (e->coolant) {
+        if (!(mv = push(e, CANON_COOLANT, -1)))
+            return CNC_ENOMEM;
+        mv->on = e->coolant = 0;
+    }
+    if (e->spindle) {
+        if (!(mv = push(e, CANON_SPINDLE, -1)))
+            return CNC_ENOMEM;
+        mv->s = e->spindle = 0;
+    }
+    e->st[2] = NAN;
+    if (!push(e, CANON_HOME_Z, -1))
+        return CNC_ENOMEM;
+    if (!(mv = push(e, CANON_TOOL_CHANGE, -1)))
+        return CNC_ENOMEM;
+    mv->tool = slot;
+    e->tool = slot;
+    const tool_t *t = &e->p->tools[slot];
+    if (!(mv = push(e, CANON_SPINDLE, -1)))
+        return CNC_ENOMEM;
+    mv->s = t->rpm;
+    e->spindle = t->rpm > 0;
+    if (!(mv = push(e, CANON_COOLANT, -1)))
+        return CNC_ENOMEM;
+    mv->on = e->coolant = 1;
+    (void)m;
+    return 0;
+}
+
+/* Bring the tool up to z (no-op when already above, or at the machine top). */
+static int retract_to(em_t *e, double z)
+{
+    if (isnan(e->st[2]) || e->st[2] >= z - 1e-9)
+        return 0;
+    return move_to(e, CANON_TRAVERSE, -1, e->st[0], e->st[1], z, 0);
+}
+
+static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
+                   const opinfo_t *o, double *scratch)
+{
+    const machine_op_t *op = &plan->ops[o->op];
+    const tool_t *t = &e->p->tools[o->tool];
+    const double mm = 1 / plan->norm.scale;
+    double zr = canon_rapid_height(plan, mach, opt->work_zero, o->ab[0], o->ab[1]);
+    double top = zr - mach->rapid_clear_mm; /* the turned stock's top */
+    int n = op->n_path;
+    for (int i = 0; i < n; i++) {
+        double q[3] = {op->path[2 * i] * mm, op->path[2 * i + 1] * mm, op->depth * mm}, w[3];
+        canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q, w);
+        CNC_TRY(check_limits(mach, o->op, w));
+        scratch[2 * i] = w[0], scratch[2 * i + 1] = w[1];
+        if (i == 0) {
+            double wz[3] = {w[0], w[1], zr};
+            CNC_TRY(check_limits(mach, o->op, wz));
+        }
+    }
+    double q0[3] = {0, 0, op->depth * mm}, w0[3];
+    canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q0, w0);
+    const double zc = w0[2];
+    if (op->type == MACHINE_OP_MILL)
+        n = merge_collinear(scratch, n, opt->merge_tol_mm);
+    char buf[160];
+    snprintf(buf, sizeof buf, "OP %d %s T%d D%.3f Z%.3f A%.3f B%.3f", o->op,
+             op->type == MACHINE_OP_MILL ? "MILL" : "DRILL", t->number, t->diameter, zc,
+             o->ab[0], o->ab[1]);
+    CNC_TRY(push_text(e, CANON_COMMENT, o->op, buf));
+    if (op->type == MACHINE_OP_DRILL) {
+        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], e->st[2], 0));
+        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], zr, 0));
+        canon_move_t *m = push(e, CANON_DRILL, o->op);
+        if (!m)
+            return CNC_ENOMEM;
+        m->p[2] = zc;
+        m->r = zr;
+        m->f = t->plunge;
+        /* Peck (G83) when the hole is deeper than 3 diameters (issue 4 §5). */
+        m->q = (top - zc) > 3 * t->diameter ? fmin(t->max_doc, t->diameter) : 0;
+        return 0; /* G98 with the initial level at zr: the drill ends at zr */
+    }
+    /* Step-down passes no deeper than the tool's max depth of cut, from the turned stock top. */
+    int passes = top > zc ? (int)ceil((top - zc) / t->max_doc - 1e-9) : 1;
+    if (passes < 1)
+        passes = 1;
+    for (int k = 1; k <= passes; k++) {
+        double z = k == passes ? zc : top - k * (top - zc) / passes;
+        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], e->st[2], 0));
+        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], zr, 0));
+        CNC_TRY(move_to(e, CANON_FEED, o->op, scratch[0], scratch[1], z, t->plunge));
+        for (int i = 1; i < n; i++)
+            CNC_TRY(move_to(e, CANON_FEED, o->op, scratch[2 * i], scratch[2 * i + 1], z, t->feed));
+        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, e->st[0], e->st[1], zr, 0));
+    }
+    return 0;
+}
+
+static double estimate_time(const canon_prog_t *p, const machfile_t *m)
+{
+    double t = 0, pos[5] = {0, 0, m->lim[MF_Z][1], 0, 0};
+    for (int i = 0; i < p->n; i++) {
+        const canon_move_t *mv = &p->m[i];
+        double z = isnan(mv->p[2]) ? m->lim[MF_Z][1] : mv->p[2];
+        double d = sqrt((mv->p[0] - pos[0]) * (mv->p[0] - pos[0]) +
+                        (mv->p[1] - pos[1]) * (mv->p[1] - pos[1]) + (z - pos[2]) * (z - pos[2]));
+        switch (mv->kind) {
+        case CANON_TRAVERSE:
+        case CANON_HOME_Z: t += d / m->rapid_xyz * 60; break;
+        case CANON_FEED: t += d / mv->f * 60; break;
+        case CANON_INDEX:
+            t += fmax(fabs(mv->p[3] - pos[3]), fabs(mv->p[4] - pos[4])) / m->rapid_ab * 60 +
+                 m->index_s;
+            break;
+        case CANON_TOOL_CHANGE: t += m->tool_change_s; break;
+        case CANON_DRILL: {
+            double depth = mv->r - mv->p[2];
+            int pecks = mv->q > 0 ? (int)ceil(depth / mv->q) : 1;
+            t += depth / mv->f * 60 + pecks * 2 * depth / m->rapid_xyz * 60;
+            z = mv->r;
+            break;
+        }
+        default: break;
+        }
+        pos[0] = mv->p[0], pos[1] = mv->p[1], pos[2] = z, pos[3] = mv->p[3], pos[4] = mv->p[4];
+    }
+    return t;
+}
+
+int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mach,
+                const canon_opts_t *opt, canon_prog_t *prog)
+{
+    memset(prog, 0, sizeof *prog);
+    const int n = plan->n_ops;
+    const double mm = 1 / plan->norm.scale;
+    plan_stock_size_mm(plan, prog->stock_mm);
+    double P[3];
+    frame_setup(plan, mach, opt->work_zero, prog->part_centre, P);
+    prog->index_z = canon_index_height(plan, mach, opt->work_zero);
+    prog->n_ops = n;
+    if (n == 0)
+        return cnc_error_set(CNC_EINVAL, "the plan has no operations");
+    opinfo_t *oi = cnc_calloc((size_t)n, sizeof *oi);
+    int *ord = cnc_calloc((size_t)n, sizeof *ord);
+    int maxpath = 1;
+    for (int i = 0; i < n; i++)
+        maxpath = plan->ops[i].n_path > maxpath ? plan->ops[i].n_path : maxpath;
+    double *scratch = cnc_calloc((size_t)maxpath, 2 * sizeof *scratch);
+    int rc = 0;
+    if (!oi || !ord || !scratch) {
+        rc = CNC_ENOMEM;
+        goto done;
+    }
+    int n_groups = 0;
+    for (int i = 0; i < n && rc == 0; i++) {
+        const machine_op_t *op = &plan->ops[i];
+        char what[160];
+        snprintf(what, sizeof what, "operation %d (%s, radius %.4g mm)", i,
+                 op->type == MACHINE_OP_MILL ? "mill" : "drill", op->radius * mm);
+        int ti = tools_match(lib, op->type == MACHINE_OP_MILL ? TOOL_MILL : TOOL_DRILL,
+                             op->radius * mm, opt->tool_tol_mm, what);
+        if (ti < 0) {
+            rc = ti;
+            break;
+        }
+        if ((rc = tool_slot(prog, &lib->t[ti])) < 0)
+            break;
+        oi[i].op = i;
+        oi[i].tool = rc;
+        rc = machfile_solve_index(mach, op->R, oi[i].ab, &oi[i].phi);
+        int tilted = !same_ab(oi[i].ab, (double[2]){0, 0});
+        if (rc < 0 || (tilted && !opt->rotary)) {
+            if (!opt->manual_setup) {
+                char why[512];
+                snprintf(why, sizeof why, "%s", rc < 0 ? cnc_last_error() : "");
+                rc = cnc_error_set(CNC_EINVAL,
+                                   "operation %d (theta_x=%.3f deg, theta_y=%.3f deg): %s%s", i,
+                                   op->theta[0] * DEG, op->theta[1] * DEG, why,
+                                   rc < 0 ? " (--manual-setup turns it into a set-up stop)"
+                                          : "the post drives no rotary axes (--manual-setup "
+                                            "turns tilted operations into set-up stops)");
+                break;
+            }
+            /* A manual set-up: the operator turns the part as the table would. Recompute phi
+             * for the requested (out-of-limit) angles with unlimited axes. */
+            machfile_t free_m = *mach;
+            free_m.has_axis[MF_A] = free_m.has_axis[MF_B] = 1;
+            free_m.lim[MF_A][0] = free_m.lim[MF_B][0] = -360;
+            free_m.lim[MF_A][1] = free_m.lim[MF_B][1] = 360;
+            if ((rc = machfile_solve_index(&free_m, op->R, oi[i].ab, &oi[i].phi)) < 0)
+                break;
+            oi[i].setup = 1;
+        }
+        rc = 0;
+        oi[i].group = -1;
+        for (int j = 0; j < i; j++)
+            if (same_ab(oi[j].ab, oi[i].ab) && oi[j].setup == oi[i].setup) {
+                oi[i].group = oi[j].group;
+                break;
+            }
+        if (oi[i].group < 0)
+            oi[i].group = n_groups++;
+        ord[i] = i;
+    }
+    if (rc < 0)
+        goto done;
+    count_changes(oi, ord, n, &prog->index_plan, &prog->tc_plan);
+    if (!opt->keep_order && (rc = group_order(oi, n, ord)) < 0)
+        goto done;
+    count_changes(oi, ord, n, &prog->index_out, &prog->tc_out);
+
+    /* The first operation always starts with a tool change, whose G53 Z0 retract is the
+     * program's first move. */
+    em_t e = {.p = prog, .tool = -1};
+    e.st[2] = NAN;
+    for (int k = 0; k < n && rc == 0; k++) {
+        const opinfo_t *o = &oi[ord[k]];
+        if (o->tool != e.tool && (rc = emit_tool_change(&e, o->tool, mach)) < 0)
+            break;
+        if (!same_ab(o->ab, e.st + 3)) {
+            if ((rc = retract_to(&e, prog->index_z)) < 0)
+                break;
+            if (o->setup) {
+                char msg[160];
+                /* Spindle off and tool up before anyone reaches into the machine. */
+                canon_move_t *mv;
+                if (!(mv = push(&e, CANON_COOLANT, -1)) || !(mv->on = 0, mv = push(&e, CANON_SPINDLE, -1))) {
+                    rc = CNC_ENOMEM;
+                    break;
+                }
+                mv->s = 0;
+                e.st[2] = NAN;
+                e.st[3] = o->ab[0], e.st[4] = o->ab[1];
+                if (!push(&e, CANON_HOME_Z, -1)) {
+                    rc = CNC_ENOMEM;
+                    break;
+                }
+                snprintf(msg, sizeof msg, "CNCNET SETUP A=%.3f B=%.3f", o->ab[0], o->ab[1]);
+                if ((rc = push_text(&e, CANON_COMMENT, o->op, msg)) < 0)
+                    break;
+                snprintf(msg, sizeof msg,
+                         "SET UP: TURN THE PART AS A TABLE AT A=%.3f B=%.3f WOULD, THEN RESUME",
+                         o->ab[0], o->ab[1]);
+                if ((rc = push_text(&e, CANON_STOP, o->op, msg)) < 0)
+                    break;
+                prog->n_setup_stops++;
+                if (!(mv = push(&e, CANON_SPINDLE, -1))) {
+                    rc = CNC_ENOMEM;
+                    break;
+                }
+                mv->s = prog->tools[e.tool].rpm;
+                if (!(mv = push(&e, CANON_COOLANT, -1))) {
+                    rc = CNC_ENOMEM;
+                    break;
+                }
+                mv->on = 1;
+            } else {
+                e.st[3] = o->ab[0], e.st[4] = o->ab[1];
+                if (!push(&e, CANON_INDEX, o->op)) {
+                    rc = CNC_ENOMEM;
+                    break;
+                }
+            }
+        }
+        rc = emit_op(&e, plan, mach, opt, o, scratch);
+    }
+    if (rc < 0)
+        goto done;
+    {
+        canon_move_t *mv;
+        if (!(mv = push(&e, CANON_COOLANT, -1)) || (mv->on = 0, !(mv = push(&e, CANON_SPINDLE, -1)))) {
+            rc = CNC_ENOMEM;
+            goto done;
+        }
+        mv->s = 0;
+        e.st[2] = NAN;
+        if (!push(&e, CANON_HOME_Z, -1)) {
+            rc = CNC_ENOMEM;
+            goto done;
+        }
+        if (opt->rotary && !same_ab(e.st + 3, (double[2]){0, 0})) {
+            e.st[3] = e.st[4] = 0;
+            if (!push(&e, CANON_INDEX, -1)) {
+                rc = CNC_ENOMEM;
+                goto done;
+            }
+        }
+    }
+    prog->cycle_s = estimate_time(prog, mach);
+done:
+    free(oi);
+    free(ord);
+    free(scratch);
+    if (rc < 0)
+        canon_free(prog);
+    return rc < 0 ? rc : 0;
+}
+
+/* ---- the motion as rs274 prints it ----------------------------------------------------- */
+
+static int motion_line(FILE *f, const char *kind, const double s[5], double k)
+{
+    return fprintf(f, "%s %.6f %.6f %.6f %.6f %.6f\n", kind, s[0] * k, s[1] * k, s[2] * k, s[3],
+                   s[4]) < 0
+               ? cnc_error_set(CNC_EIO, "cannot write the motion file")
+               : 0;
+}
+
+/* v (mm) as the controller reads it back from a word printed with dec decimals in unit 1/k. */
+static double as_printed(double v, double k, int dec)
+{
+    if (dec < 0)
+        return v;
+    double s = pow(10, dec);
+    return round(v * k * s) / s / k;
+}
+
+int canon_write_motion(FILE *f, const canon_prog_t *prog, int inch, int dec)
+{
+    /* rs274 starts at the origin, prints tool-tip positions in the work frame (so machine Z0
+     * after G53 shows as minus the active tool length) and expands canned cycles
+     * (interp_cycles.cc: G81 feed/retract; G83 pecks with G83_RAPID_DELTA = 0.010 in). */
+    const double k = inch ? 1 / 25.4 : 1;
+    double s[5] = {0, 0, 0, 0, 0}, tl = 0;
+    int home = 1; /* at machine Z0: a new tool length offset moves the printed Z with it */
+    for (int i = 0; i < prog->n; i++) {
+        const canon_move_t *m = &prog->m[i];
+        switch (m->kind) {
+        case CANON_TRAVERSE:
+        case CANON_FEED:
+            s[0] = m->p[0], s[1] = m->p[1], s[2] = isnan(m->p[2]) ? -tl : m->p[2];
+            home = isnan(m->p[2]);
+            CNC_TRY(motion_line(f, m->kind == CANON_FEED ? "FEED" : "TRAVERSE", s, k));
+            break;
+        case CANON_HOME_Z:
+            s[2] = -tl;
+            home = 1;
+            CNC_TRY(motion_line(f, "TRAVERSE", s, k));
+            break;
+        case CANON_TOOL_CHANGE:
+            tl = prog->tools[m->tool].length;
+            if (home)
+                s[2] = -tl;
+            break;
+        case CANON_INDEX:
+            s[3] = m->p[3], s[4] = m->p[4];
+            CNC_TRY(motion_line(f, "TRAVERSE", s, k));
+            break;
+        case CANON_DRILL: {
+            /* The cycle's pecks are computed by the controller from the printed R, Q and Z. */
+            const double r = as_printed(m->r, k, dec), zb = as_printed(m->p[2], k, dec);
+            const double q = as_printed(m->q, k, dec);
+            s[0] = m->p[0], s[1] = m->p[1];
+            CNC_TRY(motion_line(f, "TRAVERSE", s, k));
+            s[2] = fmax(s[2], r);
+            CNC_TRY(motion_line(f, "TRAVERSE", (double[5]){s[0], s[1], r, s[3], s[4]}, k));
+            const double old = s[2];
+            if (q > 0)
+                for (double d = r - q; d > zb; d -= q) {
+                    s[2] = d;
+                    CNC_TRY(motion_line(f, "FEED", s, k));
+                    s[2] = r;
+                    CNC_TRY(motion_line(f, "TRAVERSE", s, k));
+                    s[2] = d + 0.254;
+                    CNC_TRY(motion_line(f, "TRAVERSE", s, k));
+                }
+            s[2] = zb;
+            CNC_TRY(motion_line(f, "FEED", s, k));
+            s[2] = old; /* G98: back to the initial level (= R here) */
+            CNC_TRY(motion_line(f, "TRAVERSE", s, k));
+            break;
+        }
+        default: break;
+        }
+    }
+    return 0;
+}

@@ -1,0 +1,97 @@
+/* postio.c — line reading helpers for the post-processor's data files (post_internal.h). */
+#include "post/post_internal.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+
+#include <ctype.h>
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+int postio_read_text(const char *path, char **out)
+{
+    long long size = 0;
+    CNC_TRY(cnc_file_check(path, &size));
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return cnc_error_set(CNC_ENOENT, "%s: cannot open: %s", path, strerror(errno));
+    char *buf = cnc_calloc((size_t)size + 1, 1);
+    if (!buf) {
+        fclose(f);
+        return CNC_ENOMEM;
+    }
+    size_t got = fread(buf, 1, (size_t)size, f);
+    int err = ferror(f);
+    fclose(f);
+    if (err || got != (size_t)size) {
+        free(buf);
+        return cnc_error_set(CNC_EIO, "%s: read error", path);
+    }
+    buf[got] = 0;
+    *out = buf;
+    return 0;
+}
+
+int postio_next_line(const char **pos, char *buf, size_t n)
+{
+    const char *s = *pos;
+    if (!*s)
+        return 0;
+    size_t k = 0;
+    int in_comment = 0;
+    for (; *s && *s != '\n'; s++) {
+        if (*s == '#')
+            in_comment = 1;
+        if (!in_comment && *s != '\r' && k + 1 < n)
+            buf[k++] = *s;
+    }
+    if (*s == '\n')
+        s++;
+    while (k > 0 && isspace((unsigned char)buf[k - 1]))
+        k--;
+    buf[k] = 0;
+    *pos = s;
+    return 1;
+}
+
+int postio_split(char *buf, char **tok, int max)
+{
+    int n = 0;
+    char *s = buf;
+    while (*s && n < max) {
+        while (*s && isspace((unsigned char)*s))
+            s++;
+        if (!*s)
+            break;
+        tok[n++] = s;
+        while (*s && !isspace((unsigned char)*s))
+            s++;
+        if (*s)
+            *s++ = 0;
+    }
+    return n;
+}
+
+int postio_num(const char *s, double *out)
+{
+    char *end;
+    errno = 0;
+    double v = strtod(s, &end);
+    if (end == s || *end || errno == ERANGE || !isfinite(v))
+        return -1;
+    *out = v;
+    return 0;
+}
+
+int postio_int(const char *s, long *out)
+{
+    char *end;
+    errno = 0;
+    long v = strtol(s, &end, 10);
+    if (end == s || *end || errno == ERANGE)
+        return -1;
+    *out = v;
+    return 0;
+}

@@ -1,0 +1,78 @@
+#!/bin/sh
+# The training stage from the command line, on small grids so it runs in seconds:
+#  - plan writes plan, mesh, report and curve; carving the plan again reproduces the report's IoU;
+#  - --iters N --seed S reproduces a run byte for byte;
+#  - SIGINT stops a run and still writes the best plan (exit 130);
+#  - train writes a checkpoint, --resume continues it, plan --model fine-tunes from it;
+#  - truncated, foreign and incompatible checkpoints and bad options are refused (exit 2).
+set -u
+C=${CNCNET:-build/cncnet}
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+fail=0
+no() { echo "FAIL: $*"; fail=1; }
+export OMP_NUM_THREADS=2
+
+"$C" gen --kind step --seed 4 -o "$T/step.stl" > /dev/null || no "gen"
+"$C" plan "$T/step.stl" -o "$T/a" --grid 16 --iters 3 --res 64 --seed 7 --quiet || no "plan: exit $?"
+for f in step.plan.json step.result.stl step.report.json step.curve.csv; do
+    [ -s "$T/a/$f" ] || no "plan did not write $f"
+done
+python3 - "$T/a/step.report.json" "$T/a/step.curve.csv" <<'PY' || no "report/curve content"
+import json, sys
+r = json.load(open(sys.argv[1]))
+for k in ("iou", "f1", "cd", "nc", "seconds", "ops", "iters"):
+    assert k in r, k
+assert r["iters"] == 3 and 0 <= r["iou"] <= 1 and r["ops"] >= 1, r
+lines = open(sys.argv[2]).read().split("\n")
+assert lines[0].startswith("iter,seconds,loss"), lines[0]
+assert len([l for l in lines[1:] if l]) == 3
+PY
+# the plan carved again gives the reported IoU exactly
+"$C" carve "$T/a/step.plan.json" -o "$T/again.stl" --res 64 --quiet || no "carve the plan"
+"$C" eval "$T/step.stl" "$T/again.stl" --json > "$T/ev.json" || no "eval"
+python3 - "$T/a/step.report.json" "$T/ev.json" <<'PY' || no "carved plan does not reproduce the reported IoU"
+import json, sys
+a, b = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
+assert a["iou"] == b["iou"] and a["cd"] == b["cd"], (a["iou"], b["iou"], a["cd"], b["cd"])
+PY
+# reproducible
+"$C" plan "$T/step.stl" -o "$T/b" --grid 16 --iters 3 --res 64 --seed 7 --quiet || no "plan again"
+cmp -s "$T/a/step.plan.json" "$T/b/step.plan.json" || no "--iters 3 --seed 7 is not reproducible"
+
+# SIGINT: stops, writes the best plan so far, exit 130
+"$C" plan "$T/step.stl" -o "$T/int" --grid 16 --time 60 --res 32 --quiet &
+pid=$!
+sleep 3
+kill -INT $pid
+wait $pid
+rc=$?
+[ $rc -eq 130 ] || no "SIGINT: exit $rc, expected 130"
+[ -s "$T/int/step.plan.json" ] || no "SIGINT: no plan written"
+
+# train, resume, fine-tune
+mkdir "$T/corpus"
+for k in plate slot; do "$C" gen --kind $k --seed 3 -o "$T/corpus/$k.stl" > /dev/null; done
+"$C" train "$T/corpus" -o "$T/m.ckpt" --iters 2 --every 1 --grid 16 --hidden 16 --width 16 --quiet || no "train"
+[ -s "$T/m.ckpt" ] || no "no checkpoint"
+"$C" train "$T/corpus" -o "$T/m.ckpt" --iters 1 --resume > "$T/resume.out" || no "train --resume"
+grep -q "3 iterations" "$T/resume.out" || no "resume did not continue the count: $(cat "$T/resume.out")"
+"$C" plan "$T/step.stl" -o "$T/ft" --model "$T/m.ckpt" --grid 16 --iters 1 --res 32 --quiet || no "plan --model"
+head -c 1000 "$T/m.ckpt" > "$T/trunc.ckpt"
+"$C" plan "$T/step.stl" -o "$T/x" --model "$T/trunc.ckpt" --grid 16 --iters 1 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "truncated checkpoint: exit $rc"
+grep -q "truncated" "$T/err" || no "truncated checkpoint message: $(cat "$T/err")"
+"$C" plan "$T/step.stl" -o "$T/x" --model "$T/step.stl" --grid 16 --iters 1 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] && grep -q "not a cncnet checkpoint" "$T/err" || no "foreign checkpoint: $rc $(cat "$T/err")"
+"$C" plan "$T/step.stl" -o "$T/x" --model "$T/m.ckpt" --iters 1 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] && grep -q "16^3 grid, not 64^3" "$T/err" || no "incompatible checkpoint: $rc $(cat "$T/err")"
+
+# usage errors
+"$C" plan 2>/dev/null; [ $? -eq 2 ] || no "plan without a part"
+"$C" plan "$T/step.stl" -o "$T/x" --grid 20 2>/dev/null; [ $? -eq 2 ] || no "--grid 20"
+"$C" plan "$T/missing.stl" -o "$T/x" 2>/dev/null; [ $? -eq 2 ] || no "missing part"
+"$C" train "$T/nothing" -o "$T/m2.ckpt" 2>/dev/null; [ $? -eq 2 ] || no "missing corpus"
+"$C" plan --help | grep -q -- "--model" || no "plan --help"
+"$C" train --help | grep -q -- "--resume" || no "train --help"
+[ $fail -eq 0 ] && echo "train.sh: all passed"
+exit $fail
