@@ -60,6 +60,8 @@ double csg_loss_mill(const csg_t *c, const machine_op_t *ops, csg_grad_t *grads,
 void csg_roi(const csg_t *c, float *roi);
 /* Training-grid IoU of the carved material against the target. */
 double csg_iou(const csg_t *c);
+/* Change w (and the band tau = 20 / w) for the next steps: a w schedule. */
+void csg_set_w(csg_t *c, double w);
 /* The clamped field (n values), for tests. */
 const double *csg_field(const csg_t *c);
 #define CSG_MAX_OPS 64

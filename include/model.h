@@ -79,6 +79,8 @@ void model_target_free(model_target_t *t);
  * rng drives Gumbel noise when the config asks for it (may be NULL otherwise). */
 int model_forward_backward(model_t *m, model_target_t *t, cnc_rng_t *rng, int no_backward,
                            model_stats_t *st);
+/* Set σ's w for this target's next iterations (the trainer's w schedule). */
+void model_target_set_w(model_target_t *t, double w);
 /* One Adam step over the whole slab (with the lr schedule). */
 void model_update(model_t *m);
 /* Inference: argmax tools, no noise; appends the operations to plan (whose normalisation, stock

@@ -28,6 +28,8 @@ typedef struct {
     void (*progress)(void *ctx, const trainer_progress_t *p);
     void *ctx;
     FILE *curve;        /* CSV of the curve, one line per iteration (may be NULL) */
+    double w_start;     /* > 0: anneal σ's w geometrically from w_start to the model's w over
+                           the budget (coarse-to-fine; 0 = the model's w throughout) */
 } trainer_opts_t;
 
 /* Train on the part and keep the best inferred plan: `best` must be initialised by the caller

@@ -4,6 +4,8 @@
 #ifndef CLI_H
 #define CLI_H
 
+#include <stddef.h>
+
 int cmd_info(int argc, char **argv);
 int cmd_gen(int argc, char **argv);
 int cmd_eval(int argc, char **argv);
@@ -12,6 +14,11 @@ int cmd_plan(int argc, char **argv);
 int cmd_train(int argc, char **argv);
 int cmd_voxel(int argc, char **argv);
 int cmd_post(int argc, char **argv);
+
+/* The post folders (--post-dir, $CNCNET_POSTS, ./posts, posts/ beside the binary), ':'-separated,
+ * and the first readable DIR/name among them (1 if found). Shared by post and plan. */
+void cli_post_dirs(char *out, size_t n, const char *given);
+int cli_find_in_dirs(const char *dirs, const char *name, char *out, size_t n);
 
 /* Print "cncnet CMD: <last error>" to stderr and return the exit status for rc. */
 int cli_fail(const char *cmd, int rc);

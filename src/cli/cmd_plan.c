@@ -9,9 +9,11 @@
 #include "model.h"
 #include "norm.h"
 #include "plan.h"
+#include "tools.h"
 #include "trainer.h"
 
 #include <cjson/cJSON.h>
+#include <math.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -22,21 +24,32 @@
 static const char *help =
     "usage: cncnet plan PART -o DIR [--time S] [--iters N] [--model CKPT] [--seed N] [--units U]\n"
     "                   [--quiet] [--grid N] [--steps M,D] [--no-drill] [--no-rotation] [--gumbel]\n"
-    "                   [--losses MDSC] [--w W] [--lr LR] [--res N]\n\n"
+    "                   [--losses MDSC] [--w W] [--lr LR] [--res N] [--tools F] [--post NAME]\n\n"
     "Learns, for this one part, the sequence of operations (workpiece rotations, tool radii,\n"
     "milling paths and depths, drill points) that carves it out of its bounding-box stock\n"
     "(CNC-Net, self-supervised), and writes into DIR, with NAME the part's file name:\n"
     "  NAME.plan.json    the best plan seen (judged on the training grid, argmax tools)\n"
     "  NAME.result.stl   the machined part (carved from the plan at --res cells), in mm\n"
     "  NAME.report.json  iou f1 cd nc (256^3 / 8192 points against the part), seconds, ops, iters\n"
-    "  NAME.curve.csv    the training curve, one line per iteration\n\n"
+    "  NAME.curve.csv    the training curve, one line per iteration\n"
+    "  NAME.nc NAME.tbl  the G-code and its tool table (cncnet post, unless --no-post)\n\n"
     "options:\n"
     "  -o DIR          output directory (created if missing)\n"
     "  --time S        wall-clock training budget in seconds (default 300)\n"
     "  --iters N       run exactly N iterations (wins over --time; with --seed it reproduces\n"
     "                  a run exactly for the same thread count)\n"
+    "  --tools FILE    tool library (the post's format): the radius decoders choose among its\n"
+    "                  mills and drills (default: default.tools from the post folders, as\n"
+    "                  `cncnet post`, skipping tools smaller than one training voxel; with\n"
+    "                  --tools such a tool is refused)\n"
+    "  --paper-tools   the paper's normalised tool sets instead (milling radii 0.025-0.1,\n"
+    "                  drilling 0.01-0.04 of the bounding-box diagonal); implies --no-post\n"
+    "  --post NAME     also write NAME.nc and NAME.tbl with this dialect (default linuxcnc;\n"
+    "                  see cncnet post --help)\n"
+    "  --no-post       do not write G-code\n"
     "  --model CKPT    fine-tune a pretrained model (cncnet train) instead of starting from\n"
-    "                  scratch; its grid and tool set must match\n"
+    "                  scratch; its grid (and, with --tools, its tool set) must match; without\n"
+    "                  --tools the plan uses its normalised tool set and no G-code is written\n"
     "  --seed N        seed of the initial weights and of Gumbel noise (default 1)\n"
     "  --units U       the part's units: mm (default), cm, m, in\n"
     "  --grid N        training grid and encoder input N^3, a multiple of 16 (default 64)\n"
@@ -45,6 +58,7 @@ static const char *help =
     "  --losses SET    loss terms to use, letters of MDSC (default MDSC: milling, drilling,\n"
     "                  shape, centre; eqs. 10-13)\n"
     "  --w W           sigma(x) = tanh(W x) (default 1000)\n"
+    "  --w-start W0    anneal w geometrically from W0 to --w over the budget (0: off)\n"
     "  --lr LR         Adam learning rate (default 1e-4)\n"
     "  --gumbel        straight-through Gumbel tool choice in training (default: softmax)\n"
     "  --res N         lattice cells of the result mesh along the longest side (default 256)\n"
@@ -114,13 +128,66 @@ static int write_report(const char *path, const metrics_t *mt, double secs, int 
     return rc;
 }
 
+/* The model's tool sets from a tool library (issue 3 §6): every mill and drill of the library
+ * becomes one slot of the R^M / R^D softmax, in the library's order, its radius normalised by the
+ * part's scale. A tool smaller than one training-grid voxel cannot cut anything the grid sees,
+ * so it is refused with the reason (or, for the default library, skipped). */
+static int tools_from_library(const char *path, const plan_t *plan, model_config_t *mc, int lenient)
+{
+    tool_lib_t lib;
+    CNC_TRY(tools_read(path, &lib));
+    int nm = 0, nd = 0, rc = 0;
+    double voxel = 2 * fmax(plan->stock_half[0], fmax(plan->stock_half[1], plan->stock_half[2])) /
+                   mc->enc.res;
+    for (int i = 0; i < lib.n && rc == 0; i++) {
+        const tool_t *t = &lib.t[i];
+        double r = 0.5 * t->diameter * plan->norm.scale;
+        if (r < voxel && lenient) {
+            continue; /* the default library: skip what this grid cannot use */
+        } else if (r < voxel) {
+            rc = cnc_error_set(CNC_EINVAL,
+                               "%s:%d: tool T%d (%g mm) is smaller than one voxel of the %d^3 "
+                               "training grid (%.3g mm): the network could not see what it cuts",
+                               path, t->line, t->number, t->diameter, mc->enc.res,
+                               voxel / plan->norm.scale);
+        } else if (t->type == TOOL_MILL && nm < MODEL_MAX_TOOLS) {
+            mc->mill_radii[nm++] = r;
+        } else if (t->type == TOOL_DRILL && nd < MODEL_MAX_TOOLS) {
+            mc->drill_radii[nd++] = r;
+        } else {
+            rc = cnc_error_set(CNC_EINVAL, "%s: more than %d %s tools", path, MODEL_MAX_TOOLS,
+                               tools_type_name(t->type));
+        }
+    }
+    /* the default library on a coarse grid: keep at least the largest tool of each type */
+    for (int ty = 0; ty < 2 && rc == 0 && lenient; ty++) {
+        int *cnt = ty ? &nd : &nm;
+        double *dst = ty ? mc->drill_radii : mc->mill_radii, best = 0;
+        for (int i = 0; i < lib.n && *cnt == 0; i++)
+            if ((int)lib.t[i].type == ty)
+                best = fmax(best, 0.5 * lib.t[i].diameter * plan->norm.scale);
+        if (*cnt == 0 && best > 0)
+            dst[(*cnt)++] = best;
+    }
+    if (rc == 0 && (nm == 0 || nd == 0))
+        rc = cnc_error_set(CNC_EINVAL, "%s: the library needs at least one mill and one drill", path);
+    if (rc == 0) {
+        mc->n_mill_tools = nm;
+        mc->n_drill_tools = nd;
+    }
+    tools_free(&lib);
+    return rc;
+}
+
 int cmd_plan(int argc, char **argv)
 {
     const char *part_path = NULL, *dir = NULL;
-    double seconds = 300, w = -1, lr = -1;
+    double seconds = 300, w = -1, lr = -1, w_start = 0;
     long iters = 0, seed = 1, grid = 64, res = 256;
     int quiet = 0, no_drill = 0, no_rot = 0, gumbel = 0;
-    const char *losses = NULL, *steps = NULL, *model_path = NULL;
+    const char *losses = NULL, *steps = NULL, *model_path = NULL, *tools_path = NULL;
+    const char *post_name = "linuxcnc";
+    int no_post = 0, paper_tools = 0;
     mesh_read_opts_t ro;
     mesh_read_opts_default(&ro);
     for (int i = 1; i < argc; i++) {
@@ -167,6 +234,11 @@ int cmd_plan(int argc, char **argv)
             rc = cnc_parse_double(v, "--w", &w);
             if (rc == 0 && w <= 0)
                 return cli_usage("plan", "--w must be > 0");
+        } else if (!strcmp(a, "--w-start")) {
+            VAL();
+            rc = cnc_parse_double(v, "--w-start", &w_start);
+            if (rc == 0 && w_start < 0)
+                return cli_usage("plan", "--w-start must be >= 0");
         } else if (!strcmp(a, "--lr")) {
             VAL();
             rc = cnc_parse_double(v, "--lr", &lr);
@@ -175,6 +247,16 @@ int cmd_plan(int argc, char **argv)
         } else if (!strcmp(a, "--res")) {
             VAL();
             rc = cnc_parse_int(v, "--res", 8, 1016, &res);
+        } else if (!strcmp(a, "--tools")) {
+            VAL();
+            tools_path = v;
+        } else if (!strcmp(a, "--post")) {
+            VAL();
+            post_name = v;
+        } else if (!strcmp(a, "--no-post")) {
+            no_post = 1;
+        } else if (!strcmp(a, "--paper-tools")) {
+            paper_tools = 1;
         } else if (!strcmp(a, "--model")) {
             VAL();
             model_path = v;
@@ -254,6 +336,24 @@ int cmd_plan(int argc, char **argv)
     snprintf(p_curve, sizeof p_curve, "%s/%s.curve.csv", dir, stem);
     if ((rc = plan_init_for_mesh(&best, &part, part_path, ro.mm_per_unit, 0)) < 0)
         goto done;
+    char tools_buf[4096];
+    int lenient = 0;
+    if (model_path && !tools_path)
+        paper_tools = 1; /* the checkpoint's own (normalised) tool set: see below */
+    if (!tools_path && !paper_tools) { /* the same default library as `cncnet post` */
+        char dirs[8192];
+        cli_post_dirs(dirs, sizeof dirs, NULL);
+        if (cli_find_in_dirs(dirs, "default.tools", tools_buf, sizeof tools_buf)) {
+            tools_path = tools_buf;
+            lenient = 1;
+        } else {
+            no_post = 1; /* nothing to match the paper's normalised radii against */
+        }
+    }
+    if (paper_tools && !tools_path)
+        no_post = 1;
+    if (tools_path && (rc = tools_from_library(tools_path, &best, &mc, lenient)) < 0)
+        goto done;
     /* the plan's tools are the model's tool set */
     best.n_mill_tools = mc.n_mill_tools;
     best.n_drill_tools = mc.n_drill_tools;
@@ -269,6 +369,17 @@ int cmd_plan(int argc, char **argv)
     if (model_path) { /* fine-tune a pretrained model */
         if ((rc = model_load(model_path, &m)) < 0)
             goto done;
+        if (!tools_path) { /* its tool set is normalised, so no library tool matches it */
+            const model_config_t *kc = model_config(m);
+            mc.n_mill_tools = kc->n_mill_tools;
+            mc.n_drill_tools = kc->n_drill_tools;
+            memcpy(mc.mill_radii, kc->mill_radii, sizeof mc.mill_radii);
+            memcpy(mc.drill_radii, kc->drill_radii, sizeof mc.drill_radii);
+            best.n_mill_tools = mc.n_mill_tools;
+            best.n_drill_tools = mc.n_drill_tools;
+            memcpy(best.mill_radii, mc.mill_radii, sizeof best.mill_radii);
+            memcpy(best.drill_radii, mc.drill_radii, sizeof best.drill_radii);
+        }
         if ((rc = model_check_compatible(m, &mc)) < 0 || (rc = model_set_options(m, &mc)) < 0) {
             char msg[1024];
             snprintf(msg, sizeof msg, "%s", cnc_last_error());
@@ -292,7 +403,7 @@ int cmd_plan(int argc, char **argv)
     prog_t pg = {quiet, isatty(2), 0};
     trainer_opts_t to = {.iters = iters, .seconds = iters ? 0 : seconds, .seed = (uint64_t)seed,
                          .eval_every = 1, .stop = &stop_flag, .progress = progress, .ctx = &pg,
-                         .curve = curve};
+                         .curve = curve, .w_start = w_start};
     struct sigaction sa, old;
     memset(&sa, 0, sizeof sa);
     sa.sa_handler = on_sigint;
@@ -331,6 +442,31 @@ int cmd_plan(int argc, char **argv)
     if ((rc = write_report(p_rep, &mt, pr.seconds, best.n_ops, pr.iter, pr.best_iou, part_path,
                            (uint64_t)seed)) < 0)
         goto done;
+    if (!no_post) { /* NAME.nc and NAME.tbl through the post-processor, same options */
+        char p_nc[4096];
+        snprintf(p_nc, sizeof p_nc, "%s/%s.nc", dir, stem);
+        char *pargv[12];
+        int pc = 0;
+        pargv[pc++] = "post";
+        pargv[pc++] = p_plan;
+        pargv[pc++] = "--post";
+        pargv[pc++] = (char *)post_name;
+        if (tools_path) {
+            pargv[pc++] = "--tools";
+            pargv[pc++] = (char *)tools_path;
+        }
+        pargv[pc++] = "-o";
+        pargv[pc++] = p_nc;
+        pargv[pc++] = "--quiet";
+        pargv[pc] = NULL;
+        int prc = cmd_post(pc, pargv);
+        if (prc != 0) {
+            rc = cnc_error_set(prc == 2 ? CNC_EINVAL : CNC_EIO,
+                               "%s: the plan, mesh and report are written, but not the G-code "
+                               "(see the message above; --no-post skips it)", p_plan);
+            goto done;
+        }
+    }
     if (!quiet)
         printf("%s: %d ops after %ld iterations (%.0f s): iou %.4f f1 %.4f cd %.4f nc %.4f -> %s\n",
                part_path, best.n_ops, pr.iter, pr.seconds, mt.iou, mt.f1, mt.cd, mt.nc, dir);

@@ -48,7 +48,7 @@ static const char *help =
     "3 I/O failure.\n";
 
 /* The folders searched for posts and default data files. */
-static void post_dirs(char *out, size_t n, const char *given)
+void cli_post_dirs(char *out, size_t n, const char *given)
 {
     if (given) {
         snprintf(out, n, "%s", given);
@@ -69,7 +69,7 @@ static void post_dirs(char *out, size_t n, const char *given)
 }
 
 /* The first DIR/name that exists, or 0. */
-static int find_in_dirs(const char *dirs, const char *name, char *out, size_t n)
+int cli_find_in_dirs(const char *dirs, const char *name, char *out, size_t n)
 {
     const char *s = dirs;
     while (*s) {
@@ -190,7 +190,7 @@ int cmd_post(int argc, char **argv)
         tbl = tbl_buf;
     }
     char dirs[8192], path_buf[4096], tools_buf[4096];
-    post_dirs(dirs, sizeof dirs, dir_opt);
+    cli_post_dirs(dirs, sizeof dirs, dir_opt);
 
     post_dialect_t d;
     int rc = post_dialect_find(post_name, dirs, &d);
@@ -199,14 +199,14 @@ int cmd_post(int argc, char **argv)
     machfile_t mach;
     if (mach_path)
         rc = machfile_read(mach_path, &mach);
-    else if (find_in_dirs(dirs, "default.machine", path_buf, sizeof path_buf))
+    else if (cli_find_in_dirs(dirs, "default.machine", path_buf, sizeof path_buf))
         rc = machfile_read(path_buf, &mach);
     else
         machfile_default(&mach);
     if (rc < 0)
         return cli_fail("post", rc);
     if (!tools_path) {
-        if (!find_in_dirs(dirs, "default.tools", tools_buf, sizeof tools_buf))
+        if (!cli_find_in_dirs(dirs, "default.tools", tools_buf, sizeof tools_buf))
             return cli_usage("post", "no default.tools in %s: give --tools FILE", dirs);
         tools_path = tools_buf;
     }

@@ -80,6 +80,14 @@ void csg_reset(csg_t *c)
     }
 }
 
+void csg_set_w(csg_t *c, double w)
+{
+    if (w > 0) {
+        c->w = w;
+        c->tau = 20.0 / w;
+    }
+}
+
 const double *csg_field(const csg_t *c)
 {
     return c->S;

@@ -387,6 +387,11 @@ fail:
     return NULL;
 }
 
+void model_target_set_w(model_target_t *t, double w)
+{
+    csg_set_w(t->csg, w);
+}
+
 void model_target_free(model_target_t *t)
 {
     if (!t)

@@ -3,6 +3,7 @@
 #include "cnc_error.h"
 #include "cnc_util.h"
 
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -63,6 +64,13 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
             for (int i = 0; i < cand.n_ops; i++)
                 free(cand.ops[i].path);
             free(cand.ops);
+        }
+        if (o->w_start > 0) { /* coarse-to-fine: a smooth σ first, the paper's w at the end */
+            double frac = o->iters > 0 ? (double)it / (double)o->iters
+                                       : (cnc_now() - t0) / (o->seconds > 0 ? o->seconds : 1);
+            frac = frac > 1 ? 1 : frac;
+            double w1 = model_config(m)->w;
+            model_target_set_w(t, o->w_start * pow(w1 / o->w_start, frac));
         }
         rc = model_forward_backward(m, t, &rng, 0, &pr->train);
         if (rc < 0)

@@ -15,7 +15,7 @@ export OMP_NUM_THREADS=2
 
 "$C" gen --kind step --seed 4 -o "$T/step.stl" > /dev/null || no "gen"
 "$C" plan "$T/step.stl" -o "$T/a" --grid 16 --iters 3 --res 64 --seed 7 --quiet || no "plan: exit $?"
-for f in step.plan.json step.result.stl step.report.json step.curve.csv; do
+for f in step.plan.json step.result.stl step.report.json step.curve.csv step.nc step.tbl; do
     [ -s "$T/a/$f" ] || no "plan did not write $f"
 done
 python3 - "$T/a/step.report.json" "$T/a/step.curve.csv" <<'PY' || no "report/curve content"

@@ -1,0 +1,69 @@
+/* controller.h — `cncnet controller`: a small CNC controller behind a Modbus TCP server
+ * (libmodbus), serving the register map of regmap.h / docs/modbus.md.
+ *
+ * One thread, one poll() loop: the listener, up to max_conn client connections and the machine's
+ * status tick. Frames are read and framed by us (MBAP checks: protocol id 0, length 2..254, unit
+ * id) before libmodbus builds the reply, because libmodbus 3.1.6 ignores the MBAP length and the
+ * protocol id and flushes pipelined requests after an unknown function code
+ * (../shared/reference/modbus-notes.md §1). Every write is validated in full before anything
+ * changes; a rejected write changes no state (only the diagnostic LAST_REJECT/REJECTS registers).
+ *
+ * The loop is exposed step by step (controller_poll) so tests can drive it from one thread over
+ * socketpairs (controller_adopt) without ports or timing races.
+ */
+#ifndef CONTROLLER_H
+#define CONTROLLER_H
+
+#include <signal.h>
+#include <stddef.h>
+#include <stdint.h>
+#include "regmap.h"
+
+typedef struct {
+    const char *listen;       /* "127.0.0.1:1502", "[::1]:1502", "::1:1502"; port 0 = any free
+                                 port (see controller_port); NULL: no listener */
+    int unit_id;              /* answered unit id (0 and 255 are always answered): 1 */
+    int max_conn;             /* connections served at once; more are accepted and closed: 8 */
+    int frame_timeout_ms;     /* a frame must be complete this long after its first byte: 500 */
+    int idle_timeout_ms;      /* a connection silent this long is closed: 60000 */
+    uint32_t buf_cap;         /* receive buffer (the chunk FIFO) in bytes: 8192 */
+    double drain_rate;        /* bytes/s the controller takes out of the buffer; 0 = at once */
+    uint32_t max_prog;        /* largest program in bytes: 4 MiB */
+    int max_line;             /* longest line in bytes (without LF): 256 */
+    double speed;             /* run speed factor: 1 = real time at the programmed feeds */
+    double rapid_mm_min;      /* G0 rate for the timing model: 5000 mm/min */
+    double rotary_deg_min;    /* A/B rate for the timing model: 3600 deg/min */
+    int tick_ms;              /* status tick (HEARTBEAT, run progress): 20 */
+} controller_opts_t;
+
+typedef struct controller controller_t;
+
+typedef struct {
+    long long accepted, refused, closed_eof, closed_bad, closed_timeout, frames, rejects, ignored;
+} controller_stats_t;
+
+void controller_opts_default(controller_opts_t *o);
+/* Listen (when o->listen is set) and set up the machine. */
+int controller_open(const controller_opts_t *o, controller_t **out);
+/* The port actually bound (useful with port 0), 0 without a listener. */
+int controller_port(const controller_t *c);
+/* Serve an already connected stream socket (tests: one end of a socketpair). The controller
+ * owns fd from now on. CNC_EINVAL when the connection cap is reached (fd is then closed). */
+int controller_adopt(controller_t *c, int fd);
+/* One loop iteration: wait up to timeout_ms for sockets, serve every complete frame, enforce
+ * deadlines, run the status tick. Returns 0, or a negative code on a fatal listener error. */
+int controller_poll(controller_t *c, int timeout_ms);
+/* controller_poll until *stop becomes non-zero (set it from a signal handler). */
+int controller_run(controller_t *c, volatile sig_atomic_t *stop);
+/* A copy of the status block (registers RM_ST_ADDR .. RM_ST_ADDR+RM_ST_N-1). */
+void controller_status(const controller_t *c, uint16_t out[RM_ST_N]);
+/* The program accepted so far (after COMMIT: the loaded program), n bytes. */
+const uint8_t *controller_program(const controller_t *c, size_t *n);
+/* Open connections now. */
+int controller_connections(const controller_t *c);
+void controller_stats(const controller_t *c, controller_stats_t *s);
+/* A one-line description of how programs run ("timing model" or "simulator"). */
+const char *controller_runner_name(void);
+void controller_close(controller_t *c);
+
+#endif

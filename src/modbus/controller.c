@@ -1,0 +1,733 @@
+/* controller.c — the Modbus TCP controller (controller.h): poll loop, our own framing and MBAP
+ * checks, the register map's upload and command rules (docs/modbus.md), and the run tick.
+ *
+ * Division of labour with libmodbus 3.1.6: it listens (modbus_tcp_pi_listen, IPv4 and IPv6) and
+ * builds every reply (modbus_reply / modbus_reply_exception on a frame we have already checked);
+ * we read the bytes, because its modbus_receive trusts the function code over the MBAP length,
+ * ignores the protocol id, blocks on one socket and flushes pipelined frames after an unknown FC
+ * (../shared/reference/modbus-notes.md §1 and §4). Function codes other than 03/04/06/16/23 never
+ * reach modbus_reply, which also keeps us clear of its FC 07/11 over-read (libmodbus #837).
+ */
+#include "controller.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+#include "modbus_internal.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <modbus/modbus.h>
+#include <netinet/in.h>
+#include <netinet/tcp.h>
+#include <poll.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#define ADU_MAX 260     /* MODBUS_TCP_MAX_ADU_LENGTH: 7-byte MBAP + 253-byte PDU */
+#define MAP_HOLDING 336 /* holding registers 0..335 (the blocks inside are checked by us) */
+
+typedef struct {
+    int fd, id;
+    uint8_t buf[2 * ADU_MAX]; /* room for one whole frame plus the start of the next */
+    size_t have;
+    double t_frame;  /* when the first byte of the frame now in buf arrived */
+    double t_active; /* last byte received */
+} conn_t;
+
+struct controller {
+    controller_opts_t o;
+    modbus_t *mb;
+    modbus_mapping_t *map;
+    int lfd, port;
+    conn_t *conns;
+    int nconn, next_id;
+    controller_stats_t st;
+    /* the machine */
+    int state, error, owner;
+    uint16_t last_cmd_seq, last_cmd_res, ack_seq, last_reject, rejects, heartbeat;
+    uint16_t last_chunk_len, last_chunk_crc;
+    uint32_t bytes_rx, lines_rx, upload_len, upload_crc, prog_crc, total_lines, cur_line;
+    int line_len; /* bytes of the line being received (for MAX_LINE) */
+    double fifo_used;
+    uint8_t *prog;
+    uint16_t cmd_shadow[RM_CMD_N];
+    double t_last, t_tick;
+    runner_t run;
+};
+
+void controller_opts_default(controller_opts_t *o)
+{
+    memset(o, 0, sizeof *o);
+    o->unit_id = 1;
+    o->max_conn = 8;
+    o->frame_timeout_ms = 500;
+    o->idle_timeout_ms = 60000;
+    o->buf_cap = 8192;
+    o->max_prog = 4u << 20;
+    o->max_line = 256;
+    o->speed = 1.0;
+    o->rapid_mm_min = 5000;
+    o->rotary_deg_min = 3600;
+    o->tick_ms = 20;
+}
+
+const char *controller_runner_name(void)
+{
+    return "line stepper with a timing model (feeds, rapid and rotary rates, G4 dwell)";
+}
+
+/* Split "host:port", "[v6]:port" or "v6:port" (the last colon separates the port). */
+static int split_hostport(const char *s, char *host, size_t nh, char *port, size_t np)
+{
+    const char *colon;
+    if (s[0] == '[') {
+        const char *rb = strchr(s, ']');
+        CNC_CHECK(rb && rb[1] == ':', CNC_EINVAL, "listen address '%s': expected [ADDR]:PORT", s);
+        CNC_CHECK((size_t)(rb - s - 1) < nh, CNC_EINVAL, "listen address '%s' too long", s);
+        memcpy(host, s + 1, (size_t)(rb - s - 1));
+        host[rb - s - 1] = 0;
+        colon = rb + 1;
+    } else {
+        colon = strrchr(s, ':');
+        CNC_CHECK(colon && colon != s, CNC_EINVAL, "listen address '%s': expected HOST:PORT", s);
+        CNC_CHECK((size_t)(colon - s) < nh, CNC_EINVAL, "listen address '%s' too long", s);
+        memcpy(host, s, (size_t)(colon - s));
+        host[colon - s] = 0;
+    }
+    long p;
+    CNC_TRY(cnc_parse_int(colon + 1, "listen port", 0, 65535, &p));
+    snprintf(port, np, "%ld", p);
+    return 0;
+}
+
+static int set_nonblock(int fd)
+{
+    int fl = fcntl(fd, F_GETFL);
+    return fl < 0 ? -1 : fcntl(fd, F_SETFL, fl | O_NONBLOCK);
+}
+
+int controller_open(const controller_opts_t *o, controller_t **out)
+{
+    *out = NULL;
+    CNC_CHECK(o->max_conn >= 1 && o->max_conn <= 1024, CNC_EINVAL, "connection cap %d (1..1024)",
+              o->max_conn);
+    CNC_CHECK(o->buf_cap >= RM_CHUNK_BYTES, CNC_EINVAL,
+              "receive buffer %u bytes is smaller than one chunk (%d)", o->buf_cap, RM_CHUNK_BYTES);
+    CNC_CHECK(o->max_prog >= 1 && o->max_line >= 1 && o->max_line <= 65535, CNC_EINVAL,
+              "bad program limits");
+    CNC_CHECK(o->frame_timeout_ms > 0 && o->idle_timeout_ms > 0 && o->tick_ms > 0, CNC_EINVAL,
+              "timeouts must be positive");
+    CNC_CHECK(o->speed > 0 && isfinite(o->speed), CNC_EINVAL, "speed factor %g", o->speed);
+    CNC_CHECK(o->unit_id >= 1 && o->unit_id <= 247, CNC_EINVAL, "unit id %d (1..247)", o->unit_id);
+    controller_t *c = cnc_calloc(1, sizeof *c);
+    if (!c)
+        return CNC_ENOMEM;
+    c->o = *o;
+    c->lfd = -1;
+    c->owner = -1;
+    c->next_id = 1;
+    c->conns = cnc_calloc((size_t)o->max_conn, sizeof *c->conns);
+    c->map = modbus_mapping_new_start_address(0, 0, 0, 0, 0, MAP_HOLDING, 0, RM_ST_N);
+    if (!c->conns || !c->map) {
+        controller_close(c);
+        return cnc_error_set(CNC_ENOMEM, "out of memory for the register map");
+    }
+    if (o->listen) {
+        char host[256], port[16];
+        int rc = split_hostport(o->listen, host, sizeof host, port, sizeof port);
+        if (rc < 0) {
+            controller_close(c);
+            return rc;
+        }
+        c->mb = modbus_new_tcp_pi(host, port);
+        if (c->mb)
+            c->lfd = modbus_tcp_pi_listen(c->mb, 16);
+        if (!c->mb || c->lfd < 0) {
+            int e = errno;
+            controller_close(c);
+            return cnc_error_set(CNC_EIO, "cannot listen on %s: %s", o->listen, modbus_strerror(e));
+        }
+        set_nonblock(c->lfd);
+        struct sockaddr_storage ss;
+        socklen_t sl = sizeof ss;
+        if (getsockname(c->lfd, (struct sockaddr *)&ss, &sl) == 0)
+            c->port = ss.ss_family == AF_INET6 ? ntohs(((struct sockaddr_in6 *)&ss)->sin6_port)
+                                               : ntohs(((struct sockaddr_in *)&ss)->sin_port);
+    } else {
+        c->mb = modbus_new_tcp("127.0.0.1", 1502); /* only builds replies; never connects */
+        if (!c->mb) {
+            controller_close(c);
+            return cnc_error_set(CNC_ENOMEM, "cannot create a libmodbus context");
+        }
+    }
+    c->t_last = c->t_tick = cnc_now();
+    *out = c;
+    return 0;
+}
+
+int controller_port(const controller_t *c)
+{
+    return c->port;
+}
+
+int controller_connections(const controller_t *c)
+{
+    return c->nconn;
+}
+
+void controller_stats(const controller_t *c, controller_stats_t *s)
+{
+    *s = c->st;
+}
+
+const uint8_t *controller_program(const controller_t *c, size_t *n)
+{
+    *n = c->bytes_rx;
+    return c->prog;
+}
+
+void controller_close(controller_t *c)
+{
+    if (!c)
+        return;
+    for (int i = 0; i < c->nconn; i++)
+        if (c->conns[i].fd >= 0)
+            close(c->conns[i].fd);
+    if (c->lfd >= 0)
+        close(c->lfd);
+    if (c->mb) {
+        modbus_set_socket(c->mb, -1); /* the sockets are ours: modbus_free must not close one */
+        modbus_free(c->mb);
+    }
+    if (c->map)
+        modbus_mapping_free(c->map);
+    free(c->conns);
+    free(c->prog);
+    free(c);
+}
+
+int controller_adopt(controller_t *c, int fd)
+{
+    if (c->nconn >= c->o.max_conn) {
+        close(fd);
+        c->st.refused++;
+        return cnc_error_set(CNC_EINVAL, "connection cap %d reached", c->o.max_conn);
+    }
+    set_nonblock(fd);
+    int one = 1;
+    setsockopt(fd, IPPROTO_TCP, TCP_NODELAY, &one, sizeof one); /* fails harmlessly on AF_UNIX */
+    conn_t *k = &c->conns[c->nconn++];
+    memset(k, 0, sizeof *k);
+    k->fd = fd;
+    k->id = c->next_id++;
+    k->t_active = cnc_now();
+    c->st.accepted++;
+    return 0;
+}
+
+/* ---- status ------------------------------------------------------------------------------ */
+static void fill_status(const controller_t *c, uint16_t *s)
+{
+    memset(s, 0, RM_ST_N * sizeof *s);
+#define S(a) s[(a)-RM_ST_ADDR]
+    S(RM_STATE) = (uint16_t)c->state;
+    S(RM_ERROR) = (uint16_t)c->error;
+    S(RM_LAST_CMD_SEQ) = c->last_cmd_seq;
+    S(RM_LAST_CMD_RES) = c->last_cmd_res;
+    S(RM_ACK_SEQ) = c->ack_seq;
+    S(RM_LAST_REJECT) = c->last_reject;
+    regmap_put_u32(&S(RM_BYTES_RX), c->bytes_rx);
+    double fr = (double)c->o.buf_cap - ceil(c->fifo_used);
+    regmap_put_u32(&S(RM_BUF_FREE), fr > 0 ? (uint32_t)fr : 0);
+    regmap_put_u32(&S(RM_LINES_RX), c->lines_rx);
+    regmap_put_u32(&S(RM_CUR_LINE), c->cur_line);
+    regmap_put_u32(&S(RM_TOTAL_LINES), c->total_lines);
+    for (int k = 0; k < 5; k++) {
+        /* X Y Z in µm, A B in millidegrees: the same scale of 1000 per program unit */
+        double v = round(c->run.pos[k] * 1000.0);
+        v = v > 2147483647.0 ? 2147483647.0 : v < -2147483648.0 ? -2147483648.0 : v;
+        regmap_put_u32(&S(RM_POS + 2 * k), (uint32_t)(int32_t)v);
+    }
+    S(RM_HEARTBEAT) = c->heartbeat;
+    regmap_put_u32(&S(RM_PROG_CRC), c->prog_crc);
+    regmap_put_u32(&S(RM_UPLOAD_LEN), c->upload_len);
+    regmap_put_u32(&S(RM_UPLOAD_CRC), c->upload_crc);
+    S(RM_REJECTS) = c->rejects;
+    S(RM_OWNED) = c->owner >= 0;
+    double sp = round(c->o.speed * 100);
+    S(RM_SPEED) = (uint16_t)(sp > 65535 ? 65535 : sp);
+#undef S
+}
+
+void controller_status(const controller_t *c, uint16_t out[RM_ST_N])
+{
+    fill_status(c, out);
+}
+
+/* Copy the machine into libmodbus's mapping just before it builds a reply. */
+static void refresh_map(controller_t *c)
+{
+    uint16_t *h = c->map->tab_registers;
+    memset(h, 0, MAP_HOLDING * sizeof *h);
+    h[RM_MAGIC] = RM_MAGIC_VALUE;
+    h[RM_PROTO_VER] = RM_PROTO_VERSION;
+    h[RM_MAX_CHUNK] = RM_CHUNK_BYTES;
+    regmap_put_u32(&h[RM_BUF_CAP], c->o.buf_cap);
+    regmap_put_u32(&h[RM_MAX_PROG], c->o.max_prog);
+    h[RM_CAPS] = RM_CAP_FC23 | RM_CAP_RESUME | RM_CAP_PAUSE;
+    h[RM_MAX_LINE] = (uint16_t)c->o.max_line;
+    h[RM_UNIT_ID] = (uint16_t)c->o.unit_id;
+    memcpy(&h[RM_CMD_ADDR], c->cmd_shadow, sizeof c->cmd_shadow);
+    fill_status(c, &h[RM_ST_ADDR]);
+    memcpy(c->map->tab_input_registers, &h[RM_ST_ADDR], RM_ST_N * sizeof *h);
+}
+
+/* ---- commands ----------------------------------------------------------------------------- */
+/* A rejection: the reason goes to the diagnostic registers; nothing else changes. */
+static int reject(controller_t *c, int reason, int exc)
+{
+    c->last_reject = (uint16_t)reason;
+    c->rejects++;
+    c->st.rejects++;
+    return exc;
+}
+
+static int may_own(const controller_t *c, int conn)
+{
+    return c->owner < 0 || c->owner == conn;
+}
+
+/* Execute command cmd for connection conn. Returns 0 or a Modbus exception (nothing changed). */
+static int run_command(controller_t *c, int conn, int cmd, uint32_t a0, uint32_t a1)
+{
+    int s = c->state;
+    switch (cmd) {
+    case RM_C_BEGIN: {
+        if (s == RM_S_RUNNING || s == RM_S_PAUSED || s == RM_S_ERROR)
+            return reject(c, RM_E_STATE, RM_X_VALUE);
+        if (s == RM_S_RECEIVING && !may_own(c, conn))
+            return reject(c, RM_E_OWNER, RM_X_BUSY);
+        if (a0 == 0 || a0 > c->o.max_prog)
+            return reject(c, RM_E_SIZE, RM_X_VALUE);
+        uint8_t *p = realloc(c->prog, a0);
+        if (!p)
+            return reject(c, RM_E_SIZE, RM_X_VALUE);
+        c->prog = p;
+        c->state = RM_S_RECEIVING;
+        c->error = 0;
+        c->upload_len = a0;
+        c->upload_crc = a1;
+        c->bytes_rx = c->lines_rx = c->prog_crc = c->total_lines = c->cur_line = 0;
+        c->ack_seq = c->last_chunk_len = c->last_chunk_crc = 0;
+        c->line_len = 0;
+        c->fifo_used = 0;
+        c->owner = conn;
+        memset(c->run.pos, 0, sizeof c->run.pos);
+        return 0;
+    }
+    case RM_C_COMMIT:
+        if (s != RM_S_RECEIVING)
+            return reject(c, RM_E_STATE, RM_X_VALUE);
+        if (!may_own(c, conn))
+            return reject(c, RM_E_OWNER, RM_X_BUSY);
+        if (c->bytes_rx != c->upload_len)
+            return reject(c, RM_E_SHORT, RM_X_VALUE);
+        if (c->prog_crc != c->upload_crc)
+            return reject(c, RM_E_PROG_CRC, RM_X_VALUE);
+        c->state = RM_S_LOADED;
+        c->total_lines = c->lines_rx + (c->line_len > 0);
+        c->owner = -1;
+        c->fifo_used = 0; /* the controller has the whole program: the buffer is free again */
+        return 0;
+    case RM_C_ABORT:
+        if (s != RM_S_RECEIVING)
+            return reject(c, RM_E_STATE, RM_X_VALUE);
+        if (!may_own(c, conn))
+            return reject(c, RM_E_OWNER, RM_X_BUSY);
+        c->state = RM_S_IDLE;
+        c->owner = -1;
+        c->fifo_used = 0;
+        return 0;
+    case RM_C_START:
+        if (s != RM_S_LOADED && s != RM_S_DONE && s != RM_S_STOPPED)
+            return reject(c, RM_E_STATE, RM_X_VALUE);
+        runner_init(&c->run, c->prog, c->bytes_rx, c->o.rapid_mm_min, c->o.rotary_deg_min);
+        c->state = RM_S_RUNNING;
+        c->cur_line = 0;
+        c->t_last = cnc_now();
+        return 0;
+    case RM_C_PAUSE:
+        if (s != RM_S_RUNNING)
+            return reject(c, RM_E_STATE, RM_X_VALUE);
+        c->state = RM_S_PAUSED;
+        return 0;
+    case RM_C_RESUME:
+        if (s != RM_S_PAUSED)
+            return reject(c, RM_E_STATE, RM_X_VALUE);
+        c->state = RM_S_RUNNING;
+        c->run.status = RUN_ACTIVE;
+        c->t_last = cnc_now();
+        return 0;
+    case RM_C_STOP:
+        if (s != RM_S_RUNNING && s != RM_S_PAUSED)
+            return reject(c, RM_E_STATE, RM_X_VALUE);
+        c->state = RM_S_STOPPED;
+        return 0;
+    case RM_C_CLEAR:
+        if (s != RM_S_ERROR)
+            return reject(c, RM_E_STATE, RM_X_VALUE);
+        c->state = RM_S_IDLE;
+        c->error = 0;
+        c->bytes_rx = c->upload_len = c->upload_crc = c->prog_crc = 0;
+        c->cur_line = c->total_lines = c->lines_rx = 0;
+        return 0;
+    default:
+        return reject(c, RM_E_CMD, RM_X_VALUE);
+    }
+}
+
+/* FC16 at RM_CMD: CMD, CMD_SEQ[, ARG0 (2), ARG1 (2)]. A CMD_SEQ equal to LAST_CMD_SEQ is the
+ * retransmission of an executed command: acknowledged, not executed again. */
+static int write_command(controller_t *c, int conn, const uint16_t *v, int q)
+{
+    uint16_t a[RM_CMD_MAXQ] = {0};
+    memcpy(a, v, (size_t)q * sizeof *v);
+    if (a[1] == 0)
+        return reject(c, RM_E_CMD, RM_X_VALUE);
+    if (a[1] == c->last_cmd_seq && c->last_cmd_seq != 0) {
+        if (a[0] != c->cmd_shadow[0])
+            return reject(c, RM_E_CMD, RM_X_VALUE); /* a different command reusing the seq */
+        return 0;
+    }
+    int x = run_command(c, conn, a[0], regmap_get_u32(&a[2]), regmap_get_u32(&a[4]));
+    c->last_cmd_res = x ? c->last_reject : 0;
+    if (x)
+        return x;
+    c->last_cmd_seq = a[1];
+    memset(c->cmd_shadow, 0, sizeof c->cmd_shadow);
+    memcpy(c->cmd_shadow, a, sizeof a);
+    return 0;
+}
+
+/* FC06 at RM_CMD: only PAUSE, RESUME and STOP, which are harmless to repeat, so that mbpoll and
+ * mb2hal (fnct_06, one pin) can stop a machine without a sequence number. */
+static int write_command_single(controller_t *c, int conn, uint16_t v)
+{
+    if (v != RM_C_PAUSE && v != RM_C_RESUME && v != RM_C_STOP)
+        return reject(c, RM_E_CMD, RM_X_VALUE);
+    int x = run_command(c, conn, v, 0, 0);
+    if (!x)
+        c->cmd_shadow[0] = v;
+    return x;
+}
+
+static int byte_ok(uint8_t b)
+{
+    return b == '\t' || b == '\n' || b == '\r' || (b >= 0x20 && b <= 0x7E);
+}
+
+/* FC16 at RM_CHUNK_SEQ with q registers. Everything is checked before anything is stored. */
+static int write_chunk(controller_t *c, int conn, const uint16_t *v, int q)
+{
+    if (c->state != RM_S_RECEIVING)
+        return reject(c, RM_E_STATE, RM_X_VALUE);
+    if (!may_own(c, conn))
+        return reject(c, RM_E_OWNER, RM_X_BUSY);
+    uint16_t seq = v[0], len = v[1], crc = v[2], flags = v[3];
+    if (len < 1 || len > RM_CHUNK_BYTES || q != 4 + (len + 1) / 2)
+        return reject(c, RM_E_LEN, RM_X_VALUE);
+    if (flags & ~RM_FLAG_LAST)
+        return reject(c, RM_E_FLAGS, RM_X_VALUE);
+    uint8_t data[RM_CHUNK_BYTES + 1];
+    for (int i = 0; i < len; i++)
+        data[i] = (uint8_t)(i % 2 == 0 ? v[4 + i / 2] >> 8 : v[4 + i / 2] & 0xFF);
+    if (regmap_chunk_crc(seq, len, flags, data) != crc)
+        return reject(c, RM_E_CRC, RM_X_VALUE);
+    if (seq != 0 && seq == c->ack_seq) {
+        /* a retransmission after a lost reply: acknowledge, do not append (idempotent) */
+        if (len != c->last_chunk_len || crc != c->last_chunk_crc)
+            return reject(c, RM_E_SEQ, RM_X_VALUE);
+        c->owner = conn;
+        return 0;
+    }
+    if (seq != regmap_seq_next(c->ack_seq))
+        return reject(c, RM_E_SEQ, RM_X_VALUE);
+    if ((uint64_t)c->bytes_rx + len > c->upload_len ||
+        ((flags & RM_FLAG_LAST) && c->bytes_rx + len != c->upload_len))
+        return reject(c, RM_E_LEN, RM_X_VALUE);
+    int ll = c->line_len;
+    uint32_t lines = 0;
+    for (int i = 0; i < len; i++) {
+        if (!byte_ok(data[i]))
+            return reject(c, RM_E_BYTE, RM_X_VALUE);
+        if (data[i] == '\n') {
+            ll = 0;
+            lines++;
+        } else if (data[i] != '\r' && ++ll > c->o.max_line) {
+            return reject(c, RM_E_LINE, RM_X_VALUE);
+        }
+    }
+    if ((double)len > (double)c->o.buf_cap - c->fifo_used)
+        return reject(c, RM_E_FULL, RM_X_BUSY); /* backpressure: the client retries */
+    memcpy(c->prog + c->bytes_rx, data, len);
+    c->bytes_rx += len;
+    c->prog_crc = regmap_crc32(c->prog_crc, data, len);
+    c->lines_rx += lines;
+    c->line_len = ll;
+    c->ack_seq = seq;
+    c->last_chunk_len = len;
+    c->last_chunk_crc = crc;
+    c->fifo_used += len;
+    c->owner = conn;
+    return 0;
+}
+
+/* ---- frames ------------------------------------------------------------------------------- */
+static int in_block(int addr, int q, int start, int n)
+{
+    return addr >= start && addr + q <= start + n;
+}
+
+/* A read of q registers at addr must lie inside one block. Returns 0 or an exception. */
+static int check_read(controller_t *c, int fc, int addr, int q)
+{
+    if (q < 1 || q > MODBUS_MAX_READ_REGISTERS)
+        return reject(c, RM_E_LEN, RM_X_VALUE);
+    int ok = fc == 4 ? in_block(addr, q, 0, RM_ST_N)
+                     : in_block(addr, q, RM_INFO_ADDR, RM_INFO_N) ||
+                           in_block(addr, q, RM_CMD_ADDR, RM_CMD_N) ||
+                           in_block(addr, q, RM_ST_ADDR, RM_ST_N);
+    return ok ? 0 : reject(c, RM_E_ADDR, RM_X_ADDRESS);
+}
+
+/* A multi-register write: the command registers or one chunk. */
+static int do_write(controller_t *c, int conn, int addr, int q, const uint8_t *bytes)
+{
+    uint16_t v[MODBUS_MAX_WRITE_REGISTERS];
+    for (int i = 0; i < q; i++)
+        v[i] = (uint16_t)(bytes[2 * i] << 8 | bytes[2 * i + 1]);
+    if (addr == RM_CMD && q >= 2 && q <= RM_CMD_MAXQ)
+        return write_command(c, conn, v, q);
+    if (addr == RM_CHUNK_SEQ && q <= RM_CHUNK_N)
+        return write_chunk(c, conn, v, q);
+    return reject(c, RM_E_ADDR, RM_X_ADDRESS);
+}
+
+/* Serve one complete frame (MBAP already checked). Returns 0, or -1 to close the connection. */
+static int handle_frame(controller_t *c, conn_t *k, const uint8_t *adu, size_t n)
+{
+    int unit = adu[6], fc = adu[7];
+    if (unit != c->o.unit_id && unit != 0 && unit != 0xFF) {
+        c->st.ignored++; /* for another unit behind a gateway: silence, as on a shared RTU bus */
+        return 0;
+    }
+    if (fc == 0 || fc >= 0x80) {
+        /* an exception reply would need FC|0x80, which does not exist: libmodbus 3.1.6 sends a
+         * malformed "01 03 01" for 0x83. Such a peer is not speaking Modbus: close. */
+        c->st.closed_bad++;
+        return -1;
+    }
+    const uint8_t *p = adu + 8;
+    size_t m = n - 8; /* bytes after the function code */
+    int x = 0;
+#define U16(o) ((int)(p[o] << 8 | p[(o) + 1]))
+    switch (fc) {
+    case 0x03:
+    case 0x04:
+        x = m != 4 ? reject(c, RM_E_LEN, RM_X_VALUE) : check_read(c, fc, U16(0), U16(2));
+        break;
+    case 0x06:
+        if (m != 4)
+            x = reject(c, RM_E_LEN, RM_X_VALUE);
+        else if (U16(0) != RM_CMD)
+            x = reject(c, RM_E_ADDR, RM_X_ADDRESS);
+        else
+            x = write_command_single(c, k->id, (uint16_t)U16(2));
+        break;
+    case 0x10: {
+        int q = m >= 5 ? U16(2) : 0;
+        if (m < 5 || q < 1 || q > MODBUS_MAX_WRITE_REGISTERS || p[4] != 2 * q || m != 5 + (size_t)p[4])
+            x = reject(c, RM_E_LEN, RM_X_VALUE);
+        else
+            x = do_write(c, k->id, U16(0), q, p + 5);
+        break;
+    }
+    case 0x17: {
+        int rq = m >= 9 ? U16(2) : 0, wq = m >= 9 ? U16(6) : 0;
+        if (m < 9 || wq < 1 || wq > MODBUS_MAX_WR_WRITE_REGISTERS || rq < 1 ||
+            rq > MODBUS_MAX_WR_READ_REGISTERS || p[8] != 2 * wq || m != 9 + (size_t)p[8])
+            x = reject(c, RM_E_LEN, RM_X_VALUE);
+        else if ((x = check_read(c, 3, U16(0), rq)) == 0)
+            x = do_write(c, k->id, U16(4), wq, p + 9); /* the read sees the state after it */
+        break;
+    }
+    default:
+        x = reject(c, RM_E_ADDR, RM_X_FUNCTION);
+        break;
+    }
+#undef U16
+    c->st.frames++;
+    modbus_set_socket(c->mb, k->fd);
+    int rc;
+    if (x) {
+        rc = modbus_reply_exception(c->mb, adu, (unsigned)x);
+    } else {
+        refresh_map(c);
+        rc = modbus_reply(c->mb, adu, (int)n, c->map);
+    }
+    modbus_set_socket(c->mb, -1);
+    if (rc < 0) { /* the peer does not take replies (send buffer full, reset): drop it */
+        c->st.closed_bad++;
+        return -1;
+    }
+    return 0;
+}
+
+/* Read what the socket has and serve every complete frame. -1: close the connection. */
+static int conn_input(controller_t *c, conn_t *k, double now)
+{
+    for (int round = 0; round < 4; round++) { /* bounded, so one busy peer cannot starve others */
+        ssize_t r = recv(k->fd, k->buf + k->have, sizeof k->buf - k->have, 0);
+        if (r == 0) {
+            c->st.closed_eof++;
+            return -1;
+        }
+        if (r < 0) {
+            if (errno == EINTR)
+                continue;
+            if (errno == EAGAIN || errno == EWOULDBLOCK)
+                return 0;
+            c->st.closed_eof++;
+            return -1;
+        }
+        if (k->have == 0)
+            k->t_frame = now;
+        k->have += (size_t)r;
+        k->t_active = now;
+        while (k->have >= 7) {
+            unsigned proto = (unsigned)(k->buf[2] << 8 | k->buf[3]);
+            unsigned len = (unsigned)(k->buf[4] << 8 | k->buf[5]);
+            if (proto != 0 || len < 2 || len > ADU_MAX - 6) {
+                /* a lying header cannot be re-synchronised on a byte stream: close */
+                c->st.closed_bad++;
+                return -1;
+            }
+            size_t need = 6 + len;
+            if (k->have < need)
+                break;
+            if (handle_frame(c, k, k->buf, need) < 0)
+                return -1;
+            memmove(k->buf, k->buf + need, k->have - need);
+            k->have -= need;
+            k->t_frame = now; /* the next frame, if any, started in this segment */
+        }
+    }
+    return 0;
+}
+
+static void conn_drop(controller_t *c, int i)
+{
+    conn_t *k = &c->conns[i];
+    if (c->owner == k->id)
+        c->owner = -1; /* the upload stays RECEIVING: another connection may resume it */
+    close(k->fd);
+    c->conns[i] = c->conns[--c->nconn];
+}
+
+/* ---- the machine tick --------------------------------------------------------------------- */
+static void machine_tick(controller_t *c, double now)
+{
+    double dt = now - c->t_last;
+    c->t_last = now;
+    if (dt < 0)
+        dt = 0;
+    c->fifo_used = c->o.drain_rate > 0 ? fmax(0, c->fifo_used - c->o.drain_rate * dt) : 0;
+    double tick = c->o.tick_ms / 1000.0;
+    if (now >= c->t_tick) {
+        c->heartbeat++;
+        c->t_tick = fmax(c->t_tick + tick, now);
+    }
+    if (c->state == RM_S_RUNNING) {
+        int rs = runner_advance(&c->run, dt * c->o.speed);
+        c->cur_line = c->run.line;
+        if (rs == RUN_DONE) {
+            c->state = RM_S_DONE;
+        } else if (rs == RUN_PAUSED) {
+            c->state = RM_S_PAUSED; /* M0/M1: RESUME continues after the line */
+        } else if (rs == RUN_ERROR) {
+            c->state = RM_S_ERROR;
+            c->error = RM_E_RUN;
+        }
+    }
+}
+
+int controller_poll(controller_t *c, int timeout_ms)
+{
+    struct pollfd pf[1025];
+    int np = 0;
+    double now = cnc_now();
+    double wait = timeout_ms / 1000.0;
+    wait = fmin(wait, fmax(0, c->t_tick - now));
+    for (int i = 0; i < c->nconn; i++) {
+        conn_t *k = &c->conns[i];
+        double dl = k->have ? k->t_frame + c->o.frame_timeout_ms / 1000.0
+                            : k->t_active + c->o.idle_timeout_ms / 1000.0;
+        wait = fmin(wait, fmax(0, dl - now));
+        pf[np++] = (struct pollfd){.fd = k->fd, .events = POLLIN};
+    }
+    int li = -1;
+    if (c->lfd >= 0) {
+        li = np;
+        pf[np++] = (struct pollfd){.fd = c->lfd, .events = POLLIN};
+    }
+    int rc = poll(pf, (nfds_t)np, (int)ceil(wait * 1000));
+    if (rc < 0 && errno != EINTR)
+        return cnc_error_set(CNC_EIO, "poll: %s", strerror(errno));
+    now = cnc_now();
+    int n0 = c->nconn;
+    /* serve existing connections first (pf[i] matches conns[i] for i < n0) */
+    int *dead = cnc_calloc((size_t)(n0 ? n0 : 1), sizeof *dead);
+    if (!dead)
+        return CNC_ENOMEM;
+    for (int i = 0; i < n0 && rc > 0; i++) {
+        conn_t *k = &c->conns[i];
+        if (pf[i].revents & (POLLIN | POLLHUP | POLLERR))
+            dead[i] = conn_input(c, k, now) < 0;
+    }
+    for (int i = 0; i < n0; i++) {
+        conn_t *k = &c->conns[i];
+        if (dead[i])
+            continue;
+        if (k->have && now - k->t_frame > c->o.frame_timeout_ms / 1000.0) {
+            dead[i] = 1; /* slowloris or a truncated frame: the per-frame deadline */
+            c->st.closed_timeout++;
+        } else if (!k->have && now - k->t_active > c->o.idle_timeout_ms / 1000.0) {
+            dead[i] = 1;
+            c->st.closed_timeout++;
+        }
+    }
+    for (int i = n0 - 1; i >= 0; i--) /* from the end: conn_drop moves the last one into i */
+        if (dead[i])
+            conn_drop(c, i);
+    free(dead);
+    if (li >= 0 && rc > 0 && (pf[li].revents & POLLIN)) {
+        for (int a = 0; a < 64; a++) {
+            int fd = accept(c->lfd, NULL, NULL);
+            if (fd < 0)
+                break;
+            fcntl(fd, F_SETFD, FD_CLOEXEC);
+            controller_adopt(c, fd); /* beyond the cap: accepted and closed at once */
+        }
+    }
+    machine_tick(c, now);
+    return 0;
+}
+
+int controller_run(controller_t *c, volatile sig_atomic_t *stop)
+{
+    while (!*stop)
+        CNC_TRY(controller_poll(c, c->o.tick_ms));
+    return 0;
+}

@@ -1,0 +1,98 @@
+/* regmap.c — CRCs, chunk encoding and names for the register map (regmap.h, docs/modbus.md). */
+#include "regmap.h"
+#include "cnc_error.h"
+
+#include <string.h>
+
+/* Table-driven CRC-32/IEEE, reflected (the zlib/PNG/Ethernet CRC), so any peer can check it
+ * with zlib.crc32 or `crc32` from the shell. The table is built once; building it twice from
+ * two threads writes identical values, so no lock is needed. */
+static uint32_t crc32_tab[256];
+static int crc32_ready;
+
+static void crc32_init(void)
+{
+    for (uint32_t i = 0; i < 256; i++) {
+        uint32_t c = i;
+        for (int k = 0; k < 8; k++)
+            c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
+        crc32_tab[i] = c;
+    }
+    crc32_ready = 1;
+}
+
+uint32_t regmap_crc32(uint32_t crc, const void *data, size_t n)
+{
+    if (!crc32_ready)
+        crc32_init();
+    const uint8_t *p = data;
+    uint32_t c = crc ^ 0xFFFFFFFFu;
+    for (size_t i = 0; i < n; i++)
+        c = crc32_tab[(c ^ p[i]) & 0xFF] ^ (c >> 8);
+    return c ^ 0xFFFFFFFFu;
+}
+
+/* Bitwise CRC-16/MODBUS: chunks are at most 238 bytes, so a table buys nothing measurable. */
+uint16_t regmap_crc16(uint16_t crc, const void *data, size_t n)
+{
+    const uint8_t *p = data;
+    for (size_t i = 0; i < n; i++) {
+        crc ^= p[i];
+        for (int k = 0; k < 8; k++)
+            crc = (crc & 1) ? (uint16_t)((crc >> 1) ^ 0xA001) : (uint16_t)(crc >> 1);
+    }
+    return crc;
+}
+
+uint16_t regmap_chunk_crc(uint16_t seq, uint16_t len, uint16_t flags, const uint8_t *data)
+{
+    uint8_t h[6] = {(uint8_t)(seq >> 8), (uint8_t)seq, (uint8_t)(len >> 8), (uint8_t)len,
+                    (uint8_t)(flags >> 8), (uint8_t)flags};
+    uint16_t c = regmap_crc16(0xFFFF, h, sizeof h);
+    return regmap_crc16(c, data, len);
+}
+
+int regmap_chunk_encode(uint16_t seq, const uint8_t *data, size_t n, int last, uint16_t *regs)
+{
+    CNC_CHECK(n >= 1 && n <= RM_CHUNK_BYTES, CNC_EINVAL, "chunk of %zu bytes (allowed 1..%d)", n,
+              RM_CHUNK_BYTES);
+    CNC_CHECK(seq != 0, CNC_EINVAL, "chunk sequence number 0 is reserved");
+    uint16_t flags = last ? RM_FLAG_LAST : 0;
+    regs[0] = seq;
+    regs[1] = (uint16_t)n;
+    regs[2] = regmap_chunk_crc(seq, (uint16_t)n, flags, data);
+    regs[3] = flags;
+    size_t nr = (n + 1) / 2;
+    for (size_t i = 0; i < nr; i++) {
+        uint16_t hi = data[2 * i];
+        uint16_t lo = 2 * i + 1 < n ? data[2 * i + 1] : 0;
+        regs[4 + i] = (uint16_t)(hi << 8 | lo);
+    }
+    return (int)(4 + nr);
+}
+
+const char *regmap_state_name(int s)
+{
+    static const char *n[] = {"IDLE", "RECEIVING", "LOADED", "RUNNING",
+                              "PAUSED", "DONE", "ERROR", "STOPPED"};
+    return s >= 0 && s < (int)(sizeof n / sizeof n[0]) ? n[s] : "UNKNOWN";
+}
+
+const char *regmap_error_name(int e)
+{
+    static const char *n[] = {
+        "none", "chunk sequence gap", "bad chunk CRC-16", "bad chunk length",
+        "receive buffer full", "program CRC-32 mismatch", "not allowed in this state",
+        "line too long", "byte not allowed in a program", "unknown command or bad argument",
+        "upload owned by another connection", "program too large or empty",
+        "program incomplete at COMMIT", "run-time error", "address not writable",
+        "undefined chunk flags"};
+    return e >= 0 && e < (int)(sizeof n / sizeof n[0]) ? n[e] : "unknown error";
+}
+
+const char *regmap_command_name(int c)
+{
+    static const char *n[] = {"NONE", "BEGIN", "COMMIT", "ABORT", "START",
+                              "PAUSE", "RESUME", "STOP", "CLEAR"};
+    return c >= 0 && c < (int)(sizeof n / sizeof n[0]) ? n[c] : "UNKNOWN";
+}
