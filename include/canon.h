@@ -24,7 +24,8 @@ typedef enum {
     CANON_COMMENT = 0,
     CANON_TRAVERSE,     /* G0 to p[] (XYZ; A, B unchanged) */
     CANON_FEED,         /* G1 to p[] at f */
-    CANON_ARC,          /* G2/G3 in XY: end p[], centre c[], dir +1 ccw (reserved: not produced yet) */
+    CANON_ARC,          /* G2/G3 in XY (G17): end p[], centre c[], dir +1 ccw (G3), -1 cw (G2), at f;
+                         * produced by arc fitting (canon_opts_t.arc_tol_mm > 0) */
     CANON_HOME_Z,       /* G53 G0 Z0: retract to the machine's top */
     CANON_TOOL_CHANGE,  /* tool (index into canon_prog_t.tools) */
     CANON_SPINDLE,      /* s rev/min clockwise, or off when s == 0 */
@@ -55,7 +56,22 @@ typedef struct {
     double tool_tol_mm;  /* radius tolerance when matching tools (default 0.05) */
     double work_zero[3]; /* work zero relative to the stock's top centre, mm */
     double merge_tol_mm; /* collinear merge tolerance (default 1e-4 mm) */
+    double arc_tol_mm;   /* > 0: fit G2/G3 arcs to runs of path points within this distance
+                          * (docs/posts.md "Arc fitting"); 0 (default): straight lines only */
 } canon_opts_t;
+
+/* The tilted work plane of one operation (G68.2 output, docs/posts.md "Tilted-plane output").
+ * The plane's coordinates q are the plan's machine-frame coordinates (mm, relative to the part
+ * centre, after the plan's rotation R): a part point at q in the plane is, with the table at
+ * A = B = 0, at origin + E q in the work frame (E = R^T: its columns are the plane's axes), and
+ * after indexing at d + Rz(phi) q (the DWO output, canon_plan_to_work). */
+typedef struct {
+    int tilted;          /* 1: the table is turned (A, B not both 0) and no manual set-up */
+    double origin[3];    /* the plane's origin in the work frame at A = B = 0: the part centre */
+    double E[9];         /* row-major; the plane's X, Y, Z axes are its columns */
+    double d[3], phi;    /* the origin after indexing, and the residual turn about the tool */
+    double ab[2];        /* the table angles, degrees */
+} canon_plane_t;
 
 typedef struct {
     int n, cap;
@@ -70,6 +86,8 @@ typedef struct {
     double stock_mm[3];     /* stock size */
     double part_centre[3];  /* the part centre in the work frame at A = B = 0, mm */
     double index_z;         /* index clearance height (work frame) */
+    canon_plane_t *planes;  /* n_ops: the tilted plane of each operation (owned) */
+    int n_arcs;             /* G2/G3 moves produced by arc fitting */
 } canon_prog_t;
 
 void canon_opts_default(canon_opts_t *o);
@@ -93,7 +111,23 @@ double canon_rapid_height(const plan_t *plan, const machfile_t *mach, const doub
 void canon_plan_to_work(const plan_t *plan, const machfile_t *mach, const double work_zero[3],
                         double a_deg, double b_deg, double phi, const double q[3], double w[3]);
 
-/* The motion as rs274 prints it, one line per move "TRAVERSE|FEED x y z a b", in mm or inches:
+/* Work-frame point w (after indexing) in the plane's coordinates: q = Rz(-phi) (w - d). */
+void canon_work_to_plane(const canon_plane_t *pl, const double w[3], double q[3]);
+
+/* Fit arcs to a 2-D polyline xy[0..n) (n points): a greedy left-to-right cover by runs of at
+ * least 3 points that lie on one circle, such that every point of every original segment is
+ * within tol of the arc (radial error plus the chord's sagitta), sweeping less than 350 deg with
+ * a radius of at most 5000 mm. seg[k] describes the motion from the k-th kept point to the next:
+ * end index into xy, and for an arc its centre and dir (+1 ccw, -1 cw; 0: a line); seg needs
+ * room for n-1 entries. Returns the number of segments (<= n-1). */
+typedef struct {
+    int end, dir;
+    double c[2];
+} canon_seg_t;
+int canon_fit_arcs(const double *xy, int n, double tol, canon_seg_t *seg);
+
+/* The motion as rs274 prints it, one line per move "TRAVERSE|FEED x y z a b" or
+ * "ARC x y z a b cx cy dir" (centre as the controller reads it), in mm or inches:
  * canned cycles expanded the way LinuxCNC does and G53 moves given relative to the tool length
  * offset (rs274 prints tool-tip positions). Cycle pecks are derived from R, Q and Z rounded to
  * `dec` decimals (what the controller reads; dec < 0: unrounded). For the acceptance tests. */

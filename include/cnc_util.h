@@ -61,6 +61,11 @@ double cnc_rng_uniform(cnc_rng_t *r);           /* [0, 1) with 53 random bits */
 double cnc_rng_range(cnc_rng_t *r, double lo, double hi);
 int cnc_rng_int(cnc_rng_t *r, int lo, int hi);  /* inclusive range */
 
+/* ---- checksums ------------------------------------------------------------------------ */
+/* CRC-32 (IEEE 802.3, as zlib.crc32 and `cksum -o3`): start with crc = 0, feed the bytes in any
+ * number of calls. Used by checkpoints and the Modbus upload. */
+uint32_t cnc_crc32(uint32_t crc, const void *data, size_t n);
+
 /* ---- numbers --------------------------------------------------------------------------- */
 /* Parse a whole string as a finite double / int; CNC_EINVAL naming `what` otherwise. */
 int cnc_parse_double(const char *s, const char *what, double *out);

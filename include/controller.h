@@ -19,6 +19,8 @@
 #include <stdint.h>
 #include "regmap.h"
 
+typedef struct controller controller_t;
+
 typedef struct {
     const char *listen;       /* "127.0.0.1:1502", "[::1]:1502", "::1:1502"; port 0 = any free
                                  port (see controller_port); NULL: no listener */
@@ -34,9 +36,11 @@ typedef struct {
     double rapid_mm_min;      /* G0 rate for the timing model: 5000 mm/min */
     double rotary_deg_min;    /* A/B rate for the timing model: 3600 deg/min */
     int tick_ms;              /* status tick (HEARTBEAT, run progress): 20 */
+    /* Called after every change of STATE (from -> to), e.g. RECEIVING -> LOADED at COMMIT,
+     * LOADED -> RUNNING at START; the program is then readable with controller_program. */
+    void (*on_state)(void *ctx, controller_t *c, int from, int to);
+    void *ctx;
 } controller_opts_t;
-
-typedef struct controller controller_t;
 
 typedef struct {
     long long accepted, refused, closed_eof, closed_bad, closed_timeout, frames, rejects, ignored;
@@ -59,6 +63,8 @@ int controller_run(controller_t *c, volatile sig_atomic_t *stop);
 void controller_status(const controller_t *c, uint16_t out[RM_ST_N]);
 /* The program accepted so far (after COMMIT: the loaded program), n bytes. */
 const uint8_t *controller_program(const controller_t *c, size_t *n);
+/* The run-time error message when STATE is ERROR with RM_E_RUN ("" otherwise). */
+const char *controller_error_text(const controller_t *c);
 /* Open connections now. */
 int controller_connections(const controller_t *c);
 void controller_stats(const controller_t *c, controller_stats_t *s);

@@ -28,7 +28,7 @@ typedef enum {
     GC_FEED,         /* G1 (and canned-cycle feeds) at f */
     GC_ARC,          /* G2/G3 at f: centre c[], turns (signed: + counter-clockwise), plane */
     GC_DWELL,        /* G4 / G82: s seconds */
-    GC_TOOL_CHANGE,  /* M6: tool = the selected T number */
+    GC_TOOL_CHANGE,  /* M6: tool = the selected T number; dir 1: a manual change "(LOAD T5 ...)" */
     GC_SPINDLE,      /* M3/M4/M5: dir +1 cw, -1 ccw, 0 off; s rev/min */
     GC_COOLANT,      /* M8 (dir 1) / M9 (dir 0) */
     GC_STOP,         /* M0 / M1 (dir 1: optional) */
@@ -81,6 +81,10 @@ typedef struct {
     const char *allow;     /* codes downgraded from errors to ignored-with-a-warning, e.g.
                               "M7,G64" (comma-separated, NULL: none) */
     long max_size;         /* bytes (0: GCODE_MAX_FILE) */
+    int rs274;             /* reproduce the standalone rs274's position resync after M6: the
+                              line after a tool change starts from the last printed position,
+                              losing a G43 given on the M6 line (saicanon reports the position
+                              without the new offset). Off: the physical machine's behaviour */
 } gcode_opts_t;
 
 typedef struct {

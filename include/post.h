@@ -49,7 +49,12 @@ typedef struct {
     char home_z[POST_TXT];     /* retract to the machine top, e.g. "G53 G0 Z0" */
     char tool_change[POST_TXT];/* template: {T} tool number, e.g. "T{T} M6" */
     char program_end[16];      /* "M2" or "M30" */
-    char rotation[16];         /* "dwo" (transformed XYZ + G0 A B) or "none" */
+    char rotation[16];         /* "dwo" (transformed XYZ + G0 A B), "tilted-plane" (G0 A B, then
+                                * G68.2-style plane, XYZ in the plane) or "none" */
+    char euler[8];             /* the plane's Euler convention: "ZXZ" (Fanuc G68.2) or "ZYZ" */
+    char tilted_plane[POST_TXT];     /* template with {X} {Y} {Z} {I} {J} {K}, "" = none */
+    char tilted_plane_on[POST_TXT];  /* after the plane, e.g. "G53.1" ('|' separates lines) */
+    char tilted_plane_off[POST_TXT]; /* cancel, e.g. "G69" */
 } post_dialect_t;
 
 /* The dialect named `name`: a path if it contains '/' or ends in ".post", else
@@ -57,6 +62,16 @@ typedef struct {
 int post_dialect_find(const char *name, const char *dirs, post_dialect_t *d);
 int post_dialect_parse(const char *text, const char *fname, post_dialect_t *d);
 int post_dialect_read(const char *path, post_dialect_t *d);
+
+/* Choose the rotation strategy ("dwo" or "tilted-plane", --rotation-strategy). CNC_EINVAL, with
+ * a message naming the post, when it drives no rotary axes or has no tilted-plane template. */
+int post_dialect_set_rotation(post_dialect_t *d, const char *strategy);
+
+/* Euler angles (degrees) of the rotation E (row-major, columns = the plane's axes) in convention
+ * conv ("ZXZ": E = Rz(I)·Rx(J)·Rz(K), each about the rotated axes; "ZYZ": Rz·Ry·Rz), with
+ * I, K in (-180, 180], J in [-180, 180]: of the two equivalent triples the one with the smaller
+ * |I| + |K| (K = 0 when J is 0 or 180). CNC_EINVAL for another conv. */
+int post_euler_angles(const double E[9], const char *conv, double deg[3]);
 
 typedef struct {
     const char *plan_path;

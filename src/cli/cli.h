@@ -14,6 +14,9 @@ int cmd_plan(int argc, char **argv);
 int cmd_train(int argc, char **argv);
 int cmd_voxel(int argc, char **argv);
 int cmd_post(int argc, char **argv);
+int cmd_sim(int argc, char **argv);
+int cmd_controller(int argc, char **argv);
+int cmd_stream(int argc, char **argv);
 
 /* The post folders (--post-dir, $CNCNET_POSTS, ./posts, posts/ beside the binary), ':'-separated,
  * and the first readable DIR/name among them (1 if found). Shared by post and plan. */

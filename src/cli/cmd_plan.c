@@ -47,6 +47,10 @@ static const char *help =
     "  --post NAME     also write NAME.nc and NAME.tbl with this dialect (default linuxcnc;\n"
     "                  see cncnet post --help)\n"
     "  --no-post       do not write G-code\n"
+    "  --stream HOST:PORT  upload NAME.nc to a Modbus controller and start it (cncnet stream;\n"
+    "                  [::1]:1502 for IPv6); its exit status becomes plan's\n"
+    "  --manual-setup  passed to the post: a rotation the machine cannot index to becomes an M0\n"
+    "                  set-up stop instead of an error\n"
     "  --model CKPT    fine-tune a pretrained model (cncnet train) instead of starting from\n"
     "                  scratch; its grid (and, with --tools, its tool set) must match; without\n"
     "                  --tools the plan uses its normalised tool set and no G-code is written\n"
@@ -65,7 +69,9 @@ static const char *help =
     "  --quiet         no progress output\n\n"
     "Progress goes to stderr: a live line on a terminal, a line every 10 s otherwise. SIGINT\n"
     "(Ctrl-C) stops training and writes the best plan so far (exit status 130).\n"
-    "exit status: 0 done, 2 bad part or option, 3 I/O failure, 130 interrupted.\n";
+    "exit status: 0 done, 1 everything written but the G-code (the post refused the plan,\n"
+    "e.g. a rotation the machine cannot reach), 2 bad part or option, 3 I/O failure,\n"
+    "130 interrupted.\n";
 
 static volatile sig_atomic_t stop_flag;
 
@@ -187,7 +193,8 @@ int cmd_plan(int argc, char **argv)
     int quiet = 0, no_drill = 0, no_rot = 0, gumbel = 0;
     const char *losses = NULL, *steps = NULL, *model_path = NULL, *tools_path = NULL;
     const char *post_name = "linuxcnc";
-    int no_post = 0, paper_tools = 0;
+    int no_post = 0, paper_tools = 0, manual_setup = 0;
+    const char *stream_to = NULL;
     mesh_read_opts_t ro;
     mesh_read_opts_default(&ro);
     for (int i = 1; i < argc; i++) {
@@ -255,6 +262,13 @@ int cmd_plan(int argc, char **argv)
             post_name = v;
         } else if (!strcmp(a, "--no-post")) {
             no_post = 1;
+        } else if (!strcmp(a, "--stream")) {
+            VAL();
+            stream_to = v;
+            if (!strrchr(v, ':') || strrchr(v, ':') == v || !strrchr(v, ':')[1])
+                return cli_usage("plan", "--stream '%s' must be HOST:PORT", v);
+        } else if (!strcmp(a, "--manual-setup")) {
+            manual_setup = 1;
         } else if (!strcmp(a, "--paper-tools")) {
             paper_tools = 1;
         } else if (!strcmp(a, "--model")) {
@@ -315,6 +329,7 @@ int cmd_plan(int argc, char **argv)
 
     mesh_t part = {0}, unit = {0}, result = {0};
     plan_t best = {0};
+    int post_failed = 0, exit_status = 0;
     model_t *m = NULL;
     model_target_t *t = NULL;
     FILE *curve = NULL;
@@ -455,17 +470,39 @@ int cmd_plan(int argc, char **argv)
             pargv[pc++] = "--tools";
             pargv[pc++] = (char *)tools_path;
         }
+        if (manual_setup)
+            pargv[pc++] = "--manual-setup";
         pargv[pc++] = "-o";
         pargv[pc++] = p_nc;
         pargv[pc++] = "--quiet";
         pargv[pc] = NULL;
         int prc = cmd_post(pc, pargv);
-        if (prc != 0) {
-            rc = cnc_error_set(prc == 2 ? CNC_EINVAL : CNC_EIO,
-                               "%s: the plan, mesh and report are written, but not the G-code "
-                               "(see the message above; --no-post skips it)", p_plan);
+        if (prc != 0) { /* a finding about the plan (e.g. a rotation the machine cannot
+                         * index to), not a failure of the run: everything else is written */
+            fprintf(stderr, "cncnet plan: %s: the plan, mesh and report are written, but not the "
+                            "G-code (see the message above; --manual-setup turns unreachable "
+                            "rotations into set-up stops, --no-post skips the G-code)\n", p_plan);
+            post_failed = 1;
+        }
+    }
+    if (stream_to && !no_post && !post_failed) { /* send the program to a controller */
+        char p_nc[4096], host[256], port[16];
+        snprintf(p_nc, sizeof p_nc, "%s/%s.nc", dir, stem);
+        const char *colon = strrchr(stream_to, ':');
+        size_t hl = colon ? (size_t)(colon - stream_to) : 0;
+        if (!colon || hl == 0 || hl >= sizeof host || strlen(colon + 1) >= sizeof port) {
+            rc = cnc_error_set(CNC_EINVAL, "--stream '%s' must be HOST:PORT", stream_to);
             goto done;
         }
+        if (stream_to[0] == '[' && hl >= 2 && stream_to[hl - 1] == ']') /* [::1]:1502 */
+            snprintf(host, sizeof host, "%.*s", (int)(hl - 2), stream_to + 1);
+        else
+            snprintf(host, sizeof host, "%.*s", (int)hl, stream_to);
+        snprintf(port, sizeof port, "%s", colon + 1);
+        char *sargv[] = {"stream", p_nc, "--host", host, "--port", port, "--start", NULL};
+        int src = cmd_stream(7, sargv);
+        if (src != 0 && exit_status == 0)
+            exit_status = src;
     }
     if (!quiet)
         printf("%s: %d ops after %ld iterations (%.0f s): iou %.4f f1 %.4f cd %.4f nc %.4f -> %s\n",
@@ -474,6 +511,8 @@ int cmd_plan(int argc, char **argv)
         fprintf(stderr, "cncnet plan: interrupted; the best plan so far is written\n");
         rc = CNC_EINTR;
     }
+    if (post_failed && rc == 0)
+        exit_status = 1;
 done:
     if (curve)
         fclose(curve);
@@ -485,5 +524,5 @@ done:
     mesh_free(&result);
     if (rc == CNC_EINTR)
         return 130;
-    return rc < 0 ? cli_fail("plan", rc) : 0;
+    return rc < 0 ? cli_fail("plan", rc) : exit_status;
 }

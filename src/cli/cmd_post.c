@@ -42,6 +42,15 @@ static const char *help =
     "                        (default 0.05)\n"
     "  --work-zero X,Y,Z     the work zero (G54) relative to the stock's top centre, mm\n"
     "                        (default 0,0,0)\n"
+    "  --rotation-strategy S dwo: XYZ transformed into the machine frame after indexing (the\n"
+    "                        default of most posts; the only one for linuxcnc, which has no\n"
+    "                        G68.2); tilted-plane: index, then declare the operation's plane\n"
+    "                        (G68.2 .. / G53.1 on fanuc, G268 on haas) and write XYZ in it,\n"
+    "                        G69 before the next index, tool change or the end. Default: the\n"
+    "                        post's `rotation` key (fanuc: tilted-plane)\n"
+    "  --arc-tolerance MM    fit G2/G3 arcs (XY plane, I J centre) to runs of path points that\n"
+    "                        stay within MM of the original segments (default 0: lines only;\n"
+    "                        0.01 is a good value). Only for posts with `arcs 1`\n"
     "  --motion FILE         also write the motion as LinuxCNC's rs274 would print it (tests)\n"
     "  --quiet               print nothing on success\n\n"
     "exit status: 0 written, 2 bad plan, tool, machine, post file or option (no file written),\n"
@@ -102,7 +111,8 @@ static int parse_triple(const char *v, double out[3])
 int cmd_post(int argc, char **argv)
 {
     const char *plan_path = NULL, *out = NULL, *post_name = "linuxcnc", *mach_path = NULL,
-               *tools_path = NULL, *tbl = NULL, *motion = NULL, *dir_opt = NULL;
+               *tools_path = NULL, *tbl = NULL, *motion = NULL, *dir_opt = NULL,
+               *strategy = NULL;
     int inch = 0, quiet = 0, tbl_inch = -1;
     canon_opts_t opt;
     canon_opts_default(&opt);
@@ -158,6 +168,19 @@ int cmd_post(int argc, char **argv)
             VAL();
             if (parse_triple(v, opt.work_zero) < 0)
                 return cli_usage("post", "--work-zero needs X,Y,Z in mm, not '%s'", v);
+        } else if (!strcmp(a, "--rotation-strategy")) {
+            VAL();
+            if (strcmp(v, "dwo") && strcmp(v, "tilted-plane"))
+                return cli_usage("post", "--rotation-strategy must be dwo or tilted-plane, not '%s'",
+                                 v);
+            strategy = v;
+        } else if (!strcmp(a, "--arc-tolerance")) {
+            VAL();
+            int rc = cnc_parse_double(v, "--arc-tolerance", &opt.arc_tol_mm);
+            if (rc < 0)
+                return cli_fail("post", rc);
+            if (!(opt.arc_tol_mm >= 0 && opt.arc_tol_mm <= 10))
+                return cli_usage("post", "--arc-tolerance must be in 0..10 mm, not '%s'", v);
         } else if (!strcmp(a, "--keep-order")) {
             opt.keep_order = 1;
         } else if (!strcmp(a, "--manual-setup")) {
@@ -196,6 +219,11 @@ int cmd_post(int argc, char **argv)
     int rc = post_dialect_find(post_name, dirs, &d);
     if (rc < 0)
         return cli_fail("post", rc);
+    if (strategy && (rc = post_dialect_set_rotation(&d, strategy)) < 0)
+        return cli_usage("post", "--rotation-strategy: %s", cnc_last_error());
+    if (opt.arc_tol_mm > 0 && !d.arcs)
+        return cli_usage("post", "--arc-tolerance: post %s takes no arcs (arcs 0 in %s)", d.name,
+                         d.path);
     machfile_t mach;
     if (mach_path)
         rc = machfile_read(mach_path, &mach);
@@ -258,6 +286,8 @@ int cmd_post(int argc, char **argv)
                prog.n_ops, prog.index_out, prog.index_plan, prog.tc_out, prog.tc_plan);
         if (prog.n_setup_stops)
             printf("; manual set-up stops %d", prog.n_setup_stops);
+        if (prog.n_arcs)
+            printf("; arcs %d", prog.n_arcs);
         printf("; estimated cycle time %.2f min\n", prog.cycle_s / 60);
     }
     post_buf_free(&buf);

@@ -172,6 +172,11 @@ int controller_port(const controller_t *c)
     return c->port;
 }
 
+const char *controller_error_text(const controller_t *c)
+{
+    return c->state == RM_S_ERROR && c->error == RM_E_RUN ? c->run.err : "";
+}
+
 int controller_connections(const controller_t *c)
 {
     return c->nconn;
@@ -531,6 +536,7 @@ static int handle_frame(controller_t *c, conn_t *k, const uint8_t *adu, size_t n
     }
     const uint8_t *p = adu + 8;
     size_t m = n - 8; /* bytes after the function code */
+    int state0 = c->state;
     int x = 0;
 #define U16(o) ((int)(p[o] << 8 | p[(o) + 1]))
     switch (fc) {
@@ -578,6 +584,8 @@ static int handle_frame(controller_t *c, conn_t *k, const uint8_t *adu, size_t n
         rc = modbus_reply(c->mb, adu, (int)n, c->map);
     }
     modbus_set_socket(c->mb, -1);
+    if (c->state != state0 && c->o.on_state)
+        c->o.on_state(c->o.ctx, c, state0, c->state);
     if (rc < 0) { /* the peer does not take replies (send buffer full, reset): drop it */
         c->st.closed_bad++;
         return -1;
@@ -649,6 +657,7 @@ static void machine_tick(controller_t *c, double now)
         c->heartbeat++;
         c->t_tick = fmax(c->t_tick + tick, now);
     }
+    int state0 = c->state;
     if (c->state == RM_S_RUNNING) {
         int rs = runner_advance(&c->run, dt * c->o.speed);
         c->cur_line = c->run.line;
@@ -661,6 +670,8 @@ static void machine_tick(controller_t *c, double now)
             c->error = RM_E_RUN;
         }
     }
+    if (c->state != state0 && c->o.on_state)
+        c->o.on_state(c->o.ctx, c, state0, c->state);
 }
 
 int controller_poll(controller_t *c, int timeout_ms)

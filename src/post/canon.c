@@ -23,6 +23,7 @@ void canon_free(canon_prog_t *prog)
     for (int i = 0; i < prog->n; i++)
         free(prog->m[i].text);
     free(prog->m);
+    free(prog->planes);
     memset(prog, 0, sizeof *prog);
 }
 
@@ -108,6 +109,111 @@ void canon_plan_to_work(const plan_t *plan, const machfile_t *mach, const double
     w[0] = c * q[0] - s * q[1] + d[0];
     w[1] = s * q[0] + c * q[1] + d[1];
     w[2] = q[2] + d[2];
+}
+
+void canon_work_to_plane(const canon_plane_t *pl, const double w[3], double q[3])
+{
+    /* The inverse of w = Rz(phi) q + d (canon_plan_to_work): a rigid map, so rapid heights,
+     * arcs and canned-cycle planes keep their meaning in the plane's coordinates. */
+    const double c = cos(pl->phi), s = sin(pl->phi);
+    const double v[3] = {w[0] - pl->d[0], w[1] - pl->d[1], w[2] - pl->d[2]};
+    q[0] = c * v[0] + s * v[1];
+    q[1] = -s * v[0] + c * v[1];
+    q[2] = v[2];
+}
+
+/* The tilted plane of an operation: origin c0 (the part centre: the plan rotates the part about
+ * it, machining-model.md), axes E = R^T, and where the table puts the origin. */
+static void plane_setup(const plan_t *plan, const machfile_t *m, const double wz[3],
+                        const double R[9], const double ab[2], double phi, int setup,
+                        canon_plane_t *pl)
+{
+    double P[3], Rt[9], zero[3] = {0, 0, 0};
+    memset(pl, 0, sizeof *pl);
+    frame_setup(plan, m, wz, pl->origin, P);
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            pl->E[3 * i + j] = R[3 * j + i];
+    machfile_table_rotation(m, ab[0], ab[1], Rt);
+    place(Rt, pl->origin, P, zero, pl->d);
+    pl->phi = phi;
+    pl->ab[0] = ab[0], pl->ab[1] = ab[1];
+    /* A manual set-up has no table angles the controller knows of: those ops stay DWO. */
+    pl->tilted = !setup && (fabs(ab[0]) > 1e-9 || fabs(ab[1]) > 1e-9 || fabs(phi) > 1e-12);
+}
+
+/* ---- arc fitting ----------------------------------------------------------------------- */
+
+/* The circle through a, b, c; 0 when they are (nearly) collinear. dir: +1 when a → b → c turns
+ * counter-clockwise. */
+static int circle3(const double *a, const double *b, const double *c, double o[2], double *r,
+                   int *dir)
+{
+    const double bx = b[0] - a[0], by = b[1] - a[1], cx = c[0] - a[0], cy = c[1] - a[1];
+    const double den = 2 * (bx * cy - by * cx);
+    const double b2 = bx * bx + by * by, c2 = cx * cx + cy * cy;
+    if (fabs(den) <= 1e-12 * (b2 + c2))
+        return 0;
+    const double ux = (cy * b2 - by * c2) / den, uy = (bx * c2 - cx * b2) / den;
+    o[0] = a[0] + ux, o[1] = a[1] + uy;
+    *r = hypot(ux, uy);
+    *dir = den > 0 ? 1 : -1;
+    return 1;
+}
+
+#define ARC_MAX_R 5000.0              /* mm: beyond this a run is as good as straight */
+#define ARC_MAX_SWEEP (350.0 / DEG)   /* keeps IJK arcs clear of the full-circle ambiguity */
+
+/* Does one arc from point i to point j (through the circle of i, the middle point and j) stay
+ * within tol of every segment between them? */
+static int arc_run_ok(const double *xy, int i, int j, double tol, double c[2], int *dir)
+{
+    double r;
+    const int mid = (i + j) / 2;
+    if (!circle3(xy + 2 * i, xy + 2 * mid, xy + 2 * j, c, &r, dir) || r > ARC_MAX_R)
+        return 0;
+    double sweep = 0, e_prev = 0; /* point i is on the circle by construction */
+    for (int k = i + 1; k <= j; k++) {
+        const double ux = xy[2 * (k - 1)] - c[0], uy = xy[2 * (k - 1) + 1] - c[1];
+        const double vx = xy[2 * k] - c[0], vy = xy[2 * k + 1] - c[1];
+        const double e = fabs(hypot(vx, vy) - r);
+        /* the turn from k-1 to k, counted in the arc's direction: must go forward, < 180° */
+        const double dth = *dir * atan2(ux * vy - uy * vx, ux * vx + uy * vy);
+        if (!(dth > 0))
+            return 0;
+        /* A chord point is at most the larger end error plus the sagitta r(1 − cos(dθ/2)) from
+         * the arc, and its angle lies inside the arc's: the whole segment is within tol. */
+        if (fmax(e, e_prev) + r * (1 - cos(0.5 * dth)) > tol)
+            return 0;
+        sweep += dth;
+        e_prev = e;
+    }
+    return sweep < ARC_MAX_SWEEP;
+}
+
+int canon_fit_arcs(const double *xy, int n, double tol, canon_seg_t *seg)
+{
+    int ns = 0, i = 0;
+    while (i < n - 1) {
+        int best = -1, bdir = 0;
+        double bc[2] = {0, 0};
+        /* Greedy: grow the run while one arc still fits (O(L²) for a run of L points). */
+        for (int j = i + 2; j < n; j++) {
+            double c[2];
+            int dir;
+            if (!arc_run_ok(xy, i, j, tol, c, &dir))
+                break;
+            best = j, bdir = dir, bc[0] = c[0], bc[1] = c[1];
+        }
+        if (best < 0) {
+            seg[ns++] = (canon_seg_t){.end = i + 1, .dir = 0};
+            i++;
+        } else {
+            seg[ns++] = (canon_seg_t){.end = best, .dir = bdir, .c = {bc[0], bc[1]}};
+            i = best;
+        }
+    }
+    return ns;
 }
 
 /* ---- the stream ------------------------------------------------------------------------ */
@@ -329,7 +435,7 @@ static int retract_to(em_t *e, double z)
 }
 
 static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
-                   const opinfo_t *o, double *scratch)
+                   const opinfo_t *o, double *scratch, canon_seg_t *seg)
 {
     const machine_op_t *op = &plan->ops[o->op];
     const tool_t *t = &e->p->tools[o->tool];
@@ -350,8 +456,17 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
     double q0[3] = {0, 0, op->depth * mm}, w0[3];
     canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q0, w0);
     const double zc = w0[2];
-    if (op->type == MACHINE_OP_MILL)
+    int ns = 0;
+    if (op->type == MACHINE_OP_MILL) {
         n = merge_collinear(scratch, n, opt->merge_tol_mm);
+        /* Arcs (G2/G3) replace runs of the merged points when they stay within the tolerance;
+         * the collinear merge comes first, so straight runs stay single lines. */
+        if (opt->arc_tol_mm > 0)
+            ns = canon_fit_arcs(scratch, n, opt->arc_tol_mm, seg);
+        else
+            for (ns = 0; ns < n - 1; ns++)
+                seg[ns] = (canon_seg_t){.end = ns + 1, .dir = 0};
+    }
     char buf[160];
     snprintf(buf, sizeof buf, "OP %d %s T%d D%.3f Z%.3f A%.3f B%.3f", o->op,
              op->type == MACHINE_OP_MILL ? "MILL" : "DRILL", t->number, t->diameter, zc,
@@ -379,8 +494,17 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], e->st[2], 0));
         CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], zr, 0));
         CNC_TRY(move_to(e, CANON_FEED, o->op, scratch[0], scratch[1], z, t->plunge));
-        for (int i = 1; i < n; i++)
-            CNC_TRY(move_to(e, CANON_FEED, o->op, scratch[2 * i], scratch[2 * i + 1], z, t->feed));
+        for (int i = 0; i < ns; i++) {
+            const int j = seg[i].end;
+            CNC_TRY(move_to(e, seg[i].dir ? CANON_ARC : CANON_FEED, o->op, scratch[2 * j],
+                            scratch[2 * j + 1], z, t->feed));
+            if (seg[i].dir) {
+                canon_move_t *m = &e->p->m[e->p->n - 1];
+                m->c[0] = seg[i].c[0], m->c[1] = seg[i].c[1];
+                m->dir = seg[i].dir;
+                e->p->n_arcs++;
+            }
+        }
         CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, e->st[0], e->st[1], zr, 0));
     }
     return 0;
@@ -398,6 +522,16 @@ static double estimate_time(const canon_prog_t *p, const machfile_t *m)
         case CANON_TRAVERSE:
         case CANON_HOME_Z: t += d / m->rapid_xyz * 60; break;
         case CANON_FEED: t += d / mv->f * 60; break;
+        case CANON_ARC: {
+            /* length r·sweep, the sweep counted from the start in the arc's direction */
+            const double ux = pos[0] - mv->c[0], uy = pos[1] - mv->c[1];
+            const double vx = mv->p[0] - mv->c[0], vy = mv->p[1] - mv->c[1];
+            double sw = mv->dir * atan2(ux * vy - uy * vx, ux * vx + uy * vy);
+            if (sw <= 0)
+                sw += 2 * M_PI;
+            t += hypot(ux, uy) * sw / mv->f * 60;
+            break;
+        }
         case CANON_INDEX:
             t += fmax(fabs(mv->p[3] - pos[3]), fabs(mv->p[4] - pos[4])) / m->rapid_ab * 60 +
                  m->index_s;
@@ -436,8 +570,10 @@ int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mac
     for (int i = 0; i < n; i++)
         maxpath = plan->ops[i].n_path > maxpath ? plan->ops[i].n_path : maxpath;
     double *scratch = cnc_calloc((size_t)maxpath, 2 * sizeof *scratch);
+    canon_seg_t *seg = cnc_calloc((size_t)maxpath, sizeof *seg);
+    prog->planes = cnc_calloc((size_t)n, sizeof *prog->planes);
     int rc = 0;
-    if (!oi || !ord || !scratch) {
+    if (!oi || !ord || !scratch || !seg || !prog->planes) {
         rc = CNC_ENOMEM;
         goto done;
     }
@@ -482,6 +618,8 @@ int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mac
             oi[i].setup = 1;
         }
         rc = 0;
+        plane_setup(plan, mach, opt->work_zero, op->R, oi[i].ab, oi[i].phi, oi[i].setup,
+                    &prog->planes[i]);
         oi[i].group = -1;
         for (int j = 0; j < i; j++)
             if (same_ab(oi[j].ab, oi[i].ab) && oi[j].setup == oi[i].setup) {
@@ -552,7 +690,7 @@ int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mac
                 }
             }
         }
-        rc = emit_op(&e, plan, mach, opt, o, scratch);
+        rc = emit_op(&e, plan, mach, opt, o, scratch, seg);
     }
     if (rc < 0)
         goto done;
@@ -581,6 +719,7 @@ done:
     free(oi);
     free(ord);
     free(scratch);
+    free(seg);
     if (rc < 0)
         canon_free(prog);
     return rc < 0 ? rc : 0;
@@ -627,6 +766,17 @@ int canon_write_motion(FILE *f, const canon_prog_t *prog, int inch, int dec)
             home = 1;
             CNC_TRY(motion_line(f, "TRAVERSE", s, k));
             break;
+        case CANON_ARC: {
+            /* The controller's centre is the printed start plus the printed I, J. */
+            const double cx = as_printed(s[0], k, dec) + as_printed(m->c[0] - s[0], k, dec);
+            const double cy = as_printed(s[1], k, dec) + as_printed(m->c[1] - s[1], k, dec);
+            s[0] = m->p[0], s[1] = m->p[1], s[2] = m->p[2];
+            home = 0;
+            if (fprintf(f, "ARC %.6f %.6f %.6f %.6f %.6f %.6f %.6f %d\n", s[0] * k, s[1] * k,
+                        s[2] * k, s[3], s[4], cx * k, cy * k, m->dir) < 0)
+                return cnc_error_set(CNC_EIO, "cannot write the motion file");
+            break;
+        }
         case CANON_TOOL_CHANGE:
             tl = prog->tools[m->tool].length;
             if (home)

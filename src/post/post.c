@@ -82,6 +82,10 @@ static const struct {
     S("tool_change", tool_change),
     S("program_end", program_end),
     S("rotation", rotation),
+    S("euler", euler),
+    S("tilted_plane", tilted_plane),
+    S("tilted_plane_on", tilted_plane_on),
+    S("tilted_plane_off", tilted_plane_off),
 #undef I
 #undef B
 #undef S
@@ -103,6 +107,8 @@ static void dialect_default(post_dialect_t *d)
     snprintf(d->tool_change, sizeof d->tool_change, "T{T} M6");
     snprintf(d->program_end, sizeof d->program_end, "M30");
     snprintf(d->rotation, sizeof d->rotation, "dwo");
+    snprintf(d->euler, sizeof d->euler, "ZXZ");
+    snprintf(d->tilted_plane_off, sizeof d->tilted_plane_off, "G69");
 }
 
 int post_dialect_parse(const char *text, const char *fname, post_dialect_t *d)
@@ -158,13 +164,79 @@ int post_dialect_parse(const char *text, const char *fname, post_dialect_t *d)
     }
     if (!d->name[0])
         return cnc_error_set(CNC_EFORMAT, "%s: missing key 'name'", fname);
-    if (strcmp(d->rotation, "dwo") && strcmp(d->rotation, "none"))
-        return cnc_error_set(CNC_EFORMAT, "%s: rotation: '%s' is not dwo or none", fname,
-                             d->rotation);
+    if (strcmp(d->rotation, "dwo") && strcmp(d->rotation, "tilted-plane") &&
+        strcmp(d->rotation, "none"))
+        return cnc_error_set(CNC_EFORMAT, "%s: rotation: '%s' is not dwo, tilted-plane or none",
+                             fname, d->rotation);
     if (!strcmp(d->rotation, "none"))
         d->rotary = 0;
+    if (strcmp(d->euler, "ZXZ") && strcmp(d->euler, "ZYZ"))
+        return cnc_error_set(CNC_EFORMAT, "%s: euler: '%s' is not ZXZ or ZYZ", fname, d->euler);
+    if (d->tilted_plane[0])
+        for (const char *w = "XYZIJK"; *w; w++) {
+            char tag[4] = {'{', *w, '}', 0};
+            if (!strstr(d->tilted_plane, tag))
+                return cnc_error_set(CNC_EFORMAT, "%s: tilted_plane: the template must contain "
+                                                  "{X} {Y} {Z} {I} {J} {K} (no %s)", fname, tag);
+        }
+    if (!strcmp(d->rotation, "tilted-plane")) {
+        int rc = post_dialect_set_rotation(d, "tilted-plane");
+        if (rc < 0)
+            return cnc_error_set(CNC_EFORMAT, "%s: rotation: %s", fname, cnc_last_error());
+    }
     if (!strstr(d->tool_change, "{T}"))
         return cnc_error_set(CNC_EFORMAT, "%s: tool_change: the template must contain {T}", fname);
+    return 0;
+}
+
+int post_dialect_set_rotation(post_dialect_t *d, const char *strategy)
+{
+    if (strcmp(strategy, "dwo") && strcmp(strategy, "tilted-plane"))
+        return cnc_error_set(CNC_EINVAL, "rotation strategy must be dwo or tilted-plane, not '%s'",
+                             strategy);
+    if (!d->rotary)
+        return cnc_error_set(CNC_EINVAL, "post %s drives no rotary axes, so it has no rotation "
+                                         "strategy (%s)", d->name, strategy);
+    if (!strcmp(strategy, "tilted-plane") && !d->tilted_plane[0])
+        return cnc_error_set(CNC_EINVAL, "post %s has no tilted-plane output (its .post has no "
+                                         "tilted_plane key%s): use dwo", d->name,
+                             !strcmp(d->name, "linuxcnc") ? "; LinuxCNC has no G68.2" : "");
+    snprintf(d->rotation, sizeof d->rotation, "%s", strategy);
+    return 0;
+}
+
+int post_euler_angles(const double E[9], const char *conv, double deg[3])
+{
+    /* Intrinsic rotations: E = Rz(I)·Ra(J)·Rz(K), a = X (ZXZ) or Y (ZYZ). Multiplied out, the
+     * third column is (sI sJ, -cI sJ, cJ) for ZXZ, (cI sJ, sI sJ, cJ) for ZYZ, and the third
+     * row (sJ sK, sJ cK, cJ) resp. (-sJ cK, sJ sK, cJ). */
+    const int zxz = !strcmp(conv, "ZXZ");
+    if (!zxz && strcmp(conv, "ZYZ"))
+        return cnc_error_set(CNC_EINVAL, "Euler convention '%s' is not ZXZ or ZYZ", conv);
+    const double sj = hypot(E[2], E[5]);
+    double I, J = atan2(sj, E[8]), K;
+    if (sj > 1e-9) {
+        I = zxz ? atan2(E[2], -E[5]) : atan2(E[5], E[2]);
+        K = zxz ? atan2(E[6], E[7]) : atan2(E[7], -E[6]);
+    } else {
+        /* J = 0: E = Rz(I + K); J = 180: the upper-left block is [[cI, sI], [sI, -cI]] (ZXZ)
+         * or [[-cI, -sI], [-sI, cI]] (ZYZ). Either way K = 0 carries no information. */
+        K = 0;
+        I = E[8] > 0 ? atan2(E[3], E[0]) : zxz ? atan2(E[3], E[0]) : atan2(-E[3], -E[0]);
+        J = E[8] > 0 ? 0 : M_PI;
+    }
+    /* (I, J, K) and (I + 180, -J, K + 180) are the same rotation (Rz(180)·Ra(J)·Rz(180) =
+     * Ra(-J)); write the one with the smaller turns about Z, so that a plain tilt about X reads
+     * I0 J-90 K0 rather than I180 J90 K180. */
+    double c[2][3] = {{I, J, K}, {I + M_PI, -J, K + M_PI}}, cost[2];
+    for (int s = 0; s < 2; s++) {
+        for (int i = 0; i < 3; i += 2)
+            c[s][i] = -remainder(-c[s][i], 2 * M_PI); /* into (-pi, pi] */
+        cost[s] = fabs(c[s][0]) + fabs(c[s][2]);
+    }
+    const int s = (cost[1] < cost[0] - 1e-9) ? 1 : 0;
+    for (int i = 0; i < 3; i++)
+        deg[i] = c[s][i] * 180 / M_PI;
     return 0;
 }
 
@@ -216,6 +288,9 @@ typedef struct {
     int have[6];               /* modal state known: x y z a b f */
     double last[6];
     int last_g;                /* 0, 1, or -1 unknown */
+    int twp;                   /* rotation strategy tilted-plane */
+    const canon_plane_t *pl;   /* the declared tilted plane (NULL: none, XYZ in the work frame) */
+    int tool_number;           /* the loaded tool (0: none) */
 } out_t;
 
 static void emit_line(out_t *o, const char *text)
@@ -353,6 +428,104 @@ static void expand_drill(out_t *o, const canon_move_t *m, double *z_now)
     *z_now = r;
 }
 
+/* An arc (G2/G3, XY plane): X, Y, I, J always written (some controllers misread modal arcs or
+ * omitted centre words), never K in G17. (x0, y0) is the start, in the output frame. */
+static void arc_motion(out_t *o, int dir, double x0, double y0, double x, double y, double cx,
+                       double cy, double f)
+{
+    char line[256], i[64], j[64];
+    int lin = o->inch ? o->d->dec_in : o->d->dec_mm;
+    snprintf(line, sizeof line, "G%d", dir > 0 ? 3 : 2);
+    o->have[0] = o->have[1] = 0;
+    word(o, line, sizeof line, 'X', 0, x * o->k, lin);
+    word(o, line, sizeof line, 'Y', 1, y * o->k, lin);
+    fmtnum(i, sizeof i, (cx - x0) * o->k, lin);
+    fmtnum(j, sizeof j, (cy - y0) * o->k, lin);
+    size_t L = strlen(line);
+    snprintf(line + L, sizeof line - L, " I%s J%s", i, j);
+    word(o, line, sizeof line, 'F', 5, f * o->k, o->d->dec_feed);
+    o->last_g = dir > 0 ? 3 : 2;
+    emit_line(o, line);
+}
+
+/* Replace {c} tags in tpl by vals[k] for the letter tags[k]. */
+static void subst(const char *tpl, const char *tags, char vals[][64], char *out, size_t n)
+{
+    size_t k = 0;
+    for (const char *s = tpl; *s && k + 1 < n;) {
+        const char *hit = s[0] == '{' && s[1] && s[2] == '}' ? strchr(tags, s[1]) : NULL;
+        if (hit) {
+            k += (size_t)snprintf(out + k, n - k, "%s", vals[hit - tags]);
+            if (k >= n)
+                k = n - 1;
+            s += 3;
+        } else
+            out[k++] = *s++;
+    }
+    out[k] = 0;
+}
+
+static void plane_cancel(out_t *o)
+{
+    if (!o->pl)
+        return;
+    emit_multi(o, o->d->tilted_plane_off);
+    o->pl = NULL;
+    forget_modal(o); /* the coordinates change frame: every word must be written again */
+}
+
+static int same_plane(const canon_plane_t *a, const canon_plane_t *b)
+{
+    for (int i = 0; i < 9; i++)
+        if (fabs(a->E[i] - b->E[i]) > 1e-12)
+            return 0;
+    for (int i = 0; i < 3; i++)
+        if (fabs(a->origin[i] - b->origin[i]) > 1e-12 || fabs(a->d[i] - b->d[i]) > 1e-12)
+            return 0;
+    return fabs(a->phi - b->phi) <= 1e-12;
+}
+
+/* Declare the tilted work plane (G68.2 X Y Z I J K, then G53.1): origin in the work frame at
+ * A = B = 0, Euler angles of E in the post's convention (docs/posts.md "Tilted-plane output"). */
+static void plane_enter(out_t *o, const canon_plane_t *pl)
+{
+    if (o->pl && same_plane(o->pl, pl))
+        return;
+    plane_cancel(o);
+    double ang[3];
+    if ((o->rc = o->rc < 0 ? o->rc : post_euler_angles(pl->E, o->d->euler, ang)) < 0)
+        return;
+    char vals[6][64], line[2 * POST_TXT + 6 * 64];
+    int lin = o->inch ? o->d->dec_in : o->d->dec_mm;
+    for (int a = 0; a < 3; a++) {
+        fmtnum(vals[a], sizeof vals[a], pl->origin[a] * o->k, lin);
+        fmtnum(vals[3 + a], sizeof vals[3 + a], ang[a], o->d->dec_angle);
+    }
+    subst(o->d->tilted_plane, "XYZIJK", vals, line, sizeof line);
+    emit_line(o, line);
+    emit_multi(o, o->d->tilted_plane_on);
+    /* The length offset follows the tool axis in the plane; Fanuc-style posts (Autodesk's)
+     * re-state it after the plane, before the first move. */
+    if (o->d->tlo && o->tool_number > 0) {
+        snprintf(line, sizeof line, "G43 H%d", o->tool_number);
+        emit_line(o, line);
+    }
+    o->pl = pl;
+    forget_modal(o);
+}
+
+/* A work-frame point in the output frame (the declared plane's, or the work frame). */
+static void out_xyz(const out_t *o, double x, double y, double z, double q[3])
+{
+    const double w[3] = {x, y, isnan(z) ? 0 : z};
+    if (o->pl)
+        canon_work_to_plane(o->pl, w, q);
+    else
+        memcpy(q, w, sizeof w);
+    if (isnan(z))
+        q[2] = NAN;
+}
+
 static void header(out_t *o, const canon_prog_t *p, const plan_t *plan, const post_info_t *in)
 {
     char b[1200];
@@ -384,6 +557,18 @@ static void header(out_t *o, const canon_prog_t *p, const plan_t *plan, const po
     emit_comment(o, b);
     snprintf(b, sizeof b, "UNITS: %s", o->inch ? "INCH" : "MM");
     emit_comment(o, b);
+    if (!o->d->rotary)
+        snprintf(b, sizeof b, "ROTATION: NONE, NO ROTARY AXES");
+    else if (o->twp)
+        snprintf(b, sizeof b, "ROTATION: TILTED-PLANE, EULER %s, XYZ IN THE TILTED PLANE",
+                 o->d->euler);
+    else
+        snprintf(b, sizeof b, "ROTATION: DWO, XYZ IN THE MACHINE FRAME AFTER INDEXING");
+    emit_comment(o, b);
+    if (p->n_arcs) {
+        snprintf(b, sizeof b, "ARCS: %d G2/G3 FITTED", p->n_arcs);
+        emit_comment(o, b);
+    }
     snprintf(b, sizeof b, "OPERATIONS: %d, INDEX MOVES %d, TOOL CHANGES %d", p->n_ops,
              p->index_out, p->tc_out);
     emit_comment(o, b);
@@ -402,7 +587,10 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
               const post_info_t *in, post_writer_t *w)
 {
     out_t o = {.d = d, .w = w, .inch = in->inch, .lineno = d->line_start, .k = in->inch ? 1 / 25.4 : 1,
-               .last_g = -1};
+               .last_g = -1, .twp = d->rotary && !strcmp(d->rotation, "tilted-plane")};
+    if (o.twp && !p->planes)
+        return cnc_error_set(CNC_EINVAL, "post %s: tilted-plane output needs the operations' planes",
+                             d->name);
     char b[512];
     if (d->percent)
         emit_line(&o, "%");
@@ -414,10 +602,36 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
     emit_line(&o, d->safe_start);
     emit_line(&o, o.inch ? "G20" : "G21");
     emit_line(&o, d->work_offset);
-    double z_now = NAN;
-    int tool_number = 0;
+    double z_now = NAN, prev[3] = {0, 0, 0};
     for (int i = 0; i < p->n && o.rc == 0; i++) {
-        const canon_move_t *m = &p->m[i];
+        const canon_move_t *cm = &p->m[i];
+        canon_move_t mv = *cm; /* XYZ (and the arc centre, the drill's R) in the output frame */
+        const canon_move_t *m = &mv;
+        const int moves = cm->kind == CANON_TRAVERSE || cm->kind == CANON_FEED ||
+                          cm->kind == CANON_ARC || cm->kind == CANON_DRILL;
+        if (o.twp && moves && cm->op >= 0) {
+            /* An operation's first move declares its plane; set-up moves (op < 0: the retract
+             * before an index) stay in the plane they follow. */
+            if (p->planes[cm->op].tilted)
+                plane_enter(&o, &p->planes[cm->op]);
+            else
+                plane_cancel(&o);
+        } else if (o.twp && (cm->kind == CANON_HOME_Z || cm->kind == CANON_INDEX ||
+                             cm->kind == CANON_TOOL_CHANGE || cm->kind == CANON_STOP))
+            plane_cancel(&o); /* G69 before every retract to the top, index, tool change, stop */
+        if (moves) {
+            double q[3];
+            out_xyz(&o, cm->p[0], cm->p[1], cm->p[2], q);
+            memcpy(mv.p, q, sizeof q);
+            if (cm->kind == CANON_ARC) {
+                out_xyz(&o, cm->c[0], cm->c[1], cm->p[2], q);
+                mv.c[0] = q[0], mv.c[1] = q[1];
+            }
+            if (cm->kind == CANON_DRILL) {
+                out_xyz(&o, cm->p[0], cm->p[1], cm->r, q);
+                mv.r = q[2];
+            }
+        }
         switch (m->kind) {
         case CANON_COMMENT: emit_comment(&o, m->text); break;
         case CANON_TRAVERSE: motion(&o, 0, m->p[0], m->p[1], m->p[2], 0); break;
@@ -425,6 +639,7 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
         case CANON_ARC:
             if (!d->arcs)
                 return cnc_error_set(CNC_EINVAL, "post %s: this dialect takes no arcs", d->name);
+            arc_motion(&o, m->dir, prev[0], prev[1], m->p[0], m->p[1], m->c[0], m->c[1], m->f);
             break;
         case CANON_HOME_Z:
             emit_multi(&o, d->home_z);
@@ -432,7 +647,7 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
             break;
         case CANON_TOOL_CHANGE: {
             const tool_t *t = &p->tools[m->tool];
-            tool_number = t->number;
+            o.tool_number = t->number;
             snprintf(b, sizeof b, "T%d %s D%.3f %s", t->number, tools_type_name(t->type),
                      t->diameter, t->name);
             emit_comment(&o, b);
@@ -496,7 +711,8 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
                 emit_line(&o, "G80");
                 forget_modal(&o);
             } else {
-                double zn = isnan(z_now) ? INFINITY : z_now;
+                /* the climb to R is decided in the work frame (z_now), where it is tracked */
+                double zn = isnan(z_now) || z_now >= cm->r ? INFINITY : -INFINITY;
                 expand_drill(&o, m, &zn);
             }
             break;
@@ -509,9 +725,11 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
             emit_line(&o, "M0");
             break;
         }
-        z_now = (m->kind == CANON_DRILL) ? m->r : m->p[2];
+        z_now = (cm->kind == CANON_DRILL) ? cm->r : cm->p[2];
+        if (moves) /* the output-frame start of the next arc */
+            prev[0] = m->p[0], prev[1] = m->p[1], prev[2] = cm->kind == CANON_DRILL ? m->r : m->p[2];
     }
-    (void)tool_number;
+    plane_cancel(&o);
     emit_line(&o, d->program_end);
     if (d->percent)
         emit_line(&o, "%");

@@ -13,29 +13,6 @@
 #define MAGIC "CNCNETCK"
 
 
-static uint32_t crc_table[256];
-
-static void crc_init(void)
-{
-    for (uint32_t i = 0; i < 256; i++) {
-        uint32_t c = i;
-        for (int k = 0; k < 8; k++)
-            c = c & 1 ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-        crc_table[i] = c;
-    }
-}
-
-static uint32_t crc32_update(uint32_t crc, const void *buf, size_t n)
-{
-    const unsigned char *p = buf;
-    if (!crc_table[1])
-        crc_init();
-    crc = ~crc;
-    while (n--)
-        crc = crc_table[(crc ^ *p++) & 0xff] ^ (crc >> 8);
-    return ~crc;
-}
-
 static cJSON *config_json(const model_config_t *c)
 {
     cJSON *o = cJSON_CreateObject();
@@ -82,10 +59,10 @@ int model_save(const model_t *m, const char *path, int with_adam)
         return rc;
     }
     uint32_t ver = MODEL_CKPT_VERSION, hl = (uint32_t)strlen(js), crc = 0;
-    crc = crc32_update(crc, MAGIC, 8);
-    crc = crc32_update(crc, &ver, 4);
-    crc = crc32_update(crc, &hl, 4);
-    crc = crc32_update(crc, js, hl);
+    crc = cnc_crc32(crc, MAGIC, 8);
+    crc = cnc_crc32(crc, &ver, 4);
+    crc = cnc_crc32(crc, &hl, 4);
+    crc = cnc_crc32(crc, js, hl);
     fwrite(MAGIC, 1, 8, f.fp);
     fwrite(&ver, 4, 1, f.fp);
     fwrite(&hl, 4, 1, f.fp);
@@ -103,7 +80,7 @@ int model_save(const model_t *m, const char *path, int with_adam)
             size_t k = n - i < 65536 ? n - i : 65536;
             for (size_t j = 0; j < k; j++)
                 buf[j] = (float)s[i + j];
-            crc = crc32_update(crc, buf, k * sizeof *buf);
+            crc = cnc_crc32(crc, buf, k * sizeof *buf);
             fwrite(buf, sizeof *buf, k, f.fp);
         }
     }
@@ -208,10 +185,10 @@ int model_load(const char *path, model_t **out)
         goto done;
     }
     uint32_t crc = 0;
-    crc = crc32_update(crc, MAGIC, 8);
-    crc = crc32_update(crc, &ver, 4);
-    crc = crc32_update(crc, &hl, 4);
-    crc = crc32_update(crc, js, hl);
+    crc = cnc_crc32(crc, MAGIC, 8);
+    crc = cnc_crc32(crc, &ver, 4);
+    crc = cnc_crc32(crc, &hl, 4);
+    crc = cnc_crc32(crc, js, hl);
     h = cJSON_Parse(js);
     const cJSON *fmt = h ? cJSON_GetObjectItemCaseSensitive(h, "format") : NULL;
     if (!cJSON_IsString(fmt) || strcmp(fmt->valuestring, "cncnet-checkpoint") != 0) {
@@ -255,7 +232,7 @@ int model_load(const char *path, model_t **out)
                 rc = cnc_error_set(CNC_EFORMAT, "%s: truncated checkpoint", path);
                 goto done;
             }
-            crc = crc32_update(crc, buf, k * sizeof *buf);
+            crc = cnc_crc32(crc, buf, k * sizeof *buf);
             for (size_t j = 0; j < k; j++) {
                 if (!isfinite(buf[j])) {
                     rc = cnc_error_set(CNC_EFORMAT, "%s: checkpoint holds a non-finite value", path);

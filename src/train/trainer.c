@@ -87,6 +87,8 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
             fprintf(o->curve, "%ld,%.3f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6f,%d,%d,%.6f,%.6f\n", pr->iter,
                     pr->seconds, s->loss, s->lm, s->ld, s->ls, s->lc, s->iou, s->n_mill,
                     s->n_drill, pr->infer_iou, pr->best_iou);
+        if (o->curve)
+            fflush(o->curve); /* so that the curve can be watched while training runs */
         if (o->progress)
             o->progress(o->ctx, pr);
     }

@@ -11,6 +11,7 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <time.h>
+#include <pthread.h>
 #include <unistd.h>
 
 /* ---- allocation ------------------------------------------------------------------------ */
@@ -192,6 +193,30 @@ int cnc_rng_int(cnc_rng_t *r, int lo, int hi)
         return lo;
     uint64_t span = (uint64_t)((int64_t)hi - lo + 1);
     return lo + (int)(cnc_rng_u64(r) % span);
+}
+
+/* ---- CRC-32 --------------------------------------------------------------------------------- */
+static uint32_t crc_table[256];
+static pthread_once_t crc_once = PTHREAD_ONCE_INIT;
+
+static void crc_init(void)
+{
+    for (uint32_t i = 0; i < 256; i++) {
+        uint32_t c = i;
+        for (int k = 0; k < 8; k++)
+            c = c & 1 ? 0xEDB88320u ^ (c >> 1) : c >> 1; /* reflected polynomial 0x04C11DB7 */
+        crc_table[i] = c;
+    }
+}
+
+uint32_t cnc_crc32(uint32_t crc, const void *data, size_t n)
+{
+    const unsigned char *p = data;
+    pthread_once(&crc_once, crc_init);
+    crc = ~crc;
+    while (n--)
+        crc = crc_table[(crc ^ *p++) & 0xff] ^ (crc >> 8);
+    return ~crc;
 }
 
 /* ---- numbers --------------------------------------------------------------------------- */

@@ -15,6 +15,7 @@
 
 #include <math.h>
 #include <omp.h>
+#include <sys/resource.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -164,5 +165,8 @@ int main(void)
     model_target_free(t);
     model_free(m);
     mesh_free(&br);
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    printf("%-44s %8.0f MiB\n", "peak resident memory (whole bench)", ru.ru_maxrss / 1024.0);
     return 0;
 }

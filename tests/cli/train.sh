@@ -67,6 +67,16 @@ grep -q "truncated" "$T/err" || no "truncated checkpoint message: $(cat "$T/err"
 "$C" plan "$T/step.stl" -o "$T/x" --model "$T/m.ckpt" --iters 1 2> "$T/err"; rc=$?
 [ $rc -eq 2 ] && grep -q "16^3 grid, not 64^3" "$T/err" || no "incompatible checkpoint: $rc $(cat "$T/err")"
 
+# plan --stream: the program goes to a controller (ours, on a free loopback port)
+"$C" controller --listen 127.0.0.1:0 --port-file "$T/port" --speed 1000 --dump "$T/got.nc" --quiet > /dev/null 2>&1 &
+cpid=$!
+for i in 1 2 3 4 5 6 7 8 9 10; do [ -s "$T/port" ] && break; sleep 0.2; done
+port=$(cat "$T/port" 2>/dev/null)
+"$C" plan "$T/step.stl" -o "$T/st" --grid 16 --iters 1 --res 32 --manual-setup --quiet --stream "127.0.0.1:$port" > "$T/stream.out" 2>&1 || no "plan --stream: exit $? $(cat "$T/stream.out")"
+cmp -s "$T/got.nc" "$T/st/step.nc" || no "plan --stream: the controller did not receive the program byte for byte"
+kill $cpid 2>/dev/null; wait $cpid 2>/dev/null
+"$C" plan "$T/step.stl" -o "$T/st" --grid 16 --iters 1 --res 32 --stream nowhere 2>/dev/null; [ $? -eq 2 ] || no "--stream without a port"
+
 # usage errors
 "$C" plan 2>/dev/null; [ $? -eq 2 ] || no "plan without a part"
 "$C" plan "$T/step.stl" -o "$T/x" --grid 20 2>/dev/null; [ $? -eq 2 ] || no "--grid 20"

@@ -1,0 +1,58 @@
+/* stream.h — `cncnet stream`: upload a program to a controller over Modbus TCP (libmodbus
+ * client) with the register map of regmap.h / docs/modbus.md, exactly once, then start it and
+ * follow it.
+ *
+ * Exactly once, in short: every chunk has a sequence number, the controller appends SEQ =
+ * ACK_SEQ+1 and re-acknowledges SEQ = ACK_SEQ without appending; after any lost or late reply the
+ * client retransmits the same chunk (same SEQ) and, after a reconnect, reads ACK_SEQ/BYTES_RX and
+ * the announced length/CRC-32 to resume exactly where the controller is; COMMIT compares the
+ * CRC-32 of everything received with the one BEGIN announced. libmodbus's own link recovery is
+ * never enabled (it loops forever; modbus-notes §1): reconnects are ours, bounded, with backoff.
+ */
+#ifndef STREAM_H
+#define STREAM_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+typedef struct {
+    int phase;            /* 0 uploading, 1 running */
+    uint32_t sent, total; /* program bytes acknowledged / program size */
+    uint32_t line, lines; /* CUR_LINE / TOTAL_LINES */
+    int state;            /* RM_S_* */
+    double pos[5];        /* X Y Z mm, A B degrees */
+} stream_progress_t;
+
+typedef struct {
+    const char *host;     /* "127.0.0.1", "::1", a name */
+    int port;             /* 1502 */
+    int unit;             /* unit id: 1 */
+    int timeout_ms;       /* response timeout per request: 1000 */
+    int retries;          /* consecutive failed attempts before giving up: 8 */
+    int backoff_ms;       /* first reconnect delay, doubled each time: 50 */
+    int backoff_max_ms;   /* cap on the delay: 2000 */
+    int busy_max_ms;      /* how long "busy" (exception 06) may last before giving up: 30000 */
+    int poll_ms;          /* status polling while following: 100 */
+    int start, follow;    /* START after COMMIT; poll until DONE/ERROR/STOPPED */
+    void (*progress)(void *ctx, const stream_progress_t *p);
+    void *ctx;
+} stream_opts_t;
+
+typedef struct {
+    uint32_t crc32;       /* CRC-32 of the program's raw bytes */
+    int state;            /* the controller's last state (RM_S_*), -1 if never read */
+    int error;            /* its ERROR register then */
+    uint32_t line;        /* CUR_LINE then */
+    long chunks, retransmits, reconnects, busy, resyncs;
+    long resumed_at;      /* byte offset an interrupted upload was resumed from, -1 if none */
+    double upload_s;      /* BEGIN to COMMIT, seconds */
+} stream_result_t;
+
+void stream_opts_default(stream_opts_t *o);
+/* Upload data[0..n) and, as o asks, start and follow it. Returns 0 when the upload (and START)
+ * succeeded: r->state then tells how the run ended. CNC_EIO when the controller cannot be
+ * reached or the upload fails (message names the cause), CNC_EINVAL for an empty or too large
+ * program. r is filled in either case. */
+int stream_program(const stream_opts_t *o, const uint8_t *data, size_t n, stream_result_t *r);
+
+#endif

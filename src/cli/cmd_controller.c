@@ -1,0 +1,171 @@
+/* cmd_controller.c — `cncnet controller`: a Modbus TCP controller simulator (controller.h,
+ * docs/modbus.md). Runs until SIGINT/SIGTERM; prints one line per state change. */
+#include "cli.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+#include "controller.h"
+
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static volatile sig_atomic_t g_stop;
+
+static void on_signal(int sig)
+{
+    (void)sig;
+    g_stop = 1;
+}
+
+typedef struct {
+    const char *dump; /* write each committed program here */
+    int quiet;
+    long commits, starts;
+} ctl_ctx_t;
+
+static void on_state(void *ctx, controller_t *c, int from, int to)
+{
+    ctl_ctx_t *x = ctx;
+    uint16_t st[RM_ST_N];
+    controller_status(c, st);
+    uint32_t crc = regmap_get_u32(&st[RM_PROG_CRC - RM_ST_ADDR]);
+    uint32_t line = regmap_get_u32(&st[RM_CUR_LINE - RM_ST_ADDR]);
+    if (from == RM_S_RECEIVING && to == RM_S_LOADED) {
+        size_t n;
+        const uint8_t *p = controller_program(c, &n);
+        x->commits++;
+        printf("loaded %zu bytes, %u lines, crc32 %08x\n", n,
+               regmap_get_u32(&st[RM_TOTAL_LINES - RM_ST_ADDR]), crc);
+        if (x->dump) {
+            cnc_afile_t f;
+            if (cnc_afile_open(&f, x->dump, "wb") < 0 || fwrite(p, 1, n, f.fp) != n ||
+                cnc_afile_commit(&f) < 0) {
+                cnc_afile_abort(&f);
+                fprintf(stderr, "cncnet controller: cannot write %s: %s\n", x->dump, cnc_last_error());
+            }
+        }
+    }
+    if (to == RM_S_RUNNING && from != RM_S_PAUSED)
+        x->starts++;
+    if (!x->quiet) {
+        printf("state %s -> %s", regmap_state_name(from), regmap_state_name(to));
+        if (to == RM_S_RUNNING && from != RM_S_PAUSED)
+            printf(" (run %ld, crc32 %08x)", x->starts, crc);
+        else if (to >= RM_S_PAUSED)
+            printf(" at line %u", line);
+        if (to == RM_S_ERROR)
+            printf(": %s", controller_error_text(c));
+        printf("\n");
+    }
+    fflush(stdout);
+}
+
+static int usage_text(void)
+{
+    controller_opts_t d;
+    controller_opts_default(&d);
+    printf("usage: cncnet controller --listen HOST:PORT [options]\n\n"
+           "A small CNC controller behind a Modbus TCP server (register map: docs/modbus.md).\n"
+           "It receives a program in chunks (BEGIN / chunks / COMMIT), verifies it (CRC-16 per\n"
+           "chunk, CRC-32 of the whole), runs it on START and publishes its state, line and\n"
+           "position. Runs until SIGINT or SIGTERM. Programs run with a %s.\n\n"
+           "  --listen HOST:PORT    address to serve: 127.0.0.1:1502, [::1]:1502; port 0 = any free\n"
+           "                        port (see --port-file)\n"
+           "  --port-file FILE      write the bound port number to FILE once listening\n"
+           "  --unit N              unit id answered besides 0 and 255 (default %d)\n"
+           "  --max-conn N          connections served at once; more are closed (default %d)\n"
+           "  --frame-timeout MS    a frame must be complete MS after its first byte (default %d)\n"
+           "  --idle-timeout MS     close a connection silent for MS (default %d)\n"
+           "  --buffer BYTES        receive buffer; a chunk that does not fit is answered BUSY\n"
+           "                        (exception 06) (default %u)\n"
+           "  --drain-rate B/S      bytes per second the controller takes from the buffer\n"
+           "                        (default 0 = at once)\n"
+           "  --max-program BYTES   largest program (default %u)\n"
+           "  --max-line N          longest line in bytes (default %d)\n"
+           "  --speed F             run F times faster than the programmed feeds (default 1)\n"
+           "  --rapid MM/MIN        G0 rate of the timing model (default %g)\n"
+           "  --tick MS             status tick: HEARTBEAT and run progress (default %d)\n"
+           "  --dump FILE           write every committed program to FILE (atomically)\n"
+           "  --machine F, --tools F, --stock X,Y,Z\n"
+           "                        for the dry-run simulator; accepted, unused by the timing model\n"
+           "  --quiet               print only 'listening' and 'loaded' lines\n"
+           "exit status: 0 after a signal, 2 bad options, 3 cannot listen.\n",
+           controller_runner_name(), d.unit_id, d.max_conn, d.frame_timeout_ms, d.idle_timeout_ms,
+           d.buf_cap, d.max_prog, d.max_line, d.rapid_mm_min, d.tick_ms);
+    return 0;
+}
+
+int cmd_controller(int argc, char **argv)
+{
+    const char *C = "controller";
+    controller_opts_t o;
+    controller_opts_default(&o);
+    ctl_ctx_t x = {0};
+    const char *port_file = NULL;
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i], *v;
+        long n;
+        double d;
+        if (cli_is_help(a))
+            return usage_text();
+#define VAL() do { if (!(v = cli_value(C, argc, argv, &i))) return 2; } while (0)
+#define INT(lo, hi, dst) do { VAL(); if (cnc_parse_int(v, a, lo, hi, &n) < 0) return cli_fail(C, CNC_EINVAL); dst = n; } while (0)
+#define DBL(lo, dst) do { VAL(); if (cnc_parse_double(v, a, &d) < 0) return cli_fail(C, CNC_EINVAL); if (!(d >= lo)) return cli_usage(C, "%s %s: must be at least %g", a, v, (double)lo); dst = d; } while (0)
+        if (!strcmp(a, "--listen")) { VAL(); o.listen = v; }
+        else if (!strcmp(a, "--port-file")) { VAL(); port_file = v; }
+        else if (!strcmp(a, "--unit")) INT(1, 247, o.unit_id);
+        else if (!strcmp(a, "--max-conn")) INT(1, 1024, o.max_conn);
+        else if (!strcmp(a, "--frame-timeout")) INT(1, 3600000, o.frame_timeout_ms);
+        else if (!strcmp(a, "--idle-timeout")) INT(1, 86400000, o.idle_timeout_ms);
+        else if (!strcmp(a, "--buffer")) INT(RM_CHUNK_BYTES, 1L << 30, o.buf_cap);
+        else if (!strcmp(a, "--drain-rate")) DBL(0, o.drain_rate);
+        else if (!strcmp(a, "--max-program")) INT(1, 1L << 30, o.max_prog);
+        else if (!strcmp(a, "--max-line")) INT(1, 65535, o.max_line);
+        else if (!strcmp(a, "--speed")) DBL(1e-3, o.speed);
+        else if (!strcmp(a, "--rapid")) DBL(1e-3, o.rapid_mm_min);
+        else if (!strcmp(a, "--tick")) INT(1, 60000, o.tick_ms);
+        else if (!strcmp(a, "--dump")) { VAL(); x.dump = v; }
+        else if (!strcmp(a, "--machine") || !strcmp(a, "--tools") || !strcmp(a, "--stock")) VAL();
+        else if (!strcmp(a, "--quiet")) x.quiet = 1;
+        else return cli_usage(C, "unknown option '%s'", a);
+#undef VAL
+#undef INT
+#undef DBL
+    }
+    if (!o.listen)
+        return cli_usage(C, "--listen HOST:PORT is required");
+    o.on_state = on_state;
+    o.ctx = &x;
+    controller_t *c;
+    int rc = controller_open(&o, &c);
+    if (rc < 0)
+        return cli_fail(C, rc);
+    if (port_file) {
+        cnc_afile_t f;
+        if (cnc_afile_open(&f, port_file, "w") < 0 || fprintf(f.fp, "%d\n", controller_port(c)) < 0 ||
+            cnc_afile_commit(&f) < 0) {
+            cnc_afile_abort(&f);
+            controller_close(c);
+            return cli_fail(C, CNC_EIO);
+        }
+    }
+    printf("listening on %s (port %d, unit %d)\n", o.listen, controller_port(c), o.unit_id);
+    fflush(stdout);
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = on_signal;
+    sigaction(SIGINT, &sa, NULL);
+    sigaction(SIGTERM, &sa, NULL);
+    signal(SIGPIPE, SIG_IGN);
+    rc = controller_run(c, &g_stop);
+    controller_stats_t s;
+    controller_stats(c, &s);
+    if (!x.quiet)
+        printf("stopped: %lld connections (%lld refused, %lld timed out, %lld closed for bad frames), "
+               "%lld frames, %lld rejected, %ld programs loaded, %ld runs\n",
+               s.accepted, s.refused, s.closed_timeout, s.closed_bad, s.frames, s.rejects, x.commits,
+               x.starts);
+    controller_close(c);
+    return rc < 0 ? cli_fail(C, rc) : 0;
+}
