@@ -359,7 +359,10 @@ static void test_canon(void)
         post_buf_t b = {0};
         post_writer_t w = {post_buf_write, &b};
         CHECK(post_emit(&d, &p, &plan, &info, &w) == 0, "%s", cnc_last_error());
-        CHECK(b.data && !strstr(b.data, "G68.2") && !strstr(b.data, "G69"), "%s: no TWP", names[i]);
+        /* fanuc.post's strategy is tilted-plane (G68.2 .. G53.1 .. G69); the others are DWO */
+        const int twp = !strcmp(names[i], "fanuc");
+        CHECK(b.data && !strstr(b.data, "G68.2") == !twp && !strstr(b.data, "G69") == !twp,
+              "%s: TWP %d", names[i], twp);
         CHECK(b.data && strstr(b.data, "G0 A-90.000 B0.000"), "%s: index line", names[i]);
         int longest = 0, len = 0;
         for (size_t c = 0; b.data && c < b.n; c++) {

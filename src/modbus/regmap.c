@@ -1,35 +1,15 @@
 /* regmap.c — CRCs, chunk encoding and names for the register map (regmap.h, docs/modbus.md). */
 #include "regmap.h"
 #include "cnc_error.h"
+#include "cnc_util.h"
 
 #include <string.h>
 
-/* Table-driven CRC-32/IEEE, reflected (the zlib/PNG/Ethernet CRC), so any peer can check it
- * with zlib.crc32 or `crc32` from the shell. The table is built once; building it twice from
- * two threads writes identical values, so no lock is needed. */
-static uint32_t crc32_tab[256];
-static int crc32_ready;
-
-static void crc32_init(void)
-{
-    for (uint32_t i = 0; i < 256; i++) {
-        uint32_t c = i;
-        for (int k = 0; k < 8; k++)
-            c = (c & 1) ? 0xEDB88320u ^ (c >> 1) : c >> 1;
-        crc32_tab[i] = c;
-    }
-    crc32_ready = 1;
-}
-
+/* CRC-32/IEEE, reflected (the zlib/PNG/Ethernet CRC), so any peer can check it with zlib.crc32
+ * or `crc32` from the shell: the project's one implementation (cnc_util.h). */
 uint32_t regmap_crc32(uint32_t crc, const void *data, size_t n)
 {
-    if (!crc32_ready)
-        crc32_init();
-    const uint8_t *p = data;
-    uint32_t c = crc ^ 0xFFFFFFFFu;
-    for (size_t i = 0; i < n; i++)
-        c = crc32_tab[(c ^ p[i]) & 0xFF] ^ (c >> 8);
-    return c ^ 0xFFFFFFFFu;
+    return cnc_crc32(crc, data, n);
 }
 
 /* Bitwise CRC-16/MODBUS: chunks are at most 238 bytes, so a table buys nothing measurable. */
