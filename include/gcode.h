@@ -11,12 +11,19 @@
  * in degrees. Canned cycles are expanded as LinuxCNC expands them (interp_cycles.cc). Only G53
  * and G28 moves depend on where the machine zero is: gcode_opts_t.machine_zero says where it
  * sits in the work frame (rs274 with an empty parameter file: the work zero itself).
+ *
+ * Tilted work planes (Fanuc G68.2 X Y Z I J K, Euler ZXZ: E = Rz(I)·Rx(J)·Rz(K), origin X Y Z in
+ * the work frame at A = B = 0; G53.1 turns the table so the tool is normal to the plane; G69
+ * cancels): program coordinates q are then the plane's, and the moves are recorded in the work
+ * frame, w = P + Rt (origin + E q − P), with the table rotation Rt of the current A, B (the
+ * convention of our post, canon.h canon_plane_t).
  */
 #ifndef GCODE_H
 #define GCODE_H
 
 #include <stddef.h>
 #include <stdio.h>
+#include "machfile.h"
 #include "tools.h"
 
 #define GCODE_MAX_LINE 256                 /* characters per line, without the newline */
@@ -81,6 +88,9 @@ typedef struct {
     const char *allow;     /* codes downgraded from errors to ignored-with-a-warning, e.g.
                               "M7,G64" (comma-separated, NULL: none) */
     long max_size;         /* bytes (0: GCODE_MAX_FILE) */
+    const machfile_t *mach;/* kinematics for Fanuc tilted work planes (G68.2 / G53.1 / G69):
+                              NULL refuses them */
+    double pivot[3];       /* the table's pivot in the work frame at A = B = 0, mm */
     int rs274;             /* reproduce the standalone rs274's position resync after M6: the
                               line after a tool change starts from the last printed position,
                               losing a G43 given on the M6 line (saicanon reports the position

@@ -36,6 +36,9 @@ typedef struct {
     int res;               /* cells along the stock's longest side (default 256) */
     double map_refine;     /* height-map columns per cell for tilted orientations (default 2) */
     int max_per_kind;      /* findings listed per kind (default 20; the rest are counted) */
+    double gouge_tol_mm;   /* a target cell counts as gouged only deeper than this below the
+                              target's surface (0: 1.01 cells, i.e. all but the surface layer of
+                              cells, where the target's own sampling decides) */
 } sim_opts_t;
 
 typedef struct {
@@ -66,10 +69,11 @@ typedef struct {
                               placement; --stock: the work frame at A = B = 0) */
     sim_state_t *st;       /* the height maps (for the target checks) */
     double seconds;        /* wall time of sim_run */
+    double gouge_tol;      /* mm (sim_opts_t.gouge_tol_mm resolved) */
 } sim_result_t;
 
 typedef struct {
-    double gouge_mm3;      /* target volume cut away */
+    double gouge_mm3;      /* target volume cut away deeper than the tolerance */
     double max_overcut_mm; /* deepest cut into the target */
     double overcut_pos[3]; /* where (output frame) */
     int overcut_line;

@@ -390,11 +390,434 @@ static void test_canon(void)
     plan_free(&plan);
 }
 
+
+/* The test's own rotations: about X, Y, Z by degrees, and C = A·B. */
+static void rot_axis(int axis, double deg, double M[9])
+{
+    const double c = cos(deg * DEG), s = sin(deg * DEG);
+    const int i = (axis + 1) % 3, j = (axis + 2) % 3;
+    memset(M, 0, 9 * sizeof *M);
+    M[4 * axis] = 1;
+    M[3 * i + i] = c, M[3 * i + j] = -s, M[3 * j + i] = s, M[3 * j + j] = c;
+}
+static void mul3(const double A[9], const double B[9], double C[9])
+{
+    double T[9];
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            T[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+    memcpy(C, T, sizeof T);
+}
+/* What a Fanuc-style controller does with G68.2 I J K: intrinsic Rz(I)·Ra(J)·Rz(K), a = X for
+ * ZXZ, Y for ZYZ. */
+static void euler_compose(int zxz, const double a[3], double E[9])
+{
+    double A[9], B[9], C[9];
+    rot_axis(2, a[0], A);
+    rot_axis(zxz ? 0 : 1, a[1], B);
+    rot_axis(2, a[2], C);
+    mul3(A, B, E);
+    mul3(E, C, E);
+}
+
+static void test_euler(void)
+{
+    double E[9], a[3];
+    /* closed forms: Rx(-90) (the plane of theta_x = +90) is ZXZ (0, -90, 0); Ry(90) is
+     * Rz(90)·Rx(90)·Rz(-90) (a turn about X conjugated by 90° about Z turns about Y), ZYZ (0, 90, 0) */
+    rot_axis(0, -90, E);
+    CHECK(post_euler_angles(E, "ZXZ", a) == 0, "ZXZ");
+    CHECK(fabs(a[0]) < 1e-9 && fabs(a[1] + 90) < 1e-9 && fabs(a[2]) < 1e-9, "Rx(-90): %g %g %g",
+          a[0], a[1], a[2]);
+    rot_axis(1, 90, E);
+    CHECK(post_euler_angles(E, "ZXZ", a) == 0 && fabs(a[0] - 90) < 1e-9 &&
+              fabs(a[1] - 90) < 1e-9 && fabs(a[2] + 90) < 1e-9,
+          "Ry(90) ZXZ: %g %g %g", a[0], a[1], a[2]);
+    CHECK(post_euler_angles(E, "ZYZ", a) == 0 && fabs(a[0]) < 1e-9 && fabs(a[1] - 90) < 1e-9 &&
+              fabs(a[2]) < 1e-9,
+          "Ry(90) ZYZ: %g %g %g", a[0], a[1], a[2]);
+    rot_axis(2, 30, E); /* J = 0: all of it in I */
+    CHECK(post_euler_angles(E, "ZXZ", a) == 0 && fabs(a[0] - 30) < 1e-9 && fabs(a[1]) < 1e-9 &&
+              a[2] == 0,
+          "Rz(30): %g %g %g", a[0], a[1], a[2]);
+    CHECK(post_euler_angles(E, "XYZ", a) == CNC_EINVAL, "unknown convention");
+    /* random rotations (and the J = 180 case) compose back */
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 11);
+    double worst = 0;
+    for (int it = 0; it < 2000; it++) {
+        double g[3] = {cnc_rng_range(&rng, -180, 180), cnc_rng_range(&rng, 0, 180),
+                       cnc_rng_range(&rng, -180, 180)};
+        if (it == 0)
+            g[1] = 180;
+        const int zxz = it & 1;
+        double F[9];
+        euler_compose(zxz, g, E);
+        CHECK(post_euler_angles(E, zxz ? "ZXZ" : "ZYZ", a) == 0, "angles");
+        euler_compose(zxz, a, F);
+        for (int i = 0; i < 9; i++)
+            worst = fmax(worst, fabs(E[i] - F[i]));
+    }
+    CHECK(worst < 1e-9, "Euler angles compose back: worst %.3g", worst);
+}
+
+/* Parse the XYZ positions a program commands, as the controller would see them in the work frame
+ * (G54 at the table's current A, B): G68.2 X Y Z I J K declares origin + Euler ZXZ plane, G69
+ * cancels; a position in the plane is origin + E q at A = B = 0, turned by the table about the
+ * pivot (the test's own table_rot). Repeats in place are dropped. Returns the count. */
+static int program_positions(const char *text, int order_ab, const double sign[2],
+                             const double P[3], double (*out)[4], int max)
+{
+    int n = 0, plane = 0;
+    double E[9], org[3], ab[2] = {0, 0}, v[3] = {0, 0, NAN};
+    for (const char *l = text; l && *l; l = strchr(l, '\n') ? strchr(l, '\n') + 1 : NULL) {
+        char line[256];
+        size_t L = strcspn(l, "\n");
+        snprintf(line, sizeof line, "%.*s", (int)L, l);
+        char *s = line;
+        if (*s == 'N')
+            s = strchr(s, ' ') ? strchr(s, ' ') + 1 : s + strlen(s);
+        if (*s == '(' || *s == '%' || *s == 'O')
+            continue;
+        double w[6] = {NAN, NAN, NAN, NAN, NAN, NAN}; /* X Y Z I J K words */
+        for (char *c = s; *c; c++)
+            if (strchr("XYZIJKAB", *c) && (c == s || c[-1] == ' ')) {
+                const char *at = strchr("XYZIJKAB", *c);
+                double val = atof(c + 1);
+                if (at - "XYZIJKAB" < 6)
+                    w[at - "XYZIJKAB"] = val;
+                else
+                    ab[at - "XYZIJKAB" - 6] = val;
+            }
+        if (strstr(s, "G68.2")) {
+            euler_compose(1, w + 3, E);
+            memcpy(org, w, sizeof org);
+            plane = 1;
+            continue;
+        }
+        if (strstr(s, "G69")) {
+            plane = 0;
+            continue;
+        }
+        if (strstr(s, "G28") || strstr(s, "G53")) {
+            v[2] = NAN; /* the machine top */
+            continue;
+        }
+        if (!strstr(s, "X") && !strstr(s, "Y") && !strstr(s, "Z"))
+            continue;
+        for (int a = 0; a < 3; a++)
+            if (!isnan(w[a]))
+                v[a] = w[a];
+        double p[3] = {v[0], v[1], isnan(v[2]) ? 0 : v[2]}, x[3], Rt[9];
+        if (plane) { /* the plane at A = B = 0, then the table */
+            for (int i = 0; i < 3; i++)
+                x[i] = org[i] + E[3 * i] * p[0] + E[3 * i + 1] * p[1] + E[3 * i + 2] * p[2];
+            table_rot(order_ab, sign[0], sign[1], ab[0], ab[1], Rt);
+            for (int i = 0; i < 3; i++)
+                p[i] = P[i] + Rt[3 * i] * (x[0] - P[0]) + Rt[3 * i + 1] * (x[1] - P[1]) +
+                       Rt[3 * i + 2] * (x[2] - P[2]);
+        }
+        double q[4] = {p[0], p[1], isnan(v[2]) ? NAN : p[2], hypot(hypot(v[0], v[1]), p[2])};
+        if (n > 0 && fabs(out[n - 1][0] - q[0]) < 1e-6 && fabs(out[n - 1][1] - q[1]) < 1e-6 &&
+            (isnan(q[2]) ? isnan(out[n - 1][2]) : fabs(out[n - 1][2] - q[2]) < 1e-6))
+            continue;
+        if (n < max)
+            memcpy(out[n], q, sizeof q);
+        n++;
+    }
+    return n;
+}
+
+/* Property (issue 4 §2): applying the G68.2 transform, as a Fanuc controller would, to the
+ * tilted-plane coordinates gives the machine coordinates of the DWO output, for random rotations,
+ * orders, signs and pivots: exactly for the stream (canon_work_to_plane + post_euler_angles, the
+ * test's own Euler composition and table rotation), and within the printed precision for the
+ * programs themselves. */
+static void test_tilted_plane(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    post_dialect_t twp, dwo;
+    CHECK(post_dialect_find("fanuc", "posts", &twp) == 0, "%s", cnc_last_error());
+    CHECK(!strcmp(twp.rotation, "tilted-plane") && !strcmp(twp.euler, "ZXZ"), "fanuc strategy");
+    dwo = twp;
+    CHECK(post_dialect_set_rotation(&dwo, "dwo") == 0, "%s", cnc_last_error());
+    post_dialect_t lc;
+    CHECK(post_dialect_find("linuxcnc", "posts", &lc) == 0, "%s", cnc_last_error());
+    CHECK(post_dialect_set_rotation(&lc, "tilted-plane") == CNC_EINVAL &&
+              strstr(cnc_last_error(), "post linuxcnc has no tilted-plane output"),
+          "linuxcnc refuses: %s", cnc_last_error());
+    CHECK(post_dialect_parse("name x\nrotation tilted-plane\ntilted_plane G68.2 X{X} I{I}\n",
+                             "x.post", &lc) == CNC_EFORMAT &&
+              strstr(cnc_last_error(), "x.post: tilted_plane: the template must contain"),
+          "template check: %s", cnc_last_error());
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 68);
+    double worst = 0, worst_txt = 0;
+    int bad_count = 0, n_planes = 0;
+    static double pa[4096][4], pb[4096][4];
+    for (int it = 0; it < 60; it++) {
+        machfile_t m;
+        machfile_default(&m);
+        m.order_ab = it & 1;
+        m.sign[0] = (it & 2) ? -1 : 1;
+        m.sign[1] = (it & 4) ? -1 : 1;
+        if (it & 8) {
+            m.pivot_at_part = 0;
+            m.pivot[0] = cnc_rng_range(&rng, -50, 50);
+            m.pivot[1] = cnc_rng_range(&rng, -50, 50);
+            m.pivot[2] = cnc_rng_range(&rng, -80, 0);
+        }
+        for (int i = 0; i < plan.n_ops; i++) {
+            plan.ops[i].theta[0] = cnc_rng_range(&rng, -85, 85) * DEG;
+            plan.ops[i].theta[1] = cnc_rng_range(&rng, -85, 85) * DEG;
+            machine_rotation(plan.ops[i].theta[0], plan.ops[i].theta[1], plan.ops[i].R);
+        }
+        canon_opts_t o;
+        canon_opts_default(&o);
+        canon_prog_t p;
+        if (canon_build(&plan, &lib, &m, &o, &p) < 0) {
+            CHECK(0, "%s", cnc_last_error());
+            continue;
+        }
+        const double *P = m.pivot_at_part ? p.part_centre : m.pivot;
+        for (int i = 0; i < p.n; i++) {
+            const canon_move_t *mv = &p.m[i];
+            if ((mv->kind != CANON_TRAVERSE && mv->kind != CANON_FEED) || mv->op < 0 ||
+                isnan(mv->p[2]))
+                continue;
+            const canon_plane_t *pl = &p.planes[mv->op];
+            if (!pl->tilted)
+                continue;
+            n_planes++;
+            double q[3], a[3], E[9], x[3], Rt[9];
+            canon_work_to_plane(pl, mv->p, q);
+            CHECK(post_euler_angles(pl->E, "ZXZ", a) == 0, "angles");
+            euler_compose(1, a, E);
+            for (int k = 0; k < 3; k++)
+                x[k] = pl->origin[k] + E[3 * k] * q[0] + E[3 * k + 1] * q[1] + E[3 * k + 2] * q[2];
+            table_rot(m.order_ab, m.sign[0], m.sign[1], mv->p[3], mv->p[4], Rt);
+            for (int k = 0; k < 3; k++) {
+                double wk = P[k] + Rt[3 * k] * (x[0] - P[0]) + Rt[3 * k + 1] * (x[1] - P[1]) +
+                            Rt[3 * k + 2] * (x[2] - P[2]);
+                worst = fmax(worst, fabs(wk - mv->p[k]));
+            }
+        }
+        /* the two programs, read back */
+        post_info_t info = {"asym.json", m.name, "default.tools", 0};
+        post_buf_t ba = {0}, bb = {0};
+        post_writer_t wa = {post_buf_write, &ba}, wb = {post_buf_write, &bb};
+        CHECK(post_emit(&twp, &p, &plan, &info, &wa) == 0, "%s", cnc_last_error());
+        CHECK(post_emit(&dwo, &p, &plan, &info, &wb) == 0, "%s", cnc_last_error());
+        int na = program_positions(ba.data, m.order_ab, m.sign, P, pa, 4096);
+        int nb = program_positions(bb.data, m.order_ab, m.sign, P, pb, 4096);
+        CHECK(na == nb && na <= 4096, "positions: tilted-plane %d, DWO %d", na, nb);
+        for (int i = 0; i < na && i < nb && i < 4096; i++) {
+            /* printed precision: 0.0005 mm per word on both sides and in the origin, 0.0005° per
+             * Euler and table angle times the distance from the pivot */
+            const double tol = 4 * 0.0005 * sqrt(3) + 5 * 0.0005 * DEG * (pa[i][3] + 200);
+            for (int k = 0; k < 3; k++) {
+                if (isnan(pa[i][k]) != isnan(pb[i][k])) {
+                    bad_count++;
+                    continue;
+                }
+                if (isnan(pa[i][k]))
+                    continue;
+                double d = fabs(pa[i][k] - pb[i][k]);
+                worst_txt = fmax(worst_txt, d);
+                bad_count += d > tol;
+            }
+        }
+        CHECK(strstr(ba.data, "G68.2") && strstr(ba.data, "G53.1") && !strstr(bb.data, "G53.1"),
+              "G68.2 and G53.1 only in the tilted-plane program");
+        post_buf_free(&ba);
+        post_buf_free(&bb);
+        canon_free(&p);
+    }
+    CHECK(n_planes > 100, "%d moves in tilted planes", n_planes);
+    CHECK(worst < 1e-9, "G68.2 plane → machine = DWO: worst %.3g mm", worst);
+    CHECK(bad_count == 0, "%d program positions differ beyond the printed precision (worst %.4f mm)",
+          bad_count, worst_txt);
+    printf("tilted plane: stream worst %.2e mm, programs worst %.4f mm\n", worst, worst_txt);
+    tools_free(&lib);
+    plan_free(&plan);
+}
+
+/* Distance from x to the arc from a around c in direction dir to b (the test's own). */
+static double dist_arc(const double x[2], const double a[2], const double b[2], const double c[2],
+                       int dir)
+{
+    const double r = hypot(a[0] - c[0], a[1] - c[1]);
+    double t0 = atan2(a[1] - c[1], a[0] - c[0]), t1 = atan2(b[1] - c[1], b[0] - c[0]);
+    double tx = atan2(x[1] - c[1], x[0] - c[0]);
+    double sweep = dir * (t1 - t0), at = dir * (tx - t0);
+    while (sweep <= 0)
+        sweep += 2 * M_PI;
+    while (at < 0)
+        at += 2 * M_PI;
+    while (at >= 2 * M_PI)
+        at -= 2 * M_PI;
+    if (at <= sweep)
+        return fabs(hypot(x[0] - c[0], x[1] - c[1]) - r);
+    return fmin(hypot(x[0] - a[0], x[1] - a[1]), hypot(x[0] - b[0], x[1] - b[1]));
+}
+static double dist_seg(const double x[2], const double a[2], const double b[2])
+{
+    const double dx = b[0] - a[0], dy = b[1] - a[1], L2 = dx * dx + dy * dy;
+    double t = L2 > 0 ? ((x[0] - a[0]) * dx + (x[1] - a[1]) * dy) / L2 : 0;
+    t = fmax(0, fmin(1, t));
+    return hypot(x[0] - a[0] - t * dx, x[1] - a[1] - t * dy);
+}
+
+static void test_arcs(void)
+{
+    /* closed form: 10 points on the circle of radius 10 about (3, 4), 90° ccw in 10° steps
+     * (sagitta 10(1 - cos 5°) = 0.038 mm): one G3 with tolerance 0.05, centre (3, 4); none with
+     * 0.01; a right-angle corner never */
+    double xy[64], c0[2] = {3, 4};
+    canon_seg_t seg[32];
+    for (int k = 0; k < 10; k++)
+        xy[2 * k] = c0[0] + 10 * cos(k * 10 * DEG), xy[2 * k + 1] = c0[1] + 10 * sin(k * 10 * DEG);
+    int ns = canon_fit_arcs(xy, 10, 0.05, seg);
+    CHECK(ns == 1 && seg[0].end == 9 && seg[0].dir == 1 && fabs(seg[0].c[0] - 3) < 1e-9 &&
+              fabs(seg[0].c[1] - 4) < 1e-9,
+          "quarter circle: %d segs, end %d dir %d c (%g %g)", ns, seg[0].end, seg[0].dir,
+          seg[0].c[0], seg[0].c[1]);
+    ns = canon_fit_arcs(xy, 10, 0.01, seg);
+    CHECK(ns == 9 && seg[0].dir == 0, "sagitta 0.038 > 0.01: lines (%d)", ns);
+    for (int k = 0; k < 10; k++) /* reversed: clockwise */
+        xy[2 * k] = c0[0] + 10 * cos((90 - k * 10) * DEG), xy[2 * k + 1] = c0[1] + 10 * sin((90 - k * 10) * DEG);
+    ns = canon_fit_arcs(xy, 10, 0.05, seg);
+    CHECK(ns == 1 && seg[0].dir == -1, "clockwise: %d segs dir %d", ns, seg[0].dir);
+    double corner[6] = {0, 0, 10, 0, 10, 10};
+    CHECK(canon_fit_arcs(corner, 3, 0.5, seg) == 2 && seg[0].dir == 0 && seg[1].dir == 0,
+          "corner: lines");
+
+    /* Property: for random arcs, lines and noise through the whole chain (tilted operations
+     * too), every original path point, and every point along each original segment, lies within
+     * the tolerance of the emitted arc/line motion of the final pass. */
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(plan_read("tests/data/post/arcs.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 23);
+    const double tol = 0.01, mm = 1 / plan.norm.scale;
+    double worst = 0;
+    int n_arcs = 0, n_lines = 0, n_plain = 0;
+    for (int it = 0; it < 40; it++) {
+        /* op 0: a random chain of arcs (radius 3..20, sweep ±20..180°, steps of 1..6°) and
+         * straight legs, with radial noise up to tol/4 */
+        machine_op_t *op = &plan.ops[0];
+        int n = 0, cap = op->n_path;
+        double x = cnc_rng_range(&rng, -10, 10), y = cnc_rng_range(&rng, -10, 10), h = 0;
+        double path[2 * 400];
+        path[n++] = x, path[n++] = y;
+        while (n < 2 * 380) {
+            if (cnc_rng_range(&rng, 0, 1) < 0.3) {
+                x += 8 * cos(h), y += 8 * sin(h);
+                path[n++] = x, path[n++] = y;
+            } else {
+                double r = cnc_rng_range(&rng, 3, 20), sw = cnc_rng_range(&rng, 20, 180) * DEG;
+                int dir = cnc_rng_range(&rng, 0, 1) < 0.5 ? 1 : -1;
+                int steps = (int)(sw / (cnc_rng_range(&rng, 1, 6) * DEG)) + 1;
+                double cx = x - dir * r * sin(h), cy = y + dir * r * cos(h); /* tangent start */
+                double t0 = atan2(y - cy, x - cx);
+                for (int k = 1; k <= steps && n < 2 * 380; k++) {
+                    double t = t0 + dir * sw * k / steps, e = cnc_rng_range(&rng, -0.25, 0.25) * tol;
+                    x = cx + (r + e) * cos(t), y = cy + (r + e) * sin(t);
+                    path[n++] = x, path[n++] = y;
+                }
+                h += dir * sw;
+            }
+        }
+        if (n / 2 > cap) {
+            double *np = realloc(op->path, (size_t)n * sizeof *np);
+            if (!np) {
+                CHECK(0, "realloc");
+                break;
+            }
+            op->path = np;
+        }
+        for (int k = 0; k < n; k++)
+            op->path[k] = path[k] * plan.norm.scale;
+        op->n_path = n / 2;
+        /* random tilt of op 0 */
+        op->theta[0] = cnc_rng_range(&rng, -60, 60) * DEG * (it & 1);
+        op->theta[1] = cnc_rng_range(&rng, -60, 60) * DEG * (it & 1);
+        machine_rotation(op->theta[0], op->theta[1], op->R);
+        m.lim[MF_X][0] = m.lim[MF_Y][0] = m.lim[MF_Z][0] = -5000;
+        m.lim[MF_X][1] = m.lim[MF_Y][1] = m.lim[MF_Z][1] = 5000;
+        canon_opts_t o;
+        canon_opts_default(&o);
+        o.arc_tol_mm = tol;
+        o.keep_order = 1;
+        canon_prog_t p, q0;
+        if (canon_build(&plan, &lib, &m, &o, &p) < 0) {
+            CHECK(0, "%s", cnc_last_error());
+            continue;
+        }
+        o.arc_tol_mm = 0;
+        CHECK(canon_build(&plan, &lib, &m, &o, &q0) == 0, "%s", cnc_last_error());
+        /* the final pass of op 0: from the last plunge to the next traverse */
+        int last = -1;
+        for (int i = 1; i < p.n; i++)
+            if (p.m[i].op == 0 && p.m[i].kind == CANON_FEED && p.m[i - 1].kind == CANON_TRAVERSE)
+                last = i;
+        CHECK(last > 0, "op 0 has a pass");
+        int end = last;
+        while (end + 1 < p.n && (p.m[end + 1].kind == CANON_FEED || p.m[end + 1].kind == CANON_ARC))
+            end++;
+        const canon_plane_t *pl = &p.planes[0];
+        int moves = 0;
+        for (int i = last + 1; i <= end; i++) {
+            moves++;
+            n_arcs += p.m[i].kind == CANON_ARC;
+            n_lines += p.m[i].kind == CANON_FEED;
+        }
+        for (int i = 0; i < q0.n; i++)
+            n_plain += q0.m[i].op == 0 && q0.m[i].kind == CANON_FEED;
+        /* every original point and 8 points along each original segment, in the work frame */
+        for (int k = 0; k + 1 < op->n_path; k++)
+            for (int s = 0; s <= 8; s++) {
+                double u = s / 8.0, qa[3], w[3];
+                qa[0] = ((1 - u) * op->path[2 * k] + u * op->path[2 * k + 2]) * mm;
+                qa[1] = ((1 - u) * op->path[2 * k + 1] + u * op->path[2 * k + 3]) * mm;
+                qa[2] = op->depth * mm;
+                canon_plan_to_work(&plan, &m, o.work_zero, pl->ab[0], pl->ab[1], pl->phi, qa, w);
+                double best = INFINITY;
+                for (int i = last + 1; i <= end; i++) {
+                    const double *a = p.m[i - 1].p, *b = p.m[i].p;
+                    best = fmin(best, p.m[i].kind == CANON_ARC
+                                          ? dist_arc(w, a, b, p.m[i].c, p.m[i].dir)
+                                          : dist_seg(w, a, b));
+                }
+                worst = fmax(worst, best);
+            }
+        canon_free(&p);
+        canon_free(&q0);
+    }
+    CHECK(worst <= tol + 1e-9, "path within the arc tolerance: worst %.5f mm (tol %.3f)", worst,
+          tol);
+    CHECK(n_arcs > 100, "%d arcs fitted", n_arcs);
+    printf("arcs: final passes %d arcs + %d lines (op 0 without arcs: %d feeds over all passes), "
+           "worst distance %.5f mm\n", n_arcs, n_lines, n_plain, worst);
+    tools_free(&lib);
+    plan_free(&plan);
+}
+
 int main(void)
 {
     test_tools();
     test_machfile();
     test_index();
     test_canon();
+    test_euler();
+    test_tilted_plane();
+    test_arcs();
     return test_report("test_post");
 }

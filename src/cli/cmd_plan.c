@@ -91,21 +91,21 @@ static void progress(void *ctx, const trainer_progress_t *p)
     prog_t *g = ctx;
     if (g->quiet)
         return;
-    if (!g->tty && p->seconds - g->last < 10)
+    if (!g->tty && p->iter > 1 && p->seconds - g->last < 10)
         return;
     g->last = p->seconds;
     const model_stats_t *s = &p->train;
+    char eta[32] = "";
+    if (p->eta >= 0)
+        snprintf(eta, sizeof eta, "  eta %.0fs", p->eta);
+    /* one line: rewritten in place on a terminal (padded to erase a longer previous line) */
     fprintf(stderr,
             "%siter %ld  loss %.4f (M %.4f D %.4f S %.4f C %.4f)  ops %d+%d  iou %.3f best %.3f  "
-            "%.0fs%s",
+            "%.0fs%s%s",
             g->tty ? "\r" : "", p->iter, s->loss, s->lm, s->ld, s->ls, s->lc, s->n_mill, s->n_drill,
-            p->infer_iou, p->best_iou, p->seconds, g->tty ? "" : "\n");
-    if (p->eta >= 0)
-        fprintf(stderr, "%s  eta %.0fs   ", g->tty ? "" : "", p->eta);
+            p->infer_iou, p->best_iou, p->seconds, eta, g->tty ? "   " : "\n");
     if (g->tty)
         fflush(stderr);
-    else if (p->eta >= 0)
-        fprintf(stderr, "\n");
 }
 
 static int write_report(const char *path, const metrics_t *mt, double secs, int ops, long iters,

@@ -220,7 +220,7 @@ int cmd_post(int argc, char **argv)
     if (rc < 0)
         return cli_fail("post", rc);
     if (strategy && (rc = post_dialect_set_rotation(&d, strategy)) < 0)
-        return cli_usage("post", "--rotation-strategy: %s", cnc_last_error());
+        return cli_fail("post", rc); /* exit 2: CNC_EINVAL is bad input */
     if (opt.arc_tol_mm > 0 && !d.arcs)
         return cli_usage("post", "--arc-tolerance: post %s takes no arcs (arcs 0 in %s)", d.name,
                          d.path);

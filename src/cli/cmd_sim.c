@@ -42,6 +42,9 @@ static const char *help =
     "                     the program (e.g. M7,M48)\n"
     "  --motion FILE      write the motion as LinuxCNC's rs274 prints it, in program units\n"
     "                     (TRAVERSE/FEED x y z a b, ARC e1 e2 c1 c2 rot axis a b; for tests)\n"
+    "  --gouge-tol MM     count a cut into the target as a gouge only deeper than MM below its\n"
+    "                     surface (default: just over one cell, so the target's own surface\n"
+    "                     sampling is no gouge)\n"
     "  --max-findings N   findings listed per kind (default 20; the rest are counted)\n"
     "  --json             print one JSON object instead of the summary (keys: iou_vs_plan,\n"
     "                     iou_vs_plan_grid, iou_vs_target, f1_vs_target, cd_vs_target,\n"
@@ -85,7 +88,7 @@ int cmd_sim(int argc, char **argv)
     const char *cmd = "sim";
     const char *prog_path = NULL, *plan_path = NULL, *stock_s = NULL, *origin_s = NULL;
     const char *target_path = NULL, *units_s = NULL, *machine_path = NULL, *tools_path = NULL;
-    const char *out_path = NULL, *motion_path = NULL, *allow = NULL;
+    const char *out_path = NULL, *motion_path = NULL, *allow = NULL, *gouge_s = NULL;
     int json = 0, quiet = 0;
     long res = 256, maxf = 20;
     for (int i = 1; i < argc; i++) {
@@ -109,6 +112,7 @@ int cmd_sim(int argc, char **argv)
         else if (strcmp(a, "-o") == 0 || strcmp(a, "--output") == 0) VAL(out_path);
         else if (strcmp(a, "--motion") == 0) VAL(motion_path);
         else if (strcmp(a, "--allow") == 0) VAL(allow);
+        else if (strcmp(a, "--gouge-tol") == 0) VAL(gouge_s);
         else if (strcmp(a, "--res") == 0 || strcmp(a, "--max-findings") == 0) {
             const char *v;
             VAL(v);
@@ -155,6 +159,8 @@ int cmd_sim(int argc, char **argv)
         return cli_usage(cmd, "--stock sizes must be positive, got '%s'", stock_s);
     if (origin_s && (rc = parse_vec3(origin_s, "--origin", so.origin)) < 0)
         return cli_usage(cmd, "%s", cnc_last_error());
+    if (gouge_s && (cnc_parse_double(gouge_s, "--gouge-tol", &so.gouge_tol_mm) < 0 || so.gouge_tol_mm < 0))
+        return cli_usage(cmd, "--gouge-tol must be a length >= 0 in mm, got '%s'", gouge_s);
     if (units_s && mesh_units_parse(units_s, &mm_per_unit) < 0)
         return cli_usage(cmd, "%s", cnc_last_error());
     if (machine_path && (rc = machfile_read(machine_path, &so.mach)) < 0)

@@ -180,9 +180,11 @@ int post_dialect_parse(const char *text, const char *fname, post_dialect_t *d)
                                                   "{X} {Y} {Z} {I} {J} {K} (no %s)", fname, tag);
         }
     if (!strcmp(d->rotation, "tilted-plane")) {
-        int rc = post_dialect_set_rotation(d, "tilted-plane");
-        if (rc < 0)
-            return cnc_error_set(CNC_EFORMAT, "%s: rotation: %s", fname, cnc_last_error());
+        if (post_dialect_set_rotation(d, "tilted-plane") < 0) {
+            char why[512]; /* cnc_last_error() is the buffer cnc_error_set writes */
+            snprintf(why, sizeof why, "%s", cnc_last_error());
+            return cnc_error_set(CNC_EFORMAT, "%s: rotation: %s", fname, why);
+        }
     }
     if (!strstr(d->tool_change, "{T}"))
         return cnc_error_set(CNC_EFORMAT, "%s: tool_change: the template must contain {T}", fname);

@@ -75,6 +75,8 @@ typedef struct {
     int percent_open;
     int zhome;       /* Z is at the machine zero */
     int resync;      /* the previous line changed tools (gcode_opts_t.rs274) */
+    int twp;         /* a tilted work plane is active (G68.2) */
+    double tw_o[3], tw_E[9]; /* its origin and axes (columns) */
     double printed[5]; /* the end of the last motion pushed */
     int warned_wcs;
     char allowed_seen[64][8];
@@ -90,6 +92,31 @@ static int fail(interp_t *s, const char *fmt, ...)
     vsnprintf(msg, sizeof msg, fmt, ap);
     va_end(ap);
     return cnc_error_set(CNC_EFORMAT, "%s:%d: %s", s->name, s->line, msg);
+}
+
+/* Plane coordinates q to the work frame with the table at the current A, B. */
+static void plane_to_work(const interp_t *s, const double q[3], double w[3])
+{
+    double Rt[9], v[3];
+    machfile_table_rotation(s->o->mach, s->pos[3], s->pos[4], Rt);
+    for (int i = 0; i < 3; i++)
+        v[i] = s->tw_o[i] + s->tw_E[3 * i] * q[0] + s->tw_E[3 * i + 1] * q[1] +
+               s->tw_E[3 * i + 2] * q[2] - s->o->pivot[i];
+    for (int i = 0; i < 3; i++)
+        w[i] = s->o->pivot[i] + Rt[3 * i] * v[0] + Rt[3 * i + 1] * v[1] + Rt[3 * i + 2] * v[2];
+}
+
+/* The inverse: q = Eᵀ (Rtᵀ (w − P) + P − origin). */
+static void work_to_plane(const interp_t *s, const double w[3], double q[3])
+{
+    double Rt[9], v[3], u[3];
+    machfile_table_rotation(s->o->mach, s->pos[3], s->pos[4], Rt);
+    for (int i = 0; i < 3; i++)
+        v[i] = w[i] - s->o->pivot[i];
+    for (int i = 0; i < 3; i++)
+        u[i] = Rt[i] * v[0] + Rt[3 + i] * v[1] + Rt[6 + i] * v[2] + s->o->pivot[i] - s->tw_o[i];
+    for (int i = 0; i < 3; i++)
+        q[i] = s->tw_E[i] * u[0] + s->tw_E[3 + i] * u[1] + s->tw_E[6 + i] * u[2];
 }
 
 static gc_move_t *push(interp_t *s, gc_kind_t k)
@@ -109,6 +136,8 @@ static gc_move_t *push(interp_t *s, gc_kind_t k)
     m->line = s->line;
     m->flags = s->inch ? GC_F_INCH : 0;
     memcpy(m->p, s->pos, sizeof m->p);
+    if (s->twp)
+        plane_to_work(s, s->pos, m->p);
     if (k == GC_TRAVERSE || k == GC_FEED || k == GC_ARC)
         memcpy(s->printed, s->pos, sizeof s->printed);
     m->f = s->feed;
@@ -140,7 +169,7 @@ static const char word_letters[] = "ABFHIJKNPQRSTXYZ";
 #define N_GGROUPS 14
 /* modal groups (RS274NGC v3 Table 4): index into block_t.g */
 enum { GG_NONMODAL, GG_MOTION, GG_PLANE, GG_DIST, GG_FEEDMODE, GG_UNITS, GG_CUTTER, GG_TLO,
-       GG_RETRACT, GG_WCS, GG_PATH };
+       GG_RETRACT, GG_WCS, GG_PATH, GG_TILT };
 enum { MG_STOP, MG_TOOL, MG_SPINDLE, MG_COOLANT, N_MGROUPS };
 
 typedef struct {
@@ -169,7 +198,8 @@ static int g_group(int c)
     case 980: case 990: return GG_RETRACT;
     case 540: case 550: case 560: case 570: case 580: case 590: return GG_WCS;
     case 610: case 640: return GG_PATH;
-    case 40: case 280: case 530: return GG_NONMODAL;
+    case 40: case 280: case 530: case 531: return GG_NONMODAL;
+    case 682: case 690: return GG_TILT;
     default: return -1;
     }
 }
@@ -371,9 +401,6 @@ static int read_words(interp_t *s, block_t *b, const char *w, int first_is_n_ok)
                 CNC_TRY(note_allowed(s, nm));
                 continue;
             }
-            if (gcodes[i] == 682 || gcodes[i] == 531 || gcodes[i] == 690)
-                return fail(s, "%s (tilted work plane) is not supported: post with a DWO-style "
-                               "dialect (rotation dwo)", nm);
             return fail(s, "%s is not supported", nm);
         }
         if (b->g[gr] >= 0) {
@@ -422,7 +449,7 @@ static const tool_t *find_tool(const interp_t *s, int num)
 static int check_block(interp_t *s, const block_t *b, int motion)
 {
     const int g0 = b->g[GG_NONMODAL];
-    const int moves = axis_words(b) && g0 != 280;
+    const int moves = axis_words(b) && g0 != 280 && b->g[GG_TILT] != 682;
     if (g0 == 280 && b->g[GG_MOTION] >= 0 && axis_words(b))
         return fail(s, "G28 and a motion code on one line both want the axis words");
     if (moves && motion == 800)
@@ -448,8 +475,25 @@ static int check_block(interp_t *s, const block_t *b, int motion)
         return fail(s, "Q word with no G83 to use it");
     if (b->has[W_R] && !(arc || cyc))
         return fail(s, "R word with no arc or canned cycle to use it");
-    if ((b->has[W_I] || b->has[W_J] || b->has[W_K]) && !arc)
-        return fail(s, "I, J or K word with no arc to use it");
+    if ((b->has[W_I] || b->has[W_J] || b->has[W_K]) && !arc && b->g[GG_TILT] != 682)
+        return fail(s, "I, J or K word with no arc or G68.2 to use it");
+    if (b->g[GG_TILT] == 682) {
+        if (!s->o->mach)
+            return fail(s, "G68.2 (tilted work plane) needs the machine's kinematics");
+        if (arc || cyc || (b->g[GG_MOTION] >= 0))
+            return fail(s, "G68.2 with a motion code on one line");
+        if (s->twp)
+            return fail(s, "G68.2 while a tilted work plane is active (G69 first)");
+    }
+    if (g0 == 531 && !(s->twp || b->g[GG_TILT] == 682))
+        return fail(s, "G53.1 with no tilted work plane (G68.2) declared");
+    const int tw = b->g[GG_TILT] == 690 ? 0 : (s->twp || b->g[GG_TILT] == 682);
+    if (tw && (g0 == 280 || g0 == 530))
+        return fail(s, "G28/G53 with a tilted work plane active (cancel it with G69 first)");
+    if (tw && (b->has[W_A] || b->has[W_B]))
+        return fail(s, "A or B word with a tilted work plane active (G53.1 turns the table)");
+    if (tw && arc && (b->g[GG_PLANE] >= 0 ? b->g[GG_PLANE] : s->plane) != 170)
+        return fail(s, "arcs in a tilted work plane must be in G17");
     if (b->has[W_H] && b->g[GG_TLO] != 430)
         return fail(s, "H word with no G43 to use it");
     if (b->has[W_H] && (b->v[W_H] < 0 || b->v[W_H] != floor(b->v[W_H])))
@@ -581,6 +625,11 @@ static int do_arc(interp_t *s, const block_t *b, int motion)
         return CNC_ENOMEM;
     m->c[0] = cx * u;
     m->c[1] = cy * u;
+    if (s->twp) { /* the plane is normal to the tool (G53.1 checked it): a rigid map in XY */
+        double q[3] = {cx * u, cy * u, s->pos[2]}, w[3];
+        plane_to_work(s, q, w);
+        m->c[0] = w[0], m->c[1] = w[1];
+    }
     m->plane = s->plane / 10;
     int turns = b->has[W_P] ? (int)b->v[W_P] : 1;
     m->turns = cw ? -turns : turns;
@@ -744,6 +793,62 @@ static int execute(interp_t *s, const block_t *b)
         s->incremental = b->g[GG_DIST] == 910;
     if (b->g[GG_RETRACT] >= 0)
         s->retract_r = b->g[GG_RETRACT] == 990;
+    /* tilted work plane: G69 cancels, G68.2 declares, G53.1 turns the table to it */
+    if (b->g[GG_TILT] == 690 && s->twp) {
+        double w[3];
+        plane_to_work(s, s->pos, w);
+        memcpy(s->pos, w, sizeof w);
+        s->twp = 0;
+    }
+    if (b->g[GG_TILT] == 682) {
+        const double u = unit(s);
+        for (int a = 0; a < 3; a++)
+            s->tw_o[a] = b->has[W_X + a] ? b->v[W_X + a] * u : 0;
+        double I = (b->has[W_I] ? b->v[W_I] : 0) * M_PI / 180, J = (b->has[W_J] ? b->v[W_J] : 0) * M_PI / 180,
+               K = (b->has[W_K] ? b->v[W_K] : 0) * M_PI / 180;
+        /* E = Rz(I) Rx(J) Rz(K) */
+        double ci = cos(I), si = sin(I), cj = cos(J), sj = sin(J), ck = cos(K), sk = sin(K);
+        const double Rzi[9] = {ci, -si, 0, si, ci, 0, 0, 0, 1}, Rxj[9] = {1, 0, 0, 0, cj, -sj, 0, sj, cj};
+        const double Rzk[9] = {ck, -sk, 0, sk, ck, 0, 0, 0, 1};
+        double T[9];
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) {
+                T[3 * i + j] = 0;
+                for (int q = 0; q < 3; q++)
+                    T[3 * i + j] += Rzi[3 * i + q] * Rxj[3 * q + j];
+            }
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++) {
+                s->tw_E[3 * i + j] = 0;
+                for (int q = 0; q < 3; q++)
+                    s->tw_E[3 * i + j] += T[3 * i + q] * Rzk[3 * q + j];
+            }
+        double q[3];
+        s->twp = 1;
+        work_to_plane(s, s->pos, q);
+        memcpy(s->pos, q, sizeof q);
+    }
+    if (g0 == 531) {
+        /* the table angles that bring the plane's Z onto the spindle (machfile_solve_index
+         * takes the plan rotation R = Eᵀ) */
+        double R[9], ab[2], phi;
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++)
+                R[3 * i + j] = s->tw_E[3 * j + i];
+        if (machfile_solve_index(s->o->mach, R, ab, &phi) < 0)
+            return fail(s, "G53.1: %s", cnc_last_error());
+        /* the table already there within the printed precision (the post indexes with G0 A B
+         * first, both rounded to 3 decimals): no move */
+        if (fabs(ab[0] - s->pos[3]) > 0.01 || fabs(ab[1] - s->pos[4]) > 0.01) {
+            double w[3];
+            plane_to_work(s, s->pos, w);
+            s->twp = 0;
+            double t[5] = {w[0], w[1], w[2], ab[0], ab[1]};
+            CNC_TRY(move_to(s, GC_TRAVERSE, t, 0));
+            s->twp = 1;
+            work_to_plane(s, w, s->pos);
+        }
+    }
     /* 19. G28: through the intermediate point to the machine zero, the named axes only
      *     (all of them when none is named) */
     if (g0 == 280) {
@@ -765,7 +870,7 @@ static int execute(interp_t *s, const block_t *b)
     s->motion = motion;
     /* rs274 moves (in place) on an explicit G0/G1 without axis words too */
     const int explicit_motion = b->g[GG_MOTION] >= 0 && b->g[GG_MOTION] != 800;
-    if (g0 != 280 && (axis_words(b) || explicit_motion)) {
+    if (g0 != 280 && b->g[GG_TILT] != 682 && (axis_words(b) || explicit_motion)) {
         if (motion == 0 || motion == 10) {
             double t[5];
             target(s, b, g0 == 530, t);

@@ -50,6 +50,19 @@ void sim_gcode_opts(const sim_opts_t *o, gcode_opts_t *go)
     go->n_tools = o->n_tools;
     /* the machine's Z zero is the top of its Z travel */
     go->machine_zero[2] = o->mach.lim[MF_Z][1];
+    /* tilted planes turn about the table's pivot (canon.c frame_setup) */
+    go->mach = &o->mach;
+    double size[3];
+    if (o->plan)
+        plan_stock_size_mm(o->plan, size);
+    else
+        memcpy(size, o->stock_mm, sizeof size);
+    if (o->mach.pivot_at_part) {
+        go->pivot[0] = -o->origin[0], go->pivot[1] = -o->origin[1];
+        go->pivot[2] = -0.5 * size[2] - o->origin[2];
+    } else {
+        memcpy(go->pivot, o->mach.pivot, sizeof go->pivot);
+    }
 }
 
 static void free_state(sim_state_t *st)
@@ -480,6 +493,7 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
     }
     CNC_TRY(grid_init(&r->g, lo, hi, n));
     r->h = h;
+    r->gouge_tol = o->gouge_tol_mm > 0 ? o->gouge_tol_mm : 1.01 * h;
     ctx_t c = {.o = o, .r = r, .st = st, .h = h, .g = &r->g};
     const tool_t *tools = o->tools ? o->tools : prog->tools;
     const int n_tools = o->tools ? o->n_tools : prog->n_tools;
@@ -862,7 +876,10 @@ int sim_check_target(sim_result_t *r, const mesh_t *target, sim_target_t *t)
                     if (st->o[q].used && removed_by(&st->o[q], x, &col))
                         line = st->o[q].ln[col];
                 }
-                double dep = fmax(0, (sqrt((double)D[idx]) - 0.5) * h) + 0.5 * h;
+                /* depth below the surface: the distance to the nearest cell outside the target */
+                double dep = sqrt((double)D[idx]) * h;
+                if (dep <= r->gouge_tol)
+                    continue;
                 t->gouge_mm3 += cv;
                 if (line >= 0 && line <= maxline) {
                     lvol[line] += cv;
@@ -893,7 +910,7 @@ int sim_check_target(sim_result_t *r, const mesh_t *target, sim_target_t *t)
     for (size_t idx = 0; idx < nc; idx++) {
         if (!r->occ[idx] || tin[idx] || isinf(D[idx]))
             continue;
-        double dl = (sqrt((double)D[idx]) - 0.5) * h + 0.5 * h;
+        double dl = sqrt((double)D[idx]) * h;
         if (dl > t->max_left_mm) {
             t->max_left_mm = dl;
             int i = (int)(idx / ((size_t)n[1] * n[2])), j = (int)(idx / n[2] % n[1]), k = (int)(idx % n[2]);

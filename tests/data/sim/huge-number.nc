@@ -1,0 +1,3 @@
+; EXPECT 2: is too large
+G0 X123456789012
+M2

@@ -1,0 +1,3 @@
+; EXPECT 2: greater than 199
+M200
+M2

@@ -1,0 +1,3 @@
+; EXPECT 2: comment with no closing
+G0 X1 (oops
+M2

@@ -1,0 +1,3 @@
+; EXPECT 2: O-words
+o100 sub
+M2
