@@ -22,7 +22,7 @@ TESTS    = $(TESTS_C:tests/%.c=$(B)/tests/%)
 LIBA     = $(B)/libcncnet.a
 BIN      = $(B)/cncnet
 
-.PHONY: all test asan bench demo deps clean check-deps
+.PHONY: all test asan bench bench-train demo deps clean
 all: $(BIN) $(TESTS)
 
 $(B)/obj/%.o: %.c
@@ -66,6 +66,11 @@ asan: deps
 bench: deps
 	@$(MAKE) --no-print-directory $(BIN) $(B)/bench
 	$(B)/bench
+
+# Opt-in, long (about 100 minutes): IoU against time for every bundled sample.
+bench-train: deps
+	@$(MAKE) --no-print-directory $(BIN)
+	@B=$(B) scripts/bench-train.sh
 
 # The main job on a bundled sample: generate, carve a hand-written plan, evaluate.
 demo: deps

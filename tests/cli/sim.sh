@@ -1,0 +1,92 @@
+#!/bin/sh
+# `cncnet sim`: bad programs refused on their line (tests/data/sim/*.nc: the first line holds the
+# expected "LINE: message"), the whole chain plan -> post -> sim against carving the plan
+# (IoU >= 0.99 at 256), findings and exit status, and LinuxCNC's rs274 as the judge of the
+# interpreter's motion on our programs and on LinuxCNC's own sample programs.
+set -u
+C=${CNCNET:-build/cncnet}
+T=$(mktemp -d)
+trap 'rm -rf "$T"' EXIT
+fail=0
+no() { echo "FAIL: $*"; fail=1; }
+
+# --- bad programs: exit 2, one line "cncnet sim: FILE:LINE: message" ---
+for f in tests/data/sim/*.nc; do
+    exp=$(head -n 1 "$f" | sed 's/^; EXPECT //')
+    line=${exp%%:*}; msg=${exp#*: }
+    "$C" sim "$f" --stock 40,20,10 > /dev/null 2> "$T/err"; rc=$?
+    [ $rc -eq 2 ] || no "$f: exit $rc, expected 2"
+    grep -qF -- "cncnet sim: $f:$line: " "$T/err" && grep -qF -- "$msg" "$T/err" || no "$f: expected '$f:$line: $msg', got '$(cat "$T/err")'"
+    [ "$(wc -l < "$T/err")" -eq 1 ] || no "$f: more than one line of error"
+done
+"$C" sim --help | grep -q "usage: cncnet sim" || no "sim --help"
+"$C" sim tests/data/sim/repeated-word.nc 2> /dev/null; [ $? -eq 2 ] || no "no stock: exit 2"
+"$C" sim missing.nc --stock 1,1,1 2> /dev/null; [ $? -eq 2 ] || no "missing program: exit 2"
+
+# --- the chain: every bundled plan, posted for LinuxCNC, Fanuc (G68.2) and Grbl (set-ups) ---
+common="--post-dir posts --tools posts/default.tools --machine posts/default.machine --quiet"
+for plan in tests/data/post/asym.json tests/data/plans/good.json samples/demo-plate.plan.json; do
+    for d in linuxcnc fanuc grbl; do
+        extra=""; [ $d = grbl ] && extra="--manual-setup"
+        "$C" post $plan --post $d $common $extra -o "$T/p.nc" || { no "post $plan $d"; continue; }
+        "$C" sim "$T/p.nc" --plan $plan --tools posts/default.tools --json > "$T/j" || no "sim $plan $d: exit $?"
+        iou=$(grep '"iou_vs_plan_grid"' "$T/j" | sed 's/.*:[[:space:]]*\([0-9.e-]*\).*/\1/')
+        awk -v v="$iou" 'BEGIN { exit !(v >= 0.99) }' || no "$plan ($d): iou_vs_plan_grid $iou < 0.99"
+        grep -q '"errors":[[:space:]]*0,' "$T/j" || no "$plan ($d): findings: $(grep -A3 '"findings"' "$T/j" | head -n 5)"
+        echo "chain $plan $d: iou_vs_plan_grid $iou"
+    done
+done
+
+# --- findings, exit 1, the machined mesh, the target ---
+printf '%%\nG21 G90\nG53 G0 Z0\nT5 M6\nG43 H5\nS1000 M3\nG0 X-30 Y0 Z-1\nX30\nG53 G0 Z0\nM30\n%%\n' > "$T/crash.nc"
+"$C" sim "$T/crash.nc" --stock 40,20,10 --tools posts/default.tools -o "$T/m.stl" > "$T/out"; rc=$?
+[ $rc -eq 1 ] || no "crash: exit $rc, expected 1"
+grep -q "crash.nc:8: error: rapid move through material" "$T/out" || no "crash on line 8: $(cat "$T/out")"
+[ -s "$T/m.stl" ] || no "no machined mesh written"
+"$C" sim "$T/crash.nc" --stock 40,20,10 --tools posts/default.tools --json | grep -q '"kind":[[:space:]]*"rapid-in-material"' || no "json finding"
+"$C" post tests/data/post/asym.json $common -o "$T/a.nc" && "$C" carve tests/data/post/asym.json -o "$T/target.stl" > /dev/null 2>&1
+if [ -s "$T/target.stl" ]; then
+    "$C" sim "$T/a.nc" --plan tests/data/post/asym.json --tools posts/default.tools --target "$T/target.stl" --json > "$T/j" || no "sim vs target: exit $?"
+    grep -q '"iou_vs_target"' "$T/j" && grep -q '"max_overcut_mm"' "$T/j" || no "json target keys"
+fi
+ls "$T" | grep -q tmp && no "temporary files left behind"
+
+# --- rs274 judges the interpreter ---
+if [ "${CNCNET_NO_RS274:-0}" = 1 ]; then
+    echo "SKIP rs274 (CNCNET_NO_RS274=1)"
+else
+    R=$(scripts/fetch-rs274.sh "$(dirname "$C")/rs274") || { no "cannot fetch rs274 (set CNCNET_NO_RS274=1 to skip)"; R=""; }
+fi
+if [ -n "${R:-}" ]; then
+    n=0
+    for plan in tests/data/post/asym.json tests/data/plans/good.json samples/demo-plate.plan.json; do
+        for u in mm in; do
+            n=$((n + 1)); W="$T/rs$n"; mkdir -p "$W"
+            "$C" post $plan $common --output-units $u --tbl-units in -o "$W/p.ngc" || { no "post $plan $u"; continue; }
+            (cd "$W" && HOME="$W" "$R" -t p.tbl -v "$W/run.var" -g p.ngc p.canon < /dev/null 2> p.err) || { no "rs274 refused $plan ($u)"; continue; }
+            "$C" sim "$W/p.ngc" --plan $plan --tools posts/default.tools --motion "$W/ours.mot" --quiet > /dev/null
+            awk -v tol=1e-4 -f tests/cli/sim-rs274.awk "$W/ours.mot" "$W/p.canon" > "$W/cmp" || no "motion differs from rs274 for $plan ($u): $(cat "$W/cmp")"
+            echo "rs274 $plan ($u): $(cat "$W/cmp")"
+        done
+    done
+    # LinuxCNC's sample programs: ours must equal rs274's motion, or refuse with FILE:LINE
+    ND="$(dirname "$R")/root/usr/share/linuxcnc/ncfiles"
+    TB="$(dirname "$R")/root/usr/share/doc/linuxcnc/examples/sample-configs/common/tool.tbl"
+    awk '/^T/ { n = substr($1, 2); d = 1; z = 0; for (i = 2; i <= NF; i++) { if ($i ~ /^D/) d = substr($i, 2) * 25.4; if ($i ~ /^Z/) z = substr($i, 2) * 25.4 } printf "%s mill %.6f %.6f 2 1 100 100 1000\n", n, d, z }' "$TB" > "$T/lc.tools"
+    acc=0; ref=0
+    for f in "$ND"/*.ngc; do
+        b=$(basename "$f" .ngc); W="$T/nc-$b"; mkdir -p "$W"; cp "$f" "$W/p.ngc"
+        "$C" sim "$W/p.ngc" --stock 100,100,50 --res 16 --tools "$T/lc.tools" --motion "$W/ours.mot" --quiet > /dev/null 2> "$W/err"; rc=$?
+        if [ $rc -eq 2 ]; then
+            grep -q "p.ngc:[0-9]*: " "$W/err" || no "$b refused without a line: $(cat "$W/err")"
+            ref=$((ref + 1)); continue
+        fi
+        (cd "$W" && HOME="$W" "$R" -t "$TB" -v "$W/run.var" -g p.ngc p.canon < /dev/null 2> p.err) || { no "$b: we accept it, rs274 refuses it: $(head -n 2 "$W/p.err")"; continue; }
+        awk -v tol=1e-4 -f tests/cli/sim-rs274.awk "$W/ours.mot" "$W/p.canon" > "$W/cmp" || no "$b: motion differs from rs274: $(cat "$W/cmp")"
+        acc=$((acc + 1)); echo "rs274 sample $b: $(cat "$W/cmp")"
+    done
+    echo "LinuxCNC samples: $acc accepted and equal to rs274, $ref refused with a line number"
+    [ $acc -ge 5 ] || no "only $acc LinuxCNC samples accepted"
+fi
+[ $fail -eq 0 ] && echo "sim.sh: all passed"
+exit $fail

@@ -1,0 +1,542 @@
+/* test_sim.c — the G-code interpreter (gcode.h) and the dry-run simulator (sim.h): motion
+ * against hand-computed values, line-numbered refusals, known-answer cuts against their closed
+ * forms (slot, pocket, arc, drilled hole, rotated cut), each check found on its line, the whole
+ * chain plan → post → sim against carving the plan directly, and a fuzz of mutated programs. */
+#include "canon.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+#include "gcode.h"
+#include "gen.h"
+#include "machfile.h"
+#include "plan.h"
+#include "post.h"
+#include "sim.h"
+#include "testlib.h"
+#include "tools.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* A tool table: T1 6 mm mill (length 50), T2 4 mm drill, T3 10 mm mill. */
+static const char *tools_text =
+    "1 mill 6 50 2 2 800 200 12000 six\n"
+    "2 drill 4 60 2 4 150 150 6000 four\n"
+    "3 mill 10 70 3 3 900 300 9000 ten\n";
+
+static int parse(const char *prog, const tool_lib_t *lib, gc_prog_t *p)
+{
+    gcode_opts_t o;
+    gcode_opts_default(&o);
+    if (lib) {
+        o.tools = lib->t;
+        o.n_tools = lib->n;
+    }
+    o.machine_zero[2] = 500; /* the default machine's Z top */
+    return gcode_parse(prog, strlen(prog), "t.nc", &o, p);
+}
+
+/* Expect a refusal on `line` whose message contains `what`. */
+static void refuse(const char *prog, int line, const char *what)
+{
+    gc_prog_t p;
+    int rc = parse(prog, NULL, &p);
+    char tag[32];
+    snprintf(tag, sizeof tag, "t.nc:%d:", line);
+    CHECK(rc == CNC_EFORMAT, "'%s' accepted", prog);
+    CHECK(strstr(cnc_last_error(), tag) != NULL, "'%s': expected %s, got '%s'", prog, tag,
+          cnc_last_error());
+    CHECK(strstr(cnc_last_error(), what) != NULL, "'%s': expected '%s', got '%s'", prog, what,
+          cnc_last_error());
+    gcode_free(&p);
+}
+
+static const gc_move_t *nth_motion(const gc_prog_t *p, int k)
+{
+    for (int i = 0; i < p->n; i++)
+        if (p->m[i].kind == GC_TRAVERSE || p->m[i].kind == GC_FEED || p->m[i].kind == GC_ARC)
+            if (k-- == 0)
+                return &p->m[i];
+    return NULL;
+}
+
+static void test_interpreter(const tool_lib_t *lib)
+{
+    gc_prog_t p;
+    /* units, incremental moves, a radius arc (centre by hand: from (10,0) to (0,10) with R10
+     * clockwise... counter-clockwise G3 R10 around the origin), inches */
+    const char *prog = "%\n"
+                       "G21 G90 G17\n"
+                       "G0 X10 Y0 Z5\n"
+                       "G3 X0 Y10 R10 F100\n"
+                       "G91 G1 X-5 Y-5 Z-1\n"
+                       "G90 G20 G1 X1 Y2\n"
+                       "G21 T1 M6\n"
+                       "G43 H1\n"
+                       "G0 X0\n"
+                       "M30\n%\n";
+    CHECK(parse(prog, lib, &p) == 0, "%s", cnc_last_error());
+    const gc_move_t *m = nth_motion(&p, 1);
+    CHECK(m && m->kind == GC_ARC, "arc");
+    if (m) {
+        CHECK_NEAR(m->c[0], 0, 1e-9, "R arc centre x");
+        CHECK_NEAR(m->c[1], 0, 1e-9, "R arc centre y");
+        CHECK(m->turns == 1, "G3 turns %d", m->turns);
+        CHECK(m->line == 4, "arc line %d", m->line);
+    }
+    m = nth_motion(&p, 2);
+    CHECK(m && fabs(m->p[0] + 5) < 1e-12 && fabs(m->p[1] - 5) < 1e-12 && fabs(m->p[2] - 4) < 1e-12,
+          "G91 move");
+    m = nth_motion(&p, 3);
+    CHECK(m && fabs(m->p[0] - 25.4) < 1e-12 && fabs(m->p[1] - 50.8) < 1e-12 && (m->flags & GC_F_INCH),
+          "G20 move in inches");
+    /* G43 H1 (50 mm): the machine stays, the program Z drops by 50 */
+    m = nth_motion(&p, 4);
+    CHECK(m && fabs(m->p[2] - (4 - 50)) < 1e-12, "G43 shifts Z: %g", m ? m->p[2] : NAN);
+    CHECK(p.ended && p.end_line == 10, "end at M30 line %d", p.end_line);
+    gcode_free(&p);
+
+    /* canned cycle G81 expanded as LinuxCNC does (G98 from Z5 with R2) */
+    CHECK(parse("G21 G90\nG0 X0 Y0 Z5\nG98 G81 X5 Y5 Z-6 R2 F150\nX15\nG80\nM2\n", lib, &p) == 0,
+          "%s", cnc_last_error());
+    int nf = 0, nt = 0;
+    for (int i = 0; i < p.n; i++)
+        nf += p.m[i].kind == GC_FEED, nt += p.m[i].kind == GC_TRAVERSE;
+    CHECK(nf == 2 && nt == 1 + 2 * 3, "G81: %d feeds, %d traverses", nf, nt);
+    m = nth_motion(&p, 3);
+    CHECK(m && m->kind == GC_FEED && m->p[2] == -6 && m->line == 3, "G81 feed to the bottom");
+    m = nth_motion(&p, 4);
+    CHECK(m && m->kind == GC_TRAVERSE && m->p[2] == 5, "G98 back to the initial Z");
+    gcode_free(&p);
+
+    /* refusals, each on its line */
+    refuse("G21\nG0 G1 X1\n", 2, "same modal group");
+    refuse("G21\nG0 X1 Y2 X3\n", 2, "repeated X word");
+    refuse("G21\nG41 X1\n", 2, "G41 is not supported");
+    refuse("G0 X1\nM7\n", 2, "M7 is not supported");
+    refuse("X10\n", 1, "no motion mode");
+    refuse("G0 X1 P5\n", 1, "P word with no");
+    refuse("G1 X1 F10 Q2\n", 1, "Q word with no G83");
+    refuse("G0 X1\nG4\n", 2, "G4 needs a P word");
+    refuse("G0 X0 Y0\nG2 X10 Y0 I1 J0\n", 2, "differs from the radius");
+    refuse("G17 G2 X1 Y1 I1 K1 F10\n", 1, "K word in an arc in the XY plane");
+    refuse("G0 X1\nG81 X1 Y1 Z-1 F10\n", 2, "no R");
+    refuse("G0 X#1\n", 1, "parameters");
+    refuse("o100 sub\n", 1, "O-words");
+    refuse("G0 X1..2\n", 1, "bad number");
+    refuse("G0 X1e5\n", 1, "word 'E' is not supported");
+    refuse("G0 X99999999999\n", 1, "too large");
+    refuse("G0 X1 (open\n", 1, "no closing");
+    refuse("G0 X1\nG0 \x01X2\n", 2, "bad character 0x01");
+    refuse("G0 X1\nG1.5 X2\n", 2, "G1.5 is not supported");
+    refuse("G0 X1\nG68.2 X0 Y0 Z0 I0 J45 K0\n", 2, "tilted work plane");
+    refuse("G91 G53 G0 Z0\n", 1, "incremental");
+    refuse("G0 X1\nM200\n", 2, "greater than 199");
+    refuse("G0 N10 X1\n", 1, "N word is not at the start");
+    char *longl = malloc(300);
+    memset(longl, 'X', 299);
+    longl[0] = 'G', longl[1] = '0', longl[299] = 0;
+    refuse(longl, 1, "line too long (299 characters");
+    free(longl);
+
+    /* --allow downgrades a code to a warning */
+    gcode_opts_t o;
+    gcode_opts_default(&o);
+    o.allow = "m7,G61.1";
+    const char *pa = "G0 X1\nM7\nG61.1\nM2\n";
+    CHECK(gcode_parse(pa, strlen(pa), "a.nc", &o, &p) == 0, "%s", cnc_last_error());
+    CHECK(p.n_notes == 2 && p.notes[0].line == 2 && p.notes[1].line == 3, "allow notes %d", p.n_notes);
+    gcode_free(&p);
+}
+
+/* ---- the simulator ------------------------------------------------------------------------- */
+
+static int run(const char *prog, const tool_lib_t *lib, double sx, double sy, double sz,
+               sim_result_t *r)
+{
+    gc_prog_t p;
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.stock_mm[0] = sx, so.stock_mm[1] = sy, so.stock_mm[2] = sz;
+    so.tools = lib->t;
+    so.n_tools = lib->n;
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    int rc = gcode_parse(prog, strlen(prog), "k.nc", &go, &p);
+    if (rc == 0)
+        rc = sim_run(&p, &so, r);
+    gcode_free(&p);
+    return rc;
+}
+
+static int has_finding(const sim_result_t *r, const char *kind, int line)
+{
+    for (int i = 0; i < r->n_notes; i++)
+        if (strcmp(r->notes[i].kind, kind) == 0 && r->notes[i].line == line)
+            return 1;
+    return 0;
+}
+
+/* Is the part point x (mm from the stock centre) still material? */
+static int material_at(const sim_result_t *r, double x, double y, double z)
+{
+    const double h = r->h;
+    int i = (int)floor((x - r->g.lo[0]) / h), j = (int)floor((y - r->g.lo[1]) / h);
+    int k = (int)floor((z - r->g.lo[2]) / h);
+    return r->occ[((size_t)i * r->g.n[1] + j) * r->g.n[2] + k];
+}
+
+#define START "%\nG21 G90 G17 G94\nG53 G0 Z0\n"
+
+/* The grid samples cell centres, so a cut from work Z `zb` up to `zt` (stock top at work Z0,
+ * part-frame top at +sz/2) holds as many cells as there are centres in between: the closed-form
+ * thickness as the grid sees it. */
+static double cells_between(const sim_result_t *r, double sz, double zb, double zt)
+{
+    int c = 0;
+    for (int k = 0; k < r->g.n[2]; k++) {
+        double z = r->g.lo[2] + (k + 0.5) * r->h - 0.5 * sz; /* work z */
+        c += z > zb && z < zt;
+    }
+    return c * r->h;
+}
+
+static void test_known_answers(const tool_lib_t *lib)
+{
+    sim_result_t r;
+    /* a slot: 6 mm cutter, 20 mm long, 2 mm deep: (20·6 + π·3²)·2 mm³ (stock 40x20x10, top at
+     * Z0; cell 40/256 mm, so the voxel count is within ~1%) */
+    const char *slot = START "T1 M6\nG43 H1\nS12000 M3\nG0 X-10 Y0\nZ2\nG1 Z-2 F200\nX10 F800\n"
+                             "G0 Z2\nM5\nG53 G0 Z0\nM30\n%\n";
+    CHECK(run(slot, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    double v = (20 * 6 + M_PI * 9) * cells_between(&r, 10, -2, 0);
+    CHECK(fabs(r.removed_mm3 - v) < 0.02 * v, "slot: removed %.2f mm³, closed form %.2f", r.removed_mm3, v);
+    CHECK(r.n_errors == 0, "slot: %d errors (%s)", r.n_errors, r.n_notes ? r.notes[0].text : "");
+    /* cycle time: rapids at 10000 mm/min, feeds at F, one tool change of 6 s */
+    double feed_t = 4.0 / 200 * 60 + 20.0 / 800 * 60;
+    CHECK_NEAR(r.feed_s, feed_t, 1e-9, "slot: feed time");
+    CHECK_NEAR(r.tool_change_s, 6, 1e-12, "slot: tool change time");
+    CHECK(r.n_tools == 1 && fabs(r.tool[0].cut_mm - 24) < 1e-9, "slot: cut length");
+    sim_free(&r);
+
+    /* a pocket: a 6 mm cutter around a 10x6 mm rectangle of tool centres, then its middle line,
+     * 1 mm deep, cleans a (10+6)x(6+6) box with corners rounded to r=3:
+     * area = 16·12 − (4 − π)·9 */
+    const char *pocket = START "T1 M6\nG43 H1\nS12000 M3\nG0 X-5 Y-3\nZ1\nG1 Z-1 F200\n"
+                               "X5 F800\nY3\nX-5\nY-3\nG1 Y0\nX5\nG0 Z2\nM5\nG53 G0 Z0\nM30\n";
+    CHECK(run(pocket, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    v = (16 * 12 - (4 - M_PI) * 9) * cells_between(&r, 10, -1, 0);
+    CHECK(fabs(r.removed_mm3 - v) < 0.03 * v, "pocket: removed %.2f, closed form %.2f", r.removed_mm3, v);
+    sim_free(&r);
+
+    /* an arc: a full circle of radius 5 (G2 with I) at depth 1 with a 6 mm cutter makes an
+     * annulus π(8² − 2²) */
+    const char *arc = START "T1 M6\nG43 H1\nS12000 M3\nG0 X5 Y0\nZ1\nG1 Z-1 F200\n"
+                            "G2 X5 Y0 I-5 J0 F800\nG0 Z2\nM5\nG53 G0 Z0\nM30\n";
+    CHECK(run(arc, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    v = M_PI * (64 - 4) * cells_between(&r, 10, -1, 0);
+    CHECK(fabs(r.removed_mm3 - v) < 0.02 * v, "arc: removed %.2f, closed form %.2f", r.removed_mm3, v);
+    CHECK(!material_at(&r, 0, 7.5, 4.5) && material_at(&r, 0, 0, 4.5) && material_at(&r, 0, 8.5, 4.5),
+          "arc: the annulus is cut between radii 2 and 8");
+    CHECK_NEAR(r.feed_s, 2.0 / 200 * 60 + 2 * M_PI * 5 / 800 * 60, 1e-9, "arc: feed time");
+    sim_free(&r);
+
+    /* a drilled hole: G81 with a 4 mm drill 5 mm deep: π·2²·5 */
+    const char *drill = START "T2 M6\nG43 H2\nS6000 M3\nG0 X3 Y2\nZ5\nG98 G81 X3 Y2 Z-5 R2 F150\n"
+                              "G80\nM5\nG53 G0 Z0\nM30\n";
+    CHECK(run(drill, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    v = M_PI * 4 * cells_between(&r, 10, -5, 0);
+    CHECK(fabs(r.removed_mm3 - v) < 0.03 * v, "drill: removed %.2f, closed form %.2f", r.removed_mm3, v);
+    CHECK(!material_at(&r, 3, 2, 5 - 4.9) && material_at(&r, 3, 2, 5 - 5.1), "drill: bottom at -5");
+    CHECK(r.n_errors == 0, "drill: %d errors", r.n_errors);
+    sim_free(&r);
+
+    /* a rotated cut: A-90 turns the part +90° about X (RS274 table sign), its +Y face (y = 10)
+     * comes up to work Z5 (the pivot is the part centre at Z-5); a 2 mm deep slot along X at
+     * work Y0 then cuts the band y > 8, |z| < 3 of the part, the same closed form as the slot */
+    const char *rot = START "G0 A-90 B0\nT1 M6\nG43 H1\nS12000 M3\nG0 X-10 Y0\nZ7\nG1 Z3 F200\n"
+                            "X10 F800\nG0 Z7\nM5\nG53 G0 Z0\nG0 A0\nM30\n";
+    CHECK(run(rot, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    v = (20 * 6 + M_PI * 9) * 2;
+    CHECK(fabs(r.removed_mm3 - v) < 0.02 * v, "rotated: removed %.2f, closed form %.2f", r.removed_mm3, v);
+    CHECK(!material_at(&r, 0, 9, 0) && material_at(&r, 0, 9, 4) && material_at(&r, 0, 7, 0),
+          "rotated: the slot is in the +Y face");
+    CHECK(r.n_index == 2 && r.n_errors == 0, "rotated: %d index moves, %d errors", r.n_index, r.n_errors);
+    sim_free(&r);
+}
+
+static void test_findings(const tool_lib_t *lib)
+{
+    sim_result_t r;
+    /* line 8: a rapid through the stock (Z-1 across the part); line 7 comes down outside it */
+    const char *crash = START "T1 M6\nG43 H1\nS12000 M3\nG0 X-30 Y0 Z-1\nX30\nG53 G0 Z0\nM30\n";
+    CHECK(run(crash, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    CHECK(has_finding(&r, "rapid-in-material", 8) && !has_finding(&r, "rapid-in-material", 7),
+          "crash on line 8 (only there)");
+    CHECK(r.n_errors == 1, "errors %d", r.n_errors);
+    /* the volume passed through: the tool's 6 mm wide, 1 mm deep track across the 40 mm stock
+     * (measured along the columns, not on the grid) */
+    CHECK(r.n_notes >= 1 && fabs(r.notes[0].volume - 6 * 40 * 1) < 0.05 * 240,
+          "crash volume %.2f mm³", r.n_notes ? r.notes[0].volume : 0);
+    sim_free(&r);
+    /* a rapid over a slot already cut at its depth is no crash */
+    const char *clean = START "T1 M6\nG43 H1\nS12000 M3\nG0 X-25 Y0\nZ2\nG1 Z-1 F200\nX25 F800\n"
+                              "G0 X-25\nG53 G0 Z0\nM30\n";
+    CHECK(run(clean, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    CHECK(r.n_errors == 0, "rapid back along the slot: %d errors (%s)", r.n_errors,
+          r.n_notes ? r.notes[0].text : "");
+    sim_free(&r);
+    /* travel limit (X600) on line 7, index without retract on line 8, tool change low on 9 */
+    const char *lim = START "T1 M6\nG43 H1\nS12000 M3\nG0 X600 Y0 Z10\nG0 X0 Z10 A45\nT3 M6\nM30\n";
+    CHECK(run(lim, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    CHECK(has_finding(&r, "limit", 7), "limit on line 7");
+    CHECK(has_finding(&r, "no-retract", 8), "index without retract on line 8");
+    CHECK(has_finding(&r, "no-retract", 9), "tool change without retract on line 9");
+    sim_free(&r);
+    /* A beyond the machine's -120..120 */
+    CHECK(run(START "G0 A130\nM30\n", lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    CHECK(has_finding(&r, "limit", 4), "rotary limit on line 4");
+    sim_free(&r);
+    /* spindle off while cutting (line 8), zero feed (line 7: no F yet), tool not in the table
+     * (line 4), missing end */
+    const char *misc = START "T9 M6\nT1 M6\nG0 X0 Y0 Z1\nG1 Z-1\nX5 F100\nM30\n";
+    CHECK(run(misc, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    CHECK(has_finding(&r, "tool-missing", 4), "tool 9 not in the table on line 4");
+    CHECK(has_finding(&r, "zero-feed", 7), "zero feed on line 7");
+    CHECK(has_finding(&r, "spindle-off", 8), "spindle off on line 8");
+    sim_free(&r);
+    CHECK(run("G21\nG0 X1\n", lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    CHECK(has_finding(&r, "no-end", 0), "missing program end");
+    sim_free(&r);
+
+    /* a gouge: the target is the stock minus a 1 mm layer on top (a box 40x20x9 centred 0.5 mm
+     * below the stock centre); a slot 2 mm deep cuts 1 mm into it on line 9:
+     * (20·6 + 9π)·1 mm³, 1 mm deep */
+    const char *gouge = START "T1 M6\nG43 H1\nS12000 M3\nG0 X-10 Y0\nZ2\nG1 Z-1 F200\nX10 Z-2 F800\n"
+                              "X-10\nG0 Z2\nG53 G0 Z0\nM30\n";
+    CHECK(run(gouge, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    mesh_t box = {0};
+    /* the box in the work frame at A = B = 0 (the output frame of --stock): z from -10 to -1 */
+    static const double bv[8][3] = {{-20, -10, -10}, {20, -10, -10}, {20, 10, -10}, {-20, 10, -10},
+                                    {-20, -10, -1}, {20, -10, -1}, {20, 10, -1}, {-20, 10, -1}};
+    static const int bt[12][3] = {{0, 2, 1}, {0, 3, 2}, {4, 5, 6}, {4, 6, 7}, {0, 1, 5}, {0, 5, 4},
+                                  {1, 2, 6}, {1, 6, 5}, {2, 3, 7}, {2, 7, 6}, {3, 0, 4}, {3, 4, 7}};
+    CHECK(mesh_alloc(&box, 8, 12) == 0, "alloc");
+    memcpy(box.v, bv, sizeof bv);
+    memcpy(box.t, bt, sizeof bt);
+    sim_target_t tg;
+    CHECK(sim_check_target(&r, &box, &tg) == 0, "%s", cnc_last_error());
+    /* the ramp on line 9 goes from depth 1 to 2: the first sweep cuts at most 1 mm into the
+     * target; line 10 (X-10 at Z-2) cuts the full 1 mm slab (20·6 + 9π) less what 9 took */
+    CHECK(has_finding(&r, "gouge", 10), "gouge on line 10");
+    /* the layer of target cells next to its surface is not counted (sim_opts_t.gouge_tol_mm) */
+    double v = (20 * 6 + 9 * M_PI) * (cells_between(&r, 10, -2, -1) - r.h);
+    CHECK(fabs(tg.gouge_mm3 - v) < 0.03 * v, "gouge volume %.2f, closed form %.2f", tg.gouge_mm3, v);
+    CHECK(fabs(tg.max_overcut_mm - 1) < 0.2, "over-cut %.3f mm, closed form 1", tg.max_overcut_mm);
+    CHECK(fabs(tg.max_left_mm - 1) < 0.2, "material left %.3f mm (the 1 mm layer)", tg.max_left_mm);
+    mesh_free(&box);
+    sim_free(&r);
+}
+
+/* ---- the whole chain: plan → canon → post → interpreter → simulator vs the plan ------------- */
+
+static void chain(const plan_t *plan, const tool_lib_t *lib, const char *post_name, const char *what)
+{
+    machfile_t mach;
+    machfile_default(&mach);
+    canon_opts_t co;
+    canon_opts_default(&co);
+    post_dialect_t d;
+    if (post_dialect_find(post_name, "posts", &d) < 0) {
+        CHECK(0, "%s: %s", what, cnc_last_error());
+        return;
+    }
+    co.rotary = d.rotary;
+    co.manual_setup = !d.rotary;
+    canon_prog_t cp;
+    if (canon_build(plan, lib, &mach, &co, &cp) < 0) {
+        CHECK(0, "%s: %s", what, cnc_last_error());
+        return;
+    }
+    post_buf_t buf = {0};
+    post_writer_t w = {post_buf_write, &buf};
+    post_info_t info = {"plan", "default", "tools", 0};
+    CHECK(post_emit(&d, &cp, plan, &info, &w) == 0, "%s: %s", what, cnc_last_error());
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.plan = plan;
+    so.tools = lib->t;
+    so.n_tools = lib->n;
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    gc_prog_t gp;
+    sim_result_t r;
+    memset(&r, 0, sizeof r);
+    int rc = gcode_parse(buf.data, buf.n, what, &go, &gp);
+    CHECK(rc == 0, "%s: %s", what, cnc_last_error());
+    if (rc == 0 && (rc = sim_run(&gp, &so, &r)) == 0) {
+        double iou = 0;
+        CHECK(sim_iou_vs_plan(&r, plan, &iou) == 0, "iou");
+        CHECK(iou >= 0.99, "%s (%s): IoU vs the plan %.5f < 0.99", what, post_name, iou);
+        CHECK(r.n_errors == 0, "%s (%s): %d errors, first: line %d %s", what, post_name, r.n_errors,
+              r.n_notes ? r.notes[0].line : 0, r.n_notes ? r.notes[0].text : "");
+        printf("chain %-28s %-8s IoU %.5f, %d moves, %d orientations, cycle %.1f s (post: %.1f s)\n",
+               what, post_name, iou, r.n_moves, r.n_orient, r.cycle_s, cp.cycle_s);
+    }
+    sim_free(&r);
+    gcode_free(&gp);
+    post_buf_free(&buf);
+    canon_free(&cp);
+}
+
+static void test_chain(void)
+{
+    tool_lib_t lib;
+    if (tools_read("posts/default.tools", &lib) < 0) {
+        CHECK(0, "%s", cnc_last_error());
+        return;
+    }
+    const char *plans[] = {"tests/data/post/asym.json", "tests/data/plans/good.json",
+                           "samples/demo-plate.plan.json"};
+    for (int i = 0; i < 3; i++) {
+        plan_t p;
+        if (plan_read(plans[i], &p) < 0) {
+            CHECK(0, "%s", cnc_last_error());
+            continue;
+        }
+        chain(&p, &lib, "linuxcnc", plans[i]);
+        chain(&p, &lib, "fanuc", plans[i]);
+        chain(&p, &lib, "grbl", plans[i]);
+        plan_free(&p);
+    }
+    /* generated parts with hand-made plans: mills and drills from the top, a side and a
+     * compound tilt (the map is finer than the grid there) */
+    const char *kinds[] = {"plate", "bracket"};
+    for (int i = 0; i < 2; i++) {
+        mesh_t part = {0};
+        plan_t p;
+        if (gen_part(kinds[i], 7 + i, &part) < 0 || plan_init_for_mesh(&p, &part, "gen", 1, 2) < 0) {
+            CHECK(0, "gen %s: %s", kinds[i], cnc_last_error());
+            mesh_free(&part);
+            continue;
+        }
+        /* the plan's tool sets: library tools (6 and 10 mm mills, 4 mm drill) */
+        p.n_mill_tools = 2, p.n_drill_tools = 1;
+        p.mill_radii[0] = 3 * p.norm.scale, p.mill_radii[1] = 5 * p.norm.scale;
+        p.drill_radii[0] = 2 * p.norm.scale;
+        const double *H = p.stock_half;
+        double path[8] = {-0.6 * H[0], -0.3 * H[1], 0.5 * H[0], -0.3 * H[1], 0.5 * H[0], 0.4 * H[1],
+                          -0.2 * H[0], 0.1 * H[1]};
+        plan_add_op(&p, MACHINE_OP_MILL, 0, 0, p.mill_radii[1], 0.6 * H[2], path, 4);
+        double pt[2] = {0.3 * H[0], 0.2 * H[1]};
+        plan_add_op(&p, MACHINE_OP_DRILL, 0, 0, p.drill_radii[0], -0.2 * H[2], pt, 1);
+        double side[4] = {-0.5 * H[0], 0, 0.5 * H[0], 0.2 * H[2]};
+        plan_add_op(&p, MACHINE_OP_MILL, M_PI / 2, 0, p.mill_radii[0], 0.8 * H[1], side, 2);
+        double tilt[4] = {-0.2 * H[0], -0.1 * H[1], 0.2 * H[0], 0.1 * H[1]};
+        plan_add_op(&p, MACHINE_OP_MILL, 0.4, -0.3, p.mill_radii[1], 0.5 * H[2], tilt, 2);
+        char what[64];
+        snprintf(what, sizeof what, "gen %s seed %d", kinds[i], 7 + i);
+        chain(&p, &lib, "linuxcnc", what);
+        plan_free(&p);
+        mesh_free(&part);
+    }
+    tools_free(&lib);
+}
+
+/* ---- robustness: mutated programs never crash and always name a line ------------------------ */
+
+static void test_fuzz(const tool_lib_t *lib)
+{
+    const char *base = "%\nO1000\nN10 G21 G90 G17 G94 (start)\nN20 T1 M6 ; tool\nN30 G43 H1\n"
+                       "N40 S12000 M3\nN50 G0 X-10 Y0 Z2\nN60 G1 Z-1 F200\nN70 G2 X10 Y0 R10 F800\n"
+                       "N80 G98 G83 X0 Y0 Z-5 R2 Q1\nN90 G80\nN100 G53 G0 Z0\nN110 M30\n%\n";
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 12345);
+    size_t bn = strlen(base);
+    char *buf = malloc(bn + 64);
+    int n_ok = 0, n_bad = 0, n_noline = 0;
+    for (int it = 0; it < 3000; it++) {
+        memcpy(buf, base, bn + 1);
+        size_t n = bn;
+        int kind = it % 5;
+        if (kind == 0) /* truncate */
+            n = (size_t)cnc_rng_int(&rng, 0, (int)bn);
+        else if (kind == 1) { /* random bytes, binary junk included */
+            for (int k = 0; k < 3; k++)
+                buf[cnc_rng_int(&rng, 0, (int)bn - 1)] = (char)cnc_rng_int(&rng, 0, 255);
+        } else if (kind == 2) { /* a huge or odd number in place of a digit */
+            const char *nums[] = {"99999999999999999999", "1e308", "nan", "inf", "-0", ".", "-",
+                                  "1.2.3", "00000000000000000000000000000000000001"};
+            const char *s = nums[cnc_rng_int(&rng, 0, 8)];
+            size_t at = (size_t)cnc_rng_int(&rng, 0, (int)bn - 1), sl = strlen(s);
+            memmove(buf + at + sl, buf + at, bn - at + 1);
+            memcpy(buf + at, s, sl);
+            n = bn + sl;
+        } else if (kind == 3) { /* delete a character */
+            size_t at = (size_t)cnc_rng_int(&rng, 0, (int)bn - 1);
+            memmove(buf + at, buf + at + 1, bn - at);
+            n = bn - 1;
+        } else { /* swap two characters */
+            size_t a = (size_t)cnc_rng_int(&rng, 0, (int)bn - 1), b = (size_t)cnc_rng_int(&rng, 0, (int)bn - 1);
+            char t = buf[a];
+            buf[a] = buf[b];
+            buf[b] = t;
+        }
+        gc_prog_t p;
+        gcode_opts_t o;
+        gcode_opts_default(&o);
+        o.tools = lib->t;
+        o.n_tools = lib->n;
+        int rc = gcode_parse(buf, n, "f.nc", &o, &p);
+        if (rc == 0) {
+            n_ok++;
+            sim_opts_t so;
+            sim_opts_default(&so);
+            so.stock_mm[0] = 40, so.stock_mm[1] = 20, so.stock_mm[2] = 10;
+            so.res = 32;
+            so.tools = lib->t;
+            so.n_tools = lib->n;
+            sim_result_t r;
+            CHECK(sim_run(&p, &so, &r) == 0, "sim of a mutated program: %s", cnc_last_error());
+            sim_free(&r);
+        } else {
+            n_bad++;
+            n_noline += strncmp(cnc_last_error(), "f.nc:", 5) != 0;
+            CHECK(rc == CNC_EFORMAT, "fuzz rc %d: %s", rc, cnc_last_error());
+        }
+        gcode_free(&p);
+    }
+    CHECK(n_noline == 0, "%d refusals without a line number", n_noline);
+    printf("fuzz: %d accepted, %d refused with a line number\n", n_ok, n_bad);
+    free(buf);
+    /* a 1 MB line */
+    size_t big = 1 << 20;
+    char *l = malloc(big + 16);
+    memcpy(l, "G0 X1\n", 6);
+    memset(l + 6, '1', big);
+    l[6 + big] = '\n';
+    gc_prog_t p;
+    gcode_opts_t o;
+    gcode_opts_default(&o);
+    CHECK(gcode_parse(l, big + 7, "big.nc", &o, &p) == CNC_EFORMAT &&
+              strstr(cnc_last_error(), "big.nc:2: line too long") != NULL,
+          "1 MB line: %s", cnc_last_error());
+    gcode_free(&p);
+    free(l);
+}
+
+int main(void)
+{
+    tool_lib_t lib;
+    if (tools_parse(tools_text, "t.tools", &lib) < 0) {
+        printf("%s\n", cnc_last_error());
+        return 1;
+    }
+    test_interpreter(&lib);
+    test_known_answers(&lib);
+    test_findings(&lib);
+    test_chain();
+    test_fuzz(&lib);
+    tools_free(&lib);
+    return test_report("test_sim");
+}
