@@ -43,6 +43,10 @@ int cnc_rename_commit(const char *tmp, const char *path);
 /* Check that `path` is an existing regular file; CNC_ENOENT with a clear message if not.
  * On success stores its size in *size (may be NULL). */
 int cnc_file_check(const char *path, long long *size);
+/* Read a whole regular file into a NUL-terminated buffer (caller frees). Refuses a missing file
+ * or a directory (CNC_ENOENT) and a file over max_bytes (CNC_EFORMAT, naming both sizes; 0 = no
+ * limit). *len (may be NULL) gets the byte count. */
+int cnc_file_read(const char *path, long long max_bytes, char **out, size_t *len);
 /* The extension of `path` in lower case without the dot ("stl"), or "" if none. */
 void cnc_path_ext(const char *path, char *ext, size_t n);
 /* The file name without directory and extension ("part" for "/a/part.stl"). */

@@ -18,6 +18,7 @@
 #include <stddef.h>
 #include <stdint.h>
 #include "regmap.h"
+#include "sim.h"
 
 typedef struct controller controller_t;
 
@@ -33,8 +34,14 @@ typedef struct {
     uint32_t max_prog;        /* largest program in bytes: 4 MiB */
     int max_line;             /* longest line in bytes (without LF): 256 */
     double speed;             /* run speed factor: 1 = real time at the programmed feeds */
-    double rapid_mm_min;      /* G0 rate for the timing model: 5000 mm/min */
-    double rotary_deg_min;    /* A/B rate for the timing model: 3600 deg/min */
+    double rapid_mm_min;      /* unused (the simulator's machine file gives the rapid rates) */
+    double rotary_deg_min;    /* unused */
+    /* How programs run: COMMIT parses the program (gcode_parse with sim_gcode_opts), START runs
+     * it through sim_run and replays the simulator's timeline at `speed`. NULL: sim_opts_default
+     * with no stock — a 1 µm cube at the work zero, so nothing to crash into but the limits,
+     * feeds, tools, retracts and the end are checked (docs/modbus.md "How programs run").
+     * Copied at controller_open; the tool table it points to must outlive the controller. */
+    const sim_opts_t *sim;
     int tick_ms;              /* status tick (HEARTBEAT, run progress): 20 */
     /* Called after every change of STATE (from -> to), e.g. RECEIVING -> LOADED at COMMIT,
      * LOADED -> RUNNING at START; the program is then readable with controller_program. */

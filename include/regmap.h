@@ -118,10 +118,21 @@ enum {
     RM_E_OWNER = 10,     /* another connection owns the upload (exception 06) */
     RM_E_SIZE = 11,      /* BEGIN length 0 or above MAX_PROG */
     RM_E_SHORT = 12,     /* COMMIT before all announced bytes arrived */
-    RM_E_RUN = 13,       /* the program failed while running (parse/limit error at CUR_LINE) */
+    RM_E_RUN = 13,       /* the simulator could not run the program (resources, options) */
     RM_E_ADDR = 14,      /* write to a read-only or unmapped address (exception 02) */
     RM_E_FLAGS = 15,     /* undefined FLAGS bits */
-    RM_E_MAX = 15,
+    /* STATE = ERROR with CUR_LINE = the line: COMMIT's parse, then the simulator's findings */
+    RM_E_PARSE = 16,     /* COMMIT: the program does not parse (gcode.h) */
+    RM_E_CRASH = 17,     /* rapid move through material (sim "rapid-in-material") */
+    RM_E_LIMIT = 18,     /* travel or rotary limit, or a missing axis (sim "limit") */
+    RM_E_TOOL = 19,      /* a T number not in the tool table (sim "tool-missing") */
+    RM_E_RETRACT = 20,   /* index or tool change below the clearance (sim "no-retract") */
+    RM_E_SPINDLE = 21,   /* cutting with the spindle off, set-up with it on ("spindle-off",
+                            "setup-spindle") */
+    RM_E_FEED = 22,      /* feed move with F0 or no F (sim "zero-feed") */
+    RM_E_NO_END = 23,    /* no M2, M30 or closing % (sim "no-end"; at the end of the run) */
+    RM_E_FINDING = 24,   /* any other error-level finding of the simulator */
+    RM_E_MAX = 24,
 };
 
 /* Modbus exception codes used by the controller (Modbus Application Protocol v1.1b §7). */

@@ -70,6 +70,12 @@ typedef struct {
     sim_state_t *st;       /* the height maps (for the target checks) */
     double seconds;        /* wall time of sim_run */
     double gouge_tol;      /* mm (sim_opts_t.gouge_tol_mm resolved) */
+    /* The timeline (for a controller that replays the run in real time): move_end_s[i] is the
+     * time from the program's start at which prog->m[i] ends, by the cycle time model above, so
+     * move i takes move_end_s[i] - move_end_s[i-1] and the last one equals cycle_s. n_timeline
+     * = prog->n. The machine starts homed at X0 Y0, Z at its travel's top, A0 B0. */
+    int n_timeline;
+    double *move_end_s;
 } sim_result_t;
 
 typedef struct {

@@ -4,7 +4,11 @@
 #include "cnc_error.h"
 #include "cnc_util.h"
 #include "controller.h"
+#include "machfile.h"
+#include "sim.h"
+#include "tools.h"
 
+#include <math.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -31,7 +35,8 @@ static void on_state(void *ctx, controller_t *c, int from, int to)
     controller_status(c, st);
     uint32_t crc = regmap_get_u32(&st[RM_PROG_CRC - RM_ST_ADDR]);
     uint32_t line = regmap_get_u32(&st[RM_CUR_LINE - RM_ST_ADDR]);
-    if (from == RM_S_RECEIVING && to == RM_S_LOADED) {
+    /* COMMIT: LOADED, or ERROR when the program does not parse (it was received all the same) */
+    if (from == RM_S_RECEIVING && (to == RM_S_LOADED || to == RM_S_ERROR)) {
         size_t n;
         const uint8_t *p = controller_program(c, &n);
         x->commits++;
@@ -69,7 +74,9 @@ static int usage_text(void)
            "A small CNC controller behind a Modbus TCP server (register map: docs/modbus.md).\n"
            "It receives a program in chunks (BEGIN / chunks / COMMIT), verifies it (CRC-16 per\n"
            "chunk, CRC-32 of the whole), runs it on START and publishes its state, line and\n"
-           "position. Runs until SIGINT or SIGTERM. Programs run with a %s.\n\n"
+           "position. Runs until SIGINT or SIGTERM. Programs run through %s:\n"
+           "COMMIT parses the program, START simulates it (an error-level finding stops the run\n"
+           "in ERROR at its line) and replays the simulated motion at the machine's rates.\n\n"
            "  --listen HOST:PORT    address to serve: 127.0.0.1:1502, [::1]:1502; port 0 = any free\n"
            "                        port (see --port-file)\n"
            "  --port-file FILE      write the bound port number to FILE once listening\n"
@@ -83,16 +90,21 @@ static int usage_text(void)
            "                        (default 0 = at once)\n"
            "  --max-program BYTES   largest program (default %u)\n"
            "  --max-line N          longest line in bytes (default %d)\n"
-           "  --speed F             run F times faster than the programmed feeds (default 1)\n"
-           "  --rapid MM/MIN        G0 rate of the timing model (default %g)\n"
+           "  --speed F             run F times faster than real time (default 1)\n"
+           "  --machine FILE        machine file: limits, rapid rates, tool-change and index times\n"
+           "                        (default: the built-in A/B trunnion, as for 'cncnet sim')\n"
+           "  --tools FILE          tool library (default: the program's own tool list)\n"
+           "  --stock X,Y,Z         stock box in mm, top centre at the work zero, for the material\n"
+           "                        checks (crash); default: none (a 1 um cube: no material)\n"
+           "  --res N               simulator cells along the stock's longest side (default 256)\n"
+           "  --rapid MM/MIN        override the machine file's linear rapid rate\n"
            "  --tick MS             status tick: HEARTBEAT and run progress (default %d)\n"
            "  --dump FILE           write every committed program to FILE (atomically)\n"
-           "  --machine F, --tools F, --stock X,Y,Z\n"
-           "                        for the dry-run simulator; accepted, unused by the timing model\n"
+
            "  --quiet               print only 'listening' and 'loaded' lines\n"
            "exit status: 0 after a signal, 2 bad options, 3 cannot listen.\n",
            controller_runner_name(), d.unit_id, d.max_conn, d.frame_timeout_ms, d.idle_timeout_ms,
-           d.buf_cap, d.max_prog, d.max_line, d.rapid_mm_min, d.tick_ms);
+           d.buf_cap, d.max_prog, d.max_line, d.tick_ms);
     return 0;
 }
 
@@ -102,7 +114,9 @@ int cmd_controller(int argc, char **argv)
     controller_opts_t o;
     controller_opts_default(&o);
     ctl_ctx_t x = {0};
-    const char *port_file = NULL;
+    const char *port_file = NULL, *machine_path = NULL, *tools_path = NULL, *stock_s = NULL;
+    double rapid = 0;
+    long res = 256;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v;
         long n;
@@ -123,10 +137,13 @@ int cmd_controller(int argc, char **argv)
         else if (!strcmp(a, "--max-program")) INT(1, 1L << 30, o.max_prog);
         else if (!strcmp(a, "--max-line")) INT(1, 65535, o.max_line);
         else if (!strcmp(a, "--speed")) DBL(1e-3, o.speed);
-        else if (!strcmp(a, "--rapid")) DBL(1e-3, o.rapid_mm_min);
+        else if (!strcmp(a, "--rapid")) DBL(1e-3, rapid);
+        else if (!strcmp(a, "--res")) INT(8, 2000, res);
         else if (!strcmp(a, "--tick")) INT(1, 60000, o.tick_ms);
         else if (!strcmp(a, "--dump")) { VAL(); x.dump = v; }
-        else if (!strcmp(a, "--machine") || !strcmp(a, "--tools") || !strcmp(a, "--stock")) VAL();
+        else if (!strcmp(a, "--machine")) { VAL(); machine_path = v; }
+        else if (!strcmp(a, "--tools")) { VAL(); tools_path = v; }
+        else if (!strcmp(a, "--stock")) { VAL(); stock_s = v; }
         else if (!strcmp(a, "--quiet")) x.quiet = 1;
         else return cli_usage(C, "unknown option '%s'", a);
 #undef VAL
@@ -135,18 +152,52 @@ int cmd_controller(int argc, char **argv)
     }
     if (!o.listen)
         return cli_usage(C, "--listen HOST:PORT is required");
+    /* the simulator's options, as `cncnet sim` builds them */
+    sim_opts_t so;
+    sim_opts_default(&so);
+    tool_lib_t lib;
+    memset(&lib, 0, sizeof lib);
+    int rc;
+    if (stock_s) {
+        char extra;
+        double *v3 = so.stock_mm;
+        if (sscanf(stock_s, "%lf,%lf,%lf%c", &v3[0], &v3[1], &v3[2], &extra) != 3 ||
+            !(v3[0] > 0 && v3[1] > 0 && v3[2] > 0) || !isfinite(v3[0] + v3[1] + v3[2]))
+            return cli_usage(C, "--stock must be X,Y,Z positive sizes in mm, got '%s'", stock_s);
+        so.res = (int)res;
+    }
+    if (machine_path && (rc = machfile_read(machine_path, &so.mach)) < 0)
+        return cli_fail(C, rc);
+    if (rapid > 0)
+        so.mach.rapid_xyz = rapid;
+    if (tools_path) {
+        if ((rc = tools_read(tools_path, &lib)) < 0)
+            return cli_fail(C, rc);
+        so.tools = lib.t;
+        so.n_tools = lib.n;
+        so.tools_name = tools_path;
+    }
+    if (!stock_s) {
+        /* no stock: no material to check against (controller.h); tiny grid */
+        so.stock_mm[0] = so.stock_mm[1] = so.stock_mm[2] = 1e-3;
+        so.res = 8;
+    }
+    o.sim = &so;
     o.on_state = on_state;
     o.ctx = &x;
     controller_t *c;
-    int rc = controller_open(&o, &c);
-    if (rc < 0)
+    rc = controller_open(&o, &c);
+    if (rc < 0) {
+        tools_free(&lib);
         return cli_fail(C, rc);
+    }
     if (port_file) {
         cnc_afile_t f;
         if (cnc_afile_open(&f, port_file, "w") < 0 || fprintf(f.fp, "%d\n", controller_port(c)) < 0 ||
             cnc_afile_commit(&f) < 0) {
             cnc_afile_abort(&f);
             controller_close(c);
+            tools_free(&lib);
             return cli_fail(C, CNC_EIO);
         }
     }
@@ -167,5 +218,6 @@ int cmd_controller(int argc, char **argv)
                s.accepted, s.refused, s.closed_timeout, s.closed_bad, s.frames, s.rejects, x.commits,
                x.starts);
     controller_close(c);
+    tools_free(&lib);
     return rc < 0 ? cli_fail(C, rc) : 0;
 }

@@ -167,7 +167,7 @@ int cmd_stream(int argc, char **argv)
     if (r.state == RM_S_ERROR)
         printf(" error %s", regmap_error_name(r.error));
     printf("\n");
-    if (o.follow && (r.state == RM_S_ERROR || r.state == RM_S_STOPPED)) {
+    if (r.state == RM_S_ERROR || (o.follow && r.state == RM_S_STOPPED)) {
         fprintf(stderr, "cncnet stream: the program ended %s at line %u\n", regmap_state_name(r.state),
                 r.line);
         return 1;

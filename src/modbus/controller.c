@@ -20,6 +20,7 @@
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/socket.h>
@@ -55,6 +56,12 @@ struct controller {
     uint16_t cmd_shadow[RM_CMD_N];
     double t_last, t_tick;
     runner_t run;
+    /* the run: the parsed program (COMMIT) and its simulation (the first START) */
+    sim_opts_t so;
+    gc_prog_t gp;
+    sim_result_t sr;
+    int have_gp, have_sr;
+    char err[512]; /* why STATE is ERROR (parse error or finding), for controller_error_text */
 };
 
 void controller_opts_default(controller_opts_t *o)
@@ -75,7 +82,7 @@ void controller_opts_default(controller_opts_t *o)
 
 const char *controller_runner_name(void)
 {
-    return "line stepper with a timing model (feeds, rapid and rotary rates, G4 dwell)";
+    return "the dry-run simulator (checks, then the simulator's cycle-time model in real time)";
 }
 
 /* Split "host:port", "[v6]:port" or "v6:port" (the last colon separates the port). */
@@ -125,6 +132,15 @@ int controller_open(const controller_opts_t *o, controller_t **out)
     if (!c)
         return CNC_ENOMEM;
     c->o = *o;
+    if (o->sim) {
+        c->so = *o->sim;
+    } else {
+        /* no stock: a 1 µm cube at the work zero (nothing to crash into); 8 cells suffice */
+        sim_opts_default(&c->so);
+        c->so.stock_mm[0] = c->so.stock_mm[1] = c->so.stock_mm[2] = 1e-3;
+        c->so.res = 8;
+    }
+    c->o.sim = NULL; /* copied */
     c->lfd = -1;
     c->owner = -1;
     c->next_id = 1;
@@ -174,7 +190,86 @@ int controller_port(const controller_t *c)
 
 const char *controller_error_text(const controller_t *c)
 {
-    return c->state == RM_S_ERROR && c->error == RM_E_RUN ? c->run.err : "";
+    return c->state == RM_S_ERROR ? c->err : "";
+}
+
+/* Forget the parsed program and its simulation (a new upload, CLEAR, close). */
+static void drop_run(controller_t *c)
+{
+    if (c->have_gp)
+        gcode_free(&c->gp);
+    if (c->have_sr)
+        sim_free(&c->sr);
+    c->have_gp = c->have_sr = 0;
+}
+
+/* COMMIT: the program must parse; else ERROR (RM_E_PARSE) at its line. gcode_parse reads the
+ * whole text, so a program the controller accepts has no line it cannot interpret. */
+static void parse_program(controller_t *c)
+{
+    drop_run(c);
+    gcode_opts_t go;
+    sim_gcode_opts(&c->so, &go);
+    int rc = gcode_parse((const char *)c->prog, c->bytes_rx, "program", &go, &c->gp);
+    c->have_gp = 1;
+    if (rc < 0) {
+        c->state = RM_S_ERROR;
+        c->error = rc == CNC_EFORMAT ? RM_E_PARSE : RM_E_RUN;
+        c->cur_line = (uint32_t)c->gp.n_lines;
+        snprintf(c->err, sizeof c->err, "%s", cnc_last_error());
+        drop_run(c);
+    }
+}
+
+/* The controller's error code for a simulator finding kind (docs/modbus.md). */
+static int finding_code(const char *kind)
+{
+    static const struct { const char *k; int e; } t[] = {
+        {"rapid-in-material", RM_E_CRASH}, {"limit", RM_E_LIMIT}, {"tool-missing", RM_E_TOOL},
+        {"no-retract", RM_E_RETRACT},      {"spindle-off", RM_E_SPINDLE},
+        {"setup-spindle", RM_E_SPINDLE},   {"zero-feed", RM_E_FEED}, {"no-end", RM_E_NO_END}};
+    for (size_t i = 0; i < sizeof t / sizeof t[0]; i++)
+        if (!strcmp(kind, t[i].k))
+            return t[i].e;
+    return RM_E_FINDING;
+}
+
+/* START: simulate (once per loaded program; it is deterministic) and set the runner up. The
+ * first error-level finding in program order decides where the run will stop in ERROR; one
+ * about the whole program (line 0, e.g. no M2) stops it at the end. Returns 0, or -1 when the
+ * simulator itself failed (then ERROR, RM_E_RUN). */
+static int start_run(controller_t *c)
+{
+    if (!c->have_sr) {
+        int rc = sim_run(&c->gp, &c->so, &c->sr);
+        c->have_sr = 1;
+        if (rc < 0) {
+            snprintf(c->err, sizeof c->err, "simulator: %s", cnc_last_error());
+            sim_free(&c->sr);
+            c->have_sr = 0;
+            return -1;
+        }
+    }
+    double home[5] = {0, 0, c->so.mach.lim[MF_Z][1], 0, 0}; /* sim.h: the machine starts homed */
+    runner_init(&c->run, &c->gp, c->sr.move_end_s, home);
+    const gc_note_t *first = NULL;
+    for (int i = 0; i < c->sr.n_notes; i++) {
+        const gc_note_t *n = &c->sr.notes[i];
+        if (n->level != GC_NOTE_ERROR)
+            continue;
+        if (!first || (n->line > 0 && (first->line == 0 || n->line < first->line)))
+            first = n;
+    }
+    c->err[0] = 0;
+    if (first) {
+        c->run.stop_err = finding_code(first->kind);
+        c->run.stop_line = first->line;
+        if (first->line > 0)
+            snprintf(c->err, sizeof c->err, "line %d: %s [%s]", first->line, first->text, first->kind);
+        else
+            snprintf(c->err, sizeof c->err, "%s [%s]", first->text, first->kind);
+    }
+    return 0;
 }
 
 int controller_connections(const controller_t *c)
@@ -210,6 +305,7 @@ void controller_close(controller_t *c)
         modbus_mapping_free(c->map);
     free(c->conns);
     free(c->prog);
+    drop_run(c);
     free(c);
 }
 
@@ -281,7 +377,7 @@ static void refresh_map(controller_t *c)
     h[RM_MAX_CHUNK] = RM_CHUNK_BYTES;
     regmap_put_u32(&h[RM_BUF_CAP], c->o.buf_cap);
     regmap_put_u32(&h[RM_MAX_PROG], c->o.max_prog);
-    h[RM_CAPS] = RM_CAP_FC23 | RM_CAP_RESUME | RM_CAP_PAUSE;
+    h[RM_CAPS] = RM_CAP_FC23 | RM_CAP_RESUME | RM_CAP_PAUSE | RM_CAP_SIM;
     h[RM_MAX_LINE] = (uint16_t)c->o.max_line;
     h[RM_UNIT_ID] = (uint16_t)c->o.unit_id;
     memcpy(&h[RM_CMD_ADDR], c->cmd_shadow, sizeof c->cmd_shadow);
@@ -320,6 +416,7 @@ static int run_command(controller_t *c, int conn, int cmd, uint32_t a0, uint32_t
         if (!p)
             return reject(c, RM_E_SIZE, RM_X_VALUE);
         c->prog = p;
+        drop_run(c);
         c->state = RM_S_RECEIVING;
         c->error = 0;
         c->upload_len = a0;
@@ -345,6 +442,7 @@ static int run_command(controller_t *c, int conn, int cmd, uint32_t a0, uint32_t
         c->total_lines = c->lines_rx + (c->line_len > 0);
         c->owner = -1;
         c->fifo_used = 0; /* the controller has the whole program: the buffer is free again */
+        parse_program(c); /* a program that does not parse: ERROR at its line */
         return 0;
     case RM_C_ABORT:
         if (s != RM_S_RECEIVING)
@@ -358,9 +456,13 @@ static int run_command(controller_t *c, int conn, int cmd, uint32_t a0, uint32_t
     case RM_C_START:
         if (s != RM_S_LOADED && s != RM_S_DONE && s != RM_S_STOPPED)
             return reject(c, RM_E_STATE, RM_X_VALUE);
-        runner_init(&c->run, c->prog, c->bytes_rx, c->o.rapid_mm_min, c->o.rotary_deg_min);
-        c->state = RM_S_RUNNING;
         c->cur_line = 0;
+        if (start_run(c) < 0) { /* executed: the machine is in ERROR, the command succeeded */
+            c->state = RM_S_ERROR;
+            c->error = RM_E_RUN;
+            return 0;
+        }
+        c->state = RM_S_RUNNING;
         c->t_last = cnc_now();
         return 0;
     case RM_C_PAUSE:
@@ -385,6 +487,7 @@ static int run_command(controller_t *c, int conn, int cmd, uint32_t a0, uint32_t
             return reject(c, RM_E_STATE, RM_X_VALUE);
         c->state = RM_S_IDLE;
         c->error = 0;
+        drop_run(c);
         c->bytes_rx = c->upload_len = c->upload_crc = c->prog_crc = 0;
         c->cur_line = c->total_lines = c->lines_rx = 0;
         return 0;
@@ -667,7 +770,7 @@ static void machine_tick(controller_t *c, double now)
             c->state = RM_S_PAUSED; /* M0/M1: RESUME continues after the line */
         } else if (rs == RUN_ERROR) {
             c->state = RM_S_ERROR;
-            c->error = RM_E_RUN;
+            c->error = c->run.stop_err ? c->run.stop_err : RM_E_RUN;
         }
     }
     if (c->state != state0 && c->o.on_state)

@@ -65,8 +65,11 @@ const char *regmap_error_name(int e)
         "receive buffer full", "program CRC-32 mismatch", "not allowed in this state",
         "line too long", "byte not allowed in a program", "unknown command or bad argument",
         "upload owned by another connection", "program too large or empty",
-        "program incomplete at COMMIT", "run-time error", "address not writable",
-        "undefined chunk flags"};
+        "program incomplete at COMMIT", "simulator failed", "address not writable",
+        "undefined chunk flags", "G-code error", "crash (rapid through material)",
+        "travel limit", "tool not in the tool table", "no retract before index or tool change",
+        "spindle off while cutting", "feed move without feed", "program has no end",
+        "simulator error finding"};
     return e >= 0 && e < (int)(sizeof n / sizeof n[0]) ? n[e] : "unknown error";
 }
 

@@ -313,7 +313,8 @@ int stream_program(const stream_opts_t *o, const uint8_t *data, size_t n, stream
     int rc = upload(&c, data, (uint32_t)n, r->crc32);
     uint16_t st[RM_ST_N];
     int why = 0;
-    if (rc == 0 && o->start) {
+    /* a program the controller could not parse is in ERROR right after COMMIT: no START */
+    if (rc == 0 && o->start && (rc = cl_status(&c, st)) == 0 && ST(RM_STATE) != RM_S_ERROR) {
         int x = cl_command(&c, RM_C_START, 0, 0, &why);
         if (x < 0)
             rc = x;

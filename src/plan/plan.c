@@ -422,37 +422,16 @@ static int rd_op(const rd_t *r, const cJSON *o, int i, plan_t *p)
     return 0;
 }
 
-static int read_text(const char *path, char **out, size_t *len)
-{
-    long long size;
-    CNC_TRY(cnc_file_check(path, &size));
-    CNC_CHECK(size > 0, CNC_EFORMAT, "%s: empty file", path);
-    CNC_CHECK(size <= PLAN_MAX_BYTES, CNC_EFORMAT, "%s: %lld bytes is too large for a plan", path, size);
-    FILE *fp = fopen(path, "rb");
-    if (!fp)
-        return cnc_error_set(CNC_ENOENT, "%s: %s", path, strerror(errno));
-    char *buf = cnc_calloc((size_t)size + 1, 1);
-    if (!buf) {
-        fclose(fp);
-        return CNC_ENOMEM;
-    }
-    size_t got = fread(buf, 1, (size_t)size, fp);
-    fclose(fp);
-    if (got != (size_t)size) {
-        free(buf);
-        return cnc_error_set(CNC_EIO, "%s: read error", path);
-    }
-    *out = buf;
-    *len = got;
-    return 0;
-}
-
 int plan_read(const char *path, plan_t *p)
 {
     memset(p, 0, sizeof *p);
     char *text = NULL;
     size_t len = 0;
-    CNC_TRY(read_text(path, &text, &len));
+    CNC_TRY(cnc_file_read(path, PLAN_MAX_BYTES, &text, &len));
+    if (len == 0) {
+        free(text);
+        return cnc_error_set(CNC_EFORMAT, "%s: empty file", path);
+    }
     cJSON *root = cJSON_ParseWithLength(text, len);
     if (!root) {
         const char *e = cJSON_GetErrorPtr();

@@ -12,26 +12,7 @@
 
 int postio_read_text(const char *path, char **out)
 {
-    long long size = 0;
-    CNC_TRY(cnc_file_check(path, &size));
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return cnc_error_set(CNC_ENOENT, "%s: cannot open: %s", path, strerror(errno));
-    char *buf = cnc_calloc((size_t)size + 1, 1);
-    if (!buf) {
-        fclose(f);
-        return CNC_ENOMEM;
-    }
-    size_t got = fread(buf, 1, (size_t)size, f);
-    int err = ferror(f);
-    fclose(f);
-    if (err || got != (size_t)size) {
-        free(buf);
-        return cnc_error_set(CNC_EIO, "%s: read error", path);
-    }
-    buf[got] = 0;
-    *out = buf;
-    return 0;
+    return cnc_file_read(path, 0, out, NULL);
 }
 
 int postio_next_line(const char **pos, char *buf, size_t n)

@@ -1016,27 +1016,9 @@ int gcode_parse(const char *text, size_t n, const char *name, const gcode_opts_t
 int gcode_read(const char *path, const gcode_opts_t *o, gc_prog_t *prog)
 {
     memset(prog, 0, sizeof *prog);
-    long long size;
-    CNC_TRY(cnc_file_check(path, &size));
-    long maxs = o->max_size > 0 ? o->max_size : GCODE_MAX_FILE;
-    if (size > maxs)
-        return cnc_error_set(CNC_EFORMAT, "%s: %lld bytes is larger than the limit of %ld", path,
-                             size, maxs);
-    FILE *f = fopen(path, "rb");
-    if (!f)
-        return cnc_error_set(CNC_ENOENT, "%s: cannot open", path);
-    char *buf = cnc_calloc((size_t)size + 1, 1);
-    if (!buf) {
-        fclose(f);
-        return CNC_ENOMEM;
-    }
-    size_t got = fread(buf, 1, (size_t)size, f);
-    int err = ferror(f);
-    fclose(f);
-    if (err || got != (size_t)size) {
-        free(buf);
-        return cnc_error_set(CNC_EIO, "%s: read error", path);
-    }
+    char *buf;
+    size_t got;
+    CNC_TRY(cnc_file_read(path, o->max_size > 0 ? o->max_size : GCODE_MAX_FILE, &buf, &got));
     int rc = gcode_parse(buf, got, path, o, prog);
     free(buf);
     return rc;

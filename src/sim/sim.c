@@ -81,6 +81,7 @@ void sim_free(sim_result_t *r)
     free(r->notes);
     free(r->occ);
     free(r->field);
+    free(r->move_end_s);
     free_state(r->st);
     memset(r, 0, sizeof *r);
 }
@@ -516,6 +517,10 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
     int cur = orientation(&c, ab0);
     if (cur < 0)
         return cur;
+    r->move_end_s = cnc_calloc((size_t)(prog->n > 0 ? prog->n : 1), sizeof *r->move_end_s);
+    if (!r->move_end_s)
+        return CNC_ENOMEM;
+    r->n_timeline = prog->n;
     for (int mi = 0; mi < prog->n; mi++) {
         const gc_move_t *m = &prog->m[mi];
         switch (m->kind) {
@@ -666,6 +671,8 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
         if (m->kind == GC_TRAVERSE || m->kind == GC_FEED || m->kind == GC_ARC)
             memcpy(pos, m->p, sizeof pos);
         at_top = (m->flags & GC_F_HOMEZ) != 0;
+        /* summed in cycle_s's order, so the last entry is cycle_s exactly */
+        r->move_end_s[mi] = r->feed_s + r->rapid_s + r->tool_change_s + r->index_s + r->dwell_s;
     }
     if (!prog->ended)
         CNC_TRY(note(r, mpk, 0, GC_NOTE_ERROR, "no-end",

@@ -112,6 +112,35 @@ int cnc_file_check(const char *path, long long *size)
     return 0;
 }
 
+int cnc_file_read(const char *path, long long max_bytes, char **out, size_t *len)
+{
+    long long size = 0;
+    *out = NULL;
+    CNC_TRY(cnc_file_check(path, &size));
+    CNC_CHECK(max_bytes <= 0 || size <= max_bytes, CNC_EFORMAT,
+              "%s: %lld bytes is larger than the limit of %lld", path, size, max_bytes);
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return cnc_error_set(CNC_ENOENT, "%s: cannot open: %s", path, strerror(errno));
+    char *buf = cnc_calloc((size_t)size + 1, 1);
+    if (!buf) {
+        fclose(f);
+        return CNC_ENOMEM;
+    }
+    size_t got = fread(buf, 1, (size_t)size, f);
+    int err = ferror(f);
+    fclose(f);
+    if (err || got != (size_t)size) {
+        free(buf);
+        return cnc_error_set(CNC_EIO, "%s: read error", path);
+    }
+    buf[got] = 0;
+    *out = buf;
+    if (len)
+        *len = got;
+    return 0;
+}
+
 void cnc_path_ext(const char *path, char *ext, size_t n)
 {
     const char *slash = strrchr(path, '/');
