@@ -75,7 +75,7 @@ const char *controller_error_text(const controller_t *c);
 /* Open connections now. */
 int controller_connections(const controller_t *c);
 void controller_stats(const controller_t *c, controller_stats_t *s);
-/* A one-line description of how programs run ("timing model" or "simulator"). */
+/* A short description of how programs run ("the dry-run simulator"). */
 const char *controller_runner_name(void);
 void controller_close(controller_t *c);
 

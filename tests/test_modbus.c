@@ -8,6 +8,7 @@
 #include "controller.h"
 #include "modbus/modbus_internal.h"
 #include "regmap.h"
+#include "sim.h"
 #include "testlib.h"
 
 #include <errno.h>
@@ -194,35 +195,150 @@ static void test_crc(void)
     CHECK(w[0] == 0x1234 && w[1] == 0x5678 && regmap_get_u32(w) == 0x12345678u, "high word first");
 }
 
+/* The no-stock simulator options the controller uses by default (controller.h). */
+static void point_stock(sim_opts_t *so)
+{
+    sim_opts_default(so);
+    so->stock_mm[0] = so->stock_mm[1] = so->stock_mm[2] = 1e-3;
+    so->res = 8;
+}
+
+/* The run replays the simulator's timeline: closed-form times on the built-in machine (rapid
+ * 10000 mm/min; it starts homed at Z 500, the top of its Z travel). */
 static void test_runner(void)
 {
+    const char *p = "G21 G90\nG0 Z0\nG1 X30 F600\nG0 X0\nG20\nG1 Y1 F10\nG4 P2\nM0\n"
+                    "G21 G91 G1 Z-2 F60\nM2\n";
+    sim_opts_t so;
+    point_stock(&so);
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    gc_prog_t gp;
+    sim_result_t sr;
+    memset(&sr, 0, sizeof sr);
+    CHECK(gcode_parse(p, strlen(p), "t.nc", &go, &gp) == 0, "parse: %s", cnc_last_error());
+    CHECK(sim_run(&gp, &so, &sr) == 0 && sr.n_errors == 0, "simulate: %d errors", sr.n_errors);
+    /* G0 Z0: 500 mm at 10000 mm/min = 3 s; G1 X30 F600: 3 s; G0 X0: 0.18 s; G20 G1 Y1 F10:
+     * 25.4 mm at 254 mm/min = 6 s; G4 P2; G91 Z-2 at 60 mm/min: 2 s */
+    CHECK_NEAR(sr.cycle_s, 16.18, 1e-9, "cycle time");
+    CHECK(sr.n_timeline == gp.n && sr.move_end_s[gp.n - 1] == sr.cycle_s, "timeline ends at cycle_s");
     runner_t r;
-    const char *p = "G21 G90\nG1 X30 F600\nG0 X0\nG20\nG1 Y1 F10\nG4 P2\nM0\nG21 G91 G1 Z-2 F60\nM2\n";
-    runner_init(&r, (const uint8_t *)p, strlen(p), 6000, 3600);
-    /* G1 X30 at 600 mm/min: 3 s; half way after 1.5 s */
+    double home[5] = {0, 0, 500, 0, 0};
+    runner_init(&r, &gp, sr.move_end_s, home);
     CHECK(runner_advance(&r, 1.5) == RUN_ACTIVE && r.line == 2, "line %u", r.line);
-    CHECK_NEAR(r.pos[0], 15.0, 1e-9, "X halfway");
-    /* the rest of line 2 (1.5 s) + G0 X0: 30 mm at 6000 mm/min = 0.3 s */
-    runner_advance(&r, 1.5 + 0.3);
-    CHECK_NEAR(r.pos[0], 0.0, 1e-9, "X after the rapid");
-    /* G20 G1 Y1 F10: 25.4 mm at 254 mm/min = 6 s, then G4 P2: 2 s */
-    runner_advance(&r, 3.0);
-    CHECK_NEAR(r.pos[1], 12.7, 1e-9, "Y halfway in inches");
-    CHECK(runner_advance(&r, 3.0 + 2.0 - 1e-9) == RUN_ACTIVE && r.line == 6, "in the dwell: line %u", r.line);
-    CHECK(runner_advance(&r, 1e-3) == RUN_PAUSED && r.line == 7, "M0 pauses at line 7 (%u)", r.line);
-    r.status = RUN_ACTIVE;
-    /* G91 Z-2 at 60 mm/min = 2 s; then M2 */
-    CHECK(runner_advance(&r, 1.0) == RUN_ACTIVE, "incremental move");
-    CHECK_NEAR(r.pos[2], -1.0, 1e-9, "Z halfway, incremental");
-    CHECK(runner_advance(&r, 5) == RUN_DONE && r.line == 9, "M2 ends at line 9 (%u)", r.line);
-    runner_init(&r, (const uint8_t *)"G1 X1\n", 6, 6000, 3600);
-    CHECK(runner_advance(&r, 1) == RUN_ERROR && strstr(r.err, "line 1"), "F0 feed: %s", r.err);
-    runner_init(&r, (const uint8_t *)"G0 X1.2.3 Y\n", 12, 6000, 3600);
-    CHECK(runner_advance(&r, 1) == RUN_ERROR, "malformed word: %s", r.err);
-    /* A/B at the rotary rate: 90 deg at 3600 deg/min = 1.5 s */
-    runner_init(&r, (const uint8_t *)"G0 A90\n", 7, 6000, 3600);
-    runner_advance(&r, 0.75);
-    CHECK_NEAR(r.pos[3], 45.0, 1e-9, "A halfway");
+    CHECK_NEAR(r.pos[2], 250, 1e-9, "half way down the G0");
+    CHECK(runner_advance(&r, 3.0) == RUN_ACTIVE && r.line == 3, "line %u", r.line);
+    CHECK_NEAR(r.pos[0], 15, 1e-9, "G1 X30 half way after 1.5 s");
+    CHECK(runner_advance(&r, 1.59) == RUN_ACTIVE && r.line == 4, "G0 X0: line %u", r.line);
+    CHECK_NEAR(r.pos[0], 15, 1e-9, "G0 X0 half way after 0.09 s");
+    CHECK(runner_advance(&r, 3.09) == RUN_ACTIVE && r.line == 6, "inch move: line %u", r.line);
+    CHECK_NEAR(r.pos[1], 12.7, 1e-9, "half an inch");
+    CHECK(runner_advance(&r, 4.0) == RUN_ACTIVE && r.line == 7, "in the dwell: line %u", r.line);
+    CHECK(runner_advance(&r, 1.1) == RUN_PAUSED && r.line == 8, "M0 pauses at line 8 (%u)", r.line);
+    r.status = RUN_ACTIVE; /* RESUME */
+    CHECK(runner_advance(&r, 1.0) == RUN_ACTIVE && r.line == 9, "incremental move: line %u", r.line);
+    CHECK_NEAR(r.pos[2], -1, 1e-9, "G91 Z-2 half way");
+    CHECK(runner_advance(&r, 5) == RUN_DONE && r.line == 10, "M2 ends at line 10 (%u)", r.line);
+    CHECK_NEAR(r.pos[1], 25.4, 1e-9, "final Y");
+    CHECK_NEAR(r.pos[2], -2, 1e-9, "final Z");
+    /* a finding at line 6 stops the run there */
+    runner_init(&r, &gp, sr.move_end_s, home);
+    r.stop_line = 6;
+    r.stop_err = RM_E_LIMIT;
+    CHECK(runner_advance(&r, 100) == RUN_ERROR && r.line == 6, "stopped at line %u", r.line);
+    CHECK_NEAR(r.pos[0], 0, 1e-9, "at the end of line 4");
+    sim_free(&sr);
+    gcode_free(&gp);
+    /* arcs are followed along the arc: G3 half circle of radius 10 at F600 takes 10π/600 min */
+    p = "G0 Z0\nG1 X10 F600\nG3 X-10 Y0 I-10 J0\nM2\n";
+    CHECK(gcode_parse(p, strlen(p), "arc.nc", &go, &gp) == 0, "parse arc: %s", cnc_last_error());
+    CHECK(sim_run(&gp, &so, &sr) == 0, "simulate the arc");
+    CHECK_NEAR(sr.cycle_s, 3 + 1 + M_PI, 1e-9, "arc cycle time");
+    runner_init(&r, &gp, sr.move_end_s, home);
+    runner_advance(&r, 4 + M_PI / 2);
+    CHECK(r.line == 3, "on the arc");
+    CHECK_NEAR(r.pos[0], 0, 1e-9, "arc X at a quarter turn");
+    CHECK_NEAR(r.pos[1], 10, 1e-9, "arc Y at a quarter turn");
+    sim_free(&sr);
+    gcode_free(&gp);
+}
+
+/* Upload a whole program on fd with CMD_SEQ from *seq (BEGIN, chunks, COMMIT); 0 when all went
+ * through. */
+static int upload_all(int fd, uint16_t *seq, const char *p)
+{
+    size_t n = strlen(p);
+    int bad = cmd(fd, RM_C_BEGIN, ++*seq, (uint32_t)n, regmap_crc32(0, p, n));
+    uint16_t s = 0;
+    for (size_t off = 0; off < n && !bad; off += RM_CHUNK_BYTES) {
+        size_t k = n - off < RM_CHUNK_BYTES ? n - off : RM_CHUNK_BYTES;
+        bad = chunk(fd, ++s, p + off, k, off + k == n);
+    }
+    return bad ? bad : cmd(fd, RM_C_COMMIT, ++*seq, 0, 0);
+}
+
+/* Programs run through the simulator (issue 6 §1): a parse error at COMMIT and a crash finding
+ * end in ERROR at their lines; a good program reaches DONE at the simulator's cycle time. */
+static void test_sim_runs(void)
+{
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.stock_mm[0] = 60, so.stock_mm[1] = 40, so.stock_mm[2] = 20;
+    so.res = 64;
+    controller_opts_t o;
+    controller_opts_default(&o);
+    o.speed = 100; /* 0.12 s per run: fast, yet 10 ms resolve 1 s of machine time */
+    o.sim = &so;
+    CHECK(controller_open(&o, &C) == 0, "open: %s", cnc_last_error());
+    int a = client();
+    uint16_t seq = 0, caps[RM_INFO_N];
+    CHECK(rd(a, 3, 0, RM_INFO_N, caps) == 0 && (caps[RM_CAPS] & RM_CAP_SIM), "CAPS: simulator");
+    /* line 3 has a G0 and a G1 (one modal group): refused at COMMIT, line 3 */
+    CHECK(upload_all(a, &seq, "G21 G90\nG0 Z5\nG0 G1 X1\nM2\n") == 0, "upload (parse error)");
+    CHECK(stv(RM_STATE) == RM_S_ERROR && stv(RM_ERROR) == RM_E_PARSE && stv32(RM_CUR_LINE) == 3,
+          "parse error: state %d error %d line %u", stv(RM_STATE), stv(RM_ERROR), stv32(RM_CUR_LINE));
+    CHECK(strstr(controller_error_text(C), "program:3:") != NULL, "message: %s", controller_error_text(C));
+    CHECK(cmd(a, RM_C_START, ++seq, 0, 0) == 3 && stv(RM_LAST_REJECT) == RM_E_STATE, "no START in ERROR");
+    CHECK(cmd(a, RM_C_CLEAR, seq, 0, 0) == 0 && stv(RM_STATE) == RM_S_IDLE, "CLEAR");
+    /* a rapid plunge into the stock at line 11 (the same program as tests/cli/modbus.sh) */
+    const char *crash = "(T1 mill D6.000 L50.000)\nG21 G90\nG53 G0 Z0\nT1 M6\nM3 S10000\n"
+                        "G0 X0 Y0 Z5\nG1 Z-2 F300\nG1 X10 F600\nG0 Z5\nG0 X-20\nG0 Z-3\nG0 Z5\nM30\n";
+    CHECK(upload_all(a, &seq, crash) == 0 && stv(RM_STATE) == RM_S_LOADED, "upload (crash)");
+    CHECK(cmd(a, RM_C_START, ++seq, 0, 0) == 0 && stv(RM_STATE) == RM_S_RUNNING, "START (crash)");
+    for (int i = 0; i < 500 && stv(RM_STATE) == RM_S_RUNNING; i++)
+        controller_poll(C, 2);
+    CHECK(stv(RM_STATE) == RM_S_ERROR && stv(RM_ERROR) == RM_E_CRASH && stv32(RM_CUR_LINE) == 11,
+          "crash: state %d error %d line %u", stv(RM_STATE), stv(RM_ERROR), stv32(RM_CUR_LINE));
+    CHECK(strstr(controller_error_text(C), "rapid-in-material") != NULL, "crash text: %s",
+          controller_error_text(C));
+    /* stopped before line 11: at the end of line 10, X-20 Y0 Z5 */
+    CHECK((int32_t)stv32(RM_POS) == -20000 && (int32_t)stv32(RM_POS + 4) == 5000, "crash position");
+    CHECK(cmd(a, RM_C_CLEAR, ++seq, 0, 0) == 0, "CLEAR after the crash");
+    /* the same program lifted at line 11 is good: DONE at M30 (line 13) after its cycle time,
+     * 500 mm + 495 mm rapids at 10000 mm/min ... computed in closed form below */
+    const char *good = "(T1 mill D6.000 L50.000)\nG21 G90\nG53 G0 Z0\nT1 M6\nM3 S10000\n"
+                       "G0 X0 Y0 Z5\nG1 Z-2 F300\nG1 X10 F600\nG0 Z5\nG0 X-20\nG0 Z3\nG0 Z5\nM30\n";
+    /* rapids: Z500 -> 0 (G53 Z0 is the top: 0 mm), to (0,0,5) from (0,0,500): 495 mm, Z-2 -> 5:
+     * 7, X10 -> -20: 30, Z5 -> 3 -> 5: 4; 536 mm at 10000 mm/min = 3.216 s. Feeds: 7 mm at 300
+     * = 1.4 s, 10 mm at 600 = 1 s. Tool change 6 s. */
+    const double cycle = 536.0 / 10000 * 60 + 1.4 + 1.0 + 6.0;
+    CHECK(upload_all(a, &seq, good) == 0 && stv(RM_STATE) == RM_S_LOADED, "upload (good)");
+    double t0 = cnc_now();
+    CHECK(cmd(a, RM_C_START, ++seq, 0, 0) == 0, "START (good)");
+    double t_sim = cnc_now() - t0; /* START simulates the program, then the clock starts */
+    for (int i = 0; i < 5000 && stv(RM_STATE) == RM_S_RUNNING; i++)
+        controller_poll(C, 1);
+    double took = cnc_now() - t0;
+    CHECK(stv(RM_STATE) == RM_S_DONE && stv32(RM_CUR_LINE) == 13, "DONE: state %d line %u",
+          stv(RM_STATE), stv32(RM_CUR_LINE));
+    /* 116 ms at 100x: never faster; at most the START round trip (with the simulation) plus
+     * a few 1 ms polls later */
+    CHECK(took >= cycle / 100 - 1e-3 && took < cycle / 100 + t_sim + 0.02,
+          "ran %.4f s for %.4f s (START took %.4f s)", took, cycle / 100, t_sim);
+    CHECK((int32_t)stv32(RM_POS) == -20000 && (int32_t)stv32(RM_POS + 4) == 5000, "final position");
+    close(a);
+    controller_close(C);
+    C = NULL;
 }
 
 static void test_upload_rules(void)
@@ -233,7 +349,8 @@ static void test_upload_rules(void)
     CHECK(rd(a, 3, 0, RM_INFO_N, v) == 0 && v[RM_MAGIC] == 0x474D && v[RM_PROTO_VER] == 1 &&
               v[RM_MAX_CHUNK] == 232 && regmap_get_u32(&v[RM_BUF_CAP]) == 8192, "info block");
     CHECK(rd(a, 4, 0, RM_ST_N, NULL) == 0 && rd(a, 3, RM_ST_ADDR, RM_ST_N, NULL) == 0, "status via 03 and 04");
-    const char *prog = "G21 G90\nG0 X1 Y2\nG1 Z-1 F100\nM2\n";
+    /* G1 Z-1 at F1 takes 60 s: 60 ms at 1000x, so PAUSE and STOP find it running */
+    const char *prog = "G21 G90\nG0 X1 Y2\nG1 Z-1 F1\nM2\n";
     size_t n = strlen(prog);
     uint32_t crc = regmap_crc32(0, prog, n);
     /* chunks and COMMIT before BEGIN */
@@ -664,6 +781,7 @@ int main(void)
 {
     test_crc();
     test_runner();
+    test_sim_runs();
     test_upload_rules();
     test_backpressure();
     test_bad_input();

@@ -82,7 +82,7 @@ void controller_opts_default(controller_opts_t *o)
 
 const char *controller_runner_name(void)
 {
-    return "the dry-run simulator (checks, then the simulator's cycle-time model in real time)";
+    return "the dry-run simulator";
 }
 
 /* Split "host:port", "[v6]:port" or "v6:port" (the last colon separates the port). */

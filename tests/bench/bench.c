@@ -4,6 +4,9 @@
  *   surface extraction at 256 cells; metrics_eval (IoU/F1 at 256³ + CD/NC on 8192 points).
  * Times are wall-clock seconds with the machine's OpenMP threads (OMP_NUM_THREADS). */
 #include "cnc_util.h"
+#include "controller.h"
+#include "sim.h"
+#include "stream.h"
 #include "machine.h"
 #include "mesh.h"
 #include "metrics.h"
@@ -14,6 +17,8 @@
 #include "voxel.h"
 
 #include <math.h>
+#include <pthread.h>
+#include <signal.h>
 #include <omp.h>
 #include <sys/resource.h>
 #include <stdio.h>
@@ -62,6 +67,99 @@ static double time_voxel(const mesh_t *m, int n)
     double t = cnc_now() - t0;
     free(in);
     return t;
+}
+
+/* The dry-run simulator on a generated 100,000-line 3D raster (400 rows x 250 points, Z varying
+ * at every point) at 256 cells: reading plus simulating, seconds (docs/sim.md "Figures"). */
+static double bench_sim_100k(int *lines, double *cycle)
+{
+    size_t cap = 4u << 20, n = 0;
+    char *p = malloc(cap);
+    if (!p)
+        return -1;
+    n += (size_t)snprintf(p + n, cap - n, "(T1 mill D6.000 L50.000)\nG21 G90\nG53 G0 Z0\nT1 M6\n"
+                                          "M3 S10000\nG0 X-48 Y-28 Z5\nG1 Z-1 F600\n");
+    for (int r = 0; r < 400; r++)
+        for (int k = 0; k < 250; k++) {
+            double x = -48 + 96.0 * (r % 2 ? 249 - k : k) / 249, y = -28 + 56.0 * r / 399;
+            double z = -1 - 4 * (0.5 + 0.5 * sin(x / 9) * cos(y / 7));
+            n += (size_t)snprintf(p + n, cap - n, "G1 X%.3f Y%.3f Z%.3f F1500\n", x, y, z);
+        }
+    n += (size_t)snprintf(p + n, cap - n, "G0 Z5\nM30\n");
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.stock_mm[0] = 100, so.stock_mm[1] = 60, so.stock_mm[2] = 20;
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    gc_prog_t gp;
+    sim_result_t r;
+    memset(&r, 0, sizeof r);
+    double t0 = cnc_now();
+    int rc = gcode_parse(p, n, "raster.nc", &go, &gp);
+    if (rc == 0)
+        rc = sim_run(&gp, &so, &r);
+    double t = cnc_now() - t0;
+    *lines = gp.n_lines;
+    *cycle = r.cycle_s;
+    sim_free(&r);
+    gcode_free(&gp);
+    free(p);
+    return rc < 0 ? -1 : t;
+}
+
+static volatile sig_atomic_t g_ctl_stop;
+
+static void *ctl_thread(void *c)
+{
+    controller_run(c, &g_ctl_stop);
+    return NULL;
+}
+
+/* `cncnet stream` to an in-process controller on 127.0.0.1 (a thread): a ~1 MB program, BEGIN
+ * to COMMIT (which includes the controller's parse of the program). MB/s and lines/s. */
+static double bench_upload_1mb(double *lines_s, size_t *bytes)
+{
+    const int nl = 30000;
+    size_t cap = (size_t)nl * 48 + 64, n = 0;
+    char *p = malloc(cap);
+    if (!p)
+        return -1;
+    n += (size_t)snprintf(p + n, cap - n, "G21 G90\nG0 Z5\n");
+    for (int i = 0; i < nl; i++)
+        n += (size_t)snprintf(p + n, cap - n, "G1 X%.3f Y%.3f Z-1.000 F1200\n", (i % 997) * 0.1,
+                              (i % 613) * 0.1);
+    n += (size_t)snprintf(p + n, cap - n, "M2\n");
+    controller_opts_t co;
+    controller_opts_default(&co);
+    co.listen = "127.0.0.1:0";
+    controller_t *c;
+    if (controller_open(&co, &c) < 0) {
+        free(p);
+        return -1;
+    }
+    g_ctl_stop = 0;
+    pthread_t th;
+    if (pthread_create(&th, NULL, ctl_thread, c) != 0) {
+        controller_close(c);
+        free(p);
+        return -1;
+    }
+    stream_opts_t so;
+    stream_opts_default(&so);
+    so.host = "127.0.0.1";
+    so.port = controller_port(c);
+    stream_result_t r;
+    int rc = stream_program(&so, (const uint8_t *)p, n, &r);
+    g_ctl_stop = 1;
+    pthread_join(th, NULL);
+    uint16_t st[RM_ST_N];
+    controller_status(c, st);
+    int loaded = st[RM_STATE - RM_ST_ADDR] == RM_S_LOADED;
+    controller_close(c);
+    free(p);
+    *bytes = n;
+    *lines_s = (nl + 3) / r.upload_s;
+    return rc < 0 || !loaded ? -1 : n / r.upload_s / 1e6;
 }
 
 int main(void)
@@ -165,6 +263,13 @@ int main(void)
     model_target_free(t);
     model_free(m);
     mesh_free(&br);
+    int sl = 0;
+    double cyc = 0, ts = bench_sim_100k(&sl, &cyc);
+    printf("%-44s %8.3f s  (%d lines, cycle %.0f s)\n", "sim: 100k-line raster at 256 cells", ts, sl, cyc);
+    size_t ub = 0;
+    double uls = 0, umb = bench_upload_1mb(&uls, &ub);
+    printf("%-44s %8.3f MB/s  (%zu bytes, %.0f lines/s)\n", "stream: upload ~1 MB to a loopback controller",
+           umb, ub, uls);
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
     printf("%-44s %8.0f MiB\n", "peak resident memory (whole bench)", ru.ru_maxrss / 1024.0);
