@@ -25,6 +25,7 @@ struct csg {
     double *S;       /* clamped field */
     winner_t *win;
     size_t n_in;     /* |V0−| */
+    double lo[3], hi[3]; /* bounding box of the points */
 };
 
 static inline double clampd(double v, double t)
@@ -56,8 +57,13 @@ csg_t *csg_new(const double *pts, const float *labels, size_t n, const double ha
     c->w = cfg->w;
     c->tau = 20.0 / cfg->w; /* tanh(20) is 1 and its derivative ~1e-17 */
     c->chamfer_points = cfg->chamfer_points;
-    for (size_t i = 0; i < n; i++)
+    for (size_t i = 0; i < n; i++) {
         c->n_in += labels[i] < 0;
+        for (int a = 0; a < 3; a++) {
+            c->lo[a] = i ? fmin(c->lo[a], pts[3 * i + a]) : pts[a];
+            c->hi[a] = i ? fmax(c->hi[a], pts[3 * i + a]) : pts[a];
+        }
+    }
     csg_reset(c);
     return c;
 }
@@ -250,17 +256,8 @@ int csg_apply(csg_t *c, int s, const machine_op_t *op, csg_step_t *out, csg_grad
     machine_reach_t *rx = machine_reach_new(op, tau);
     if (!rx)
         return cnc_error_set(CNC_ENOMEM, "csg: out of memory");
-    double blo[3], bhi[3], lo[3], hi[3];
-    for (int a = 0; a < 3; a++) {
-        lo[a] = -INFINITY;
-        hi[a] = INFINITY;
-    }
-    for (size_t i = 0; i < n; i++)
-        for (int a = 0; a < 3; a++) { /* box of the points (cheap, and exact) */
-            lo[a] = i ? fmin(lo[a], c->pts[3 * i + a]) : c->pts[a];
-            hi[a] = i ? fmax(hi[a], c->pts[3 * i + a]) : c->pts[a];
-        }
-    machine_reach_bounds(op, rx, lo, hi, blo, bhi);
+    double blo[3], bhi[3];
+    machine_reach_bounds(op, rx, c->lo, c->hi, blo, bhi);
 
     /* |V+_{s−1}|: material remaining outside the target, before this step */
     long n_roi = 0;
