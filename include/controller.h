@@ -47,6 +47,11 @@ typedef struct {
      * LOADED -> RUNNING at START; the program is then readable with controller_program. */
     void (*on_state)(void *ctx, controller_t *c, int from, int to);
     void *ctx;
+    /* Modbus RTU on a serial line as well as (or instead of) TCP: "DEVICE[,BAUD[,PARITY[,DATA[,
+     * STOP]]]]" (regmap_parse_serial). libmodbus frames it and checks its CRC (modbus_receive);
+     * the requests go through the same checks and register map as TCP frames. One client: RTU
+     * is a bus with one master. Answers unit_id; unit 0 is a broadcast (executed, no reply). */
+    const char *rtu;
 } controller_opts_t;
 
 typedef struct {

@@ -172,6 +172,20 @@ static inline uint16_t regmap_seq_next(uint16_t s)
  * register count 4 + ceil(n/2), or CNC_EINVAL. */
 int regmap_chunk_encode(uint16_t seq, const uint8_t *data, size_t n, int last, uint16_t *regs);
 
+/* A serial line for Modbus RTU: "DEVICE[,BAUD[,PARITY[,DATA[,STOP]]]]", e.g.
+ * "/dev/ttyUSB0,19200,E,8,1". Defaults are the Modbus-over-serial standard's: 19200 baud, even
+ * parity, 8 data bits, 1 stop bit (docs/modbus.md "Modbus RTU"). */
+typedef struct {
+    char device[256];
+    int baud;             /* 1200..4000000 */
+    char parity;          /* 'N', 'E' or 'O' */
+    int data_bits;        /* 5..8 */
+    int stop_bits;        /* 1 or 2 */
+} regmap_serial_t;
+
+/* Parse spec into *out. CNC_EINVAL with a message naming the bad field. */
+int regmap_parse_serial(const char *spec, regmap_serial_t *out);
+
 /* Names for messages ("RECEIVING", "bad chunk CRC-16"); never NULL. */
 const char *regmap_state_name(int state);
 const char *regmap_error_name(int code);

@@ -36,6 +36,10 @@ typedef struct {
     int start, follow;    /* START after COMMIT; poll until DONE/ERROR/STOPPED */
     void (*progress)(void *ctx, const stream_progress_t *p);
     void *ctx;
+    /* Modbus RTU on a serial line instead of TCP (host/port unused): "DEVICE[,BAUD[,PARITY[,
+     * DATA[,STOP]]]]" (regmap_parse_serial). Same map and exactly-once rules; RTU has no
+     * transaction id, so a retransmission is always preceded by a flush of the line. */
+    const char *rtu;
 } stream_opts_t;
 
 typedef struct {

@@ -777,8 +777,35 @@ static void test_fuzz(void)
     controller_close(C);
 }
 
+/* The --rtu line spec: defaults are the serial-line standard's 19200 8E1; fields in order. */
+static void test_serial_spec(void)
+{
+    regmap_serial_t sl;
+#define OK(spec) CHECK(regmap_parse_serial(spec, &sl) == 0, "%s: %s", spec, cnc_last_error())
+#define BAD(spec) CHECK(regmap_parse_serial(spec, &sl) == CNC_EINVAL, "%s accepted", spec)
+    OK("/dev/ttyUSB0");
+    CHECK(!strcmp(sl.device, "/dev/ttyUSB0") && sl.baud == 19200 && sl.parity == 'E' &&
+              sl.data_bits == 8 && sl.stop_bits == 1, "defaults");
+    OK("/dev/ttyS1,115200,n,7,2");
+    CHECK(!strcmp(sl.device, "/dev/ttyS1") && sl.baud == 115200 && sl.parity == 'N' &&
+              sl.data_bits == 7 && sl.stop_bits == 2, "all fields");
+    OK("/dev/x,,O");
+    CHECK(sl.baud == 19200 && sl.parity == 'O', "an empty field keeps its default");
+    BAD("");
+    BAD(",9600");               /* no device */
+    BAD("/dev/x,300");          /* below 1200 baud */
+    BAD("/dev/x,96k");
+    BAD("/dev/x,9600,X");       /* parity */
+    BAD("/dev/x,9600,E,9");     /* data bits */
+    BAD("/dev/x,9600,E,8,3");   /* stop bits */
+    BAD("/dev/x,9600,E,8,1,1"); /* a sixth field */
+#undef OK
+#undef BAD
+}
+
 int main(void)
 {
+    test_serial_spec();
     test_crc();
     test_runner();
     test_sim_runs();

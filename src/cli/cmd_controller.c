@@ -70,7 +70,7 @@ static int usage_text(void)
 {
     controller_opts_t d;
     controller_opts_default(&d);
-    printf("usage: cncnet controller --listen HOST:PORT [options]\n\n"
+    printf("usage: cncnet controller --listen HOST:PORT | --rtu DEVICE[,BAUD,...] [options]\n\n"
            "A small CNC controller behind a Modbus TCP server (register map: docs/modbus.md).\n"
            "It receives a program in chunks (BEGIN / chunks / COMMIT), verifies it (CRC-16 per\n"
            "chunk, CRC-32 of the whole), runs it on START and publishes its state, line and\n"
@@ -82,6 +82,9 @@ static int usage_text(void)
            "  --listen HOST:PORT    address to serve: 127.0.0.1:1502, [::1]:1502; port 0 = any free\n"
            "                        port (see --port-file)\n"
            "  --port-file FILE      write the bound port number to FILE once listening\n"
+           "  --rtu DEVICE[,BAUD[,PARITY[,DATA[,STOP]]]]\n"
+           "                        also (or only) serve Modbus RTU on a serial line, one master;\n"
+           "                        defaults 19200,E,8,1; PARITY N, E or O (docs/modbus.md)\n"
            "  --unit N              unit id answered besides 0 and 255 (default %d)\n"
            "  --max-conn N          connections served at once; more are closed (default %d)\n"
            "  --frame-timeout MS    a frame must be complete MS after its first byte (default %d)\n"
@@ -104,7 +107,7 @@ static int usage_text(void)
            "  --dump FILE           write every committed program to FILE (atomically)\n"
 
            "  --quiet               print only 'listening' and 'loaded' lines\n"
-           "exit status: 0 after a signal, 2 bad options, 3 cannot listen.\n",
+           "exit status: 0 after a signal, 2 bad options, 3 cannot listen or open the serial line.\n",
            controller_runner_name(), d.unit_id, d.max_conn, d.frame_timeout_ms, d.idle_timeout_ms,
            d.buf_cap, d.max_prog, d.max_line, d.tick_ms);
     return 0;
@@ -130,6 +133,7 @@ int cmd_controller(int argc, char **argv)
 #define DBL(lo, dst) do { VAL(); if (cnc_parse_double(v, a, &d) < 0) return cli_fail(C, CNC_EINVAL); if (!(d >= lo)) return cli_usage(C, "%s %s: must be at least %g", a, v, (double)lo); dst = d; } while (0)
         if (!strcmp(a, "--listen")) { VAL(); o.listen = v; }
         else if (!strcmp(a, "--port-file")) { VAL(); port_file = v; }
+        else if (!strcmp(a, "--rtu")) { VAL(); o.rtu = v; }
         else if (!strcmp(a, "--unit")) INT(1, 247, o.unit_id);
         else if (!strcmp(a, "--max-conn")) INT(1, 1024, o.max_conn);
         else if (!strcmp(a, "--frame-timeout")) INT(1, 3600000, o.frame_timeout_ms);
@@ -152,8 +156,13 @@ int cmd_controller(int argc, char **argv)
 #undef INT
 #undef DBL
     }
-    if (!o.listen)
-        return cli_usage(C, "--listen HOST:PORT is required");
+    if (!o.listen && !o.rtu)
+        return cli_usage(C, "--listen HOST:PORT or --rtu DEVICE is required");
+    if (o.rtu) {
+        regmap_serial_t sl;
+        if (regmap_parse_serial(o.rtu, &sl) < 0)
+            return cli_usage(C, "--rtu: %s", cnc_last_error());
+    }
     /* the simulator's options, as `cncnet sim` builds them */
     sim_opts_t so;
     sim_opts_default(&so);
@@ -203,7 +212,10 @@ int cmd_controller(int argc, char **argv)
             return cli_fail(C, CNC_EIO);
         }
     }
-    printf("listening on %s (port %d, unit %d)\n", o.listen, controller_port(c), o.unit_id);
+    if (o.listen)
+        printf("listening on %s (port %d, unit %d)\n", o.listen, controller_port(c), o.unit_id);
+    if (o.rtu)
+        printf("serving RTU on %s (unit %d)\n", o.rtu, o.unit_id);
     fflush(stdout);
     struct sigaction sa;
     memset(&sa, 0, sizeof sa);

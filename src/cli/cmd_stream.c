@@ -50,7 +50,8 @@ static int usage_text(void)
 {
     stream_opts_t d;
     stream_opts_default(&d);
-    printf("usage: cncnet stream PROGRAM.nc --host HOST --port PORT [--start] [--follow] [options]\n\n"
+    printf("usage: cncnet stream PROGRAM.nc --host HOST --port PORT [--start] [--follow] [options]\n"
+           "       cncnet stream PROGRAM.nc --rtu DEVICE[,BAUD[,PARITY[,DATA[,STOP]]]] [...]\n\n"
            "Uploads PROGRAM.nc to a cncnet Modbus controller (register map: docs/modbus.md) exactly\n"
            "once: numbered chunks with a CRC-16 each, retransmission with the same number after a\n"
            "timeout, bounded reconnects with backoff, resume from the controller's acknowledged\n"
@@ -58,6 +59,9 @@ static int usage_text(void)
            "bytes, 8 lowercase hex digits).\n\n"
            "  --host HOST        controller address: 127.0.0.1, ::1 or a name (default %s)\n"
            "  --port PORT        TCP port (default %d)\n"
+           "  --rtu DEVICE[,BAUD[,PARITY[,DATA[,STOP]]]]\n"
+           "                     Modbus RTU on a serial line instead of TCP (--host/--port are\n"
+           "                     then unused); defaults 19200,E,8,1; PARITY N, E or O\n"
            "  --unit N           Modbus unit id (default %d)\n"
            "  --start            start the program after the upload\n"
            "  --follow           with --start: poll until DONE, ERROR or STOPPED, showing line,\n"
@@ -114,6 +118,7 @@ int cmd_stream(int argc, char **argv)
 #define INT(lo, hi, dst) do { VAL(); if (cnc_parse_int(v, a, lo, hi, &n) < 0) return cli_fail(C, CNC_EINVAL); dst = (int)n; } while (0)
         if (!strcmp(a, "--host")) { VAL(); o.host = v; }
         else if (!strcmp(a, "--port")) INT(1, 65535, o.port);
+        else if (!strcmp(a, "--rtu")) { VAL(); o.rtu = v; }
         else if (!strcmp(a, "--unit")) INT(0, 255, o.unit);
         else if (!strcmp(a, "--start")) o.start = 1;
         else if (!strcmp(a, "--follow")) o.follow = 1;
@@ -134,6 +139,13 @@ int cmd_stream(int argc, char **argv)
         return cli_usage(C, "no program given");
     if (o.follow && !o.start)
         return cli_usage(C, "--follow needs --start");
+    if (o.rtu) {
+        regmap_serial_t sl;
+        if (regmap_parse_serial(o.rtu, &sl) < 0)
+            return cli_usage(C, "--rtu: %s", cnc_last_error());
+        if (o.unit < 1 || o.unit > 247) /* 0 is a broadcast on a bus: never answered */
+            return cli_usage(C, "--unit %d: an RTU unit id is 1..247", o.unit);
+    }
     uint8_t *data = NULL;
     size_t n = 0;
     int rc = read_all(path, &data, &n);

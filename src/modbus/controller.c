@@ -40,6 +40,8 @@ typedef struct {
 struct controller {
     controller_opts_t o;
     modbus_t *mb;
+    modbus_t *rtu;   /* the serial line (o.rtu), NULL without one */
+    int rfd;         /* its file descriptor */
     modbus_mapping_t *map;
     int lfd, port;
     conn_t *conns;
@@ -115,6 +117,30 @@ static int set_nonblock(int fd)
     return fl < 0 ? -1 : fcntl(fd, F_SETFL, fl | O_NONBLOCK);
 }
 
+/* Open the serial line for Modbus RTU. libmodbus does the framing (3.5-character silence is
+ * approximated by its byte timeout) and the CRC-16; it also drops frames for other units, so
+ * only frames for us (or broadcasts) come back from modbus_receive. */
+static int rtu_open(controller_t *c, const char *spec)
+{
+    regmap_serial_t sl;
+    CNC_TRY(regmap_parse_serial(spec, &sl));
+    c->rtu = modbus_new_rtu(sl.device, sl.baud, sl.parity, sl.data_bits, sl.stop_bits);
+    CNC_CHECK(c->rtu, CNC_EINVAL, "serial line '%s': %s", spec, modbus_strerror(errno));
+    modbus_set_slave(c->rtu, c->o.unit_id);
+    modbus_set_error_recovery(c->rtu, MODBUS_ERROR_RECOVERY_NONE);
+    /* a frame must be complete frame_timeout_ms after its first byte (as on TCP); libmodbus
+     * measures it between bytes, which bounds a stalled frame all the same */
+    int ft = c->o.frame_timeout_ms;
+    modbus_set_byte_timeout(c->rtu, (uint32_t)(ft / 1000), (uint32_t)(ft % 1000) * 1000);
+    if (modbus_connect(c->rtu) < 0) {
+        int e = errno;
+        return cnc_error_set(CNC_EIO, "cannot open serial line %s: %s", sl.device,
+                             modbus_strerror(e));
+    }
+    c->rfd = modbus_get_socket(c->rtu);
+    return 0;
+}
+
 int controller_open(const controller_opts_t *o, controller_t **out)
 {
     *out = NULL;
@@ -142,6 +168,7 @@ int controller_open(const controller_opts_t *o, controller_t **out)
     }
     c->o.sim = NULL; /* copied */
     c->lfd = -1;
+    c->rfd = -1;
     c->owner = -1;
     c->next_id = 1;
     c->conns = cnc_calloc((size_t)o->max_conn, sizeof *c->conns);
@@ -176,6 +203,13 @@ int controller_open(const controller_opts_t *o, controller_t **out)
         if (!c->mb) {
             controller_close(c);
             return cnc_error_set(CNC_ENOMEM, "cannot create a libmodbus context");
+        }
+    }
+    if (o->rtu) {
+        int rc = rtu_open(c, o->rtu);
+        if (rc < 0) {
+            controller_close(c);
+            return rc;
         }
     }
     c->t_last = c->t_tick = cnc_now();
@@ -300,6 +334,10 @@ void controller_close(controller_t *c)
     if (c->mb) {
         modbus_set_socket(c->mb, -1); /* the sockets are ours: modbus_free must not close one */
         modbus_free(c->mb);
+    }
+    if (c->rtu) {
+        modbus_close(c->rtu);
+        modbus_free(c->rtu);
     }
     if (c->map)
         modbus_mapping_free(c->map);
@@ -623,6 +661,53 @@ static int do_write(controller_t *c, int conn, int addr, int q, const uint8_t *b
     return reject(c, RM_E_ADDR, RM_X_ADDRESS);
 }
 
+/* The request proper, the same for TCP and RTU: function code fc, then m bytes p (the PDU
+ * after its function code, without MBAP header or RTU CRC), from connection conn. Validates it
+ * in full and executes a write. Returns 0 (then the reply is libmodbus's modbus_reply from the
+ * refreshed map) or a Modbus exception code (nothing changed but the diagnostics). */
+static int serve_pdu(controller_t *c, int conn, int fc, const uint8_t *p, size_t m)
+{
+    int x = 0;
+#define U16(o) ((int)(p[o] << 8 | p[(o) + 1]))
+    switch (fc) {
+    case 0x03:
+    case 0x04:
+        x = m != 4 ? reject(c, RM_E_LEN, RM_X_VALUE) : check_read(c, fc, U16(0), U16(2));
+        break;
+    case 0x06:
+        if (m != 4)
+            x = reject(c, RM_E_LEN, RM_X_VALUE);
+        else if (U16(0) != RM_CMD)
+            x = reject(c, RM_E_ADDR, RM_X_ADDRESS);
+        else
+            x = write_command_single(c, conn, (uint16_t)U16(2));
+        break;
+    case 0x10: {
+        int q = m >= 5 ? U16(2) : 0;
+        if (m < 5 || q < 1 || q > MODBUS_MAX_WRITE_REGISTERS || p[4] != 2 * q || m != 5 + (size_t)p[4])
+            x = reject(c, RM_E_LEN, RM_X_VALUE);
+        else
+            x = do_write(c, conn, U16(0), q, p + 5);
+        break;
+    }
+    case 0x17: {
+        int rq = m >= 9 ? U16(2) : 0, wq = m >= 9 ? U16(6) : 0;
+        if (m < 9 || wq < 1 || wq > MODBUS_MAX_WR_WRITE_REGISTERS || rq < 1 ||
+            rq > MODBUS_MAX_WR_READ_REGISTERS || p[8] != 2 * wq || m != 9 + (size_t)p[8])
+            x = reject(c, RM_E_LEN, RM_X_VALUE);
+        else if ((x = check_read(c, 3, U16(0), rq)) == 0)
+            x = do_write(c, conn, U16(4), wq, p + 9); /* the read sees the state after it */
+        break;
+    }
+    default:
+        x = reject(c, RM_E_ADDR, RM_X_FUNCTION);
+        break;
+    }
+#undef U16
+    c->st.frames++;
+    return x;
+}
+
 /* Serve one complete frame (MBAP already checked). Returns 0, or -1 to close the connection. */
 static int handle_frame(controller_t *c, conn_t *k, const uint8_t *adu, size_t n)
 {
@@ -637,47 +722,8 @@ static int handle_frame(controller_t *c, conn_t *k, const uint8_t *adu, size_t n
         c->st.closed_bad++;
         return -1;
     }
-    const uint8_t *p = adu + 8;
-    size_t m = n - 8; /* bytes after the function code */
     int state0 = c->state;
-    int x = 0;
-#define U16(o) ((int)(p[o] << 8 | p[(o) + 1]))
-    switch (fc) {
-    case 0x03:
-    case 0x04:
-        x = m != 4 ? reject(c, RM_E_LEN, RM_X_VALUE) : check_read(c, fc, U16(0), U16(2));
-        break;
-    case 0x06:
-        if (m != 4)
-            x = reject(c, RM_E_LEN, RM_X_VALUE);
-        else if (U16(0) != RM_CMD)
-            x = reject(c, RM_E_ADDR, RM_X_ADDRESS);
-        else
-            x = write_command_single(c, k->id, (uint16_t)U16(2));
-        break;
-    case 0x10: {
-        int q = m >= 5 ? U16(2) : 0;
-        if (m < 5 || q < 1 || q > MODBUS_MAX_WRITE_REGISTERS || p[4] != 2 * q || m != 5 + (size_t)p[4])
-            x = reject(c, RM_E_LEN, RM_X_VALUE);
-        else
-            x = do_write(c, k->id, U16(0), q, p + 5);
-        break;
-    }
-    case 0x17: {
-        int rq = m >= 9 ? U16(2) : 0, wq = m >= 9 ? U16(6) : 0;
-        if (m < 9 || wq < 1 || wq > MODBUS_MAX_WR_WRITE_REGISTERS || rq < 1 ||
-            rq > MODBUS_MAX_WR_READ_REGISTERS || p[8] != 2 * wq || m != 9 + (size_t)p[8])
-            x = reject(c, RM_E_LEN, RM_X_VALUE);
-        else if ((x = check_read(c, 3, U16(0), rq)) == 0)
-            x = do_write(c, k->id, U16(4), wq, p + 9); /* the read sees the state after it */
-        break;
-    }
-    default:
-        x = reject(c, RM_E_ADDR, RM_X_FUNCTION);
-        break;
-    }
-#undef U16
-    c->st.frames++;
+    int x = serve_pdu(c, k->id, fc, adu + 8, n - 8);
     modbus_set_socket(c->mb, k->fd);
     int rc;
     if (x) {
@@ -694,6 +740,44 @@ static int handle_frame(controller_t *c, conn_t *k, const uint8_t *adu, size_t n
         return -1;
     }
     return 0;
+}
+
+/* The serial line's one master has this connection id (TCP ids count up from 1). */
+#define RTU_CONN 0
+
+/* Read one RTU frame (libmodbus: framing, CRC-16, unit filter) and serve it like a TCP frame.
+ * A frame with a bad CRC or a truncated one is dropped silently, as the standard asks of a
+ * slave (the master times out and retransmits); a bus cannot be "closed". */
+static void rtu_input(controller_t *c)
+{
+    uint8_t req[MODBUS_RTU_MAX_ADU_LENGTH];
+    int n = modbus_receive(c->rtu, req);
+    if (n <= 0) { /* 0: for another unit; -1: bad CRC, timeout inside the frame, ... */
+        if (n < 0)
+            c->st.closed_bad++;
+        else
+            c->st.ignored++;
+        if (n < 0)
+            modbus_flush(c->rtu); /* resynchronise on the next silence */
+        return;
+    }
+    int unit = req[0], fc = req[1];
+    if (n < 4 || fc == 0 || fc >= 0x80) {
+        c->st.closed_bad++;
+        return;
+    }
+    int state0 = c->state;
+    int x = serve_pdu(c, RTU_CONN, fc, req + 2, (size_t)n - 4); /* less address, FC, CRC */
+    if (unit != 0) { /* a broadcast (unit 0) is executed but never answered */
+        if (x) {
+            modbus_reply_exception(c->rtu, req, (unsigned)x);
+        } else {
+            refresh_map(c);
+            modbus_reply(c->rtu, req, n, c->map);
+        }
+    }
+    if (c->state != state0 && c->o.on_state)
+        c->o.on_state(c->o.ctx, c, state0, c->state);
 }
 
 /* Read what the socket has and serve every complete frame. -1: close the connection. */
@@ -779,7 +863,7 @@ static void machine_tick(controller_t *c, double now)
 
 int controller_poll(controller_t *c, int timeout_ms)
 {
-    struct pollfd pf[1025];
+    struct pollfd pf[1026];
     int np = 0;
     double now = cnc_now();
     double wait = timeout_ms / 1000.0;
@@ -791,10 +875,14 @@ int controller_poll(controller_t *c, int timeout_ms)
         wait = fmin(wait, fmax(0, dl - now));
         pf[np++] = (struct pollfd){.fd = k->fd, .events = POLLIN};
     }
-    int li = -1;
+    int li = -1, ri = -1;
     if (c->lfd >= 0) {
         li = np;
         pf[np++] = (struct pollfd){.fd = c->lfd, .events = POLLIN};
+    }
+    if (c->rfd >= 0) {
+        ri = np;
+        pf[np++] = (struct pollfd){.fd = c->rfd, .events = POLLIN};
     }
     int rc = poll(pf, (nfds_t)np, (int)ceil(wait * 1000));
     if (rc < 0 && errno != EINTR)
@@ -835,6 +923,11 @@ int controller_poll(controller_t *c, int timeout_ms)
             controller_adopt(c, fd); /* beyond the cap: accepted and closed at once */
         }
     }
+    if (ri >= 0 && rc > 0 && (pf[ri].revents & POLLIN))
+        rtu_input(c);
+    else if (ri >= 0 && rc > 0 && (pf[ri].revents & (POLLHUP | POLLERR)))
+        poll(NULL, 0, c->o.tick_ms); /* a pty whose peer is gone reports POLLHUP at once: do
+                                        not spin; the line may come back (socat restarted) */
     machine_tick(c, now);
     return 0;
 }

@@ -79,3 +79,53 @@ const char *regmap_command_name(int c)
                               "PAUSE", "RESUME", "STOP", "CLEAR"};
     return c >= 0 && c < (int)(sizeof n / sizeof n[0]) ? n[c] : "UNKNOWN";
 }
+
+int regmap_parse_serial(const char *spec, regmap_serial_t *out)
+{
+    memset(out, 0, sizeof *out);
+    out->baud = 19200; /* Modbus over serial line, §2.5.1: 19200 baud, even parity, 8E1 */
+    out->parity = 'E';
+    out->data_bits = 8;
+    out->stop_bits = 1;
+    CNC_CHECK(spec && spec[0] && spec[0] != ',', CNC_EINVAL,
+              "serial line '%s': expected DEVICE[,BAUD[,PARITY[,DATA[,STOP]]]]", spec ? spec : "");
+    const char *comma = strchr(spec, ',');
+    size_t dl = comma ? (size_t)(comma - spec) : strlen(spec);
+    CNC_CHECK(dl < sizeof out->device, CNC_EINVAL, "serial line '%s': device name too long", spec);
+    memcpy(out->device, spec, dl);
+    out->device[dl] = 0;
+    /* the fields after the device, in order; an empty field keeps its default */
+    char rest[64];
+    CNC_CHECK(!comma || strlen(comma + 1) < sizeof rest, CNC_EINVAL,
+              "serial line '%s': too many characters after the device", spec);
+    snprintf(rest, sizeof rest, "%s", comma ? comma + 1 : "");
+    char *f = comma ? rest : NULL;
+    for (int k = 0; f; k++) {
+        char *next = strchr(f, ',');
+        if (next)
+            *next++ = 0;
+        CNC_CHECK(k < 4, CNC_EINVAL, "serial line '%s': more than DEVICE,BAUD,PARITY,DATA,STOP",
+                  spec);
+        long v;
+        if (!*f) {
+            /* keep the default */
+        } else if (k == 1) {
+            char pc = (char)(f[0] >= 'a' ? f[0] - 32 : f[0]);
+            CNC_CHECK(!f[1] && (pc == 'N' || pc == 'E' || pc == 'O'), CNC_EINVAL,
+                      "serial line '%s': parity '%s' is not N, E or O", spec, f);
+            out->parity = pc;
+        } else {
+            static const char *what[] = {"baud rate", "", "data bits", "stop bits"};
+            static const long lo[] = {1200, 0, 5, 1}, hi[] = {4000000, 0, 8, 2};
+            CNC_TRY(cnc_parse_int(f, what[k], lo[k], hi[k], &v));
+            if (k == 0)
+                out->baud = (int)v;
+            else if (k == 2)
+                out->data_bits = (int)v;
+            else
+                out->stop_bits = (int)v;
+        }
+        f = next;
+    }
+    return 0;
+}

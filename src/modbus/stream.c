@@ -41,6 +41,7 @@ typedef struct {
     int fails;        /* consecutive failed attempts */
     int chunk;        /* payload bytes per chunk (the controller's MAX_CHUNK, <= 232) */
     char last[160];   /* the last transport error, for the final message */
+    char where[300];  /* "127.0.0.1 port 1502" or "serial line /dev/ttyUSB0", for messages */
 } cl_t;
 
 static void cl_disconnect(cl_t *c)
@@ -59,17 +60,24 @@ static int cl_connect(cl_t *c)
     const stream_opts_t *o = c->o;
     char port[16];
     snprintf(port, sizeof port, "%d", o->port);
+    regmap_serial_t sl;
+    if (o->rtu)
+        CNC_TRY(regmap_parse_serial(o->rtu, &sl));
     while (!c->mb) {
         if (c->fails > o->retries)
-            return cnc_error_set(CNC_EIO, "cannot reach %s port %d after %d attempts: %s", o->host,
-                                 o->port, c->fails, c->last);
+            return cnc_error_set(CNC_EIO, "cannot reach %s after %d attempts: %s", c->where,
+                                 c->fails, c->last);
         if (c->fails > 1) { /* the first reconnect is immediate: a cut link is routine */
             double d = o->backoff_ms;
             for (int i = 2; i < c->fails && d < o->backoff_max_ms; i++)
                 d *= 2;
             sleep_ms(d < o->backoff_max_ms ? d : o->backoff_max_ms);
         }
-        modbus_t *mb = modbus_new_tcp_pi(o->host, port);
+        modbus_t *mb = o->rtu ? modbus_new_rtu(sl.device, sl.baud, sl.parity, sl.data_bits,
+                                               sl.stop_bits)
+                              : modbus_new_tcp_pi(o->host, port);
+        if (!mb && o->rtu)
+            return cnc_error_set(CNC_EINVAL, "serial line '%s': %s", o->rtu, modbus_strerror(errno));
         if (!mb)
             return cnc_error_set(CNC_EINVAL, "bad host '%s' or port %d", o->host, o->port);
         modbus_set_slave(mb, o->unit);
@@ -104,6 +112,8 @@ static int cl_call(cl_t *c, int op, int addr, int n, uint16_t *regs)
     int same = 0;
     for (;;) {
         CNC_TRY(cl_connect(c));
+        if (c->o->rtu && same)
+            modbus_flush(c->mb); /* no transaction id on RTU: no stale reply may stay queued */
         int rc = op == 0 ? modbus_read_registers(c->mb, addr, n, regs)
                          : modbus_write_registers(c->mb, addr, n, regs);
         if (rc == n) {
@@ -119,8 +129,8 @@ static int cl_call(cl_t *c, int op, int addr, int n, uint16_t *regs)
         c->fails++;
         c->r->retransmits++;
         if (c->fails > c->o->retries)
-            return cnc_error_set(CNC_EIO, "no answer from %s port %d after %d attempts: %s",
-                                 c->o->host, c->o->port, c->fails, c->last);
+            return cnc_error_set(CNC_EIO, "no answer from %s after %d attempts: %s", c->where,
+                                 c->fails, c->last);
         if (e == ETIMEDOUT && !same) {
             /* a late reply may still come: drop what has arrived, retransmit on this link; a
              * reply to the first copy then fails libmodbus's TID check instead of being taken */
@@ -137,8 +147,8 @@ static int cl_status(cl_t *c, uint16_t st[RM_ST_N])
 {
     int x = cl_call(c, 0, RM_ST_ADDR, RM_ST_N, st);
     if (x > 0)
-        return cnc_error_set(CNC_EIO, "%s port %d: status read refused (exception %d): not a "
-                             "cncnet controller?", c->o->host, c->o->port, x);
+        return cnc_error_set(CNC_EIO, "%s: status read refused (exception %d): not a "
+                             "cncnet controller?", c->where, x);
     if (x < 0)
         return x;
     c->r->state = st[RM_STATE - RM_ST_ADDR];
@@ -201,8 +211,7 @@ static int upload(cl_t *c, const uint8_t *data, uint32_t n, uint32_t crc)
     int x = cl_call(c, 0, RM_INFO_ADDR, RM_INFO_N, info);
     CNC_TRY(x < 0 ? x : 0);
     CNC_CHECK(x == 0 && info[RM_MAGIC] == RM_MAGIC_VALUE, CNC_EIO,
-              "%s port %d is not a cncnet controller (no \"GM\" at register 0)", c->o->host,
-              c->o->port);
+              "%s is not a cncnet controller (no \"GM\" at register 0)", c->where);
     CNC_CHECK(info[RM_PROTO_VER] == RM_PROTO_VERSION, CNC_EIO,
               "controller speaks map version %u, we speak %d", info[RM_PROTO_VER], RM_PROTO_VERSION);
     c->chunk = info[RM_MAX_CHUNK] >= 1 && info[RM_MAX_CHUNK] <= RM_CHUNK_BYTES
@@ -310,6 +319,10 @@ int stream_program(const stream_opts_t *o, const uint8_t *data, size_t n, stream
               "bad timeout/retry settings");
     r->crc32 = regmap_crc32(0, data, n);
     cl_t c = {.o = o, .r = r};
+    if (o->rtu)
+        snprintf(c.where, sizeof c.where, "serial line %s", o->rtu);
+    else
+        snprintf(c.where, sizeof c.where, "%s port %d", o->host, o->port);
     int rc = upload(&c, data, (uint32_t)n, r->crc32);
     uint16_t st[RM_ST_N];
     int why = 0;

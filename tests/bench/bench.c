@@ -17,6 +17,7 @@
 #include "voxel.h"
 
 #include <math.h>
+#include <modbus/modbus.h>
 #include <pthread.h>
 #include <signal.h>
 #include <omp.h>
@@ -117,7 +118,7 @@ static void *ctl_thread(void *c)
 
 /* `cncnet stream` to an in-process controller on 127.0.0.1 (a thread): a ~1 MB program, BEGIN
  * to COMMIT (which includes the controller's parse of the program). MB/s and lines/s. */
-static double bench_upload_1mb(double *lines_s, size_t *bytes)
+static double bench_upload_1mb(double *lines_s, size_t *bytes, double *chunks_s)
 {
     const int nl = 30000;
     size_t cap = (size_t)nl * 48 + 64, n = 0;
@@ -159,7 +160,63 @@ static double bench_upload_1mb(double *lines_s, size_t *bytes)
     free(p);
     *bytes = n;
     *lines_s = (nl + 3) / r.upload_s;
+    *chunks_s = r.chunks / r.upload_s;
     return rc < 0 || !loaded ? -1 : n / r.upload_s / 1e6;
+}
+
+/* The ceiling for the upload: raw FC16 round trips of 120 registers (one full chunk frame) to
+ * an in-process controller on 127.0.0.1, one at a time, as the stream client sends them. After
+ * BEGIN and chunk 1, the same chunk 1 is written again and again: the controller decodes and
+ * checks it (CRC-16, sequence) and acknowledges it as a retransmission without appending
+ * (docs/modbus.md "Upload"), so every round trip is a full-size, successful FC16 with the
+ * normal 12-byte reply, and nothing but the transport and the frame checks is timed.
+ * Returns round trips per second, -1 on failure. */
+static double bench_fc16_raw(int n_trips)
+{
+    controller_opts_t co;
+    controller_opts_default(&co);
+    co.listen = "127.0.0.1:0";
+    controller_t *c;
+    if (controller_open(&co, &c) < 0)
+        return -1;
+    g_ctl_stop = 0;
+    pthread_t th;
+    if (pthread_create(&th, NULL, ctl_thread, c) != 0) {
+        controller_close(c);
+        return -1;
+    }
+    int ok = 0;
+    double t = 0;
+    char port[16];
+    snprintf(port, sizeof port, "%d", controller_port(c));
+    modbus_t *mb = modbus_new_tcp_pi("127.0.0.1", port);
+    if (mb && modbus_connect(mb) == 0) {
+        modbus_set_slave(mb, 1);
+        uint8_t data[2 * RM_CHUNK_BYTES];
+        for (int i = 0; i < 2 * RM_CHUNK_BYTES; i++)
+            data[i] = (uint8_t)('A' + i % 26);
+        uint16_t cmd[6] = {RM_C_BEGIN, 1}, regs[RM_CHUNK_N];
+        regmap_put_u32(&cmd[2], 2 * RM_CHUNK_BYTES);
+        regmap_put_u32(&cmd[4], regmap_crc32(0, data, sizeof data));
+        int q = regmap_chunk_encode(1, data, RM_CHUNK_BYTES, 0, regs);
+        ok = q == RM_CHUNK_N && modbus_write_registers(mb, RM_CMD, 6, cmd) == 6 &&
+                 modbus_write_registers(mb, RM_CHUNK_ADDR, q, regs) == q;
+        double t0 = cnc_now();
+        for (int i = 0; ok && i < n_trips; i++)
+            ok = modbus_write_registers(mb, RM_CHUNK_ADDR, q, regs) == q;
+        t = cnc_now() - t0;
+        modbus_close(mb);
+    }
+    if (mb)
+        modbus_free(mb);
+    g_ctl_stop = 1;
+    pthread_join(th, NULL);
+    uint16_t st[RM_ST_N];
+    controller_status(c, st);
+    controller_close(c);
+    /* exactly one chunk appended: every repeat was a re-acknowledgement, none an error */
+    int one = regmap_get_u32(&st[RM_BYTES_RX - RM_ST_ADDR]) == RM_CHUNK_BYTES;
+    return ok && one && t > 0 ? n_trips / t : -1;
 }
 
 int main(void)
@@ -267,9 +324,14 @@ int main(void)
     double cyc = 0, ts = bench_sim_100k(&sl, &cyc);
     printf("%-44s %8.3f s  (%d lines, cycle %.0f s)\n", "sim: 100k-line raster at 256 cells", ts, sl, cyc);
     size_t ub = 0;
-    double uls = 0, umb = bench_upload_1mb(&uls, &ub);
-    printf("%-44s %8.3f MB/s  (%zu bytes, %.0f lines/s)\n", "stream: upload ~1 MB to a loopback controller",
-           umb, ub, uls);
+    double uls = 0, ucs = 0, umb = bench_upload_1mb(&uls, &ub, &ucs);
+    printf("%-44s %8.3f MB/s  (%zu bytes, %.0f lines/s, %.0f chunks/s)\n",
+           "stream: upload ~1 MB to a loopback controller", umb, ub, uls, ucs);
+    double fc16 = bench_fc16_raw(20000);
+    printf("%-44s %8.0f /s    (120 registers each; %.3f MB/s of chunk payload)\n",
+           "modbus: raw FC16 round trips, loopback", fc16, fc16 * RM_CHUNK_BYTES / 1e6);
+    printf("%-44s %8.3f       (upload chunks/s / raw FC16/s)\n", "stream: share of the FC16 ceiling",
+           fc16 > 0 && umb > 0 ? ucs / fc16 : -1.0);
     struct rusage ru;
     getrusage(RUSAGE_SELF, &ru);
     printf("%-44s %8.0f MiB\n", "peak resident memory (whole bench)", ru.ru_maxrss / 1024.0);
