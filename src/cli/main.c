@@ -13,17 +13,17 @@ typedef struct {
 } command_t;
 
 static const command_t commands[] = {
-    {"info", cmd_info, "report a mesh's counts, bounding box, defects and components"},
     {"gen", cmd_gen, "generate a procedural CAD-like part"},
+    {"info", cmd_info, "report a mesh's counts, bounding box, defects and components"},
     {"voxel", cmd_voxel, "voxelise a mesh (inside/outside at cell centres)"},
-    {"post", cmd_post, "post-process a plan into G-code for a controller (3+2 five-axis)"},
     {"plan", cmd_plan, "learn the operations that carve a part (CNC-Net training on that part)"},
     {"train", cmd_train, "pretrain one model over a corpus of parts"},
-    {"sim", cmd_sim, "dry-run a G-code program: what it cuts, hits and how long it takes"},
     {"carve", cmd_carve, "apply a plan to its stock and write the machined part"},
-    {"eval", cmd_eval, "compare a result mesh with a target (IoU, F1, CD, NC)"},
-    {"controller", cmd_controller, "a Modbus TCP CNC controller simulator (docs/modbus.md)"},
+    {"post", cmd_post, "post-process a plan into G-code for a controller (3+2 five-axis)"},
+    {"sim", cmd_sim, "dry-run a G-code program: what it cuts, hits and how long it takes"},
+    {"controller", cmd_controller, "a Modbus TCP/RTU CNC controller simulator (docs/modbus.md)"},
     {"stream", cmd_stream, "upload a program to a Modbus controller exactly once, start, follow"},
+    {"eval", cmd_eval, "compare a result mesh with a target (IoU, F1, CD, NC)"},
 };
 #define N_COMMANDS (sizeof commands / sizeof commands[0])
 
