@@ -121,6 +121,10 @@ int gcode_parse(const char *text, size_t n, const char *name, const gcode_opts_t
 int gcode_read(const char *path, const gcode_opts_t *o, gc_prog_t *prog);
 void gcode_free(gc_prog_t *prog);
 
+/* Append a zeroed note with its line, level and kind to a growable note list (the reader's and
+ * the simulator's share it); NULL (CNC_ENOMEM recorded) if it cannot grow. */
+gc_note_t *gcode_note_push(gc_note_t **notes, int *n, int *cap, int line, gc_level_t level,
+                           const char *kind);
 /* Append a note (message formatted with printf). CNC_ENOMEM on allocation failure. */
 int gcode_note(gc_prog_t *prog, int line, gc_level_t level, const char *kind, const char *fmt, ...)
     __attribute__((format(printf, 5, 6)));

@@ -33,21 +33,30 @@ void gcode_free(gc_prog_t *p)
     memset(p, 0, sizeof *p);
 }
 
+gc_note_t *gcode_note_push(gc_note_t **notes, int *n, int *cap, int line, gc_level_t level,
+                           const char *kind)
+{
+    if (*n == *cap) {
+        int nc = *cap ? 2 * *cap : 16;
+        gc_note_t *g = cnc_realloc(*notes, (size_t)nc, sizeof *g);
+        if (!g)
+            return NULL;
+        *notes = g;
+        *cap = nc;
+    }
+    gc_note_t *g = &(*notes)[(*n)++];
+    memset(g, 0, sizeof *g);
+    g->line = line;
+    g->level = level;
+    snprintf(g->kind, sizeof g->kind, "%s", kind);
+    return g;
+}
+
 int gcode_note(gc_prog_t *p, int line, gc_level_t level, const char *kind, const char *fmt, ...)
 {
-    if (p->n_notes == p->cap_notes) {
-        int nc = p->cap_notes ? 2 * p->cap_notes : 16;
-        gc_note_t *n = cnc_realloc(p->notes, (size_t)nc, sizeof *n);
-        if (!n)
-            return CNC_ENOMEM;
-        p->notes = n;
-        p->cap_notes = nc;
-    }
-    gc_note_t *n = &p->notes[p->n_notes++];
-    memset(n, 0, sizeof *n);
-    n->line = line;
-    n->level = level;
-    snprintf(n->kind, sizeof n->kind, "%s", kind);
+    gc_note_t *n = gcode_note_push(&p->notes, &p->n_notes, &p->cap_notes, line, level, kind);
+    if (!n)
+        return CNC_ENOMEM;
     va_list ap;
     va_start(ap, fmt);
     vsnprintf(n->text, sizeof n->text, fmt, ap);

@@ -101,19 +101,9 @@ static int vnote(sim_result_t *r, int max_per_kind, int line, gc_level_t level, 
         r->n_suppressed++;
         return 0;
     }
-    if (r->n_notes == r->cap_notes) {
-        int nc = r->cap_notes ? 2 * r->cap_notes : 16;
-        gc_note_t *n = cnc_realloc(r->notes, (size_t)nc, sizeof *n);
-        if (!n)
-            return CNC_ENOMEM;
-        r->notes = n;
-        r->cap_notes = nc;
-    }
-    gc_note_t *n = &r->notes[r->n_notes++];
-    memset(n, 0, sizeof *n);
-    n->line = line;
-    n->level = level;
-    snprintf(n->kind, sizeof n->kind, "%s", kind);
+    gc_note_t *n = gcode_note_push(&r->notes, &r->n_notes, &r->cap_notes, line, level, kind);
+    if (!n)
+        return CNC_ENOMEM;
     if (pos) {
         n->has_pos = 1;
         memcpy(n->pos, pos, sizeof n->pos);
