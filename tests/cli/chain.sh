@@ -3,12 +3,7 @@
 # chain"): cncnet plan learns a plan (briefly, on a 16³ grid) and writes its G-code through the
 # post-processor; cncnet sim machines that G-code and must give the part the plan predicts:
 # IoU >= 0.99 on the 256 grid, and no error-level finding (crash, gouge, limit, missing retract).
-set -u
-C=${CNCNET:-build/cncnet}
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
-fail=0
-no() { echo "FAIL: $*"; fail=1; }
+. tests/cli/preamble.inc
 parts=""
 for s in samples/*.stl; do parts="$parts $s"; done
 for k in holes slot side; do

@@ -2,12 +2,7 @@
 # `cncnet eval` from the command line: a mesh against itself gives IoU = F1 = 1, CD = 0, NC = 1;
 # a cube against the same cube offset by d = 0.15 of its side gives IoU near (1-d)/(1+d) and a
 # positive CD; the same run twice prints the same figures; bad input exits 2 with one line.
-set -u
-C=${CNCNET:-build/cncnet}
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
-fail=0
-no() { echo "FAIL: $*"; fail=1; }
+. tests/cli/preamble.inc
 
 # A cube [X0, X0+20]x[0,20]x[0,20] (mm) as ASCII STL, 12 outward triangles.
 cube_stl() {

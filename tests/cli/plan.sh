@@ -1,12 +1,7 @@
 #!/bin/sh
 # Plan files through `cncnet carve`: a good plan carves; every bad plan in tests/data/plans/bad
 # fails with exit status 2 and the message kept in its own "_expect" field, and leaves no output.
-set -u
-C=${CNCNET:-build/cncnet}
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
-fail=0
-no() { echo "FAIL: $*"; fail=1; }
+. tests/cli/preamble.inc
 
 "$C" carve tests/data/plans/good.json -o "$T/good.stl" --res 64 --quiet || no "good plan: exit $?"
 [ -s "$T/good.stl" ] || no "good plan wrote no mesh"

@@ -3,12 +3,7 @@
 # line, exit 2, no output file), and LinuxCNC's rs274 as the judge of the linuxcnc dialect:
 # every program must be accepted and its motion must equal our canonical stream.
 # rs274 is fetched by scripts/fetch-rs274.sh into $B/rs274 (set CNCNET_NO_RS274=1 to skip it).
-set -u
-C=${CNCNET:-build/cncnet}
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
-fail=0
-no() { echo "FAIL: $*"; fail=1; }
+. tests/cli/preamble.inc
 P=tests/data/post/asym.json
 common="--post-dir posts --tools posts/default.tools --machine posts/default.machine --quiet"
 

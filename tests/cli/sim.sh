@@ -3,12 +3,7 @@
 # expected "LINE: message"), the whole chain plan -> post -> sim against carving the plan
 # (IoU >= 0.99 at 256), findings and exit status, and LinuxCNC's rs274 as the judge of the
 # interpreter's motion on our programs and on LinuxCNC's own sample programs.
-set -u
-C=${CNCNET:-build/cncnet}
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
-fail=0
-no() { echo "FAIL: $*"; fail=1; }
+. tests/cli/preamble.inc
 
 # --- bad programs: exit 2, one line "cncnet sim: FILE:LINE: message" ---
 for f in tests/data/sim/*.nc; do

@@ -5,12 +5,7 @@
 #  - SIGINT stops a run and still writes the best plan (exit 130);
 #  - train writes a checkpoint, --resume continues it, plan --model fine-tunes from it;
 #  - truncated, foreign and incompatible checkpoints and bad options are refused (exit 2).
-set -u
-C=${CNCNET:-build/cncnet}
-T=$(mktemp -d)
-trap 'rm -rf "$T"' EXIT
-fail=0
-no() { echo "FAIL: $*"; fail=1; }
+. tests/cli/preamble.inc
 export OMP_NUM_THREADS=2
 
 "$C" gen --kind step --seed 4 -o "$T/step.stl" > /dev/null || no "gen"
