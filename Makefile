@@ -1,4 +1,4 @@
-# cncnet — one Makefile. Targets: all test asan bench demo deps clean (see README).
+# cncnet — one Makefile. Targets: all test asan bench bench-train bench-long demo deps clean (see README).
 CC      ?= gcc
 CXX     ?= g++
 OPT     ?= -O2
@@ -22,7 +22,7 @@ TESTS    = $(TESTS_C:tests/%.c=$(B)/tests/%)
 LIBA     = $(B)/libcncnet.a
 BIN      = $(B)/cncnet
 
-.PHONY: all test asan bench bench-train demo deps clean
+.PHONY: all test asan bench bench-train bench-long demo deps clean
 all: $(BIN) $(TESTS)
 
 $(B)/obj/%.o: %.c
@@ -71,6 +71,12 @@ bench: deps
 bench-train: deps
 	@$(MAKE) --no-print-directory $(BIN)
 	@B=$(B) scripts/bench-train.sh
+
+# Opt-in, long (about 95 minutes): the quality table, zero-shot / paper / fine-tuned, on the
+# bundled samples and 10 generated parts.
+bench-long: deps
+	@$(MAKE) --no-print-directory $(BIN)
+	@B=$(B) scripts/bench-long.sh
 
 # The main job on a bundled sample: generate, carve a hand-written plan, evaluate.
 demo: deps

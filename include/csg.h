@@ -58,6 +58,10 @@ int csg_apply(csg_t *c, int s, const machine_op_t *op, csg_step_t *out, csg_grad
 double csg_loss_mill(const csg_t *c, const machine_op_t *ops, csg_grad_t *grads, double scale);
 /* V_s of eq. 8: +1 where material remains outside the target, −1 elsewhere (n values). */
 void csg_roi(const csg_t *c, float *roi);
+/* Keep a copy of the carving state; csg_restore goes back to it (inference drops an
+ * operation that makes the plan worse). */
+int csg_save(csg_t *c);
+void csg_restore(csg_t *c);
 /* Training-grid IoU of the carved material against the target. */
 double csg_iou(const csg_t *c);
 /* Change w (and the band tau = 20 / w) for the next steps: a w schedule. */

@@ -26,7 +26,9 @@
 #include "plan.h"
 
 #define MODEL_MAX_TOOLS 16
-#define MODEL_MAX_STEPS 40
+#define MODEL_MAX_STEPS 64
+/* added to a warm-start step's tool logit: softmax ~1 on the rough pass's tool at the start */
+#define MODEL_PRIOR_LOGIT 10.0
 
 typedef struct {
     encoder_config_t enc;   /* the encoder (its res is the training grid N) */
@@ -79,12 +81,22 @@ void model_target_free(model_target_t *t);
  * rng drives Gumbel noise when the config asks for it (may be NULL otherwise). */
 int model_forward_backward(model_t *m, model_target_t *t, cnc_rng_t *rng, int no_backward,
                            model_stats_t *st);
+/* Warm start (rough.h): the milling phase becomes exactly n steps, step s outputting ops[s]
+ * (rotation, depth, path of n_path points; tool slot slots[s], favoured by MODEL_PRIOR_LOGIT)
+ * plus the heads' outputs, so the network learns corrections to a rough plan. The drilling
+ * phase follows as usual. The ops are copied. */
+int model_target_set_prior(model_target_t *t, const model_t *m, const machine_op_t *ops,
+                           const int *slots, int n);
+/* Zero the last layer of the milling heads, so that a warm-started model starts exactly on the
+ * rough plan (every gradient still reaches those layers). */
+void model_zero_mill_outputs(model_t *m);
 /* Set σ's w for this target's next iterations (the trainer's w schedule). */
 void model_target_set_w(model_target_t *t, double w);
 /* One Adam step over the whole slab (with the lr schedule). */
 void model_update(model_t *m);
 /* Inference: argmax tools, no noise; appends the operations to plan (whose normalisation, stock
- * and tool sets are already set) and returns the training-grid IoU in st. */
+ * and tool sets are already set) and returns the training-grid IoU in st. An operation that
+ * would lower the training-grid IoU is left out of the plan (and not carved). */
 int model_infer(model_t *m, model_target_t *t, plan_t *plan, model_stats_t *st);
 
 /* ---- checkpoints (docs/checkpoint.md) ---------------------------------------------------------

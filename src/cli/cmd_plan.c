@@ -9,6 +9,7 @@
 #include "model.h"
 #include "norm.h"
 #include "plan.h"
+#include "rough.h"
 #include "tools.h"
 #include "trainer.h"
 
@@ -63,12 +64,20 @@ static const char *help =
     "                  shape, centre; eqs. 10-13)\n"
     "  --w W           sigma(x) = tanh(W x) (default 1000)\n"
     "  --w-start W0    anneal w geometrically from W0 to --w over the budget (0: off)\n"
+    "  --warm-start M  rough (default): start the milling steps on a classical roughing plan\n"
+    "                  (six axis directions, floor levels, zig-zag passes; docs/training.md)\n"
+    "                  and learn corrections to it; none: from the network alone (the paper)\n"
+    "  --rough-cells N grid of the roughing plan along the longest side (default 192)\n"
+    "  --rough-ops N   at most N roughing operations (default 30)\n"
+    "  --paper         the paper's configuration: --warm-start none\n"
     "  --lr LR         Adam learning rate (default 1e-4)\n"
     "  --gumbel        straight-through Gumbel tool choice in training (default: softmax)\n"
     "  --res N         lattice cells of the result mesh along the longest side (default 256)\n"
     "  --quiet         no progress output\n\n"
     "Progress goes to stderr: a live line on a terminal, a line every 10 s otherwise. SIGINT\n"
     "(Ctrl-C) stops training and writes the best plan so far (exit status 130).\n"
+    "When no operation improves on the stock (every feature is smaller than the tools), the\n"
+    "plan has no operations and no G-code is written (a line on stderr says so; exit 0).\n"
     "exit status: 0 done, 1 everything written but the G-code (the post refused the plan,\n"
     "e.g. a rotation the machine cannot reach), 2 bad part or option, 3 I/O failure,\n"
     "130 interrupted.\n";
@@ -193,7 +202,8 @@ int cmd_plan(int argc, char **argv)
     int quiet = 0, no_drill = 0, no_rot = 0, gumbel = 0;
     const char *losses = NULL, *steps = NULL, *model_path = NULL, *tools_path = NULL;
     const char *post_name = "linuxcnc";
-    int no_post = 0, paper_tools = 0, manual_setup = 0;
+    int no_post = 0, paper_tools = 0, manual_setup = 0, warm = 1;
+    long rough_cells = 192, rough_ops = 30;
     const char *stream_to = NULL;
     mesh_read_opts_t ro;
     mesh_read_opts_default(&ro);
@@ -269,6 +279,22 @@ int cmd_plan(int argc, char **argv)
                 return cli_usage("plan", "--stream '%s' must be HOST:PORT", v);
         } else if (!strcmp(a, "--manual-setup")) {
             manual_setup = 1;
+        } else if (!strcmp(a, "--warm-start")) {
+            VAL();
+            if (!strcmp(v, "rough"))
+                warm = 1;
+            else if (!strcmp(v, "none"))
+                warm = 0;
+            else
+                return cli_usage("plan", "--warm-start '%s' must be rough or none", v);
+        } else if (!strcmp(a, "--paper")) {
+            warm = 0;
+        } else if (!strcmp(a, "--rough-cells")) {
+            VAL();
+            rc = cnc_parse_int(v, "--rough-cells", 16, 512, &rough_cells);
+        } else if (!strcmp(a, "--rough-ops")) {
+            VAL();
+            rc = cnc_parse_int(v, "--rough-ops", 1, MODEL_MAX_STEPS, &rough_ops);
         } else if (!strcmp(a, "--paper-tools")) {
             paper_tools = 1;
         } else if (!strcmp(a, "--model")) {
@@ -409,6 +435,33 @@ int cmd_plan(int argc, char **argv)
         rc = CNC_ENOMEM;
         goto done;
     }
+    double t_rough = 0;
+    if (warm && mc.use_mill) { /* the classical roughing plan the network learns corrections to */
+        double t0 = cnc_now();
+        rough_opts_t rop;
+        rough_opts_default(&rop);
+        rop.cells = (int)rough_cells;
+        rop.max_ops = (int)rough_ops;
+        if (rop.max_ops + (mc.use_drill ? mc.max_drill : 0) > MODEL_MAX_STEPS)
+            rop.max_ops = MODEL_MAX_STEPS - (mc.use_drill ? mc.max_drill : 0);
+        rop.rotations = mc.use_rot;
+        machine_op_t *rops = NULL;
+        int *slots = NULL, nr = 0;
+        const model_config_t *kc = model_config(m);
+        if ((rc = rough_plan(&unit, best.stock_half, kc->mill_radii, kc->n_mill_tools, &rop,
+                             kc->n_path, &rops, &slots, &nr)) < 0)
+            goto done;
+        rc = model_target_set_prior(t, m, rops, slots, nr);
+        rough_ops_free(rops, nr);
+        free(slots);
+        if (rc < 0)
+            goto done;
+        model_zero_mill_outputs(m);
+        t_rough = cnc_now() - t0;
+        if (!quiet)
+            fprintf(stderr, "cncnet plan: warm start: %d roughing operations (%.1f s)\n", nr,
+                    t_rough);
+    }
     cnc_tmp_path(p_tmp, sizeof p_tmp, p_curve);
     curve = fopen(p_tmp, "w");
     if (!curve) {
@@ -416,7 +469,8 @@ int cmd_plan(int argc, char **argv)
         goto done;
     }
     prog_t pg = {quiet, isatty(2), 0};
-    trainer_opts_t to = {.iters = iters, .seconds = iters ? 0 : seconds, .seed = (uint64_t)seed,
+    double train_secs = seconds - t_rough > 1 ? seconds - t_rough : 1;
+    trainer_opts_t to = {.iters = iters, .seconds = iters ? 0 : train_secs, .seed = (uint64_t)seed,
                          .eval_every = 1, .stop = &stop_flag, .progress = progress, .ctx = &pg,
                          .curve = curve, .w_start = w_start};
     struct sigaction sa, old;
@@ -454,9 +508,19 @@ int cmd_plan(int argc, char **argv)
     metrics_t mt;
     if ((rc = metrics_eval(&part, &result, &mo, &mt)) < 0)
         goto done;
-    if ((rc = write_report(p_rep, &mt, pr.seconds, best.n_ops, pr.iter, pr.best_iou, part_path,
+    if ((rc = write_report(p_rep, &mt, pr.seconds + t_rough, best.n_ops, pr.iter, pr.best_iou, part_path,
                            (uint64_t)seed)) < 0)
         goto done;
+    if (!no_post && best.n_ops == 0) { /* nothing to machine: a program would only be a header */
+        fprintf(stderr, "cncnet plan: %s: no operation improves on the stock with these tools "
+                        "(IoU %.4f): no G-code written\n", part_path, mt.iou);
+        no_post = 1;
+        char stale[4200]; /* a program from an earlier run would not be this plan's */
+        snprintf(stale, sizeof stale, "%s/%s.nc", dir, stem);
+        remove(stale);
+        snprintf(stale, sizeof stale, "%s/%s.tbl", dir, stem);
+        remove(stale);
+    }
     if (!no_post) { /* NAME.nc and NAME.tbl through the post-processor, same options */
         char p_nc[4096];
         snprintf(p_nc, sizeof p_nc, "%s/%s.nc", dir, stem);

@@ -24,6 +24,8 @@ struct csg {
     int chamfer_points;
     double *S;       /* clamped field */
     winner_t *win;
+    double *S_saved; /* csg_save */
+    winner_t *win_saved;
     size_t n_in;     /* |V0−| */
     double lo[3], hi[3]; /* bounding box of the points */
 };
@@ -75,6 +77,8 @@ void csg_free(csg_t *c)
     free(c->labels);
     free(c->S);
     free(c->win);
+    free(c->S_saved);
+    free(c->win_saved);
     free(c);
 }
 
@@ -84,6 +88,27 @@ void csg_reset(csg_t *c)
         c->S[i] = clampd(machine_stock_eval(c->half, c->pts + 3 * i), c->tau);
         c->win[i].op = -1;
     }
+}
+
+int csg_save(csg_t *c)
+{
+    if (!c->S_saved) {
+        c->S_saved = cnc_calloc(c->n, sizeof *c->S_saved);
+        c->win_saved = cnc_calloc(c->n, sizeof *c->win_saved);
+        if (!c->S_saved || !c->win_saved)
+            return cnc_error_set(CNC_ENOMEM, "csg: out of memory");
+    }
+    memcpy(c->S_saved, c->S, c->n * sizeof *c->S);
+    memcpy(c->win_saved, c->win, c->n * sizeof *c->win);
+    return 0;
+}
+
+void csg_restore(csg_t *c)
+{
+    if (!c->S_saved)
+        return;
+    memcpy(c->S, c->S_saved, c->n * sizeof *c->S);
+    memcpy(c->win, c->win_saved, c->n * sizeof *c->win);
 }
 
 void csg_set_w(csg_t *c, double w)

@@ -66,6 +66,10 @@ struct model_target {
     size_t n;
     double half[3];
     csg_t *csg;
+    /* warm start (rough.h): milling step s < n_prior outputs prior[s] + the heads' outputs */
+    machine_op_t prior[MODEL_MAX_STEPS];
+    int prior_slot[MODEL_MAX_STEPS];
+    int n_prior;
 };
 
 /* ---- configuration --------------------------------------------------------------------------- */
@@ -392,10 +396,53 @@ void model_target_set_w(model_target_t *t, double w)
     csg_set_w(t->csg, w);
 }
 
+int model_target_set_prior(model_target_t *t, const model_t *m, const machine_op_t *ops,
+                           const int *slots, int n)
+{
+    const model_config_t *c = &m->c;
+    CNC_CHECK(n >= 0 && n + (c->use_drill ? c->max_drill : 0) <= MODEL_MAX_STEPS, CNC_EINVAL,
+              "model: %d warm-start operations and %d drilling steps exceed %d steps", n,
+              c->max_drill, MODEL_MAX_STEPS);
+    for (int i = 0; i < n; i++) {
+        CNC_CHECK(ops[i].type == MACHINE_OP_MILL && ops[i].n_path == c->n_path, CNC_EINVAL,
+                  "model: warm-start operation %d must be a milling pass of %d points", i,
+                  c->n_path);
+        CNC_CHECK(slots[i] >= 0 && slots[i] < c->n_mill_tools, CNC_EINVAL,
+                  "model: warm-start operation %d has tool slot %d of %d", i, slots[i],
+                  c->n_mill_tools);
+    }
+    for (int i = 0; i < t->n_prior; i++)
+        free(t->prior[i].path);
+    t->n_prior = 0;
+    for (int i = 0; i < n; i++) {
+        t->prior[i] = ops[i];
+        t->prior[i].path = cnc_calloc((size_t)2 * c->n_path, sizeof(double));
+        if (!t->prior[i].path)
+            return CNC_ENOMEM;
+        memcpy(t->prior[i].path, ops[i].path, (size_t)2 * c->n_path * sizeof(double));
+        t->prior_slot[i] = slots[i];
+        t->n_prior = i + 1;
+    }
+    return 0;
+}
+
+void model_zero_mill_outputs(model_t *m)
+{
+    static const int hs[] = {H_MROT, H_MRAD, H_MXY, H_MZ};
+    int W = m->c.head_width;
+    for (int k = 0; k < 4; k++) {
+        head_t *h = &m->P.head[hs[k]];
+        memset(h->w_out, 0, (size_t)h->out * W * sizeof(nn_real));
+        memset(h->b_out, 0, (size_t)h->out * sizeof(nn_real));
+    }
+}
+
 void model_target_free(model_target_t *t)
 {
     if (!t)
         return;
+    for (int i = 0; i < t->n_prior; i++)
+        free(t->prior[i].path);
     csg_free(t->csg);
     free(t->pts);
     free(t->labels);
@@ -446,6 +493,8 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
     int hr = drill ? H_DROT : H_MROT, hk = drill ? H_DRAD : H_MRAD;
     int ntools = drill ? c->n_drill_tools : c->n_mill_tools;
     const double *radii = drill ? c->drill_radii : c->mill_radii;
+    /* a warm-start step: the heads' outputs are corrections to the rough operation */
+    const machine_op_t *pr = !drill && s < t->n_prior ? &t->prior[s] : NULL;
     if (c->use_rot) {
         head_forward(&hd[hr], c, st->hc[hr], st->h2, st->o_rot, 1);
         nn_scaled_tanh_forward(st->theta, st->o_rot, 2, (nn_real)M_PI);
@@ -453,6 +502,8 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
         st->theta[0] = st->theta[1] = 0;
     }
     head_forward(&hd[hk], c, st->hc[hk], st->h2, st->logits, 1);
+    if (pr) /* the rough pass's tool, unless the head learns otherwise */
+        st->logits[t->prior_slot[s]] += (nn_real)MODEL_PRIOR_LOGIT;
     double radius = 0;
     if (mode == RUN_INFER) {
         int k = nn_argmax(st->logits, ntools);
@@ -477,21 +528,21 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
     } else {
         nn_real zc;
         head_forward(&hd[H_MZ], c, st->hc[H_MZ], st->h2, &zc, 1);
-        depth = zc;
+        depth = zc + (pr ? pr->depth : 0);
         for (int k = 0; k < np; k++) { /* (c_x, c_y) from the features and t = k / n */
             memcpy(st->xin + (size_t)k * (H + 1), st->h2, (size_t)H * sizeof(nn_real));
             st->xin[(size_t)k * (H + 1) + H] = (nn_real)k / np;
         }
         head_forward(&hd[H_MXY], c, st->hc[H_MXY], st->xin, st->o_pos, np);
         for (int k = 0; k < 2 * np; k++)
-            st->path[k] = st->o_pos[k];
+            st->path[k] = st->o_pos[k] + (pr ? pr->path[k] : 0);
         n_path = np;
     }
     machine_op_t *op = &st->op;
     memset(op, 0, sizeof *op);
     op->type = drill ? MACHINE_OP_DRILL : MACHINE_OP_MILL;
-    op->theta[0] = st->theta[0];
-    op->theta[1] = st->theta[1];
+    op->theta[0] = st->theta[0] + (pr ? pr->theta[0] : 0);
+    op->theta[1] = st->theta[1] + (pr ? pr->theta[1] : 0);
     op->radius = radius;
     op->depth = depth;
     op->n_path = n_path;
@@ -599,11 +650,12 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
     memset(stats, 0, sizeof *stats);
     memset(m->tm, 0, sizeof m->tm);
     double t_start = cnc_now();
-    if (!m->steps_ready) {
-        for (int s = 0; s < c->max_mill + c->max_drill; s++)
-            CNC_TRY(step_alloc(c, &m->steps[s]));
-        m->steps_ready = 1;
-    }
+    int n_mill_steps = t->n_prior > 0 ? t->n_prior : c->max_mill;
+    int n_steps = n_mill_steps + c->max_drill;
+    CNC_CHECK(n_steps <= MODEL_MAX_STEPS, CNC_EINVAL, "model: %d steps exceed %d", n_steps,
+              MODEL_MAX_STEPS);
+    for (; m->steps_ready < n_steps; m->steps_ready++) /* allocated as first needed */
+        CNC_TRY(step_alloc(c, &m->steps[m->steps_ready]));
     if (mode == RUN_TRAIN)
         memset(m->grads, 0, m->n_params * sizeof *m->grads);
     csg_reset(t->csg);
@@ -612,11 +664,27 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
     machine_op_t ops[MODEL_MAX_STEPS];
     for (int phase = 0; phase < 2; phase++) {
         int type = phase ? MACHINE_OP_DRILL : MACHINE_OP_MILL;
-        int cap = phase ? (c->use_drill ? c->max_drill : 0) : (c->use_mill ? c->max_mill : 0);
+        int cap = phase ? (c->use_drill ? c->max_drill : 0) : (c->use_mill ? n_mill_steps : 0);
         for (int k = 0; k < cap; k++, s++) {
             csg_step_t cs;
+            double iou0 = 0;
+            if (mode == RUN_INFER) { /* a written plan keeps only operations that help */
+                CNC_TRY(csg_save(t->csg));
+                iou0 = csg_iou(t->csg);
+            }
             CNC_TRY(step_forward(m, t, s, type, s ? &m->steps[s - 1] : NULL, mode, rng, &cs));
             ops[s] = m->steps[s].op;
+            int warm = !phase && s < t->n_prior;
+            if (mode == RUN_INFER && csg_iou(t->csg) < iou0) {
+                csg_restore(t->csg);
+                if (phase)
+                    nd++;
+                else
+                    nm++;
+                if (!warm && !c->fixed_steps && cs.changed < c->stop_voxels)
+                    break;
+                continue;
+            }
             ls += cs.ls;
             ld += cs.ld;
             lc += cs.lc;
@@ -627,7 +695,7 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
             if (plan)
                 CNC_TRY(plan_add_op(plan, ops[s].type, ops[s].theta[0], ops[s].theta[1],
                                     ops[s].radius, ops[s].depth, ops[s].path, ops[s].n_path));
-            if (!c->fixed_steps && cs.changed < c->stop_voxels)
+            if (!warm && !c->fixed_steps && cs.changed < c->stop_voxels)
                 break; /* this phase has stopped improving the occupancy */
         }
         if (phase == 0 && c->loss_m && nm > 0) {
@@ -728,8 +796,6 @@ int model_set_options(model_t *m, const model_config_t *w)
     c.lr_decay = w->lr_decay;
     c.lr_step = w->lr_step;
     CNC_TRY(model_config_check(&c));
-    if (c.max_mill + c.max_drill > m->c.max_mill + m->c.max_drill && m->steps_ready)
-        return cnc_error_set(CNC_EINVAL, "model: more steps than were allocated");
     m->c = c;
     memset(m->m, 0, m->n_params * sizeof *m->m);
     memset(m->v, 0, m->n_params * sizeof *m->v);

@@ -10,10 +10,18 @@ for k in holes slot side; do
     "$C" gen --kind $k --seed 21 -o "$T/gen-$k.stl" > /dev/null || no "gen $k"
     parts="$parts $T/gen-$k.stl"
 done
+chained=0
 for p in $parts; do
     n=$(basename "$p" .stl)
-    "$C" plan "$p" -o "$T/out" --grid 16 --iters 2 --res 32 --manual-setup --quiet > /dev/null 2> "$T/err" ||
+    "$C" plan "$p" -o "$T/out" --grid 32 --iters 2 --res 32 --manual-setup > /dev/null 2> "$T/err" ||
         { no "$n: plan failed: $(cat "$T/err")"; continue; }
+    if grep -q "no operation improves on the stock" "$T/err"; then
+        # every feature smaller than this grid's tools: a plan of no operations and no program
+        [ ! -e "$T/out/$n.nc" ] || no "$n: a program for an empty plan"
+        echo "$n: no operation improves on the stock (no program)"
+        continue
+    fi
+    chained=$((chained + 1))
     "$C" sim "$T/out/$n.nc" --plan "$T/out/$n.plan.json" --json > "$T/$n.json" 2> "$T/err"
     rc=$?
     [ $rc -eq 0 ] || { no "$n: sim exit $rc: $(head -c 300 "$T/err")"; continue; }
@@ -26,5 +34,6 @@ print("%-14s iou_vs_plan_grid %.5f  cycle %.0f s  findings %d" % (sys.argv[2], i
 assert iou >= 0.99 and not errors, (iou, errors[:3])
 PY
 done
+[ $chained -ge 5 ] || no "only $chained parts went through the whole chain"
 [ $fail -eq 0 ] && echo "chain.sh: all passed"
 exit $fail

@@ -1,0 +1,207 @@
+/* test_rough.c — the roughing plan that warm-starts training (rough.h): it never cuts a part
+ * voxel of its own grid, it removes most of what can be removed on generated parts, its
+ * operations are well formed, and a warm-started model's first inference is that plan. */
+#include "gen.h"
+#include "machine.h"
+#include "model.h"
+#include "norm.h"
+#include "rough.h"
+#include "voxel.h"
+#include "cnc_error.h"
+#include "cnc_util.h"
+#include "testlib.h"
+
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* The planner's grid (rough.h): `cells` along the longest side, near-cubic cells. */
+static void rough_grid(const double half[3], int cells, grid_t *g)
+{
+    double side = 2 * fmax(half[0], fmax(half[1], half[2])), h = side / cells;
+    int n[3];
+    double lo[3], hi[3];
+    for (int a = 0; a < 3; a++) {
+        n[a] = (int)lround(2 * half[a] / h);
+        n[a] = n[a] < 1 ? 1 : n[a];
+        lo[a] = -half[a];
+        hi[a] = half[a];
+    }
+    grid_init(g, lo, hi, n);
+}
+
+static void norm_part(const char *kind, uint64_t seed, mesh_t *part, norm_t *nm)
+{
+    gen_part(kind, seed, part);
+    norm_from_mesh(part, nm);
+    norm_mesh_to_unit(nm, part);
+}
+
+int main(void)
+{
+    /* mills of 1.5 .. 10 mm radius, as a library would give them */
+    static const double mm[] = {10, 6, 4, 2.5, 1.5};
+    const struct {
+        const char *kind;
+        uint64_t seed;
+        double min_iou;
+    } cases[] = {{"pocket", 3, 0.95}, {"boss", 4, 0.95}, {"step", 5, 0.95}, {"side", 6, 0.93},
+                 {"slot", 7, 0.95},   {"bracket", 8, 0.9}, {"mixed", 9, 0.0}};
+    for (size_t ci = 0; ci < sizeof cases / sizeof cases[0]; ci++) {
+        mesh_t part = {0};
+        norm_t nm;
+        norm_part(cases[ci].kind, cases[ci].seed, &part, &nm);
+        double radii[5];
+        for (int i = 0; i < 5; i++)
+            radii[i] = mm[i] * nm.scale;
+        rough_opts_t o;
+        rough_opts_default(&o);
+        o.cells = 96;
+        o.max_ops = 40;
+        machine_op_t *ops = NULL;
+        int *slots = NULL, n = 0;
+        double t0 = cnc_now();
+        int rc = rough_plan(&part, nm.half, radii, 5, &o, 50, &ops, &slots, &n);
+        double secs = cnc_now() - t0;
+        CHECK(rc == 0, "%s: %s", cases[ci].kind, cnc_last_error());
+        CHECK(n >= 1 && n <= o.max_ops, "%s: %d operations", cases[ci].kind, n);
+        /* well formed: axis-aligned rotations, a library tool, n_path points, depth in range */
+        double top = fmax(nm.half[0], fmax(nm.half[1], nm.half[2]));
+        for (int i = 0; i < n; i++) {
+            const machine_op_t *op = &ops[i];
+            CHECK(op->type == MACHINE_OP_MILL && op->n_path == 50, "op %d form", i);
+            CHECK(slots[i] >= 0 && slots[i] < 5 && op->radius == radii[slots[i]], "op %d tool", i);
+            for (int k = 0; k < 9; k++)
+                CHECK(fabs(op->R[k]) < 1e-9 || fabs(fabs(op->R[k]) - 1) < 1e-9,
+                      "op %d: rotation is an axis permutation", i);
+            CHECK(op->depth > -top - 0.1 && op->depth < top, "op %d depth %g", i, op->depth);
+        }
+        /* never into the part at the planner's grid; IoU of what is left */
+        grid_t g;
+        rough_grid(nm.half, o.cells, &g);
+        size_t nv = grid_count(&g);
+        uint8_t *in = calloc(nv, 1);
+        float *field = calloc(nv, sizeof *field);
+        voxel_inside(&part, &g, in);
+        machine_carve_grid(nm.half, ops, n, &g, INFINITY, field);
+        long gouge = 0, inter = 0, uni = 0, n_in = 0;
+        for (size_t i = 0; i < nv; i++) {
+            int mat = field[i] < 0;
+            gouge += in[i] && !mat;
+            inter += in[i] && mat;
+            uni += in[i] || mat;
+            n_in += in[i];
+        }
+        double iou = (double)inter / (double)uni;
+        printf("%-8s %2d ops  %.2f s  IoU %.4f at %d^3-ish, %ld part cells cut of %ld\n",
+               cases[ci].kind, n, secs, iou, o.cells, gouge, n_in);
+        CHECK(gouge == 0, "%s: the plan cuts %ld part cells", cases[ci].kind, gouge);
+        CHECK(iou >= cases[ci].min_iou, "%s: IoU %.4f below %.2f", cases[ci].kind, iou,
+              cases[ci].min_iou);
+        free(in);
+        free(field);
+        /* no rotations: the top direction only */
+        o.rotations = 0;
+        rough_ops_free(ops, n);
+        free(slots);
+        CHECK(rough_plan(&part, nm.half, radii, 5, &o, 50, &ops, &slots, &n) == 0, "no rotation");
+        for (int i = 0; i < n; i++)
+            CHECK(ops[i].theta[0] == 0 && ops[i].theta[1] == 0, "op %d rotates", i);
+        rough_ops_free(ops, n);
+        free(slots);
+        mesh_free(&part);
+    }
+
+    /* bad options are refused with a message */
+    {
+        mesh_t part = {0};
+        norm_t nm;
+        norm_part("plate", 1, &part, &nm);
+        double r = 0.05;
+        rough_opts_t o;
+        rough_opts_default(&o);
+        o.cells = 4;
+        machine_op_t *ops;
+        int *slots, n;
+        CHECK(rough_plan(&part, nm.half, &r, 1, &o, 50, &ops, &slots, &n) == CNC_EINVAL,
+              "cells 4 refused");
+        CHECK(strstr(cnc_last_error(), "cells") != NULL, "message: %s", cnc_last_error());
+        mesh_free(&part);
+    }
+
+    /* a warm-started model (zeroed milling outputs) infers exactly the rough plan's passes,
+     * less any that would lower the training-grid IoU, in order */
+    {
+        model_config_t c;
+        model_config_default(&c);
+        c.enc.res = 16;
+        int widths[5] = {2, 3, 3, 4, 4};
+        memcpy(c.enc.width, widths, sizeof widths);
+        c.hidden = 8;
+        c.head_width = 8;
+        c.n_res = 1;
+        c.n_path = 20;
+        c.max_drill = 2;
+        model_t *m = model_new(&c, 3);
+        mesh_t part = {0};
+        norm_t nm;
+        norm_part("pocket", 3, &part, &nm);
+        model_target_t *t = model_target_new(m, &part, nm.half);
+        rough_opts_t o;
+        rough_opts_default(&o);
+        o.cells = 64;
+        machine_op_t *ops;
+        int *slots, n;
+        CHECK(rough_plan(&part, nm.half, c.mill_radii, c.n_mill_tools, &o, c.n_path, &ops, &slots,
+                         &n) == 0,
+              "rough: %s", cnc_last_error());
+        CHECK(model_target_set_prior(t, m, ops, slots, n) == 0, "prior: %s", cnc_last_error());
+        model_zero_mill_outputs(m);
+        plan_t pl;
+        memset(&pl, 0, sizeof pl);
+        memcpy(pl.stock_half, nm.half, sizeof pl.stock_half);
+        model_stats_t st;
+        CHECK(model_infer(m, t, &pl, &st) == 0, "infer: %s", cnc_last_error());
+        int k = 0, same = 1, mills = 0;
+        for (int i = 0; i < pl.n_ops; i++) {
+            const machine_op_t *a = &pl.ops[i];
+            if (a->type != MACHINE_OP_MILL)
+                continue;
+            mills++;
+            while (k < n && fabs(ops[k].depth - a->depth) > 1e-6)
+                k++; /* a pass the inference dropped */
+            if (k == n) {
+                same = 0;
+                break;
+            }
+            same &= a->theta[0] == ops[k].theta[0] && a->theta[1] == ops[k].theta[1] &&
+                    a->radius == ops[k].radius && a->n_path == ops[k].n_path;
+            for (int j = 0; j < 2 * a->n_path; j++)
+                same &= fabs(a->path[j] - ops[k].path[j]) < 1e-6;
+            k++;
+        }
+        printf("warm start: %d rough passes, %d in the first inference, training-grid IoU %.4f\n", n,
+               mills, st.iou);
+        CHECK(same && mills >= 1, "the first inference is the rough plan");
+        CHECK(st.iou > 0.9, "warm-start IoU %.4f", st.iou);
+        /* the warm-start steps are the milling phase, whatever max_mill says */
+        CHECK(model_forward_backward(m, t, NULL, 0, &st) == 0, "train: %s", cnc_last_error());
+        CHECK(st.n_mill == n, "%d milling steps for %d passes", st.n_mill, n);
+        /* too many passes for the step budget are refused */
+        machine_op_t many[MODEL_MAX_STEPS];
+        int ms[MODEL_MAX_STEPS];
+        for (int i = 0; i < MODEL_MAX_STEPS; i++) {
+            many[i] = ops[0];
+            ms[i] = slots[0];
+        }
+        CHECK(model_target_set_prior(t, m, many, ms, MODEL_MAX_STEPS) == CNC_EINVAL,
+              "too many warm-start passes refused");
+        plan_free(&pl);
+        rough_ops_free(ops, n);
+        free(slots);
+        model_target_free(t);
+        model_free(m);
+        mesh_free(&part);
+    }
+    return test_report("test_rough");
+}
