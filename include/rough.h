@@ -8,19 +8,23 @@
  * prismatic part, and the network learns corrections to it (rough ops + head outputs; model.h):
  *
  *   for each of the six axis directions (top first, then the four sides, then the bottom):
- *     height map of the part seen along the tool axis (the highest part voxel per column)
- *     for each floor level z of that map, from the top down, and each mill, largest first:
- *       A = tool-centre cells whose tool disk (radius r plus one cell of margin) sees no part
- *           voxel above z: the tool can go down to z there without cutting the part
+ *     floors of the part seen along the tool axis: the highest crossing of its surface at each
+ *     column centre (exact for flat faces)
+ *     for each floor level z (floors clustered within half a cell; the 16 largest), from the top
+ *     down, and each mill, largest first (then at most two smaller ones, rest machining):
+ *       A = tool-centre cells whose tool disk (radius r plus 1.5 cells of margin) sees no floor
+ *           above z: the tool can go down to z there without cutting the part
  *       U = cells of A within r of material that is still there above z
  *       zig-zag lanes over U (1.5 r apart, plus the first and last row of every run), chained
  *       boustrophedon while the link between two lanes stays inside A; each chain is one
  *       milling operation at depth z (more if it has more than n_path vertices)
- *   the plan is capped at max_ops operations, keeping those that remove the most material.
+ *   passes that would remove less than a quarter of min_volume are dropped; the plan is capped
+ *   at max_ops operations, keeping those that remove the most material.
  *
- * Everything is on a grid of `cells` cells along the stock's longest side, in the model's frame
- * (normalised units, machine.h). The cut never enters a part voxel of that grid; it may leave up
- * to about a cell of material on walls and floors, which the training then refines. */
+ * Everything is on a grid of `cells` cells along the stock's longest side (near-cubic cells over
+ * the stock), in the model's frame (normalised units, machine.h). The cut never enters the part
+ * (tests check it on a grid 2.3 times finer); it may leave up to about two cells of material on
+ * walls and none on flat floors, which the training then refines. */
 #ifndef ROUGH_H
 #define ROUGH_H
 
@@ -28,7 +32,7 @@
 #include "mesh.h"
 
 typedef struct {
-    int cells;          /* grid cells along the stock's longest side (192) */
+    int cells;          /* grid cells along the stock's longest side (256) */
     int max_ops;        /* cap on the operations (30) */
     int rotations;      /* 0: only the top direction (no workpiece rotation) */
     double min_volume;  /* skip a pass removing less than this fraction of the stock (2e-4) */

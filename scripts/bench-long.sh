@@ -17,6 +17,7 @@ C="$B/cncnet"
 T=${BENCH_LONG_TIME:-120}
 PT=${BENCH_LONG_PRETRAIN:-900}
 O=${BENCH_LONG_OUT:-out/bench-long}
+CFGS=${BENCH_LONG_CONFIGS:-default paper finetuned}
 mkdir -p "$O/parts" "$O/corpus"
 i=101
 for k in plate holes pocket slot boss step bracket side mixed mixed; do
@@ -25,7 +26,7 @@ for k in plate holes pocket slot boss step bracket side mixed mixed; do
 done
 cp samples/*.stl "$O/parts/"
 CK=${BENCH_LONG_MODEL:-$O/pretrained.ckpt}
-if [ ! -f "$CK" ]; then
+if [ ! -f "$CK" ] && echo "$CFGS" | grep -q finetuned; then
     for k in plate holes pocket slot boss step bracket side mixed; do
         for s in 1001 1002 1003; do
             "$C" gen --kind $k --seed $s -o "$O/corpus/$k-$s.stl" > /dev/null
@@ -37,7 +38,7 @@ fi
 printf '%-12s %-10s %7s %7s %7s %7s %7s %7s %4s %5s\n' part config iou f1 cd nc 1min 2min ops iters
 for p in "$O"/parts/*.stl; do
     n=$(basename "$p" .stl)
-    for cfg in default paper finetuned; do
+    for cfg in $CFGS; do
         case $cfg in
         default) extra="" ;;
         paper) extra="--paper" ;;
@@ -56,11 +57,11 @@ for row in csv.DictReader(open(sys.argv[2])):
 print("%-12s %-10s %7.4f %7.4f %7.3f %7.4f %7.3f %7.3f %4d %5d" % (sys.argv[3], sys.argv[4], r["iou"], r["f1"], r["cd"], r["nc"], best[60], best[120], r["ops"], r["iters"]))
 PY
     done
-done | tee "$O/table.txt"
-python3 - "$O/table.txt" <<'PY'
+done | tee "$O/table-$(echo $CFGS | tr ' ' '-').txt"
+python3 - "$O"/table-*.txt <<'PY'
 import sys
-rows = [l.split() for l in open(sys.argv[1])]
-print("\nmeans over %d parts (256^3 IoU, F1, CD x1000, NC):" % (len(rows) // 3))
+rows = [l.split() for f in sys.argv[1:] for l in open(f)]
+print("\nmeans (256^3 IoU, F1, CD x1000, NC):")
 for cfg in ("default", "paper", "finetuned"):
     r = [x for x in rows if x[1] == cfg]
     if r:

@@ -45,8 +45,8 @@ int main(void)
         const char *kind;
         uint64_t seed;
         double min_iou;
-    } cases[] = {{"pocket", 3, 0.95}, {"boss", 4, 0.95}, {"step", 5, 0.95}, {"side", 6, 0.93},
-                 {"slot", 7, 0.95},   {"bracket", 8, 0.9}, {"mixed", 9, 0.0}};
+    } cases[] = {{"pocket", 3, 0.95}, {"boss", 4, 0.92}, {"step", 5, 0.95}, {"side", 6, 0.90},
+                 {"slot", 7, 0.93},   {"bracket", 8, 0.9}, {"mixed", 9, 0.0}};
     for (size_t ci = 0; ci < sizeof cases / sizeof cases[0]; ci++) {
         mesh_t part = {0};
         norm_t nm;
@@ -100,6 +100,32 @@ int main(void)
               cases[ci].min_iou);
         free(in);
         free(field);
+        /* nor into the part's true surface between the cell centres: a finer grid, offset */
+        {
+            grid_t gf;
+            int nf[3];
+            double lo[3], hi[3];
+            for (int a = 0; a < 3; a++) {
+                nf[a] = (int)(g.n[a] * 2.3) + 1;
+                lo[a] = -nm.half[a];
+                hi[a] = nm.half[a];
+            }
+            grid_init(&gf, lo, hi, nf);
+            size_t nff = grid_count(&gf);
+            uint8_t *fin = calloc(nff, 1);
+            float *ff = calloc(nff, sizeof *ff);
+            voxel_inside(&part, &gf, fin);
+            machine_carve_grid(nm.half, ops, n, &gf, INFINITY, ff);
+            long fg = 0, fn = 0;
+            for (size_t i = 0; i < nff; i++) {
+                fg += fin[i] && ff[i] >= 0;
+                fn += fin[i];
+            }
+            printf("         %ld of %ld part points of a 2.3x finer grid cut\n", fg, fn);
+            CHECK(fg == 0, "%s: the plan cuts %ld points inside the part", cases[ci].kind, fg);
+            free(fin);
+            free(ff);
+        }
         /* no rotations: the top direction only */
         o.rotations = 0;
         rough_ops_free(ops, n);

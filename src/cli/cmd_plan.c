@@ -67,7 +67,7 @@ static const char *help =
     "  --warm-start M  rough (default): start the milling steps on a classical roughing plan\n"
     "                  (six axis directions, floor levels, zig-zag passes; docs/training.md)\n"
     "                  and learn corrections to it; none: from the network alone (the paper)\n"
-    "  --rough-cells N grid of the roughing plan along the longest side (default 192)\n"
+    "  --rough-cells N grid of the roughing plan along the longest side (default 256)\n"
     "  --rough-ops N   at most N roughing operations (default 30)\n"
     "  --paper         the paper's configuration: --warm-start none\n"
     "  --lr LR         Adam learning rate (default 1e-4)\n"
@@ -203,7 +203,7 @@ int cmd_plan(int argc, char **argv)
     const char *losses = NULL, *steps = NULL, *model_path = NULL, *tools_path = NULL;
     const char *post_name = "linuxcnc";
     int no_post = 0, paper_tools = 0, manual_setup = 0, warm = 1;
-    long rough_cells = 192, rough_ops = 30;
+    long rough_cells = 256, rough_ops = 30;
     const char *stream_to = NULL;
     mesh_read_opts_t ro;
     mesh_read_opts_default(&ro);
@@ -495,6 +495,11 @@ int cmd_plan(int argc, char **argv)
     if ((rc = cnc_rename_commit(p_tmp, p_curve)) < 0)
         goto done;
     if ((rc = plan_write(p_plan, &best)) < 0)
+        goto done;
+    /* carve and judge the plan as the file has it: JSON keeps 15 significant digits when they
+     * read back within an ulp, so `cncnet carve NAME.plan.json` then gives these figures exactly */
+    plan_free(&best);
+    if ((rc = plan_read(p_plan, &best)) < 0)
         goto done;
     if ((rc = plan_carve_mesh(&best, (int)res, &result)) < 0 || (rc = mesh_write(p_mesh, &result, 0)) < 0)
         goto done;

@@ -13,10 +13,11 @@
 #define NEG (-1e30f)
 /* no NaN here: a plain max, which the compiler keeps inline (fmaxf is a libm call) */
 #define FMAX(a, b) ((a) > (b) ? (a) : (b))
+#define MAX_LEVELS 16 /* floor levels per direction */
 
 void rough_opts_default(rough_opts_t *o)
 {
-    o->cells = 192;
+    o->cells = 256;
     o->max_ops = 30;
     o->rotations = 1;
     o->min_volume = 2e-4;
@@ -34,6 +35,7 @@ typedef struct {
     int n[3];
     double h[3], half[3];
     uint8_t *part, *gone;
+    const mesh_t *mesh;
 } vol_t;
 
 /* One tool direction: machine axis m is part axis pa[m] with sign sg[m] (an axis permutation);
@@ -105,8 +107,10 @@ static int dir_init(dir_t *d, const vol_t *g, double tx, double ty, double rmax)
     return 0;
 }
 
-/* Column tops in the machine frame (the top face of the highest cell): of the part (which = 0) or
- * of the material still there outside the part (which = 1); NEG where there is none. */
+/* Column tops in the machine frame: for the part (which = 0) the centre of the cell above its
+ * highest cell — the deepest a tool may go without reaching the part's true surface, which lies
+ * somewhere between those two centres; for the material still there outside the part
+ * (which = 1) the top face of its highest cell. NEG where there is none. */
 static void dir_tops(const vol_t *g, const dir_t *d, int which, float *top)
 {
     for (size_t k = 0; k < (size_t)d->NX * d->NY; k++)
@@ -117,11 +121,64 @@ static void dir_tops(const vol_t *g, const dir_t *d, int which, float *top)
                 size_t vi = dir_vidx(g, d, ux, uy, uz);
                 int hit = which ? (!g->part[vi] && !g->gone[vi]) : g->part[vi];
                 if (hit) {
-                    top[(size_t)(uy + d->E) * d->NX + ux + d->E] = (float)(-d->Hz + (uz + 1) * d->hz);
+                    top[(size_t)(uy + d->E) * d->NX + ux + d->E] =
+                        (float)(-d->Hz + (uz + (which ? 1.0 : 1.5)) * d->hz);
                     break;
                 }
             }
         }
+}
+
+/* The part's floors seen along the tool axis: at each column centre the highest crossing of the
+ * part's surface (its top there, exactly: flat faces give flat floors), and at least the centre
+ * of the column's highest part cell (a mesh with holes may miss a column its voxels fill); NEG
+ * where neither. */
+static void dir_floors(const vol_t *g, const dir_t *d, float *top)
+{
+    dir_tops(g, d, 0, top); /* the centre of the cell above the highest part cell */
+    for (size_t k = 0; k < (size_t)d->NX * d->NY; k++)
+        if (top[k] != NEG)
+            top[k] -= (float)d->hz; /* → that cell's own centre */
+    const mesh_t *m = g->mesh;
+    for (int t = 0; t < m->nt; t++) {
+        double q[3][3];
+        for (int v = 0; v < 3; v++) {
+            const double *p = m->v + 3 * (size_t)m->t[3 * t + v];
+            for (int a = 0; a < 3; a++)
+                q[v][a] = d->sg[a] * p[d->pa[a]];
+        }
+        double area = (q[1][0] - q[0][0]) * (q[2][1] - q[0][1]) - (q[2][0] - q[0][0]) * (q[1][1] - q[0][1]);
+        if (fabs(area) < 1e-14)
+            continue; /* seen edge-on: a wall, whose top edge the faces beside it give */
+        double x0 = fmin(q[0][0], fmin(q[1][0], q[2][0])), x1 = fmax(q[0][0], fmax(q[1][0], q[2][0]));
+        double y0 = fmin(q[0][1], fmin(q[1][1], q[2][1])), y1 = fmax(q[0][1], fmax(q[1][1], q[2][1]));
+        int ux0 = (int)ceil((x0 + d->Hx) / d->hx - 0.5 - 1e-9), ux1 = (int)floor((x1 + d->Hx) / d->hx - 0.5 + 1e-9);
+        int uy0 = (int)ceil((y0 + d->Hy) / d->hy - 0.5 - 1e-9), uy1 = (int)floor((y1 + d->Hy) / d->hy - 0.5 + 1e-9);
+        ux0 = ux0 < 0 ? 0 : ux0;
+        uy0 = uy0 < 0 ? 0 : uy0;
+        ux1 = ux1 >= d->nx ? d->nx - 1 : ux1;
+        uy1 = uy1 >= d->ny ? d->ny - 1 : uy1;
+        for (int uy = uy0; uy <= uy1; uy++) {
+            double y = -d->Hy + (uy + 0.5) * d->hy;
+            for (int ux = ux0; ux <= ux1; ux++) {
+                double x = -d->Hx + (ux + 0.5) * d->hx;
+                double w0 = ((q[1][0] - x) * (q[2][1] - y) - (q[2][0] - x) * (q[1][1] - y)) / area;
+                double w1 = ((q[2][0] - x) * (q[0][1] - y) - (q[0][0] - x) * (q[2][1] - y)) / area;
+                double w2 = 1 - w0 - w1;
+                if (w0 < -1e-9 || w1 < -1e-9 || w2 < -1e-9)
+                    continue;
+                float z = (float)(w0 * q[0][2] + w1 * q[1][2] + w2 * q[2][2] + 1e-6);
+                float *o = &top[(size_t)(uy + d->E) * d->NX + ux + d->E];
+                *o = z > *o ? z : *o;
+            }
+        }
+    }
+}
+
+static int cmp_fdesc(const void *a, const void *b)
+{
+    float x = *(const float *)a, y = *(const float *)b;
+    return x < y ? 1 : (x > y ? -1 : 0);
 }
 
 /* dst = the max of src over the cells whose centres are within r of each cell centre. Row range
@@ -284,8 +341,8 @@ static double *pad_path(const double *v, int nv, int n_path)
 }
 
 /* Remove what op takes from the part grid (cell centres above its depth within r of its path in
- * this direction's frame); returns the cells newly removed. */
-static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt)
+ * this direction's frame); returns the cells newly removed (dry: only counts them). */
+static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt, int dry)
 {
     long removed = 0;
     double r2 = op->radius * op->radius;
@@ -330,8 +387,11 @@ static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt
                 size_t vi = dir_vidx(g, d, ux, uy, uz);
                 if (!g->gone[vi] && !g->part[vi])
                     removed++;
-                g->gone[vi] = 1;
+                if (!dry)
+                    g->gone[vi] = 1;
             }
+            if (dry)
+                continue;
             /* this column's highest remaining material, for the next passes */
             float top = NEG;
             for (; uz >= 0 && top == NEG; uz--) {
@@ -348,7 +408,7 @@ static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt
 /* Lanes over U, chained boustrophedon while the links stay in A; each chain becomes one or more
  * operations at depth z with tool `slot`. */
 static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *U, double r, int slot,
-                     double z, int n_path, float *mt, oplist_t *out)
+                     double z, int n_path, double vmin_op, float *mt, oplist_t *out)
 {
     int NX = d->NX, NY = d->NY, rc = 0;
     int ls = (int)floor(1.5 * r / d->hy);
@@ -483,12 +543,15 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                 rc = CNC_ENOMEM;
                 goto done;
             }
-            p.value = carve_op(g, d, &p.op, mt);
-            if (p.value == 0) /* a link or a lane over what earlier passes took */
+            if (carve_op(g, d, &p.op, mt, 1) < vmin_op) { /* a sliver, or lanes over what
+                                                            earlier passes took: not worth it */
                 free(p.op.path);
-            else if ((rc = push_op(out, &p)) < 0) {
-                free(p.op.path);
-                goto done;
+            } else {
+                p.value = carve_op(g, d, &p.op, mt, 0);
+                if ((rc = push_op(out, &p)) < 0) {
+                    free(p.op.path);
+                    goto done;
+                }
             }
             if (s0 + cnt >= nv)
                 break;
@@ -518,39 +581,68 @@ static int plan_direction(vol_t *g, const dir_t *d, const double *radii, const i
     float *dm = cnc_calloc(nc, sizeof *dm), *du = cnc_calloc(nc, sizeof *du);
     float *dh_tool[64] = {0}, *dm_tool[64] = {0};
     uint8_t *A = cnc_calloc(nc, 1), *U = cnc_calloc(nc, 1);
-    double *levels = cnc_calloc((size_t)d->nz + 1, sizeof *levels);
-    long *count = cnc_calloc((size_t)d->nz + 1, sizeof *count);
-    if (!ht || !mt || !dm || !du || !A || !U || !levels || !count) {
+    double *levels = cnc_calloc((size_t)d->nz + 2, sizeof *levels);
+    long *lcount = cnc_calloc((size_t)d->nz + 2, sizeof *lcount);
+    float *fl = cnc_calloc((size_t)d->nx * d->ny + 1, sizeof *fl);
+    if (!ht || !mt || !dm || !du || !A || !U || !levels || !lcount || !fl) {
         rc = CNC_ENOMEM;
         goto done;
     }
-    dir_tops(g, d, 0, ht);
+    dir_floors(g, d, ht);
     dir_tops(g, d, 1, mt); /* kept up to date by carve_op */
-    /* floor levels: the part's column tops (index uz + 1), 0 for columns it leaves empty */
+    /* floor levels: the part's column floors, clustered within half a cell (each cluster's
+     * highest, so that no column of it is cut below its floor), and "through" for the columns
+     * it leaves empty */
+    long nfl = 0, empty = 0;
     for (int uy = 0; uy < d->ny; uy++)
         for (int ux = 0; ux < d->nx; ux++) {
             float t = ht[(size_t)(uy + d->E) * d->NX + ux + d->E];
-            int k = t == NEG ? 0 : (int)lround((t + d->Hz) / d->hz);
-            k = k < 0 ? 0 : (k > d->nz ? d->nz : k);
-            count[k]++;
+            if (t == NEG)
+                empty++;
+            else if (t < d->Hz - 0.5 * d->hz) /* else no cell centre above it to cut */
+                fl[nfl++] = t;
         }
+    qsort(fl, (size_t)nfl, sizeof *fl, cmp_fdesc);
     long minc = (long)fmax(4, 0.001 * d->nx * d->ny);
     int nl = 0;
-    for (int k = d->nz - 1; k >= 0; k--) /* a floor at the stock's top leaves nothing to cut */
-        if (count[k] >= minc || (k == 0 && count[0] > 0))
-            levels[nl++] = k == 0 ? -d->Hz - 0.5 * d->hz : -d->Hz + k * d->hz;
+    for (long i = 0; i < nfl && nl < d->nz;) {
+        long j = i;
+        while (j < nfl && fl[j] >= fl[i] - 0.5 * d->hz)
+            j++;
+        if (j - i >= minc) {
+            levels[nl] = fl[i];
+            lcount[nl++] = j - i;
+        }
+        i = j;
+    }
+    /* a curved face seen from the side is a staircase of small levels: keep the MAX_LEVELS
+     * largest (flat faces, whose floors matter most), which also bounds the time */
+    while (nl > MAX_LEVELS) {
+        int w = 0;
+        for (int k = 1; k < nl; k++)
+            w = lcount[k] < lcount[w] ? k : w;
+        memmove(levels + w, levels + w + 1, (size_t)(nl - w - 1) * sizeof *levels);
+        memmove(lcount + w, lcount + w + 1, (size_t)(nl - w - 1) * sizeof *lcount);
+        nl--;
+    }
+    if (empty)
+        levels[nl++] = -d->Hz - 0.5 * d->hz;
     qsort(levels, (size_t)nl, sizeof *levels, cmp_desc);
     int version = 1; /* bumped whenever a pass removes material */
     int dm_version[64] = {0};
     for (int li = 0; li < nl; li++) {
-        double z = levels[li], last_r = INFINITY;
+        double z = levels[li], last_r = INFINITY, level_vol = 0;
+        int level_version = 0;
         int used = 0;
         for (int oi = 0; oi < n_mills && used < 3; oi++) {
             int slot = order[oi];
             double r = radii[slot];
             if (used && r > 0.6 * last_r)
                 continue;
-            /* A: the tool (one cell of margin) sees no part above z; its disk maxima of the
+            /* A: the tool sees no part above z, with a margin of 1.5 cells: a path point lies up
+             * to 0.71 cells from the tool-centre cell it was planned on, and the part's surface
+             * between column centres is bounded by the floors of the columns around it (0.71
+             * cells more); its disk maxima of the
              * part's tops are computed once per tool, those of the material once per change */
             if (!dh_tool[oi]) {
                 if (!(dh_tool[oi] = cnc_calloc(nc, sizeof(float)))) {
@@ -558,9 +650,18 @@ static int plan_direction(vol_t *g, const dir_t *d, const double *radii, const i
                     goto done;
                 }
                 if ((rc = disk_max(ht, dh_tool[oi], d->NX, d->NY, d->hx, d->hy,
-                                   r + fmax(d->hx, d->hy))) < 0)
+                                   r + 1.5 * fmax(d->hx, d->hy))) < 0)
                     goto done;
             }
+            if (level_version != version) { /* all the material above z, whatever reaches it */
+                level_vol = 0;
+                for (size_t k = 0; k < nc; k++)
+                    if (mt[k] > z)
+                        level_vol += (mt[k] - z) / d->hz;
+                level_version = version;
+            }
+            if (level_vol < vmin)
+                break;
             const float *dh = dh_tool[oi];
             long na = 0;
             for (size_t k = 0; k < nc; k++)
@@ -594,7 +695,7 @@ static int plan_direction(vol_t *g, const dir_t *d, const double *radii, const i
                     vol += (mt[k] - z) / d->hz;
             if (vol < vmin)
                 continue;
-            if ((rc = plan_pass(g, d, A, U, r, slot, z, n_path, mt, out)) < 0)
+            if ((rc = plan_pass(g, d, A, U, r, slot, z, n_path, 0.25 * vmin, mt, out)) < 0)
                 goto done;
             version++;
             used++;
@@ -613,7 +714,8 @@ done:
     free(A);
     free(U);
     free(levels);
-    free(count);
+    free(lcount);
+    free(fl);
     return rc;
 }
 
@@ -658,6 +760,7 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
     size_t nv = grid_count(&gr);
     g.part = cnc_calloc(nv, 1);
     g.gone = cnc_calloc(nv, 1);
+    g.mesh = part_unit;
     int order[64];
     oplist_t L = {0};
     double *val = NULL;

@@ -14,6 +14,7 @@
 #include "norm.h"
 #include "gen.h"
 #include "plan.h"
+#include "rough.h"
 #include "voxel.h"
 
 #include <math.h>
@@ -319,6 +320,43 @@ int main(void)
         printf("    %-40s %8.3f s/step\n", names[k], tot[k] / (steps ? steps : 1));
     model_target_free(t);
     model_free(m);
+    /* the default configuration: the roughing plan, then iterations with its passes as the
+     * milling steps (the paper's tool set here) */
+    {
+        rough_opts_t ro;
+        rough_opts_default(&ro);
+        machine_op_t *rops = NULL;
+        int *slots = NULL, nr = 0;
+        t0 = cnc_now();
+        rough_plan(&br, nm.half, mc.mill_radii, mc.n_mill_tools, &ro, mc.n_path, &rops, &slots, &nr);
+        double tr = cnc_now() - t0;
+        m = model_new(&mc, 1);
+        t = model_target_new(m, &br, nm.half);
+        model_target_set_prior(t, m, rops, slots, nr);
+        model_zero_mill_outputs(m);
+        plan_t wp;
+        memset(&wp, 0, sizeof wp);
+        memcpy(wp.stock_half, nm.half, sizeof wp.stock_half);
+        model_stats_t st;
+        model_infer(m, t, &wp, &st);
+        printf("%-44s %8.3f s  (%d passes, training-grid IoU %.3f)\n",
+               "warm start: roughing plan (192 cells)", tr, nr, st.iou);
+        plan_free(&wp);
+        steps = 0;
+        t0 = cnc_now();
+        for (int it = 0; it < iters; it++) {
+            model_forward_backward(m, t, &r2, 0, &st);
+            model_update(m);
+            steps += st.n_mill + st.n_drill;
+        }
+        ti = (cnc_now() - t0) / iters;
+        printf("%-44s %8.3f s  (%.1f steps/iter, %.3f s/step)\n", "training iteration, warm start", ti,
+               (double)steps / iters, ti * iters / (steps ? steps : 1));
+        rough_ops_free(rops, nr);
+        free(slots);
+        model_target_free(t);
+        model_free(m);
+    }
     mesh_free(&br);
     int sl = 0;
     double cyc = 0, ts = bench_sim_100k(&sl, &cyc);
