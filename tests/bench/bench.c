@@ -339,8 +339,9 @@ int main(void)
         memcpy(wp.stock_half, nm.half, sizeof wp.stock_half);
         model_stats_t st;
         model_infer(m, t, &wp, &st);
-        printf("%-44s %8.3f s  (%d passes, training-grid IoU %.3f)\n",
-               "warm start: roughing plan (192 cells)", tr, nr, st.iou);
+        char lbl[64];
+        snprintf(lbl, sizeof lbl, "warm start: roughing plan (%d cells)", ro.cells);
+        printf("%-44s %8.3f s  (%d passes, training-grid IoU %.3f)\n", lbl, tr, nr, st.iou);
         plan_free(&wp);
         steps = 0;
         t0 = cnc_now();

@@ -77,6 +77,15 @@ kill $cpid 2>/dev/null; wait $cpid 2>/dev/null
 "$C" plan "$T/step.stl" -o "$T/x" --grid 20 2>/dev/null; [ $? -eq 2 ] || no "--grid 20"
 "$C" plan "$T/missing.stl" -o "$T/x" 2>/dev/null; [ $? -eq 2 ] || no "missing part"
 "$C" train "$T/nothing" -o "$T/m2.ckpt" 2>/dev/null; [ $? -eq 2 ] || no "missing corpus"
+"$C" plan "$T/step.stl" -o "$T/x" --warm-start fast 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] && grep -q "rough or none" "$T/err" || no "--warm-start fast: $rc $(cat "$T/err")"
+"$C" plan "$T/step.stl" -o "$T/x" --rough-cells 4 2>/dev/null; [ $? -eq 2 ] || no "--rough-cells 4"
+# the paper's configuration runs without the warm start, and its first milling step is the
+# network's own (no roughing pass)
+"$C" plan "$T/step.stl" -o "$T/paper" --paper --grid 16 --iters 1 --res 32 --no-post 2> "$T/err" || no "plan --paper"
+grep -q "warm start" "$T/err" && no "--paper still warm-starts"
+"$C" plan "$T/step.stl" -o "$T/warm" --grid 16 --iters 1 --res 32 --no-post 2> "$T/err" || no "plan (warm start)"
+grep -q "warm start: [0-9]* roughing operations" "$T/err" || no "no warm-start line: $(cat "$T/err")"
 "$C" plan --help | grep -q -- "--model" || no "plan --help"
 "$C" train --help | grep -q -- "--resume" || no "train --help"
 [ $fail -eq 0 ] && echo "train.sh: all passed"
