@@ -58,6 +58,9 @@ void machine_op_update_rotation(machine_op_t *op);
 double machine_stock_eval(const double half[3], const double p[3]);
 /* O_s at a part-frame point p (the rotation is applied inside). hit may be NULL. */
 double machine_op_eval(const machine_op_t *op, const double p[3], machine_hit_t *hit);
+/* The squared xy distance from (x, y) to the op's path (its segments; a point for a drill), in
+ * the machine frame: the lateral term of eq. 4 before − r². */
+double machine_path_dist2(const machine_op_t *op, double x, double y);
 /* S_n(p) after all n ops, exactly, with no index or clamping: the naive reference. */
 double machine_eval_point(const double half[3], const machine_op_t *ops, int n_ops,
                           const double p[3]);

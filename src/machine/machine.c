@@ -73,6 +73,13 @@ static double path_dist2(const machine_op_t *op, double px, double py, int *seg,
     return best;
 }
 
+double machine_path_dist2(const machine_op_t *op, double x, double y)
+{
+    int seg;
+    double u;
+    return path_dist2(op, x, y, &seg, &u);
+}
+
 double machine_op_eval(const machine_op_t *op, const double p[3], machine_hit_t *hit)
 {
     double q[3];

@@ -659,6 +659,7 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
     if (mode == RUN_TRAIN)
         memset(m->grads, 0, m->n_params * sizeof *m->grads);
     csg_reset(t->csg);
+    double iou_kept = mode == RUN_INFER ? csg_iou(t->csg) : 0; /* of the operations kept so far */
     int s = 0, nm = 0, nd = 0;
     double ls = 0, ld = 0, lc = 0, lm = 0;
     machine_op_t ops[MODEL_MAX_STEPS];
@@ -667,32 +668,28 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
         int cap = phase ? (c->use_drill ? c->max_drill : 0) : (c->use_mill ? n_mill_steps : 0);
         for (int k = 0; k < cap; k++, s++) {
             csg_step_t cs;
-            double iou0 = 0;
-            if (mode == RUN_INFER) { /* a written plan keeps only operations that help */
+            if (mode == RUN_INFER) /* a written plan keeps only operations that help */
                 CNC_TRY(csg_save(t->csg));
-                iou0 = csg_iou(t->csg);
-            }
             CNC_TRY(step_forward(m, t, s, type, s ? &m->steps[s - 1] : NULL, mode, rng, &cs));
             ops[s] = m->steps[s].op;
-            int warm = !phase && s < t->n_prior;
-            if (mode == RUN_INFER && csg_iou(t->csg) < iou0) {
-                csg_restore(t->csg);
-                if (phase)
-                    nd++;
+            int warm = !phase && s < t->n_prior, keep = 1;
+            if (mode == RUN_INFER) {
+                double iou = csg_iou(t->csg);
+                if ((keep = iou >= iou_kept))
+                    iou_kept = iou;
                 else
-                    nm++;
-                if (!warm && !c->fixed_steps && cs.changed < c->stop_voxels)
-                    break;
-                continue;
+                    csg_restore(t->csg);
             }
-            ls += cs.ls;
-            ld += cs.ld;
-            lc += cs.lc;
+            if (keep) {
+                ls += cs.ls;
+                ld += cs.ld;
+                lc += cs.lc;
+            }
             if (phase)
                 nd++;
             else
                 nm++;
-            if (plan)
+            if (keep && plan)
                 CNC_TRY(plan_add_op(plan, ops[s].type, ops[s].theta[0], ops[s].theta[1],
                                     ops[s].radius, ops[s].depth, ops[s].path, ops[s].n_path));
             if (!warm && !c->fixed_steps && cs.changed < c->stop_voxels)

@@ -6,7 +6,6 @@
 
 #include <math.h>
 #include <stdint.h>
-#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -107,10 +106,9 @@ static int dir_init(dir_t *d, const vol_t *g, double tx, double ty, double rmax)
     return 0;
 }
 
-/* Column tops in the machine frame: for the part (which = 0) the centre of the cell above its
- * highest cell — the deepest a tool may go without reaching the part's true surface, which lies
- * somewhere between those two centres; for the material still there outside the part
- * (which = 1) the top face of its highest cell. NEG where there is none. */
+/* Column tops in the machine frame: for the part (which = 0) the centre of its highest cell, for
+ * the material still there outside the part (which = 1) the top face of its highest cell. NEG
+ * where there is none. */
 static void dir_tops(const vol_t *g, const dir_t *d, int which, float *top)
 {
     for (size_t k = 0; k < (size_t)d->NX * d->NY; k++)
@@ -122,7 +120,7 @@ static void dir_tops(const vol_t *g, const dir_t *d, int which, float *top)
                 int hit = which ? (!g->part[vi] && !g->gone[vi]) : g->part[vi];
                 if (hit) {
                     top[(size_t)(uy + d->E) * d->NX + ux + d->E] =
-                        (float)(-d->Hz + (uz + (which ? 1.0 : 1.5)) * d->hz);
+                        (float)(-d->Hz + (uz + (which ? 1.0 : 0.5)) * d->hz);
                     break;
                 }
             }
@@ -135,10 +133,7 @@ static void dir_tops(const vol_t *g, const dir_t *d, int which, float *top)
  * where neither. */
 static void dir_floors(const vol_t *g, const dir_t *d, float *top)
 {
-    dir_tops(g, d, 0, top); /* the centre of the cell above the highest part cell */
-    for (size_t k = 0; k < (size_t)d->NX * d->NY; k++)
-        if (top[k] != NEG)
-            top[k] -= (float)d->hz; /* → that cell's own centre */
+    dir_tops(g, d, 0, top);
     const mesh_t *m = g->mesh;
     for (int t = 0; t < m->nt; t++) {
         double q[3][3];
@@ -365,18 +360,8 @@ static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt
     for (int uy = uy0; uy < uy1; uy++) {
         double y = -d->Hy + (uy + 0.5) * d->hy;
         for (int ux = ux0; ux < ux1; ux++) {
-            double x = -d->Hx + (ux + 0.5) * d->hx, best = INFINITY;
-            for (int k = 0; k < op->n_path && best > r2; k++) {
-                const double *a = op->path + 2 * k, *b = op->path + 2 * (k + 1 < op->n_path ? k + 1 : k);
-                double ex = b[0] - a[0], ey = b[1] - a[1], L2 = ex * ex + ey * ey, t = 0;
-                if (L2 > 0) {
-                    t = ((x - a[0]) * ex + (y - a[1]) * ey) / L2;
-                    t = t < 0 ? 0 : (t > 1 ? 1 : t);
-                }
-                double qx = a[0] + t * ex - x, qy = a[1] + t * ey - y;
-                double d2 = qx * qx + qy * qy;
-                best = d2 < best ? d2 : best;
-            }
+            double x = -d->Hx + (ux + 0.5) * d->hx;
+            double best = machine_path_dist2(op, x, y);
             if (best > r2)
                 continue;
             int uz = d->nz - 1;
@@ -456,7 +441,7 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                 X++;
                 continue;
             }
-            int s = X, f = -1, l = -1;
+            int f = -1, l = -1;
             while (X < NX && a[X]) {
                 if (u[X]) {
                     f = f < 0 ? X : f;
@@ -464,7 +449,6 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                 }
                 X++;
             }
-            (void)s;
             if (f < 0)
                 continue;
             if (nln == capln) {
@@ -795,11 +779,6 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
         if ((rc = plan_direction(&g, &d, mill_radii, order, n_mills, vmin, n_path, &L)) < 0)
             goto done;
     }
-    if (getenv("CNCNET_ROUGH_DEBUG"))
-        for (int i = 0; i < L.n; i++)
-            fprintf(stderr, "rough op %d: theta %.2f %.2f r %.4f z %.4f removed %ld\n", i,
-                    L.v[i].op.theta[0], L.v[i].op.theta[1], L.v[i].op.radius, L.v[i].op.depth,
-                    L.v[i].value);
     /* keep the max_ops that removed the most, in the order they were planned */
     int keep = L.n < o->max_ops ? L.n : o->max_ops;
     val = cnc_calloc((size_t)L.n + 1, sizeof *val);
