@@ -1,4 +1,4 @@
-# cncnet — one Makefile. Targets: all test asan bench bench-train bench-long demo deps clean (see README).
+# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-train bench-long demo deps clean (see README).
 CC      ?= gcc
 CXX     ?= g++
 OPT     ?= -O2
@@ -22,7 +22,7 @@ TESTS    = $(TESTS_C:tests/%.c=$(B)/tests/%)
 LIBA     = $(B)/libcncnet.a
 BIN      = $(B)/cncnet
 
-.PHONY: all test asan bench bench-train bench-long demo deps clean
+.PHONY: all test test-oracle asan bench bench-train bench-long demo deps clean
 all: $(BIN) $(TESTS)
 
 $(B)/obj/%.o: %.c
@@ -56,6 +56,13 @@ deps:
 test: deps
 	@$(MAKE) --no-print-directory all
 	@B=$(B) tests/run-tests.sh
+
+# Opt-in: the PyTorch oracle (Debian python3-torch, about 130 packages, so not in `make test`,
+# where tests/cli/nn_torch.sh reports SKIP).
+test-oracle: deps
+	@scripts/install-deps.sh python3-torch
+	@$(MAKE) --no-print-directory all
+	@CNCNET=$(B)/cncnet sh tests/cli/nn_torch.sh
 
 # The same suite under AddressSanitizer and UndefinedBehaviorSanitizer.
 asan: deps

@@ -33,7 +33,10 @@ typedef enum {
     CANON_INDEX,        /* G0 A B to p[3], p[4] */
     CANON_DRILL,        /* canned drill at p[] (bottom), retract plane r, peck q (0: G81) */
     CANON_DWELL,        /* s seconds */
-    CANON_STOP,         /* M0 program stop (manual set-up: text says how to turn the part) */
+    CANON_STOP,         /* M0 program stop (manual set-up: text says how to turn the part; NULL
+                         * text: a bare M0 after (MSG, ...) comments) */
+    CANON_WORK_OFFSET,  /* select the work offset of set-up `on` (1: G54, 2: the dialect's
+                         * work_offset_2, G55) */
 } canon_kind_t;
 
 typedef struct {
@@ -46,6 +49,7 @@ typedef struct {
     int on, dir;
     int tool;           /* tool change: index into prog->tools */
     int op;             /* plan operation index (-1 for set-up moves) */
+    int setup;          /* the set-up (1 or 2) the move belongs to */
     char *text;         /* comments and stops (owned) */
 } canon_move_t;
 
@@ -58,7 +62,13 @@ typedef struct {
     double merge_tol_mm; /* collinear merge tolerance (default 1e-4 mm) */
     double arc_tol_mm;   /* > 0: fit G2/G3 arcs to runs of path points within this distance
                           * (docs/posts.md "Arc fitting"); 0 (default): straight lines only */
+    double angle_tol_deg;/* orientation snapping (canon_snap_plan) before grouping (default
+                          * 0.5; values below CANON_MIN_ANGLE_TOL are taken as that) */
 } canon_opts_t;
+
+/* The smallest snapping tolerance, degrees: two tool directions this far apart always differ
+ * in a table angle printed with three decimals. */
+#define CANON_MIN_ANGLE_TOL 0.01
 
 /* The tilted work plane of one operation (G68.2 output, docs/posts.md "Tilted-plane output").
  * The plane's coordinates q are the plan's machine-frame coordinates (mm, relative to the part
@@ -72,6 +82,17 @@ typedef struct {
     double d[3], phi;    /* the origin after indexing, and the residual turn about the tool */
     double ab[2];        /* the table angles, degrees */
 } canon_plane_t;
+
+/* One operation as the program runs it. */
+typedef struct {
+    int setup;           /* 1: as clamped; 2: turned by hand (machfile_setup_rotation) */
+    int tool;            /* index into canon_prog_t.tools */
+    int manual;          /* a manual set-up stop turns the part for it (--manual-setup) */
+    double ab[2];        /* the table angles (slots 0, 1: canon_prog_t.axis_letter), degrees */
+    double top;          /* the turned stock's top in the work frame (mm) */
+    double depth;        /* the deepest the tool tip goes below `top`, mm (0: stays above) */
+    int order;           /* position in the output order (0 first) */
+} canon_opinfo_t;
 
 typedef struct {
     int n, cap;
@@ -88,12 +109,42 @@ typedef struct {
     double index_z;         /* index clearance height (work frame) */
     canon_plane_t *planes;  /* n_ops: the tilted plane of each operation (owned) */
     int n_arcs;             /* G2/G3 moves produced by arc fitting */
+    canon_opinfo_t *ops;    /* n_ops, per plan operation (owned) */
+    int n_setups;           /* 1, or 2 when some operations need the part turned by hand */
+    double setup_cycle_s[2];/* cycle_s split by set-up (the stop between them in set-up 1) */
+    int n_orientations;     /* distinct table orientations (both set-ups) */
+    int n_snapped;          /* operations whose orientation canon_snap_plan changed */
+    double angle_tol_deg;   /* the snapping tolerance used */
+    double work_zero[3];    /* canon_opts_t.work_zero */
+    char axis_letter[2];    /* the rotary axes' letters (machfile_t.rot_letter: 'A','B' / 'A','C') */
+    int flip_axis;          /* set-up 2: the part turned 180 deg about part X (0) or Y (1) */
 } canon_prog_t;
 
 void canon_opts_default(canon_opts_t *o);
 
-/* Lower a plan. Errors (an op's radius with no tool, an unreachable rotation, a tilted op on a
- * 3-axis controller) name the operation. */
+/* Snap a plan's orientations before grouping (docs/posts.md "Orientation snapping"), so that
+ * carve, post and sim agree on them. An operation's orientation is its tool direction
+ * d = R^T e_z (the third row of R; the turn about the tool is folded into the path's XY). With
+ * tol = max(tol_deg, CANON_MIN_ANGLE_TOL) degrees:
+ *  1. each direction's plan angles (theta_y = asin(-d_x) in [-90, 90], theta_x = atan2(d_y, d_z))
+ *     within tol of 0, ±90 or 180 become exact (theta_y = ±90: theta_x = 0);
+ *  2. directions within tol of each other (the angle between them) merge into their weighted
+ *     mean (then step 1 again), until no two are within tol;
+ *  3. an operation whose direction moved gets theta_x, theta_y (the representation nearest its
+ *     old angles) and R = Ry·Rx recomputed (machine_op_update_rotation), and its path and depth
+ *     mapped by M = R_new R_old^T: path XY = (M q)_xy; depth = the highest (M q)_z over its
+ *     points, so no path point cuts deeper along the new tool axis than before.
+ * An operation whose direction does not move is left untouched. Returns the number of
+ * operations changed (>= 0), or CNC_EINVAL for a tolerance that is not a number in [0, 45]. */
+int canon_snap_plan(plan_t *p, double tol_deg);
+
+/* Lower a plan (a copy, snapped with opt->angle_tol_deg: canon_snap_plan). Set-ups: an
+ * operation whose tool direction the machine cannot index to with the part as clamped
+ * (set-up 1) but can after the hand flip of set-up 2 (machfile_setup_rotation: solved with
+ * R·Rs^T) goes to set-up 2; set-up 1's operations come first, then the change-over (retract,
+ * spindle and coolant off, table back to 0 0, (MSG, ...) + M0, the (CNCNET SETUP N=2 RX=.. RY=..
+ * RZ=..) comment, the second work offset). Errors (an op's radius with no tool, a rotation
+ * reachable in neither set-up, a tilted op on a 3-axis controller) name the operation. */
 int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mach,
                 const canon_opts_t *opt, canon_prog_t *prog);
 void canon_free(canon_prog_t *prog);

@@ -29,6 +29,24 @@
 #define GCODE_MAX_LINE 256                 /* characters per line, without the newline */
 #define GCODE_MAX_FILE (64L * 1024 * 1024) /* bytes per program */
 #define GCODE_MAX_NUMBER 1e9               /* largest magnitude of any number word */
+/* Bounds on what one program may expand to, so that a short program cannot make the reader (and
+ * the simulator after it) run for minutes or take gigabytes (issue 11): */
+#define GCODE_MAX_PECKS 10000L       /* pecks of one G83 cycle: (R - Z) / Q, rs274's loop count */
+#define GCODE_MAX_MOVES 5000000L     /* motion-list entries per program (gc_prog_t.n), about
+                                        150 bytes each: ~0.75 GB at the limit */
+#define GCODE_MAX_NOTES 10000        /* reader notes kept; one last note says the rest were
+                                        dropped */
+#define GCODE_MIN_FEED 0.1           /* mm/min: a feed below this is legal but warned about
+                                        (note kind "feed"): no machine moves that slowly */
+#define GCODE_LONG_MOVE_S 86400.0    /* one feed move taking longer than this (s) is warned
+                                        about (note kind "feed") */
+/* Rotary words: the machine file's first rotary letter (machfile_t.rot_letter[0]) goes to p[3],
+ * its second to p[4]: A/B by default, A/C or B/C; with no machine (gcode_opts_t.mach NULL) A and
+ * B. A rotary letter the machine does not have is refused ("C: this machine has no C axis (axes
+ * A, B)"). 0 here ignores the machine file's letters (always A, B). */
+#ifndef GCODE_MACH_ROT_LETTER
+#define GCODE_MACH_ROT_LETTER 1
+#endif
 
 typedef enum {
     GC_TRAVERSE = 0, /* G0 (also G28/G53 G0 and the rapid parts of canned cycles) */
@@ -41,7 +59,10 @@ typedef enum {
     GC_STOP,         /* M0 / M1 (dir 1: optional) */
     GC_END,          /* M2 / M30 / closing % */
     GC_SETUP,        /* (CNCNET SETUP A=.. B=..): the part was turned by hand as a table at
-                        a = p[3], b = p[4] would turn it (grbl dialect, post --manual-setup) */
+                        a = p[3], b = p[4] would turn it (grbl dialect, post --manual-setup);
+                        setup_n = 0. (CNCNET SETUP N=k RX=.. RY=.. RZ=..): set-up k, the part
+                        re-clamped by hand turned by setup_rot[] relative to set-up 1 (see
+                        gc_move_t.setup_rot); p[3] = p[4] = 0 */
     GC_MESSAGE,      /* (MSG,...) */
 } gc_kind_t;
 
@@ -65,6 +86,13 @@ typedef struct {
     int dir;         /* spindle direction, coolant on, optional stop */
     int tool;        /* tool change: tool number; every move: the tool in the spindle (-1) */
     char *text;      /* message text (owned) */
+    int wcs;         /* every entry: the work offset in force, 0 = G54, 1 = G55, ... 5 = G59 */
+    int setup_n;     /* GC_SETUP: the set-up number k >= 1 of the N= form; 0: the A= B= form */
+    double setup_rot[3]; /* GC_SETUP with setup_n > 0: RX, RY, RZ in degrees, applied in that
+                            order (X first), right-handed, about the part centre, relative to
+                            set-up 1: a part point at x in set-up 1 is now at
+                            c + Rz(RZ)·Ry(RY)·Rx(RX)·(x − c), c the part centre (the reader
+                            records the angles; the simulator knows c) */
 } gc_move_t;
 
 typedef enum { GC_NOTE_INFO = 0, GC_NOTE_WARNING = 1, GC_NOTE_ERROR = 2 } gc_level_t;
@@ -95,6 +123,7 @@ typedef struct {
                               line after a tool change starts from the last printed position,
                               losing a G43 given on the M6 line (saicanon reports the position
                               without the new offset). Off: the physical machine's behaviour */
+    long max_moves;        /* motion-list entries per program (0: GCODE_MAX_MOVES) */
 } gcode_opts_t;
 
 typedef struct {
@@ -108,6 +137,8 @@ typedef struct {
     gc_note_t *notes;       /* warnings from reading (downgraded codes, assumptions) */
     int n_tools;            /* the program's own tool list: "(T5 mill D6.000 L55.000 ...)" */
     tool_t tools[64];
+    char rot_letter[2];     /* the letters of the rotary slots p[3], p[4] it was read with ('A',
+                               'B' without a machine file; 'A','C' ...) */
 } gc_prog_t;
 
 void gcode_opts_default(gcode_opts_t *o);
@@ -129,8 +160,9 @@ gc_note_t *gcode_note_push(gc_note_t **notes, int *n, int *cap, int line, gc_lev
 int gcode_note(gc_prog_t *prog, int line, gc_level_t level, const char *kind, const char *fmt, ...)
     __attribute__((format(printf, 5, 6)));
 
-/* The motion as rs274 prints it, in program units: "TRAVERSE x y z a b", "FEED x y z a b",
- * "ARC e1 e2 c1 c2 rot axis_end a b" (rs274's ARC_FEED order for the plane). */
+/* The motion as rs274 prints it, in program units: "TRAVERSE x y z a b c", "FEED x y z a b c",
+ * "ARC e1 e2 c1 c2 rot axis_end a b c" (rs274's ARC_FEED order for the plane); p[3] and p[4] go
+ * to the columns of their letters (prog->rot_letter), the third rotary column is 0. */
 int gcode_write_motion(FILE *f, const gc_prog_t *prog);
 
 #endif

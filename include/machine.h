@@ -39,6 +39,9 @@ typedef struct {
     double depth;    /* c_z, the tool-tip height in the machine frame (normalised) */
     int n_path;      /* path points; 1 for a drill */
     double *path;    /* (n_path, 2): c_x, c_y in the machine frame (normalised) */
+    int tool;        /* the library tool number (tools.h, 1..99999) the planner chose for this
+                      * operation, or 0: none (the post matches a tool by radius). The carver
+                      * ignores it. */
 } machine_op_t;
 
 /* Where an operation's value came from, for the training stage's subgradients. */
@@ -69,6 +72,8 @@ double machine_eval_point(const double half[3], const machine_op_t *ops, int n_o
  * O_s can be found quickly wherever O_s < tau, which is all that a clamped field or a loss of
  * tanh(w·O) needs (beyond tau = ~20/w, tanh is ±1 and its derivative 0). */
 typedef struct machine_reach machine_reach_t;
+/* Any input is safe (the trainer passes raw network outputs): an operation with a NaN or
+ * infinite parameter, or no path, cuts nothing; huge finite values never overflow an index. */
 machine_reach_t *machine_reach_new(const machine_op_t *op, double tau); /* NULL: out of memory */
 void machine_reach_free(machine_reach_t *rx);
 /* If O_s(p) < tau: store it (and the hit) and return 1. Otherwise return 0: O_s(p) >= tau. */

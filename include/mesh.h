@@ -80,6 +80,20 @@ int mesh_alloc(mesh_t *m, int nv, int nt);
 int mesh_append(mesh_t *a, const mesh_t *b);
 void mesh_free(mesh_t *m); /* frees and zeroes; NULL or empty is fine */
 
+/* Is the mesh a solid, i.e. closed (no boundary edges)? 1: closed (why, if non-NULL, is "" or
+ * notes non-manifold / inconsistently oriented edges); 0: open or empty, with why saying so in
+ * one line ("the mesh is not closed (12 boundary edges, ...)"); < 0: an error. An open mesh has
+ * no inside: it voxelises to 0 inside cells, so a plan for it carves nothing (IoU 0).
+ * The same edge counts as `cncnet info` (mesh_compute_stats). why may be NULL. */
+int mesh_check_solid(const mesh_t *m, char *why, size_t n);
+
+/* A plausible part is 2 mm to 2000 mm across (its largest side). Outside that range, a one-line
+ * hint about --units (thread-local storage, valid until the next call on this thread), e.g.
+ * "the part is 0.1 mm across: did you mean --units m or --units in?"; NULL inside it. */
+#define MESH_UNITS_MIN_MM 2.0
+#define MESH_UNITS_MAX_MM 2000.0
+const char *mesh_units_hint(const double size_mm[3]);
+
 #ifdef __cplusplus
 }
 #endif

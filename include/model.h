@@ -87,6 +87,40 @@ int model_forward_backward(model_t *m, model_target_t *t, cnc_rng_t *rng, int no
  * phase follows as usual. The ops are copied. */
 int model_target_set_prior(model_target_t *t, const model_t *m, const machine_op_t *ops,
                            const int *slots, int n);
+/* What the machine can do, for the training stage (docs/training.md, "What the learned plan may
+ * do"): every step's depth is clamped, in training and in inference alike (the clamped depth
+ * gets no gradient), to
+ *     depth >= max(floor, min(top - reach[tool], warm-start depth))
+ * top: the stock's top in the step's orientation; reach: the tool's stick-out (tip to holder,
+ * normalised): the holder stays above the stock unless the warm-start pass, whose whole
+ * assembly the roughing planner checked, went deeper; floor: for a tool axis within 45 degrees
+ * of its set-up's vertical (set-up 2 for a tool axis pointing up the part's -Z), the tip's
+ * lowest path point stays at or above floor_z (the vise jaws' top) in that set-up's frame
+ * (set-up 2: the part turned 180 degrees about X). */
+typedef struct {
+    int use;
+    double mill_reach[MODEL_MAX_TOOLS], drill_reach[MODEL_MAX_TOOLS]; /* normalised */
+    double floor_z[2];  /* set-ups 1 and 2 (normalised, set-up frames); -1e30: none */
+} model_limits_t;
+int model_target_set_limits(model_target_t *t, const model_limits_t *lim);
+/* Inference keeps a step only if it also removes no part material, checked exactly against
+ * the part's triangles (a cut deeper than MODEL_GOUGE_TOL normalised units into the part):
+ * the training grid is too coarse to see a tool grazing a wall. On by default. */
+#define MODEL_GOUGE_TOL 1e-4
+void model_target_set_gouge_check(model_target_t *t, int on);
+/* The library tool number (tools.h) behind each tool slot, mill[k] for mill_radii[k] and
+ * drill[k] for drill_radii[k] (NULL or 0: none): inference records the chosen slot's number in
+ * each operation it appends (machine_op_t.tool), so that the post uses that very assembly
+ * (e.g. the long-reach mill the roughing planner chose over a short one of the same radius)
+ * rather than the nearest radius. Unset: every operation's tool is 0. */
+int model_target_set_tool_numbers(model_target_t *t, const int *mill, int n_mill,
+                                  const int *drill, int n_drill);
+/* Inference steps refused so far because they would cut the part (the exact check). */
+long model_target_gouges_refused(const model_target_t *t);
+/* Cells of the training grid inside the part (0: the mesh encloses nothing). */
+long model_target_n_inside(const model_target_t *t);
+/* 1 if op cuts into the part (exact against the triangles, tolerance MODEL_GOUGE_TOL). */
+int model_target_op_gouges(const model_target_t *t, const machine_op_t *op);
 /* Zero the last layer of the milling heads, so that a warm-started model starts exactly on the
  * rough plan (every gradient still reaches those layers). */
 void model_zero_mill_outputs(model_t *m);

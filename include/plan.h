@@ -17,6 +17,27 @@
 #define PLAN_MAX_TOOLS 16
 #define PLAN_MAX_OPS 10000
 #define PLAN_MAX_PATH 100000
+#define PLAN_MAX_TOOL_NUMBER 99999 /* operations[i].tool: a library T number, 1..99999 */
+
+/* Physical bounds (docs/plan-format.md, "Physical bounds"; issue 11). plan_read and
+ * plan_validate refuse any number outside them, naming the field:
+ *  - the stock's reach: PLAN_REACH_DIAGONALS stock diagonals from the part centre. Every path
+ *    and drill coordinate and every depth lies within ± the reach, and every tool radius is
+ *    > 0 and at most the reach. (A cut that far out cannot touch the stock; a number beyond it
+ *    is a unit or sign mistake, or garbage.)
+ *  - normalization.center_mm and stock.size_mm: within ±PLAN_MAX_MM (1 km).
+ *  - normalization.scale_per_mm in [PLAN_MIN_SCALE, PLAN_MAX_SCALE] per mm (a part diagonal of
+ *    1 µm to 1 km), and such that the part (stock less allowance) is between PLAN_MIN_PART_DIAG
+ *    and PLAN_MAX_PART_DIAG normalised units across (scale_per_mm = 1 / the part's diagonal).
+ *  - rotation angles within ±PLAN_MAX_ANGLE radians (two turns: beyond is degrees in radians).
+ *  - mm twins of normalised values (radius_mm, path_mm, ...), given together, agree to 1e-6. */
+#define PLAN_REACH_DIAGONALS 4.0
+#define PLAN_MAX_MM 1e6
+#define PLAN_MIN_SCALE 1e-6
+#define PLAN_MAX_SCALE 1e3
+#define PLAN_MIN_PART_DIAG 0.1
+#define PLAN_MAX_PART_DIAG 10.0
+#define PLAN_MAX_ANGLE (4 * 3.14159265358979323846)
 
 typedef struct {
     char source[1024];      /* source mesh path as given ("" if none) */
@@ -40,12 +61,17 @@ void plan_default_tools(plan_t *p);
 int plan_init_for_mesh(plan_t *p, const mesh_t *part_mm, const char *source, double mm_per_unit,
                        double allowance_mm);
 
-/* Append an operation (the path is copied; the rotation matrix is computed from theta). */
+/* Append an operation (the path is copied; the rotation matrix is computed from theta; its
+ * library tool number is 0: set ops[n_ops - 1].tool after the call to record one). */
 int plan_add_op(plan_t *p, machine_op_type_t type, double theta_x, double theta_y, double radius,
                 double depth, const double *path, int n_path);
 
-/* Check a plan in memory (radii positive and in the tool set, finite numbers, path sizes). */
+/* Check a plan in memory (radii positive and in the tool set, finite numbers, path sizes, tool
+ * numbers 0 or 1..PLAN_MAX_TOOL_NUMBER, and the physical bounds above). */
 int plan_validate(const plan_t *p);
+
+/* The stock's reach (normalised): PLAN_REACH_DIAGONALS stock diagonals. */
+double plan_reach(const plan_t *p);
 
 int plan_read(const char *path, plan_t *p);
 int plan_write(const char *path, const plan_t *p);

@@ -46,6 +46,7 @@ typedef struct {
     int modal;                 /* omit unchanged axis words and repeated G0/G1 */
     char safe_start[POST_TXT]; /* e.g. "G17 G90 G94 G40 G49 G80" */
     char work_offset[16];      /* "G54" */
+    char work_offset_2[16];    /* set-up 2 (the part turned by hand): "G55" */
     char home_z[POST_TXT];     /* retract to the machine top, e.g. "G53 G0 Z0" */
     char tool_change[POST_TXT];/* template: {T} tool number, e.g. "T{T} M6" */
     char program_end[16];      /* "M2" or "M30" */
@@ -83,5 +84,17 @@ typedef struct {
 /* Emit the program. */
 int post_emit(const post_dialect_t *d, const canon_prog_t *prog, const plan_t *plan,
               const post_info_t *info, post_writer_t *w);
+
+/* The set-up sheet (docs/posts.md "Set-up sheet"), Markdown: per set-up the orientation, the
+ * workholding, the work offset and where it is, the stock, every tool with its holder,
+ * stick-out, flute length and the minimum stick-out the program needs there (the deepest its
+ * tip goes below the turned stock's top, canon_opinfo_t.depth), the set-up's cycle time and its
+ * operations. d gives the work offsets' names (NULL: G54, G55); plan the source part and
+ * allowance; m the fixture. post_setup_sheet writes through w; post_write_setup_sheet writes
+ * `path` atomically (cnc_afile_*). */
+int post_setup_sheet(const canon_prog_t *prog, const plan_t *plan, const machfile_t *m,
+                     const post_dialect_t *d, post_writer_t *w);
+int post_write_setup_sheet(const canon_prog_t *prog, const plan_t *plan, const machfile_t *m,
+                           const post_dialect_t *d, const char *path);
 
 #endif

@@ -28,6 +28,8 @@
 #define RM_CAPS 7            /* capability bits RM_CAP_* */
 #define RM_MAX_LINE 8        /* longest program line, bytes (without the LF) */
 #define RM_UNIT_ID 9         /* the unit id this controller answers (besides 0 and 255) */
+#define RM_JOB_LIMIT 10      /* u32: wall-clock limit of COMMIT's parse / START's simulation, ms */
+#define RM_MAX_MOVES 12      /* u32: most motion-list entries a program may expand to */
 
 #define RM_MAGIC_VALUE 0x474D
 #define RM_PROTO_VERSION 1
@@ -35,6 +37,8 @@
 #define RM_CAP_RESUME 0x0002 /* an interrupted upload can be resumed (UPLOAD_LEN/CRC, ACK_SEQ) */
 #define RM_CAP_PAUSE 0x0004  /* PAUSE/RESUME */
 #define RM_CAP_SIM 0x0008    /* programs run through the dry-run simulator (sim.h) */
+#define RM_CAP_JOB 0x0010    /* COMMIT's parse and START's simulation run in the background
+                                (STATE BUSY, JOB); ERR_TEXT is served */
 
 /* ---- commands: block CMD, addresses 16..31, read/write --------------------------------- */
 #define RM_CMD_ADDR 16
@@ -53,8 +57,8 @@ enum {
     RM_C_START = 4,        /* LOADED/DONE/STOPPED -> RUNNING (from line 1) */
     RM_C_PAUSE = 5,        /* RUNNING -> PAUSED */
     RM_C_RESUME = 6,       /* PAUSED -> RUNNING */
-    RM_C_STOP = 7,         /* RUNNING/PAUSED -> STOPPED */
-    RM_C_CLEAR = 8,        /* ERROR -> IDLE (STOPPED/DONE -> LOADED) */
+    RM_C_STOP = 7,         /* RUNNING/PAUSED/BUSY -> STOPPED (BUSY: the job's result is void) */
+    RM_C_CLEAR = 8,        /* ERROR/LOADED/DONE/STOPPED -> IDLE: the fault and the program go */
     RM_C_MAX = 8,
 };
 
@@ -69,9 +73,9 @@ enum {
 #define RM_CHUNK_BYTES 232   /* 116 registers: 4 + 116 = 120 <= 123 (FC16 limit) */
 #define RM_FLAG_LAST 0x0001
 
-/* ---- status: block STATUS, addresses 300..335, read-only (mirrored to input regs 0..35) -- */
+/* ---- status: block STATUS, addresses 300..337, read-only (mirrored to input regs 0..37) -- */
 #define RM_ST_ADDR 300
-#define RM_ST_N 36
+#define RM_ST_N 38
 #define RM_STATE 300         /* RM_S_* */
 #define RM_ERROR 301         /* why the controller is in ERROR (RM_E_*) */
 #define RM_LAST_CMD_SEQ 302  /* CMD_SEQ of the last executed command */
@@ -91,6 +95,19 @@ enum {
 #define RM_REJECTS 333       /* count of rejected writes (wraps) */
 #define RM_OWNED 334         /* 1 while a connection owns the upload */
 #define RM_SPEED 335         /* run speed factor x100 (100 = real time) */
+#define RM_JOB 336           /* RM_J_*: the background job running now (also a voided one) */
+#define RM_JOB_MS 337        /* how long it has run, ms (saturates at 65535) */
+
+/* ---- the text of ERROR: block ERR_TEXT, addresses 340..403, read-only (FC03) ------------ */
+#define RM_TXT_ADDR 340
+#define RM_TXT_N 64          /* 128 bytes, two per register, high byte first, NUL-padded: why
+                                STATE is ERROR, e.g. "program:3: repeated X word" */
+
+enum {
+    RM_J_NONE = 0,
+    RM_J_PARSE = 1,      /* COMMIT's parse */
+    RM_J_SIMULATE = 2,   /* START's simulation (after a parse, when there is none yet) */
+};
 
 enum {
     RM_S_IDLE = 0,
@@ -101,6 +118,7 @@ enum {
     RM_S_DONE = 5,
     RM_S_ERROR = 6,
     RM_S_STOPPED = 7,
+    RM_S_BUSY = 8,       /* COMMIT or START accepted, its job (JOB) runs: LOADED/RUNNING/ERROR next */
 };
 
 /* Error codes: ERROR (machine error), LAST_CMD_RES and LAST_REJECT share one table. */
@@ -113,7 +131,8 @@ enum {
     RM_E_PROG_CRC = 5,   /* COMMIT: CRC-32 of the received bytes differs from BEGIN's */
     RM_E_STATE = 6,      /* command or chunk not allowed in this state */
     RM_E_LINE = 7,       /* a line is longer than MAX_LINE */
-    RM_E_BYTE = 8,       /* a byte that is not printable ASCII, TAB, CR or LF */
+    RM_E_BYTE = 8,       /* a control byte: below 0x20 but TAB, CR and LF, or DEL (bytes from
+                            0x80 up pass: UTF-8 comments and a BOM are the parser's to judge) */
     RM_E_CMD = 9,        /* unknown command code or bad argument */
     RM_E_OWNER = 10,     /* another connection owns the upload (exception 06) */
     RM_E_SIZE = 11,      /* BEGIN length 0 or above MAX_PROG */
@@ -132,7 +151,10 @@ enum {
     RM_E_FEED = 22,      /* feed move with F0 or no F (sim "zero-feed") */
     RM_E_NO_END = 23,    /* no M2, M30 or closing % (sim "no-end"; at the end of the run) */
     RM_E_FINDING = 24,   /* any other error-level finding of the simulator */
-    RM_E_MAX = 24,
+    RM_E_JOB = 25,       /* a parse or simulation is still running (exception 06: retry) */
+    RM_E_BOUND = 26,     /* COMMIT's parse or START's simulation ran past JOB_LIMIT, or the
+                            program expands to more than MAX_MOVES moves (STATE = ERROR) */
+    RM_E_MAX = 26,
 };
 
 /* Modbus exception codes used by the controller (Modbus Application Protocol v1.1b §7). */
@@ -186,9 +208,15 @@ typedef struct {
 /* Parse spec into *out. CNC_EINVAL with a message naming the bad field. */
 int regmap_parse_serial(const char *spec, regmap_serial_t *out);
 
+/* "HOST:PORT", "[V6]:PORT" or "V6:PORT" (the last colon separates the port) -> host[0..n) and
+ * *port (0..65535). One parser for `controller --listen`, `stream --host` and `plan --stream`.
+ * CNC_EINVAL with a message naming s otherwise. */
+int modbus_parse_hostport(const char *s, char *host, size_t n, int *port);
+
 /* Names for messages ("RECEIVING", "bad chunk CRC-16"); never NULL. */
 const char *regmap_state_name(int state);
 const char *regmap_error_name(int code);
 const char *regmap_command_name(int cmd);
+const char *regmap_job_name(int job);  /* "none", "parsing", "simulating" */
 
 #endif

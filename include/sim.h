@@ -13,6 +13,18 @@
  * map; a part point is removed when it lies above the map of any orientation (eq. 9: the carve
  * is a max, so the order of cuts does not matter for the final part; the checks read the maps as
  * they are at the time of each move).
+ *
+ * Crashes (docs/sim.md "Crashes"). The tool is its assembly (tools.h: flutes, neck, shank,
+ * holder; then the machine's spindle nose), from sim_opts_t.tools or the program's tool list
+ * (defaults by tools_default_assembly). Against the material left at each move: the holder and
+ * nose ("holder-collision"), a neck or shank wider than the cutter beside its path
+ * ("shank-collision"), material above tip + flute length in the cutter's footprint
+ * ("flute-length"; the move still removes its column). Against the workholding of mach.fix
+ * (machfile_keepout, in the set-up frame, turned with the table): any part of the tool
+ * ("fixture-collision"), the tip under machfile_floor_z inside the stock's footprint
+ * ("below-fixture"; none with MF_FIX_NONE). Each with its line, position, depth and volume in
+ * gc_note_t. A set-up (CNCNET SETUP N=k RX RY RZ) turns the part by Rz·Ry·Rx about its centre for
+ * the moves after it; the maps are kept per set-up and orientation, so the material carries over.
  */
 #ifndef SIM_H
 #define SIM_H
@@ -26,7 +38,8 @@
 #include "voxel.h"
 
 typedef struct {
-    machfile_t mach;
+    machfile_t mach;       /* kinematics, limits, times, workholding (mach.fix.kind = MF_FIX_NONE:
+                              the stock floats, no fixture checks) */
     const tool_t *tools;   /* the tool table (NULL: the program's own tool list) */
     int n_tools;
     const char *tools_name;/* for messages */

@@ -8,12 +8,16 @@
  * the announced length/CRC-32 to resume exactly where the controller is; COMMIT compares the
  * CRC-32 of everything received with the one BEGIN announced. libmodbus's own link recovery is
  * never enabled (it loops forever; modbus-notes §1): reconnects are ours, bounded, with backoff.
+ *
+ * COMMIT and START are answered at once and run their parse / simulation in the background
+ * (STATE BUSY); the client polls until BUSY ends, bounded by the controller's JOB_LIMIT.
  */
 #ifndef STREAM_H
 #define STREAM_H
 
 #include <stddef.h>
 #include <stdint.h>
+#include "regmap.h"
 
 typedef struct {
     int phase;            /* 0 uploading, 1 running */
@@ -40,6 +44,7 @@ typedef struct {
      * DATA[,STOP]]]]" (regmap_parse_serial). Same map and exactly-once rules; RTU has no
      * transaction id, so a retransmission is always preceded by a flush of the line. */
     const char *rtu;
+    const char *name;     /* the program's name in messages ("part.nc:3: ..."): "program" */
 } stream_opts_t;
 
 typedef struct {
@@ -50,7 +55,19 @@ typedef struct {
     long chunks, retransmits, reconnects, busy, resyncs;
     long resumed_at;      /* byte offset an interrupted upload was resumed from, -1 if none */
     double upload_s;      /* BEGIN to COMMIT, seconds */
+    int started;          /* START was sent and executed */
+    char text[2 * RM_TXT_N + 1]; /* with state ERROR: the controller's reason (ERR_TEXT) */
 } stream_result_t;
+
+/* The controller's status block and the text of ERROR, decoded (docs/modbus.md "Status"). */
+typedef struct {
+    int state, error, job, job_ms;
+    unsigned last_cmd_seq, last_cmd_res, ack_seq, last_reject, rejects, heartbeat, owned;
+    uint32_t bytes_rx, buf_free, lines_rx, cur_line, total_lines, prog_crc, upload_len, upload_crc;
+    double pos[5];        /* X Y Z mm, A B degrees */
+    double speed;         /* run speed factor */
+    char text[2 * RM_TXT_N + 1]; /* why STATE is ERROR ("" otherwise) */
+} stream_status_t;
 
 void stream_opts_default(stream_opts_t *o);
 /* Upload data[0..n) and, as o asks, start and follow it. Returns 0 when the upload (and START)
@@ -58,5 +75,21 @@ void stream_opts_default(stream_opts_t *o);
  * reached or the upload fails (message names the cause), CNC_EINVAL for an empty or too large
  * program. r is filled in either case. */
 int stream_program(const stream_opts_t *o, const uint8_t *data, size_t n, stream_result_t *r);
+/* A program line the controller refused (a control byte, a line over MAX_LINE, a line COMMIT's
+ * parse refused) is CNC_EFORMAT, with a message "NAME:LINE: reason": bad input, not a failure of
+ * the link. */
+
+/* Read the status of the controller at o (host/port or rtu, unit, timeouts). 0, or CNC_EIO when
+ * it cannot be reached or is not a cncnet controller. */
+int stream_status(const stream_opts_t *o, stream_status_t *st);
+
+/* Bring a controller back without knowing its sequence numbers. cmd RM_C_STOP: stop a running
+ * or paused program, or a parse / simulation in BUSY (FC06, needs no CMD_SEQ). cmd RM_C_CLEAR:
+ * clear a fault or forget the loaded program (CLEAR with LAST_CMD_SEQ+1), or abort an upload no
+ * connection owns (ABORT): the controller is IDLE after it. *sent = 0 when there was nothing to
+ * do. before/after (may be NULL) get the status around it. Returns 0; 1 when the state does not
+ * allow it (message: e.g. "RUNNING: --stop first"); CNC_EIO unreachable. */
+int stream_control(const stream_opts_t *o, int cmd, int *sent, stream_status_t *before,
+                   stream_status_t *after);
 
 #endif

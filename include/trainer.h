@@ -21,7 +21,8 @@ typedef struct {
 
 typedef struct {
     long iters;         /* iterations to run; 0 = until the time budget (--iters wins) */
-    double seconds;     /* wall-clock budget; 0 = none */
+    double seconds;     /* wall-clock budget; 0 = none. No iteration starts that would end
+                           past it (judged by the slowest iteration so far) */
     uint64_t seed;      /* Gumbel noise */
     int eval_every;     /* run an inference every k iterations (>= 1) */
     volatile sig_atomic_t *stop; /* set asynchronously (SIGINT) to stop after this iteration */

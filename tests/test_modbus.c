@@ -2,7 +2,9 @@
  * over socketpairs (controller_adopt + controller_poll): CRCs against published check values,
  * the upload rules (sequence, duplicate, gap, wrap, CRC, length, COMMIT), commands by state,
  * "no state change on a rejected write", the bad-input list of modbus-notes §4 (each case with
- * its expected answer), the timing model in closed form, and a bounded random-frame fuzz loop. */
+ * its expected answer), the timing model in closed form, the background job (a status read and
+ * a STOP answered within 100 ms while a long program is parsed; its bounds), the connection cap
+ * (a new client replaces the idle one), and a bounded random-frame fuzz loop. */
 #include "cnc_error.h"
 #include "cnc_util.h"
 #include "controller.h"
@@ -13,6 +15,8 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <signal.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/socket.h>
@@ -147,12 +151,34 @@ static uint32_t stv32(int a)
     return regmap_get_u32(&st[a - RM_ST_ADDR]);
 }
 
+/* COMMIT and START hand their parse / simulation to the worker (STATE BUSY): serve until it
+ * is over; the state then. */
+static int settle(void)
+{
+    double t0 = cnc_now();
+    while (stv(RM_STATE) == RM_S_BUSY && cnc_now() - t0 < 60)
+        controller_poll(C, 1);
+    return stv(RM_STATE);
+}
+
+/* The text of ERROR through the map (block ERR_TEXT, FC03). */
+static int err_text(int fd, char *out)
+{
+    uint16_t t[RM_TXT_N];
+    int x = rd(fd, 3, RM_TXT_ADDR, RM_TXT_N, t);
+    for (int i = 0; i < RM_TXT_N; i++)
+        out[2 * i] = (char)(t[i] >> 8), out[2 * i + 1] = (char)t[i];
+    out[2 * RM_TXT_N] = 0;
+    return x;
+}
+
 /* Status minus the registers a rejection may touch (diagnostics) and the clock. */
 static void snap(uint16_t *s)
 {
     controller_status(C, s);
     s[RM_LAST_REJECT - RM_ST_ADDR] = s[RM_REJECTS - RM_ST_ADDR] = 0;
     s[RM_HEARTBEAT - RM_ST_ADDR] = s[RM_LAST_CMD_RES - RM_ST_ADDR] = 0;
+    s[RM_JOB_MS - RM_ST_ADDR] = 0;
 }
 #define UNCHANGED(what)                                                                          \
     do {                                                                                         \
@@ -295,16 +321,20 @@ static void test_sim_runs(void)
     CHECK(rd(a, 3, 0, RM_INFO_N, caps) == 0 && (caps[RM_CAPS] & RM_CAP_SIM), "CAPS: simulator");
     /* line 3 has a G0 and a G1 (one modal group): refused at COMMIT, line 3 */
     CHECK(upload_all(a, &seq, "G21 G90\nG0 Z5\nG0 G1 X1\nM2\n") == 0, "upload (parse error)");
+    settle();
     CHECK(stv(RM_STATE) == RM_S_ERROR && stv(RM_ERROR) == RM_E_PARSE && stv32(RM_CUR_LINE) == 3,
           "parse error: state %d error %d line %u", stv(RM_STATE), stv(RM_ERROR), stv32(RM_CUR_LINE));
     CHECK(strstr(controller_error_text(C), "program:3:") != NULL, "message: %s", controller_error_text(C));
+    char txt[2 * RM_TXT_N + 1];
+    CHECK(err_text(a, txt) == 0 && !strncmp(txt, controller_error_text(C), 2 * RM_TXT_N - 1),
+          "ERR_TEXT over the map: '%s'", txt);
     CHECK(cmd(a, RM_C_START, ++seq, 0, 0) == 3 && stv(RM_LAST_REJECT) == RM_E_STATE, "no START in ERROR");
     CHECK(cmd(a, RM_C_CLEAR, seq, 0, 0) == 0 && stv(RM_STATE) == RM_S_IDLE, "CLEAR");
     /* a rapid plunge into the stock at line 11 (the same program as tests/cli/modbus.sh) */
     const char *crash = "(T1 mill D6.000 L50.000)\nG21 G90\nG53 G0 Z0\nT1 M6\nM3 S10000\n"
                         "G0 X0 Y0 Z5\nG1 Z-2 F300\nG1 X10 F600\nG0 Z5\nG0 X-20\nG0 Z-3\nG0 Z5\nM30\n";
-    CHECK(upload_all(a, &seq, crash) == 0 && stv(RM_STATE) == RM_S_LOADED, "upload (crash)");
-    CHECK(cmd(a, RM_C_START, ++seq, 0, 0) == 0 && stv(RM_STATE) == RM_S_RUNNING, "START (crash)");
+    CHECK(upload_all(a, &seq, crash) == 0 && settle() == RM_S_LOADED, "upload (crash)");
+    CHECK(cmd(a, RM_C_START, ++seq, 0, 0) == 0 && settle() == RM_S_RUNNING, "START (crash)");
     for (int i = 0; i < 500 && stv(RM_STATE) == RM_S_RUNNING; i++)
         controller_poll(C, 2);
     CHECK(stv(RM_STATE) == RM_S_ERROR && stv(RM_ERROR) == RM_E_CRASH && stv32(RM_CUR_LINE) == 11,
@@ -322,9 +352,9 @@ static void test_sim_runs(void)
      * 7, X10 -> -20: 30, Z5 -> 3 -> 5: 4; 536 mm at 10000 mm/min = 3.216 s. Feeds: 7 mm at 300
      * = 1.4 s, 10 mm at 600 = 1 s. Tool change 6 s. */
     const double cycle = 536.0 / 10000 * 60 + 1.4 + 1.0 + 6.0;
-    CHECK(upload_all(a, &seq, good) == 0 && stv(RM_STATE) == RM_S_LOADED, "upload (good)");
+    CHECK(upload_all(a, &seq, good) == 0 && settle() == RM_S_LOADED, "upload (good)");
     double t0 = cnc_now();
-    CHECK(cmd(a, RM_C_START, ++seq, 0, 0) == 0, "START (good)");
+    CHECK(cmd(a, RM_C_START, ++seq, 0, 0) == 0 && settle() == RM_S_RUNNING, "START (good)");
     double t_sim = cnc_now() - t0; /* START simulates the program, then the clock starts */
     for (int i = 0; i < 5000 && stv(RM_STATE) == RM_S_RUNNING; i++)
         controller_poll(C, 1);
@@ -336,6 +366,193 @@ static void test_sim_runs(void)
     CHECK(took >= cycle / 100 - 1e-3 && took < cycle / 100 + t_sim + 0.02,
           "ran %.4f s for %.4f s (START took %.4f s)", took, cycle / 100, t_sim);
     CHECK((int32_t)stv32(RM_POS) == -20000 && (int32_t)stv32(RM_POS + 4) == 5000, "final position");
+    close(a);
+    controller_close(C);
+    C = NULL;
+}
+
+/* A long but legal program: n drilling cycles of 110 pecks each (334 moves a line), so the
+ * parse takes a while (about 0.45 s per million moves at -O2) without a big upload. */
+static char *long_program(int n, size_t *len)
+{
+    size_t cap = (size_t)n * 48 + 64, m = 0;
+    char *t = malloc(cap);
+    if (!t)
+        return NULL;
+    m += (size_t)snprintf(t + m, cap - m, "G21 G90 G0 Z5\n");
+    for (int i = 0; i < n; i++)
+        m += (size_t)snprintf(t + m, cap - m, "G83 X%d Y%d Z-10 R1 Q0.1 F100\n", i % 50, i % 37);
+    m += (size_t)snprintf(t + m, cap - m, "G80\nM2\n");
+    *len = m;
+    return t;
+}
+
+/* Upload text on fd (BEGIN and all chunks, pipelined 32 at a time), without COMMIT. */
+static int upload_text(int fd, uint16_t *seq, const char *t, size_t n)
+{
+    if (cmd(fd, RM_C_BEGIN, ++*seq, (uint32_t)n, regmap_crc32(0, t, n)))
+        return -1;
+    uint16_t s = 0;
+    for (size_t off = 0; off < n;) {
+        uint8_t req[32 * 260], rsp[32 * 12 + 300];
+        size_t m = 0, k = 0, end = off;
+        for (; k < 32 && end < n; k++) {
+            uint16_t r[RM_CHUNK_N];
+            size_t len = n - end < RM_CHUNK_BYTES ? n - end : RM_CHUNK_BYTES;
+            int nr = regmap_chunk_encode(++s, (const uint8_t *)t + end, len, end + len == n, r);
+            m += f_write(req + m, RM_CHUNK_ADDR, nr, r);
+            end += len;
+        }
+        size_t sent = 0, have = 0;
+        double t0 = cnc_now();
+        while ((sent < m || have < 12 * k) && cnc_now() - t0 < 5) {
+            ssize_t w = sent < m ? send(fd, req + sent, m - sent, 0) : 0;
+            if (w > 0)
+                sent += (size_t)w;
+            controller_poll(C, 0);
+            ssize_t r = recv(fd, rsp + have, sizeof rsp - have, 0);
+            if (r > 0)
+                have += (size_t)r;
+        }
+        for (size_t i = 0; i < k; i++)
+            if (have < 12 * k || rsp[12 * i + 7] != 0x10)
+                return -1;
+        off = end;
+    }
+    return 0;
+}
+
+/* One request, timed: the exception (0: a normal reply) and *ms from send to reply. */
+static int timed(int fd, const uint8_t *req, size_t n, uint8_t *rsp, double *ms)
+{
+    double t0 = cnc_now();
+    int x = exc_of(xfer_wait(fd, req, n, rsp, 1000), rsp);
+    *ms = (cnc_now() - t0) * 1000;
+    return x;
+}
+
+/* Issue 11: COMMIT's parse and START's simulation run in the worker. While a long program is
+ * parsed the loop answers status reads and a STOP within 100 ms; COMMIT, BEGIN and START are
+ * busy (06, LAST_REJECT 25) while a job runs, also a voided one; STOP voids it; the wall-clock
+ * limit and the move cap end in ERROR 26; a parse error names its line in ERR_TEXT. */
+static void test_job(void)
+{
+    controller_opts_t o;
+    controller_opts_default(&o);
+    o.speed = 1000;
+    CHECK(controller_open(&o, &C) == 0, "open: %s", cnc_last_error());
+    int a = client(), b = client();
+    uint16_t seq = 0, info[RM_INFO_N];
+    CHECK(rd(a, 3, 0, RM_INFO_N, info) == 0 && (info[RM_CAPS] & RM_CAP_JOB) &&
+              regmap_get_u32(&info[RM_JOB_LIMIT]) == 30000 &&
+              regmap_get_u32(&info[RM_MAX_MOVES]) == 2000000, "INFO: JOB cap, limits");
+    size_t n;
+    char *prog = long_program(3000, &n); /* ~1 M moves, 90 kB */
+    CHECK(prog && upload_text(a, &seq, prog, n) == 0, "upload %zu bytes", n);
+    uint8_t req[300], rsp[300];
+    double ms, worst_read = 0;
+    size_t m = f_write(req, RM_CMD, 2, (uint16_t[]){RM_C_COMMIT, ++seq});
+    double t_commit = cnc_now();
+    CHECK(timed(a, req, m, rsp, &ms) == 0 && ms < 100, "COMMIT answered in %.1f ms", ms);
+    CHECK(stv(RM_STATE) == RM_S_BUSY && stv(RM_JOB) == RM_J_PARSE, "BUSY parsing (state %d)",
+          stv(RM_STATE));
+    /* status reads, 10 ms apart, from another connection, while the parse runs */
+    int busy_reads = 0;
+    for (int i = 0; i < 10; i++) {
+        double t0 = cnc_now();
+        while (cnc_now() - t0 < 0.01)
+            controller_poll(C, 1);
+        f_read(req, 3, RM_ST_ADDR, RM_ST_N);
+        int x = timed(b, req, 12, rsp, &ms);
+        CHECK(x == 0, "status read %d: exception %d", i, x);
+        worst_read = ms > worst_read ? ms : worst_read;
+        int st = rsp[9] << 8 | rsp[10], job = rsp[9 + 2 * (RM_JOB - RM_ST_ADDR)] << 8 |
+                                                   rsp[10 + 2 * (RM_JOB - RM_ST_ADDR)];
+        busy_reads += st == RM_S_BUSY && job == RM_J_PARSE;
+    }
+    CHECK(worst_read < 100, "status reads during the parse: worst %.1f ms", worst_read);
+    CHECK(busy_reads == 10, "the parse was running for every read (%d of 10): make the program "
+          "longer for this machine", busy_reads);
+    CHECK(cmd(b, RM_C_COMMIT, ++seq, 0, 0) == 6 && stv(RM_LAST_REJECT) == RM_E_JOB, "COMMIT while BUSY: 06");
+    CHECK(cmd(b, RM_C_BEGIN, seq, 10, 0) == 6 && stv(RM_LAST_REJECT) == RM_E_JOB, "BEGIN while BUSY: 06");
+    CHECK(cmd(b, RM_C_CLEAR, seq, 0, 0) == 6, "CLEAR while BUSY: 06");
+    CHECK(cmd(b, RM_C_PAUSE, seq, 0, 0) == 3 && stv(RM_LAST_REJECT) == RM_E_STATE, "PAUSE while BUSY: 03");
+    m = f_write1(req, RM_CMD, RM_C_STOP);
+    int x = timed(b, req, m, rsp, &ms);
+    double stop_ms = ms;
+    CHECK(x == 0 && ms < 100 && stv(RM_STATE) == RM_S_STOPPED, "FC06 STOP answered in %.1f ms, "
+          "state %d", ms, stv(RM_STATE));
+    CHECK(stv(RM_JOB) == RM_J_PARSE, "the voided parse is still finishing in the background");
+    CHECK(cmd(b, RM_C_START, ++seq, 0, 0) == 6 && stv(RM_LAST_REJECT) == RM_E_JOB, "START while it does: 06");
+    printf("job: COMMIT of %zu bytes; status reads during the parse: worst %.3f ms; STOP %.3f ms\n",
+           n, worst_read, stop_ms);
+    while (stv(RM_JOB) != RM_J_NONE && cnc_now() - t_commit < 60)
+        controller_poll(C, 5);
+    printf("job: the parse took %.2f s\n", cnc_now() - t_commit);
+    CHECK(stv(RM_STATE) == RM_S_STOPPED, "the void result changed nothing (state %d)", stv(RM_STATE));
+    /* STOPPED with no parse: START parses and simulates, then runs */
+    CHECK(cmd(b, RM_C_START, ++seq, 0, 0) == 0 && stv(RM_STATE) == RM_S_BUSY &&
+              stv(RM_JOB) == RM_J_SIMULATE, "START: BUSY simulating");
+    f_read(req, 4, 0, RM_ST_N);
+    CHECK(timed(a, req, 12, rsp, &ms) == 0 && ms < 100, "FC04 read while simulating: %.1f ms", ms);
+    CHECK(settle() == RM_S_RUNNING, "RUNNING after the simulation (state %d)", stv(RM_STATE));
+    CHECK(cmd(b, RM_C_STOP, ++seq, 0, 0) == 0 && stv(RM_STATE) == RM_S_STOPPED, "STOP the run");
+    CHECK(cmd(b, RM_C_CLEAR, ++seq, 0, 0) == 0 && stv(RM_STATE) == RM_S_IDLE && stv32(RM_BYTES_RX) == 0,
+          "CLEAR from STOPPED forgets the program");
+    /* a syntax error on line 3: ERROR 16 at line 3, the parser's reason in ERR_TEXT */
+    CHECK(upload_all(a, &seq, "G21 G90\nG0 Z5\nG1 X1 X2 F100\nM2\n") == 0 && settle() == RM_S_ERROR &&
+              stv(RM_ERROR) == RM_E_PARSE && stv32(RM_CUR_LINE) == 3, "line 3 (state %d error %d line %u)",
+          stv(RM_STATE), stv(RM_ERROR), stv32(RM_CUR_LINE));
+    char txt[2 * RM_TXT_N + 1];
+    CHECK(err_text(b, txt) == 0 && !strncmp(txt, "program:3: ", 11), "ERR_TEXT '%s'", txt);
+    CHECK(cmd(a, RM_C_CLEAR, ++seq, 0, 0) == 0, "CLEAR");
+    close(a);
+    close(b);
+    controller_close(C);
+
+    /* the wall-clock limit: ERROR 26 at 50 ms; the job goes on, COMMIT is busy until it ends */
+    o.job_limit_ms = 50;
+    CHECK(controller_open(&o, &C) == 0, "open: %s", cnc_last_error());
+    a = client();
+    seq = 0;
+    CHECK(upload_text(a, &seq, prog, n) == 0, "upload");
+    double t0 = cnc_now(); /* the job's clock starts inside the COMMIT */
+    CHECK(cmd(a, RM_C_COMMIT, ++seq, 0, 0) == 0, "COMMIT");
+    int s = settle();
+    double took = cnc_now() - t0;
+    CHECK(s == RM_S_ERROR && stv(RM_ERROR) == RM_E_BOUND && took >= 0.045 && took < 0.2,
+          "ERROR 26 after %.3f s (state %d error %d)", took, s, stv(RM_ERROR));
+    CHECK(strstr(controller_error_text(C), "--job-limit") != NULL, "text: %s", controller_error_text(C));
+    CHECK(stv(RM_JOB) == RM_J_PARSE, "the parse is still running");
+    CHECK(cmd(a, RM_C_CLEAR, ++seq, 0, 0) == 0 && stv(RM_STATE) == RM_S_IDLE, "CLEAR");
+    CHECK(upload_all(a, &seq, "G0 X1\nM2\n") == 6 && stv(RM_LAST_REJECT) == RM_E_JOB,
+          "a new upload: COMMIT busy while the old parse finishes");
+    while (stv(RM_JOB) != RM_J_NONE && cnc_now() - t0 < 60)
+        controller_poll(C, 5);
+    CHECK(cmd(a, RM_C_COMMIT, seq, 0, 0) == 0 && settle() == RM_S_LOADED, "then COMMIT goes through");
+    /* close with a job running: controller_close waits for it */
+    CHECK(upload_text(a, &seq, prog, n) == 0 && cmd(a, RM_C_COMMIT, ++seq, 0, 0) == 0 &&
+              stv(RM_STATE) == RM_S_BUSY, "COMMIT again");
+    close(a);
+    controller_close(C);
+
+    /* the move cap: 4 cycles of 334 moves are over 1000, refused before any simulation */
+    o.job_limit_ms = 30000;
+    o.max_moves = 1000;
+    CHECK(controller_open(&o, &C) == 0, "open: %s", cnc_last_error());
+    a = client();
+    seq = 0;
+    char *small = long_program(2, &n);
+    CHECK(upload_text(a, &seq, small, n) == 0 && cmd(a, RM_C_COMMIT, ++seq, 0, 0) == 0 &&
+              settle() == RM_S_LOADED, "669 moves: LOADED (state %d)", stv(RM_STATE));
+    free(small);
+    small = long_program(4, &n);
+    CHECK(upload_text(a, &seq, small, n) == 0 && cmd(a, RM_C_COMMIT, ++seq, 0, 0) == 0 &&
+              settle() == RM_S_ERROR && stv(RM_ERROR) == RM_E_BOUND, "1337 moves: ERROR 26 (state %d)",
+          stv(RM_STATE));
+    CHECK(strstr(controller_error_text(C), "--max-moves") != NULL, "text: %s", controller_error_text(C));
+    free(small);
+    free(prog);
     close(a);
     controller_close(C);
     C = NULL;
@@ -404,14 +621,14 @@ static void test_upload_rules(void)
         controller_poll(C, 1);
     CHECK(stv(RM_OWNED) == 0 && stv(RM_STATE) == RM_S_RECEIVING, "upload survives its owner");
     CHECK(chunk(b, 2, prog + 8, n - 8, 0) == 0 && stv(RM_OWNED) == 1, "duplicate adopts the upload");
-    CHECK(cmd(b, RM_C_COMMIT, 2, 0, 0) == 0 && stv(RM_STATE) == RM_S_LOADED, "COMMIT");
+    CHECK(cmd(b, RM_C_COMMIT, 2, 0, 0) == 0 && settle() == RM_S_LOADED, "COMMIT");
     CHECK(stv32(RM_PROG_CRC) == crc && stv32(RM_TOTAL_LINES) == 4, "program CRC and lines");
     size_t pn;
     const uint8_t *pp = controller_program(C, &pn);
     CHECK(pn == n && memcmp(pp, prog, n) == 0, "the stored program is the text");
     /* commands by state */
     CHECK(cmd(b, RM_C_RESUME, 3, 0, 0) == 3, "RESUME while LOADED");
-    CHECK(cmd(b, RM_C_START, 3, 0, 0) == 0 && stv(RM_STATE) == RM_S_RUNNING, "START");
+    CHECK(cmd(b, RM_C_START, 3, 0, 0) == 0 && settle() == RM_S_RUNNING, "START");
     CHECK(cmd(b, RM_C_BEGIN, 4, 10, 0) == 3 && stv(RM_LAST_REJECT) == RM_E_STATE, "BEGIN while RUNNING");
     CHECK(cmd(b, RM_C_STOP, 3, 0, 0) == 3, "another command reusing CMD_SEQ 3");
     uint8_t req[16], rsp[300];
@@ -441,11 +658,14 @@ static void test_upload_rules(void)
     /* bytes and lines a controller refuses */
     CHECK(cmd(b, RM_C_BEGIN, 8, 400, 0) == 0, "BEGIN");
     CHECK(chunk(b, 1, "G0\0X1\n", 6, 0) == 3 && stv(RM_LAST_REJECT) == RM_E_BYTE, "NUL byte");
-    CHECK(chunk(b, 1, "G0 X\xb5\n", 6, 0) == 3 && stv(RM_LAST_REJECT) == RM_E_BYTE, "byte 0xB5");
+    CHECK(chunk(b, 1, "G0 X\x7f\n", 6, 0) == 3 && stv(RM_LAST_REJECT) == RM_E_BYTE, "DEL");
     CHECK(chunk(b, 1, "G0 X1\r\n", 7, 0) == 0, "CR LF accepted");
+    /* UTF-8 (a BOM, a comment) is the parser's to judge at COMMIT, where it can name the line */
+    const char *utf8 = "\xef\xbb\xbf(\xc3\x98" "6 Fr\xc3\xa4ser)\n";
+    CHECK(chunk(b, 2, utf8, strlen(utf8), 0) == 0, "UTF-8 bytes accepted");
     char big[232];
     memset(big, 'X', sizeof big);
-    CHECK(chunk(b, 2, big, 232, 0) == 0 && chunk(b, 3, big, 30, 0) == 3 && stv(RM_LAST_REJECT) == RM_E_LINE,
+    CHECK(chunk(b, 3, big, 232, 0) == 0 && chunk(b, 4, big, 30, 0) == 3 && stv(RM_LAST_REJECT) == RM_E_LINE,
           "line over 256 bytes across chunks");
     close(b);
     controller_close(C);
@@ -672,15 +892,33 @@ static void test_bad_input(void)
         CHECK(closed, "garbage: closed");
         close(g);
     }
-    /* 17: the connection cap (4): a, then 3 more; the 5th and 6th are closed, the rest served */
+    /* 17: the connection cap (4): a, then 3 more. A 5th takes the place of the one silent longest
+     * (k[0]: the others have just been served), so idle clients cannot lock out a STOP */
     int k[5];
     for (int i = 0; i < 3; i++)
         k[i] = client();
     CHECK(controller_connections(C) == 4, "4 open (%d)", controller_connections(C));
-    CHECK(client() == -1 && client() == -1, "cap: 5th and 6th refused");
-    CHECK(rd(a, 3, 0, 1, NULL) == 0 && rd(k[2], 3, 0, 1, NULL) == 0, "served at the cap");
-    for (int i = 0; i < 3; i++)
-        close(k[i]);
+    CHECK(rd(a, 3, 0, 1, NULL) == 0 && rd(k[1], 3, 0, 1, NULL) == 0 && rd(k[2], 3, 0, 1, NULL) == 0,
+          "served at the cap");
+    k[3] = client();
+    CHECK(k[3] >= 0 && controller_connections(C) == 4, "a 5th at the cap is taken (%d open)",
+          controller_connections(C));
+    CHECK(rd(k[3], 3, RM_ST_ADDR, RM_ST_N, NULL) == 0, "and served");
+    CHECK(recv(k[0], rsp, 1, 0) == 0, "the connection silent longest was closed for it");
+    CHECK(rd(a, 3, 0, 1, NULL) == 0 && rd(k[1], 3, 0, 1, NULL) == 0, "the others are kept");
+    /* a connection in the middle of a frame is never the one to go: all four inside one, a new
+     * client is refused (and the four fall to the frame deadline) */
+    f_read(req, 3, 0, 1);
+    int mid[4] = {a, k[1], k[2], k[3]};
+    for (int i = 0; i < 4; i++)
+        CHECK(send(mid[i], req, 3, 0) == 3, "a frame's first bytes");
+    controller_poll(C, 1);
+    CHECK(client() == -1, "refused when every connection is inside a frame");
+    for (int i = 0; i < 4; i++)
+        close(mid[i]);
+    close(k[0]);
+    controller_poll(C, 1);
+    a = client();
     /* connect/close storm */
     for (int i = 0; i < 200; i++) {
         int s = client();
@@ -691,8 +929,9 @@ static void test_bad_input(void)
     CHECK(rd(a, 3, 0, 1, NULL) == 0, "served after a storm of 200 connections");
     controller_stats_t st;
     controller_stats(C, &st);
-    CHECK(st.closed_bad >= 10 && st.closed_timeout >= 4, "closures counted: bad %lld, timeout %lld",
-          st.closed_bad, st.closed_timeout);
+    CHECK(st.closed_bad >= 10 && st.closed_timeout >= 4 && st.evicted >= 1 && st.refused >= 1,
+          "closures counted: bad %lld, timeout %lld, evicted %lld, refused %lld", st.closed_bad,
+          st.closed_timeout, st.evicted, st.refused);
     close(a);
     controller_close(C);
     /* 17b: idle connections are closed after the idle timeout */
@@ -803,14 +1042,35 @@ static void test_serial_spec(void)
 #undef BAD
 }
 
+/* host:port, the one parser (controller --listen, stream --host, plan --stream). */
+static void test_hostport(void)
+{
+    char h[64];
+    int p;
+    CHECK(modbus_parse_hostport("127.0.0.1:1502", h, sizeof h, &p) == 0 && !strcmp(h, "127.0.0.1") &&
+              p == 1502, "v4");
+    CHECK(modbus_parse_hostport("[::1]:0", h, sizeof h, &p) == 0 && !strcmp(h, "::1") && p == 0, "[v6]");
+    CHECK(modbus_parse_hostport("::1:1502", h, sizeof h, &p) == 0 && !strcmp(h, "::1") && p == 1502,
+          "v6, the last colon");
+    CHECK(modbus_parse_hostport("cnc.local:502", h, sizeof h, &p) == 0 && !strcmp(h, "cnc.local"), "name");
+    const char *bad[] = {"", "1502", ":1502", "h:", "h:x", "h:65536", "h:-1", "[::1]1502", "[]:1",
+                         "[::1:1502"};
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++)
+        CHECK(modbus_parse_hostport(bad[i], h, sizeof h, &p) == CNC_EINVAL, "'%s' accepted", bad[i]);
+    CHECK(modbus_parse_hostport("abcdefgh:1", h, 8, &p) == CNC_EINVAL, "host too long for the buffer");
+}
+
 int main(void)
 {
+    signal(SIGPIPE, SIG_IGN); /* a send to a connection the controller closed fails, no signal */
+    test_hostport();
     test_serial_spec();
     test_crc();
     test_runner();
     test_sim_runs();
     test_upload_rules();
     test_backpressure();
+    test_job();
     test_bad_input();
     test_wrap_and_pipeline();
     test_fuzz();

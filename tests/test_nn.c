@@ -329,36 +329,6 @@ static void test_init(void)
     free(w);
 }
 
-/* ---- timing: linear 256 → 256 at B = 100 ------------------------------------------------------------ */
-static void bench_linear(void)
-{
-    enum { B = 100, C = 256, OC = 256 };
-    nn_real *inp = vec(B * C), *w = vec(OC * C), *b = vec(OC), *out = vec(B * OC);
-    nn_real *dout = vec(B * OC), *di = vec(B * C), *dw = vec(OC * C), *db = vec(OC);
-    fill(inp, B * C, -1, 1), fill(w, OC * C, -1, 1), fill(dout, B * OC, -1, 1);
-    /* passes: OpenBLAS on 2 threads, on 1 thread, then the naive loops */
-    for (int pass = 0; pass < 3; pass++) {
-        int reps = pass == 2 ? 5 : 200;
-        nn_blas_set_threads(pass == 0 ? 2 : 1);
-        double t0 = cnc_now();
-        for (int k = 0; k < reps; k++) {
-            if (pass == 2) nn_linear_forward_naive(out, inp, w, b, B, C, OC);
-            else nn_linear_forward(out, inp, w, b, B, C, OC);
-        }
-        double t1 = cnc_now();
-        for (int k = 0; k < reps; k++) {
-            if (pass == 2) nn_linear_backward_naive(di, dw, db, dout, inp, w, B, C, OC);
-            else nn_linear_backward(di, dw, db, dout, inp, w, B, C, OC);
-        }
-        double t2 = cnc_now(), f = (t1 - t0) / reps, bw = (t2 - t1) / reps;
-        printf("  linear 256->256 B=100 %-10s: forward %.1f us (%.1f GFLOP/s), backward %.1f us "
-               "(%.1f GFLOP/s)\n",
-               pass == 2 ? "naive" : pass ? "OpenBLAS 1" : "OpenBLAS 2", f * 1e6, 2.0 * B * C * OC / f * 1e-9, bw * 1e6,
-               4.0 * B * C * OC / bw * 1e-9);
-    }
-    free(inp), free(w), free(b), free(out), free(dout), free(di), free(dw), free(db);
-}
-
 int main(void)
 {
     cnc_rng_seed(&rng, 42);
@@ -376,6 +346,5 @@ int main(void)
     test_gumbel();
     test_adam();
     test_init();
-    bench_linear();
     return test_report("test_nn");
 }

@@ -1,5 +1,6 @@
 /* test_plan.c — plan files and the whole ground-floor chain:
  *  - write → read round trip keeps every value; a plan given in mm reads as its normalised twin;
+ *  - the optional per-operation library tool number: round trip, absent in old plans, bad values;
  *  - the carved surface (plan_carve_mesh) is closed and its volume matches the exact occupancy;
  *  - `eval`'s IoU between two carved meshes agrees with an independent occupancy computation
  *    straight from the machining model at the same 256³ cell centres (issue 2, "Done when"). */
@@ -63,6 +64,77 @@ static void test_round_trip(void)
         CHECK_NEAR(b.ops[1].depth, 0.1, 1e-12, "depth_mm 10");
     }
     plan_free(&b);
+    unlink(path);
+    plan_free(&a);
+}
+
+/* operations[i].tool: the library tool number the planner chose, optional. */
+static void test_tool_field(void)
+{
+    plan_t a, b;
+    make_plan(&a);
+    a.ops[0].tool = 12;
+    a.ops[1].tool = 99999;
+    char path[] = "/tmp/cncnet-test-plan-XXXXXX";
+    int fd = mkstemp(path);
+    close(fd);
+    CHECK(plan_write(path, &a) == 0, "write: %s", cnc_last_error());
+    CHECK(plan_read(path, &b) == 0, "read: %s", cnc_last_error());
+    CHECK(b.n_ops == 3 && b.ops[0].tool == 12 && b.ops[1].tool == 99999 && b.ops[2].tool == 0,
+          "tool numbers round trip: %d %d %d", b.n_ops > 0 ? b.ops[0].tool : -1,
+          b.n_ops > 1 ? b.ops[1].tool : -1, b.n_ops > 2 ? b.ops[2].tool : -1);
+    plan_free(&b);
+    /* an operation without a number writes no "tool" field (old readers, old goldens) */
+    char *text = NULL;
+    size_t len = 0;
+    CHECK(cnc_file_read(path, 1 << 24, &text, &len) == 0, "read text");
+    int n_fields = 0;
+    for (const char *c = text; c && (c = strstr(c, "\"tool\"")); c++)
+        n_fields++;
+    CHECK(n_fields == 2, "%d \"tool\" fields for 2 numbered operations", n_fields);
+    /* an old plan without the field loads unchanged, every tool 0 */
+    CHECK(plan_read("tests/data/plans/good.json", &b) == 0, "good.json: %s", cnc_last_error());
+    for (int i = 0; i < b.n_ops; i++)
+        CHECK(b.ops[i].tool == 0, "good.json op %d tool %d", i, b.ops[i].tool);
+    plan_free(&b);
+    /* bad values: one line naming operations[0].tool */
+    static const struct {
+        const char *val, *expect;
+    } bad[] = {
+        {"0", "operations[0].tool: 0 is not a tool number"},
+        {"-3", "operations[0].tool: -3 is not a tool number"},
+        {"2.5", "operations[0].tool: 2.5 is not a tool number"},
+        {"100000", "operations[0].tool: 100000 is not a tool number"},
+        {"1e999", "operations[0].tool: is not a finite number"},
+        {"\"T12\"", "operations[0].tool: must be a number"},
+        {"null", "operations[0].tool: must be a number"},
+    };
+    const char *key = "\"tool\":\t12";
+    char *at = text ? strstr(text, key) : NULL;
+    CHECK(at != NULL, "the written plan has %s", key);
+    for (size_t k = 0; at && k < sizeof bad / sizeof bad[0]; k++) {
+        char *mod = malloc(len + 64);
+        size_t pre = (size_t)(at - text);
+        memcpy(mod, text, pre);
+        int w = sprintf(mod + pre, "\"tool\": %s", bad[k].val);
+        strcpy(mod + pre + w, at + strlen(key));
+        FILE *f = fopen(path, "w");
+        fputs(mod, f);
+        fclose(f);
+        free(mod);
+        int rc = plan_read(path, &b);
+        CHECK(rc == CNC_EFORMAT && strstr(cnc_last_error(), bad[k].expect) &&
+                  strstr(cnc_last_error(), path) && !strchr(cnc_last_error(), '\n'),
+              "tool %s: rc %d, '%s'", bad[k].val, rc, cnc_last_error());
+    }
+    free(text);
+    /* in memory: plan_write refuses what plan_read would */
+    a.ops[2].tool = -1;
+    CHECK(plan_write(path, &a) == CNC_EFORMAT && strstr(cnc_last_error(), "operations[2].tool"),
+          "write tool -1: %s", cnc_last_error());
+    a.ops[2].tool = 100000;
+    CHECK(plan_validate(&a) == CNC_EFORMAT && strstr(cnc_last_error(), "operations[2].tool"),
+          "validate tool 100000: %s", cnc_last_error());
     unlink(path);
     plan_free(&a);
 }
@@ -150,6 +222,7 @@ static void test_carve_and_eval(void)
 int main(void)
 {
     test_round_trip();
+    test_tool_field();
     test_carve_and_eval();
     return test_report("test_plan");
 }

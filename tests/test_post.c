@@ -13,6 +13,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #define DEG (M_PI / 180)
 
@@ -22,6 +23,15 @@ static const char *lib_text =
     "\n"
     "  2 mill 10 70 3 2.5 1000 300 9000\n"
     " 25 drill 4 55 2 4 170 170 6000 4mm drill\n";
+
+/* An A/B trunnion (A about X carrying B about Y, A ±120, B ±360: the default before the A/C
+ * one): the closed forms and kinematic properties below are written for it. */
+static void machine_ab(machfile_t *m)
+{
+    int rc = machfile_parse("name generic-trunnion-AB\naxes XYZAB\norder AB\na_limits -120 120\n"
+                            "b_limits -360 360\n", "ab.machine", m);
+    CHECK(rc == 0, "A/B machine: %s", cnc_last_error());
+}
 
 static void test_tools(void)
 {
@@ -95,7 +105,7 @@ static void test_machfile(void)
               "default.machine differs from machfile_default");
         free(text);
     }
-    CHECK(machfile_parse("name x\npivot 1 2 3\norder BA\na_sign -1\n", "m", &m) == 0, "%s",
+    CHECK(machfile_parse("name x\naxes XYZAB\npivot 1 2 3\norder BA\na_sign -1\n", "m", &m) == 0, "%s",
           cnc_last_error());
     CHECK(!m.pivot_at_part && m.pivot[2] == 3 && !m.order_ab && m.sign[0] == -1, "fields");
     static const struct {
@@ -133,10 +143,20 @@ static void table_rot(int order_ab, double sa, double sb, double A, double B, do
         }
 }
 
+/* Rotation about X (0), Y (1) or Z (2) by deg degrees, right-handed. */
+static void rot_axis_t(int axis, double deg, double M[9])
+{
+    const double c = cos(deg * DEG), s = sin(deg * DEG);
+    const int i = (axis + 1) % 3, j = (axis + 2) % 3;
+    memset(M, 0, 9 * sizeof *M);
+    M[4 * axis] = 1;
+    M[3 * i + i] = c, M[3 * i + j] = -s, M[3 * j + i] = s, M[3 * j + j] = c;
+}
+
 static void test_index(void)
 {
     machfile_t m;
-    machfile_default(&m);
+    machine_ab(&m);
     double R[9], ab[2], phi;
     /* theta_x = +90: the part turns +90 about X; RS274 sign +1 means A = -90 (closed form). */
     machine_rotation(90 * DEG, 0, R);
@@ -159,7 +179,7 @@ static void test_index(void)
     CHECK_NEAR(ab[1], -20, 1e-9, "BA: B");
     CHECK_NEAR(phi, 0, 1e-9, "BA: phi");
     /* unreachable: A limited to ±30 */
-    machfile_default(&m);
+    machine_ab(&m);
     m.lim[MF_A][0] = -30, m.lim[MF_A][1] = 30;
     machine_rotation(90 * DEG, 0, R);
     int rc = machfile_solve_index(&m, R, ab, &phi);
@@ -178,7 +198,7 @@ static void test_index(void)
     double worst = 0;
     int fails = 0;
     for (int it = 0; it < 400; it++) {
-        machfile_default(&m);
+        machine_ab(&m);
         m.order_ab = it & 1;
         m.sign[0] = (it & 2) ? -1 : 1;
         m.sign[1] = (it & 4) ? -1 : 1;
@@ -216,6 +236,41 @@ static void test_index(void)
     }
     CHECK(fails == 0, "%d rotations within ±85° unreachable", fails);
     CHECK(worst < 1e-9, "machine-frame path maps back onto the plan's: worst %.3g mm", worst);
+
+    /* The same on the default A/C trunnion (A about X carrying C about Z, RS274 signs), with the
+     * test's own table rotation Rt = Rx(-A)·Rz(-C): every tilt up to 85 deg from the spindle in
+     * any direction. */
+    machfile_default(&m);
+    worst = 0;
+    fails = 0;
+    for (int it = 0; it < 200; it++) {
+        double tx = cnc_rng_range(&rng, -60, 60) * DEG, ty = cnc_rng_range(&rng, -60, 60) * DEG;
+        machine_rotation(tx, ty, R);
+        if (machfile_solve_index(&m, R, ab, &phi) < 0) {
+            fails++;
+            continue;
+        }
+        double Rx[9], Rz[9], Rt[9];
+        rot_axis_t(0, -ab[0], Rx);
+        rot_axis_t(2, -ab[1], Rz);
+        for (int i = 0; i < 3; i++)
+            for (int j = 0; j < 3; j++)
+                Rt[3 * i + j] = Rx[3 * i] * Rz[j] + Rx[3 * i + 1] * Rz[3 + j] + Rx[3 * i + 2] * Rz[6 + j];
+        const double wz[3] = {0, 0, 0}, c0[3] = {0, 0, -10};
+        for (int k = 0; k < 4; k++) {
+            double p[3] = {cnc_rng_range(&rng, -30, 30), cnc_rng_range(&rng, -20, 20),
+                           cnc_rng_range(&rng, -10, 10)};
+            double q[3], w[3];
+            for (int i = 0; i < 3; i++)
+                q[i] = R[3 * i] * p[0] + R[3 * i + 1] * p[1] + R[3 * i + 2] * p[2];
+            canon_plan_to_work(&plan, &m, wz, ab[0], ab[1], phi, q, w);
+            for (int i = 0; i < 3; i++)
+                worst = fmax(worst, fabs(c0[i] + Rt[3 * i] * p[0] + Rt[3 * i + 1] * p[1] +
+                                         Rt[3 * i + 2] * p[2] - w[i]));
+        }
+    }
+    CHECK(fails == 0, "A/C: %d rotations within ±60° unreachable", fails);
+    CHECK(worst < 1e-9, "A/C: machine-frame path maps back onto the plan's: worst %.3g mm", worst);
     plan_free(&plan);
 }
 
@@ -225,10 +280,15 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
 {
     double z = NAN; /* NAN: at the machine top */
     int tool = -1, bad_rapid = 0, bad_index = 0, bad_tc = 0, bad_doc = 0, bad_tool = 0;
-    double last_pass = NAN;
-    int last_op = -1;
+    double last_pass = NAN, ab[2] = {0, 0};
+    int last_op = -1, bad_same = 0;
     for (int i = 0; i < p->n; i++) {
         const canon_move_t *mv = &p->m[i];
+        /* no index to the orientation the table is already at */
+        if (mv->kind == CANON_INDEX) {
+            bad_same += fabs(mv->p[3] - ab[0]) < 1e-9 && fabs(mv->p[4] - ab[1]) < 1e-9;
+            ab[0] = mv->p[3], ab[1] = mv->p[4];
+        }
         const double zr = canon_rapid_height(plan, m, o->work_zero, mv->p[3], mv->p[4]);
         if (mv->kind == CANON_TRAVERSE) {
             int moves_xy = i > 0 && (fabs(mv->p[0] - p->m[i - 1].p[0]) > 1e-12 ||
@@ -271,6 +331,7 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
     CHECK(bad_tc == 0, "%d tool changes not at the machine top", bad_tc);
     CHECK(bad_doc == 0, "%d passes deeper than the max depth of cut", bad_doc);
     CHECK(bad_tool == 0, "%d tools not in the library", bad_tool);
+    CHECK(bad_same == 0, "%d index moves to the orientation the table is at", bad_same);
 }
 
 static void test_canon(void)
@@ -363,7 +424,8 @@ static void test_canon(void)
         const int twp = !strcmp(names[i], "fanuc");
         CHECK(b.data && !strstr(b.data, "G68.2") == !twp && !strstr(b.data, "G69") == !twp,
               "%s: TWP %d", names[i], twp);
-        CHECK(b.data && strstr(b.data, "G0 A-90.000 B0.000"), "%s: index line", names[i]);
+        /* the default machine is the A/C trunnion: theta_x = 90 is A-90 C0 */
+        CHECK(b.data && strstr(b.data, "G0 A-90.000 C0.000"), "%s: index line", names[i]);
         int longest = 0, len = 0;
         for (size_t c = 0; b.data && c < b.n; c++) {
             len = b.data[c] == '\n' ? 0 : len + 1;
@@ -560,7 +622,7 @@ static void test_tilted_plane(void)
     static double pa[4096][4], pb[4096][4];
     for (int it = 0; it < 60; it++) {
         machfile_t m;
-        machfile_default(&m);
+        machine_ab(&m);
         m.order_ab = it & 1;
         m.sign[0] = (it & 2) ? -1 : 1;
         m.sign[1] = (it & 4) ? -1 : 1;
@@ -810,6 +872,628 @@ static void test_arcs(void)
     plan_free(&plan);
 }
 
+/* ---- orientation snapping, set-up 2, the set-up sheet, the header's assemblies ------------- */
+
+/* The asym plan's frame (stock 60 x 40 x 20 mm, part centre at the stock centre) with its
+ * operations removed. */
+static int frame_plan(plan_t *plan)
+{
+    if (plan_read("tests/data/post/asym.json", plan) < 0)
+        return -1;
+    for (int i = 0; i < plan->n_ops; i++)
+        free(plan->ops[i].path);
+    free(plan->ops);
+    plan->ops = NULL;
+    plan->n_ops = 0;
+    return 0;
+}
+
+/* Add an op: tilt (degrees), radius and depth (the tip's height in the plan's machine frame
+ * above the part centre) in mm, path in mm. */
+static void add_op(plan_t *plan, int drill, double tx, double ty, double r_mm, double z_mm,
+                   const double *xy_mm, int n)
+{
+    const double s = plan->norm.scale;
+    double path[16];
+    for (int i = 0; i < 2 * n; i++)
+        path[i] = xy_mm[i] * s;
+    CHECK(plan_add_op(plan, drill ? MACHINE_OP_DRILL : MACHINE_OP_MILL, tx * DEG, ty * DEG,
+                      r_mm * s, z_mm * s, path, n) == 0,
+          "add op: %s", cnc_last_error());
+}
+
+static void op_dir(const machine_op_t *op, double d[3])
+{
+    d[0] = op->R[6], d[1] = op->R[7], d[2] = op->R[8];
+}
+
+static double angle_deg(const double a[3], const double b[3])
+{
+    double c = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    double x[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+    return atan2(sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]), c) / DEG;
+}
+
+static void test_snap(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    CHECK(frame_plan(&plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    const double line[4] = {-20, -10, 20, 10}, pt[2] = {5, 5};
+    add_op(&plan, 0, 0.3, 0, 3, 7, line, 2);    /* 0: a 0.3 deg tilt on a plain plate */
+    add_op(&plan, 0, 45.2, 0, 3, 5, line, 2);   /* 1, 2: 0.2 deg apart */
+    add_op(&plan, 0, 45.4, 0, 3, 5, line, 2);
+    add_op(&plan, 1, 89.7, 0, 2, 5, pt, 1);     /* 3: nearly a side */
+    add_op(&plan, 1, 0, 0.2, 2, 5, pt, 1);      /* 4 */
+    add_op(&plan, 0, 30, 20, 5, 5, line, 2);    /* 5: a real compound angle, untouched */
+    /* keep the old rotations and paths to check the depth rule */
+    machine_op_t old[6];
+    double oldpath[6][4];
+    for (int i = 0; i < 6; i++) {
+        old[i] = plan.ops[i];
+        memcpy(oldpath[i], plan.ops[i].path, (size_t)plan.ops[i].n_path * 2 * sizeof(double));
+    }
+    int changed = canon_snap_plan(&plan, 0.5);
+    CHECK(changed == 5, "snapped %d operations, expected 5", changed);
+    CHECK(plan.ops[0].theta[0] == 0 && plan.ops[0].theta[1] == 0, "0.3 deg -> 0: %g %g",
+          plan.ops[0].theta[0] / DEG, plan.ops[0].theta[1] / DEG);
+    CHECK_NEAR(plan.ops[1].theta[0] / DEG, 45.3, 1e-9, "45.2 and 45.4 -> 45.3");
+    CHECK_NEAR(plan.ops[2].theta[0] / DEG, 45.3, 1e-9, "45.4 and 45.2 -> 45.3");
+    CHECK(plan.ops[1].theta[0] == plan.ops[2].theta[0], "one orientation");
+    CHECK_NEAR(plan.ops[3].theta[0] / DEG, 90, 1e-12, "89.7 -> 90");
+    CHECK(plan.ops[4].theta[0] == 0 && plan.ops[4].theta[1] == 0, "theta_y 0.2 -> 0");
+    CHECK(plan.ops[5].theta[0] == old[5].theta[0] && plan.ops[5].theta[1] == old[5].theta[1] &&
+              !memcmp(plan.ops[5].path, oldpath[5], 4 * sizeof(double)) &&
+              plan.ops[5].depth == old[5].depth,
+          "an orientation away from the others is untouched");
+    /* R follows theta (plan_read's rule) */
+    for (int i = 0; i < 6; i++) {
+        double R[9];
+        machine_rotation(plan.ops[i].theta[0], plan.ops[i].theta[1], R);
+        CHECK(!memcmp(R, plan.ops[i].R, sizeof R), "op %d: R recomputed", i);
+    }
+    /* the depth rule: each path point's tip, in the part frame, moved only up the new tool axis
+     * (never deeper), and by at most the path's extent times the snap */
+    for (int i = 0; i < 6; i++) {
+        const machine_op_t *a = &old[i], *b = &plan.ops[i];
+        double d[3];
+        op_dir(b, d);
+        for (int k = 0; k < b->n_path; k++) {
+            const double qa[3] = {oldpath[i][2 * k], oldpath[i][2 * k + 1], a->depth};
+            const double qb[3] = {b->path[2 * k], b->path[2 * k + 1], b->depth};
+            double pa[3], pb[3];
+            for (int r = 0; r < 3; r++) {
+                pa[r] = a->R[r] * qa[0] + a->R[3 + r] * qa[1] + a->R[6 + r] * qa[2];
+                pb[r] = b->R[r] * qb[0] + b->R[3 + r] * qb[1] + b->R[6 + r] * qb[2];
+            }
+            const double v[3] = {pb[0] - pa[0], pb[1] - pa[1], pb[2] - pa[2]};
+            const double t = v[0] * d[0] + v[1] * d[1] + v[2] * d[2];
+            const double off = sqrt(fmax(0, v[0] * v[0] + v[1] * v[1] + v[2] * v[2] - t * t));
+            CHECK(t >= -1e-12 && off < 1e-12 && t / plan.norm.scale < 50 * sin(0.5 * DEG),
+                  "op %d point %d: moved %g along the tool axis, %g across", i, k, t, off);
+        }
+    }
+    CHECK(canon_snap_plan(&plan, -1) == CNC_EINVAL && canon_snap_plan(&plan, NAN) == CNC_EINVAL,
+          "bad tolerance refused");
+    CHECK(canon_snap_plan(&plan, 0.5) == 0, "snapping twice changes nothing");
+
+    /* through canon_build (a copy of the plan is snapped: the caller's is not touched): a plate
+     * drilled 22 times at a tiny learned tilt has no index move at all, and grbl takes it */
+    plan_t plate;
+    CHECK(frame_plan(&plate) == 0, "%s", cnc_last_error());
+    for (int k = 0; k < 22; k++) {
+        const double h[2] = {-25 + 2.2 * k, (k % 3) * 5.0};
+        add_op(&plate, 1, -0.048 + 0.002 * (k % 2), 0.015, 2, 5, h, 1);
+    }
+    machfile_t m;
+    machfile_default(&m);
+    canon_opts_t o;
+    canon_opts_default(&o);
+    CHECK(o.angle_tol_deg == 0.5, "default tolerance 0.5");
+    canon_prog_t p;
+    CHECK(canon_build(&plate, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    int n_index = 0;
+    for (int i = 0; i < p.n; i++)
+        n_index += p.m[i].kind == CANON_INDEX;
+    CHECK(n_index == 0 && p.index_out == 0 && p.n_orientations == 1 && p.n_snapped == 22,
+          "drilled plate: %d index moves, %d orientations, %d snapped", n_index,
+          p.n_orientations, p.n_snapped);
+    CHECK(plate.ops[0].theta[0] != 0, "canon_build leaves the caller's plan alone");
+    check_safety(&plate, &m, &o, &p, &lib);
+    canon_free(&p);
+    o.rotary = 0; /* grbl: no rotary axes, and no --manual-setup needed */
+    CHECK(canon_build(&plate, &lib, &m, &o, &p) == 0, "3-axis plate: %s", cnc_last_error());
+    canon_free(&p);
+    o.rotary = 1;
+    /* tolerance 0 is CANON_MIN_ANGLE_TOL (0.01 deg): the ops 0.002 and 0.004 deg apart are
+     * still one orientation, now off 0 (0.047 deg is beyond it): one index */
+    plate.ops[1].theta[0] = plate.ops[0].theta[0] + 0.004 * DEG;
+    machine_op_update_rotation(&plate.ops[1]);
+    o.angle_tol_deg = 0;
+    CHECK(canon_build(&plate, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    CHECK(p.n_orientations == 1 && p.index_out == 1, "tolerance 0: %d orientations, %d index",
+          p.n_orientations, p.index_out);
+    check_safety(&plate, &m, &o, &p, &lib);
+    canon_free(&p);
+    o.angle_tol_deg = 0.5;
+
+    /* Property: for random plans of clustered and scattered orientations, no two orientations
+     * of the program are within the tolerance, every op of one orientation shares its table
+     * angles exactly, and no index goes to where the table is. */
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 45);
+    int close_pairs = 0, n_checked = 0;
+    for (int it = 0; it < 30; it++) {
+        plan_t rp;
+        CHECK(frame_plan(&rp) == 0, "%s", cnc_last_error());
+        const double tol = cnc_rng_range(&rng, 0.1, 3);
+        double cx[4], cy[4];
+        for (int c = 0; c < 4; c++)
+            cx[c] = cnc_rng_range(&rng, -80, 80), cy[c] = cnc_rng_range(&rng, -60, 60);
+        for (int k = 0; k < 40; k++) {
+            const int c = k % 5;
+            double tx = c < 4 ? cx[c] + cnc_rng_range(&rng, -tol, tol) : cnc_rng_range(&rng, -80, 80);
+            double ty = c < 4 ? cy[c] + cnc_rng_range(&rng, -tol, tol) : cnc_rng_range(&rng, -60, 60);
+            if (k % 7 == 0)
+                tx = 90 * round(tx / 90) + cnc_rng_range(&rng, -tol, tol);
+            add_op(&rp, 1, tx, ty, 2, 3, pt, 1);
+        }
+        canon_opts_t ro;
+        canon_opts_default(&ro);
+        ro.angle_tol_deg = tol;
+        if (canon_build(&rp, &lib, &m, &ro, &p) < 0) {
+            CHECK(0, "%s", cnc_last_error());
+            plan_free(&rp);
+            continue;
+        }
+        check_safety(&rp, &m, &ro, &p, &lib);
+        /* the snapped directions: the planes' E = R^T, third column */
+        for (int i = 0; i < rp.n_ops; i++)
+            for (int j = i + 1; j < rp.n_ops; j++) {
+                if (p.ops[i].setup != p.ops[j].setup)
+                    continue;
+                const double *Ei = p.planes[i].E, *Ej = p.planes[j].E;
+                const double di[3] = {Ei[2], Ei[5], Ei[8]}, dj[3] = {Ej[2], Ej[5], Ej[8]};
+                const int same = p.ops[i].ab[0] == p.ops[j].ab[0] && p.ops[i].ab[1] == p.ops[j].ab[1];
+                const double a = angle_deg(di, dj);
+                n_checked++;
+                if (!same && a <= tol)
+                    close_pairs++;
+                if (same && a > 1e-9)
+                    close_pairs++;
+            }
+        canon_free(&p);
+        plan_free(&rp);
+    }
+    CHECK(close_pairs == 0 && n_checked > 1000, "%d pairs of orientations within the tolerance "
+                                                "(of %d)", close_pairs, n_checked);
+    plan_free(&plate);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
+/* Set-up 2: operations from below (-Z) on the A/C trunnion (A ±120) need the part turned by
+ * hand 180 deg about X. */
+static void test_setup2(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    CHECK(frame_plan(&plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    const double sq[8] = {-10, -5, 10, -5, 10, 5, -10, 5}, pt[2] = {4, -3};
+    add_op(&plan, 0, 0, 0, 3, 7, sq, 4);     /* 0: top, T5 */
+    add_op(&plan, 1, 180, 0, 2, 5, pt, 1);   /* 1: a hole from below (-Z), T25 */
+    add_op(&plan, 1, 90, 0, 2, 15, pt, 1);   /* 2: a side hole, T25, A-90 */
+    add_op(&plan, 0, 180, 0, 3, 8, sq, 4);   /* 3: a pocket from below, T5 */
+    machfile_t m;
+    machfile_default(&m);
+    CHECK(m.rot_letter[0] == 'A' && m.rot_letter[1] == 'C' && m.lim[MF_A][1] < 180,
+          "the default machine is the A/C trunnion with A short of 180");
+    canon_opts_t o;
+    canon_opts_default(&o);
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    CHECK(p.n_setups == 2, "set-ups %d", p.n_setups);
+    CHECK(p.ops[1].setup == 2 && p.ops[3].setup == 2 && p.ops[0].setup == 1 && p.ops[2].setup == 1,
+          "set-ups of the ops: %d %d %d %d", p.ops[0].setup, p.ops[1].setup, p.ops[2].setup,
+          p.ops[3].setup);
+    CHECK(p.ops[1].ab[0] == 0 && p.ops[1].ab[1] == 0, "from -Z in set-up 2: A0 C0 (%g %g)",
+          p.ops[1].ab[0], p.ops[1].ab[1]);
+    for (int i = 0; i < 4; i++)
+        for (int j = 0; j < 4; j++)
+            if (p.ops[i].setup == 1 && p.ops[j].setup == 2)
+                CHECK(p.ops[i].order < p.ops[j].order, "set-up 1 first: op %d before op %d", i, j);
+    /* the change-over in the stream: retract, M5, M9 and machine top before the stop, the table
+     * level (it was at A-90), then the set-up comment and G55; nothing of set-up 2 before it */
+    int stop = -1, woff = -1, setup_comment = -1, level = -1, spindle_off = -1, home = -1;
+    for (int i = 0; i < p.n; i++) {
+        const canon_move_t *mv = &p.m[i];
+        if (mv->kind == CANON_STOP && stop < 0)
+            stop = i;
+        if (stop < 0) {
+            if (mv->kind == CANON_SPINDLE && mv->s == 0)
+                spindle_off = i;
+            if (mv->kind == CANON_HOME_Z)
+                home = i;
+            if (mv->kind == CANON_INDEX && mv->p[3] == 0 && mv->p[4] == 0)
+                level = i;
+            CHECK(mv->op < 0 || p.ops[mv->op].setup == 1, "move %d of op %d before the stop", i,
+                  mv->op);
+            CHECK(mv->setup == 1, "move %d: set-up %d before the stop", i, mv->setup);
+        } else {
+            if (mv->kind == CANON_COMMENT && mv->text && !strcmp(mv->text, "CNCNET SETUP N=2 RX=180 RY=0 RZ=0"))
+                setup_comment = i;
+            if (mv->kind == CANON_WORK_OFFSET && mv->on == 2)
+                woff = i;
+            CHECK(mv->op < 0 || p.ops[mv->op].setup == 2, "move %d of op %d after the stop", i,
+                  mv->op);
+            CHECK(i == stop || mv->setup == 2, "move %d: set-up %d after the stop", i, mv->setup);
+        }
+    }
+    CHECK(stop > 0 && spindle_off > 0 && home > spindle_off && level > home && stop > level &&
+              setup_comment > stop && woff > setup_comment,
+          "change-over order: spindle off %d, home %d, level %d, M0 %d, comment %d, G55 %d",
+          spindle_off, home, level, stop, setup_comment, woff);
+    CHECK(isnan(p.m[stop].p[2]), "M0 with the tool at the machine top");
+    check_safety(&plan, &m, &o, &p, &lib);
+    CHECK(fabs(p.setup_cycle_s[0] + p.setup_cycle_s[1] - p.cycle_s) < 1e-9 &&
+              p.setup_cycle_s[0] > 0 && p.setup_cycle_s[1] > 0,
+          "cycle time split %g + %g = %g", p.setup_cycle_s[0], p.setup_cycle_s[1], p.cycle_s);
+    /* The set-up-2 path maps back onto the part turned by hand: a part point p the plan puts at
+     * q = R p is where the table (at the op's A, C) puts the flipped part's point Rs p. */
+    {
+        double Rs[9], Rt[9], worst = 0;
+        machfile_setup_rotation(&m, 2, Rs);
+        CHECK(Rs[0] == 1 && Rs[4] == -1 && Rs[8] == -1, "set-up 2 is 180 deg about X");
+        const double *R = plan.ops[3].R, *c0 = p.part_centre;
+        machfile_table_rotation(&m, p.ops[3].ab[0], p.ops[3].ab[1], Rt);
+        cnc_rng_t rng;
+        cnc_rng_seed(&rng, 2);
+        for (int k = 0; k < 20; k++) {
+            double x[3] = {cnc_rng_range(&rng, -30, 30), cnc_rng_range(&rng, -20, 20),
+                           cnc_rng_range(&rng, -10, 10)}, q[3], w[3], xs[3], ref[3];
+            for (int r = 0; r < 3; r++) {
+                q[r] = R[3 * r] * x[0] + R[3 * r + 1] * x[1] + R[3 * r + 2] * x[2];
+                xs[r] = Rs[3 * r] * x[0] + Rs[3 * r + 1] * x[1] + Rs[3 * r + 2] * x[2];
+            }
+            for (int r = 0; r < 3; r++)
+                ref[r] = c0[r] + Rt[3 * r] * xs[0] + Rt[3 * r + 1] * xs[1] + Rt[3 * r + 2] * xs[2];
+            canon_plan_to_work(&plan, &m, o.work_zero, p.ops[3].ab[0], p.ops[3].ab[1],
+                               p.planes[3].phi, q, w);
+            for (int r = 0; r < 3; r++)
+                worst = fmax(worst, fabs(w[r] - ref[r]));
+        }
+        CHECK(worst < 1e-9, "set-up 2 path maps onto the flipped part: worst %g mm", worst);
+    }
+    /* the program */
+    post_dialect_t d;
+    CHECK(post_dialect_find("linuxcnc", "posts", &d) == 0, "%s", cnc_last_error());
+    CHECK(!strcmp(d.work_offset_2, "G55"), "work_offset_2 %s", d.work_offset_2);
+    post_info_t info = {"setup2", m.name, "default.tools", 0};
+    post_buf_t b = {0};
+    post_writer_t w = {post_buf_write, &b};
+    CHECK(post_emit(&d, &p, &plan, &info, &w) == 0, "%s", cnc_last_error());
+    const char *msg = b.data ? strstr(b.data, "(MSG, SET-UP 2: turn the part 180 deg about X, "
+                                              "clamp the other end)\n") : NULL;
+    const char *m0 = msg ? strstr(msg, "\nM0\n(CNCNET SETUP N=2 RX=180 RY=0 RZ=0)\nG55\n") : NULL;
+    CHECK(msg && m0, "change-over lines:\n%s", b.data ? b.data : "");
+    const char *op1 = b.data ? strstr(b.data, "(OP 1 DRILL") : NULL;
+    const char *op3 = b.data ? strstr(b.data, "(OP 3 MILL") : NULL;
+    const char *op2 = b.data ? strstr(b.data, "(OP 2 DRILL") : NULL;
+    CHECK(m0 && op1 > m0 && op3 > m0 && op2 && op2 < msg, "set-up 2's ops after G55");
+    CHECK(b.data && strstr(b.data, "G0 A0.000 C0.000\n(MSG, SET-UP 2"), "table level before M0");
+    CHECK(m0 && !strstr(m0, "G0 A0.000 C0.000\n(OP"), "no index to A0 C0 after the flip");
+    CHECK(b.data && strstr(b.data, "(SET-UP 2: G55, THE PART TURNED 180 DEG ABOUT X"),
+          "header names set-up 2");
+    post_buf_free(&b);
+
+    /* the set-up sheet of it: two set-ups, G55, the tools each one uses */
+    w.ctx = &b;
+    CHECK(post_setup_sheet(&p, &plan, &m, &d, &w) == 0, "%s", cnc_last_error());
+    const char *s2 = b.data ? strstr(b.data, "## Set-up 2 of 2") : NULL;
+    CHECK(b.data && strstr(b.data, "## Set-up 1 of 2") && s2 && strstr(s2, "G55 at the stock's top centre") &&
+              strstr(s2, "turned 180 deg about the part's X axis"),
+          "sheet set-up 2:\n%s", b.data ? b.data : "");
+    /* set-up 2: the hole (T25) 5 mm below centre from below -> 5 mm below the top... the
+     * pocket (T5) at 8 mm: stock half-height 10, so 2 mm below the top */
+    CHECK(s2 && strstr(s2, "| T5 |") && strstr(s2, "| 2.000 | ok |") && strstr(s2, "| T25 |") &&
+              strstr(s2, "| 5.000 | ok |"),
+          "set-up 2 tools:\n%s", s2 ? s2 : "");
+    post_buf_free(&b);
+    canon_free(&p);
+
+    /* flip about Y: RY=180 */
+    m.flip_axis = 1;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    int ry = 0;
+    for (int i = 0; i < p.n; i++)
+        ry += p.m[i].kind == CANON_COMMENT && p.m[i].text &&
+              !strcmp(p.m[i].text, "CNCNET SETUP N=2 RX=0 RY=180 RZ=0");
+    CHECK(ry == 1, "flip about Y: %d RY=180 comments", ry);
+    canon_free(&p);
+    m.flip_axis = 0;
+
+    /* the A/B machine with its B short of 180 too: the same op goes to set-up 2 */
+    machfile_t ab;
+    machine_ab(&ab);
+    ab.lim[MF_B][0] = -120, ab.lim[MF_B][1] = 120;
+    CHECK(canon_build(&plan, &lib, &ab, &o, &p) == 0, "%s", cnc_last_error());
+    CHECK(p.n_setups == 2 && p.ops[1].setup == 2 && p.ops[1].ab[0] == 0 && p.ops[1].ab[1] == 0,
+          "A/B: set-ups %d", p.n_setups);
+    check_safety(&plan, &ab, &o, &p, &lib);
+    canon_free(&p);
+    /* the default A/B (B ±360) reaches -Z at B180 in set-up 1: no flip */
+    machine_ab(&ab);
+    CHECK(canon_build(&plan, &lib, &ab, &o, &p) == 0 && p.n_setups == 1, "A/B B±360: %d set-ups",
+          p.n_setups);
+    canon_free(&p);
+    /* a 3-axis post: the ops from below are vertical in set-up 2, the side hole is not */
+    o.rotary = 0;
+    int rc = canon_build(&plan, &lib, &m, &o, &p);
+    CHECK(rc == CNC_EINVAL && strstr(cnc_last_error(), "operation 2") &&
+              strstr(cnc_last_error(), "no rotary axes"),
+          "3-axis: %s", cnc_last_error());
+    plan.ops[2].theta[0] = 0;
+    machine_op_update_rotation(&plan.ops[2]);
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0 && p.n_setups == 2, "3-axis with a flip: %s",
+          cnc_last_error());
+    canon_free(&p);
+    o.rotary = 1;
+    /* reachable in neither set-up: a clear error naming the op */
+    plan.ops[2].theta[0] = 90 * DEG;
+    machine_op_update_rotation(&plan.ops[2]);
+    m.lim[MF_A][0] = -30, m.lim[MF_A][1] = 30;
+    rc = canon_build(&plan, &lib, &m, &o, &p);
+    CHECK(rc == CNC_EINVAL && strstr(cnc_last_error(), "operation 2 (theta_x=90.000 deg") &&
+              strstr(cnc_last_error(), "in set-up 2"),
+          "unreachable in both: %s", cnc_last_error());
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
+/* The set-up sheet's minimum stick-out: for each tool the deepest its tip goes below the turned
+ * stock's top, by hand from the plan (the top of a box of half-extents h turned so that the
+ * tool axis is d is h·|d| summed over the axes). */
+static void test_setup_sheet(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    canon_opts_t o;
+    canon_opts_default(&o);
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    const double h[3] = {30, 20, 10}, mm = 1 / plan.norm.scale;
+    double need[3] = {0, 0, 0}; /* T5, T25, T7 */
+    for (int i = 0; i < plan.n_ops; i++) {
+        const machine_op_t *op = &plan.ops[i];
+        double top = h[0] * fabs(op->R[6]) + h[1] * fabs(op->R[7]) + h[2] * fabs(op->R[8]);
+        double depth = top - op->depth * mm;
+        int t = op->type == MACHINE_OP_DRILL ? 1 : fabs(op->radius * mm - 3) < 0.1 ? 0 : 2;
+        need[t] = fmax(need[t], depth);
+    }
+    /* asym.json: T5 5 mm (op 0 at the top, op 3 on the side), T7 2 mm, T25 17.796 mm (op 4 at
+     * theta (30, 20): top 30 sin20 + 20 cos20 sin30 + 10 cos20 cos30 = 27.796 above the centre,
+     * the tip 10 above it) */
+    CHECK_NEAR(need[0], 5, 1e-9, "T5 by hand");
+    CHECK_NEAR(need[2], 2, 1e-9, "T7 by hand");
+    CHECK_NEAR(need[1], 30 * sin(20 * DEG) + 20 * cos(20 * DEG) * sin(30 * DEG) +
+                            10 * cos(20 * DEG) * cos(30 * DEG) - 10, 1e-9, "T25 by hand");
+    post_buf_t b = {0};
+    post_writer_t w = {post_buf_write, &b};
+    CHECK(post_setup_sheet(&p, &plan, &m, NULL, &w) == 0, "%s", cnc_last_error());
+    static const int num[3] = {5, 25, 7};
+    for (int t = 0; t < 3; t++) {
+        char row[32], val[48];
+        snprintf(row, sizeof row, "| T%d |", num[t]);
+        snprintf(val, sizeof val, "| %.3f | ok |", need[t]);
+        const char *r = b.data ? strstr(b.data, row) : NULL;
+        const char *e = r ? strchr(r, '\n') : NULL;
+        const char *v = r ? strstr(r, val) : NULL;
+        CHECK(r && v && v < e, "T%d: minimum stick-out %s in\n%s", num[t], val, b.data ? b.data : "");
+    }
+    CHECK(b.data && strstr(b.data, "## Set-up 1 of 1") && !strstr(b.data, "Set-up 2") &&
+              strstr(b.data, "G54 at the stock's top centre") &&
+              strstr(b.data, "vise, jaws 125.0 mm wide and 40.0 mm high") &&
+              strstr(b.data, "60.000 x 40.000 x 20.000 mm") && strstr(b.data, "ER16"),
+          "sheet:\n%s", b.data ? b.data : "");
+    /* every op once, in program order */
+    int rows = 0;
+    for (const char *c = b.data ? strstr(b.data, "### Operations") : NULL; c && (c = strstr(c, "\n| ")); c++)
+        rows++;
+    CHECK(rows == 1 + plan.n_ops, "operation rows %d", rows - 1);
+    /* a tool too short for its op: TOO SHORT */
+    p.ops[0].depth = p.tools[p.ops[0].tool].stickout + 1;
+    post_buf_t b2 = {0};
+    w.ctx = &b2;
+    CHECK(post_setup_sheet(&p, &plan, &m, NULL, &w) == 0 && b2.data && strstr(b2.data, "**TOO SHORT**"),
+          "too short");
+    post_buf_free(&b2);
+    /* written atomically, the same text */
+    char path[] = "/tmp/cncnet-sheet-XXXXXX";
+    int fd = mkstemp(path);
+    CHECK(fd >= 0, "mkstemp");
+    if (fd >= 0) {
+        close(fd);
+        p.ops[0].depth = need[0];
+        CHECK(post_write_setup_sheet(&p, &plan, &m, NULL, path) == 0, "%s", cnc_last_error());
+        char *text = NULL;
+        CHECK(cnc_file_read(path, 0, &text, NULL) == 0 && text && b.data && !strcmp(text, b.data),
+              "the file is the sheet");
+        free(text);
+        remove(path);
+    }
+    post_buf_free(&b);
+    canon_free(&p);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
+/* The header's tool list: the first line as before, then "T<n> ASSEMBLY key=value..." lines
+ * that tools_parse_assembly_token reads back into the same assembly, within the line limit, in
+ * upper case too. */
+static void test_header_assembly(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(frame_plan(&plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_parse("1 mill 6 138 3 0.9 600 200 12000 flute=12 neck=5.7x60 shank=6 holder=ER16 "
+                      "6mm long-reach end mill\n"
+                      "2 drill 4 120 2 4 170 170 6000 flute=43 holder=19x13,22-35x42,63x15 4mm drill\n",
+                      "h.tools", &lib) == 0,
+          "%s", cnc_last_error());
+    const double line[4] = {-20, -10, 20, 10}, pt[2] = {5, 5};
+    add_op(&plan, 0, 0, 0, 3, 7, line, 2);
+    add_op(&plan, 1, 0, 0, 2, 5, pt, 1);
+    machfile_default(&m);
+    canon_opts_t o;
+    canon_opts_default(&o);
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    static const char *posts[3] = {"name short\nmax_line 44\n", "name upper\ncomment_upper 1\n",
+                                   "name semi\ncomment_style semicolon\nline_numbers 1\n"};
+    for (int k = 0; k < 3; k++) {
+        post_dialect_t d;
+        CHECK(post_dialect_parse(posts[k], "h.post", &d) == 0, "%s", cnc_last_error());
+        post_info_t info = {"h", m.name, "h.tools", 0};
+        post_buf_t b = {0};
+        post_writer_t w = {post_buf_write, &b};
+        CHECK(post_emit(&d, &p, &plan, &info, &w) == 0, "%s", cnc_last_error());
+        for (int ti = 0; ti < p.n_tools; ti++) {
+            const tool_t *t = &p.tools[ti];
+            tool_t back = *t;
+            back.n_holder = 0, back.reach = back.neck_d = back.flute_len = back.shank_d = 0;
+            back.point_angle = 0, back.holder_name[0] = 0, back.assembly_given = 0;
+            char tag[32], first[32];
+            snprintf(tag, sizeof tag, "T%d ASSEMBLY ", t->number);
+            snprintf(first, sizeof first, "T%d %s D", t->number, k == 1 ? "MILL" : "mill");
+            int n_lines = 0, bad = 0, longest = 0;
+            for (const char *l = b.data; l && *l; l = strchr(l, '\n') ? strchr(l, '\n') + 1 : NULL) {
+                size_t L = strcspn(l, "\n");
+                longest = (int)L > longest ? (int)L : longest;
+                char ln[512];
+                snprintf(ln, sizeof ln, "%.*s", (int)L, l);
+                char *c = strstr(ln, tag);
+                if (!c)
+                    continue;
+                n_lines++;
+                char *e = strrchr(c, ')');
+                if (e)
+                    *e = 0;
+                char *save = NULL;
+                for (char *tok = strtok_r(c + strlen(tag), " ", &save); tok;
+                     tok = strtok_r(NULL, " ", &save))
+                    bad += tools_parse_assembly_token(&back, tok, "header") != 1;
+            }
+            CHECK(n_lines >= 1 && bad == 0, "post %d T%d: %d assembly lines, %d bad tokens: %s", k,
+                  t->number, n_lines, bad, cnc_last_error());
+            CHECK(longest <= d.max_line, "post %d: line of %d > %d", k, longest, d.max_line);
+            CHECK(tools_default_assembly(&back) == 0, "%s", cnc_last_error());
+            CHECK(fabs(back.flute_len - t->flute_len) < 1e-9 && fabs(back.shank_d - t->shank_d) < 1e-9 &&
+                      fabs(back.reach - t->reach) < 1e-9 && fabs(back.neck_d - t->neck_d) < 1e-9 &&
+                      fabs(back.holder_len - t->holder_len) < 1e-9 &&
+                      fabs(back.stickout - t->stickout) < 1e-9 && back.n_holder == t->n_holder &&
+                      fabs(back.point_angle - t->point_angle) < 1e-9,
+                  "post %d T%d: the assembly read back differs", k, t->number);
+            if (k == 0)
+                CHECK(t->number != 1 || n_lines >= 2, "max_line 44: the long-reach mill's assembly "
+                                                      "needs two lines (%d)", n_lines);
+        }
+        post_buf_free(&b);
+    }
+    canon_free(&p);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
+/* Tool identity from the plan (machine_op_t.tool): an operation planned for the long-reach T12
+ * is posted with T12 even though the short T2 has the same diameter; a number that is not in
+ * the library, is the wrong type or the wrong diameter is refused naming the operation and the
+ * tool; without a number, ties on the radius go to the shortest stick-out. */
+static void test_tool_numbers(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(frame_plan(&plan) == 0, "%s", cnc_last_error());
+    /* the long-reach mill first in the file: file order alone would pick it */
+    CHECK(tools_parse("12 mill 3 108 2 0.5 400 120 16000 flute=6 neck=2.8x30 shank=6 holder=ER16 "
+                      "3mm long-reach end mill\n"
+                      " 2 mill 3 92 2 0.8 500 150 16000 flute=9 neck=2.8x14 shank=6 holder=ER16 "
+                      "3mm flat end mill\n"
+                      " 3 mill 4 95 2 1 600 180 14000 flute=12 shank=6 holder=ER16 4mm end mill\n"
+                      "25 drill 4 120 2 4 170 170 6000 flute=43 holder=ER11 4mm drill\n",
+                      "shop.tools", &lib) == 0,
+          "%s", cnc_last_error());
+    CHECK(lib.n == 4 && lib.t[0].stickout > lib.t[1].stickout, "stick-outs %g %g",
+          lib.t[0].stickout, lib.t[1].stickout);
+    /* tools_match: equal radius, the shortest stick-out */
+    CHECK(tools_match(&lib, TOOL_MILL, 1.5, 0.05, "op") == 1, "tie on 3 mm goes to T2");
+    CHECK(tools_match(&lib, TOOL_MILL, 1.98, 0.05, "op") == 2, "4 mm: T3");
+    const double line[4] = {-20, -10, 20, 10}, pt[2] = {5, 5};
+    add_op(&plan, 0, 0, 0, 1.5, 7, line, 2); /* 0: planned for T12 */
+    add_op(&plan, 0, 0, 0, 1.5, 6, line, 2); /* 1: no number: T2 */
+    add_op(&plan, 1, 0, 0, 2, 5, pt, 1);     /* 2: no number: T25 */
+    add_op(&plan, 0, 0, 0, 1.5, 5, line, 2); /* 3: planned for T2 */
+    plan.ops[0].tool = 12;
+    plan.ops[3].tool = 2;
+    machfile_default(&m);
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    const int want[4] = {12, 2, 25, 2};
+    for (int i = 0; i < 4 && p.ops; i++)
+        CHECK(p.tools[p.ops[i].tool].number == want[i], "operation %d posted with T%d, want T%d", i,
+              p.tools[p.ops[i].tool].number, want[i]);
+    /* the G-code changes to T12 for operation 0 */
+    post_dialect_t d;
+    CHECK(post_dialect_read("posts/linuxcnc.post", &d) == 0, "%s", cnc_last_error());
+    post_info_t info = {"t", m.name, "shop.tools", 0};
+    post_buf_t b = {0};
+    post_writer_t w = {post_buf_write, &b};
+    CHECK(post_emit(&d, &p, &plan, &info, &w) == 0, "%s", cnc_last_error());
+    const char *t12 = b.data ? strstr(b.data, "T12 M6") : NULL;
+    const char *t2 = b.data ? strstr(b.data, "T2 M6") : NULL;
+    CHECK(t12 && t2 && t12 < t2, "T12 M6 then T2 M6 in the program");
+    post_buf_free(&b);
+    canon_free(&p);
+
+    /* the three errors, one line naming the operation and the tool */
+    static const struct {
+        int op, tool;
+        const char *expect;
+    } bad[] = {
+        {1, 7, "operation 1: T7 is not in shop.tools"},
+        {0, 25, "operation 0: T25 is a drill, the operation is a mill"},
+        {2, 2, "operation 2: T2 is a mill, the operation is a drill"},
+        {3, 3, "operation 3: T3 has diameter 4, the operation needs 3"},
+    };
+    for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+        int keep = plan.ops[bad[k].op].tool;
+        plan.ops[bad[k].op].tool = bad[k].tool;
+        int rc = canon_build(&plan, &lib, &m, &o, &p);
+        CHECK(rc == CNC_EINVAL && strstr(cnc_last_error(), bad[k].expect) &&
+                  !strchr(cnc_last_error(), '\n'),
+              "T%d on op %d: rc %d '%s'", bad[k].tool, bad[k].op, rc, cnc_last_error());
+        if (rc == 0)
+            canon_free(&p);
+        plan.ops[bad[k].op].tool = keep;
+    }
+    /* within the tool tolerance is fine: 3.04 mm planned for T2 */
+    plan.ops[3].radius = 1.52 * plan.norm.scale;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "1.52 mm for T2: %s", cnc_last_error());
+    canon_free(&p);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
 int main(void)
 {
     test_tools();
@@ -819,5 +1503,10 @@ int main(void)
     test_euler();
     test_tilted_plane();
     test_arcs();
+    test_snap();
+    test_setup2();
+    test_setup_sheet();
+    test_header_assembly();
+    test_tool_numbers();
     return test_report("test_post");
 }

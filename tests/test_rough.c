@@ -46,7 +46,7 @@ int main(void)
         uint64_t seed;
         double min_iou;
     } cases[] = {{"pocket", 3, 0.95}, {"boss", 4, 0.92}, {"step", 5, 0.95}, {"side", 6, 0.90},
-                 {"slot", 7, 0.93},   {"bracket", 8, 0.9}, {"mixed", 9, 0.0}};
+                 {"slot", 7, 0.93},   {"bracket", 8, 0.9}, {"mixed", 9, 0.90}};
     for (size_t ci = 0; ci < sizeof cases / sizeof cases[0]; ci++) {
         mesh_t part = {0};
         norm_t nm;
@@ -187,8 +187,19 @@ int main(void)
         memset(&pl, 0, sizeof pl);
         memcpy(pl.stock_half, nm.half, sizeof pl.stock_half);
         model_stats_t st;
+        /* each slot's library tool number reaches the plan (machine_op_t.tool) */
+        int mill_no[MODEL_MAX_TOOLS], drill_no[MODEL_MAX_TOOLS];
+        for (int i = 0; i < MODEL_MAX_TOOLS; i++)
+            mill_no[i] = 101 + i, drill_no[i] = 201 + i;
+        CHECK(model_target_set_tool_numbers(t, mill_no, c.n_mill_tools, drill_no,
+                                            c.n_drill_tools) == 0,
+              "tool numbers: %s", cnc_last_error());
         CHECK(model_infer(m, t, &pl, &st) == 0, "infer: %s", cnc_last_error());
-        int k = 0, same = 1, mills = 0;
+        int k = 0, same = 1, mills = 0, numbered = 1;
+        for (int i = 0; i < pl.n_ops; i++)
+            if (pl.ops[i].type == MACHINE_OP_DRILL)
+                numbered &= pl.ops[i].tool >= 201 && pl.ops[i].tool < 201 + c.n_drill_tools &&
+                            pl.ops[i].radius == c.drill_radii[pl.ops[i].tool - 201];
         for (int i = 0; i < pl.n_ops; i++) {
             const machine_op_t *a = &pl.ops[i];
             if (a->type != MACHINE_OP_MILL)
@@ -202,6 +213,7 @@ int main(void)
             }
             same &= a->theta[0] == ops[k].theta[0] && a->theta[1] == ops[k].theta[1] &&
                     a->radius == ops[k].radius && a->n_path == ops[k].n_path;
+            numbered &= a->tool == 101 + slots[k]; /* the rough pass's slot */
             for (int j = 0; j < 2 * a->n_path; j++)
                 same &= fabs(a->path[j] - ops[k].path[j]) < 1e-6;
             k++;
@@ -209,6 +221,7 @@ int main(void)
         printf("warm start: %d rough passes, %d in the first inference, training-grid IoU %.4f\n", n,
                mills, st.iou);
         CHECK(same && mills >= 1, "the first inference is the rough plan");
+        CHECK(numbered, "every inferred operation records its slot's tool number");
         CHECK(st.iou > 0.9, "warm-start IoU %.4f", st.iou);
         /* the warm-start steps are the milling phase, whatever max_mill says */
         CHECK(model_forward_backward(m, t, NULL, 0, &st) == 0, "train: %s", cnc_last_error());

@@ -151,12 +151,15 @@ static void test_interpreter(const tool_lib_t *lib)
 
 /* ---- the simulator ------------------------------------------------------------------------- */
 
-static int run(const char *prog, const tool_lib_t *lib, double sx, double sy, double sz,
-               sim_result_t *r)
+/* fix: the machine's workholding (MF_FIX_VISE is the default; MF_FIX_NONE where a test is about
+ * something else and its cut would legitimately reach the vise) */
+static int run_fix(const char *prog, const tool_lib_t *lib, double sx, double sy, double sz,
+                   int fix, sim_result_t *r)
 {
     gc_prog_t p;
     sim_opts_t so;
     sim_opts_default(&so);
+    so.mach.fix.kind = (mf_fixture_kind_t)fix;
     so.stock_mm[0] = sx, so.stock_mm[1] = sy, so.stock_mm[2] = sz;
     so.tools = lib->t;
     so.n_tools = lib->n;
@@ -167,6 +170,12 @@ static int run(const char *prog, const tool_lib_t *lib, double sx, double sy, do
         rc = sim_run(&p, &so, r);
     gcode_free(&p);
     return rc;
+}
+
+static int run(const char *prog, const tool_lib_t *lib, double sx, double sy, double sz,
+               sim_result_t *r)
+{
+    return run_fix(prog, lib, sx, sy, sz, MF_FIX_VISE, r);
 }
 
 static int has_finding(const sim_result_t *r, const char *kind, int line)
@@ -254,9 +263,12 @@ static void test_known_answers(const tool_lib_t *lib)
     /* a rotated cut: A-90 turns the part +90° about X (RS274 table sign), its +Y face (y = 10)
      * comes up to work Z5 (the pivot is the part centre at Z-5); a 2 mm deep slot along X at
      * work Y0 then cuts the band y > 8, |z| < 3 of the part, the same closed form as the slot */
-    const char *rot = START "G0 A-90 B0\nT1 M6\nG43 H1\nS12000 M3\nG0 X-10 Y0\nZ7\nG1 Z3 F200\n"
+    const char *rot = START "G0 A-90\nT1 M6\nG43 H1\nS12000 M3\nG0 X-10 Y0\nZ7\nG1 Z3 F200\n"
                             "X10 F800\nG0 Z7\nM5\nG53 G0 Z0\nG0 A0\nM30\n";
-    CHECK(run(rot, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
+    /* no fixture: turned a quarter turn, the vise's +Y jaw (125 mm long, beside the gripped
+     * face) would stand above the new top face, in the tool's way (a fixture-collision, rightly:
+     * tests/test_sim_crash.c) */
+    CHECK(run_fix(rot, lib, 40, 20, 10, MF_FIX_NONE, &r) == 0, "%s", cnc_last_error());
     v = (20 * 6 + M_PI * 9) * 2;
     CHECK(fabs(r.removed_mm3 - v) < 0.02 * v, "rotated: removed %.2f, closed form %.2f", r.removed_mm3, v);
     CHECK(!material_at(&r, 0, 9, 0) && material_at(&r, 0, 9, 4) && material_at(&r, 0, 7, 0),
@@ -364,6 +376,11 @@ static void chain(const plan_t *plan, const tool_lib_t *lib, const char *post_na
     CHECK(post_emit(&d, &cp, plan, &info, &w) == 0, "%s: %s", what, cnc_last_error());
     sim_opts_t so;
     sim_opts_default(&so);
+    /* No fixture: this chain measures the simulator's fidelity to the plan. With the default vise
+     * the posted programs do meet it, rightly (through-drilling into the vise body, side
+     * orientations that stand the 125 mm jaws above a shorter part): the planner's and the post's
+     * business, reported by tests/test_sim_crash.c's rules. */
+    so.mach.fix.kind = MF_FIX_NONE;
     so.plan = plan;
     so.tools = lib->t;
     so.n_tools = lib->n;

@@ -24,7 +24,8 @@ static const char *help =
     "                     simplifier is slow: ~40 s at --res 128, minutes at 256)\n"
     "  --ascii            write ASCII STL instead of binary\n"
     "  --quiet            print nothing on success\n\n"
-    "exit status: 0 written, 2 bad plan or option, 3 I/O failure.\n";
+    "exit status: 0 written, 2 bad plan or option (or a result that cannot be written: no\n"
+    "triangles left, non-finite vertices), 3 I/O failure.\n";
 
 int cmd_carve(int argc, char **argv)
 {
@@ -81,7 +82,9 @@ int cmd_carve(int argc, char **argv)
     mesh_t m = {0};
     rc = plan_carve_mesh(&plan, (int)res, &m);
     int nt_carved = m.nt;
-    if (rc == 0 && tol != 0) {
+    /* an empty result (a plan that cuts the whole stock away) goes straight to mesh_write, which
+     * refuses it with one line; there is nothing to simplify */
+    if (rc == 0 && tol != 0 && m.nt > 0) {
         if (tol < 0) { /* auto, 1e-4 x diagonal: far below a lattice step (1/res of the side) */
             double lo[3], hi[3];
             mesh_bbox(&m, lo, hi);

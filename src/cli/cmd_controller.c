@@ -35,8 +35,9 @@ static void on_state(void *ctx, controller_t *c, int from, int to)
     controller_status(c, st);
     uint32_t crc = regmap_get_u32(&st[RM_PROG_CRC - RM_ST_ADDR]);
     uint32_t line = regmap_get_u32(&st[RM_CUR_LINE - RM_ST_ADDR]);
-    /* COMMIT: LOADED, or ERROR when the program does not parse (it was received all the same) */
-    if (from == RM_S_RECEIVING && (to == RM_S_LOADED || to == RM_S_ERROR)) {
+    /* COMMIT: BUSY while the program is parsed (ERROR if no parse could be started); the bytes
+     * are the controller's from here on, whether they parse or not */
+    if (from == RM_S_RECEIVING && (to == RM_S_BUSY || to == RM_S_LOADED || to == RM_S_ERROR)) {
         size_t n;
         const uint8_t *p = controller_program(c, &n);
         x->commits++;
@@ -57,6 +58,8 @@ static void on_state(void *ctx, controller_t *c, int from, int to)
         printf("state %s -> %s", regmap_state_name(from), regmap_state_name(to));
         if (to == RM_S_RUNNING && from != RM_S_PAUSED)
             printf(" (run %ld, crc32 %08x)", x->starts, crc);
+        else if (to == RM_S_BUSY)
+            printf(" (%s)", regmap_job_name(st[RM_JOB - RM_ST_ADDR]));
         else if (to >= RM_S_PAUSED)
             printf(" at line %u", line);
         if (to == RM_S_ERROR)
@@ -86,7 +89,8 @@ static int usage_text(void)
            "                        also (or only) serve Modbus RTU on a serial line, one master;\n"
            "                        defaults 19200,E,8,1; PARITY N, E or O (docs/modbus.md)\n"
            "  --unit N              unit id answered besides 0 and 255 (default %d)\n"
-           "  --max-conn N          connections served at once; more are closed (default %d)\n"
+           "  --max-conn N          connections served at once (default %d); a new one beyond\n"
+           "                        it replaces the connection silent longest\n"
            "  --frame-timeout MS    a frame must be complete MS after its first byte (default %d)\n"
            "  --idle-timeout MS     close a connection silent for MS (default %d)\n"
            "  --buffer BYTES        receive buffer; a chunk that does not fit is answered BUSY\n"
@@ -97,19 +101,25 @@ static int usage_text(void)
            "  --max-line N          longest line in bytes (default %d)\n"
            "  --speed F             run F times faster than real time (default 1)\n"
            "  --machine FILE        machine file: limits, rapid rates, tool-change and index times\n"
-           "                        (default: the built-in A/B trunnion, as for 'cncnet sim')\n"
+           "                        (default: the built-in A/C trunnion, as for 'cncnet sim')\n"
            "  --tools FILE          tool library (default: the program's own tool list)\n"
            "  --stock X,Y,Z         stock box in mm, top centre at the work zero, for the material\n"
-           "                        checks (crash); default: none (a 1 um cube: no material)\n"
+           "                        checks (crash) and the vise; default: none (a 1 um cube: no\n"
+           "                        material, no fixture)\n"
            "  --res N               simulator cells along the stock's longest side (default 256)\n"
            "  --rapid MM/MIN        override the machine file's linear rapid rate\n"
            "  --tick MS             status tick: HEARTBEAT and run progress (default %d)\n"
+           "  --job-limit MS        wall-clock limit of COMMIT's parse and of START's simulation,\n"
+           "                        which run in the background (STATE BUSY); past it: ERROR 26\n"
+           "                        (default %d; 0 = none)\n"
+           "  --max-moves N         refuse (ERROR 26) a program that expands to more moves,\n"
+           "                        before it is simulated (default %ld)\n"
            "  --dump FILE           write every committed program to FILE (atomically)\n"
 
            "  --quiet               print only 'listening' and 'loaded' lines\n"
            "exit status: 0 after a signal, 2 bad options, 3 cannot listen or open the serial line.\n",
            controller_runner_name(), d.unit_id, d.max_conn, d.frame_timeout_ms, d.idle_timeout_ms,
-           d.buf_cap, d.max_prog, d.max_line, d.tick_ms);
+           d.buf_cap, d.max_prog, d.max_line, d.tick_ms, d.job_limit_ms, d.max_moves);
     return 0;
 }
 
@@ -146,6 +156,8 @@ int cmd_controller(int argc, char **argv)
         else if (!strcmp(a, "--rapid")) DBL(1e-3, rapid);
         else if (!strcmp(a, "--res")) INT(8, 2000, res);
         else if (!strcmp(a, "--tick")) INT(1, 60000, o.tick_ms);
+        else if (!strcmp(a, "--job-limit")) INT(0, 86400000, o.job_limit_ms);
+        else if (!strcmp(a, "--max-moves")) INT(1, 1000000000, o.max_moves);
         else if (!strcmp(a, "--dump")) { VAL(); x.dump = v; }
         else if (!strcmp(a, "--machine")) { VAL(); machine_path = v; }
         else if (!strcmp(a, "--tools")) { VAL(); tools_path = v; }
@@ -158,6 +170,12 @@ int cmd_controller(int argc, char **argv)
     }
     if (!o.listen && !o.rtu)
         return cli_usage(C, "--listen HOST:PORT or --rtu DEVICE is required");
+    if (o.listen) { /* a bad address is a usage error (2), not a failure to listen (3) */
+        char host[256];
+        int pn;
+        if (modbus_parse_hostport(o.listen, host, sizeof host, &pn) < 0)
+            return cli_usage(C, "--listen: %s", cnc_last_error());
+    }
     if (o.rtu) {
         regmap_serial_t sl;
         if (regmap_parse_serial(o.rtu, &sl) < 0)
@@ -189,9 +207,11 @@ int cmd_controller(int argc, char **argv)
         so.tools_name = tools_path;
     }
     if (!stock_s) {
-        /* no stock: no material to check against (controller.h); tiny grid */
+        /* no stock: no material to check against (controller.h); tiny grid, and no vise
+         * either: with no stock there is nothing it could hold, nor a place to put it */
         so.stock_mm[0] = so.stock_mm[1] = so.stock_mm[2] = 1e-3;
         so.res = 8;
+        so.mach.fix.kind = MF_FIX_NONE;
     }
     o.sim = &so;
     o.on_state = on_state;
@@ -227,10 +247,11 @@ int cmd_controller(int argc, char **argv)
     controller_stats_t s;
     controller_stats(c, &s);
     if (!x.quiet)
-        printf("stopped: %lld connections (%lld refused, %lld timed out, %lld closed for bad frames), "
-               "%lld frames, %lld rejected, %ld programs loaded, %ld runs\n",
-               s.accepted, s.refused, s.closed_timeout, s.closed_bad, s.frames, s.rejects, x.commits,
-               x.starts);
+        printf("stopped: %lld connections (%lld refused, %lld idle ones replaced, %lld timed out, "
+               "%lld closed for bad frames), %lld frames, %lld rejected, %ld programs loaded, "
+               "%ld runs\n",
+               s.accepted, s.refused, s.evicted, s.closed_timeout, s.closed_bad, s.frames, s.rejects,
+               x.commits, x.starts);
     controller_close(c);
     tools_free(&lib);
     return rc < 0 ? cli_fail(C, rc) : 0;

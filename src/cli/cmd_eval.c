@@ -138,6 +138,14 @@ int cmd_eval(int argc, char **argv)
     int rc = mesh_read(pos[0], &ro, &target, NULL);
     if (rc >= 0)
         rc = mesh_read(pos[1], &ro, &result, NULL);
+    /* An open mesh has no inside: its IoU and F1 are 0 whatever it looks like. Say so (one
+     * warning line each) instead of printing a silent 0. */
+    for (int k = 0; rc >= 0 && k < 2; k++) {
+        char why[256];
+        int solid = mesh_check_solid(k ? &result : &target, why, sizeof why);
+        if (solid == 0)
+            fprintf(stderr, "cncnet eval: warning: %s: %s\n", pos[k], why);
+    }
     metrics_t m;
     if (rc >= 0)
         rc = metrics_eval(&target, &result, &mo, &m);

@@ -20,7 +20,8 @@ static void info_help(void)
            "vertex and triangle counts (raw and welded), the bounding box, surface area, signed\n"
            "volume, boundary / non-manifold / inconsistently oriented edges, degenerate triangles,\n"
            "edge-connected components, whether it is watertight, and how many warnings OpenMesh's\n"
-           "reader produced (suppressed).\n\n"
+           "reader produced (suppressed). A part under 2 mm or over 2000 mm across gets a units\n"
+           "hint (\"units_hint\" in --json, null otherwise).\n\n"
            "options:\n"
            "  --units U    units of the file: mm (default), cm, m or in; all figures are in mm\n"
            "  --weld TOL   merge vertices closer than TOL mm; 0 merges exact duplicates only;\n"
@@ -73,6 +74,11 @@ static int info_json(const char *path, const char *units, double mm, const mesh_
                           s->n_boundary_edges == 0 && s->n_nonmanifold_edges == 0);
     cJSON_AddBoolToObject(o, "consistently_oriented", s->n_inconsistent_edges == 0);
     cJSON_AddNumberToObject(o, "reader_warnings", s->n_reader_warnings);
+    const char *hint = mesh_units_hint(size);
+    if (hint)
+        cJSON_AddStringToObject(o, "units_hint", hint);
+    else
+        cJSON_AddNullToObject(o, "units_hint");
     char *txt = cJSON_Print(o);
     cJSON_Delete(o);
     if (!txt)
@@ -106,6 +112,13 @@ static void info_table(const char *path, const char *units, double mm, const mes
     printf("components           %d\n", s->n_components);
     printf("watertight           %s\n", watertight ? "yes" : "no");
     printf("reader warnings      %d (suppressed)\n", s->n_reader_warnings);
+    /* a part under 2 mm or over 2000 mm across was most likely read in the wrong units */
+    double size[3];
+    for (int k = 0; k < 3; k++)
+        size[k] = s->bbmax[k] - s->bbmin[k];
+    const char *hint = mesh_units_hint(size);
+    if (hint)
+        printf("units hint           %s\n", hint);
 }
 
 int cmd_info(int argc, char **argv)

@@ -1,7 +1,10 @@
 /* cmd_plan.c — `cncnet plan PART -o DIR`: learn the operations that carve one part (zero-shot:
  * the model is trained on this part alone, CNC-Net §4.3), keep the best plan, and write the plan,
  * the machined part, a metrics report and the training curve. */
+#include "canon.h"
 #include "cli.h"
+#include "machfile.h"
+#include "regmap.h"
 #include "cnc_error.h"
 #include "cnc_util.h"
 #include "mesh.h"
@@ -54,6 +57,10 @@ static const char *help =
     "  --no-post       do not write G-code\n"
     "  --stream HOST:PORT  upload NAME.nc to a Modbus controller and start it (cncnet stream;\n"
     "                  [::1]:1502 for IPv6); its exit status becomes plan's\n"
+    "  --machine FILE  machine file (default: default.machine from the post folders, as\n"
+    "                  `cncnet post`): its workholding and set-ups bound what the plan may cut\n"
+    "  --angle-tolerance DEG  merge orientations within DEG of each other and snap those\n"
+    "                  within DEG of 0/+-90/180 before the plan is written (default 0.5)\n"
     "  --manual-setup  passed to the post: a rotation the machine cannot index to becomes an M0\n"
     "                  set-up stop instead of an error\n"
     "  --model CKPT    fine-tune a pretrained model (cncnet train) instead of starting from\n"
@@ -84,7 +91,14 @@ static const char *help =
     "plan has no operations and no G-code is written (a line on stderr says so; exit 0).\n"
     "exit status: 0 done, 1 everything written but the G-code (the post refused the plan,\n"
     "e.g. a rotation the machine cannot reach), 2 bad part or option, 3 I/O failure,\n"
-    "130 interrupted.\n";
+    "130 interrupted.\n"
+    "The plan respects the machine (docs/training.md): the roughing warm start uses only depths\n"
+    "and tools the tool assembly (flutes, neck, shank, holder) can reach without meeting the\n"
+    "part, the stock, the vise or the table, the tip never goes below the vise jaws' top, and\n"
+    "inference keeps no step that cuts into the part (checked exactly against its triangles).\n"
+    "Material no tool can reach is left and reported (left_for_reach in NAME.report.json).\n"
+    "A part whose bounding-box diagonal is under 0.001 mm (or over 1 km) is refused, as is a\n"
+    "mesh that encloses no cell of the training grid (not solid); --time bounds the whole run.\n";
 
 static volatile sig_atomic_t stop_flag;
 
@@ -122,7 +136,7 @@ static void progress(void *ctx, const trainer_progress_t *p)
 }
 
 static int write_report(const char *path, const metrics_t *mt, double secs, int ops, long iters,
-                        double train_iou, const char *part, uint64_t seed)
+                        double train_iou, const char *part, uint64_t seed, cJSON *extra)
 {
     cJSON *o = cJSON_CreateObject();
     cJSON_AddStringToObject(o, "part", part);
@@ -135,6 +149,12 @@ static int write_report(const char *path, const metrics_t *mt, double secs, int 
     cJSON_AddNumberToObject(o, "ops", ops);
     cJSON_AddNumberToObject(o, "iters", (double)iters);
     cJSON_AddNumberToObject(o, "seed", (double)seed);
+    if (extra) /* the machine's findings (left_for_reach, ...), moved into the report */
+        for (cJSON *it = extra->child; it;) {
+            cJSON *next = it->next;
+            cJSON_AddItemToObject(o, it->string, cJSON_DetachItemViaPointer(extra, it));
+            it = next;
+        }
     char *s = cJSON_Print(o);
     cJSON_Delete(o);
     cnc_afile_t f;
@@ -151,7 +171,14 @@ static int write_report(const char *path, const metrics_t *mt, double secs, int 
  * becomes one slot of the R^M / R^D softmax, in the library's order, its radius normalised by the
  * part's scale. A tool smaller than one training-grid voxel cannot cut anything the grid sees,
  * so it is refused with the reason (or, for the default library, skipped). */
-static int tools_from_library(const char *path, const plan_t *plan, model_config_t *mc, int lenient)
+/* The library tool behind each model slot (the reach data), filled by tools_from_library. */
+typedef struct {
+    int n_mill, n_drill;
+    tool_t mill[MODEL_MAX_TOOLS], drill[MODEL_MAX_TOOLS];
+} slot_tools_t;
+
+static int tools_from_library(const char *path, const plan_t *plan, model_config_t *mc, int lenient,
+                              slot_tools_t *st)
 {
     tool_lib_t lib;
     CNC_TRY(tools_read(path, &lib));
@@ -161,7 +188,9 @@ static int tools_from_library(const char *path, const plan_t *plan, model_config
     for (int i = 0; i < lib.n && rc == 0; i++) {
         const tool_t *t = &lib.t[i];
         double r = 0.5 * t->diameter * plan->norm.scale;
-        if (r < voxel && lenient) {
+        if (r > plan_reach(plan)) {
+            continue; /* far larger than the part (a plan refuses it): it could cut nothing */
+        } else if (r < voxel && lenient) {
             continue; /* the default library: skip what this grid cannot use */
         } else if (r < voxel) {
             rc = cnc_error_set(CNC_EINVAL,
@@ -170,8 +199,10 @@ static int tools_from_library(const char *path, const plan_t *plan, model_config
                                path, t->line, t->number, t->diameter, mc->enc.res,
                                voxel / plan->norm.scale);
         } else if (t->type == TOOL_MILL && nm < MODEL_MAX_TOOLS) {
+            st->mill[nm] = *t;
             mc->mill_radii[nm++] = r;
         } else if (t->type == TOOL_DRILL && nd < MODEL_MAX_TOOLS) {
+            st->drill[nd] = *t;
             mc->drill_radii[nd++] = r;
         } else {
             rc = cnc_error_set(CNC_EINVAL, "%s: more than %d %s tools", path, MODEL_MAX_TOOLS,
@@ -182,17 +213,25 @@ static int tools_from_library(const char *path, const plan_t *plan, model_config
     for (int ty = 0; ty < 2 && rc == 0 && lenient; ty++) {
         int *cnt = ty ? &nd : &nm;
         double *dst = ty ? mc->drill_radii : mc->mill_radii, best = 0;
+        int bi = -1;
         for (int i = 0; i < lib.n && *cnt == 0; i++)
-            if ((int)lib.t[i].type == ty)
-                best = fmax(best, 0.5 * lib.t[i].diameter * plan->norm.scale);
-        if (*cnt == 0 && best > 0)
+            if ((int)lib.t[i].type == ty && 0.5 * lib.t[i].diameter * plan->norm.scale > best &&
+                0.5 * lib.t[i].diameter * plan->norm.scale <= plan_reach(plan)) {
+                best = 0.5 * lib.t[i].diameter * plan->norm.scale;
+                bi = i;
+            }
+        if (*cnt == 0 && best > 0) {
+            (ty ? st->drill : st->mill)[*cnt] = lib.t[bi];
             dst[(*cnt)++] = best;
+        }
     }
     if (rc == 0 && (nm == 0 || nd == 0))
         rc = cnc_error_set(CNC_EINVAL, "%s: the library needs at least one mill and one drill", path);
     if (rc == 0) {
         mc->n_mill_tools = nm;
         mc->n_drill_tools = nd;
+        st->n_mill = nm;
+        st->n_drill = nd;
     }
     tools_free(&lib);
     return rc;
@@ -208,7 +247,9 @@ int cmd_plan(int argc, char **argv)
     const char *post_name = "linuxcnc";
     int no_post = 0, paper_tools = 0, manual_setup = 0, warm = 1;
     long rough_cells = 256, rough_ops = 30;
-    const char *stream_to = NULL;
+    const char *stream_to = NULL, *mach_path = NULL;
+    double angle_tol = 0.5;
+    double t_start = cnc_now();
     mesh_read_opts_t ro;
     mesh_read_opts_default(&ro);
     for (int i = 1; i < argc; i++) {
@@ -279,8 +320,18 @@ int cmd_plan(int argc, char **argv)
         } else if (!strcmp(a, "--stream")) {
             VAL();
             stream_to = v;
-            if (!strrchr(v, ':') || strrchr(v, ':') == v || !strrchr(v, ':')[1])
-                return cli_usage("plan", "--stream '%s' must be HOST:PORT", v);
+            char hb[256];
+            int pt;
+            if (modbus_parse_hostport(v, hb, sizeof hb, &pt) < 0)
+                return cli_usage("plan", "--stream: %s", cnc_last_error());
+        } else if (!strcmp(a, "--machine")) {
+            VAL();
+            mach_path = v;
+        } else if (!strcmp(a, "--angle-tolerance")) {
+            VAL();
+            rc = cnc_parse_double(v, "--angle-tolerance", &angle_tol);
+            if (rc == 0 && !(angle_tol >= 0 && angle_tol <= 45))
+                return cli_usage("plan", "--angle-tolerance must be in 0..45 degrees");
         } else if (!strcmp(a, "--manual-setup")) {
             manual_setup = 1;
         } else if (!strcmp(a, "--warm-start")) {
@@ -364,7 +415,42 @@ int cmd_plan(int argc, char **argv)
     model_target_t *t = NULL;
     FILE *curve = NULL;
     char stem[256], p_plan[4096], p_mesh[4096], p_rep[4096], p_curve[4096], p_tmp[4200];
-    int rc = mesh_read(part_path, &ro, &part, NULL);
+    mesh_stats_t mst;
+    slot_tools_t slot_tools;
+    memset(&slot_tools, 0, sizeof slot_tools);
+    machfile_t mach;
+    cJSON *extra = cJSON_CreateObject();
+    int rc = mesh_read(part_path, &ro, &part, &mst);
+    if (rc < 0)
+        goto done;
+    { /* a degenerate part: no grid could hold it (PLAN_MAX_SCALE, PLAN_MAX_MM) */
+        double sz[3], diag = 0;
+        for (int a = 0; a < 3; a++) {
+            sz[a] = mst.bbmax[a] - mst.bbmin[a];
+            diag += sz[a] * sz[a];
+        }
+        diag = sqrt(diag);
+        if (!(diag >= 1.0 / PLAN_MAX_SCALE) || !(diag <= PLAN_MAX_MM)) {
+            rc = cnc_error_set(CNC_EINVAL,
+                               "%s: degenerate part: its bounding box is %g x %g x %g mm (the "
+                               "diagonal must be %g mm to %g mm)",
+                               part_path, sz[0], sz[1], sz[2], 1.0 / PLAN_MAX_SCALE, PLAN_MAX_MM);
+            goto done;
+        }
+        const char *hint = mesh_units_hint(sz); /* under 2 mm or over 2 m: a unit mistake? */
+        if (hint)
+            fprintf(stderr, "cncnet plan: %s: %s\n", part_path, hint);
+    }
+    if (mach_path)
+        rc = machfile_read(mach_path, &mach);
+    else {
+        char dirs[8192], mbuf[4096];
+        cli_post_dirs(dirs, sizeof dirs, NULL);
+        if (cli_find_in_dirs(dirs, "default.machine", mbuf, sizeof mbuf))
+            rc = machfile_read(mbuf, &mach);
+        else
+            machfile_default(&mach);
+    }
     if (rc < 0)
         goto done;
     if (mkdir(dir, 0777) != 0) {
@@ -397,7 +483,7 @@ int cmd_plan(int argc, char **argv)
     }
     if (paper_tools && !tools_path)
         no_post = 1;
-    if (tools_path && (rc = tools_from_library(tools_path, &best, &mc, lenient)) < 0)
+    if (tools_path && (rc = tools_from_library(tools_path, &best, &mc, lenient, &slot_tools)) < 0)
         goto done;
     /* the plan's tools are the model's tool set */
     best.n_mill_tools = mc.n_mill_tools;
@@ -439,6 +525,48 @@ int cmd_plan(int argc, char **argv)
         rc = CNC_ENOMEM;
         goto done;
     }
+    if (model_target_n_inside(t) == 0) { /* an open mesh, or a sheet: nothing to carve to */
+        rc = cnc_error_set(CNC_EINVAL,
+                           "%s: the mesh is not solid: no cell of the %ld^3 grid is inside it "
+                           "(%d boundary edges, %d non-manifold; see cncnet info)",
+                           part_path, grid, mst.n_boundary_edges, mst.n_nonmanifold_edges);
+        goto done;
+    }
+    /* what the machine can reach: the tool assemblies (with a library) and the workholding */
+    rough_fixture_t fixture;
+    model_limits_t limits;
+    memset(&limits, 0, sizeof limits);
+    rough_fixture_from(&mach, best.stock_half, best.norm.scale, &fixture);
+    limits.floor_z[0] = fixture.floor_z[0];
+    limits.floor_z[1] = fixture.floor_z[1];
+    rough_tool_t rtools[MODEL_MAX_TOOLS];
+    int have_tools = tools_path && slot_tools.n_mill == mc.n_mill_tools &&
+                     slot_tools.n_drill == mc.n_drill_tools;
+    if (have_tools) {
+        for (int i = 0; i < slot_tools.n_mill; i++) {
+            rough_tool_from(&slot_tools.mill[i], best.norm.scale, &rtools[i]);
+            limits.mill_reach[i] =
+                (slot_tools.mill[i].stickout - ROUGH_ASSEMBLY_CLEAR_MM) * best.norm.scale;
+        }
+        for (int i = 0; i < slot_tools.n_drill; i++)
+            limits.drill_reach[i] =
+                (slot_tools.drill[i].stickout - ROUGH_ASSEMBLY_CLEAR_MM) * best.norm.scale;
+    }
+    limits.use = 1;
+    model_target_set_limits(t, &limits);
+    if (have_tools) { /* each operation records its slot's library tool, so that the post uses
+                       * that assembly (a long-reach mill and a short one share a radius) */
+        int mill_no[MODEL_MAX_TOOLS], drill_no[MODEL_MAX_TOOLS];
+        for (int i = 0; i < slot_tools.n_mill; i++)
+            mill_no[i] = slot_tools.mill[i].number;
+        for (int i = 0; i < slot_tools.n_drill; i++)
+            drill_no[i] = slot_tools.drill[i].number;
+        if ((rc = model_target_set_tool_numbers(t, mill_no, slot_tools.n_mill, drill_no,
+                                                slot_tools.n_drill)) < 0)
+            goto done;
+    }
+    rough_report_t rrep;
+    memset(&rrep, 0, sizeof rrep);
     double t_rough = 0;
     if (warm && mc.use_mill) { /* the classical roughing plan the network learns corrections to */
         double t0 = cnc_now();
@@ -449,6 +577,11 @@ int cmd_plan(int argc, char **argv)
         if (rop.max_ops + (mc.use_drill ? mc.max_drill : 0) > MODEL_MAX_STEPS)
             rop.max_ops = MODEL_MAX_STEPS - (mc.use_drill ? mc.max_drill : 0);
         rop.rotations = mc.use_rot;
+        rop.tools = have_tools ? rtools : NULL;
+        rop.fixture = &fixture;
+        rop.report = &rrep;
+        if (!iters) /* --time bounds the whole run: the warm start gets at most half of it */
+            rop.deadline = t_start + 0.5 * seconds;
         machine_op_t *rops = NULL;
         int *slots = NULL, nr = 0;
         const model_config_t *kc = model_config(m);
@@ -463,8 +596,29 @@ int cmd_plan(int argc, char **argv)
         model_zero_mill_outputs(m);
         t_rough = cnc_now() - t0;
         if (!quiet)
-            fprintf(stderr, "cncnet plan: warm start: %d roughing operations (%.1f s)\n", nr,
-                    t_rough);
+            fprintf(stderr, "cncnet plan: warm start: %d roughing operations (%.1f s)%s\n", nr,
+                    t_rough, rrep.timed_out ? ", stopped by the time budget" : "");
+        if (rrep.left_cells > 0) { /* material no tool assembly reaches */
+            double sc = best.norm.scale, lo[3], hi[3];
+            cJSON *lf = cJSON_CreateObject(), *dirs = cJSON_CreateArray();
+            norm_to_mm(&best.norm, rrep.left_lo, lo);
+            norm_to_mm(&best.norm, rrep.left_hi, hi);
+            cJSON_AddNumberToObject(lf, "volume_mm3", rrep.left_volume / (sc * sc * sc));
+            cJSON_AddItemToObject(lf, "box_min_mm", cJSON_CreateDoubleArray(lo, 3));
+            cJSON_AddItemToObject(lf, "box_max_mm", cJSON_CreateDoubleArray(hi, 3));
+            cJSON_AddNumberToObject(lf, "max_depth_mm", rrep.left_depth / sc);
+            for (int k = 0; k < 6; k++)
+                if (rrep.left_dirs & (1 << k))
+                    cJSON_AddItemToArray(dirs, cJSON_CreateString(rough_dir_name(k)));
+            cJSON_AddItemToObject(lf, "directions", dirs);
+            cJSON_AddItemToObject(extra, "left_for_reach", lf);
+            fprintf(stderr, "cncnet plan: %s: %.4g mm^3 of stock left where no tool reaches "
+                            "(from %g,%g,%g to %g,%g,%g mm; left_for_reach in the report)\n",
+                    part_path, rrep.left_volume / (sc * sc * sc), lo[0], lo[1], lo[2], hi[0],
+                    hi[1], hi[2]);
+        }
+        cJSON_AddBoolToObject(extra, "rough_timed_out", rrep.timed_out);
+        cJSON_AddNumberToObject(extra, "rough_skipped_tools", rrep.skipped_tools);
     }
     cnc_tmp_path(p_tmp, sizeof p_tmp, p_curve);
     curve = fopen(p_tmp, "w");
@@ -473,7 +627,10 @@ int cmd_plan(int argc, char **argv)
         goto done;
     }
     prog_t pg = {quiet, isatty(2), 0};
-    double train_secs = seconds - t_rough > 1 ? seconds - t_rough : 1;
+    /* what is left of --time after the warm start, less a reserve for the result mesh, the
+     * metrics and the G-code */
+    double train_secs = t_start + 0.9 * seconds - cnc_now();
+    train_secs = train_secs > 1e-3 ? train_secs : 1e-3;
     trainer_opts_t to = {.iters = iters, .seconds = iters ? 0 : train_secs, .seed = (uint64_t)seed,
                          .eval_every = 1, .stop = &stop_flag, .progress = progress, .ctx = &pg,
                          .curve = curve, .w_start = w_start};
@@ -498,6 +655,10 @@ int cmd_plan(int argc, char **argv)
     }
     if ((rc = cnc_rename_commit(p_tmp, p_curve)) < 0)
         goto done;
+    /* orientations within --angle-tolerance of each other merge, and near 0/±90/180 become
+     * exact, before the plan is written and carved (canon.h) */
+    if ((rc = canon_snap_plan(&best, angle_tol)) < 0)
+        goto done;
     if ((rc = plan_write(p_plan, &best)) < 0)
         goto done;
     /* carve and judge the plan as the file has it: JSON keeps 15 significant digits when they
@@ -517,8 +678,9 @@ int cmd_plan(int argc, char **argv)
     metrics_t mt;
     if ((rc = metrics_eval(&part, &result, &mo, &mt)) < 0)
         goto done;
-    if ((rc = write_report(p_rep, &mt, pr.seconds + t_rough, best.n_ops, pr.iter, pr.best_iou, part_path,
-                           (uint64_t)seed)) < 0)
+    cJSON_AddNumberToObject(extra, "gouges_refused", (double)model_target_gouges_refused(t));
+    if ((rc = write_report(p_rep, &mt, cnc_now() - t_start, best.n_ops, pr.iter, pr.best_iou,
+                           part_path, (uint64_t)seed, extra)) < 0)
         goto done;
     if (!no_post && best.n_ops == 0) { /* nothing to machine: a program would only be a header */
         fprintf(stderr, "cncnet plan: %s: no operation improves on the stock with these tools "
@@ -533,7 +695,7 @@ int cmd_plan(int argc, char **argv)
     if (!no_post) { /* NAME.nc and NAME.tbl through the post-processor, same options */
         char p_nc[4096];
         snprintf(p_nc, sizeof p_nc, "%s/%s.nc", dir, stem);
-        char *pargv[12];
+        char *pargv[14];
         int pc = 0;
         pargv[pc++] = "post";
         pargv[pc++] = p_plan;
@@ -545,6 +707,10 @@ int cmd_plan(int argc, char **argv)
         }
         if (manual_setup)
             pargv[pc++] = "--manual-setup";
+        if (mach_path) {
+            pargv[pc++] = "--machine";
+            pargv[pc++] = (char *)mach_path;
+        }
         pargv[pc++] = "-o";
         pargv[pc++] = p_nc;
         pargv[pc++] = "--quiet";
@@ -560,18 +726,11 @@ int cmd_plan(int argc, char **argv)
     }
     if (stream_to && !no_post && !post_failed) { /* send the program to a controller */
         char p_nc[4096], host[256], port[16];
+        int pnum = 0;
         snprintf(p_nc, sizeof p_nc, "%s/%s.nc", dir, stem);
-        const char *colon = strrchr(stream_to, ':');
-        size_t hl = colon ? (size_t)(colon - stream_to) : 0;
-        if (!colon || hl == 0 || hl >= sizeof host || strlen(colon + 1) >= sizeof port) {
-            rc = cnc_error_set(CNC_EINVAL, "--stream '%s' must be HOST:PORT", stream_to);
+        if ((rc = modbus_parse_hostport(stream_to, host, sizeof host, &pnum)) < 0)
             goto done;
-        }
-        if (stream_to[0] == '[' && hl >= 2 && stream_to[hl - 1] == ']') /* [::1]:1502 */
-            snprintf(host, sizeof host, "%.*s", (int)(hl - 2), stream_to + 1);
-        else
-            snprintf(host, sizeof host, "%.*s", (int)hl, stream_to);
-        snprintf(port, sizeof port, "%s", colon + 1);
+        snprintf(port, sizeof port, "%d", pnum);
         char *sargv[] = {"stream", p_nc, "--host", host, "--port", port, "--start", NULL};
         int src = cmd_stream(7, sargv);
         if (src != 0 && exit_status == 0)
@@ -587,6 +746,7 @@ int cmd_plan(int argc, char **argv)
     if (post_failed && rc == 0)
         exit_status = 1;
 done:
+    cJSON_Delete(extra);
     if (curve)
         fclose(curve);
     model_target_free(t);

@@ -28,7 +28,7 @@ static const char *help =
     "  --post-dir DIRS       where to look for NAME.post (':'-separated; default: $CNCNET_POSTS,\n"
     "                        ./posts, and the posts/ folder next to the cncnet binary's folder)\n"
     "  --machine FILE        machine file (default: default.machine from the post folders, else\n"
-    "                        the built-in A/B trunnion)\n"
+    "                        the built-in A/C trunnion)\n"
     "  --tools FILE          tool library (default: default.tools from the post folders)\n"
     "  --output-units U      mm (G21, default) or in (G20; lengths and feeds in inches)\n"
     "  --tbl FILE            the tool table (default: PROGRAM with the extension .tbl)\n"
@@ -36,8 +36,10 @@ static const char *help =
     "                        12's rs274 reads tool tables in inches whatever the program says)\n"
     "  --keep-order          keep the plan's operation order (default: group by rotation, then\n"
     "                        by tool, which needs fewer index moves and tool changes)\n"
-    "  --manual-setup        turn operations the machine cannot index to (or any tilted one on a\n"
-    "                        3-axis dialect) into an M0 stop with a (CNCNET SETUP A=.. B=..) line\n"
+    "  --manual-setup        turn operations the machine cannot index to in either set-up (or\n"
+    "                        any tilted one on a 3-axis dialect) into an M0 stop with a\n"
+    "                        (CNCNET SETUP A=.. B=..) line. Operations reachable only with the\n"
+    "                        part turned 180 deg by hand go to set-up 2 (M0, G55) without it\n"
     "  --tool-tolerance MM   how far an operation's radius may be from a library tool's\n"
     "                        (default 0.05)\n"
     "  --work-zero X,Y,Z     the work zero (G54) relative to the stock's top centre, mm\n"
@@ -51,6 +53,9 @@ static const char *help =
     "  --arc-tolerance MM    fit G2/G3 arcs (XY plane, I J centre) to runs of path points that\n"
     "                        stay within MM of the original segments (default 0: lines only;\n"
     "                        0.01 is a good value). Only for posts with `arcs 1`\n"
+    "  --angle-tolerance DEG orientations within DEG of each other merge, and within DEG of\n"
+    "                        0/90/180 become exact, before grouping (default 0.5)\n"
+    "  --setup-sheet FILE    the set-up sheet (default: PROGRAM with the extension .setup.md)\n"
     "  --motion FILE         also write the motion as LinuxCNC's rs274 would print it (tests)\n"
     "  --quiet               print nothing on success\n\n"
     "exit status: 0 written, 2 bad plan, tool, machine, post file or option (no file written),\n"
@@ -112,7 +117,7 @@ int cmd_post(int argc, char **argv)
 {
     const char *plan_path = NULL, *out = NULL, *post_name = "linuxcnc", *mach_path = NULL,
                *tools_path = NULL, *tbl = NULL, *motion = NULL, *dir_opt = NULL,
-               *strategy = NULL;
+               *strategy = NULL, *sheet = NULL;
     int inch = 0, quiet = 0, tbl_inch = -1;
     canon_opts_t opt;
     canon_opts_default(&opt);
@@ -144,6 +149,16 @@ int cmd_post(int argc, char **argv)
         } else if (!strcmp(a, "--tbl")) {
             VAL();
             tbl = v;
+        } else if (!strcmp(a, "--setup-sheet")) {
+            VAL();
+            sheet = v;
+        } else if (!strcmp(a, "--angle-tolerance")) {
+            VAL();
+            int rc = cnc_parse_double(v, "--angle-tolerance", &opt.angle_tol_deg);
+            if (rc < 0)
+                return cli_fail("post", rc);
+            if (!(opt.angle_tol_deg >= 0 && opt.angle_tol_deg <= 45))
+                return cli_usage("post", "--angle-tolerance must be in 0..45 degrees, not '%s'", v);
         } else if (!strcmp(a, "--motion")) {
             VAL();
             motion = v;
@@ -200,17 +215,22 @@ int cmd_post(int argc, char **argv)
         return cli_usage("post", "missing PLAN");
     if (!out)
         return cli_usage("post", "missing -o PROGRAM");
-    char tbl_buf[4096];
-    if (!tbl) {
-        /* PROGRAM with its extension replaced by .tbl */
-        snprintf(tbl_buf, sizeof tbl_buf, "%s", out);
-        char *slash = strrchr(tbl_buf, '/'), *dot = strrchr(tbl_buf, '.');
+    char tbl_buf[4096], sheet_buf[4096];
+    if (!tbl || !sheet) {
+        /* PROGRAM with its extension replaced by .tbl / .setup.md */
+        char stem[4096];
+        snprintf(stem, sizeof stem, "%s", out);
+        char *slash = strrchr(stem, '/'), *dot = strrchr(stem, '.');
         if (dot && (!slash || dot > slash))
             *dot = 0;
-        if (strlen(tbl_buf) + 5 > sizeof tbl_buf)
+        if (strlen(stem) + 10 > sizeof stem)
             return cli_usage("post", "output path too long");
-        strcat(tbl_buf, ".tbl");
-        tbl = tbl_buf;
+        snprintf(tbl_buf, sizeof tbl_buf, "%s.tbl", stem);
+        snprintf(sheet_buf, sizeof sheet_buf, "%s.setup.md", stem);
+        if (!tbl)
+            tbl = tbl_buf;
+        if (!sheet)
+            sheet = sheet_buf;
     }
     char dirs[8192], path_buf[4096], tools_buf[4096];
     cli_post_dirs(dirs, sizeof dirs, dir_opt);
@@ -268,6 +288,8 @@ int cmd_post(int argc, char **argv)
     }
     if (rc == 0)
         rc = tools_save_tbl(tbl, prog.tools, prog.n_tools, tbl_inch < 0 ? inch : tbl_inch);
+    if (rc == 0)
+        rc = post_write_setup_sheet(&prog, &plan, &mach, &d, sheet);
     if (rc == 0 && motion) {
         cnc_afile_t af;
         rc = cnc_afile_open(&af, motion, "w");
@@ -280,12 +302,16 @@ int cmd_post(int argc, char **argv)
         size_t lines = 0;
         for (size_t i = 0; i < buf.n; i++)
             lines += buf.data[i] == '\n';
-        printf("wrote %s (%s, %zu lines) and %s (%d tools)\n", out, d.name, lines, tbl,
-               prog.n_tools);
+        printf("wrote %s (%s, %zu lines), %s (%d tools) and %s\n", out, d.name, lines, tbl,
+               prog.n_tools, sheet);
         printf("operations %d; index moves %d (plan order %d); tool changes %d (plan order %d)",
                prog.n_ops, prog.index_out, prog.index_plan, prog.tc_out, prog.tc_plan);
+        if (prog.n_setups == 2)
+            printf("; set-ups 2 (the part turned 180 deg about %c)", prog.flip_axis ? 'Y' : 'X');
         if (prog.n_setup_stops)
-            printf("; manual set-up stops %d", prog.n_setup_stops);
+            printf("; set-up stops %d", prog.n_setup_stops);
+        if (prog.n_snapped)
+            printf("; orientations snapped %d", prog.n_snapped);
         if (prog.n_arcs)
             printf("; arcs %d", prog.n_arcs);
         printf("; estimated cycle time %.2f min\n", prog.cycle_s / 60);

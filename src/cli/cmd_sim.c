@@ -20,8 +20,9 @@
 static const char *help =
     "usage: cncnet sim PROGRAM [--plan PLAN | --stock X,Y,Z] [--target PART] [--machine FILE]\n"
     "                  [--tools FILE] [-o MACHINED] [--json] [options]\n\n"
-    "Machines a G-code program virtually on a 3+2 machine (A/B table: the cut is simulated in\n"
-    "every table orientation) and reports what it cut, what it hit and how long it took. See\n"
+    "Machines a G-code program virtually on a 3+2 machine (an A/C, A/B or B/C table with the\n"
+    "stock in a vise; the cut is simulated in every table orientation and set-up) and reports\n"
+    "what it cut, what it hit (holder, shank, vise, table, limits) and how long it took. See\n"
     "docs/sim.md.\n\n"
     "options:\n"
     "  --plan FILE        take the stock (and its placement) from a plan, and compare the result\n"
@@ -33,7 +34,10 @@ static const char *help =
     "                     gouges, over-cut, material left, IoU/F1/CD/NC\n"
     "  --units U          the target's units: mm (default), cm, m or in\n"
     "  --machine FILE     machine file (kinematics, limits, rapid rates, tool-change and index\n"
-    "                     times; default: the built-in A/B trunnion = posts/default.machine)\n"
+    "                     times, workholding; default: the built-in machine =\n"
+    "                     posts/default.machine)\n"
+    "  --fixture KIND     the workholding, overriding the machine file's: vise (default),\n"
+    "                     plate or none (the stock floats: no fixture checks)\n"
     "  --tools FILE       tool library (default: the tool list in the program's comments, as\n"
     "                     our post writes it: (T5 mill D6.000 L55.000 ...))\n"
     "  -o, --output FILE  write the machined part as a mesh (.stl .obj .off .ply; atomic)\n"
@@ -51,8 +55,8 @@ static const char *help =
     "                     nc_vs_target, max_overcut_mm, max_material_left_mm, gouge_mm3,\n"
     "                     removed_mm3, cycle_time_s, tools, findings, ...)\n"
     "  --quiet            print nothing but errors\n\n"
-    "exit status: 0 no error-level finding, 1 error-level findings (crash, gouge, limit, ...),\n"
-    "2 unreadable program or bad option, 3 I/O failure.\n";
+    "exit status: 0 no error-level finding, 1 error-level findings (crashes and collisions,\n"
+    "gouges, limits, ...), 2 unreadable program or bad option, 3 I/O failure.\n";
 
 static int parse_vec3(const char *s, const char *what, double v[3])
 {
@@ -89,6 +93,7 @@ int cmd_sim(int argc, char **argv)
     const char *prog_path = NULL, *plan_path = NULL, *stock_s = NULL, *origin_s = NULL;
     const char *target_path = NULL, *units_s = NULL, *machine_path = NULL, *tools_path = NULL;
     const char *out_path = NULL, *motion_path = NULL, *allow = NULL, *gouge_s = NULL;
+    const char *fixture_s = NULL;
     int json = 0, quiet = 0;
     long res = 256, maxf = 20;
     for (int i = 1; i < argc; i++) {
@@ -109,6 +114,7 @@ int cmd_sim(int argc, char **argv)
         else if (strcmp(a, "--units") == 0) VAL(units_s);
         else if (strcmp(a, "--machine") == 0) VAL(machine_path);
         else if (strcmp(a, "--tools") == 0) VAL(tools_path);
+        else if (strcmp(a, "--fixture") == 0) VAL(fixture_s);
         else if (strcmp(a, "-o") == 0 || strcmp(a, "--output") == 0) VAL(out_path);
         else if (strcmp(a, "--motion") == 0) VAL(motion_path);
         else if (strcmp(a, "--allow") == 0) VAL(allow);
@@ -165,6 +171,16 @@ int cmd_sim(int argc, char **argv)
         return cli_usage(cmd, "%s", cnc_last_error());
     if (machine_path && (rc = machfile_read(machine_path, &so.mach)) < 0)
         return cli_fail(cmd, rc);
+    if (fixture_s) {
+        if (strcmp(fixture_s, "vise") == 0)
+            so.mach.fix.kind = MF_FIX_VISE;
+        else if (strcmp(fixture_s, "plate") == 0)
+            so.mach.fix.kind = MF_FIX_PLATE;
+        else if (strcmp(fixture_s, "none") == 0)
+            so.mach.fix.kind = MF_FIX_NONE;
+        else
+            return cli_usage(cmd, "--fixture must be vise, plate or none, got '%s'", fixture_s);
+    }
     if (tools_path) {
         if ((rc = tools_read(tools_path, &lib)) < 0)
             return cli_fail(cmd, rc);

@@ -6,6 +6,12 @@
 #include <stdio.h>
 #include <string.h>
 
+/* The version, in this one place. A build may override it (make CFLAGS+=-DCNCNET_VERSION=...,
+ * e.g. from `git describe`). */
+#ifndef CNCNET_VERSION
+#define CNCNET_VERSION "0.11.0"
+#endif
+
 typedef struct {
     const char *name;
     int (*fn)(int argc, char **argv);
@@ -61,11 +67,12 @@ const char *cli_value(const char *cmd, int argc, char **argv, int *i)
 static void usage(FILE *f)
 {
     fprintf(f, "usage: cncnet COMMAND [ARGS...]\n\n"
-               "Learns the CNC operations (milling, drilling, A/B rotations) that carve a part out\n"
+               "Learns the CNC operations (milling, drilling, workpiece rotations) that carve a part out\n"
                "of its bounding-box stock (CNC-Net).\n\ncommands:\n");
     for (size_t i = 0; i < N_COMMANDS; i++)
         fprintf(f, "  %-10s %s\n", commands[i].name, commands[i].summary);
-    fprintf(f, "\n'cncnet COMMAND --help' describes each command.\n"
+    fprintf(f, "\n'cncnet COMMAND --help' describes each command; 'cncnet --version' prints the\n"
+               "version.\n"
                "exit status: 0 success, 1 a finding, 2 bad input or usage, 3 runtime failure,\n"
                "130 interrupted.\n");
 }
@@ -78,6 +85,10 @@ int main(int argc, char **argv)
     }
     if (cli_is_help(argv[1]) || strcmp(argv[1], "help") == 0) {
         usage(stdout);
+        return 0;
+    }
+    if (strcmp(argv[1], "--version") == 0 || strcmp(argv[1], "version") == 0) {
+        printf("cncnet %s\n", CNCNET_VERSION);
         return 0;
     }
     for (size_t i = 0; i < N_COMMANDS; i++)

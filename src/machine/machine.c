@@ -109,14 +109,40 @@ double machine_eval_point(const double half[3], const machine_op_t *ops, int n_o
 /* ---- banded evaluation: an operation's reach ------------------------------------------------ */
 
 /* A 2D bucket grid over an operation's path in the machine xy plane: each bucket lists the
- * segments that pass within `reach` of it, so a point looks only at nearby segments. */
+ * segments that pass within `reach` of it, so a point looks only at nearby segments.
+ *
+ * Robustness (issue 11): the trainer hands this code raw network outputs, and a plan file may
+ * hold anything plan_read lets through, so no number here is trusted to fit an int. Every
+ * double is clamped BEFORE it is converted (a cast of NaN or of a value outside int's range is
+ * undefined behaviour; on x86 it gives INT_MIN, which once indexed an array from a path point at
+ * 1e10 mm). Two fallbacks keep the index small and correct whatever the input:
+ *  - `none`: an operation with a NaN or infinite parameter (or no path) cuts nothing;
+ *  - `all`:  one bucket holding every segment, when the bucket geometry is not finite (a radius
+ *            so large that r² overflows) or the index would exceed MACHINE_REACH_MAX_ENTRIES
+ *            (a long zig-zag path): slower, but exact and bounded in memory. */
 struct machine_reach {
     double tau, reach2, r2;
     double lo[2], cell;
     int nx, ny;
+    int none, all;
     int *start; /* (nx*ny + 1) CSR offsets */
     int *segs;  /* segment indices */
 };
+
+#define MACHINE_REACH_MAX_BUCKETS 256       /* per axis; the grid is built with at most 130 */
+#define MACHINE_REACH_MAX_ENTRIES (1 << 24) /* 64 MiB of segment indices per operation */
+
+/* x clamped to [lo, hi] and then converted; NaN gives nan_to. */
+static inline int clamp_int(double x, int lo, int hi, int nan_to)
+{
+    if (isnan(x))
+        return nan_to;
+    if (x <= lo)
+        return lo;
+    if (x >= hi)
+        return hi;
+    return (int)x;
+}
 
 void machine_reach_free(machine_reach_t *ix)
 {
@@ -127,12 +153,57 @@ void machine_reach_free(machine_reach_t *ix)
     free(ix);
 }
 
+static int op_is_finite(const machine_op_t *op)
+{
+    if (!op->path || op->n_path < 1 || !isfinite(op->radius) || !isfinite(op->depth) ||
+        !isfinite(op->theta[0]) || !isfinite(op->theta[1]))
+        return 0;
+    for (int k = 0; k < 9; k++)
+        if (!isfinite(op->R[k]))
+            return 0;
+    for (long k = 0; k < 2L * op->n_path; k++)
+        if (!isfinite(op->path[k]))
+            return 0;
+    return 1;
+}
+
+/* The `all` fallback: one bucket listing every segment. */
+static machine_reach_t *reach_all(machine_reach_t *ix, int ns)
+{
+    free(ix->start);
+    free(ix->segs);
+    ix->all = 1;
+    ix->nx = ix->ny = 1;
+    ix->lo[0] = ix->lo[1] = -INFINITY;
+    ix->cell = INFINITY;
+    ix->start = cnc_calloc(2, sizeof *ix->start);
+    ix->segs = cnc_calloc((size_t)ns, sizeof *ix->segs);
+    if (!ix->start || !ix->segs) {
+        machine_reach_free(ix);
+        return NULL;
+    }
+    ix->start[1] = ns;
+    for (int s = 0; s < ns; s++)
+        ix->segs[s] = s;
+    return ix;
+}
+
 machine_reach_t *machine_reach_new(const machine_op_t *op, double tau)
 {
     machine_reach_t *ix = cnc_calloc(1, sizeof *ix);
     if (!ix)
         return NULL;
     ix->tau = tau;
+    if (!op_is_finite(op) || !(tau > 0)) {
+        ix->none = 1; /* cuts nothing: machine_op_eval_band always answers "O >= tau" */
+        ix->nx = ix->ny = 1;
+        ix->start = cnc_calloc(2, sizeof *ix->start);
+        if (!ix->start) {
+            machine_reach_free(ix);
+            return NULL;
+        }
+        return ix;
+    }
     ix->r2 = op->radius * op->radius;
     double reach = sqrt(ix->r2 + tau); /* beyond it d² − r² ≥ tau */
     ix->reach2 = reach * reach;
@@ -149,8 +220,13 @@ machine_reach_t *machine_reach_new(const machine_op_t *op, double tau)
     }
     double ext = fmax(hi[0] - lo[0], hi[1] - lo[1]);
     ix->cell = fmax(reach, ext / 128.0);
-    ix->nx = (int)ceil((hi[0] - lo[0]) / ix->cell) + 1;
-    ix->ny = (int)ceil((hi[1] - lo[1]) / ix->cell) + 1;
+    double fnx = ceil((hi[0] - lo[0]) / ix->cell) + 1, fny = ceil((hi[1] - lo[1]) / ix->cell) + 1;
+    if (!isfinite(ext) || !isfinite(ix->cell) || !(ix->cell > 0) || !isfinite(lo[0]) ||
+        !isfinite(lo[1]) || !(fnx <= MACHINE_REACH_MAX_BUCKETS) ||
+        !(fny <= MACHINE_REACH_MAX_BUCKETS))
+        return reach_all(ix, ns);
+    ix->nx = clamp_int(fnx, 1, MACHINE_REACH_MAX_BUCKETS, 1);
+    ix->ny = clamp_int(fny, 1, MACHINE_REACH_MAX_BUCKETS, 1);
     ix->lo[0] = lo[0];
     ix->lo[1] = lo[1];
     size_t nb = (size_t)ix->nx * ix->ny;
@@ -160,6 +236,7 @@ machine_reach_t *machine_reach_new(const machine_op_t *op, double tau)
         return NULL;
     }
     /* two passes: count, then fill */
+    size_t total = 0;
     for (int pass = 0; pass < 2; pass++) {
         int *fill = NULL;
         if (pass == 1) {
@@ -175,14 +252,12 @@ machine_reach_t *machine_reach_new(const machine_op_t *op, double tau)
         }
         for (int s = 0; s < ns; s++) {
             const double *a = op->path + 2 * s, *b = op->path + 2 * (op->n_path > 1 ? s + 1 : s);
-            int x0 = (int)floor((fmin(a[0], b[0]) - reach - lo[0]) / ix->cell);
-            int x1 = (int)floor((fmax(a[0], b[0]) + reach - lo[0]) / ix->cell);
-            int y0 = (int)floor((fmin(a[1], b[1]) - reach - lo[1]) / ix->cell);
-            int y1 = (int)floor((fmax(a[1], b[1]) + reach - lo[1]) / ix->cell);
-            x0 = x0 < 0 ? 0 : x0;
-            y0 = y0 < 0 ? 0 : y0;
-            x1 = x1 >= ix->nx ? ix->nx - 1 : x1;
-            y1 = y1 >= ix->ny ? ix->ny - 1 : y1;
+            int x0 = clamp_int(floor((fmin(a[0], b[0]) - reach - lo[0]) / ix->cell), 0, ix->nx - 1, 0);
+            int x1 = clamp_int(floor((fmax(a[0], b[0]) + reach - lo[0]) / ix->cell), 0, ix->nx - 1,
+                               ix->nx - 1);
+            int y0 = clamp_int(floor((fmin(a[1], b[1]) - reach - lo[1]) / ix->cell), 0, ix->ny - 1, 0);
+            int y1 = clamp_int(floor((fmax(a[1], b[1]) + reach - lo[1]) / ix->cell), 0, ix->ny - 1,
+                               ix->ny - 1);
             for (int x = x0; x <= x1; x++)
                 for (int y = y0; y <= y1; y++) {
                     /* skip buckets farther than reach from the segment (test on the bucket
@@ -192,11 +267,15 @@ machine_reach_t *machine_reach_new(const machine_op_t *op, double tau)
                     if (seg_dist2(cx, cy, a, b, &u) > lim * lim)
                         continue;
                     size_t bi = (size_t)x * ix->ny + y;
-                    if (pass == 0)
+                    if (pass == 0) {
                         ix->start[bi + 1]++;
-                    else
+                        total++;
+                    } else {
                         ix->segs[ix->start[bi] + fill[bi]++] = s;
+                    }
                 }
+            if (pass == 0 && total > MACHINE_REACH_MAX_ENTRIES)
+                return reach_all(ix, ns); /* before any count can overflow an int */
         }
         free(fill);
     }
@@ -206,16 +285,21 @@ machine_reach_t *machine_reach_new(const machine_op_t *op, double tau)
 int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, const double p[3],
                          double *value, machine_hit_t *hit)
 {
+    if (ix->none)
+        return 0;
     double q[3];
     rotate(op->R, p, q);
     double dep = op->depth - q[2];
-    if (dep >= ix->tau)
-        return 0; /* below the tool tip by more than the band */
-    int bx = (int)floor((q[0] - ix->lo[0]) / ix->cell);
-    int by = (int)floor((q[1] - ix->lo[1]) / ix->cell);
-    if (bx < 0 || by < 0 || bx >= ix->nx || by >= ix->ny)
-        return 0;
-    size_t bi = (size_t)bx * ix->ny + by;
+    if (!(dep < ix->tau))
+        return 0; /* below the tool tip by more than the band (or not a number) */
+    size_t bi = 0;
+    if (!ix->all) {
+        /* the bucket in double first: a far point must not be cast to int */
+        double fx = floor((q[0] - ix->lo[0]) / ix->cell), fy = floor((q[1] - ix->lo[1]) / ix->cell);
+        if (!(fx >= 0 && fy >= 0 && fx < ix->nx && fy < ix->ny))
+            return 0;
+        bi = (size_t)fx * ix->ny + (size_t)fy;
+    }
     double best = ix->reach2, u, bu = 0;
     int bs = -1;
     for (int s = ix->start[bi]; s < ix->start[bi + 1]; s++) {
@@ -245,6 +329,13 @@ int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, cons
 void machine_reach_bounds(const machine_op_t *op, const machine_reach_t *ix, const double lo[3],
                           const double hi[3], double blo[3], double bhi[3])
 {
+    if (ix->none) { /* an empty box: lo > hi on every axis */
+        for (int a = 0; a < 3; a++) {
+            blo[a] = hi[a];
+            bhi[a] = lo[a];
+        }
+        return;
+    }
     /* the machine-frame box (path xy box ± reach) × [c_z − tau, top of the box], whose corners
      * are turned back to the part frame with Rᵀ */
     double mlo[3] = {ix->lo[0], ix->lo[1], op->depth - ix->tau};
@@ -253,6 +344,14 @@ void machine_reach_bounds(const machine_op_t *op, const machine_reach_t *ix, con
         double p[3] = {c & 1 ? hi[0] : lo[0], c & 2 ? hi[1] : lo[1], c & 4 ? hi[2] : lo[2]};
         mhi[2] = fmax(mhi[2], op->R[6] * p[0] + op->R[7] * p[1] + op->R[8] * p[2]);
     }
+    /* an unbounded machine box (the `all` index, a huge radius) would give 0 · ∞ = NaN below,
+     * which fmin/fmax would silently drop: the whole box is the only safe answer */
+    for (int a = 0; a < 3; a++)
+        if (!isfinite(mlo[a]) || !isfinite(mhi[a])) {
+            memcpy(blo, lo, 3 * sizeof *lo);
+            memcpy(bhi, hi, 3 * sizeof *hi);
+            return;
+        }
     for (int a = 0; a < 3; a++) {
         double l = INFINITY, h = -INFINITY;
         for (int c = 0; c < 8; c++) {
@@ -282,11 +381,13 @@ static int carve_op_banded(const machine_op_t *op, const grid_t *g, double tau, 
     const int ny = g->n[1], nz = g->n[2];
     double blo[3], bhi[3];
     machine_reach_bounds(op, ix, g->lo, g->hi, blo, bhi);
+    /* cell ranges, clamped to the grid in double before the cast (a box far outside the grid
+     * gives an empty range; a NaN bound, the whole axis) */
     int ilo[3], ihi[3];
     for (int a = 0; a < 3; a++) {
         double h = (g->hi[a] - g->lo[a]) / g->n[a];
-        ilo[a] = (int)fmax(0, floor((blo[a] - g->lo[a]) / h - 1));
-        ihi[a] = (int)fmin(g->n[a] - 1, ceil((bhi[a] - g->lo[a]) / h + 1));
+        ilo[a] = clamp_int(floor((blo[a] - g->lo[a]) / h - 1), 0, g->n[a], 0);
+        ihi[a] = clamp_int(ceil((bhi[a] - g->lo[a]) / h + 1), -1, g->n[a] - 1, g->n[a] - 1);
     }
 #pragma omp parallel for schedule(dynamic, 1)
     for (int i = ilo[0]; i <= ihi[0]; i++) {
@@ -313,6 +414,11 @@ int machine_carve_grid(const double half[3], const machine_op_t *ops, int n_ops,
                        double tau, float *field)
 {
     CNC_CHECK(tau > 0, CNC_EINVAL, "carving band must be positive");
+    CNC_CHECK(g && field && n_ops >= 0 && (ops || n_ops == 0), CNC_EINVAL,
+              "machine_carve_grid: no grid, field or operations");
+    for (int a = 0; a < 3; a++)
+        CNC_CHECK(isfinite(half[a]) && half[a] >= 0, CNC_EINVAL,
+                  "machine_carve_grid: stock half-extent %g is not a finite size", half[a]);
     const int ny = g->n[1], nz = g->n[2];
 #pragma omp parallel for schedule(static)
     for (int i = 0; i < g->n[0]; i++) {

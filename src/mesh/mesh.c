@@ -14,6 +14,7 @@
 
 #include <ctype.h>
 #include <errno.h>
+#include <float.h>
 #include <limits.h>
 #include <math.h>
 #include <stdint.h>
@@ -897,11 +898,20 @@ int mesh_write(const char *path, const mesh_t *m, int ascii)
                   strcmp(ext, "ply") == 0,
               CNC_EINVAL, "%s: unknown mesh extension '.%s' (expected .stl, .obj, .off or .ply)",
               path, ext);
+    /* Refuse what no reader could use rather than write it (issue 11): an empty mesh (a plan
+     * that cuts the whole stock away), and vertices that are not finite -- or that OpenMesh's
+     * single-precision writers would turn into infinities (|x| > FLT_MAX, e.g. a centre at
+     * 1e308 mm): the file would be valid but its part unreadable (mesh_read refuses it). */
+    CNC_CHECK(m->nt > 0 && m->nv > 0, CNC_EINVAL, "refusing to write %s: the mesh has no triangles",
+              path);
     for (size_t i = 0; i < (size_t)m->nt * 3; i++)
         CNC_CHECK(m->t[i] >= 0 && m->t[i] < m->nv, CNC_EINVAL,
-                  "%s: triangle %zu refers to vertex %d of %d", path, i / 3, m->t[i], m->nv);
+                  "refusing to write %s: triangle %zu refers to vertex %d of %d", path, i / 3,
+                  m->t[i], m->nv);
     for (size_t i = 0; i < (size_t)m->nv * 3; i++)
-        CNC_CHECK(isfinite(m->v[i]), CNC_EINVAL, "%s: vertex %zu is not finite", path, i / 3);
+        CNC_CHECK(isfinite(m->v[i]) && fabs(m->v[i]) <= FLT_MAX, CNC_EINVAL,
+                  "refusing to write %s: vertex %zu is not finite (%g%s)", path, i / 3, m->v[i],
+                  isfinite(m->v[i]) ? " overflows the file's 32-bit floats" : "");
 
     /* OpenMesh picks its writer by extension, so the temporary keeps one: x.stl.tmp.PID.stl */
     char tmp[4200];
@@ -918,4 +928,68 @@ int mesh_write(const char *path, const mesh_t *m, int ascii)
         return rc;
     }
     return cnc_rename_commit(tmp, path);
+}
+
+/* ---- checks for the planner: is the part solid, are its units plausible? ------------------ */
+int mesh_check_solid(const mesh_t *m, char *why, size_t n)
+{
+    if (why && n)
+        why[0] = 0;
+    if (!m || m->nt == 0) {
+        if (why && n)
+            snprintf(why, n, "the mesh has no triangles");
+        return 0;
+    }
+    mesh_stats_t s;
+    CNC_TRY(mesh_compute_stats(m, &s));
+    if (s.n_boundary_edges > 0) {
+        if (why && n)
+            snprintf(why, n,
+                     "the mesh is not closed (%d boundary edge%s, %d non-manifold): it has no "
+                     "inside, so nothing of it can be machined or measured (IoU 0); close its holes",
+                     s.n_boundary_edges, s.n_boundary_edges == 1 ? "" : "s",
+                     s.n_nonmanifold_edges);
+        return 0;
+    }
+    if (why && n && (s.n_nonmanifold_edges > 0 || s.n_inconsistent_edges > 0))
+        snprintf(why, n, "closed, but with %d non-manifold and %d inconsistently oriented edges",
+                 s.n_nonmanifold_edges, s.n_inconsistent_edges);
+    return 1;
+}
+
+const char *mesh_units_hint(const double size_mm[3])
+{
+    static _Thread_local char buf[256];
+    double big = 0;
+    for (int a = 0; a < 3; a++)
+        if (isfinite(size_mm[a]) && size_mm[a] > big)
+            big = size_mm[a];
+    if (big >= MESH_UNITS_MIN_MM && big <= MESH_UNITS_MAX_MM)
+        return NULL;
+    if (big < MESH_UNITS_MIN_MM) {
+        /* the file's numbers were read as mm: name the larger units that bring the part into
+         * the plausible range (0.1 "mm" -> 100 mm in m, 2.54 mm in inches) */
+        static const struct {
+            const char *name;
+            double mm;
+        } u[] = {{"cm", 10}, {"m", 1000}, {"in", 25.4}};
+        char list[96] = "";
+        int k = 0;
+        for (int i = 0; i < 3; i++)
+            if (big * u[i].mm >= MESH_UNITS_MIN_MM && big * u[i].mm <= MESH_UNITS_MAX_MM) {
+                size_t l = strlen(list);
+                snprintf(list + l, sizeof list - l, "%s--units %s", k ? " or " : "", u[i].name);
+                k++;
+            }
+        if (k)
+            snprintf(buf, sizeof buf, "the part is %.3g mm across: did you mean %s?", big, list);
+        else
+            snprintf(buf, sizeof buf, "the part is %.3g mm across: are the file's units right?",
+                     big);
+    } else {
+        snprintf(buf, sizeof buf,
+                 "the part is %.3g mm across: did you mean --units mm (the default), or is the "
+                 "file in a smaller unit than mm?", big);
+    }
+    return buf;
 }

@@ -7,7 +7,14 @@
  * ignores the protocol id, blocks on one socket and flushes pipelined frames after an unknown FC
  * (../shared/reference/modbus-notes.md §1 and §4). Function codes other than 03/04/06/16/23 never
  * reach modbus_reply, which also keeps us clear of its FC 07/11 over-read (libmodbus #837).
+ *
+ * The parse (COMMIT) and the simulation (START) take time proportional to the program, and a
+ * poll loop that waits for them answers nobody, not even a STOP. They run in a worker thread
+ * (job_t): it owns a copy of everything it reads and writes nothing the loop reads but its own
+ * job_t, which the loop takes over once `done` is set; a self-pipe wakes the loop at that moment.
  */
+/* setpriority (XSI) for the worker's nice value */
+#define _XOPEN_SOURCE 700
 #include "controller.h"
 #include "cnc_error.h"
 #include "cnc_util.h"
@@ -20,14 +27,42 @@
 #include <netinet/in.h>
 #include <netinet/tcp.h>
 #include <poll.h>
+#include <pthread.h>
+#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #define ADU_MAX 260     /* MODBUS_TCP_MAX_ADU_LENGTH: 7-byte MBAP + 253-byte PDU */
-#define MAP_HOLDING 336 /* holding registers 0..335 (the blocks inside are checked by us) */
+#define MAP_HOLDING (RM_TXT_ADDR + RM_TXT_N) /* holding registers 0..403 (blocks checked by us) */
+
+/* One background job: COMMIT's parse (RM_J_PARSE) or START's simulation (RM_J_SIMULATE, which
+ * parses first when the program has no parse yet, after a STOP during COMMIT's). The worker
+ * reads only what is in here and writes only here; `done` hands the whole struct back. */
+typedef struct {
+    pthread_t th;
+    atomic_int done;   /* the worker has finished: the fields below are the loop's again */
+    atomic_int cancel; /* the result is void: skip what has not begun (the parse and the
+                          simulation themselves cannot be interrupted) */
+    int kind;          /* RM_J_* */
+    int do_parse, do_sim;
+    int voided;        /* loop only: STOP or the time limit threw the result away */
+    double t0;
+    char *text;        /* the job's own copy of the program: a BEGIN may realloc c->prog */
+    size_t n;
+    sim_opts_t so;
+    long max_moves;
+    gc_prog_t gp;
+    sim_result_t sr;
+    int have_gp, have_sr;
+    int fail;          /* 0, or RM_E_PARSE, RM_E_RUN, RM_E_BOUND */
+    uint32_t line;     /* with RM_E_PARSE: the line that does not parse */
+    char err[512];
+    int wake;          /* write end of the controller's self-pipe */
+} job_t;
 
 typedef struct {
     int fd, id;
@@ -64,6 +99,8 @@ struct controller {
     sim_result_t sr;
     int have_gp, have_sr;
     char err[512]; /* why STATE is ERROR (parse error or finding), for controller_error_text */
+    job_t *job;    /* the job running (or finishing after it was voided), NULL when none */
+    int wake[2];   /* self-pipe: the worker writes a byte when it is done */
 };
 
 void controller_opts_default(controller_opts_t *o)
@@ -80,35 +117,13 @@ void controller_opts_default(controller_opts_t *o)
     o->rapid_mm_min = 5000;
     o->rotary_deg_min = 3600;
     o->tick_ms = 20;
+    o->job_limit_ms = 30000;
+    o->max_moves = 2000000;
 }
 
 const char *controller_runner_name(void)
 {
     return "the dry-run simulator";
-}
-
-/* Split "host:port", "[v6]:port" or "v6:port" (the last colon separates the port). */
-static int split_hostport(const char *s, char *host, size_t nh, char *port, size_t np)
-{
-    const char *colon;
-    if (s[0] == '[') {
-        const char *rb = strchr(s, ']');
-        CNC_CHECK(rb && rb[1] == ':', CNC_EINVAL, "listen address '%s': expected [ADDR]:PORT", s);
-        CNC_CHECK((size_t)(rb - s - 1) < nh, CNC_EINVAL, "listen address '%s' too long", s);
-        memcpy(host, s + 1, (size_t)(rb - s - 1));
-        host[rb - s - 1] = 0;
-        colon = rb + 1;
-    } else {
-        colon = strrchr(s, ':');
-        CNC_CHECK(colon && colon != s, CNC_EINVAL, "listen address '%s': expected HOST:PORT", s);
-        CNC_CHECK((size_t)(colon - s) < nh, CNC_EINVAL, "listen address '%s' too long", s);
-        memcpy(host, s, (size_t)(colon - s));
-        host[colon - s] = 0;
-    }
-    long p;
-    CNC_TRY(cnc_parse_int(colon + 1, "listen port", 0, 65535, &p));
-    snprintf(port, np, "%ld", p);
-    return 0;
 }
 
 static int set_nonblock(int fd)
@@ -154,6 +169,7 @@ int controller_open(const controller_opts_t *o, controller_t **out)
               "timeouts must be positive");
     CNC_CHECK(o->speed > 0 && isfinite(o->speed), CNC_EINVAL, "speed factor %g", o->speed);
     CNC_CHECK(o->unit_id >= 1 && o->unit_id <= 247, CNC_EINVAL, "unit id %d (1..247)", o->unit_id);
+    CNC_CHECK(o->job_limit_ms >= 0 && o->max_moves >= 1, CNC_EINVAL, "bad job limits");
     controller_t *c = cnc_calloc(1, sizeof *c);
     if (!c)
         return CNC_ENOMEM;
@@ -165,10 +181,12 @@ int controller_open(const controller_opts_t *o, controller_t **out)
         sim_opts_default(&c->so);
         c->so.stock_mm[0] = c->so.stock_mm[1] = c->so.stock_mm[2] = 1e-3;
         c->so.res = 8;
+        c->so.mach.fix.kind = MF_FIX_NONE; /* nothing held: no vise to crash into */
     }
     c->o.sim = NULL; /* copied */
     c->lfd = -1;
     c->rfd = -1;
+    c->wake[0] = c->wake[1] = -1;
     c->owner = -1;
     c->next_id = 1;
     c->conns = cnc_calloc((size_t)o->max_conn, sizeof *c->conns);
@@ -177,13 +195,25 @@ int controller_open(const controller_opts_t *o, controller_t **out)
         controller_close(c);
         return cnc_error_set(CNC_ENOMEM, "out of memory for the register map");
     }
+    if (pipe(c->wake) < 0) {
+        int e = errno;
+        c->wake[0] = c->wake[1] = -1;
+        controller_close(c);
+        return cnc_error_set(CNC_EIO, "pipe: %s", strerror(e));
+    }
+    for (int k = 0; k < 2; k++) {
+        set_nonblock(c->wake[k]); /* the worker never blocks on a full pipe: one byte is enough */
+        fcntl(c->wake[k], F_SETFD, FD_CLOEXEC);
+    }
     if (o->listen) {
         char host[256], port[16];
-        int rc = split_hostport(o->listen, host, sizeof host, port, sizeof port);
+        int pn;
+        int rc = modbus_parse_hostport(o->listen, host, sizeof host, &pn);
         if (rc < 0) {
             controller_close(c);
             return rc;
         }
+        snprintf(port, sizeof port, "%d", pn);
         c->mb = modbus_new_tcp_pi(host, port);
         if (c->mb)
             c->lfd = modbus_tcp_pi_listen(c->mb, 16);
@@ -237,24 +267,6 @@ static void drop_run(controller_t *c)
     c->have_gp = c->have_sr = 0;
 }
 
-/* COMMIT: the program must parse; else ERROR (RM_E_PARSE) at its line. gcode_parse reads the
- * whole text, so a program the controller accepts has no line it cannot interpret. */
-static void parse_program(controller_t *c)
-{
-    drop_run(c);
-    gcode_opts_t go;
-    sim_gcode_opts(&c->so, &go);
-    int rc = gcode_parse((const char *)c->prog, c->bytes_rx, "program", &go, &c->gp);
-    c->have_gp = 1;
-    if (rc < 0) {
-        c->state = RM_S_ERROR;
-        c->error = rc == CNC_EFORMAT ? RM_E_PARSE : RM_E_RUN;
-        c->cur_line = (uint32_t)c->gp.n_lines;
-        snprintf(c->err, sizeof c->err, "%s", cnc_last_error());
-        drop_run(c);
-    }
-}
-
 /* The controller's error code for a simulator finding kind (docs/modbus.md). */
 static int finding_code(const char *kind)
 {
@@ -268,22 +280,11 @@ static int finding_code(const char *kind)
     return RM_E_FINDING;
 }
 
-/* START: simulate (once per loaded program; it is deterministic) and set the runner up. The
- * first error-level finding in program order decides where the run will stop in ERROR; one
- * about the whole program (line 0, e.g. no M2) stops it at the end. Returns 0, or -1 when the
- * simulator itself failed (then ERROR, RM_E_RUN). */
-static int start_run(controller_t *c)
+/* START with a simulation at hand: set the runner up. The first error-level finding in program
+ * order decides where the run will stop in ERROR; one about the whole program (line 0, e.g. no
+ * M2) stops it at the end. */
+static void start_run(controller_t *c)
 {
-    if (!c->have_sr) {
-        int rc = sim_run(&c->gp, &c->so, &c->sr);
-        c->have_sr = 1;
-        if (rc < 0) {
-            snprintf(c->err, sizeof c->err, "simulator: %s", cnc_last_error());
-            sim_free(&c->sr);
-            c->have_sr = 0;
-            return -1;
-        }
-    }
     double home[5] = {0, 0, c->so.mach.lim[MF_Z][1], 0, 0}; /* sim.h: the machine starts homed */
     runner_init(&c->run, &c->gp, c->sr.move_end_s, home);
     const gc_note_t *first = NULL;
@@ -303,7 +304,170 @@ static int start_run(controller_t *c)
         else
             snprintf(c->err, sizeof c->err, "%s [%s]", first->text, first->kind);
     }
+}
+
+/* ---- the background job ------------------------------------------------------------------ */
+static void notify(controller_t *c, int state0)
+{
+    if (c->state != state0 && c->o.on_state)
+        c->o.on_state(c->o.ctx, c, state0, c->state);
+}
+
+static void job_free(job_t *j)
+{
+    if (j->have_gp)
+        gcode_free(&j->gp);
+    if (j->have_sr)
+        sim_free(&j->sr);
+    free(j->text);
+    free(j);
+}
+
+static void *job_main(void *arg)
+{
+    job_t *j = arg;
+    /* On Linux the nice value is a thread's (and the OpenMP team the simulator starts from this
+     * thread inherits it): the loop, which only ever waits, then wins the CPU at once when a
+     * request arrives, even with every core busy simulating. Failure is harmless. */
+    (void)setpriority(PRIO_PROCESS, 0, 10);
+    if (j->do_parse) {
+        gcode_opts_t go;
+        sim_gcode_opts(&j->so, &go);
+        int rc = gcode_parse(j->text, j->n, "program", &go, &j->gp);
+        j->have_gp = 1;
+        if (rc < 0) {
+            j->fail = rc == CNC_EFORMAT ? RM_E_PARSE : RM_E_RUN;
+            j->line = (uint32_t)j->gp.n_lines;
+            snprintf(j->err, sizeof j->err, "%s", cnc_last_error());
+        } else if (j->gp.n > j->max_moves) {
+            /* checked before the simulation, whose time and memory grow with the moves */
+            j->fail = RM_E_BOUND;
+            snprintf(j->err, sizeof j->err, "the program expands to %d moves, more than the "
+                     "controller's limit of %ld (--max-moves)", j->gp.n, j->max_moves);
+        }
+    }
+    if (!j->fail && j->do_sim && !atomic_load(&j->cancel)) {
+        memset(&j->sr, 0, sizeof j->sr);
+        int rc = sim_run(&j->gp, &j->so, &j->sr);
+        j->have_sr = 1;
+        if (rc < 0) {
+            j->fail = RM_E_RUN;
+            snprintf(j->err, sizeof j->err, "simulator: %s", cnc_last_error());
+        }
+    }
+    int wake = j->wake;
+    atomic_store(&j->done, 1); /* from here on j is the loop's: touch nothing of it */
+    ssize_t w = write(wake, "j", 1); /* a full pipe already holds a wake-up */
+    (void)w;
+    return NULL;
+}
+
+/* Start a job of this kind on the program held. Returns 0, or -1 (with c->err) when it cannot
+ * (memory, threads). */
+static int job_start(controller_t *c, int kind)
+{
+    job_t *j = cnc_calloc(1, sizeof *j);
+    if (!j) {
+        snprintf(c->err, sizeof c->err, "out of memory for the %s", regmap_job_name(kind));
+        return -1;
+    }
+    atomic_init(&j->done, 0);
+    atomic_init(&j->cancel, 0);
+    j->kind = kind;
+    j->do_parse = kind == RM_J_PARSE || !c->have_gp;
+    j->do_sim = kind == RM_J_SIMULATE;
+    j->so = c->so;
+    j->max_moves = c->o.max_moves;
+    j->wake = c->wake[1];
+    j->t0 = cnc_now();
+    if (j->do_parse) {
+        j->text = malloc(c->bytes_rx ? c->bytes_rx : 1);
+        if (!j->text) {
+            free(j);
+            snprintf(c->err, sizeof c->err, "out of memory for the parse");
+            return -1;
+        }
+        memcpy(j->text, c->prog, c->bytes_rx);
+        j->n = c->bytes_rx;
+    } else {
+        j->gp = c->gp; /* the parse moves into the job and comes back with the simulation */
+        j->have_gp = 1;
+        c->have_gp = 0;
+    }
+    int e = pthread_create(&j->th, NULL, job_main, j);
+    if (e != 0) {
+        if (!j->do_parse) {
+            c->gp = j->gp;
+            c->have_gp = 1;
+            j->have_gp = 0;
+        }
+        job_free(j);
+        snprintf(c->err, sizeof c->err, "cannot start a thread: %s", strerror(e));
+        return -1;
+    }
+    if (j->do_parse)
+        drop_run(c);
+    c->job = j;
     return 0;
+}
+
+/* STOP or the time limit: the state moves on without the job; its result will be dropped. */
+static void job_void(controller_t *c)
+{
+    c->job->voided = 1;
+    atomic_store(&c->job->cancel, 1);
+}
+
+/* Take over a finished job: a void one is freed; otherwise the machine leaves BUSY (a job that is
+ * not void exists only in BUSY) for LOADED, RUNNING or ERROR. */
+static void job_collect(controller_t *c, double now)
+{
+    job_t *j = c->job;
+    if (!j || !atomic_load(&j->done))
+        return;
+    pthread_join(j->th, NULL);
+    c->job = NULL;
+    if (j->voided) {
+        job_free(j);
+        return;
+    }
+    int state0 = c->state;
+    drop_run(c);
+    c->gp = j->gp, c->have_gp = j->have_gp, j->have_gp = 0;
+    c->sr = j->sr, c->have_sr = j->have_sr, j->have_sr = 0;
+    if (j->fail) {
+        c->state = RM_S_ERROR;
+        c->error = j->fail;
+        c->cur_line = j->line;
+        snprintf(c->err, sizeof c->err, "%s", j->err);
+        drop_run(c);
+    } else if (j->kind == RM_J_PARSE) {
+        c->state = RM_S_LOADED;
+    } else {
+        start_run(c);
+        c->state = RM_S_RUNNING;
+        c->t_last = now; /* the run's clock starts now, not at START */
+    }
+    job_free(j);
+    notify(c, state0);
+}
+
+/* The wall-clock bound on a job (docs/modbus.md "Bounds"). */
+static void job_check(controller_t *c, double now)
+{
+    job_collect(c, now);
+    job_t *j = c->job;
+    if (!j || j->voided || c->o.job_limit_ms <= 0 || (now - j->t0) * 1000 < c->o.job_limit_ms)
+        return;
+    int state0 = c->state;
+    job_void(c);
+    c->state = RM_S_ERROR;
+    c->error = RM_E_BOUND;
+    c->cur_line = 0;
+    snprintf(c->err, sizeof c->err, "%s did not finish within %d ms (--job-limit); until it "
+             "ends in the background, COMMIT and START answer busy",
+             j->kind == RM_J_PARSE ? "COMMIT's parse" : "START's simulation", c->o.job_limit_ms);
+    notify(c, state0);
 }
 
 int controller_connections(const controller_t *c)
@@ -326,6 +490,16 @@ void controller_close(controller_t *c)
 {
     if (!c)
         return;
+    if (c->job) {
+        /* it reads the tool table the caller owns, so it must end before we return */
+        job_void(c);
+        pthread_join(c->job->th, NULL);
+        job_free(c->job);
+        c->job = NULL;
+    }
+    for (int k = 0; k < 2; k++)
+        if (c->wake[k] >= 0)
+            close(c->wake[k]);
     for (int i = 0; i < c->nconn; i++)
         if (c->conns[i].fd >= 0)
             close(c->conns[i].fd);
@@ -347,12 +521,37 @@ void controller_close(controller_t *c)
     free(c);
 }
 
+static void conn_drop(controller_t *c, int i);
+
+/* At the cap: the connection to close for a new one, -1 when none may go. Idle clients (an HMI
+ * that connected and went quiet, mbpoll left open) must not lock out the one that comes to send
+ * STOP, so the connection silent longest goes; never one in the middle of a frame, and the
+ * upload's owner only when nothing else can (its upload stays resumable). */
+static int evict_victim(const controller_t *c)
+{
+    int best = -1;
+    for (int pass = 0; pass < 2 && best < 0; pass++)
+        for (int i = 0; i < c->nconn; i++) {
+            const conn_t *k = &c->conns[i];
+            if (k->have || (pass == 0 && k->id == c->owner))
+                continue;
+            if (best < 0 || k->t_active < c->conns[best].t_active)
+                best = i;
+        }
+    return best;
+}
+
 int controller_adopt(controller_t *c, int fd)
 {
     if (c->nconn >= c->o.max_conn) {
-        close(fd);
-        c->st.refused++;
-        return cnc_error_set(CNC_EINVAL, "connection cap %d reached", c->o.max_conn);
+        int v = evict_victim(c);
+        if (v < 0) {
+            close(fd);
+            c->st.refused++;
+            return cnc_error_set(CNC_EINVAL, "connection cap %d reached", c->o.max_conn);
+        }
+        conn_drop(c, v);
+        c->st.evicted++;
     }
     set_nonblock(fd);
     int one = 1;
@@ -397,6 +596,11 @@ static void fill_status(const controller_t *c, uint16_t *s)
     S(RM_OWNED) = c->owner >= 0;
     double sp = round(c->o.speed * 100);
     S(RM_SPEED) = (uint16_t)(sp > 65535 ? 65535 : sp);
+    if (c->job) {
+        double ms = (cnc_now() - c->job->t0) * 1000;
+        S(RM_JOB) = (uint16_t)c->job->kind;
+        S(RM_JOB_MS) = (uint16_t)(ms > 65535 ? 65535 : ms);
+    }
 #undef S
 }
 
@@ -415,11 +619,18 @@ static void refresh_map(controller_t *c)
     h[RM_MAX_CHUNK] = RM_CHUNK_BYTES;
     regmap_put_u32(&h[RM_BUF_CAP], c->o.buf_cap);
     regmap_put_u32(&h[RM_MAX_PROG], c->o.max_prog);
-    h[RM_CAPS] = RM_CAP_FC23 | RM_CAP_RESUME | RM_CAP_PAUSE | RM_CAP_SIM;
+    h[RM_CAPS] = RM_CAP_FC23 | RM_CAP_RESUME | RM_CAP_PAUSE | RM_CAP_SIM | RM_CAP_JOB;
     h[RM_MAX_LINE] = (uint16_t)c->o.max_line;
     h[RM_UNIT_ID] = (uint16_t)c->o.unit_id;
+    regmap_put_u32(&h[RM_JOB_LIMIT], (uint32_t)c->o.job_limit_ms);
+    regmap_put_u32(&h[RM_MAX_MOVES], (uint32_t)(c->o.max_moves > 0xFFFFFFFFL ? 0xFFFFFFFFL : c->o.max_moves));
     memcpy(&h[RM_CMD_ADDR], c->cmd_shadow, sizeof c->cmd_shadow);
     fill_status(c, &h[RM_ST_ADDR]);
+    /* the reason for ERROR as text, so a client can say what the parser said without the log */
+    const char *t = controller_error_text(c);
+    size_t tl = strlen(t);
+    for (size_t i = 0; i < 2 * RM_TXT_N - 1 && i < tl; i++) /* one NUL at least */
+        h[RM_TXT_ADDR + i / 2] |= (uint16_t)((uint8_t)t[i] << (i % 2 ? 0 : 8));
     memcpy(c->map->tab_input_registers, &h[RM_ST_ADDR], RM_ST_N * sizeof *h);
 }
 
@@ -442,6 +653,11 @@ static int may_own(const controller_t *c, int conn)
 static int run_command(controller_t *c, int conn, int cmd, uint32_t a0, uint32_t a1)
 {
     int s = c->state;
+    /* BUSY: the job decides what comes next; only STOP may overrule it. Busy (06), not
+     * "not allowed" (03): the same command goes through once the job has ended. */
+    if (s == RM_S_BUSY && (cmd == RM_C_BEGIN || cmd == RM_C_COMMIT || cmd == RM_C_START ||
+                           cmd == RM_C_CLEAR))
+        return reject(c, RM_E_JOB, RM_X_BUSY);
     switch (cmd) {
     case RM_C_BEGIN: {
         if (s == RM_S_RUNNING || s == RM_S_PAUSED || s == RM_S_ERROR)
@@ -476,11 +692,19 @@ static int run_command(controller_t *c, int conn, int cmd, uint32_t a0, uint32_t
             return reject(c, RM_E_SHORT, RM_X_VALUE);
         if (c->prog_crc != c->upload_crc)
             return reject(c, RM_E_PROG_CRC, RM_X_VALUE);
-        c->state = RM_S_LOADED;
+        if (c->job)
+            return reject(c, RM_E_JOB, RM_X_BUSY); /* a voided job is still finishing */
         c->total_lines = c->lines_rx + (c->line_len > 0);
         c->owner = -1;
         c->fifo_used = 0; /* the controller has the whole program: the buffer is free again */
-        parse_program(c); /* a program that does not parse: ERROR at its line */
+        /* the parse runs in the worker: BUSY, then LOADED, or ERROR at the line that does not
+         * parse */
+        if (job_start(c, RM_J_PARSE) < 0) {
+            c->state = RM_S_ERROR;
+            c->error = RM_E_RUN;
+            return 0;
+        }
+        c->state = RM_S_BUSY;
         return 0;
     case RM_C_ABORT:
         if (s != RM_S_RECEIVING)
@@ -494,14 +718,21 @@ static int run_command(controller_t *c, int conn, int cmd, uint32_t a0, uint32_t
     case RM_C_START:
         if (s != RM_S_LOADED && s != RM_S_DONE && s != RM_S_STOPPED)
             return reject(c, RM_E_STATE, RM_X_VALUE);
+        if (c->job)
+            return reject(c, RM_E_JOB, RM_X_BUSY);
         c->cur_line = 0;
-        if (start_run(c) < 0) { /* executed: the machine is in ERROR, the command succeeded */
+        if (c->have_sr) { /* simulated already (it is deterministic): run at once */
+            start_run(c);
+            c->state = RM_S_RUNNING;
+            c->t_last = cnc_now();
+            return 0;
+        }
+        if (job_start(c, RM_J_SIMULATE) < 0) { /* executed: the machine is in ERROR */
             c->state = RM_S_ERROR;
             c->error = RM_E_RUN;
             return 0;
         }
-        c->state = RM_S_RUNNING;
-        c->t_last = cnc_now();
+        c->state = RM_S_BUSY;
         return 0;
     case RM_C_PAUSE:
         if (s != RM_S_RUNNING)
@@ -516,12 +747,16 @@ static int run_command(controller_t *c, int conn, int cmd, uint32_t a0, uint32_t
         c->t_last = cnc_now();
         return 0;
     case RM_C_STOP:
-        if (s != RM_S_RUNNING && s != RM_S_PAUSED)
+        if (s != RM_S_RUNNING && s != RM_S_PAUSED && s != RM_S_BUSY)
             return reject(c, RM_E_STATE, RM_X_VALUE);
+        if (s == RM_S_BUSY)
+            job_void(c); /* STOPPED with no parse: a later START parses again */
         c->state = RM_S_STOPPED;
         return 0;
     case RM_C_CLEAR:
-        if (s != RM_S_ERROR)
+        /* a fault, or the program itself: a controller can be brought back to IDLE from any
+         * state without a run (RECEIVING has ABORT) */
+        if (s != RM_S_ERROR && s != RM_S_LOADED && s != RM_S_DONE && s != RM_S_STOPPED)
             return reject(c, RM_E_STATE, RM_X_VALUE);
         c->state = RM_S_IDLE;
         c->error = 0;
@@ -569,9 +804,11 @@ static int write_command_single(controller_t *c, int conn, uint16_t v)
     return x;
 }
 
+/* Control bytes never belong in a program; anything from 0x80 up may be UTF-8 (a BOM, a comment
+ * "(Ø6 Fräser)"), which is the G-code reader's to accept or refuse at COMMIT, with a line. */
 static int byte_ok(uint8_t b)
 {
-    return b == '\t' || b == '\n' || b == '\r' || (b >= 0x20 && b <= 0x7E);
+    return b == '\t' || b == '\n' || b == '\r' || (b >= 0x20 && b != 0x7F);
 }
 
 /* FC16 at RM_CHUNK_SEQ with q registers. Everything is checked before anything is stored. */
@@ -644,7 +881,8 @@ static int check_read(controller_t *c, int fc, int addr, int q)
     int ok = fc == 4 ? in_block(addr, q, 0, RM_ST_N)
                      : in_block(addr, q, RM_INFO_ADDR, RM_INFO_N) ||
                            in_block(addr, q, RM_CMD_ADDR, RM_CMD_N) ||
-                           in_block(addr, q, RM_ST_ADDR, RM_ST_N);
+                           in_block(addr, q, RM_ST_ADDR, RM_ST_N) ||
+                           in_block(addr, q, RM_TXT_ADDR, RM_TXT_N);
     return ok ? 0 : reject(c, RM_E_ADDR, RM_X_ADDRESS);
 }
 
@@ -863,11 +1101,13 @@ static void machine_tick(controller_t *c, double now)
 
 int controller_poll(controller_t *c, int timeout_ms)
 {
-    struct pollfd pf[1026];
+    struct pollfd pf[1027]; /* 1024 connections, the listener, the serial line, the wake pipe */
     int np = 0;
     double now = cnc_now();
     double wait = timeout_ms / 1000.0;
     wait = fmin(wait, fmax(0, c->t_tick - now));
+    if (c->job && !c->job->voided && c->o.job_limit_ms > 0)
+        wait = fmin(wait, fmax(0, c->job->t0 + c->o.job_limit_ms / 1000.0 - now));
     for (int i = 0; i < c->nconn; i++) {
         conn_t *k = &c->conns[i];
         double dl = k->have ? k->t_frame + c->o.frame_timeout_ms / 1000.0
@@ -884,10 +1124,19 @@ int controller_poll(controller_t *c, int timeout_ms)
         ri = np;
         pf[np++] = (struct pollfd){.fd = c->rfd, .events = POLLIN};
     }
+    int wi = np;
+    pf[np++] = (struct pollfd){.fd = c->wake[0], .events = POLLIN};
     int rc = poll(pf, (nfds_t)np, (int)ceil(wait * 1000));
     if (rc < 0 && errno != EINTR)
         return cnc_error_set(CNC_EIO, "poll: %s", strerror(errno));
     now = cnc_now();
+    if (rc > 0 && (pf[wi].revents & POLLIN)) {
+        char b[64];
+        while (read(c->wake[0], b, sizeof b) > 0) {
+        }
+    }
+    /* a finished job first: a request in this round then sees its outcome */
+    job_check(c, now);
     int n0 = c->nconn;
     /* serve existing connections first (pf[i] matches conns[i] for i < n0) */
     int *dead = cnc_calloc((size_t)(n0 ? n0 : 1), sizeof *dead);

@@ -53,8 +53,8 @@ int regmap_chunk_encode(uint16_t seq, const uint8_t *data, size_t n, int last, u
 
 const char *regmap_state_name(int s)
 {
-    static const char *n[] = {"IDLE", "RECEIVING", "LOADED", "RUNNING",
-                              "PAUSED", "DONE", "ERROR", "STOPPED"};
+    static const char *n[] = {"IDLE", "RECEIVING", "LOADED", "RUNNING", "PAUSED",
+                              "DONE", "ERROR", "STOPPED", "BUSY"};
     return s >= 0 && s < (int)(sizeof n / sizeof n[0]) ? n[s] : "UNKNOWN";
 }
 
@@ -69,7 +69,8 @@ const char *regmap_error_name(int e)
         "undefined chunk flags", "G-code error", "crash (rapid through material)",
         "travel limit", "tool not in the tool table", "no retract before index or tool change",
         "spindle off while cutting", "feed move without feed", "program has no end",
-        "simulator error finding"};
+        "simulator error finding", "parse or simulation still running",
+        "job limit (time or moves) exceeded"};
     return e >= 0 && e < (int)(sizeof n / sizeof n[0]) ? n[e] : "unknown error";
 }
 
@@ -78,6 +79,41 @@ const char *regmap_command_name(int c)
     static const char *n[] = {"NONE", "BEGIN", "COMMIT", "ABORT", "START",
                               "PAUSE", "RESUME", "STOP", "CLEAR"};
     return c >= 0 && c < (int)(sizeof n / sizeof n[0]) ? n[c] : "UNKNOWN";
+}
+
+const char *regmap_job_name(int j)
+{
+    static const char *n[] = {"none", "parsing", "simulating"};
+    return j >= 0 && j < (int)(sizeof n / sizeof n[0]) ? n[j] : "unknown";
+}
+
+int modbus_parse_hostport(const char *s, char *host, size_t n, int *port)
+{
+    const char *colon;
+    size_t hl;
+    CNC_CHECK(s && s[0], CNC_EINVAL, "address '': expected HOST:PORT");
+    if (s[0] == '[') {
+        /* [V6]:PORT: the brackets keep the address's own colons apart from the port's */
+        const char *rb = strchr(s, ']');
+        CNC_CHECK(rb && rb[1] == ':' && rb > s + 1, CNC_EINVAL,
+                  "address '%s': expected [ADDRESS]:PORT", s);
+        hl = (size_t)(rb - s - 1);
+        CNC_CHECK(hl < n, CNC_EINVAL, "address '%s': host too long", s);
+        memcpy(host, s + 1, hl);
+        colon = rb + 1;
+    } else {
+        colon = strrchr(s, ':');
+        CNC_CHECK(colon && colon != s, CNC_EINVAL, "address '%s': expected HOST:PORT", s);
+        hl = (size_t)(colon - s);
+        CNC_CHECK(hl < n, CNC_EINVAL, "address '%s': host too long", s);
+        memcpy(host, s, hl);
+    }
+    host[hl] = 0;
+    long p;
+    if (cnc_parse_int(colon + 1, "port", 0, 65535, &p) < 0)
+        return cnc_error_set(CNC_EINVAL, "address '%s': port '%s' is not 0..65535", s, colon + 1);
+    *port = (int)p;
+    return 0;
 }
 
 int regmap_parse_serial(const char *spec, regmap_serial_t *out)

@@ -7,6 +7,8 @@
 #include <cjson/cJSON.h>
 #include <errno.h>
 #include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -92,44 +94,91 @@ static int radius_in_set(double r, const double *set, int n)
     return 0;
 }
 
-static int validate_tools(const char *what, const double *r, int n)
+static int validate_tools(const char *what, const double *r, int n, double reach, double scale)
 {
     CNC_CHECK(n >= 1 && n <= PLAN_MAX_TOOLS, CNC_EFORMAT, "tools.%s: %d tools (1..%d allowed)",
               what, n, PLAN_MAX_TOOLS);
-    for (int i = 0; i < n; i++)
+    for (int i = 0; i < n; i++) {
         CNC_CHECK(isfinite(r[i]) && r[i] > 0, CNC_EFORMAT, "tools.%s[%d]: radius %g must be > 0",
                   what, i, r[i]);
+        CNC_CHECK(r[i] <= reach, CNC_EFORMAT,
+                  "tools.%s[%d]: %g (%g mm) is larger than the stock's reach (%g, %g mm)", what, i,
+                  r[i], r[i] / scale, reach, reach / scale);
+    }
     return 0;
 }
 
+double plan_reach(const plan_t *p)
+{
+    double d2 = 0;
+    for (int a = 0; a < 3; a++)
+        d2 += 4 * p->stock_half[a] * p->stock_half[a];
+    return PLAN_REACH_DIAGONALS * sqrt(d2);
+}
+
+/* The same physical bounds as plan_read (plan.h), on a plan in memory, so that plan_write never
+ * writes a file that plan_read would refuse. Messages give normalised values and mm. */
 int plan_validate(const plan_t *p)
 {
-    CNC_CHECK(isfinite(p->norm.scale) && p->norm.scale > 0, CNC_EFORMAT,
-              "normalization.scale_per_mm must be > 0");
+    const double s = p->norm.scale;
+    CNC_CHECK(isfinite(s) && s > 0, CNC_EFORMAT, "normalization.scale_per_mm must be > 0");
+    CNC_CHECK(s >= PLAN_MIN_SCALE && s <= PLAN_MAX_SCALE, CNC_EFORMAT,
+              "normalization.scale_per_mm: %g is outside [%g, %g] per mm", s, PLAN_MIN_SCALE,
+              PLAN_MAX_SCALE);
+    double dp2 = 0;
     for (int a = 0; a < 3; a++) {
-        CNC_CHECK(isfinite(p->norm.center[a]), CNC_EFORMAT, "normalization.center_mm[%d] is not finite", a);
-        CNC_CHECK(isfinite(p->stock_half[a]) && p->stock_half[a] > 0, CNC_EFORMAT,
-                  "stock.size_mm[%d] must be > 0", a);
+        CNC_CHECK(isfinite(p->norm.center[a]) && fabs(p->norm.center[a]) <= PLAN_MAX_MM,
+                  CNC_EFORMAT, "normalization.center_mm[%d]: %g mm is not finite or beyond ±%g mm",
+                  a, p->norm.center[a], PLAN_MAX_MM);
+        CNC_CHECK(isfinite(p->stock_half[a]) && p->stock_half[a] > 0 &&
+                      2 * p->stock_half[a] / s <= PLAN_MAX_MM,
+                  CNC_EFORMAT, "stock.size_mm[%d] must be > 0 and at most %g mm", a, PLAN_MAX_MM);
+        CNC_CHECK(isfinite(p->norm.half[a]) && p->norm.half[a] > 0, CNC_EFORMAT,
+                  "normalization.part_half_extents[%d] must be > 0", a);
+        dp2 += 4 * p->norm.half[a] * p->norm.half[a];
     }
-    CNC_TRY(validate_tools("milling_radii", p->mill_radii, p->n_mill_tools));
-    CNC_TRY(validate_tools("drilling_radii", p->drill_radii, p->n_drill_tools));
+    CNC_CHECK(sqrt(dp2) >= PLAN_MIN_PART_DIAG && sqrt(dp2) <= PLAN_MAX_PART_DIAG, CNC_EFORMAT,
+              "normalization.scale_per_mm: the part is %g normalised units across; it should be "
+              "about 1 (scale_per_mm = 1 / the part's diagonal in mm)", sqrt(dp2));
+    const double reach = plan_reach(p);
+    CNC_TRY(validate_tools("milling_radii", p->mill_radii, p->n_mill_tools, reach, s));
+    CNC_TRY(validate_tools("drilling_radii", p->drill_radii, p->n_drill_tools, reach, s));
     for (int i = 0; i < p->n_ops; i++) {
         const machine_op_t *op = &p->ops[i];
         CNC_CHECK(isfinite(op->theta[0]) && isfinite(op->theta[1]), CNC_EFORMAT,
                   "operations[%d].rotation: angle is not finite", i);
+        CNC_CHECK(fabs(op->theta[0]) <= PLAN_MAX_ANGLE && fabs(op->theta[1]) <= PLAN_MAX_ANGLE,
+                  CNC_EFORMAT, "operations[%d].rotation: |angle| must be <= %g rad", i,
+                  PLAN_MAX_ANGLE);
         CNC_CHECK(isfinite(op->radius) && op->radius > 0, CNC_EFORMAT,
                   "operations[%d].radius: %g must be > 0", i, op->radius);
+        CNC_CHECK(op->radius <= reach, CNC_EFORMAT,
+                  "operations[%d].radius: %g (%g mm) is larger than the stock's reach (%g, %g mm)",
+                  i, op->radius, op->radius / s, reach, reach / s);
         CNC_CHECK(isfinite(op->depth), CNC_EFORMAT, "operations[%d].depth is not finite", i);
+        CNC_CHECK(fabs(op->depth) <= reach, CNC_EFORMAT,
+                  "operations[%d].depth: %g (%g mm) is outside the stock's reach (±%g, ±%g mm)", i,
+                  op->depth, op->depth / s, reach, reach / s);
         const double *set = op->type == MACHINE_OP_MILL ? p->mill_radii : p->drill_radii;
         int nset = op->type == MACHINE_OP_MILL ? p->n_mill_tools : p->n_drill_tools;
         CNC_CHECK(radius_in_set(op->radius, set, nset), CNC_EFORMAT,
                   "operations[%d].radius: %g is not in the plan's %s tool set", i, op->radius,
                   op->type == MACHINE_OP_MILL ? "milling" : "drilling");
+        CNC_CHECK(op->tool >= 0 && op->tool <= PLAN_MAX_TOOL_NUMBER, CNC_EFORMAT,
+                  "operations[%d].tool: %d is not a tool number (1..%d)", i, op->tool,
+                  PLAN_MAX_TOOL_NUMBER);
         CNC_CHECK(op->type != MACHINE_OP_DRILL || op->n_path == 1, CNC_EFORMAT,
                   "operations[%d]: a drill has exactly one point", i);
-        for (int k = 0; k < 2 * op->n_path; k++)
+        CNC_CHECK(op->n_path >= 1 && op->n_path <= PLAN_MAX_PATH && op->path, CNC_EFORMAT,
+                  "operations[%d].path: must have 1..%d points, has %d", i, PLAN_MAX_PATH,
+                  op->n_path);
+        for (int k = 0; k < 2 * op->n_path; k++) {
             CNC_CHECK(isfinite(op->path[k]), CNC_EFORMAT,
                       "operations[%d].path[%d] is not finite", i, k / 2);
+            CNC_CHECK(fabs(op->path[k]) <= reach, CNC_EFORMAT,
+                      "operations[%d].path[%d]: %g (%g mm) is outside the stock's reach (±%g, "
+                      "±%g mm)", i, k / 2, op->path[k], op->path[k] / s, reach, reach / s);
+        }
     }
     return 0;
 }
@@ -190,6 +239,8 @@ int plan_write(const char *path, const plan_t *p)
         cJSON_AddNumberToObject(rot, "theta_x_deg", op->theta[0] * 180.0 / M_PI);
         cJSON_AddNumberToObject(rot, "theta_y_deg", op->theta[1] * 180.0 / M_PI);
         cJSON_AddItemToObject(rot, "matrix", vec_json(op->R, 9, 1));
+        if (op->tool > 0) /* the library tool the planner chose (0: the post matches by radius) */
+            cJSON_AddNumberToObject(o, "tool", op->tool);
         cJSON_AddNumberToObject(o, "radius", op->radius);
         cJSON_AddNumberToObject(o, "radius_mm", op->radius * mm);
         cJSON_AddNumberToObject(o, "depth", op->depth);
@@ -218,15 +269,36 @@ int plan_write(const char *path, const plan_t *p)
     return rc;
 }
 
-/* ---- reading --------------------------------------------------------------------------------- */
+/* ---- reading ---------------------------------------------------------------------------------
+ *
+ * Every number is checked against what is physically possible, not only for being finite
+ * (issue 11: a path point at 1e10 mm used to crash the carver, a centre at 1e308 mm gave an STL
+ * of infinite vertices, a scale of 1e-308 turned every mm value into 0). The bounds are in
+ * plan.h and docs/plan-format.md ("Physical bounds"). Messages use %g, never 300-digit numbers,
+ * and name the field as it appears in the file (path_mm[17], not an internal index). */
 
 typedef struct {
     const char *file;
+    double scale;   /* normalised per mm, once normalization is read */
+    double reach;   /* PLAN_REACH_DIAGONALS stock diagonals, normalised, once the stock is read */
+    double diag_mm; /* the stock's diagonal, mm: the absolute part of the match tolerance */
 } rd_t;
 
 static int rd_fail(const rd_t *r, const char *field, const char *what)
 {
     return cnc_error_set(CNC_EFORMAT, "%s: %s: %s", r->file, field, what);
+}
+
+static int rd_failf(const rd_t *r, const char *field, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+static int rd_failf(const rd_t *r, const char *field, const char *fmt, ...)
+{
+    char msg[512];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    return rd_fail(r, field, msg);
 }
 
 static cJSON *rd_obj(const rd_t *r, cJSON *parent, const char *key, const char *field, int *rc)
@@ -251,22 +323,9 @@ static int rd_num_item(const rd_t *r, const cJSON *it, const char *field, double
     return 0;
 }
 
-/* A number given either normalised (key) or in mm (key_mm, converted with scale). */
-static int rd_num2(const rd_t *r, const cJSON *o, const char *key, const char *key_mm, double scale,
-                   const char *field, double *out)
+static int rd_num(const rd_t *r, const cJSON *o, const char *key, const char *field, double *out)
 {
-    const cJSON *it = cJSON_GetObjectItemCaseSensitive(o, key);
-    if (!it && key_mm) {
-        const cJSON *m = cJSON_GetObjectItemCaseSensitive(o, key_mm);
-        if (m) {
-            char f2[256];
-            snprintf(f2, sizeof f2, "%s_mm", field);
-            CNC_TRY(rd_num_item(r, m, f2, out));
-            *out *= scale;
-            return 0;
-        }
-    }
-    return rd_num_item(r, it, field, out);
+    return rd_num_item(r, cJSON_GetObjectItemCaseSensitive(o, key), field, out);
 }
 
 /* A numeric array of exactly n (n > 0) or of 1..max (n == 0, count in *got). */
@@ -278,15 +337,10 @@ static int rd_vec(const rd_t *r, const cJSON *a, const char *field, int n, int m
     if (!cJSON_IsArray(a))
         return rd_fail(r, field, "must be an array");
     int len = cJSON_GetArraySize(a);
-    char msg[128];
-    if (n > 0 && len != n) {
-        snprintf(msg, sizeof msg, "must have %d numbers, has %d", n, len);
-        return rd_fail(r, field, msg);
-    }
-    if (n == 0 && (len < 1 || len > max)) {
-        snprintf(msg, sizeof msg, "must have 1..%d numbers, has %d", max, len);
-        return rd_fail(r, field, msg);
-    }
+    if (n > 0 && len != n)
+        return rd_failf(r, field, "must have %d numbers, has %d", n, len);
+    if (n == 0 && (len < 1 || len > max))
+        return rd_failf(r, field, "must have 1..%d numbers, has %d", max, len);
     int i = 0;
     const cJSON *it;
     cJSON_ArrayForEach(it, a)
@@ -301,53 +355,141 @@ static int rd_vec(const rd_t *r, const cJSON *a, const char *field, int n, int m
     return 0;
 }
 
-static int rd_vec2(const rd_t *r, const cJSON *o, const char *key, const char *key_mm, double scale,
-                   const char *field, int n, int max, double *out, int *got)
+/* What a length must satisfy (plan.h, "physical bounds"). */
+typedef enum {
+    LEN_COORD, /* a path or drill coordinate, or a depth: |v| <= the stock's reach */
+    LEN_RADIUS /* a tool radius: 0 < v <= the stock's reach */
+} len_kind_t;
+
+/* Check one length as given in the file: `raw` in mm (is_mm) or normalised. The mm test is made
+ * on the mm figure itself, so a huge value cannot overflow on the way to normalised units. */
+static int check_len(const rd_t *r, const char *field, int is_mm, double raw, len_kind_t kind)
 {
-    const cJSON *it = cJSON_GetObjectItemCaseSensitive(o, key);
-    if (!it && key_mm && cJSON_GetObjectItemCaseSensitive(o, key_mm)) {
-        char f2[256];
-        snprintf(f2, sizeof f2, "%s_mm", field);
-        int cnt = n;
-        CNC_TRY(rd_vec(r, cJSON_GetObjectItemCaseSensitive(o, key_mm), f2, n, max, out, &cnt));
-        for (int i = 0; i < cnt; i++)
-            out[i] *= scale;
-        if (got)
-            *got = cnt;
-        return 0;
+    double lim_mm = r->reach / r->scale;
+    double v_mm = is_mm ? raw : raw / r->scale;
+    if (kind == LEN_RADIUS && !(raw > 0))
+        return is_mm ? rd_failf(r, field, "must be > 0 (is %g mm)", raw)
+                     : rd_failf(r, field, "must be > 0 (is %g)", raw);
+    if (kind == LEN_RADIUS && !(fabs(v_mm) <= lim_mm)) {
+        if (is_mm)
+            return rd_failf(r, field, "%g mm is larger than the stock's reach (%g mm)", raw, lim_mm);
+        return rd_failf(r, field, "%g (%g mm) is larger than the stock's reach (%g, %g mm)", raw,
+                        v_mm, r->reach, lim_mm);
     }
-    return rd_vec(r, it, field, n, max, out, got);
+    if (kind == LEN_COORD && !(fabs(v_mm) <= lim_mm)) {
+        if (is_mm)
+            return rd_failf(r, field, "%g mm is outside the stock's reach (±%g mm)", raw, lim_mm);
+        return rd_failf(r, field, "%g (%g mm) is outside the stock's reach (±%g, ±%g mm)", raw,
+                        v_mm, r->reach, lim_mm);
+    }
+    return 0;
 }
 
-static int rd_path(const rd_t *r, const cJSON *a, const char *field, double scale, double **out,
-                   int *n)
+/* The mm twin of a normalised value must agree with it: both are written by plan_write, and a
+ * mismatch means the file was edited in one place only. */
+static int check_match(const rd_t *r, const char *field_mm, const char *field, double mm, double v)
+{
+    double want = v / r->scale;
+    if (!(fabs(mm - want) <= 1e-6 * (fabs(want) + r->diag_mm)))
+        return rd_failf(r, field_mm, "%g mm does not match %s (%g = %g mm at scale_per_mm %g)", mm,
+                        field, v, want, r->scale);
+    return 0;
+}
+
+/* A length given normalised (key), in mm (key_mm), or both (then they must match). The bounds
+ * are checked on the mm figure first when there is one. */
+static int rd_len(const rd_t *r, const cJSON *o, const char *key, const char *key_mm,
+                  const char *field, len_kind_t kind, double *out)
+{
+    const cJSON *it = cJSON_GetObjectItemCaseSensitive(o, key);
+    const cJSON *m = cJSON_GetObjectItemCaseSensitive(o, key_mm);
+    char fmm[256];
+    snprintf(fmm, sizeof fmm, "%s_mm", field);
+    double mm = 0, v = 0;
+    if (m) {
+        CNC_TRY(rd_num_item(r, m, fmm, &mm));
+        CNC_TRY(check_len(r, fmm, 1, mm, kind));
+    }
+    if (it || !m) {
+        CNC_TRY(rd_num_item(r, it, field, &v));
+        CNC_TRY(check_len(r, field, 0, v, kind));
+        if (m)
+            CNC_TRY(check_match(r, fmm, field, mm, v));
+    } else {
+        v = mm * r->scale;
+    }
+    *out = v;
+    return 0;
+}
+
+/* An array of lengths (a drill point, a tool set) in the same way: exactly n, or 1..max. */
+static int rd_lens(const rd_t *r, const cJSON *o, const char *key, const char *key_mm,
+                   const char *field, int n, int max, len_kind_t kind, double *out, int *got)
+{
+    const cJSON *it = cJSON_GetObjectItemCaseSensitive(o, key);
+    const cJSON *m = cJSON_GetObjectItemCaseSensitive(o, key_mm);
+    char fmm[256], f2[300];
+    snprintf(fmm, sizeof fmm, "%s_mm", field);
+    double mm[PLAN_MAX_TOOLS];
+    int cnt = 0, cnt_mm = 0;
+    if (m) {
+        CNC_TRY(rd_vec(r, m, fmm, n, max, mm, &cnt_mm));
+        for (int i = 0; i < cnt_mm; i++) {
+            snprintf(f2, sizeof f2, "%s[%d]", fmm, i);
+            CNC_TRY(check_len(r, f2, 1, mm[i], kind));
+        }
+    }
+    if (it || !m) {
+        CNC_TRY(rd_vec(r, it, field, n, max, out, &cnt));
+        for (int i = 0; i < cnt; i++) {
+            snprintf(f2, sizeof f2, "%s[%d]", field, i);
+            CNC_TRY(check_len(r, f2, 0, out[i], kind));
+        }
+        if (m && cnt_mm != cnt)
+            return rd_failf(r, fmm, "has %d numbers but %s has %d", cnt_mm, field, cnt);
+        for (int i = 0; m && i < cnt; i++) {
+            char g2[300];
+            snprintf(f2, sizeof f2, "%s[%d]", fmm, i);
+            snprintf(g2, sizeof g2, "%s[%d]", field, i);
+            CNC_TRY(check_match(r, f2, g2, mm[i], out[i]));
+        }
+    } else {
+        cnt = cnt_mm;
+        for (int i = 0; i < cnt; i++)
+            out[i] = mm[i] * r->scale;
+    }
+    if (got)
+        *got = cnt;
+    return 0;
+}
+
+/* One array of [x, y] points as given (no conversion), each coordinate within reach. */
+static int rd_points(const rd_t *r, const cJSON *a, const char *field, int is_mm, double **out,
+                     int *n)
 {
     if (!a)
         return rd_fail(r, field, "missing field");
     if (!cJSON_IsArray(a))
         return rd_fail(r, field, "must be an array of [x, y] points");
     int len = cJSON_GetArraySize(a);
-    if (len < 1 || len > PLAN_MAX_PATH) {
-        char msg[96];
-        snprintf(msg, sizeof msg, "must have 1..%d points, has %d", PLAN_MAX_PATH, len);
-        return rd_fail(r, field, msg);
-    }
+    if (len < 1 || len > PLAN_MAX_PATH)
+        return rd_failf(r, field, "must have 1..%d points, has %d", PLAN_MAX_PATH, len);
     double *pts = cnc_calloc((size_t)len * 2, sizeof *pts);
     if (!pts)
         return CNC_ENOMEM;
-    int i = 0;
+    int i = 0, rc = 0;
     const cJSON *it;
     cJSON_ArrayForEach(it, a)
     {
         char f2[256];
         snprintf(f2, sizeof f2, "%s[%d]", field, i);
-        int rc = rd_vec(r, it, f2, 2, 2, pts + 2 * i, NULL);
+        rc = rd_vec(r, it, f2, 2, 2, pts + 2 * i, NULL);
+        for (int k = 0; rc == 0 && k < 2; k++)
+            rc = check_len(r, f2, is_mm, pts[2 * i + k], LEN_COORD);
         if (rc < 0) {
             free(pts);
             return rc;
         }
-        pts[2 * i] *= scale;
-        pts[2 * i + 1] *= scale;
         i++;
     }
     *out = pts;
@@ -355,10 +497,70 @@ static int rd_path(const rd_t *r, const cJSON *a, const char *field, double scal
     return 0;
 }
 
+/* A mill's path: `path` (normalised), `path_mm`, or both (same length, matching points). */
+static int rd_path(const rd_t *r, const cJSON *o, const char *f, double **out, int *n)
+{
+    const cJSON *pa = cJSON_GetObjectItemCaseSensitive(o, "path");
+    const cJSON *pm = cJSON_GetObjectItemCaseSensitive(o, "path_mm");
+    char g[160], gm[160];
+    snprintf(g, sizeof g, "%s.path", f);
+    snprintf(gm, sizeof gm, "%s.path_mm", f);
+    double *mm = NULL, *pts = NULL;
+    int nm = 0, np = 0;
+    if (pm)
+        CNC_TRY(rd_points(r, pm, gm, 1, &mm, &nm));
+    if (!pa && pm) { /* mm only: convert */
+        for (int k = 0; k < 2 * nm; k++)
+            mm[k] *= r->scale;
+        *out = mm;
+        *n = nm;
+        return 0;
+    }
+    int rc = rd_points(r, pa, g, 0, &pts, &np);
+    if (rc == 0 && pm && nm != np)
+        rc = rd_failf(r, gm, "has %d points but path has %d", nm, np);
+    for (int i = 0; rc == 0 && pm && i < np; i++)
+        for (int k = 0; rc == 0 && k < 2; k++) {
+            char f1[200], f2[200];
+            snprintf(f1, sizeof f1, "%s[%d]", gm, i);
+            snprintf(f2, sizeof f2, "path[%d]", i);
+            rc = check_match(r, f1, f2, mm[2 * i + k], pts[2 * i + k]);
+        }
+    free(mm);
+    if (rc < 0) {
+        free(pts);
+        return rc;
+    }
+    *out = pts;
+    *n = np;
+    return 0;
+}
+
+/* A rotation angle: finite, within ±PLAN_MAX_ANGLE, and equal to its _deg twin if present. */
+static int rd_angle(const rd_t *r, const cJSON *rot, const char *key, const char *f, double *out)
+{
+    char g[200], kd[32];
+    snprintf(g, sizeof g, "%s.rotation.%s", f, key);
+    CNC_TRY(rd_num(r, rot, key, g, out));
+    if (!(fabs(*out) <= PLAN_MAX_ANGLE))
+        return rd_failf(r, g, "%g rad is more than two turns (|angle| <= %g rad; degrees given "
+                              "as radians?)", *out, PLAN_MAX_ANGLE);
+    snprintf(kd, sizeof kd, "%s_deg", key);
+    const cJSON *d = cJSON_GetObjectItemCaseSensitive(rot, kd);
+    if (d) {
+        double deg;
+        snprintf(g, sizeof g, "%s.rotation.%s", f, kd);
+        CNC_TRY(rd_num_item(r, d, g, &deg));
+        double want = *out * 180.0 / M_PI;
+        if (!(fabs(deg - want) <= 1e-6 * (1 + fabs(want))))
+            return rd_failf(r, g, "%g does not match %s (%g rad = %g degrees)", deg, key, *out, want);
+    }
+    return 0;
+}
+
 static int rd_op(const rd_t *r, const cJSON *o, int i, plan_t *p)
 {
     char f[96], g[160];
-    const double s = p->norm.scale; /* mm → normalised */
     snprintf(f, sizeof f, "operations[%d]", i);
     if (!cJSON_IsObject(o))
         return rd_fail(r, f, "must be an object");
@@ -379,35 +581,34 @@ static int rd_op(const rd_t *r, const cJSON *o, int i, plan_t *p)
     if (!rot)
         return rc;
     double th[2], rad, dep;
-    snprintf(g, sizeof g, "%s.rotation.theta_x", f);
-    CNC_TRY(rd_num2(r, rot, "theta_x", NULL, 1, g, &th[0]));
-    snprintf(g, sizeof g, "%s.rotation.theta_y", f);
-    CNC_TRY(rd_num2(r, rot, "theta_y", NULL, 1, g, &th[1]));
+    CNC_TRY(rd_angle(r, rot, "theta_x", f, &th[0]));
+    CNC_TRY(rd_angle(r, rot, "theta_y", f, &th[1]));
     snprintf(g, sizeof g, "%s.radius", f);
-    CNC_TRY(rd_num2(r, o, "radius", "radius_mm", s, g, &rad));
-    if (rad <= 0)
-        return rd_fail(r, g, "must be > 0");
+    CNC_TRY(rd_len(r, o, "radius", "radius_mm", g, LEN_RADIUS, &rad));
     snprintf(g, sizeof g, "%s.depth", f);
-    CNC_TRY(rd_num2(r, o, "depth", "depth_mm", s, g, &dep));
+    CNC_TRY(rd_len(r, o, "depth", "depth_mm", g, LEN_COORD, &dep));
     double *pts = NULL, pt[2];
     int n = 0;
     if (type == MACHINE_OP_MILL) {
-        const cJSON *pa = cJSON_GetObjectItemCaseSensitive(o, "path");
-        double sc = 1;
-        snprintf(g, sizeof g, "%s.path", f);
-        if (!pa && cJSON_GetObjectItemCaseSensitive(o, "path_mm")) {
-            pa = cJSON_GetObjectItemCaseSensitive(o, "path_mm");
-            sc = s;
-            snprintf(g, sizeof g, "%s.path_mm", f);
-        }
-        CNC_TRY(rd_path(r, pa, g, sc, &pts, &n));
+        CNC_TRY(rd_path(r, o, f, &pts, &n));
     } else {
         snprintf(g, sizeof g, "%s.point", f);
-        CNC_TRY(rd_vec2(r, o, "point", "point_mm", s, g, 2, 2, pt, NULL));
+        CNC_TRY(rd_lens(r, o, "point", "point_mm", g, 2, 2, LEN_COORD, pt, NULL));
     }
     rc = plan_add_op(p, type, th[0], th[1], rad, dep, pts ? pts : pt, pts ? n : 1);
     free(pts);
     CNC_TRY(rc);
+    /* optional: the library tool number (tools.h) the operation was planned for */
+    const cJSON *tn = cJSON_GetObjectItemCaseSensitive(o, "tool");
+    if (tn) {
+        double v;
+        snprintf(g, sizeof g, "%s.tool", f);
+        CNC_TRY(rd_num_item(r, tn, g, &v));
+        if (!(v == floor(v)) || v < 1 || v > PLAN_MAX_TOOL_NUMBER)
+            return rd_failf(r, g, "%g is not a tool number (a whole number 1..%d, the library's "
+                                  "T number)", v, PLAN_MAX_TOOL_NUMBER);
+        p->ops[p->n_ops - 1].tool = (int)v;
+    }
     /* a stored matrix must agree with the angles: it is derived data, and a mismatch means the
      * file was edited inconsistently */
     const cJSON *mat = cJSON_GetObjectItemCaseSensitive(rot, "matrix");
@@ -418,6 +619,106 @@ static int rd_op(const rd_t *r, const cJSON *o, int i, plan_t *p)
         for (int k = 0; k < 9; k++)
             if (fabs(R[k] - p->ops[p->n_ops - 1].R[k]) > 1e-6)
                 return rd_fail(r, g, "does not match theta_x/theta_y (R = Ry(theta_y)·Rx(theta_x))");
+    }
+    return 0;
+}
+
+/* normalization and stock: the frame every other number is checked in. */
+static int rd_frame(rd_t *r, cJSON *root, plan_t *p)
+{
+    int rc = 0;
+    cJSON *nm = rd_obj(r, root, "normalization", "normalization", &rc);
+    if (!nm)
+        return rc;
+    CNC_TRY(rd_vec(r, cJSON_GetObjectItemCaseSensitive(nm, "center_mm"), "normalization.center_mm",
+                   3, 3, p->norm.center, NULL));
+    for (int a = 0; a < 3; a++)
+        if (!(fabs(p->norm.center[a]) <= PLAN_MAX_MM)) {
+            char f[64];
+            snprintf(f, sizeof f, "normalization.center_mm[%d]", a);
+            return rd_failf(r, f, "%g mm is beyond ±%g mm (no machine is that large)",
+                            p->norm.center[a], PLAN_MAX_MM);
+        }
+    CNC_TRY(rd_num(r, nm, "scale_per_mm", "normalization.scale_per_mm", &p->norm.scale));
+    if (p->norm.scale <= 0)
+        return rd_fail(r, "normalization.scale_per_mm", "must be > 0");
+    if (!(p->norm.scale >= PLAN_MIN_SCALE && p->norm.scale <= PLAN_MAX_SCALE))
+        return rd_failf(r, "normalization.scale_per_mm",
+                        "%g is outside [%g, %g] per mm (a part diagonal of %g mm to %g mm)",
+                        p->norm.scale, PLAN_MIN_SCALE, PLAN_MAX_SCALE, 1 / PLAN_MAX_SCALE,
+                        1 / PLAN_MIN_SCALE);
+    r->scale = p->norm.scale;
+    const cJSON *dg = cJSON_GetObjectItemCaseSensitive(nm, "diagonal_mm");
+    if (dg) { /* derived: 1 / scale_per_mm */
+        double d;
+        CNC_TRY(rd_num_item(r, dg, "normalization.diagonal_mm", &d));
+        if (!(fabs(d * p->norm.scale - 1) <= 1e-6))
+            return rd_failf(r, "normalization.diagonal_mm",
+                            "%g mm does not match scale_per_mm (1 / %g = %g mm)", d, p->norm.scale,
+                            1 / p->norm.scale);
+    }
+
+    cJSON *st = rd_obj(r, root, "stock", "stock", &rc);
+    if (!st)
+        return rc;
+    double size[3];
+    CNC_TRY(rd_vec(r, cJSON_GetObjectItemCaseSensitive(st, "size_mm"), "stock.size_mm", 3, 3, size,
+                   NULL));
+    for (int a = 0; a < 3; a++) {
+        if (size[a] <= 0)
+            return rd_fail(r, "stock.size_mm", "sizes must be > 0");
+        if (!(size[a] <= PLAN_MAX_MM)) {
+            char f[64];
+            snprintf(f, sizeof f, "stock.size_mm[%d]", a);
+            return rd_failf(r, f, "%g mm is larger than %g mm (no machine is that large)", size[a],
+                            PLAN_MAX_MM);
+        }
+    }
+    p->allowance_mm = 0;
+    if (cJSON_GetObjectItemCaseSensitive(st, "allowance_mm"))
+        CNC_TRY(rd_num(r, st, "allowance_mm", "stock.allowance_mm", &p->allowance_mm));
+    if (p->allowance_mm < 0)
+        return rd_fail(r, "stock.allowance_mm", "must be >= 0");
+    double d2 = 0, dp2 = 0;
+    for (int a = 0; a < 3; a++) {
+        p->stock_half[a] = 0.5 * size[a] * p->norm.scale;
+        p->norm.half[a] = p->stock_half[a] - p->allowance_mm * p->norm.scale;
+        if (p->norm.half[a] <= 0)
+            return rd_fail(r, "stock.allowance_mm", "is larger than half the stock");
+        d2 += 4 * p->stock_half[a] * p->stock_half[a];
+        dp2 += 4 * p->norm.half[a] * p->norm.half[a];
+    }
+    /* scale_per_mm is 1 / the part's diagonal: the part (stock less allowance) must be about one
+     * normalised unit across, or every normalised figure in the file means something else */
+    double dpart = sqrt(dp2);
+    if (!(dpart >= PLAN_MIN_PART_DIAG && dpart <= PLAN_MAX_PART_DIAG))
+        return rd_failf(r, "normalization.scale_per_mm",
+                        "%g per mm makes the part %g normalised units across; it should be about 1 "
+                        "(scale_per_mm = 1 / the part's diagonal in mm, here about %g)",
+                        p->norm.scale, dpart, p->norm.scale / dpart);
+    r->diag_mm = sqrt(d2) / p->norm.scale;
+    r->reach = PLAN_REACH_DIAGONALS * sqrt(d2);
+
+    /* the derived half-extents, if written, must agree with size_mm, allowance and scale */
+    const struct {
+        cJSON *obj;
+        const char *key, *field;
+        const double *want;
+    } derived[2] = {{nm, "part_half_extents", "normalization.part_half_extents", p->norm.half},
+                    {st, "half_extents", "stock.half_extents", p->stock_half}};
+    for (int k = 0; k < 2; k++) {
+        const cJSON *h = cJSON_GetObjectItemCaseSensitive(derived[k].obj, derived[k].key);
+        if (!h)
+            continue;
+        double v[3];
+        CNC_TRY(rd_vec(r, h, derived[k].field, 3, 3, v, NULL));
+        for (int a = 0; a < 3; a++)
+            if (!(fabs(v[a] - derived[k].want[a]) <= 1e-6 * (fabs(derived[k].want[a]) + sqrt(d2)))) {
+                char f[96];
+                snprintf(f, sizeof f, "%s[%d]", derived[k].field, a);
+                return rd_failf(r, f, "%g does not match stock.size_mm, allowance_mm and "
+                                      "scale_per_mm (%g)", v[a], derived[k].want[a]);
+            }
     }
     return 0;
 }
@@ -442,7 +743,7 @@ int plan_read(const char *path, plan_t *p)
         return cnc_error_set(CNC_EFORMAT, "%s:%d: not valid JSON", path, line);
     }
     free(text);
-    rd_t r = {path};
+    rd_t r = {path, 1, 0, 0};
     int rc = 0;
     double v;
     const cJSON *fmt = cJSON_GetObjectItemCaseSensitive(root, "format");
@@ -450,50 +751,22 @@ int plan_read(const char *path, plan_t *p)
         rc = rd_fail(&r, "(top level)", "must be an object");
     else if (!cJSON_IsString(fmt) || strcmp(fmt->valuestring, PLAN_FORMAT) != 0)
         rc = rd_fail(&r, "format", "missing or not \"" PLAN_FORMAT "\" (not a cncnet plan)");
-    else if ((rc = rd_num2(&r, root, "version", NULL, 1, "version", &v)) < 0)
+    else if ((rc = rd_num(&r, root, "version", "version", &v)) < 0)
         ;
-    else if (v != PLAN_VERSION) {
-        char msg[96];
-        snprintf(msg, sizeof msg, "unknown version %g (this cncnet reads version %d)", v, PLAN_VERSION);
-        rc = rd_fail(&r, "version", msg);
-    }
-    cJSON *nm = NULL, *st = NULL, *tl = NULL, *src = NULL;
+    else if (v != PLAN_VERSION)
+        rc = rd_failf(&r, "version", "unknown version %g (this cncnet reads version %d)", v,
+                      PLAN_VERSION);
     if (rc == 0)
-        nm = rd_obj(&r, root, "normalization", "normalization", &rc);
-    if (rc == 0)
-        rc = rd_vec(&r, cJSON_GetObjectItemCaseSensitive(nm, "center_mm"), "normalization.center_mm",
-                    3, 3, p->norm.center, NULL);
-    if (rc == 0)
-        rc = rd_num2(&r, nm, "scale_per_mm", NULL, 1, "normalization.scale_per_mm", &p->norm.scale);
-    if (rc == 0 && p->norm.scale <= 0)
-        rc = rd_fail(&r, "normalization.scale_per_mm", "must be > 0");
-    if (rc == 0)
-        st = rd_obj(&r, root, "stock", "stock", &rc);
-    double size[3];
-    if (rc == 0)
-        rc = rd_vec(&r, cJSON_GetObjectItemCaseSensitive(st, "size_mm"), "stock.size_mm", 3, 3, size, NULL);
-    for (int a = 0; rc == 0 && a < 3; a++)
-        if (size[a] <= 0)
-            rc = rd_fail(&r, "stock.size_mm", "sizes must be > 0");
-    p->allowance_mm = 0;
-    if (rc == 0 && cJSON_GetObjectItemCaseSensitive(st, "allowance_mm"))
-        rc = rd_num2(&r, st, "allowance_mm", NULL, 1, "stock.allowance_mm", &p->allowance_mm);
-    if (rc == 0 && p->allowance_mm < 0)
-        rc = rd_fail(&r, "stock.allowance_mm", "must be >= 0");
-    for (int a = 0; rc == 0 && a < 3; a++) {
-        p->stock_half[a] = 0.5 * size[a] * p->norm.scale;
-        p->norm.half[a] = p->stock_half[a] - p->allowance_mm * p->norm.scale;
-        if (p->norm.half[a] <= 0)
-            rc = rd_fail(&r, "stock.allowance_mm", "is larger than half the stock");
-    }
+        rc = rd_frame(&r, root, p);
+    cJSON *tl = NULL, *src = NULL;
     if (rc == 0)
         tl = rd_obj(&r, root, "tools", "tools", &rc);
     if (rc == 0)
-        rc = rd_vec2(&r, tl, "milling_radii", "milling_radii_mm", p->norm.scale, "tools.milling_radii",
-                     0, PLAN_MAX_TOOLS, p->mill_radii, &p->n_mill_tools);
+        rc = rd_lens(&r, tl, "milling_radii", "milling_radii_mm", "tools.milling_radii", 0,
+                     PLAN_MAX_TOOLS, LEN_RADIUS, p->mill_radii, &p->n_mill_tools);
     if (rc == 0)
-        rc = rd_vec2(&r, tl, "drilling_radii", "drilling_radii_mm", p->norm.scale,
-                     "tools.drilling_radii", 0, PLAN_MAX_TOOLS, p->drill_radii, &p->n_drill_tools);
+        rc = rd_lens(&r, tl, "drilling_radii", "drilling_radii_mm", "tools.drilling_radii", 0,
+                     PLAN_MAX_TOOLS, LEN_RADIUS, p->drill_radii, &p->n_drill_tools);
     p->mm_per_unit = 1;
     src = cJSON_GetObjectItemCaseSensitive(root, "source");
     if (rc == 0 && cJSON_IsObject(src)) {
@@ -501,9 +774,12 @@ int plan_read(const char *path, plan_t *p)
         if (cJSON_IsString(sp))
             snprintf(p->source, sizeof p->source, "%s", sp->valuestring);
         if (cJSON_GetObjectItemCaseSensitive(src, "mm_per_unit"))
-            rc = rd_num2(&r, src, "mm_per_unit", NULL, 1, "source.mm_per_unit", &p->mm_per_unit);
+            rc = rd_num(&r, src, "mm_per_unit", "source.mm_per_unit", &p->mm_per_unit);
         if (rc == 0 && p->mm_per_unit <= 0)
             rc = rd_fail(&r, "source.mm_per_unit", "must be > 0");
+        if (rc == 0 && !(p->mm_per_unit >= 1e-6 && p->mm_per_unit <= 1e6))
+            rc = rd_failf(&r, "source.mm_per_unit", "%g is outside [1e-06, 1e+06] (1 mm, 10 cm, "
+                                                    "1000 m, 25.4 in)", p->mm_per_unit);
     }
     const cJSON *ops = rc == 0 ? cJSON_GetObjectItemCaseSensitive(root, "operations") : NULL;
     if (rc == 0 && !cJSON_IsArray(ops))

@@ -16,6 +16,7 @@ void canon_opts_default(canon_opts_t *o)
     o->rotary = 1;
     o->tool_tol_mm = 0.05;
     o->merge_tol_mm = 1e-4;
+    o->angle_tol_deg = 0.5;
 }
 
 void canon_free(canon_prog_t *prog)
@@ -24,6 +25,7 @@ void canon_free(canon_prog_t *prog)
         free(prog->m[i].text);
     free(prog->m);
     free(prog->planes);
+    free(prog->ops);
     memset(prog, 0, sizeof *prog);
 }
 
@@ -142,6 +144,201 @@ static void plane_setup(const plan_t *plan, const machfile_t *m, const double wz
     pl->tilted = !setup && (fabs(ab[0]) > 1e-9 || fabs(ab[1]) > 1e-9 || fabs(phi) > 1e-12);
 }
 
+/* ---- orientation snapping (canon_snap_plan) --------------------------------------------- */
+
+/* sin and cos of a multiple of 90 degrees exactly, else from the radians. */
+static void sincos_deg(double deg, double *s, double *c)
+{
+    const double k = deg / 90;
+    if (k == floor(k)) {
+        static const double S[4] = {0, 1, 0, -1}, C[4] = {1, 0, -1, 0};
+        const int i = (int)(((long)k % 4 + 4) % 4);
+        *s = S[i], *c = C[i];
+        return;
+    }
+    *s = sin(deg / DEG), *c = cos(deg / DEG);
+}
+
+/* The tool direction d = R^T e_z of R = Ry(ty)·Rx(tx) (degrees): the third row of R. */
+static void angles_dir(double tx, double ty, double d[3])
+{
+    double sx, cx, sy, cy;
+    sincos_deg(tx, &sx, &cx);
+    sincos_deg(ty, &sy, &cy);
+    d[0] = -sy, d[1] = cy * sx, d[2] = cy * cx;
+}
+
+/* Plan angles (degrees) of a direction: theta_y in [-90, 90], theta_x in (-180, 180]. */
+static void dir_angles(const double d[3], double *tx, double *ty)
+{
+    *ty = asin(fmax(-1, fmin(1, -d[0]))) * DEG;
+    *tx = atan2(d[1], d[2]) * DEG;
+    if (*tx <= -180)
+        *tx += 360;
+}
+
+/* The angle between two unit vectors, degrees (atan2: exact for small angles too). */
+static double dir_angle(const double a[3], const double b[3])
+{
+    const double c[3] = {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                         a[0] * b[1] - a[1] * b[0]};
+    return atan2(sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]),
+                 a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) * DEG;
+}
+
+static double snap90(double a, double tol)
+{
+    const double k = 90 * round(a / 90);
+    return fabs(a - k) <= tol ? k : a;
+}
+
+/* Step 1 of canon_snap_plan: plan angles within tol of 0, ±90, 180 become exact. */
+static void snap_dir(double d[3], double tol)
+{
+    double tx, ty;
+    dir_angles(d, &tx, &ty);
+    double sy = snap90(ty, tol), sx = fabs(sy) == 90 ? 0 : snap90(tx, tol);
+    if (sx == -180)
+        sx = 180;
+    if (sx != tx || sy != ty || fabs(sy) == 90)
+        angles_dir(sx, sy, d);
+}
+
+static void unit(double v[3])
+{
+    const double L = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+    if (L > 0)
+        v[0] /= L, v[1] /= L, v[2] /= L;
+}
+
+typedef struct {
+    double sum[3]; /* sum of the members' unit directions */
+    double d[3];   /* the snapped mean direction */
+    int alive;
+} snap_cl_t;
+
+static void cluster_centre(snap_cl_t *c, double tol)
+{
+    memcpy(c->d, c->sum, sizeof c->d);
+    unit(c->d);
+    snap_dir(c->d, tol);
+}
+
+int canon_snap_plan(plan_t *p, double tol_deg)
+{
+    if (!(tol_deg >= 0 && tol_deg <= 45))
+        return cnc_error_set(CNC_EINVAL, "angle tolerance must be in 0..45 degrees, not %g",
+                             tol_deg);
+    const double tol = fmax(tol_deg, CANON_MIN_ANGLE_TOL);
+    const int n = p->n_ops;
+    if (n == 0)
+        return 0;
+    snap_cl_t *cl = cnc_calloc((size_t)n, sizeof *cl);
+    int *memb = cnc_calloc((size_t)n, sizeof *memb);
+    if (!cl || !memb) {
+        free(cl);
+        free(memb);
+        return CNC_ENOMEM;
+    }
+    /* Leader clustering in plan order (each direction joins the nearest centre within tol),
+     * then merge centres until no two are within tol (merging moves a centre). */
+    int nc = 0;
+    for (int i = 0; i < n; i++) {
+        double d[3] = {p->ops[i].R[6], p->ops[i].R[7], p->ops[i].R[8]};
+        unit(d);
+        snap_dir(d, tol);
+        int best = -1;
+        double bd = INFINITY;
+        for (int k = 0; k < nc; k++) {
+            const double a = dir_angle(d, cl[k].d);
+            if (a <= tol && a < bd)
+                bd = a, best = k;
+        }
+        if (best < 0) {
+            best = nc++;
+            cl[best].alive = 1;
+        }
+        for (int a = 0; a < 3; a++)
+            cl[best].sum[a] += d[a];
+        cluster_centre(&cl[best], tol);
+        memb[i] = best;
+    }
+    /* Merge scans (a centre moves when it takes another in), until a scan merges nothing;
+     * into[k]: the cluster k was merged into (-1: alive). */
+    int *into = cnc_calloc((size_t)nc, sizeof *into);
+    if (!into) {
+        free(cl);
+        free(memb);
+        return CNC_ENOMEM;
+    }
+    for (int k = 0; k < nc; k++)
+        into[k] = -1;
+    for (int merged = 1; merged;) {
+        merged = 0;
+        for (int i = 0; i < nc; i++)
+            for (int j = i + 1; j < nc && cl[i].alive; j++) {
+                if (!cl[j].alive || dir_angle(cl[i].d, cl[j].d) > tol)
+                    continue;
+                for (int a = 0; a < 3; a++)
+                    cl[i].sum[a] += cl[j].sum[a];
+                cl[j].alive = 0;
+                into[j] = i;
+                cluster_centre(&cl[i], tol);
+                merged = 1;
+            }
+    }
+    for (int i = 0; i < n; i++)
+        while (into[memb[i]] >= 0)
+            memb[i] = into[memb[i]];
+    free(into);
+    int changed = 0;
+    for (int i = 0; i < n; i++) {
+        machine_op_t *op = &p->ops[i];
+        const double *dn = cl[memb[i]].d;
+        const double d0[3] = {op->R[6], op->R[7], op->R[8]};
+        if (fabs(dn[0] - d0[0]) + fabs(dn[1] - d0[1]) + fabs(dn[2] - d0[2]) < 1e-12)
+            continue; /* already there: untouched */
+        /* The representation of dn nearest the old angles: (tx, ty) or (tx + 180, 180 - ty),
+         * each within 180 degrees of the old; theta_y = ±90 leaves theta_x free (kept). */
+        const double ox = op->theta[0] * DEG, oy = op->theta[1] * DEG;
+        double tx, ty;
+        dir_angles(dn, &tx, &ty);
+        tx = snap90(tx, 1e-9), ty = snap90(ty, 1e-9);
+        double cand[2][2] = {{tx, ty}, {tx + 180, 180 - ty}}, bx = ox, by = oy, bc = INFINITY;
+        for (int c = 0; c < 2; c++) {
+            double x = fabs(ty) == 90 ? ox : cand[c][0], y = cand[c][1];
+            x = ox + remainder(x - ox, 360.0);
+            y = oy + remainder(y - oy, 360.0);
+            const double cost = fabs(x - ox) + fabs(y - oy);
+            if (cost < bc - 1e-12)
+                bc = cost, bx = x, by = y;
+        }
+        double Ro[9], M[9];
+        memcpy(Ro, op->R, sizeof Ro);
+        op->theta[0] = bx / DEG;
+        op->theta[1] = by / DEG;
+        machine_op_update_rotation(op);
+        /* q_new = R_new p = R_new R_old^T q_old */
+        for (int r = 0; r < 3; r++)
+            for (int c = 0; c < 3; c++)
+                M[3 * r + c] = op->R[3 * r] * Ro[3 * c] + op->R[3 * r + 1] * Ro[3 * c + 1] +
+                               op->R[3 * r + 2] * Ro[3 * c + 2];
+        double zmax = -INFINITY;
+        for (int k = 0; k < op->n_path; k++) {
+            const double q[3] = {op->path[2 * k], op->path[2 * k + 1], op->depth}, *m = M;
+            op->path[2 * k] = m[0] * q[0] + m[1] * q[1] + m[2] * q[2];
+            op->path[2 * k + 1] = m[3] * q[0] + m[4] * q[1] + m[5] * q[2];
+            zmax = fmax(zmax, m[6] * q[0] + m[7] * q[1] + m[8] * q[2]);
+        }
+        if (op->n_path > 0)
+            op->depth = zmax;
+        changed++;
+    }
+    free(cl);
+    free(memb);
+    return changed;
+}
+
 /* ---- arc fitting ----------------------------------------------------------------------- */
 
 /* The circle through a, b, c; 0 when they are (nearly) collinear. dir: +1 when a → b → c turns
@@ -223,6 +420,7 @@ typedef struct {
     double st[5];   /* current x y z a b; z = NAN at the machine top (after G53 Z0) */
     int tool;       /* current tool (index into p->tools), -1 none */
     int spindle, coolant;
+    int setup;      /* the set-up the moves belong to */
 } em_t;
 
 static canon_move_t *push(em_t *e, canon_kind_t k, int op)
@@ -240,6 +438,7 @@ static canon_move_t *push(em_t *e, canon_kind_t k, int op)
     memset(m, 0, sizeof *m);
     m->kind = k;
     m->op = op;
+    m->setup = e->setup;
     memcpy(m->p, e->st, sizeof m->p);
     return m;
 }
@@ -264,7 +463,9 @@ static int move_to(em_t *e, canon_kind_t k, int op, double x, double y, double z
 }
 
 typedef struct {
-    int op, tool, group, setup;
+    int op, tool, group;
+    int setup;      /* 1 or 2 (the hand flip) */
+    int manual;     /* a manual set-up stop turns the part (--manual-setup) */
     double ab[2], phi;
 } opinfo_t;
 
@@ -315,8 +516,13 @@ static void count_changes(const opinfo_t *oi, const int *ord, int n, int *idx, i
     double ab[2] = {0, 0};
     int tool = -1;
     *idx = *tc = 0;
+    int setup = 1;
     for (int i = 0; i < n; i++) {
         const opinfo_t *o = &oi[ord[i]];
+        if (o->setup != setup) { /* the table goes back to 0 0 for the hand flip */
+            ab[0] = ab[1] = 0;
+            setup = o->setup;
+        }
         if (!same_ab(o->ab, ab))
             (*idx)++;
         if (o->tool != tool)
@@ -359,12 +565,15 @@ static int group_order(const opinfo_t *oi, int n, int *ord)
     }
     int cur = -1, k = 0;
     for (int step = 0; step < n_groups; step++) {
-        int g = -1;
+        int g = -1, su = 3;
+        for (int i = 0; i < n; i++) /* set-up 1's groups first */
+            if (!done[oi[i].group] && oi[i].setup < su)
+                su = oi[i].setup;
         for (int i = 0; i < n && g < 0; i++)
-            if (!done[oi[i].group] && oi[i].tool == cur)
+            if (!done[oi[i].group] && oi[i].setup == su && oi[i].tool == cur)
                 g = oi[i].group;
         for (int i = 0; i < n && g < 0; i++)
-            if (!done[oi[i].group])
+            if (!done[oi[i].group] && oi[i].setup == su)
                 g = oi[i].group;
         done[g] = 1;
         int nr = 0;
@@ -456,6 +665,9 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
     double q0[3] = {0, 0, op->depth * mm}, w0[3];
     canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q0, w0);
     const double zc = w0[2];
+    /* the deepest the tip goes below the turned stock's top: what the stick-out must clear */
+    e->p->ops[o->op].top = top;
+    e->p->ops[o->op].depth = fmax(0, top - zc);
     int ns = 0;
     if (op->type == MACHINE_OP_MILL) {
         n = merge_collinear(scratch, n, opt->merge_tol_mm);
@@ -468,9 +680,10 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                 seg[ns] = (canon_seg_t){.end = ns + 1, .dir = 0};
     }
     char buf[160];
-    snprintf(buf, sizeof buf, "OP %d %s T%d D%.3f Z%.3f A%.3f B%.3f", o->op,
+    snprintf(buf, sizeof buf, "OP %d %s T%d D%.3f Z%.3f %c%.3f %c%.3f%s", o->op,
              op->type == MACHINE_OP_MILL ? "MILL" : "DRILL", t->number, t->diameter, zc,
-             o->ab[0], o->ab[1]);
+             e->p->axis_letter[0], o->ab[0], e->p->axis_letter[1], o->ab[1],
+             o->setup == 2 ? " SET-UP 2" : "");
     CNC_TRY(push_text(e, CANON_COMMENT, o->op, buf));
     if (op->type == MACHINE_OP_DRILL) {
         CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], e->st[2], 0));
@@ -510,11 +723,13 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
     return 0;
 }
 
-static double estimate_time(const canon_prog_t *p, const machfile_t *m)
+static double estimate_time(canon_prog_t *p, const machfile_t *m)
 {
     double t = 0, pos[5] = {0, 0, m->lim[MF_Z][1], 0, 0};
+    p->setup_cycle_s[0] = p->setup_cycle_s[1] = 0;
     for (int i = 0; i < p->n; i++) {
         const canon_move_t *mv = &p->m[i];
+        const double t_before = t;
         double z = isnan(mv->p[2]) ? m->lim[MF_Z][1] : mv->p[2];
         double d = sqrt((mv->p[0] - pos[0]) * (mv->p[0] - pos[0]) +
                         (mv->p[1] - pos[1]) * (mv->p[1] - pos[1]) + (z - pos[2]) * (z - pos[2]));
@@ -547,14 +762,121 @@ static double estimate_time(const canon_prog_t *p, const machfile_t *m)
         default: break;
         }
         pos[0] = mv->p[0], pos[1] = mv->p[1], pos[2] = z, pos[3] = mv->p[3], pos[4] = mv->p[4];
+        p->setup_cycle_s[mv->setup == 2 ? 1 : 0] += t - t_before;
     }
     return t;
 }
 
-int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mach,
+/* A deep copy of a plan (the operations and their paths). */
+static int plan_copy(const plan_t *src, plan_t *dst)
+{
+    *dst = *src;
+    dst->ops = NULL;
+    dst->n_ops = 0;
+    if (src->n_ops == 0)
+        return 0;
+    dst->ops = cnc_calloc((size_t)src->n_ops, sizeof *dst->ops);
+    if (!dst->ops)
+        return CNC_ENOMEM;
+    for (int i = 0; i < src->n_ops; i++) {
+        dst->ops[i] = src->ops[i];
+        dst->ops[i].path = cnc_calloc((size_t)(src->ops[i].n_path > 0 ? src->ops[i].n_path : 1),
+                                      2 * sizeof(double));
+        if (!dst->ops[i].path) {
+            dst->n_ops = i;
+            plan_free(dst);
+            return CNC_ENOMEM;
+        }
+        memcpy(dst->ops[i].path, src->ops[i].path,
+               (size_t)src->ops[i].n_path * 2 * sizeof(double));
+        dst->n_ops = i + 1;
+    }
+    return 0;
+}
+
+/* Can the machine cut along rotation R (q = R p) in a set-up: the index solves within the
+ * limits and, on a controller without rotary axes, needs no tilt. 0 or CNC_EINVAL (message). */
+static int reach(const machfile_t *m, const canon_opts_t *opt, const double R[9], double ab[2],
+                 double *phi)
+{
+    int rc = machfile_solve_index(m, R, ab, phi);
+    if (rc < 0)
+        return rc;
+    if (!opt->rotary && !same_ab(ab, (double[2]){0, 0}))
+        return cnc_error_set(CNC_EINVAL, "the post drives no rotary axes");
+    return 0;
+}
+
+static void rot_times_transpose(const double A[9], const double B[9], double C[9])
+{
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            C[3 * i + j] = A[3 * i] * B[3 * j] + A[3 * i + 1] * B[3 * j + 1] +
+                           A[3 * i + 2] * B[3 * j + 2];
+}
+
+/* The change-over to set-up `to` (2): the tool up and stopped, the table level, the operator's
+ * messages and M0, the machine-readable set-up comment, the second work offset; then spindle and
+ * coolant on again when the next operation keeps the tool. */
+static int emit_setup_change(em_t *e, const canon_opts_t *opt, int to, int next_tool)
+{
+    canon_prog_t *p = e->p;
+    canon_move_t *mv;
+    CNC_TRY(retract_to(e, p->index_z));
+    if (e->coolant) {
+        if (!(mv = push(e, CANON_COOLANT, -1)))
+            return CNC_ENOMEM;
+        mv->on = e->coolant = 0;
+    }
+    if (e->spindle) {
+        if (!(mv = push(e, CANON_SPINDLE, -1)))
+            return CNC_ENOMEM;
+        mv->s = e->spindle = 0;
+    }
+    e->st[2] = NAN;
+    if (!push(e, CANON_HOME_Z, -1))
+        return CNC_ENOMEM;
+    if (opt->rotary && !same_ab(e->st + 3, (double[2]){0, 0})) {
+        e->st[3] = e->st[4] = 0; /* level, for the operator */
+        if (!push(e, CANON_INDEX, -1))
+            return CNC_ENOMEM;
+    }
+    const char ax = p->flip_axis == 1 ? 'Y' : 'X';
+    char msg[160];
+    snprintf(msg, sizeof msg, "MSG, SET-UP %d: turn the part 180 deg about %c, clamp the other end",
+             to, ax);
+    CNC_TRY(push_text(e, CANON_COMMENT, -1, msg));
+    snprintf(msg, sizeof msg, "MSG, touch off G55 at the stock top centre, then cycle start");
+    CNC_TRY(push_text(e, CANON_COMMENT, -1, msg));
+    if (!push(e, CANON_STOP, -1))
+        return CNC_ENOMEM;
+    p->n_setup_stops++;
+    e->setup = to;
+    snprintf(msg, sizeof msg, "CNCNET SETUP N=%d RX=%d RY=%d RZ=0", to, ax == 'X' ? 180 : 0,
+             ax == 'Y' ? 180 : 0);
+    CNC_TRY(push_text(e, CANON_COMMENT, -1, msg));
+    if (!(mv = push(e, CANON_WORK_OFFSET, -1)))
+        return CNC_ENOMEM;
+    mv->on = to;
+    if (e->tool >= 0 && next_tool == e->tool) {
+        if (!(mv = push(e, CANON_SPINDLE, -1)))
+            return CNC_ENOMEM;
+        mv->s = p->tools[e->tool].rpm;
+        e->spindle = mv->s > 0;
+        if (!(mv = push(e, CANON_COOLANT, -1)))
+            return CNC_ENOMEM;
+        mv->on = e->coolant = 1;
+    }
+    return 0;
+}
+
+int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *mach,
                 const canon_opts_t *opt, canon_prog_t *prog)
 {
     memset(prog, 0, sizeof *prog);
+    plan_t wp;
+    CNC_TRY(plan_copy(plan_in, &wp));
+    const plan_t *plan = &wp;
     const int n = plan->n_ops;
     const double mm = 1 / plan->norm.scale;
     plan_stock_size_mm(plan, prog->stock_mm);
@@ -562,18 +884,35 @@ int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mac
     frame_setup(plan, mach, opt->work_zero, prog->part_centre, P);
     prog->index_z = canon_index_height(plan, mach, opt->work_zero);
     prog->n_ops = n;
-    if (n == 0)
-        return cnc_error_set(CNC_EINVAL, "the plan has no operations");
-    opinfo_t *oi = cnc_calloc((size_t)n, sizeof *oi);
-    int *ord = cnc_calloc((size_t)n, sizeof *ord);
+    prog->n_setups = 1;
+    prog->angle_tol_deg = fmax(opt->angle_tol_deg, CANON_MIN_ANGLE_TOL);
+    memcpy(prog->work_zero, opt->work_zero, sizeof prog->work_zero);
+    prog->axis_letter[0] = mach->rot_letter[0] ? mach->rot_letter[0] : 'A';
+    prog->axis_letter[1] = mach->rot_letter[1] ? mach->rot_letter[1] : 'B';
+    prog->flip_axis = mach->flip_axis == 1 ? 1 : 0;
+    opinfo_t *oi = NULL;
+    int *ord = NULL;
+    double *scratch = NULL;
+    canon_seg_t *seg = NULL;
+    int rc = 0;
+    if (n == 0) {
+        rc = cnc_error_set(CNC_EINVAL, "the plan has no operations");
+        goto done;
+    }
+    if ((rc = canon_snap_plan(&wp, opt->angle_tol_deg)) < 0)
+        goto done;
+    prog->n_snapped = rc;
+    rc = 0;
+    oi = cnc_calloc((size_t)n, sizeof *oi);
+    ord = cnc_calloc((size_t)n, sizeof *ord);
     int maxpath = 1;
     for (int i = 0; i < n; i++)
         maxpath = plan->ops[i].n_path > maxpath ? plan->ops[i].n_path : maxpath;
-    double *scratch = cnc_calloc((size_t)maxpath, 2 * sizeof *scratch);
-    canon_seg_t *seg = cnc_calloc((size_t)maxpath, sizeof *seg);
+    scratch = cnc_calloc((size_t)maxpath, 2 * sizeof *scratch);
+    seg = cnc_calloc((size_t)maxpath, sizeof *seg);
     prog->planes = cnc_calloc((size_t)n, sizeof *prog->planes);
-    int rc = 0;
-    if (!oi || !ord || !scratch || !seg || !prog->planes) {
+    prog->ops = cnc_calloc((size_t)n, sizeof *prog->ops);
+    if (!oi || !ord || !scratch || !seg || !prog->planes || !prog->ops) {
         rc = CNC_ENOMEM;
         goto done;
     }
@@ -583,8 +922,26 @@ int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mac
         char what[160];
         snprintf(what, sizeof what, "operation %d (%s, radius %.4g mm)", i,
                  op->type == MACHINE_OP_MILL ? "mill" : "drill", op->radius * mm);
-        int ti = tools_match(lib, op->type == MACHINE_OP_MILL ? TOOL_MILL : TOOL_DRILL,
-                             op->radius * mm, opt->tool_tol_mm, what);
+        const tool_type_t want = op->type == MACHINE_OP_MILL ? TOOL_MILL : TOOL_DRILL;
+        int ti;
+        if (op->tool > 0) { /* the library tool the planner chose: that one, or an error */
+            ti = tools_find(lib, op->tool);
+            const tool_t *lt = ti >= 0 ? &lib->t[ti] : NULL;
+            if (!lt)
+                ti = cnc_error_set(CNC_EINVAL, "operation %d: T%d is not in %s", i, op->tool,
+                                   lib->path);
+            else if (lt->type != want)
+                ti = cnc_error_set(CNC_EINVAL, "operation %d: T%d is a %s, the operation is a %s",
+                                   i, op->tool, tools_type_name(lt->type), tools_type_name(want));
+            else if (!(fabs(0.5 * lt->diameter - op->radius * mm) <= opt->tool_tol_mm))
+                ti = cnc_error_set(CNC_EINVAL,
+                                   "operation %d: T%d has diameter %.4g, the operation needs %.4g "
+                                   "(%s, within %g mm on the radius)",
+                                   i, op->tool, lt->diameter, 2 * op->radius * mm, lib->path,
+                                   opt->tool_tol_mm);
+        } else {
+            ti = tools_match(lib, want, op->radius * mm, opt->tool_tol_mm, what);
+        }
         if (ti < 0) {
             rc = ti;
             break;
@@ -593,36 +950,62 @@ int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mac
             break;
         oi[i].op = i;
         oi[i].tool = rc;
-        rc = machfile_solve_index(mach, op->R, oi[i].ab, &oi[i].phi);
-        int tilted = !same_ab(oi[i].ab, (double[2]){0, 0});
-        if (rc < 0 || (tilted && !opt->rotary)) {
-            if (!opt->manual_setup) {
-                char why[512];
-                snprintf(why, sizeof why, "%s", rc < 0 ? cnc_last_error() : "");
-                rc = cnc_error_set(CNC_EINVAL,
-                                   "operation %d (theta_x=%.3f deg, theta_y=%.3f deg): %s%s", i,
-                                   op->theta[0] * DEG, op->theta[1] * DEG, why,
-                                   rc < 0 ? " (--manual-setup turns it into a set-up stop)"
-                                          : "the post drives no rotary axes (--manual-setup "
-                                            "turns tilted operations into set-up stops)");
+        oi[i].setup = 1;
+        /* Set-up 1 (as clamped), else set-up 2 (the hand flip Rs: the op is solved with
+         * R·Rs^T, machfile_setup_rotation), else a manual set-up stop or an error. */
+        double Ruse[9];
+        memcpy(Ruse, op->R, sizeof Ruse);
+        rc = reach(mach, opt, op->R, oi[i].ab, &oi[i].phi);
+        if (rc < 0) {
+            char why1[512], why2[512];
+            snprintf(why1, sizeof why1, "%s", cnc_last_error());
+            const int no_rotary = strstr(why1, "no rotary axes") != NULL;
+            double Rs[9], R2[9], ab2[2], phi2;
+            machfile_setup_rotation(mach, 2, Rs);
+            rot_times_transpose(op->R, Rs, R2);
+            if (reach(mach, opt, R2, ab2, &phi2) == 0) {
+                oi[i].setup = 2;
+                oi[i].ab[0] = ab2[0], oi[i].ab[1] = ab2[1];
+                oi[i].phi = phi2;
+                memcpy(Ruse, R2, sizeof Ruse);
+                prog->n_setups = 2;
+                rc = 0;
+            } else if (!opt->manual_setup) {
+                snprintf(why2, sizeof why2, "%s", cnc_last_error());
+                const char ax = mach->flip_axis == 1 ? 'Y' : 'X';
+                if (no_rotary)
+                    rc = cnc_error_set(CNC_EINVAL,
+                                       "operation %d (theta_x=%.3f deg, theta_y=%.3f deg): the post "
+                                       "drives no rotary axes and the operation is tilted in both "
+                                       "set-ups (as clamped, and turned 180 deg about %c) "
+                                       "(--manual-setup turns tilted operations into set-up stops)",
+                                       i, op->theta[0] * DEG, op->theta[1] * DEG, ax);
+                else
+                    rc = cnc_error_set(CNC_EINVAL,
+                                       "operation %d (theta_x=%.3f deg, theta_y=%.3f deg): %s; in "
+                                       "set-up 2 (the part turned 180 deg about %c): %s "
+                                       "(--manual-setup turns it into a set-up stop)",
+                                       i, op->theta[0] * DEG, op->theta[1] * DEG, why1, ax, why2);
                 break;
+            } else {
+                /* A manual set-up: the operator turns the part as the table would. Recompute
+                 * phi for the requested (out-of-limit) angles with unlimited axes. */
+                machfile_t free_m = *mach;
+                free_m.has_axis[MF_A] = free_m.has_axis[MF_B] = 1;
+                free_m.lim[MF_A][0] = free_m.lim[MF_B][0] = -360;
+                free_m.lim[MF_A][1] = free_m.lim[MF_B][1] = 360;
+                if ((rc = machfile_solve_index(&free_m, op->R, oi[i].ab, &oi[i].phi)) < 0)
+                    break;
+                oi[i].manual = 1;
             }
-            /* A manual set-up: the operator turns the part as the table would. Recompute phi
-             * for the requested (out-of-limit) angles with unlimited axes. */
-            machfile_t free_m = *mach;
-            free_m.has_axis[MF_A] = free_m.has_axis[MF_B] = 1;
-            free_m.lim[MF_A][0] = free_m.lim[MF_B][0] = -360;
-            free_m.lim[MF_A][1] = free_m.lim[MF_B][1] = 360;
-            if ((rc = machfile_solve_index(&free_m, op->R, oi[i].ab, &oi[i].phi)) < 0)
-                break;
-            oi[i].setup = 1;
         }
         rc = 0;
-        plane_setup(plan, mach, opt->work_zero, op->R, oi[i].ab, oi[i].phi, oi[i].setup,
+        plane_setup(plan, mach, opt->work_zero, Ruse, oi[i].ab, oi[i].phi, oi[i].manual,
                     &prog->planes[i]);
         oi[i].group = -1;
         for (int j = 0; j < i; j++)
-            if (same_ab(oi[j].ab, oi[i].ab) && oi[j].setup == oi[i].setup) {
+            if (same_ab(oi[j].ab, oi[i].ab) && oi[j].manual == oi[i].manual &&
+                oi[j].setup == oi[i].setup) {
                 oi[i].group = oi[j].group;
                 break;
             }
@@ -632,6 +1015,15 @@ int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mac
     }
     if (rc < 0)
         goto done;
+    prog->n_orientations = n_groups;
+    /* The plan's order, with set-up 2's operations after set-up 1's (one flip). */
+    {
+        int k = 0;
+        for (int s = 1; s <= 2; s++)
+            for (int i = 0; i < n; i++)
+                if (oi[i].setup == s)
+                    ord[k++] = i;
+    }
     count_changes(oi, ord, n, &prog->index_plan, &prog->tc_plan);
     if (!opt->keep_order && (rc = group_order(oi, n, ord)) < 0)
         goto done;
@@ -639,16 +1031,24 @@ int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mac
 
     /* The first operation always starts with a tool change, whose G53 Z0 retract is the
      * program's first move. */
-    em_t e = {.p = prog, .tool = -1};
+    em_t e = {.p = prog, .tool = -1, .setup = 1};
     e.st[2] = NAN;
     for (int k = 0; k < n && rc == 0; k++) {
         const opinfo_t *o = &oi[ord[k]];
+        canon_opinfo_t *po = &prog->ops[o->op];
+        po->setup = o->setup;
+        po->tool = o->tool;
+        po->manual = o->manual;
+        po->ab[0] = o->ab[0], po->ab[1] = o->ab[1];
+        po->order = k;
+        if (o->setup != e.setup && (rc = emit_setup_change(&e, opt, o->setup, o->tool)) < 0)
+            break;
         if (o->tool != e.tool && (rc = emit_tool_change(&e, o->tool, mach)) < 0)
             break;
         if (!same_ab(o->ab, e.st + 3)) {
             if ((rc = retract_to(&e, prog->index_z)) < 0)
                 break;
-            if (o->setup) {
+            if (o->manual) {
                 char msg[160];
                 /* Spindle off and tool up before anyone reaches into the machine. */
                 canon_move_t *mv;
@@ -667,8 +1067,8 @@ int canon_build(const plan_t *plan, const tool_lib_t *lib, const machfile_t *mac
                 if ((rc = push_text(&e, CANON_COMMENT, o->op, msg)) < 0)
                     break;
                 snprintf(msg, sizeof msg,
-                         "SET UP: TURN THE PART AS A TABLE AT A=%.3f B=%.3f WOULD, THEN RESUME",
-                         o->ab[0], o->ab[1]);
+                         "SET UP: TURN THE PART AS A TABLE AT %c=%.3f %c=%.3f WOULD, THEN RESUME",
+                         prog->axis_letter[0], o->ab[0], prog->axis_letter[1], o->ab[1]);
                 if ((rc = push_text(&e, CANON_STOP, o->op, msg)) < 0)
                     break;
                 prog->n_setup_stops++;
@@ -720,6 +1120,7 @@ done:
     free(ord);
     free(scratch);
     free(seg);
+    plan_free(&wp);
     if (rc < 0)
         canon_free(prog);
     return rc < 0 ? rc : 0;

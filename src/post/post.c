@@ -6,6 +6,7 @@
 
 #include <ctype.h>
 #include <math.h>
+#include <stdarg.h>
 #include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
@@ -78,6 +79,7 @@ static const struct {
     B("modal", modal),
     S("safe_start", safe_start),
     S("work_offset", work_offset),
+    S("work_offset_2", work_offset_2),
     S("home_z", home_z),
     S("tool_change", tool_change),
     S("program_end", program_end),
@@ -103,6 +105,7 @@ static void dialect_default(post_dialect_t *d)
     d->rotary = d->canned = d->atc = d->tlo = d->coolant = 1;
     snprintf(d->safe_start, sizeof d->safe_start, "G17 G90 G94 G40 G49 G80");
     snprintf(d->work_offset, sizeof d->work_offset, "G54");
+    snprintf(d->work_offset_2, sizeof d->work_offset_2, "G55");
     snprintf(d->home_z, sizeof d->home_z, "G53 G0 Z0");
     snprintf(d->tool_change, sizeof d->tool_change, "T{T} M6");
     snprintf(d->program_end, sizeof d->program_end, "M30");
@@ -528,6 +531,41 @@ static void out_xyz(const out_t *o, double x, double y, double z, double q[3])
         q[2] = NAN;
 }
 
+static char axis_letter(const canon_prog_t *p, int slot)
+{
+    return p->axis_letter[slot] ? p->axis_letter[slot] : "AB"[slot];
+}
+
+/* The tool's assembly (tools_format_assembly's key=value tokens) as "T<n> ASSEMBLY ..." comment
+ * lines after its tool-list line, as many as the dialect's line length needs (whole tokens per
+ * line). */
+static void tool_assembly_lines(out_t *o, const tool_t *t)
+{
+    char a[512], line[600];
+    tools_format_assembly(t, a, sizeof a);
+    const int room = o->d->max_line - 2 - (o->d->line_numbers ? 7 : 0); /* as emit_comment */
+    int n = snprintf(line, sizeof line, "T%d ASSEMBLY", t->number);
+    const int head = n;
+    for (char *s = a, *e; *s; s = e) {
+        while (*s == ' ')
+            s++;
+        if (!*s)
+            break;
+        e = strchr(s, ' ');
+        if (!e)
+            e = s + strlen(s);
+        const int L = (int)(e - s);
+        if (n > head && n + 1 + L > room) {
+            emit_comment(o, line);
+            n = snprintf(line, sizeof line, "T%d ASSEMBLY", t->number);
+        }
+        if (n + 1 + L < (int)sizeof line)
+            n += snprintf(line + n, sizeof line - (size_t)n, " %.*s", L, s);
+    }
+    if (n > head)
+        emit_comment(o, line);
+}
+
 static void header(out_t *o, const canon_prog_t *p, const plan_t *plan, const post_info_t *in)
 {
     char b[1200];
@@ -547,6 +585,7 @@ static void header(out_t *o, const canon_prog_t *p, const plan_t *plan, const po
         snprintf(b, sizeof b, "T%d %s D%.3f L%.3f F%.0f S%.0f %s", t->number,
                  tools_type_name(t->type), t->diameter, t->length, t->feed, t->rpm, t->name);
         emit_comment(o, b);
+        tool_assembly_lines(o, t);
     }
     snprintf(b, sizeof b, "STOCK: X%.3f Y%.3f Z%.3f MM", p->stock_mm[0], p->stock_mm[1],
              p->stock_mm[2]);
@@ -554,9 +593,14 @@ static void header(out_t *o, const canon_prog_t *p, const plan_t *plan, const po
     char c[3][64];
     for (int a = 0; a < 3; a++)
         fmtnum(c[a], sizeof c[a], p->part_centre[a], 3);
-    snprintf(b, sizeof b, "WORK ZERO: %s, PART CENTRE AT X%s Y%s Z%s MM (AT A0 B0)",
-             o->d->work_offset, c[0], c[1], c[2]);
+    snprintf(b, sizeof b, "WORK ZERO: %s, PART CENTRE AT X%s Y%s Z%s MM (AT %c0 %c0)",
+             o->d->work_offset, c[0], c[1], c[2], axis_letter(p, 0), axis_letter(p, 1));
     emit_comment(o, b);
+    if (p->n_setups == 2) {
+        snprintf(b, sizeof b, "SET-UP 2: %s, THE PART TURNED 180 DEG ABOUT %c, SAME PLACE",
+                 o->d->work_offset_2, p->flip_axis == 1 ? 'Y' : 'X');
+        emit_comment(o, b);
+    }
     snprintf(b, sizeof b, "UNITS: %s", o->inch ? "INCH" : "MM");
     emit_comment(o, b);
     if (!o->d->rotary)
@@ -574,6 +618,9 @@ static void header(out_t *o, const canon_prog_t *p, const plan_t *plan, const po
     snprintf(b, sizeof b, "OPERATIONS: %d, INDEX MOVES %d, TOOL CHANGES %d", p->n_ops,
              p->index_out, p->tc_out);
     emit_comment(o, b);
+    snprintf(b, sizeof b, "ORIENTATIONS: %d, SNAPPED WITHIN %g DEG: %d OPERATIONS", p->n_orientations,
+             p->angle_tol_deg, p->n_snapped);
+    emit_comment(o, b);
     snprintf(b, sizeof b, "IN PLAN ORDER: INDEX MOVES %d, TOOL CHANGES %d", p->index_plan,
              p->tc_plan);
     emit_comment(o, b);
@@ -582,6 +629,11 @@ static void header(out_t *o, const canon_prog_t *p, const plan_t *plan, const po
         emit_comment(o, b);
     }
     snprintf(b, sizeof b, "ESTIMATED CYCLE TIME: %.2f MIN", p->cycle_s / 60);
+    if (p->n_setups == 2) {
+        size_t L = strlen(b);
+        snprintf(b + L, sizeof b - L, " (SET-UP 1 %.2f, SET-UP 2 %.2f)", p->setup_cycle_s[0] / 60,
+                 p->setup_cycle_s[1] / 60);
+    }
     emit_comment(o, b);
 }
 
@@ -619,7 +671,8 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
             else
                 plane_cancel(&o);
         } else if (o.twp && (cm->kind == CANON_HOME_Z || cm->kind == CANON_INDEX ||
-                             cm->kind == CANON_TOOL_CHANGE || cm->kind == CANON_STOP))
+                             cm->kind == CANON_TOOL_CHANGE || cm->kind == CANON_STOP ||
+                             cm->kind == CANON_WORK_OFFSET))
             plane_cancel(&o); /* G69 before every retract to the top, index, tool change, stop */
         if (moves) {
             double q[3];
@@ -690,7 +743,7 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
                 char na[64], nb[64];
                 fmtnum(na, sizeof na, m->p[3], d->dec_angle);
                 fmtnum(nb, sizeof nb, m->p[4], d->dec_angle);
-                snprintf(b, sizeof b, "G0 A%s B%s", na, nb);
+                snprintf(b, sizeof b, "G0 %c%s %c%s", axis_letter(p, 0), na, axis_letter(p, 1), nb);
                 emit_line(&o, b);
                 o.last_g = 0;
             }
@@ -723,8 +776,13 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
             emit_line(&o, b);
             break;
         case CANON_STOP:
-            emit_comment(&o, m->text);
+            if (m->text && m->text[0])
+                emit_comment(&o, m->text);
             emit_line(&o, "M0");
+            break;
+        case CANON_WORK_OFFSET:
+            emit_line(&o, m->on == 2 ? d->work_offset_2 : d->work_offset);
+            forget_modal(&o);
             break;
         }
         z_now = (cm->kind == CANON_DRILL) ? cm->r : cm->p[2];
@@ -736,4 +794,163 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan
     if (d->percent)
         emit_line(&o, "%");
     return o.rc;
+}
+
+/* ---- the set-up sheet ------------------------------------------------------------------- */
+
+typedef struct {
+    post_writer_t *w;
+    int rc;
+} sheet_t;
+
+static void sh(sheet_t *s, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static void sh(sheet_t *s, const char *fmt, ...)
+{
+    if (s->rc < 0)
+        return;
+    char buf[2048];
+    va_list ap;
+    va_start(ap, fmt);
+    int n = vsnprintf(buf, sizeof buf, fmt, ap);
+    va_end(ap);
+    if (n < 0)
+        return;
+    if (n >= (int)sizeof buf)
+        n = (int)sizeof buf - 1;
+    s->rc = s->w->fn(s->w->ctx, buf, (size_t)n);
+}
+
+static void holder_text(const tool_t *t, char *buf, size_t n)
+{
+    if (t->holder_name[0]) {
+        snprintf(buf, n, "%s (%.1f mm)", t->holder_name, t->holder_len);
+        return;
+    }
+    size_t k = (size_t)snprintf(buf, n, "stack");
+    for (int i = 0; i < t->n_holder && k < n; i++) {
+        const tool_cone_t *c = &t->holder[i];
+        if (c->d_bottom == c->d_top)
+            k += (size_t)snprintf(buf + k, n - k, " %gx%g", c->d_bottom, c->len);
+        else
+            k += (size_t)snprintf(buf + k, n - k, " %g-%gx%g", c->d_bottom, c->d_top, c->len);
+    }
+    if (k < n)
+        snprintf(buf + k, n - k, " (%.1f mm)", t->holder_len);
+}
+
+int post_setup_sheet(const canon_prog_t *p, const plan_t *plan, const machfile_t *m,
+                     const post_dialect_t *d, post_writer_t *w)
+{
+    sheet_t s = {w, 0};
+    const char *wo[2] = {d ? d->work_offset : "G54", d ? d->work_offset_2 : "G55"};
+    const char ax = p->flip_axis == 1 ? 'Y' : 'X';
+    const char la = axis_letter(p, 0), lb = axis_letter(p, 1);
+    sh(&s, "# Set-up sheet\n\n");
+    sh(&s, "| | |\n|---|---|\n");
+    sh(&s, "| part | %s |\n", plan && plan->source[0] ? plan->source : "-");
+    sh(&s, "| machine | %s |\n", m ? m->name : "-");
+    sh(&s, "| stock | %.3f x %.3f x %.3f mm (X x Y x Z) |\n", p->stock_mm[0], p->stock_mm[1],
+       p->stock_mm[2]);
+    if (plan)
+        sh(&s, "| part in the stock | centred, %.3f mm allowance on every side |\n",
+           plan->allowance_mm);
+    sh(&s, "| set-ups | %d |\n", p->n_setups);
+    sh(&s, "| operations | %d, %d orientations (snapped within %g deg: %d operations) |\n",
+       p->n_ops, p->n_orientations, p->angle_tol_deg, p->n_snapped);
+    sh(&s, "| estimated cycle time | %.2f min |\n", p->cycle_s / 60);
+    for (int su = 1; su <= p->n_setups; su++) {
+        sh(&s, "\n## Set-up %d of %d\n\n", su, p->n_setups);
+        if (su == 1)
+            sh(&s, "- **Orientation**: as drawn, top up (the stock's +Z towards the spindle).\n");
+        else
+            sh(&s, "- **Orientation**: turned 180 deg about the part's %c axis from set-up 1 "
+                   "(the old bottom up), clamped on the other end; the program says "
+                   "`(CNCNET SETUP N=2 RX=%d RY=%d RZ=0)` and stops (M0) for it.\n",
+               ax, ax == 'X' ? 180 : 0, ax == 'Y' ? 180 : 0);
+        if (m) {
+            const mf_fixture_t *f = &m->fix;
+            if (f->kind == MF_FIX_VISE)
+                sh(&s, "- **Fixture**: vise, jaws %.1f mm wide and %.1f mm high (%.1f mm thick), "
+                       "gripping the bottom %.1f mm of the stock across Y; the tool stays above "
+                       "the jaws' top.\n",
+                   f->jaw_width, f->jaw_height, f->jaw_thickness, f->grip_depth);
+            else if (f->kind == MF_FIX_PLATE)
+                sh(&s, "- **Fixture**: fixture plate %.1f mm thick, %.1f mm wider than the stock "
+                       "on every side; the stock bolted to it.\n",
+                   f->plate_height, f->plate_margin);
+            else
+                sh(&s, "- **Fixture**: none modelled.\n");
+        }
+        char c[3][32];
+        for (int a = 0; a < 3; a++)
+            fmtnum(c[a], sizeof c[a], p->part_centre[a], 3);
+        char at[96] = "";
+        if (p->work_zero[0] != 0 || p->work_zero[1] != 0 || p->work_zero[2] != 0)
+            snprintf(at, sizeof at, " X%.3f Y%.3f Z%.3f mm from", p->work_zero[0],
+                     p->work_zero[1], p->work_zero[2]);
+        sh(&s, "- **Work offset**: %s at%s the stock's top centre%s; the part centre is at X%s "
+               "Y%s Z%s mm from it at %c0 %c0.\n",
+           wo[su - 1], at, su == 2 ? " as now clamped" : "", c[0], c[1], c[2], la, lb);
+        sh(&s, "- **Stock**: %.3f x %.3f x %.3f mm.\n", p->stock_mm[0], p->stock_mm[1],
+           p->stock_mm[2]);
+        sh(&s, "- **Cycle time**: %.2f min (estimated).\n\n",
+           (p->n_setups == 1 ? p->cycle_s : p->setup_cycle_s[su - 1]) / 60);
+        sh(&s, "### Tools\n\n");
+        sh(&s, "| T | tool | holder | stick-out mm | flute length mm | minimum stick-out mm | "
+               "|\n|---|---|---|---|---|---|---|\n");
+        for (int ti = 0; ti < p->n_tools; ti++) {
+            double need = -1;
+            for (int i = 0; i < p->n_ops; i++)
+                if (p->ops[i].setup == su && p->ops[i].tool == ti)
+                    need = fmax(need, p->ops[i].depth);
+            if (need < 0)
+                continue;
+            const tool_t *t = &p->tools[ti];
+            char h[160];
+            holder_text(t, h, sizeof h);
+            sh(&s, "| T%d | %s D%.3f %s | %s | %.3f | %.3f | %.3f | %s |\n", t->number,
+               tools_type_name(t->type), t->diameter, t->name, h, t->stickout, t->flute_len,
+               need, t->stickout + 1e-9 >= need ? "ok" : "**TOO SHORT**");
+        }
+        sh(&s, "\n### Operations (in program order)\n\n");
+        sh(&s, "| # | op | type | T | orientation | depth below stock top mm |\n"
+               "|---|---|---|---|---|---|\n");
+        int k = 0;
+        for (int ord = 0; ord < p->n_ops; ord++)
+            for (int i = 0; i < p->n_ops; i++) {
+                const canon_opinfo_t *o = &p->ops[i];
+                if (o->order != ord || o->setup != su)
+                    continue;
+                char oa[32], ob[32];
+                fmtnum(oa, sizeof oa, o->ab[0], 3);
+                fmtnum(ob, sizeof ob, o->ab[1], 3);
+                sh(&s, "| %d | %d | %s | T%d | %c%s %c%s%s | %.3f |\n", ++k, i,
+                   plan && i < plan->n_ops && plan->ops[i].type == MACHINE_OP_DRILL ? "drill"
+                                                                                    : "mill",
+                   p->tools[o->tool].number, la, oa, lb, ob, o->manual ? " (turned by hand)" : "",
+                   o->depth);
+            }
+    }
+    return s.rc;
+}
+
+int post_write_setup_sheet(const canon_prog_t *prog, const plan_t *plan, const machfile_t *m,
+                           const post_dialect_t *d, const char *path)
+{
+    post_buf_t b = {0};
+    post_writer_t w = {post_buf_write, &b};
+    int rc = post_setup_sheet(prog, plan, m, d, &w);
+    if (rc == 0) {
+        cnc_afile_t af;
+        rc = cnc_afile_open(&af, path, "w");
+        if (rc == 0) {
+            if (b.n && fwrite(b.data, 1, b.n, af.fp) != b.n) {
+                cnc_afile_abort(&af);
+                rc = cnc_error_set(CNC_EIO, "%s: write failed", path);
+            } else
+                rc = cnc_afile_commit(&af);
+        }
+    }
+    post_buf_free(&b);
+    return rc;
 }

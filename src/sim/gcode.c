@@ -54,6 +54,22 @@ gc_note_t *gcode_note_push(gc_note_t **notes, int *n, int *cap, int line, gc_lev
 
 int gcode_note(gc_prog_t *p, int line, gc_level_t level, const char *kind, const char *fmt, ...)
 {
+    /* A bounded list: a 64 MB program of "G43 H7" lines must not make 10 million notes. The
+     * last kept note says so and takes the highest level of what it stands for. */
+    if (p->n_notes >= GCODE_MAX_NOTES) {
+        gc_note_t *last = &p->notes[p->n_notes - 1];
+        if (level > last->level)
+            last->level = level;
+        return 0;
+    }
+    if (p->n_notes == GCODE_MAX_NOTES - 1) {
+        gc_note_t *n = gcode_note_push(&p->notes, &p->n_notes, &p->cap_notes, line, level, "notes");
+        if (!n)
+            return CNC_ENOMEM;
+        snprintf(n->text, sizeof n->text, "more than %d notes while reading; this one and the rest "
+                 "are not listed (the first was a '%s')", GCODE_MAX_NOTES - 1, kind);
+        return 0;
+    }
     gc_note_t *n = gcode_note_push(&p->notes, &p->n_notes, &p->cap_notes, line, level, kind);
     if (!n)
         return CNC_ENOMEM;
@@ -88,9 +104,41 @@ typedef struct {
     double tw_o[3], tw_E[9]; /* its origin and axes (columns) */
     double printed[5]; /* the end of the last motion pushed */
     int warned_wcs;
+    int warned_long; /* the line of the last long-move note */
+    int wcs;         /* 0 = G54 ... 5 = G59 */
+    char rot[2];     /* the letters of the rotary slots p[3], p[4] (rot_letter) */
+    char rot_or[8];  /* "A or B", for messages */
+    long max_moves;
     char allowed_seen[64][8];
     int n_allowed_seen;
 } interp_t;
+
+/* Numbers from the input are echoed with %.6g: never 300 digits, whatever the value (issue 11).
+ * num(v).s is a temporary that lives to the end of the full expression (C11 6.2.4p8), long
+ * enough for the printf that takes it. */
+typedef struct {
+    char s[24];
+} numtext_t;
+static numtext_t num(double v)
+{
+    numtext_t t;
+    snprintf(t.s, sizeof t.s, "%.6g", v);
+    return t;
+}
+
+/* The letter of rotary slot k (0: p[3], 1: p[4]). Machine files name their two rotary axes A/B
+ * (the default), A/C or B/C (machfile_t.rot_letter); GCODE_MACH_ROT_LETTER (gcode.h) switches
+ * on reading that field. No machine, or a letter that is not A..C: A, B. */
+static char rot_letter(const gcode_opts_t *o, int k)
+{
+#if GCODE_MACH_ROT_LETTER
+    if (o->mach && o->mach->rot_letter[k] >= 'A' && o->mach->rot_letter[k] <= 'C')
+        return o->mach->rot_letter[k];
+#else
+    (void)o;
+#endif
+    return "AB"[k];
+}
 
 static int fail(interp_t *s, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 static int fail(interp_t *s, const char *fmt, ...)
@@ -128,16 +176,28 @@ static void work_to_plane(const interp_t *s, const double w[3], double q[3])
         q[i] = s->tw_E[i] * u[0] + s->tw_E[3 + i] * u[1] + s->tw_E[6 + i] * u[2];
 }
 
+/* The most entries one line can add: a G83 cycle of GCODE_MAX_PECKS pecks (3 moves each) and
+ * its approach, and at most one each of the others (message, set-up, tool changes, spindle,
+ * coolant, dwell, G53.1, G28's two, a stop). */
+#define LINE_MOVES (3 * GCODE_MAX_PECKS + 32)
+
 static gc_move_t *push(interp_t *s, gc_kind_t k)
 {
     gc_prog_t *p = s->p;
     if (p->n == p->cap) {
-        int nc = p->cap ? 2 * p->cap : 1024;
+        /* do_line refuses a line that takes the list past max_moves, and one line adds at most
+         * LINE_MOVES entries: the list never needs more than this */
+        long most = s->max_moves + LINE_MOVES;
+        long nc = p->cap ? 2L * p->cap : 1024;
+        if (nc > most)
+            nc = most;
+        if (nc <= p->cap)
+            return NULL;
         gc_move_t *m = cnc_realloc(p->m, (size_t)nc, sizeof *m);
         if (!m)
             return NULL;
         p->m = m;
-        p->cap = nc;
+        p->cap = (int)nc;
     }
     gc_move_t *m = &p->m[p->n++];
     memset(m, 0, sizeof *m);
@@ -151,14 +211,33 @@ static gc_move_t *push(interp_t *s, gc_kind_t k)
         memcpy(s->printed, s->pos, sizeof s->printed);
     m->f = s->feed;
     m->tool = s->tool_loaded;
+    m->wcs = s->wcs;
     if (s->zhome)
         m->flags |= GC_F_HOMEZ;
     return m;
 }
 
+/* A feed move of length mm (its path) at the current feed: warn when it alone would take more
+ * than GCODE_LONG_MOVE_S (an arc of radius 5e8 at F100: a year), once per line; a feed below
+ * GCODE_MIN_FEED was warned about where it was set. */
+static int long_move(interp_t *s, double mm)
+{
+    if (s->feed < GCODE_MIN_FEED || s->warned_long == s->line ||
+        mm / s->feed * 60 <= GCODE_LONG_MOVE_S)
+        return 0;
+    s->warned_long = s->line;
+    return gcode_note(s->p, s->line, GC_NOTE_WARNING, "feed",
+                      "this move of %s mm at %s mm/min takes %s h", num(mm).s, num(s->feed).s,
+                      num(mm / s->feed / 60).s);
+}
+
 /* A straight move of the controlled point to t[]. */
 static int move_to(interp_t *s, gc_kind_t k, const double t[5], int flags)
 {
+    if (k == GC_FEED)
+        CNC_TRY(long_move(s, sqrt((t[0] - s->pos[0]) * (t[0] - s->pos[0]) +
+                                  (t[1] - s->pos[1]) * (t[1] - s->pos[1]) +
+                                  (t[2] - s->pos[2]) * (t[2] - s->pos[2]))));
     memcpy(s->pos, t, sizeof s->pos);
     if (flags & GC_F_HOMEZ)
         s->zhome = 1;
@@ -191,6 +270,8 @@ typedef struct {
     int has_msg;
     int setup;
     double setup_ab[2];
+    int setup_n;          /* the N= form: set-up k (0: the A= B= form) */
+    double setup_rot[3];  /* its RX, RY, RZ, degrees */
     int manual_tool; /* (LOAD T5 ...): a manual tool change (our 3-axis dialects), -1 none */
 } block_t;
 
@@ -267,19 +348,78 @@ static int note_allowed(interp_t *s, const char *code)
                       "%s is not supported; ignored as --allow asks (first seen here)", code);
 }
 
-/* A comment's meaning: (MSG,...), (CNCNET SETUP A=.. B=..), or a tool-list entry
+/* Our set-up comment, after "CNCNET SETUP": KEY=value words separated by blanks, in any order,
+ * each once. Two forms:
+ *   A=<deg> B=<deg>                     the part turned by hand as the table at A, B would turn
+ *                                       it (post --manual-setup)
+ *   N=<k> RX=<deg> RY=<deg> RZ=<deg>    set-up k: the part re-clamped by hand, turned by RX, RY,
+ *                                       RZ (X first, right-handed, about the part centre)
+ *                                       relative to set-up 1
+ * Angles within ±3600°, k in 1..999. */
+static int setup_comment(interp_t *s, block_t *b, const char *t)
+{
+    static const char *const keys[6] = {"A", "B", "N", "RX", "RY", "RZ"};
+    static const char *const forms =
+        "expected (CNCNET SETUP A=<deg> B=<deg>) or (CNCNET SETUP N=<k> RX=<deg> RY=<deg> RZ=<deg>)";
+    double v[6] = {0};
+    int seen[6] = {0};
+    const char *q = t;
+    for (;;) {
+        while (*q == ' ' || *q == '\t')
+            q++;
+        if (!*q)
+            break;
+        size_t kl = 0;
+        while (isalpha((unsigned char)q[kl]))
+            kl++;
+        int ki = -1;
+        for (int i = 0; i < 6; i++)
+            if (strlen(keys[i]) == kl && strncasecmp(q, keys[i], kl) == 0)
+                ki = i;
+        if (ki < 0 || q[kl] != '=')
+            return fail(s, "bad set-up comment near '%.12s': %s", q, forms);
+        if (seen[ki])
+            return fail(s, "set-up comment with %s= twice", keys[ki]);
+        char *end;
+        double x = strtod(q + kl + 1, &end);
+        if (end == q + kl + 1 || (*end && *end != ' ' && *end != '\t'))
+            return fail(s, "bad number after %s= in a set-up comment: %s", keys[ki], forms);
+        if (!isfinite(x) || (ki != 2 && fabs(x) > 3600))
+            return fail(s, "set-up comment %s=%s is out of range (at most 3600 in magnitude)",
+                        keys[ki], num(x).s);
+        seen[ki] = 1;
+        v[ki] = x;
+        q = end;
+    }
+    const int old = seen[0] || seen[1], nf = seen[2] || seen[3] || seen[4] || seen[5];
+    if (old && nf)
+        return fail(s, "set-up comment mixes A=/B= with N=/RX=/RY=/RZ=: %s", forms);
+    if (!(old ? seen[0] && seen[1] : seen[2] && seen[3] && seen[4] && seen[5]))
+        return fail(s, "incomplete set-up comment: %s", forms);
+    if (nf && (v[2] < 1 || v[2] > 999 || v[2] != floor(v[2])))
+        return fail(s, "set-up comment N=%s: the set-up number must be a whole number 1..999",
+                    num(v[2]).s);
+    if (b->setup)
+        return fail(s, "two set-up comments on one line");
+    b->setup = 1;
+    b->setup_ab[0] = v[0], b->setup_ab[1] = v[1];
+    b->setup_n = nf ? (int)v[2] : 0;
+    for (int i = 0; i < 3; i++)
+        b->setup_rot[i] = v[3 + i];
+    return 0;
+}
+
+/* A comment's meaning: (MSG,...), (CNCNET SETUP ...), or a tool-list entry
  * "(T5 mill D6.000 L55.000 ...)" that the post writes in its header. */
 static int comment(interp_t *s, block_t *b, const char *c, size_t n)
 {
     char t[GCODE_MAX_LINE + 1];
-    size_t k = 0;
     while (n > 0 && (*c == ' ' || *c == '\t'))
         c++, n--;
     memcpy(t, c, n);
     t[n] = 0;
     while (n > 0 && (t[n - 1] == ' ' || t[n - 1] == '\t'))
         t[--n] = 0;
-    (void)k;
     if (n >= 4 && strncasecmp(t, "MSG,", 4) == 0) {
         if (b->has_msg)
             return fail(s, "two (MSG,...) comments on one line");
@@ -287,36 +427,53 @@ static int comment(interp_t *s, block_t *b, const char *c, size_t n)
         snprintf(b->msg, sizeof b->msg, "%s", t + 4);
         return 0;
     }
-    double a, bb;
-    char tail;
-    if (strncasecmp(t, "CNCNET SETUP", 12) == 0) {
-        if (sscanf(t + 12, " A=%lf B=%lf %c", &a, &bb, &tail) != 2 || !isfinite(a) || !isfinite(bb) ||
-            fabs(a) > 3600 || fabs(bb) > 3600)
-            return fail(s, "bad set-up comment '(%s)': expected (CNCNET SETUP A=<deg> B=<deg>)", t);
-        b->setup = 1;
-        b->setup_ab[0] = a, b->setup_ab[1] = bb;
+    if (strncasecmp(t, "CNCNET SETUP", 12) == 0)
+        return setup_comment(s, b, t + 12);
+    int tnum;
+    /* a manual tool change as our post writes it for controllers without a changer */
+    if (strncasecmp(t, "LOAD T", 6) == 0 && sscanf(t + 6, "%d", &tnum) == 1 && tnum >= 0 &&
+        tnum <= 99999) {
+        b->manual_tool = tnum;
         return 0;
     }
-    int num;
-    /* a manual tool change as our post writes it for controllers without a changer */
-    if (strncasecmp(t, "LOAD T", 6) == 0 && sscanf(t + 6, "%d", &num) == 1 && num >= 0 &&
-        num <= 99999) {
-        b->manual_tool = num;
+    /* The assembly of a listed tool, "(T5 ASSEMBLY flute=18 shank=6 holder=28x18,...)" on one
+     * or more lines after its entry (tools.h key=value columns): the header alone then describes
+     * what must not touch the stock, the vise or the table. A bad token is a bad line. */
+    char word[16];
+    int used = 0;
+    if (!s->o->tools && sscanf(t, "T%d %15s %n", &tnum, word, &used) == 2 &&
+        strcasecmp(word, "ASSEMBLY") == 0) {
+        tool_t *tl = NULL;
+        for (int i = 0; i < s->p->n_tools; i++)
+            if (s->p->tools[i].number == tnum)
+                tl = &s->p->tools[i];
+        if (!tl)
+            return fail(s, "(T%d ASSEMBLY ...) before the tool list entry of T%d", tnum, tnum);
+        char rest[GCODE_MAX_LINE + 1], what[64];
+        snprintf(rest, sizeof rest, "%s", t + used);
+        snprintf(what, sizeof what, "T%d assembly", tnum);
+        char *save = NULL;
+        for (char *tok = strtok_r(rest, " \t", &save); tok; tok = strtok_r(NULL, " \t", &save)) {
+            int r = tools_parse_assembly_token(tl, tok, what);
+            if (r <= 0)
+                return fail(s, "%s", r < 0 ? cnc_last_error()
+                                           : "expected key=value assembly columns");
+        }
         return 0;
     }
     /* tool list: T<n> mill|drill D<diam> L<len> */
     char type[8];
     double d, l;
     if (!s->o->tools && s->p->n_tools < 64 &&
-        sscanf(t, "T%d %7s D%lf L%lf", &num, type, &d, &l) == 4 && num >= 0 && num <= 99999 &&
+        sscanf(t, "T%d %7s D%lf L%lf", &tnum, type, &d, &l) == 4 && tnum >= 0 && tnum <= 99999 &&
         isfinite(d) && d > 0 && d < 1e4 && isfinite(l) && l >= 0 && l < 1e4 &&
         (strcasecmp(type, "mill") == 0 || strcasecmp(type, "drill") == 0)) {
         for (int i = 0; i < s->p->n_tools; i++)
-            if (s->p->tools[i].number == num)
+            if (s->p->tools[i].number == tnum)
                 return 0; /* first entry wins */
         tool_t *tl = &s->p->tools[s->p->n_tools++];
         memset(tl, 0, sizeof *tl);
-        tl->number = num;
+        tl->number = tnum;
         tl->type = strcasecmp(type, "mill") == 0 ? TOOL_MILL : TOOL_DRILL;
         tl->diameter = d;
         tl->length = l;
@@ -344,10 +501,10 @@ static int read_words(interp_t *s, block_t *b, const char *w, int first_is_n_ok)
         if (!isupper((unsigned char)L))
             return fail(s, "unexpected character '%c' where a word letter was expected", L);
         /* the number */
-        char num[40];
+        char digs[40];
         int k = 0;
         if (*q == '+' || *q == '-')
-            num[k++] = *q++;
+            digs[k++] = *q++;
         int digits = 0, dots = 0;
         while (isdigit((unsigned char)*q) || *q == '.') {
             if (*q == '.')
@@ -355,22 +512,23 @@ static int read_words(interp_t *s, block_t *b, const char *w, int first_is_n_ok)
             else
                 digits++;
             if (k >= 32)
-                return fail(s, "number after '%c' is too long", L);
-            num[k++] = *q++;
+                return fail(s, "number after '%c' is too long (more than 32 characters)", L);
+            digs[k++] = *q++;
         }
-        num[k] = 0;
+        digs[k] = 0;
         if (*q == '#' || *q == '[')
             return fail(s, "parameters and expressions (#, [ ]) are not supported");
         if (digits == 0 || dots > 1)
-            return fail(s, "bad number after '%c' ('%s')", L, num);
-        double v = strtod(num, NULL);
+            return fail(s, "bad number after '%c' ('%s')", L, digs);
+        double v = strtod(digs, NULL);
         if (!isfinite(v) || fabs(v) > GCODE_MAX_NUMBER)
-            return fail(s, "number %s after '%c' is too large (limit %g)", num, L, GCODE_MAX_NUMBER);
+            return fail(s, "number %s after '%c' is too large (limit %g)", num(v).s, L,
+                        GCODE_MAX_NUMBER);
         if (L == 'G' || L == 'M') {
             double c10 = L == 'G' ? v * 10 : v;
             long ci = lround(c10);
             if (v < 0 || fabs(c10 - ci) > 1e-6 || ci > 9999)
-                return fail(s, "bad %c-code %c%s", L, L, num);
+                return fail(s, "bad %c-code %c%s", L, L, digs);
             if (L == 'M' && ci > 199)
                 return fail(s, "M-code M%ld is greater than 199", ci);
             if (L == 'G') {
@@ -385,10 +543,23 @@ static int read_words(interp_t *s, block_t *b, const char *w, int first_is_n_ok)
             first = 0;
             continue;
         }
-        const char *pl = strchr(word_letters, L);
-        if (!pl)
-            return fail(s, "word '%c' is not supported", L);
-        int wi = (int)(pl - word_letters);
+        int wi;
+        if (L == 'A' || L == 'B' || L == 'C') {
+            /* rotary words go to their slot: p[3] for the machine's first rotary letter, p[4]
+             * for its second (W_A, W_B stand for the slots) */
+            if (L == s->rot[0])
+                wi = W_A;
+            else if (L == s->rot[1])
+                wi = W_B;
+            else
+                return fail(s, "%c: this machine has no %c axis (axes %c, %c)", L, L, s->rot[0],
+                            s->rot[1]);
+        } else {
+            const char *pl = strchr(word_letters, L);
+            if (!pl)
+                return fail(s, "word '%c' is not supported", L);
+            wi = (int)(pl - word_letters);
+        }
         if (wi == W_N && (!first || !first_is_n_ok))
             return fail(s, "N word is not at the start of the line");
         if (b->has[wi])
@@ -444,12 +615,12 @@ static int axis_words(const block_t *b)
     return b->has[W_X] || b->has[W_Y] || b->has[W_Z] || b->has[W_A] || b->has[W_B];
 }
 
-static const tool_t *find_tool(const interp_t *s, int num)
+static const tool_t *find_tool(const interp_t *s, int tnum)
 {
     const tool_t *t = s->o->tools ? s->o->tools : s->p->tools;
     int n = s->o->tools ? s->o->n_tools : s->p->n_tools;
     for (int i = 0; i < n; i++)
-        if (t[i].number == num)
+        if (t[i].number == tnum)
             return &t[i];
     return NULL;
 }
@@ -500,7 +671,8 @@ static int check_block(interp_t *s, const block_t *b, int motion)
     if (tw && (g0 == 280 || g0 == 530))
         return fail(s, "G28/G53 with a tilted work plane active (cancel it with G69 first)");
     if (tw && (b->has[W_A] || b->has[W_B]))
-        return fail(s, "A or B word with a tilted work plane active (G53.1 turns the table)");
+        return fail(s, "%s word with a tilted work plane active (G53.1 turns the table)",
+                    s->rot_or);
     if (tw && arc && (b->g[GG_PLANE] >= 0 ? b->g[GG_PLANE] : s->plane) != 170)
         return fail(s, "arcs in a tilted work plane must be in G17");
     if (b->has[W_H] && b->g[GG_TLO] != 430)
@@ -509,8 +681,10 @@ static int check_block(interp_t *s, const block_t *b, int motion)
         return fail(s, "H word must be a tool number");
     if (b->has[W_T] && (b->v[W_T] < 0 || b->v[W_T] > 99999 || b->v[W_T] != floor(b->v[W_T])))
         return fail(s, "T word must be a tool number 0..99999");
-    if (b->has[W_F] && b->v[W_F] < 0)
-        return fail(s, "negative feed rate");
+    /* RS274/NGC lets F0 stand until a feed move needs it (LinuxCNC: "Cannot do G1 with zero
+     * feed rate"); we refuse it where it is written: no program means a zero feed */
+    if (b->has[W_F] && b->v[W_F] <= 0)
+        return fail(s, "F%s: the feed rate must be positive", num(b->v[W_F]).s);
     if (b->has[W_S] && b->v[W_S] < 0)
         return fail(s, "negative spindle speed");
     if (b->g[GG_MOTION] == 800 && axis_words(b) && g0 != 280)
@@ -538,7 +712,8 @@ static int check_block(interp_t *s, const block_t *b, int motion)
         if (b->has[W_P] && (b->v[W_P] < 1 || b->v[W_P] != floor(b->v[W_P]) || b->v[W_P] > 1000))
             return fail(s, "arc P word (turns) must be a whole number 1..1000");
         if (b->has[W_A] || b->has[W_B])
-            return fail(s, "A or B word in an arc: rotary motion during arcs is not supported");
+            return fail(s, "%s word in an arc: rotary motion during arcs is not supported",
+                        s->rot_or);
     }
     if (cyc) {
         const int pl = b->g[GG_PLANE] >= 0 ? b->g[GG_PLANE] : s->plane;
@@ -548,7 +723,7 @@ static int check_block(interp_t *s, const block_t *b, int motion)
         if (incr)
             return fail(s, "canned cycles in incremental mode (G91) are not supported");
         if (b->has[W_A] || b->has[W_B])
-            return fail(s, "A or B word in a canned cycle");
+            return fail(s, "%s word in a canned cycle", s->rot_or);
         if (!b->has[W_R] && !s->have_cyc_r)
             return fail(s, "canned cycle with no R (retract plane) word");
         if (!b->has[W_Z] && !s->have_cyc_z)
@@ -561,7 +736,23 @@ static int check_block(interp_t *s, const block_t *b, int motion)
             return fail(s, "G83 Q (peck) must be positive");
         double r = b->has[W_R] ? b->v[W_R] : s->cyc_r, z = b->has[W_Z] ? b->v[W_Z] : s->cyc_z;
         if (r < z)
-            return fail(s, "canned cycle R %.4f is below its Z bottom %.4f", r, z);
+            return fail(s, "canned cycle R %s is below its Z bottom %s", num(r).s, num(z).s);
+        if (motion == 830) {
+            /* G83 pecks down from R by Q to Z: rs274's loop (interp_cycles.cc
+             * convert_cycle_g83) run here with the same arithmetic, at most once past the cap,
+             * so a tiny Q (or one lost in R's rounding, which would loop forever) is refused
+             * before any state changes */
+            double q = b->has[W_Q] ? b->v[W_Q] : s->cyc_q;
+            long n = 0;
+            for (double d = r - q; d > z && n <= GCODE_MAX_PECKS; d -= q)
+                n++;
+            if (n > GCODE_MAX_PECKS) {
+                int inch = b->g[GG_UNITS] >= 0 ? b->g[GG_UNITS] == 200 : s->inch;
+                return fail(s, "G83 would need %s pecks (Q%s over %s %s); at most %ld",
+                            num(ceil((r - z) / q)).s, num(q).s, num(r - z).s, inch ? "in" : "mm",
+                            GCODE_MAX_PECKS);
+            }
+        }
     }
     return 0;
 }
@@ -597,7 +788,7 @@ static int do_arc(interp_t *s, const block_t *b, int motion)
     static const int off1[3] = {W_I, W_K, W_J}, off2[3] = {W_J, W_I, W_K};
     const int pi = (s->plane - 170) / 10;
     const int a1 = ax[pi][0], a2 = ax[pi][1];
-    const double u = unit(s);
+    const double u = unit(s), axis0 = s->pos[ax[pi][2]];
     /* work in program units, as the controller does, so tolerances are the controller's */
     double x0 = s->pos[a1] / u, y0 = s->pos[a2] / u, x1 = t[a1] / u, y1 = t[a2] / u, cx, cy;
     const int cw = motion == 20;
@@ -608,8 +799,8 @@ static int do_arc(interp_t *s, const block_t *b, int motion)
             return fail(s, "R arc whose end point is its start point");
         double mx = (x0 + x1) / 2, my = (y0 + y1) / 2, half = hypot(mx - x1, my - y1);
         if (half - ar > tol)
-            return fail(s, "arc radius %.4f is too small to reach the end point (needs %.4f)", ar,
-                        half);
+            return fail(s, "arc radius %s is too small to reach the end point (needs %s)",
+                        num(ar).s, num(half).s);
         if (half / ar > 1 - 1e-12)
             half = ar;
         double th = atan2(y1 - y0, x1 - x0) + ((cw && R > 0) || (!cw && R < 0) ? -M_PI / 2 : M_PI / 2);
@@ -622,8 +813,8 @@ static int do_arc(interp_t *s, const block_t *b, int motion)
         double r1 = hypot(x0 - cx, y0 - cy), r2 = hypot(x1 - cx, y1 - cy);
         double abs_tol = s->inch ? 0.002 : 0.02; /* CENTER_ARC_RADIUS_TOLERANCE_* */
         if (fabs(r1 - r2) > abs_tol && fabs(r1 - r2) > 0.001 * r1)
-            return fail(s, "radius to the end of the arc (%.4f) differs from the radius to its "
-                           "start (%.4f)", r2, r1);
+            return fail(s, "radius to the end of the arc (%s) differs from the radius to its "
+                           "start (%s)", num(r2).s, num(r1).s);
         if (r1 < 1e-9)
             return fail(s, "arc with zero radius");
     }
@@ -642,7 +833,15 @@ static int do_arc(interp_t *s, const block_t *b, int motion)
     m->plane = s->plane / 10;
     int turns = b->has[W_P] ? (int)b->v[W_P] : 1;
     m->turns = cw ? -turns : turns;
-    return 0;
+    /* one entry whatever the radius and turns (up to GCODE_MAX_NUMBER and 1000): the reader
+     * never cuts arcs into chords; its length (helix included) only for the long-move note */
+    double r = hypot(x0 - cx, y0 - cy), sweep = atan2(y1 - cy, x1 - cx) - atan2(y0 - cy, x0 - cx);
+    if (cw)
+        sweep = -sweep;
+    if (sweep <= 1e-12)
+        sweep += 2 * M_PI; /* rs274: an arc back to its start point is a full circle */
+    sweep += 2 * M_PI * (turns - 1);
+    return long_move(s, hypot(r * sweep * u, t[ax[pi][2]] - axis0));
 }
 
 static int do_cycle(interp_t *s, const block_t *b, int motion, int new_mode)
@@ -720,12 +919,22 @@ static int execute(interp_t *s, const block_t *b)
     if (b->setup) {
         if (!(m = push(s, GC_SETUP)))
             return CNC_ENOMEM;
+        /* the N= form's turn is in setup_rot: A = B = 0 tells a reader of p[3], p[4] alone
+         * that no table-equivalent turn was made */
         m->p[3] = b->setup_ab[0], m->p[4] = b->setup_ab[1];
+        m->setup_n = b->setup_n;
+        memcpy(m->setup_rot, b->setup_rot, sizeof m->setup_rot);
     }
     /* 3. feed (G94 units per minute; the units this line leaves in force) */
     int inch = b->g[GG_UNITS] >= 0 ? b->g[GG_UNITS] == 200 : s->inch;
-    if (b->has[W_F])
+    if (b->has[W_F]) {
         s->feed = b->v[W_F] * (inch ? MM_PER_INCH : 1);
+        if (s->feed < GCODE_MIN_FEED)
+            CNC_TRY(gcode_note(s->p, s->line, GC_NOTE_WARNING, "feed",
+                               "F%s is %s mm/min, below %g mm/min: no machine feeds that slowly "
+                               "(a typing error? the cycle time will be huge)",
+                               num(b->v[W_F]).s, num(s->feed).s, GCODE_MIN_FEED));
+    }
     /* 4. speed, 5. tool select, 6. tool change */
     if (b->has[W_S])
         s->speed = b->v[W_S];
@@ -790,7 +999,10 @@ static int execute(interp_t *s, const block_t *b)
         s->pos[2] += s->tlo - len;
         s->tlo = len;
     }
-    /* 15. work offset: the parameter file is not known, so G55..G59 equal G54 */
+    /* 15. work offset: the parameter file is not known, so G55..G59 equal G54 here; the
+     * entries record which one is in force (gc_move_t.wcs) */
+    if (b->g[GG_WCS] >= 540)
+        s->wcs = (b->g[GG_WCS] - 540) / 10;
     if (b->g[GG_WCS] > 540 && !s->warned_wcs) {
         s->warned_wcs = 1;
         CNC_TRY(gcode_note(s->p, s->line, GC_NOTE_WARNING, "work-offset",
@@ -912,8 +1124,60 @@ static int execute(interp_t *s, const block_t *b)
     return 0;
 }
 
-/* One source line: characters, comments, words; then execute. */
-static int do_line(interp_t *s, const char *l, size_t n)
+/* The length of the well-formed UTF-8 sequence at l[0..n) that starts with a byte >= 0x80, or
+ * 0 (RFC 3629 §4 / Unicode Table 3-7: no overlong forms, no surrogates, nothing past U+10FFFF). */
+static size_t utf8_len(const unsigned char *l, size_t n)
+{
+    unsigned char c = l[0];
+    size_t len;
+    unsigned char lo = 0x80, hi = 0xbf; /* the second byte's range */
+    if (c >= 0xc2 && c <= 0xdf)
+        len = 2;
+    else if (c >= 0xe0 && c <= 0xef) {
+        len = 3;
+        if (c == 0xe0)
+            lo = 0xa0;
+        if (c == 0xed)
+            hi = 0x9f;
+    } else if (c >= 0xf0 && c <= 0xf4) {
+        len = 4;
+        if (c == 0xf0)
+            lo = 0x90;
+        if (c == 0xf4)
+            hi = 0x8f;
+    } else
+        return 0;
+    if (n < len || l[1] < lo || l[1] > hi)
+        return 0;
+    for (size_t i = 2; i < len; i++)
+        if (l[i] < 0x80 || l[i] > 0xbf)
+            return 0;
+    return len;
+}
+
+/* Check a comment's bytes l[i..e): printable ASCII, tabs, and UTF-8 (any language's text in
+ * comments, as LinuxCNC and grbl pass them through); `col0` is l's column in the file's line. */
+static int comment_bytes(interp_t *s, const char *l, size_t i, size_t e, size_t col0)
+{
+    while (i < e) {
+        unsigned char c = (unsigned char)l[i];
+        if (c >= 0x80) {
+            size_t k = utf8_len((const unsigned char *)l + i, e - i);
+            if (!k)
+                return fail(s, "bad UTF-8 byte 0x%02x in a comment (column %zu)", c, col0 + i + 1);
+            i += k;
+            continue;
+        }
+        if ((c < 32 && c != '\t') || c == 127)
+            return fail(s, "bad character 0x%02x in a comment (column %zu)", c, col0 + i + 1);
+        i++;
+    }
+    return 0;
+}
+
+/* One source line: characters, comments, words; then execute. `col0`: the bytes before l on the
+ * file's line (a byte-order mark), so that columns count the file's bytes. */
+static int do_line(interp_t *s, const char *l, size_t n, size_t col0)
 {
     char w[GCODE_MAX_LINE + 1];
     size_t k = 0;
@@ -927,30 +1191,25 @@ static int do_line(interp_t *s, const char *l, size_t n)
             while (j < n && l[j] != ')') {
                 if (l[j] == '(')
                     return fail(s, "nested comment");
-                unsigned char cj = (unsigned char)l[j];
-                if ((cj < 32 && cj != '\t') || cj >= 127)
-                    return fail(s, "bad character 0x%02x in a comment", cj);
                 j++;
             }
             if (j >= n)
                 return fail(s, "comment with no closing ')'");
+            CNC_TRY(comment_bytes(s, l, i + 1, j, col0));
             CNC_TRY(comment(s, &b, l + i + 1, j - i - 1));
             i = j;
             continue;
         }
         if (c == ';') {
-            for (size_t j = i + 1; j < n; j++) {
-                unsigned char cj = (unsigned char)l[j];
-                if ((cj < 32 && cj != '\t') || cj >= 127)
-                    return fail(s, "bad character 0x%02x in a comment", cj);
-            }
+            CNC_TRY(comment_bytes(s, l, i + 1, n, col0));
             CNC_TRY(comment(s, &b, l + i + 1, n - i - 1));
             break;
         }
         if (c == ' ' || c == '\t')
             continue;
         if (c < 32 || c >= 127)
-            return fail(s, "bad character 0x%02x", c);
+            return fail(s, "bad character 0x%02x (column %zu)%s", c, col0 + i + 1,
+                        c >= 0x80 ? ": non-ASCII text is allowed in comments only" : "");
         if (c == ')')
             return fail(s, "')' with no comment open");
         w[k++] = (char)toupper(c);
@@ -969,7 +1228,11 @@ static int do_line(interp_t *s, const char *l, size_t n)
             return 0;
     }
     CNC_TRY(read_words(s, &b, w, 1));
-    return execute(s, &b);
+    CNC_TRY(execute(s, &b));
+    if (s->p->n > s->max_moves)
+        return fail(s, "the program expands to more than %ld motion entries here (the limit)",
+                    s->max_moves);
+    return 0;
 }
 
 int gcode_parse(const char *text, size_t n, const char *name, const gcode_opts_t *o,
@@ -983,8 +1246,15 @@ int gcode_parse(const char *text, size_t n, const char *name, const gcode_opts_t
                              n, maxs);
     interp_t s = {.o = o, .p = prog, .name = name, .motion = 800, .plane = 170,
                   .tool_sel = -1, .tool_loaded = -1};
+    s.max_moves = o->max_moves > 0 && o->max_moves < GCODE_MAX_MOVES ? o->max_moves
+                                                                      : GCODE_MAX_MOVES;
+    s.rot[0] = rot_letter(o, 0), s.rot[1] = rot_letter(o, 1);
+    prog->rot_letter[0] = s.rot[0], prog->rot_letter[1] = s.rot[1];
+    snprintf(s.rot_or, sizeof s.rot_or, "%c or %c", s.rot[0], s.rot[1]);
+    /* a UTF-8 byte-order mark (editors on Windows write one) opens the first line */
+    size_t bom = n >= 3 && memcmp(text, "\xef\xbb\xbf", 3) == 0 ? 3 : 0;
     /* rs274 starts at the origin of the work frame */
-    size_t pos = 0;
+    size_t pos = bom;
     int line = 0, seen_content = 0;
     while (pos < n && !prog->ended) {
         size_t e = pos;
@@ -998,7 +1268,7 @@ int gcode_parse(const char *text, size_t n, const char *name, const gcode_opts_t
         if (len > GCODE_MAX_LINE)
             return cnc_error_set(CNC_EFORMAT, "%s:%d: line too long (%zu characters; the limit is %d)",
                                  name, line, len, GCODE_MAX_LINE);
-        int rc = do_line(&s, text + pos, len);
+        int rc = do_line(&s, text + pos, len, line == 1 ? bom : 0);
         if (rc < 0) {
             prog->n_lines = line;
             return rc;
@@ -1038,19 +1308,29 @@ int gcode_read(const char *path, const gcode_opts_t *o, gc_prog_t *prog)
 int gcode_write_motion(FILE *f, const gc_prog_t *p)
 {
     static const int ax[3][3] = {{0, 1, 2}, {2, 0, 1}, {1, 2, 0}};
+    /* rs274 prints A, B and C: the rotary slots go to their letters' columns */
+    int col[2];
+    for (int j = 0; j < 2; j++) {
+        char L = p->rot_letter[j] >= 'A' && p->rot_letter[j] <= 'C' ? p->rot_letter[j] : "AB"[j];
+        col[j] = L - 'A';
+    }
+    if (col[0] == col[1])
+        col[0] = 0, col[1] = 1;
     for (int i = 0; i < p->n; i++) {
         const gc_move_t *m = &p->m[i];
         const double k = m->flags & GC_F_INCH ? 1 / MM_PER_INCH : 1;
+        double abc[3] = {0, 0, 0};
+        abc[col[0]] = m->p[3], abc[col[1]] = m->p[4];
         int rc = 0;
         if (m->kind == GC_TRAVERSE || m->kind == GC_FEED)
-            rc = fprintf(f, "%s %.6f %.6f %.6f %.6f %.6f\n",
+            rc = fprintf(f, "%s %.6f %.6f %.6f %.6f %.6f %.6f\n",
                          m->kind == GC_TRAVERSE ? "TRAVERSE" : "FEED", m->p[0] * k, m->p[1] * k,
-                         m->p[2] * k, m->p[3], m->p[4]);
+                         m->p[2] * k, abc[0], abc[1], abc[2]);
         else if (m->kind == GC_ARC) {
             const int *a = ax[(m->plane - 17)];
-            rc = fprintf(f, "ARC %.6f %.6f %.6f %.6f %d %.6f %.6f %.6f\n", m->p[a[0]] * k,
+            rc = fprintf(f, "ARC %.6f %.6f %.6f %.6f %d %.6f %.6f %.6f %.6f\n", m->p[a[0]] * k,
                          m->p[a[1]] * k, m->c[0] * k, m->c[1] * k, m->turns, m->p[a[2]] * k,
-                         m->p[3], m->p[4]);
+                         abc[0], abc[1], abc[2]);
         }
         if (rc < 0)
             return cnc_error_set(CNC_EIO, "cannot write the motion file");

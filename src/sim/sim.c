@@ -12,24 +12,62 @@
 #include <string.h>
 
 #define MAX_ORIENT 64
+#define MAX_SETUPS 16
 #define SIM_EPS 1e-4 /* mm: material thinner than this along a column is no collision */
+#define CRASH_TOL 0.005 /* mm: the crash checks (assembly, fixture, floor) report only deeper
+                          penetrations: the G-code's rounding (3 decimals in mm, 4 in inches) must
+                          not turn a tool placed exactly at a limit into a finding */
+#define CRASH_NS 64   /* samples along a column for the crash checks' material where other
+                         orientations have cut (every half cell up to this many) */
+#define CYCLE_WARN_S 86400.0 /* a cycle time over this (24 h) is warned about */
+
+/* One set-up: how the part sits on the table and where the fixture is. Part point x goes to the
+ * work frame at table angles ab by w = P + Rt(ab + add) (cm + Rm x − P) (the material), and a
+ * set-up-frame point s (machfile_keepout's frame: origin at the part centre, z up, table angles
+ * 0) by w = P + Rt(ab) (cf + s − P), with s = Rs x. Set-up 1: Rm = Rs = I, cm = cf = c0. The
+ * (CNCNET SETUP A= B=) form: add = (A, B), Rm = I, cm = c0 (today's rule: the angles add to the
+ * table's), Rs = Rt(add), cf = P + Rt(add) (c0 − P). The N= form: add = 0, Rm = Rs = Rz·Ry·Rx,
+ * cf = the rotated stock's centre with its top at the work zero (the operator touches off the
+ * new top). */
+typedef struct {
+    int form;            /* 0: set-up 1, 1: A= B= form, 2: N= form */
+    double key[4];       /* form 1: add; form 2: n, rx, ry, rz */
+    double add[2];
+    double Rm[9], cm[3];
+    double Rs[9], cf[3];
+    double Sh[3];        /* the stock's half sizes in the set-up frame (its bounding box) */
+    int nsol;
+    mf_solid_t sol[MF_MAX_SOLIDS];
+    double floor_z;      /* machfile_floor_z: the lowest tip z inside the stock's footprint */
+} setup_t;
 
 /* One table orientation and its height map: H[j] is the lowest tool-tip height (work z) over
  * every feed sweep whose cutter covered the column centre j; the points above it are gone. */
 typedef struct {
     double ab[2];
+    int su;              /* its set-up */
     double Rt[9], d[3];  /* w = Rt x + d (x part frame, w work frame) */
+    double Rf[9], df[3]; /* w = Rf s + df (s the set-up frame: the fixture) */
     double top;          /* highest work z of the stock in this orientation */
+    double lo[3], hi[3]; /* the stock's bounding box in the work frame */
+    double flo[MF_MAX_SOLIDS][3], fhi[MF_MAX_SOLIDS][3]; /* the keep-outs' work-frame boxes */
+    double fulo[3], fuhi[3]; /* their union */
+    int fix_z;           /* +1 / -1: the set-up z is ± the work z (exact tests); 0: tilted */
     double u0[2], s[2];  /* column centres u0 + j s */
     int n[2];
     float *H;
     int *ln;             /* the line that set H */
+    int *stamp_s, *stamp_h; /* the last move whose shank / holder touched a column (volumes) */
+    float *clear;        /* crash checks: no material above clear[k] in column k (material only
+                            ever goes, so this stays true; lowered as queries prove it) */
     int used;
 } orient_t;
 
 struct sim_state {
     int n;
     orient_t o[MAX_ORIENT];
+    int n_su;
+    setup_t su[MAX_SETUPS];
     double S[3];         /* stock half sizes */
     double c0[3], P[3];  /* part centre at A = B = 0 and pivot, work frame */
 };
@@ -72,6 +110,9 @@ static void free_state(sim_state_t *st)
     for (int i = 0; i < st->n; i++) {
         free(st->o[i].H);
         free(st->o[i].ln);
+        free(st->o[i].stamp_s);
+        free(st->o[i].stamp_h);
+        free(st->o[i].clear);
     }
     free(st);
 }
@@ -145,6 +186,12 @@ static void mat_vec(const double M[9], const double v[3], double o[3])
         o[i] = M[3 * i] * v[0] + M[3 * i + 1] * v[1] + M[3 * i + 2] * v[2];
 }
 
+static double dist3(const double a[3], const double b[3])
+{
+    return sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                (a[2] - b[2]) * (a[2] - b[2]));
+}
+
 static void to_work(const orient_t *o, const double x[3], double w[3])
 {
     mat_vec(o->Rt, x, w);
@@ -167,26 +214,134 @@ typedef struct {
     const grid_t *g;
 } ctx_t;
 
-/* The orientation for table angles ab, made on first use. Its map lattice matches the cell
- * centres' projections where the rotation maps a grid axis onto a work axis (so a 3-axis or
- * quarter-turn program is evaluated exactly at the cell centres, as plan_occupancy does), and is
- * map_refine times finer elsewhere. */
-static int orientation(ctx_t *c, const double ab[2])
+static void mat_mul(const double A[9], const double B[9], double C[9])
+{
+    for (int i = 0; i < 3; i++)
+        for (int j = 0; j < 3; j++)
+            C[3 * i + j] = A[3 * i] * B[j] + A[3 * i + 1] * B[3 + j] + A[3 * i + 2] * B[6 + j];
+}
+
+static const double ident[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+
+/* Rz(rz)·Ry(ry)·Rx(rx), degrees, right-handed. */
+static void rot_xyz(const double r[3], double R[9])
+{
+    double c[3], sn[3];
+    for (int i = 0; i < 3; i++)
+        c[i] = cos(r[i] * M_PI / 180), sn[i] = sin(r[i] * M_PI / 180);
+    const double Rx[9] = {1, 0, 0, 0, c[0], -sn[0], 0, sn[0], c[0]};
+    const double Ry[9] = {c[1], 0, sn[1], 0, 1, 0, -sn[1], 0, c[1]};
+    const double Rz[9] = {c[2], -sn[2], 0, sn[2], c[2], 0, 0, 0, 1};
+    double T[9];
+    mat_mul(Ry, Rx, T);
+    mat_mul(Rz, T, R);
+    /* exact quarter turns stay exact (the map lattice follows the grid then) */
+    for (int i = 0; i < 9; i++)
+        if (fabs(R[i]) < 1e-12)
+            R[i] = 0;
+        else if (fabs(fabs(R[i]) - 1) < 1e-12)
+            R[i] = R[i] > 0 ? 1 : -1;
+}
+
+/* The set-up of the given form and key, made on first use (setup_t). */
+static int setup_find(ctx_t *c, int form, const double key[4])
+{
+    sim_state_t *st = c->st;
+    for (int i = 0; i < st->n_su; i++) {
+        int same = st->su[i].form == form;
+        for (int k = 0; k < 4 && same; k++)
+            same = fabs(st->su[i].key[k] - key[k]) < 1e-9;
+        if (same)
+            return i;
+    }
+    if (st->n_su == MAX_SETUPS)
+        return cnc_error_set(CNC_EINVAL, "more than %d set-ups", MAX_SETUPS);
+    setup_t *u = &st->su[st->n_su];
+    memset(u, 0, sizeof *u);
+    u->form = form;
+    memcpy(u->key, key, sizeof u->key);
+    memcpy(u->Rm, ident, sizeof ident);
+    memcpy(u->Rs, ident, sizeof ident);
+    memcpy(u->cm, st->c0, sizeof u->cm);
+    memcpy(u->cf, st->c0, sizeof u->cf);
+    if (form == 1) {
+        u->add[0] = key[0], u->add[1] = key[1];
+        machfile_table_rotation(&c->o->mach, key[0], key[1], u->Rs);
+        double v[3] = {st->c0[0] - st->P[0], st->c0[1] - st->P[1], st->c0[2] - st->P[2]};
+        mat_vec(u->Rs, v, u->cf);
+        for (int a = 0; a < 3; a++)
+            u->cf[a] += st->P[a];
+    } else if (form == 2) {
+        rot_xyz(key + 1, u->Rs);
+        memcpy(u->Rm, u->Rs, sizeof u->Rm);
+    }
+    for (int a = 0; a < 3; a++)
+        u->Sh[a] = fabs(u->Rs[3 * a]) * st->S[0] + fabs(u->Rs[3 * a + 1]) * st->S[1] +
+                   fabs(u->Rs[3 * a + 2]) * st->S[2];
+    if (form == 2) {
+        const double *org = c->o->origin;
+        u->cf[0] = -org[0], u->cf[1] = -org[1], u->cf[2] = -u->Sh[2] - org[2];
+        memcpy(u->cm, u->cf, sizeof u->cm);
+    }
+    u->nsol = machfile_keepout(&c->o->mach, u->Sh, u->sol);
+    if (u->nsol < 0)
+        u->nsol = 0;
+    if (u->nsol > MF_MAX_SOLIDS)
+        u->nsol = MF_MAX_SOLIDS;
+    u->floor_z = machfile_floor_z(&c->o->mach, u->Sh);
+    return st->n_su++;
+}
+
+/* The orientation for table angles ab in set-up su, made on first use. Its map lattice matches
+ * the cell centres' projections where the rotation maps a grid axis onto a work axis (so a
+ * 3-axis or quarter-turn program is evaluated exactly at the cell centres, as plan_occupancy
+ * does), and is map_refine times finer elsewhere. */
+static int orientation(ctx_t *c, const double ab[2], int su)
 {
     sim_state_t *st = c->st;
     for (int i = 0; i < st->n; i++)
-        if (fabs(st->o[i].ab[0] - ab[0]) < 1e-9 && fabs(st->o[i].ab[1] - ab[1]) < 1e-9)
+        if (st->o[i].su == su && fabs(st->o[i].ab[0] - ab[0]) < 1e-9 &&
+            fabs(st->o[i].ab[1] - ab[1]) < 1e-9)
             return i;
     if (st->n == MAX_ORIENT)
         return cnc_error_set(CNC_EINVAL, "more than %d table orientations", MAX_ORIENT);
+    const setup_t *u = &st->su[su];
     orient_t *o = &st->o[st->n];
     memset(o, 0, sizeof *o);
     o->ab[0] = ab[0], o->ab[1] = ab[1];
-    machfile_table_rotation(&c->o->mach, ab[0], ab[1], o->Rt);
-    double v[3] = {st->c0[0] - st->P[0], st->c0[1] - st->P[1], st->c0[2] - st->P[2]};
-    mat_vec(o->Rt, v, o->d);
+    o->su = su;
+    double Rab[9];
+    machfile_table_rotation(&c->o->mach, ab[0] + u->add[0], ab[1] + u->add[1], Rab);
+    mat_mul(Rab, u->Rm, o->Rt);
+    double v[3] = {u->cm[0] - st->P[0], u->cm[1] - st->P[1], u->cm[2] - st->P[2]};
+    mat_vec(Rab, v, o->d);
     for (int a = 0; a < 3; a++)
         o->d[a] += st->P[a];
+    /* the fixture turns with the table only */
+    machfile_table_rotation(&c->o->mach, ab[0], ab[1], o->Rf);
+    double vf[3] = {u->cf[0] - st->P[0], u->cf[1] - st->P[1], u->cf[2] - st->P[2]};
+    mat_vec(o->Rf, vf, o->df);
+    for (int a = 0; a < 3; a++)
+        o->df[a] += st->P[a];
+    o->fix_z = fabs(o->Rf[8] - 1) < 1e-12 ? 1 : fabs(o->Rf[8] + 1) < 1e-12 ? -1 : 0;
+    for (int a = 0; a < 3; a++)
+        o->fulo[a] = INFINITY, o->fuhi[a] = -INFINITY;
+    for (int q = 0; q < u->nsol; q++) {
+        for (int a = 0; a < 3; a++)
+            o->flo[q][a] = INFINITY, o->fhi[q][a] = -INFINITY;
+        for (int k = 0; k < 8; k++) {
+            double sp[3], w[3];
+            for (int a = 0; a < 3; a++)
+                sp[a] = (k >> a) & 1 ? u->sol[q].hi[a] : u->sol[q].lo[a];
+            mat_vec(o->Rf, sp, w);
+            for (int a = 0; a < 3; a++) {
+                w[a] += o->df[a];
+                o->flo[q][a] = fmin(o->flo[q][a], w[a]), o->fhi[q][a] = fmax(o->fhi[q][a], w[a]);
+            }
+        }
+        for (int a = 0; a < 3; a++)
+            o->fulo[a] = fmin(o->fulo[a], o->flo[q][a]), o->fuhi[a] = fmax(o->fuhi[a], o->fhi[q][a]);
+    }
     double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (int k = 0; k < 8; k++) {
         double x[3], w[3];
@@ -197,6 +352,8 @@ static int orientation(ctx_t *c, const double ab[2])
             lo[a] = fmin(lo[a], w[a]), hi[a] = fmax(hi[a], w[a]);
     }
     o->top = hi[2];
+    memcpy(o->lo, lo, sizeof lo);
+    memcpy(o->hi, hi, sizeof hi);
     const double h = c->h;
     for (int r = 0; r < 2; r++) {
         int al = -1;
@@ -228,8 +385,13 @@ static int orientation(ctx_t *c, const double ab[2])
 /* Column index of work xy, or -1 outside the map. */
 static inline long column(const orient_t *o, double u, double v)
 {
-    long i = lround((u - o->u0[0]) / o->s[0]), j = lround((v - o->u0[1]) / o->s[1]);
-    if (i < 0 || j < 0 || i >= o->n[0] || j >= o->n[1])
+    /* lround's result where it matters (x > -0.5: half away from zero = half up), without its
+     * library call */
+    const double x = (u - o->u0[0]) / o->s[0], y = (v - o->u0[1]) / o->s[1];
+    if (!(x > -0.5) || !(y > -0.5) || x >= o->n[0] - 0.5 || y >= o->n[1] - 0.5)
+        return -1;
+    const long i = (long)(x + 0.5), j = (long)(y + 0.5);
+    if (i >= o->n[0] || j >= o->n[1])
         return -1;
     return i * o->n[1] + j;
 }
@@ -248,7 +410,7 @@ static inline int removed_by(const orient_t *o, const double x[3], long *col)
 /* Material in the column through work (u, v) of orientation oi strictly between zlo and zhi
  * (work z)? Stock box, this map and every other orientation's map. */
 static int material_in_column(const sim_state_t *st, int oi, double u, double v, double zlo,
-                              double zhi, double h, double *len)
+                              double zhi, double h, int max_ns, double *len)
 {
     const orient_t *o = &st->o[oi];
     double w0[3] = {u, v, 0}, x0[3];
@@ -278,8 +440,8 @@ static int material_in_column(const sim_state_t *st, int oi, double u, double v,
     int found = 0;
     double step = 0.5 * h, l = 0;
     int ns = (int)ceil((b - a) / step);
-    if (ns > 4096)
-        ns = 4096;
+    if (ns > max_ns)
+        ns = max_ns;
     for (int k = 0; k < ns; k++) {
         double z = a + (k + 0.5) * (b - a) / ns, x[3];
         for (int q = 0; q < 3; q++)
@@ -356,7 +518,7 @@ static double sweep(ctx_t *c, int oi, const double a[3], const double b[3], doub
                 continue;
             double len = 0;
             if (material_in_column(st, oi, o->u0[0] + i * o->s[0], o->u0[1] + j * o->s[1], z, hi,
-                                   c->h, &len)) {
+                                   c->h, 4096, &len)) {
                 if (!have_first && first) {
                     first[0] = o->u0[0] + i * o->s[0], first[1] = o->u0[1] + j * o->s[1];
                     first[2] = z;
@@ -369,6 +531,508 @@ static double sweep(ctx_t *c, int oi, const double a[3], const double b[3], doub
         }
     }
     return total;
+}
+
+/* ---- the tool assembly: holder, shank, flute length, fixture ------------------------------- */
+
+#define ASM_MAX_CYL 48
+#define PART_NOSE 4 /* after TOOL_PART_*: the machine's spindle nose above the gauge line */
+
+/* The assembly as cylinders along the tool axis, z above the tip (tools_profile; cones become a
+ * few steps of the smaller radius of each step, so a step never reaches outside the cone). */
+typedef struct {
+    double z0, z1, r;
+    int part;
+} cyl_t;
+
+typedef struct {
+    int ok;              /* the assembly is known (else: the cutter alone, no flute check) */
+    double R, flute;     /* cutter radius, flute length */
+    int n, n_shank;      /* c[0]: the flutes; c[1..n_shank): neck, shank; c[n_shank..n): holder
+                            and spindle nose */
+    cyl_t c[ASM_MAX_CYL];
+    double rmax, ztop;   /* widest radius; top of the stack above the tip */
+    double stickout;
+    char holder[16];
+} assembly_t;
+
+static const char *part_name(int part)
+{
+    return part == PART_NOSE ? "spindle nose" : tools_part_name(part);
+}
+
+static void add_cyl(assembly_t *as, double z0, double z1, double r, int part)
+{
+    if (as->n >= ASM_MAX_CYL || !(z1 > z0) || !(r > 0))
+        return;
+    as->c[as->n++] = (cyl_t){z0, z1, r, part};
+    as->rmax = fmax(as->rmax, r);
+    as->ztop = fmax(as->ztop, z1);
+}
+
+/* The assembly of tool t (its defaults filled when the table did not give them: a program's
+ * own tool list) on machine m. */
+static void build_assembly(const tool_t *t, const machfile_t *m, assembly_t *as)
+{
+    memset(as, 0, sizeof *as);
+    tool_t tt = *t;
+    as->R = 0.5 * tt.diameter;
+    as->ok = tt.stickout > 0 && tt.flute_len > 0;
+    if (!as->ok) {
+        as->ok = tools_default_assembly(&tt) == 0 && tt.stickout > 0 && tt.flute_len > 0;
+    }
+    if (!as->ok) {
+        /* unknown: the cutter alone up to the gauge line */
+        as->flute = INFINITY;
+        add_cyl(as, 0, fmax(tt.length, 1e-3), as->R, TOOL_PART_FLUTE);
+        as->n_shank = as->n;
+    } else {
+        as->flute = tt.flute_len;
+        as->stickout = tt.stickout;
+        snprintf(as->holder, sizeof as->holder, "%s", tt.holder_name);
+        tool_seg_t seg[TOOL_MAX_SEGS];
+        int ns = tools_profile(&tt, seg);
+        as->n_shank = -1;
+        for (int i = 0; i < ns; i++) {
+            const tool_seg_t *g = &seg[i];
+            if (g->part == TOOL_PART_HOLDER && as->n_shank < 0)
+                as->n_shank = as->n;
+            if (g->part != TOOL_PART_HOLDER || fabs(g->r1 - g->r0) < 1e-9) {
+                add_cyl(as, g->z0, g->z1, fmax(g->r0, g->r1), g->part);
+                continue;
+            }
+            int k = (int)ceil(fabs(g->r1 - g->r0) / 1.0);
+            k = k < 1 ? 1 : k > 8 ? 8 : k;
+            for (int j = 0; j < k; j++) {
+                double za = g->z0 + (g->z1 - g->z0) * j / k, zb = g->z0 + (g->z1 - g->z0) * (j + 1) / k;
+                double ra = g->r0 + (g->r1 - g->r0) * j / k, rb = g->r0 + (g->r1 - g->r0) * (j + 1) / k;
+                add_cyl(as, za, zb, fmin(ra, rb), g->part);
+            }
+        }
+        if (as->n_shank < 0)
+            as->n_shank = as->n;
+    }
+    if (m->spindle_nose_d > 0 && m->spindle_nose_len > 0 && tt.length > 0)
+        add_cyl(as, tt.length, tt.length + m->spindle_nose_len, 0.5 * m->spindle_nose_d, PART_NOSE);
+}
+
+/* The findings of one move, gathered over its chords and reported once. */
+enum { HIT_HOLDER = 0, HIT_SHANK, HIT_FLUTE, HIT_FIXTURE, HIT_BELOW, HIT_N };
+typedef struct {
+    int hit;
+    double depth, vol, pos[3];
+    int part;
+    char what[24];
+    double aux;          /* below-fixture: the floor's work z (NAN when tilted) */
+    int quick;           /* this kind has had its max_per_kind findings: only whether it
+                            happens counts (the first hit ends the search) */
+    int n_noted;         /* findings of this kind so far */
+} hit_t;
+
+static void hit_add(hit_t *ht, double depth, double vol, const double pos[3], int part,
+                    const char *what)
+{
+    ht->vol += vol;
+    if (!ht->hit || depth > ht->depth) {
+        ht->depth = depth;
+        memcpy(ht->pos, pos, sizeof ht->pos);
+        ht->part = part;
+        if (what)
+            snprintf(ht->what, sizeof ht->what, "%s", what);
+    }
+    ht->hit = 1;
+}
+
+/* The t-interval (clamped to [0, 1]) in which the axis a + t (b − a) passes within sqrt(r2) of
+ * the column at p − a = (pu, pv); 0 when never. */
+static inline int cover(double pu, double pv, double dx, double dy, double A, double r2,
+                        double *tlo, double *thi)
+{
+    const double C = pu * pu + pv * pv - r2;
+    if (A < 1e-24) {
+        if (!(C < 0))
+            return 0;
+        *tlo = 0, *thi = 1;
+        return 1;
+    }
+    const double B = pu * dx + pv * dy, disc = B * B - A * C;
+    if (!(disc > 0))
+        return 0;
+    const double sq = sqrt(disc);
+    double lo = (B - sq) / A, hi = (B + sq) / A;
+    if (lo >= 1 || hi <= 0)
+        return 0;
+    *tlo = lo < 0 ? 0 : lo;
+    *thi = hi > 1 ? 1 : hi;
+    return 1;
+}
+
+/* Material in column k (at work u, v) of orientation oi strictly between zlo and zhi, for the
+ * crash checks: material_in_column with the column's clear[] bound, which a query that reaches up
+ * to where the column is known empty lowers when it finds nothing (a holder passing over cleared
+ * ground again costs a comparison). */
+static int crash_material(ctx_t *c, int oi, long k, double u, double v, double zlo, double zhi,
+                          double *len)
+{
+    orient_t *o = &c->st->o[oi];
+    const double empty = fmin((double)o->H[k], fmin(o->top, (double)o->clear[k]));
+    const double hi = fmin(zhi, empty);
+    if (!(zlo < hi - CRASH_TOL))
+        return 0;
+    if (material_in_column(c->st, oi, u, v, zlo, hi, c->h, CRASH_NS, len) && *len > CRASH_TOL)
+        return 1;
+    if (zhi >= empty && zlo < o->clear[k])
+        o->clear[k] = (float)zlo;
+    return 0;
+}
+
+/* Material the assembly above the flutes touches, and material above tip + flute length inside
+ * the cutter's footprint, for the tip moving from a to b (work frame) in orientation oi, read
+ * before this chord lowers the map. pass 0: flutes (feeds only) and neck/shank outside the
+ * footprint; pass 1: holder and spindle nose. */
+static void material_pass(ctx_t *c, int oi, const double a[3], const double b[3],
+                          const assembly_t *as, int pass, int flute, double rr, int stride,
+                          int stamp, hit_t *hits)
+{
+    sim_state_t *st = c->st;
+    orient_t *o = &st->o[oi];
+    const double dx = b[0] - a[0], dy = b[1] - a[1], dz = b[2] - a[2];
+    const double A = dx * dx + dy * dy, R2 = as->R * as->R;
+    const double lim = o->top - CRASH_TOL, zmin = fmin(a[2], b[2]);
+    if (fmax(a[0], b[0]) + rr < o->lo[0] || fmin(a[0], b[0]) - rr > o->hi[0] ||
+        fmax(a[1], b[1]) + rr < o->lo[1] || fmin(a[1], b[1]) - rr > o->hi[1])
+        return;
+    int idx[ASM_MAX_CYL], ni = 0;
+    const int c0 = pass == 0 ? 1 : as->n_shank, c1 = pass == 0 ? as->n_shank : as->n;
+    for (int q = c0; q < c1; q++)
+        if ((pass == 1 || as->c[q].r > as->R + 1e-9) && zmin + as->c[q].z0 < lim)
+            idx[ni++] = q;
+    if (!ni && !flute)
+        return;
+    hit_t *hf = &hits[HIT_FLUTE], *hs = &hits[pass == 0 ? HIT_SHANK : HIT_HOLDER];
+    /* the lowest any part of this pass comes: a column known empty above it is skipped */
+    double lowest = flute ? zmin + as->flute : INFINITY;
+    for (int q = 0; q < ni; q++)
+        lowest = fmin(lowest, zmin + as->c[idx[q]].z0);
+    int *sp = pass == 0 ? o->stamp_s : o->stamp_h;
+    long i0 = (long)floor((fmin(a[0], b[0]) - rr - o->u0[0]) / o->s[0]);
+    long i1 = (long)ceil((fmax(a[0], b[0]) + rr - o->u0[0]) / o->s[0]);
+    long j0 = (long)floor((fmin(a[1], b[1]) - rr - o->u0[1]) / o->s[1]);
+    long j1 = (long)ceil((fmax(a[1], b[1]) + rr - o->u0[1]) / o->s[1]);
+    i0 = i0 < 0 ? 0 : i0, j0 = j0 < 0 ? 0 : j0;
+    i1 = i1 >= o->n[0] ? o->n[0] - 1 : i1, j1 = j1 >= o->n[1] ? o->n[1] - 1 : j1;
+    if (stride > 1) {
+        i0 -= i0 % stride;
+        j0 -= j0 % stride;
+    }
+    const double cell = o->s[0] * o->s[1] * stride * stride;
+    for (long i = i0; i <= i1; i += stride) {
+        const double u = o->u0[0] + i * o->s[0], pu = u - a[0];
+        if (hs->quick && hs->hit && (!flute || (hf->quick && hf->hit)))
+            return;
+        for (long j = j0; j <= j1; j += stride) {
+            const double v = o->u0[1] + j * o->s[1], pv = v - a[1];
+            const long k = i * o->n[1] + j;
+            const double Hk = fmin((double)o->H[k], o->top);
+            if (!(lowest < fmin(Hk, (double)o->clear[k]) - CRASH_TOL))
+                continue;
+            double tlo, thi, len = 0;
+            if (pass == 0 && cover(pu, pv, dx, dy, A, R2, &tlo, &thi)) {
+                if (!flute || (hf->quick && hf->hit))
+                    continue;
+                const double zb = a[2] + (dz >= 0 ? tlo : thi) * dz + as->flute;
+                if (zb < Hk - CRASH_TOL && crash_material(c, oi, k, u, v, zb, Hk, &len)) {
+                    double pos[3] = {u, v, zb};
+                    hit_add(&hits[HIT_FLUTE], len, len * cell, pos, TOOL_PART_FLUTE, NULL);
+                }
+                continue;
+            }
+            if (hs->quick && hs->hit)
+                continue;
+            double zb = INFINITY, zt = -INFINITY;
+            int part = -1;
+            for (int q = 0; q < ni; q++) {
+                const cyl_t *cy = &as->c[idx[q]];
+                if (!cover(pu, pv, dx, dy, A, cy->r * cy->r, &tlo, &thi))
+                    continue;
+                const double tl = a[2] + (dz >= 0 ? tlo : thi) * dz;
+                const double th = a[2] + (dz >= 0 ? thi : tlo) * dz;
+                if (tl + cy->z0 < zb)
+                    zb = tl + cy->z0, part = cy->part;
+                zt = fmax(zt, th + cy->z1);
+            }
+            const double hi = fmin(zt, Hk);
+            if (part < 0 || !(zb < hi - CRASH_TOL))
+                continue;
+            if (crash_material(c, oi, k, u, v, zb, hi, &len)) {
+                double pos[3] = {u, v, zb};
+                int fresh = sp[k] != stamp;
+                sp[k] = stamp;
+                hit_add(hs, len, fresh ? len * cell : 0, pos, part, NULL);
+            }
+        }
+    }
+}
+
+static int ensure_stamps(orient_t *o)
+{
+    if (o->stamp_s)
+        return 0;
+    size_t nc = (size_t)o->n[0] * o->n[1];
+    o->stamp_s = cnc_calloc(nc, sizeof *o->stamp_s);
+    o->stamp_h = cnc_calloc(nc, sizeof *o->stamp_h);
+    o->clear = cnc_calloc(nc, sizeof *o->clear);
+    if (!o->stamp_s || !o->stamp_h || !o->clear)
+        return CNC_ENOMEM;
+    for (size_t k = 0; k < nc; k++)
+        o->clear[k] = INFINITY;
+    return 0;
+}
+
+/* Material checks of one chord (cheap bounding tests first: only parts whose bottom comes below
+ * the stock's top in this orientation are swept). */
+static int material_checks(ctx_t *c, int oi, const double a[3], const double b[3],
+                           const assembly_t *as, int feed, int stamp, hit_t *hits)
+{
+    orient_t *o = &c->st->o[oi];
+    const double lim = o->top - CRASH_TOL, zmin = fmin(a[2], b[2]);
+    const int flute = feed && as->ok && zmin + as->flute < lim;
+    double rs = flute ? as->R : 0, rh = 0;
+    for (int q = 1; q < as->n_shank; q++)
+        if (as->c[q].r > as->R + 1e-9 && zmin + as->c[q].z0 < lim)
+            rs = fmax(rs, as->c[q].r);
+    for (int q = as->n_shank; q < as->n; q++)
+        if (zmin + as->c[q].z0 < lim)
+            rh = fmax(rh, as->c[q].r);
+    if (rs <= 0 && rh <= 0)
+        return 0;
+    if (hits[HIT_HOLDER].quick && hits[HIT_HOLDER].hit)
+        rh = 0;
+    if (hits[HIT_SHANK].quick && hits[HIT_SHANK].hit && (!flute || (hits[HIT_FLUTE].quick && hits[HIT_FLUTE].hit)))
+        rs = 0;
+    if (rs <= 0 && rh <= 0)
+        return 0;
+    CNC_TRY(ensure_stamps(o));
+    if (rs > 0)
+        material_pass(c, oi, a, b, as, 0, flute, fmax(rs, as->R), 1, stamp, hits);
+    if (rh > 0) {
+        /* the holder: every few columns (24 across its radius at least) */
+        int stride = (int)(rh / (24 * fmax(o->s[0], o->s[1])));
+        material_pass(c, oi, a, b, as, 1, 0, rh, stride < 1 ? 1 : stride, stamp, hits);
+    }
+    return 0;
+}
+
+static inline int boxes_overlap(const double alo[3], const double ahi[3], const double blo[3],
+                                const double bhi[3])
+{
+    for (int k = 0; k < 3; k++)
+        if (ahi[k] <= blo[k] + CRASH_TOL || alo[k] >= bhi[k] - CRASH_TOL)
+            return 0;
+    return 1;
+}
+
+/* Penetration of a set-up-frame point into a solid (> 0 inside): the distance to its surface. */
+static double point_pen(const mf_solid_t *so, const double p[3])
+{
+    double pen = fmin(p[2] - so->lo[2], so->hi[2] - p[2]);
+    if (so->shape == MF_SOLID_CYL)
+        return fmin(pen, so->r - hypot(p[0], p[1]));
+    for (int k = 0; k < 2; k++)
+        pen = fmin(pen, fmin(p[k] - so->lo[k], so->hi[k] - p[k]));
+    return pen;
+}
+
+/* Penetration of a cylinder about the set-up z (axis through (x, y), z from zl to zh, radius r)
+ * into a solid: the smaller of the overlap along z and across; <= 0: apart. */
+static double zcyl_pen(const mf_solid_t *so, double x, double y, double zl, double zh, double r)
+{
+    const double oz = fmin(zh, so->hi[2]) - fmax(zl, so->lo[2]);
+    if (!(oz > 0))
+        return 0;
+    double pxy;
+    if (so->shape == MF_SOLID_CYL) {
+        pxy = r + so->r - hypot(x, y);
+    } else {
+        const double ex = fmax(fmax(so->lo[0] - x, 0), x - so->hi[0]);
+        const double ey = fmax(fmax(so->lo[1] - y, 0), y - so->hi[1]);
+        if (ex > 0 || ey > 0)
+            pxy = r - hypot(ex, ey);
+        else
+            pxy = r + fmin(fmin(x - so->lo[0], so->hi[0] - x), fmin(y - so->lo[1], so->hi[1] - y));
+    }
+    return fmin(oz, pxy);
+}
+
+static inline void to_setup(const orient_t *o, const double w[3], double s[3])
+{
+    double v[3] = {w[0] - o->df[0], w[1] - o->df[1], w[2] - o->df[2]};
+    for (int a = 0; a < 3; a++)
+        s[a] = o->Rf[a] * v[0] + o->Rf[3 + a] * v[1] + o->Rf[6 + a] * v[2];
+}
+
+/* Any part of the assembly (flutes included) inside a fixture or table solid, stepping the tip
+ * from a to b at about a cell: exact for cylinders about the set-up z (table untilted or turned
+ * half a turn), sampled discs (rings of 12 and 6 points and the axis, every 2 mm or less along
+ * the axis) when tilted. */
+static void fixture_check(ctx_t *c, int oi, const double a[3], const double b[3],
+                          const assembly_t *as, hit_t *hits)
+{
+    const sim_state_t *st = c->st;
+    const orient_t *o = &st->o[oi];
+    const setup_t *u = &st->su[o->su];
+    if (!u->nsol || (hits[HIT_FIXTURE].quick && hits[HIT_FIXTURE].hit))
+        return;
+    double lo[3], hi[3];
+    for (int k = 0; k < 2; k++)
+        lo[k] = fmin(a[k], b[k]) - as->rmax, hi[k] = fmax(a[k], b[k]) + as->rmax;
+    lo[2] = fmin(a[2], b[2]), hi[2] = fmax(a[2], b[2]) + as->ztop;
+    if (!boxes_overlap(lo, hi, o->fulo, o->fuhi))
+        return;
+    int cand[MF_MAX_SOLIDS], nc = 0;
+    for (int q = 0; q < u->nsol; q++)
+        if (boxes_overlap(lo, hi, o->flo[q], o->fhi[q]))
+            cand[nc++] = q;
+    if (!nc)
+        return;
+    const double L = dist3(a, b);
+    int ns = (int)ceil(L / (o->fix_z ? c->h : fmax(c->h, 1.0)));
+    ns = ns < 1 ? 1 : ns > 4096 ? 4096 : ns;
+    for (int k = 0; k <= ns; k++) {
+        const double t = (double)k / ns;
+        const double w[3] = {a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1]), a[2] + t * (b[2] - a[2])};
+        for (int ci = 0; ci < as->n; ci++) {
+            const cyl_t *cy = &as->c[ci];
+            const double clo[3] = {w[0] - cy->r, w[1] - cy->r, w[2] + cy->z0};
+            const double chi[3] = {w[0] + cy->r, w[1] + cy->r, w[2] + cy->z1};
+            for (int qi = 0; qi < nc; qi++) {
+                const int q = cand[qi];
+                if (!boxes_overlap(clo, chi, o->flo[q], o->fhi[q]))
+                    continue;
+                const mf_solid_t *so = &u->sol[q];
+                double pen = 0;
+                if (o->fix_z) {
+                    double s[3];
+                    to_setup(o, w, s);
+                    double za = s[2] + o->fix_z * cy->z0, zb = s[2] + o->fix_z * cy->z1;
+                    pen = zcyl_pen(so, s[0], s[1], fmin(za, zb), fmax(za, zb), cy->r);
+                } else {
+                    int nz = (int)ceil((cy->z1 - cy->z0) / fmin(2.0, fmax(cy->r, 0.5)));
+                    nz = nz < 1 ? 1 : nz > 64 ? 64 : nz;
+                    for (int iz = 0; iz <= nz; iz++) {
+                        const double z = cy->z0 + (cy->z1 - cy->z0) * iz / nz;
+                        for (int ip = 0; ip < 19; ip++) {
+                            const double rr = ip == 0 ? 0 : ip <= 12 ? cy->r : 0.5 * cy->r;
+                            const double ph = ip <= 12 ? ip * M_PI / 6 : (ip - 13) * M_PI / 3;
+                            const double p[3] = {w[0] + rr * cos(ph), w[1] + rr * sin(ph), w[2] + z};
+                            double s[3];
+                            to_setup(o, p, s);
+                            pen = fmax(pen, point_pen(so, s));
+                        }
+                    }
+                }
+                if (pen > CRASH_TOL) {
+                    hit_add(&hits[HIT_FIXTURE], pen, 0, w, cy->part, so->name);
+                    if (hits[HIT_FIXTURE].quick)
+                        return;
+                }
+            }
+        }
+    }
+}
+
+/* The tip below the fixture's floor (machfile_floor_z, set-up frame) while the cutter's disc
+ * overlaps the stock's footprint there: a cut into the grip. Skipped with no fixture. */
+static void below_check(ctx_t *c, int oi, const double a[3], const double b[3], double R,
+                        hit_t *hits)
+{
+    if (c->o->mach.fix.kind == MF_FIX_NONE)
+        return;
+    const orient_t *o = &c->st->o[oi];
+    const setup_t *u = &c->st->su[o->su];
+    double sa[3], sb[3];
+    to_setup(o, a, sa);
+    to_setup(o, b, sb);
+    const double fz = u->floor_z;
+    if (fmin(sa[2], sb[2]) >= fz - CRASH_TOL)
+        return;
+    double t0 = 0, t1 = 1;
+    if (sa[2] > fz)
+        t0 = (sa[2] - fz) / (sa[2] - sb[2]);
+    if (sb[2] > fz)
+        t1 = (fz - sa[2]) / (sb[2] - sa[2]);
+    const double R2 = fmax(R, 1e-6) * fmax(R, 1e-6);
+    const int ns = fabs(sa[0] - sb[0]) + fabs(sa[1] - sb[1]) > 1e-9 ? 32 : 1;
+    for (int k = 0; k <= ns; k++) {
+        const double t = t0 + (t1 - t0) * k / ns;
+        double p[3];
+        for (int q = 0; q < 3; q++)
+            p[q] = sa[q] + t * (sb[q] - sa[q]);
+        const double ex = fmax(fabs(p[0]) - u->Sh[0], 0), ey = fmax(fabs(p[1]) - u->Sh[1], 0);
+        if (ex * ex + ey * ey >= R2 || !(p[2] < fz - CRASH_TOL))
+            continue;
+        double w[3];
+        for (int q = 0; q < 3; q++)
+            w[q] = a[q] + t * (b[q] - a[q]);
+        hit_add(&hits[HIT_BELOW], fz - p[2], 0, w, TOOL_PART_FLUTE, NULL);
+        hits[HIT_BELOW].aux = o->fix_z == 1 ? o->df[2] + fz : NAN;
+    }
+}
+
+/* Report a move's gathered findings, one per kind. */
+static int report_hits(ctx_t *c, int line, int tool, const assembly_t *as, const double *fz,
+                       hit_t *hits)
+{
+    sim_result_t *r = c->r;
+    const int mpk = c->o->max_per_kind;
+    hit_t *h = &hits[HIT_HOLDER];
+    if (h->hit)
+        CNC_TRY(note(r, mpk, line, GC_NOTE_ERROR, "holder-collision", h->pos, h->vol, h->depth,
+                     "the %s%s%s of T%d enters the material %.3f mm deep at X%.3f Y%.3f Z%.3f "
+                     "(about %.3g mm³; stick-out %.3f mm)",
+                     h->part == PART_NOSE ? "spindle nose" : "holder",
+                     h->part != PART_NOSE && as->holder[0] ? " " : "",
+                     h->part != PART_NOSE ? as->holder : "", tool, h->depth, h->pos[0], h->pos[1],
+                     h->pos[2], h->vol, as->stickout));
+    h = &hits[HIT_SHANK];
+    if (h->hit)
+        CNC_TRY(note(r, mpk, line, GC_NOTE_ERROR, "shank-collision", h->pos, h->vol, h->depth,
+                     "the %s of T%d rubs the material above the flutes, %.3f mm deep at X%.3f "
+                     "Y%.3f Z%.3f (about %.3g mm³)",
+                     part_name(h->part), tool, h->depth, h->pos[0], h->pos[1], h->pos[2], h->vol));
+    h = &hits[HIT_FLUTE];
+    if (h->hit)
+        CNC_TRY(note(r, mpk, line, GC_NOTE_ERROR, "flute-length", h->pos, h->vol, h->depth,
+                     "T%d engages %.3f mm more than its flute length %.3f mm at X%.3f Y%.3f Z%.3f "
+                     "(about %.3g mm³ above the flutes, simulated as cut)",
+                     tool, h->depth, as->flute, h->pos[0], h->pos[1], h->pos[2], h->vol));
+    h = &hits[HIT_FIXTURE];
+    if (h->hit)
+        CNC_TRY(note(r, mpk, line, GC_NOTE_ERROR, "fixture-collision", h->pos, 0, h->depth,
+                     "the %s of T%d %s the %s, %.3f mm deep (tip at X%.3f Y%.3f Z%.3f)",
+                     part_name(h->part), tool, h->part == TOOL_PART_FLUTE ? "hit" : "hits",
+                     h->what, h->depth, h->pos[0], h->pos[1], h->pos[2]));
+    h = &hits[HIT_BELOW];
+    if (h->hit) {
+        char where[48];
+        if (isfinite(h->aux))
+            snprintf(where, sizeof where, "Z%.3f", h->aux);
+        else
+            snprintf(where, sizeof where, "Z%.3f in the set-up frame", fz ? *fz : 0);
+        CNC_TRY(note(r, mpk, line, GC_NOTE_ERROR, "below-fixture", h->pos, 0, h->depth,
+                     "the tip of T%d goes %.3f mm below %s (%s) inside the stock's footprint, "
+                     "a cut into the grip, at X%.3f Y%.3f Z%.3f",
+                     tool, h->depth,
+                     c->o->mach.fix.kind == MF_FIX_VISE ? "the vise jaws' top" : "the stock's bottom",
+                     where, h->pos[0], h->pos[1], h->pos[2]));
+    }
+    for (int k = 0; k < HIT_N; k++) {
+        int nn = hits[k].n_noted + hits[k].hit;
+        memset(&hits[k], 0, sizeof hits[k]);
+        hits[k].n_noted = nn;
+        hits[k].quick = mpk > 0 && nn >= mpk;
+    }
+    return 0;
 }
 
 /* ---- the run -------------------------------------------------------------------------------- */
@@ -393,29 +1057,62 @@ static int tool_use(sim_result_t *r, int number, double dia)
     return r->n_tools++;
 }
 
-static double dist3(const double a[3], const double b[3])
-{
-    return sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
-                (a[2] - b[2]) * (a[2] - b[2]));
-}
-
 static const char *axname = "XYZAB";
 
+/* The move's end against the travel and rotary limits; 1 when it noted one. */
 static int check_limits(ctx_t *c, const gc_move_t *m)
 {
     const machfile_t *mf = &c->o->mach;
     for (int a = 0; a < 5; a++) {
         if (a >= 3 && !mf->has_axis[a]) {
-            if (fabs(m->p[a]) > 1e-9)
-                return note(c->r, c->o->max_per_kind, m->line, GC_NOTE_ERROR, "limit", m->p, 0, 0,
-                            "%c%.3f: %s has no %c axis", axname[a], m->p[a], mf->name, axname[a]);
+            if (fabs(m->p[a]) > 1e-9) {
+                CNC_TRY(note(c->r, c->o->max_per_kind, m->line, GC_NOTE_ERROR, "limit", m->p, 0, 0,
+                             "%c%.3f: %s has no %c axis", axname[a], m->p[a], mf->name, axname[a]));
+                return 1;
+            }
             continue;
         }
-        if (m->p[a] < mf->lim[a][0] - 1e-6 || m->p[a] > mf->lim[a][1] + 1e-6)
-            return note(c->r, c->o->max_per_kind, m->line, GC_NOTE_ERROR, "limit", m->p, 0, 0,
-                        "%c%.3f %s is outside %s's %c travel (%g..%g%s)", axname[a], m->p[a],
-                        a < 3 ? "mm" : "deg", mf->name, axname[a], mf->lim[a][0], mf->lim[a][1],
-                        a < 3 ? " mm from the work zero" : " deg");
+        if (m->p[a] < mf->lim[a][0] - 1e-6 || m->p[a] > mf->lim[a][1] + 1e-6) {
+            CNC_TRY(note(c->r, c->o->max_per_kind, m->line, GC_NOTE_ERROR, "limit", m->p, 0, 0,
+                         "%c%.3f %s is outside %s's %c travel (%g..%g%s)", axname[a], m->p[a],
+                         a < 3 ? "mm" : "deg", mf->name, axname[a], mf->lim[a][0], mf->lim[a][1],
+                         a < 3 ? " mm from the work zero" : " deg"));
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* An arc's (or helix's) inside against the X/Y/Z travel: the in-plane extremes are where the
+ * angle passes a quarter turn (the radius taken linearly from r1 to r2 along the sweep, as the
+ * chords are), the helical axis is linear (its ends were checked). */
+static int check_arc_limits(ctx_t *c, const gc_move_t *m, const double pos[3], const int pa[3],
+                            double a0, double sweepang, double r1, double r2)
+{
+    const machfile_t *mf = &c->o->mach;
+    if (!(fabs(sweepang) > 1e-12))
+        return 0;
+    const double lo = fmin(a0, a0 + sweepang), hi = fmax(a0, a0 + sweepang);
+    long k0 = (long)ceil(lo / (M_PI / 2)), k1 = (long)floor(hi / (M_PI / 2));
+    for (long k = k0; k <= k1; k++) {
+        /* several turns: the extremes repeat; the first and the last turn hold the largest
+         * radius of a spiral */
+        if (k1 - k0 > 7 && k == k0 + 4)
+            k = k1 - 3;
+        const double th = k * (M_PI / 2), f = (th - a0) / sweepang, rr = r1 + f * (r2 - r1);
+        double q[3];
+        q[pa[0]] = m->c[0] + rr * cos(th);
+        q[pa[1]] = m->c[1] + rr * sin(th);
+        q[pa[2]] = pos[pa[2]] + f * (m->p[pa[2]] - pos[pa[2]]);
+        for (int a = 0; a < 3; a++)
+            if (q[a] < mf->lim[a][0] - 1e-6 || q[a] > mf->lim[a][1] + 1e-6) {
+                CNC_TRY(note(c->r, c->o->max_per_kind, m->line, GC_NOTE_ERROR, "limit", q, 0, 0,
+                             "the arc reaches %c%.3f mm on its way (at X%.3f Y%.3f Z%.3f), "
+                             "outside %s's %c travel (%g..%g mm from the work zero)",
+                             axname[a], q[a], q[0], q[1], q[2], mf->name, axname[a],
+                             mf->lim[a][0], mf->lim[a][1]));
+                return 1;
+            }
     }
     return 0;
 }
@@ -499,30 +1196,54 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
         CNC_TRY(note(r, mpk, gn->line, gn->level, gn->kind, NULL, 0, 0, "%s", gn->text));
     }
     /* the machine starts homed: at its Z top (the program's first move starts there) */
-    double pos[5] = {0, 0, o->mach.lim[MF_Z][1], 0, 0}, setup[2] = {0, 0};
+    double pos[5] = {0, 0, o->mach.lim[MF_Z][1], 0, 0};
     int at_top = 1, spindle = 0, tool = -1, tu = -1;
     double radius = 0;
     int have_tool = 0, warned_notool = 0;
+    assembly_t as;
+    memset(&as, 0, sizeof as);
+    hit_t hits[HIT_N];
+    memset(hits, 0, sizeof hits);
+    const double zero4[4] = {0, 0, 0, 0};
+    int su = setup_find(&c, 0, zero4);
+    if (su < 0)
+        return su;
     double ab0[2] = {0, 0};
-    int cur = orientation(&c, ab0);
+    int cur = orientation(&c, ab0, su);
     if (cur < 0)
         return cur;
     r->move_end_s = cnc_calloc((size_t)(prog->n > 0 ? prog->n : 1), sizeof *r->move_end_s);
     if (!r->move_end_s)
         return CNC_ENOMEM;
     r->n_timeline = prog->n;
+    /* the time of each line (the cycle-time warning names the largest) */
+    int max_line = prog->n_lines;
+    for (int mi = 0; mi < prog->n; mi++)
+        max_line = prog->m[mi].line > max_line ? prog->m[mi].line : max_line;
+    double *line_s = cnc_calloc((size_t)max_line + 1, sizeof *line_s);
+    if (!line_s)
+        return CNC_ENOMEM;
+    double t_prev = 0;
+    int rc = 0;
+#define TRY(x)                                                                                   \
+    do {                                                                                         \
+        if ((rc = (x)) < 0)                                                                      \
+            goto out;                                                                            \
+    } while (0)
     for (int mi = 0; mi < prog->n; mi++) {
         const gc_move_t *m = &prog->m[mi];
+        const double *fz = &st->su[st->o[cur].su].floor_z;
         switch (m->kind) {
         case GC_TRAVERSE:
         case GC_FEED:
         case GC_ARC: {
             r->n_moves++;
-            CNC_TRY(check_limits(&c, m));
+            TRY(check_limits(&c, m));
+            const int lim_noted = rc > 0;
             const int rot = fabs(m->p[3] - pos[3]) > 1e-9 || fabs(m->p[4] - pos[4]) > 1e-9;
             const double L = dist3(pos, m->p);
             if (rot) {
-                CNC_TRY(check_retract(&c, pos, at_top, idx_h, m->line, "index move"));
+                TRY(check_retract(&c, pos, at_top, idx_h, m->line, "index move"));
                 r->n_index++;
                 double rt = fmax(fabs(m->p[3] - pos[3]), fabs(m->p[4] - pos[4])) / o->mach.rapid_ab * 60;
                 if (m->kind == GC_TRAVERSE) {
@@ -530,16 +1251,18 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                     r->index_s += t;
                     r->rapid_mm += L;
                 } else {
-                    CNC_TRY(note(r, mpk, m->line, GC_NOTE_WARNING, "rotary-feed", m->p, 0, 0,
-                                 "feed move with simultaneous A/B motion: its cut is not simulated "
-                                 "(3+2 only)"));
+                    TRY(note(r, mpk, m->line, GC_NOTE_WARNING, "rotary-feed", m->p, 0, 0,
+                             "feed move with simultaneous A/B motion: its cut is not simulated "
+                             "(3+2 only)"));
                     double t = m->f > 0 ? L / m->f * 60 : 0;
                     r->feed_s += fmax(t, rt);
                     r->feed_mm += L;
                 }
-                double ab[2] = {m->p[3] + setup[0], m->p[4] + setup[1]};
-                if ((cur = orientation(&c, ab)) < 0)
-                    return cur;
+                double ab[2] = {m->p[3], m->p[4]};
+                if ((cur = orientation(&c, ab, st->o[cur].su)) < 0) {
+                    rc = cur;
+                    goto out;
+                }
                 break;
             }
             if (m->kind == GC_TRAVERSE) {
@@ -551,18 +1274,24 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                     double rr = have_tool ? radius : 0;
                     double vol = sweep(&c, cur, pos, m->p, rr, m->line, 2, first);
                     if (vol > 0)
-                        CNC_TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "rapid-in-material", first, vol,
-                                     0, "rapid move through material (about %.3g mm³) at X%.3f "
-                                        "Y%.3f Z%.3f", vol, first[0], first[1], first[2]));
+                        TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "rapid-in-material", first, vol,
+                                 0, "rapid move through material (about %.3g mm³) at X%.3f "
+                                    "Y%.3f Z%.3f", vol, first[0], first[1], first[2]));
+                    if (have_tool && radius > 0)
+                        TRY(material_checks(&c, cur, pos, m->p, &as, 0, mi + 1, hits));
                 }
+                if (have_tool && radius > 0 && L > 0) {
+                    fixture_check(&c, cur, pos, m->p, &as, hits);
+                    below_check(&c, cur, pos, m->p, radius, hits);
+                }
+                TRY(report_hits(&c, m->line, tool, &as, fz, hits));
                 break;
             }
             /* feed: a line, or an arc cut into chords */
             double len = L;
             if (m->f <= 0)
-                CNC_TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "zero-feed", m->p, 0, 0,
-                             "feed move with no feed rate (F0 or no F yet)"));
-            double pts[5] = {0};
+                TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "zero-feed", m->p, 0, 0,
+                         "feed move with no feed rate (F0 or no F yet)"));
             int nseg = 1;
             double a0 = 0, sweepang = 0, r1 = 0, r2 = 0;
             static const int ax[3][3] = {{0, 1, 2}, {2, 0, 1}, {1, 2, 0}};
@@ -591,8 +1320,9 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                     nseg = 100000;
                 double rmean = 0.5 * (r1 + r2), dax = m->p[pa[2]] - pos[pa[2]];
                 len = hypot(fabs(sweepang) * rmean, dax);
+                if (!lim_noted)
+                    TRY(check_arc_limits(&c, m, pos, pa, a0, sweepang, r1, r2));
             }
-            (void)pts;
             r->feed_mm += len;
             double t = m->f > 0 ? len / m->f * 60 : 0;
             r->feed_s += t;
@@ -601,6 +1331,7 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                 r->tool[tu].feed_s += t;
             }
             double prev[3] = {pos[0], pos[1], pos[2]};
+            int spindle_noted = 0;
             for (int k = 1; k <= nseg; k++) {
                 double q[3];
                 if (m->kind == GC_ARC) {
@@ -615,45 +1346,71 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                 }
                 if (!have_tool && tool < 0 && !warned_notool) {
                     warned_notool = 1;
-                    CNC_TRY(note(r, mpk, m->line, GC_NOTE_WARNING, "no-tool", q, 0, 0,
-                                 "feed move with no tool loaded (no M6 yet): not simulated"));
+                    TRY(note(r, mpk, m->line, GC_NOTE_WARNING, "no-tool", q, 0, 0,
+                             "feed move with no tool loaded (no M6 yet): not simulated"));
                 }
                 if (have_tool && radius > 0) {
-                    if (!spindle && sweep(&c, cur, prev, q, radius, m->line, 1, NULL) > 0) {
-                        CNC_TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "spindle-off", q, 0, 0,
-                                     "cutting with the spindle off"));
+                    if (!spindle && !spindle_noted && sweep(&c, cur, prev, q, radius, m->line, 1, NULL) > 0) {
+                        spindle_noted = 1;
+                        TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "spindle-off", q, 0, 0,
+                                 "cutting with the spindle off"));
                     }
+                    if (fmin(prev[2], q[2]) < st->o[cur].top)
+                        TRY(material_checks(&c, cur, prev, q, &as, 1, mi + 1, hits));
+                    fixture_check(&c, cur, prev, q, &as, hits);
+                    below_check(&c, cur, prev, q, radius, hits);
                     sweep(&c, cur, prev, q, radius, m->line, 0, NULL);
                 }
                 memcpy(prev, q, sizeof prev);
             }
+            TRY(report_hits(&c, m->line, tool, &as, fz, hits));
             break;
         }
         case GC_DWELL: r->dwell_s += m->s; break;
         case GC_TOOL_CHANGE: {
-            CNC_TRY(check_retract(&c, pos, at_top, idx_h, m->line, "tool change"));
+            TRY(check_retract(&c, pos, at_top, idx_h, m->line, "tool change"));
             r->n_tool_changes++;
             r->tool_change_s += o->mach.tool_change_s;
             tool = m->tool;
             const tool_t *tl = find_tool(tools, n_tools, tool);
             have_tool = tl != NULL;
             radius = tl ? 0.5 * tl->diameter : 0;
+            if (tl)
+                build_assembly(tl, &o->mach, &as);
+            else
+                memset(&as, 0, sizeof as);
             tu = tool_use(r, tool, tl ? tl->diameter : 0);
             if (!tl && tool != 0)
-                CNC_TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "tool-missing", NULL, 0, 0,
-                             "T%d is not in %s: its cuts are not simulated", tool, tname));
+                TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "tool-missing", NULL, 0, 0,
+                         "T%d is not in %s: its cuts are not simulated", tool, tname));
+            if (tl && !as.ok)
+                TRY(note(r, mpk, m->line, GC_NOTE_WARNING, "tool-assembly", NULL, 0, 0,
+                         "T%d (D%.3f L%.3f) has no usable assembly: its holder, shank and flute "
+                         "length are not checked", tool, tl->diameter, tl->length));
             break;
         }
         case GC_SPINDLE: spindle = m->dir != 0 && m->s > 0; break;
         case GC_SETUP: {
-            CNC_TRY(check_retract(&c, pos, at_top, idx_h, m->line, "manual set-up"));
+            TRY(check_retract(&c, pos, at_top, idx_h, m->line, "manual set-up"));
             if (spindle)
-                CNC_TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "setup-spindle", NULL, 0, 0,
-                             "manual set-up with the spindle running"));
-            setup[0] = m->p[3], setup[1] = m->p[4];
-            double ab[2] = {pos[3] + setup[0], pos[4] + setup[1]};
-            if ((cur = orientation(&c, ab)) < 0)
-                return cur;
+                TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "setup-spindle", NULL, 0, 0,
+                         "manual set-up with the spindle running"));
+            double key[4] = {m->p[3], m->p[4], 0, 0};
+            int form = 1;
+            if (m->setup_n > 0) {
+                /* set-up k; unturned (set-up 1 itself, or clamped again the same way) is the
+                 * first set-up's geometry */
+                form = 2;
+                key[0] = m->setup_n;
+                memcpy(key + 1, m->setup_rot, 3 * sizeof *key);
+                if (fabs(key[1]) < 1e-9 && fabs(key[2]) < 1e-9 && fabs(key[3]) < 1e-9)
+                    form = 0, memset(key, 0, sizeof key);
+            }
+            if ((su = setup_find(&c, form, key)) < 0 ||
+                (cur = orientation(&c, pos + 3, su)) < 0) {
+                rc = su < 0 ? su : cur;
+                goto out;
+            }
             break;
         }
         default: break;
@@ -663,7 +1420,26 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
         at_top = (m->flags & GC_F_HOMEZ) != 0;
         /* summed in cycle_s's order, so the last entry is cycle_s exactly */
         r->move_end_s[mi] = r->feed_s + r->rapid_s + r->tool_change_s + r->index_s + r->dwell_s;
+        if (m->line >= 0 && m->line <= max_line)
+            line_s[m->line] += r->move_end_s[mi] - t_prev;
+        t_prev = r->move_end_s[mi];
     }
+    {
+        const double cyc = r->feed_s + r->rapid_s + r->tool_change_s + r->index_s + r->dwell_s;
+        if (cyc > CYCLE_WARN_S) {
+            int worst = 0;
+            for (int l = 1; l <= max_line; l++)
+                worst = line_s[l] > line_s[worst] ? l : worst;
+            TRY(note(r, mpk, worst, GC_NOTE_WARNING, "cycle-time", NULL, 0, 0,
+                     "the estimated cycle time is %.4g h (over 24 h); line %d takes the most, "
+                     "%.4g h", cyc / 3600, worst, line_s[worst] / 3600));
+        }
+    }
+#undef TRY
+out:
+    free(line_s);
+    if (rc < 0)
+        return rc;
     if (!prog->ended)
         CNC_TRY(note(r, mpk, 0, GC_NOTE_ERROR, "no-end",
                      NULL, 0, 0, "the program has no end (M2, M30 or a closing %%)"));

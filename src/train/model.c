@@ -38,6 +38,7 @@ typedef struct {
     nn_real *xin;                   /* xy head input (n_path, H + 1) */
     nn_real *o_rot, *theta, *logits, *probs, *hard, *o_pos; /* head outputs */
     double radius_w[MODEL_MAX_TOOLS];
+    int depth_clamped;              /* the machine's depth limit won: no depth gradient */
     machine_op_t op;
     double *path;                   /* (n_path, 2) */
     csg_grad_t g[4];                /* M, S, D, C */
@@ -70,6 +71,14 @@ struct model_target {
     machine_op_t prior[MODEL_MAX_STEPS];
     int prior_slot[MODEL_MAX_STEPS];
     int n_prior;
+    /* the machine's limits (model_limits_t) and the exact gouge check */
+    model_limits_t lim;
+    double *tri;   /* (nt, 9) the part's triangles, normalised */
+    int nt;
+    int gouge_check;
+    long gouges;
+    /* the library tool number behind each slot (model_target_set_tool_numbers; 0: none) */
+    int mill_tool[MODEL_MAX_TOOLS], drill_tool[MODEL_MAX_TOOLS];
 };
 
 /* ---- configuration --------------------------------------------------------------------------- */
@@ -381,6 +390,15 @@ model_target_t *model_target_new(const model_t *m, const mesh_t *part, const dou
     if (voxel_labels(part, &g, t->labels) < 0)
         goto fail;
     memcpy(t->half, half, sizeof t->half);
+    t->nt = part->nt;
+    t->tri = cnc_calloc((size_t)part->nt * 9 + 1, sizeof *t->tri);
+    if (!t->tri)
+        goto fail;
+    for (int i = 0; i < part->nt; i++)
+        for (int v = 0; v < 3; v++)
+            memcpy(t->tri + 9 * (size_t)i + 3 * v, part->v + 3 * (size_t)part->t[3 * i + v],
+                   3 * sizeof *t->tri);
+    t->gouge_check = 1;
     csg_config_t cc = {.w = m->c.w, .chamfer_points = m->c.chamfer_points};
     t->csg = csg_new(t->pts, t->labels, t->n, half, &cc);
     if (!t->csg)
@@ -446,12 +464,189 @@ void model_target_free(model_target_t *t)
     csg_free(t->csg);
     free(t->pts);
     free(t->labels);
+    free(t->tri);
     free(t);
+}
+
+int model_target_set_limits(model_target_t *t, const model_limits_t *lim)
+{
+    if (lim)
+        t->lim = *lim;
+    else
+        memset(&t->lim, 0, sizeof t->lim);
+    return 0;
+}
+
+int model_target_set_tool_numbers(model_target_t *t, const int *mill, int n_mill,
+                                  const int *drill, int n_drill)
+{
+    CNC_CHECK(n_mill >= 0 && n_mill <= MODEL_MAX_TOOLS && n_drill >= 0 &&
+                  n_drill <= MODEL_MAX_TOOLS,
+              CNC_EINVAL, "model: %d milling and %d drilling tool numbers (at most %d each)",
+              n_mill, n_drill, MODEL_MAX_TOOLS);
+    memset(t->mill_tool, 0, sizeof t->mill_tool);
+    memset(t->drill_tool, 0, sizeof t->drill_tool);
+    for (int k = 0; k < n_mill; k++)
+        t->mill_tool[k] = mill ? mill[k] : 0;
+    for (int k = 0; k < n_drill; k++)
+        t->drill_tool[k] = drill ? drill[k] : 0;
+    return 0;
+}
+
+void model_target_set_gouge_check(model_target_t *t, int on) { t->gouge_check = on; }
+long model_target_gouges_refused(const model_target_t *t) { return t->gouges; }
+
+long model_target_n_inside(const model_target_t *t)
+{
+    long n = 0;
+    for (size_t i = 0; i < t->n; i++)
+        n += t->labels[i] < 0;
+    return n;
+}
+
+/* ---- the exact gouge check ------------------------------------------------------------------- */
+
+static double seg_pt_d2(const double a[2], const double b[2], const double p[2])
+{
+    double dx = b[0] - a[0], dy = b[1] - a[1], l2 = dx * dx + dy * dy;
+    double u = l2 > 0 ? ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2 : 0;
+    u = u < 0 ? 0 : (u > 1 ? 1 : u);
+    double ex = a[0] + u * dx - p[0], ey = a[1] + u * dy - p[1];
+    return ex * ex + ey * ey;
+}
+
+static double cross2(const double o[2], const double a[2], const double b[2])
+{
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+}
+
+/* Squared distance between segments ab and cd (0 if they cross). */
+static double seg_seg_d2(const double a[2], const double b[2], const double c[2], const double d[2])
+{
+    double d1 = cross2(a, b, c), d2 = cross2(a, b, d), d3 = cross2(c, d, a), d4 = cross2(c, d, b);
+    if (((d1 > 0 && d2 < 0) || (d1 < 0 && d2 > 0)) && ((d3 > 0 && d4 < 0) || (d3 < 0 && d4 > 0)))
+        return 0;
+    double m = seg_pt_d2(a, b, c);
+    m = fmin(m, seg_pt_d2(a, b, d));
+    m = fmin(m, seg_pt_d2(c, d, a));
+    return fmin(m, seg_pt_d2(c, d, b));
+}
+
+/* Is p inside the convex polygon P (n vertices, either orientation)? */
+static int in_convex(const double (*P)[2], int n, const double p[2])
+{
+    int pos = 0, neg = 0;
+    for (int i = 0; i < n; i++) {
+        double c = cross2(P[i], P[(i + 1) % n], p);
+        pos += c > 0;
+        neg += c < 0;
+    }
+    return !(pos && neg);
+}
+
+int model_target_op_gouges(const model_target_t *t, const machine_op_t *op)
+{
+    if (!t->tri || op->n_path < 1 || !(op->radius > 0) || !isfinite(op->depth))
+        return 0;
+    const double *R = op->R, tol = MODEL_GOUGE_TOL;
+    double r = op->radius - tol, zc = op->depth + tol;
+    if (r <= 0)
+        return 0;
+    double bx0 = INFINITY, bx1 = -INFINITY, by0 = INFINITY, by1 = -INFINITY;
+    for (int k = 0; k < op->n_path; k++) {
+        bx0 = fmin(bx0, op->path[2 * k]);
+        bx1 = fmax(bx1, op->path[2 * k]);
+        by0 = fmin(by0, op->path[2 * k + 1]);
+        by1 = fmax(by1, op->path[2 * k + 1]);
+    }
+    if (!isfinite(bx0 + bx1 + by0 + by1))
+        return 0;
+    bx0 -= r, bx1 += r, by0 -= r, by1 += r;
+    for (int i = 0; i < t->nt; i++) {
+        double q[3][3];
+        const double *p = t->tri + 9 * (size_t)i;
+        double zmax = -INFINITY;
+        for (int v = 0; v < 3; v++) {
+            for (int m = 0; m < 3; m++)
+                q[v][m] = R[3 * m] * p[3 * v] + R[3 * m + 1] * p[3 * v + 1] + R[3 * m + 2] * p[3 * v + 2];
+            zmax = fmax(zmax, q[v][2]);
+        }
+        if (zmax <= zc)
+            continue;
+        /* the triangle above the tool's tip, clipped (Sutherland-Hodgman against z > zc) */
+        double P[4][2];
+        int n = 0;
+        for (int v = 0; v < 3; v++) {
+            const double *a = q[v], *b = q[(v + 1) % 3];
+            int ia = a[2] > zc, ib = b[2] > zc;
+            if (ia) {
+                P[n][0] = a[0];
+                P[n++][1] = a[1];
+            }
+            if (ia != ib) {
+                double u = (zc - a[2]) / (b[2] - a[2]);
+                P[n][0] = a[0] + u * (b[0] - a[0]);
+                P[n++][1] = a[1] + u * (b[1] - a[1]);
+            }
+        }
+        double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
+        for (int k = 0; k < n; k++) {
+            x0 = fmin(x0, P[k][0]);
+            x1 = fmax(x1, P[k][0]);
+            y0 = fmin(y0, P[k][1]);
+            y1 = fmax(y1, P[k][1]);
+        }
+        if (x1 < bx0 || x0 > bx1 || y1 < by0 || y0 > by1)
+            continue;
+        double r2 = r * r;
+        int ns = op->n_path > 1 ? op->n_path - 1 : 1;
+        for (int k = 0; k < ns; k++) {
+            const double *a = op->path + 2 * k, *b = op->path + 2 * (op->n_path > 1 ? k + 1 : k);
+            if (fmax(a[0], b[0]) + r < x0 || fmin(a[0], b[0]) - r > x1 ||
+                fmax(a[1], b[1]) + r < y0 || fmin(a[1], b[1]) - r > y1)
+                continue;
+            if (n >= 3 && in_convex((const double (*)[2])P, n, a))
+                return 1;
+            for (int e = 0; e < n; e++)
+                if (seg_seg_d2(a, b, P[e], P[(e + 1) % n]) < r2)
+                    return 1;
+        }
+    }
+    return 0;
 }
 
 /* ---- one pass over the operation steps ---------------------------------------------------------- */
 
 enum { RUN_TRAIN, RUN_EVAL, RUN_INFER };
+
+/* The lowest depth the machine allows this step (model_limits_t). */
+static double depth_limit(const model_target_t *t, const machine_op_t *op, int slot, int drill,
+                          const machine_op_t *pr)
+{
+    const double *R = op->R;
+    double top = 0;
+    for (int a = 0; a < 3; a++)
+        top += fabs(R[6 + a]) * t->half[a];
+    double reach = drill ? t->lim.drill_reach[slot] : t->lim.mill_reach[slot];
+    double zmin = reach > 0 ? top - reach : -INFINITY;
+    if (pr)
+        zmin = fmin(zmin, pr->depth);
+    /* the tool axis in the part frame is R's third row; its set-up: 2 when it points up -Z */
+    double az = R[8];
+    int setup = az < -0.5 ? 1 : 0;
+    double sz = setup ? -1 : 1; /* the set-up's z is -part z in set-up 2 (180 deg about X) */
+    double fz = t->lim.floor_z[setup];
+    if (sz * az > 0.7071 && fz > -1e29) {
+        /* tip p = R^T (x, y, depth): its set-up z sz * (R02 x + R12 y + R22 depth) >= fz */
+        double worst = -INFINITY;
+        for (int k = 0; k < op->n_path; k++) {
+            double need = (fz * sz - R[2] * op->path[2 * k] - R[5] * op->path[2 * k + 1]) / R[8];
+            worst = fmax(worst, need);
+        }
+        zmin = fmax(zmin, worst);
+    }
+    return zmin;
+}
 
 /* Forward one step: encoder, LSTM, heads, carve. prev: the previous step (NULL at the start). */
 static int step_forward(model_t *m, model_target_t *t, int s, int type, const step_t *prev, int mode,
@@ -505,9 +700,11 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
     if (pr) /* the rough pass's tool, unless the head learns otherwise */
         st->logits[t->prior_slot[s]] += (nn_real)MODEL_PRIOR_LOGIT;
     double radius = 0;
+    int tool_no = 0; /* the library tool of the chosen slot (inference: argmax) */
     if (mode == RUN_INFER) {
         int k = nn_argmax(st->logits, ntools);
         radius = radii[k];
+        tool_no = (drill ? t->drill_tool : t->mill_tool)[k];
     } else if (c->gumbel && rng) {
         nn_gumbel_forward(st->hard, st->probs, st->logits, ntools, 1, rng);
         for (int k = 0; k < ntools; k++)
@@ -547,7 +744,16 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
     op->depth = depth;
     op->n_path = n_path;
     op->path = st->path;
+    op->tool = tool_no;
     machine_op_update_rotation(op);
+    st->depth_clamped = 0;
+    if (t->lim.use) { /* what the machine can reach (model_limits_t) */
+        double zmin = depth_limit(t, op, nn_argmax(st->logits, ntools), drill, pr);
+        if (op->depth < zmin) {
+            op->depth = zmin;
+            st->depth_clamped = 1;
+        }
+    }
     for (int k = 0; k < 4; k++) {
         memset(st->g[k].theta, 0, sizeof st->g[k].theta);
         st->g[k].radius = st->g[k].depth = 0;
@@ -583,7 +789,7 @@ static void step_backward(model_t *m, int s, const double sc[4], nn_real *dh2, n
         dth[0] += sc[k] * g->theta[0];
         dth[1] += sc[k] * g->theta[1];
         dr += sc[k] * g->radius;
-        dz += sc[k] * g->depth;
+        dz += st->depth_clamped ? 0 : sc[k] * g->depth;
         for (int i = 0; i < 2 * st->op.n_path; i++)
             dpos[i] += (nn_real)(sc[k] * g->path[i]);
     }
@@ -674,8 +880,16 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
             ops[s] = m->steps[s].op;
             int warm = !phase && s < t->n_prior, keep = 1;
             if (mode == RUN_INFER) {
+                /* kept only if it does not lower the IoU and cuts no part material (exactly,
+                 * against the triangles: the grid cannot see a tool grazing a wall) */
                 double iou = csg_iou(t->csg);
-                if ((keep = iou >= iou_kept))
+                keep = iou >= iou_kept;
+                if (keep && t->gouge_check &&
+                    model_target_op_gouges(t, &m->steps[s].op)) {
+                    keep = 0;
+                    t->gouges++;
+                }
+                if (keep)
                     iou_kept = iou;
                 else
                     csg_restore(t->csg);
@@ -689,9 +903,11 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
                 nd++;
             else
                 nm++;
-            if (keep && plan)
+            if (keep && plan) {
                 CNC_TRY(plan_add_op(plan, ops[s].type, ops[s].theta[0], ops[s].theta[1],
                                     ops[s].radius, ops[s].depth, ops[s].path, ops[s].n_path));
+                plan->ops[plan->n_ops - 1].tool = ops[s].tool; /* the slot's library tool */
+            }
             if (!warm && !c->fixed_steps && cs.changed < c->stop_voxels)
                 break; /* this phase has stopped improving the occupancy */
         }

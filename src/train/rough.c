@@ -3,6 +3,8 @@
 #include "cnc_error.h"
 #include "cnc_util.h"
 #include "voxel.h"
+#include "machfile.h"
+#include "tools.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -20,6 +22,16 @@ void rough_opts_default(rough_opts_t *o)
     o->max_ops = 30;
     o->rotations = 1;
     o->min_volume = 2e-4;
+    o->tools = NULL;
+    o->fixture = NULL;
+    o->deadline = 0;
+    o->report = NULL;
+}
+
+const char *rough_dir_name(int k)
+{
+    static const char *n[6] = {"top", "-x side", "+x side", "+y side", "-y side", "bottom"};
+    return k >= 0 && k < 6 ? n[k] : "?";
 }
 
 void rough_ops_free(machine_op_t *ops, int n)
@@ -44,6 +56,11 @@ typedef struct {
     int pa[3], sg[3];
     int nx, ny, nz, E, NX, NY;
     double hx, hy, hz, Hx, Hy, Hz;
+    /* the set-up (rough_fixture_t): floor_axis = the machine axis along the set-up's z (2: the
+     * tool tip's level is bounded; 0, 1: the centre's coordinate), floor_sign its sign */
+    int fix, floor_axis, floor_sign, n_box;
+    double floor;
+    double box_lo[ROUGH_MAX_BOXES][3], box_hi[ROUGH_MAX_BOXES][3]; /* machine frame */
 } dir_t;
 
 typedef struct {
@@ -73,7 +90,8 @@ static size_t dir_vidx(const vol_t *g, const dir_t *d, int ux, int uy, int uz)
     return vidx(g, i);
 }
 
-static int dir_init(dir_t *d, const vol_t *g, double tx, double ty, double rmax)
+static int dir_init(dir_t *d, const vol_t *g, double tx, double ty, double rmax,
+                    const rough_fixture_t *fx, int setup)
 {
     double R[9];
     machine_rotation(tx, ty, R);
@@ -103,6 +121,42 @@ static int dir_init(dir_t *d, const vol_t *g, double tx, double ty, double rmax)
     d->E = (int)ceil(rmax / fmin(d->hx, d->hy)) + 2;
     d->NX = d->nx + 2 * d->E;
     d->NY = d->ny + 2 * d->E;
+    d->fix = fx && fx->use;
+    d->n_box = 0;
+    if (!d->fix)
+        return 0;
+    /* set-up frame -> machine frame: M = R Rs^T, an axis permutation with signs */
+    const double *Rs = fx->Rs[setup];
+    double M[9];
+    for (int m = 0; m < 3; m++)
+        for (int a = 0; a < 3; a++) {
+            M[3 * m + a] = 0;
+            for (int b = 0; b < 3; b++)
+                M[3 * m + a] += R[3 * m + b] * Rs[3 * a + b];
+        }
+    int ax[3], sg[3];
+    for (int m = 0; m < 3; m++)
+        for (int a = 0; a < 3; a++)
+            if (fabs(M[3 * m + a]) > 0.5) {
+                ax[m] = a;
+                sg[m] = M[3 * m + a] > 0 ? 1 : -1;
+                if (a == 2) {
+                    d->floor_axis = m;
+                    d->floor_sign = sg[m];
+                }
+            }
+    d->floor = fx->floor_z[setup];
+    if (d->floor_axis == 2 && d->floor_sign < 0)
+        return cnc_error_set(CNC_EINVAL, "rough: direction (%g, %g) points up in its set-up", tx,
+                             ty);
+    for (int b = 0; b < fx->n_box[setup] && b < ROUGH_MAX_BOXES; b++) {
+        for (int m = 0; m < 3; m++) {
+            double lo = sg[m] * fx->box_lo[setup][b][ax[m]], hi = sg[m] * fx->box_hi[setup][b][ax[m]];
+            d->box_lo[d->n_box][m] = fmin(lo, hi);
+            d->box_hi[d->n_box][m] = fmax(lo, hi);
+        }
+        d->n_box++;
+    }
     return 0;
 }
 
@@ -176,58 +230,91 @@ static int cmp_fdesc(const void *a, const void *b)
     return x < y ? 1 : (x > y ? -1 : 0);
 }
 
-/* dst = the max of src over the cells whose centres are within r of each cell centre. Row range
- * maxima come from a sparse table, so the cost is (2 r / hy + 1) lookups per cell. */
-static int disk_max(const float *src, float *dst, int NX, int NY, double hx, double hy, double r)
+#define EDT_INF 1e30
+
+/* Scratch of the distance transform. */
+typedef struct {
+    double *f, *o, *z, *tmp;
+    int *v;
+} edt_ws_t;
+
+static int edt_ws_new(edt_ws_t *w, int NX, int NY)
 {
-    int L = 1;
-    while ((1 << L) <= NX)
-        L++;
-    float *st = cnc_calloc((size_t)L * NX * NY, sizeof *st);
-    if (!st)
-        return CNC_ENOMEM;
-    for (int Y = 0; Y < NY; Y++) {
-        float *t0 = st + (size_t)Y * L * NX;
-        memcpy(t0, src + (size_t)Y * NX, (size_t)NX * sizeof *t0);
-        for (int l = 1; l < L; l++) {
-            const float *a = t0 + (size_t)(l - 1) * NX;
-            float *b = t0 + (size_t)l * NX;
-            for (int X = 0; X + (1 << l) <= NX; X++)
-                b[X] = FMAX(a[X], a[X + (1 << (l - 1))]);
-        }
-    }
-    int Ry = (int)floor(r / hy + 1e-9);
-    int *wx = cnc_calloc((size_t)(2 * Ry + 1), sizeof *wx);
-    if (!wx) {
-        free(st);
-        return CNC_ENOMEM;
-    }
-    for (int dy = -Ry; dy <= Ry; dy++) {
-        double rem = r * r - (dy * hy) * (dy * hy);
-        wx[dy + Ry] = rem > 0 ? (int)floor(sqrt(rem) / hx + 1e-9) : 0;
-    }
-    for (int Y = 0; Y < NY; Y++)
-        for (int X = 0; X < NX; X++) {
-            float m = NEG;
-            for (int dy = -Ry; dy <= Ry; dy++) {
-                int Yy = Y + dy;
-                if (Yy < 0 || Yy >= NY)
-                    continue;
-                int a = X - wx[dy + Ry], b = X + wx[dy + Ry];
-                a = a < 0 ? 0 : a;
-                b = b >= NX ? NX - 1 : b;
-                int l = 0;
-                while ((2 << l) <= b - a + 1)
-                    l++;
-                const float *t = st + ((size_t)Yy * L + l) * NX;
-                float v = FMAX(t[a], t[b - (1 << l) + 1]);
-                m = v > m ? v : m;
+    int n = NX > NY ? NX : NY;
+    w->f = cnc_calloc((size_t)n, sizeof *w->f);
+    w->o = cnc_calloc((size_t)n, sizeof *w->o);
+    w->z = cnc_calloc((size_t)n + 1, sizeof *w->z);
+    w->v = cnc_calloc((size_t)n, sizeof *w->v);
+    w->tmp = cnc_calloc((size_t)NX * NY, sizeof *w->tmp);
+    return w->f && w->o && w->z && w->v && w->tmp ? 0 : CNC_ENOMEM;
+}
+
+static void edt_ws_free(edt_ws_t *w)
+{
+    free(w->f);
+    free(w->o);
+    free(w->z);
+    free(w->v);
+    free(w->tmp);
+}
+
+/* The lower envelope of the parabolas f[p] + h^2 (x - p)^2 at x = 0..n-1 (Felzenszwalb and
+ * Huttenlocher): the 1-D squared distance transform. Cells at EDT_INF add no parabola. */
+static void dt1d(const double *f, double *out, int n, double h, int *v, double *z)
+{
+    int k = -1;
+    double h2 = h * h;
+    for (int q = 0; q < n; q++) {
+        if (f[q] >= EDT_INF)
+            continue;
+        double fq = f[q] + h2 * (double)q * q;
+        while (k >= 0) {
+            int p = v[k];
+            double sx = (fq - (f[p] + h2 * (double)p * p)) / (2 * h2 * (q - p));
+            if (sx <= z[k]) {
+                k--;
+                continue;
             }
-            dst[(size_t)Y * NX + X] = m;
+            v[++k] = q;
+            z[k] = sx;
+            break;
         }
-    free(wx);
-    free(st);
-    return 0;
+        if (k < 0) {
+            k = 0;
+            v[0] = q;
+            z[0] = -INFINITY;
+        }
+    }
+    if (k < 0) {
+        for (int q = 0; q < n; q++)
+            out[q] = EDT_INF;
+        return;
+    }
+    z[k + 1] = INFINITY;
+    for (int q = 0, j = 0; q < n; q++) {
+        while (z[j + 1] < q)
+            j++;
+        double dq = (q - v[j]) * h;
+        out[q] = dq * dq + f[v[j]];
+    }
+}
+
+/* d2 = the squared distance (cell size hx, hy) from every cell centre to the nearest centre of
+ * a cell with obs set (EDT_INF if none): exact, in O(cells) whatever the distances. */
+static void edt(const uint8_t *obs, double *d2, int NX, int NY, double hx, double hy, edt_ws_t *w)
+{
+    for (int Y = 0; Y < NY; Y++) {
+        for (int X = 0; X < NX; X++)
+            w->f[X] = obs[(size_t)Y * NX + X] ? 0 : EDT_INF;
+        dt1d(w->f, w->tmp + (size_t)Y * NX, NX, hx, w->v, w->z);
+    }
+    for (int X = 0; X < NX; X++) {
+        for (int Y = 0; Y < NY; Y++)
+            w->f[Y] = w->tmp[(size_t)Y * NX + X];
+        dt1d(w->f, w->o, NY, hy, w->v, w->z);
+        for (int Y = 0; Y < NY; Y++)
+            d2[(size_t)Y * NX + X] = fmin(w->o[Y], EDT_INF);
+    }
 }
 
 /* 1-D running max over [i − k, i + k] (van Herk / Gil-Werman: two passes over blocks of
@@ -555,20 +642,89 @@ static int cmp_desc(const void *a, const void *b)
     return x < y ? 1 : (x > y ? -1 : 0);
 }
 
-/* Every pass of one direction: levels from the top down, mills largest first (rest machining). */
-static int plan_direction(vol_t *g, const dir_t *d, const double *radii, const int *order,
-                          int n_mills, double vmin, int n_path, oplist_t *out)
+/* What plan_direction needs beyond the direction: the tools, the budget, the report. */
+typedef struct {
+    const rough_tool_t *tools; /* n_mills, as radii */
+    const int *order;
+    int n_mills, n_path, kdir;
+    double vmin, r_small, deadline;
+    uint8_t *reach;            /* per part-grid cell: directions whose tools could not reach it */
+    int timed_out;
+    double left_depth;
+} pdctx_t;
+
+/* The tool-centre cell's coordinate along machine axis m (0 x, 1 y). */
+static double cell_c(const dir_t *d, int m, int X, int Y)
 {
+    return m == 0 ? cell_x(d, X) : cell_y(d, Y);
+}
+
+/* Clear A where the assembly of tool t, its tip at level z, would meet the fixture or the table
+ * (keep-out boxes: any segment, the flutes included, whose height range overlaps a box and
+ * whose disk, widened by `mg`, meets the box's rectangle) or put its cutter below the set-up's
+ * floor. */
+static void fixture_mask(const dir_t *d, const rough_tool_t *t, double z, double mg, uint8_t *A)
+{
+    if (!d->fix)
+        return;
+    int NX = d->NX, NY = d->NY;
+    if (d->floor_axis < 2) { /* a side direction: the cutter's lowest point above the floor */
+        for (int Y = 0; Y < NY; Y++)
+            for (int X = 0; X < NX; X++)
+                if (d->floor_sign * cell_c(d, d->floor_axis, X, Y) - t->radius - mg < d->floor)
+                    A[(size_t)Y * NX + X] = 0;
+    }
+    for (int b = 0; b < d->n_box; b++) {
+        const double *lo = d->box_lo[b], *hi = d->box_hi[b];
+        for (int sgi = -1; sgi < t->n_seg; sgi++) {
+            double z0 = sgi < 0 ? 0 : t->seg_z0[sgi];
+            double z1 = sgi < 0 ? (t->n_seg ? t->seg_z0[0] : 1e30) : t->seg_z1[sgi];
+            double r = (sgi < 0 ? t->radius : t->seg_r[sgi]) + mg;
+            if (!(z + z0 < hi[2] - 1e-9 && z + z1 > lo[2] + 1e-9))
+                continue;
+            int X0 = (int)floor((lo[0] - r + d->Hx) / d->hx - 0.5) + d->E - 1;
+            int X1 = (int)ceil((hi[0] + r + d->Hx) / d->hx - 0.5) + d->E + 1;
+            int Y0 = (int)floor((lo[1] - r + d->Hy) / d->hy - 0.5) + d->E - 1;
+            int Y1 = (int)ceil((hi[1] + r + d->Hy) / d->hy - 0.5) + d->E + 1;
+            X0 = X0 < 0 ? 0 : X0;
+            Y0 = Y0 < 0 ? 0 : Y0;
+            X1 = X1 >= NX ? NX - 1 : X1;
+            Y1 = Y1 >= NY ? NY - 1 : Y1;
+            for (int Y = Y0; Y <= Y1; Y++)
+                for (int X = X0; X <= X1; X++) {
+                    double x = cell_x(d, X), y = cell_y(d, Y);
+                    double dx = x < lo[0] ? lo[0] - x : (x > hi[0] ? x - hi[0] : 0);
+                    double dy = y < lo[1] ? lo[1] - y : (y > hi[1] ? y - hi[1] : 0);
+                    if (dx * dx + dy * dy <= r * r)
+                        A[(size_t)Y * NX + X] = 0;
+                }
+        }
+    }
+}
+
+/* Every pass of one direction: levels from the top down, mills largest first (rest machining),
+ * then longer tools where the assemblies of the ones used could not reach. */
+static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
+{
+    const rough_tool_t *tools = cx->tools;
+    const int *order = cx->order;
+    int n_mills = cx->n_mills, n_path = cx->n_path;
+    double vmin = cx->vmin;
     size_t nc = (size_t)d->NX * d->NY;
     int rc = 0;
     float *ht = cnc_calloc(nc, sizeof *ht), *mt = cnc_calloc(nc, sizeof *mt);
     float *dm = cnc_calloc(nc, sizeof *dm), *du = cnc_calloc(nc, sizeof *du);
-    float *dh_tool[64] = {0}, *dm_tool[64] = {0};
-    uint8_t *A = cnc_calloc(nc, 1), *U = cnc_calloc(nc, 1);
+    float *fm = cnc_calloc(nc, sizeof *fm);
+    double *d2L = cnc_calloc(nc, sizeof *d2L), *d2 = cnc_calloc(nc, sizeof *d2);
+    float *dm_tool[64] = {0};
+    uint8_t *A = cnc_calloc(nc, 1), *U = cnc_calloc(nc, 1), *ob = cnc_calloc(nc, 1);
+    uint8_t *Aused = cnc_calloc(nc, 1), *Aall = cnc_calloc(nc, 1), *Abare = cnc_calloc(nc, 1);
     double *levels = cnc_calloc((size_t)d->nz + 2, sizeof *levels);
     long *lcount = cnc_calloc((size_t)d->nz + 2, sizeof *lcount);
     float *fl = cnc_calloc((size_t)d->nx * d->ny + 1, sizeof *fl);
-    if (!ht || !mt || !dm || !du || !A || !U || !levels || !lcount || !fl) {
+    edt_ws_t ws = {0};
+    if (!ht || !mt || !dm || !du || !fm || !d2L || !d2 || !A || !U || !ob || !Aused || !Aall ||
+        !Abare || !levels || !lcount || !fl || edt_ws_new(&ws, d->NX, d->NY) < 0) {
         rc = CNC_ENOMEM;
         goto done;
     }
@@ -578,9 +734,11 @@ static int plan_direction(vol_t *g, const dir_t *d, const double *radii, const i
      * highest, so that no column of it is cut below its floor), and "through" for the columns
      * it leaves empty */
     long nfl = 0, empty = 0;
+    float maxht = NEG;
     for (int uy = 0; uy < d->ny; uy++)
         for (int ux = 0; ux < d->nx; ux++) {
             float t = ht[(size_t)(uy + d->E) * d->NX + ux + d->E];
+            maxht = FMAX(maxht, t);
             if (t == NEG)
                 empty++;
             else if (t < d->Hz - 0.5 * d->hz) /* else no cell centre above it to cut */
@@ -611,32 +769,49 @@ static int plan_direction(vol_t *g, const dir_t *d, const double *radii, const i
     }
     if (empty)
         levels[nl++] = -d->Hz - 0.5 * d->hz;
+    if (d->fix && d->floor_axis == 2) /* the tip never below the fixture's top */
+        for (int k = 0; k < nl; k++)
+            levels[k] = fmax(levels[k], d->floor);
     qsort(levels, (size_t)nl, sizeof *levels, cmp_desc);
+    {
+        int k = 0;
+        for (int i = 0; i < nl; i++)
+            if (!k || levels[i] < levels[k - 1] - 1e-9)
+                levels[k++] = levels[i];
+        nl = k;
+    }
+    /* margin of 1.5 cells: a path point lies up to 0.71 cells from the tool-centre cell it was
+     * planned on, and the part's surface between column centres is bounded by the floors of
+     * the columns around it (0.71 cells more) */
+    double mg = 1.5 * fmax(d->hx, d->hy);
     int version = 1; /* bumped whenever a pass removes material */
     int dm_version[64] = {0};
-    for (int li = 0; li < nl; li++) {
-        double z = levels[li], last_r = INFINITY, level_vol = 0;
-        int level_version = 0;
-        int used = 0;
-        for (int oi = 0; oi < n_mills && used < 3; oi++) {
-            int slot = order[oi];
-            double r = radii[slot];
-            if (used && r > 0.6 * last_r)
-                continue;
-            /* A: the tool sees no part above z, with a margin of 1.5 cells: a path point lies up
-             * to 0.71 cells from the tool-centre cell it was planned on, and the part's surface
-             * between column centres is bounded by the floors of the columns around it (0.71
-             * cells more); its disk maxima of the
-             * part's tops are computed once per tool, those of the material once per change */
-            if (!dh_tool[oi]) {
-                if (!(dh_tool[oi] = cnc_calloc(nc, sizeof(float)))) {
-                    rc = CNC_ENOMEM;
-                    goto done;
-                }
-                if ((rc = disk_max(ht, dh_tool[oi], d->NX, d->NY, d->hx, d->hy,
-                                   r + 1.5 * fmax(d->hx, d->hy))) < 0)
-                    goto done;
+    for (int li = 0; li < nl && !cx->timed_out; li++) {
+        double z = levels[li], last_r = INFINITY, last_reach = -1, level_vol = 0;
+        int level_version = 0, used = 0, all_seen = 0;
+        /* where the part's floors are above z: one exact distance transform per level */
+        for (size_t k = 0; k < nc; k++)
+            ob[k] = ht[k] > z + 1e-9;
+        edt(ob, d2L, d->NX, d->NY, d->hx, d->hy, &ws);
+        memset(Aused, 0, nc);
+        memset(Aall, 0, nc);
+        {
+            double rb = cx->r_small + mg;
+            for (size_t k = 0; k < nc; k++)
+                Abare[k] = d2L[k] > rb * rb * (1 + 1e-9);
+        }
+        for (int oi = 0;; oi++) {
+            if (oi == n_mills) {
+                all_seen = 1;
+                break;
             }
+            if (cx->deadline > 0 && cnc_now() > cx->deadline) {
+                cx->timed_out = 1;
+                break;
+            }
+            int slot = order[oi];
+            const rough_tool_t *t = &tools[slot];
+            double r = t->radius;
             if (level_version != version) { /* all the material above z, whatever reaches it */
                 level_vol = 0;
                 for (size_t k = 0; k < nc; k++)
@@ -646,11 +821,71 @@ static int plan_direction(vol_t *g, const dir_t *d, const double *radii, const i
             }
             if (level_vol < vmin)
                 break;
-            const float *dh = dh_tool[oi];
+            /* A: the flutes' disk sees no part floor above z ... */
+            double rr = (r + mg) * (r + mg) * (1 + 1e-9);
             long na = 0;
             for (size_t k = 0; k < nc; k++)
-                na += (A[k] = dh[k] <= z + 1e-9);
+                na += (A[k] = d2L[k] > rr);
             if (!na)
+                continue;
+            /* ... the fixture and the table are clear, and the cutter above the floor ... */
+            fixture_mask(d, t, z, mg, A);
+            /* ... every segment above the flutes sees no part floor above its bottom ... */
+            for (int sgi = 0; sgi < t->n_seg; sgi++) {
+                double zb = z + t->seg_z0[sgi], rs = t->seg_r[sgi] + mg;
+                if (maxht <= zb)
+                    continue;
+                for (size_t k = 0; k < nc; k++)
+                    ob[k] = ht[k] > zb;
+                edt(ob, d2, d->NX, d->NY, d->hx, d->hy, &ws);
+                for (size_t k = 0; k < nc; k++)
+                    A[k] &= d2[k] > rs * rs * (1 + 1e-9);
+            }
+            /* ... and no material this pass leaves (farther than r from every centre of A) is
+             * above a segment's bottom within its radius: a fixed point, since dropping a
+             * centre leaves more material */
+            if (t->n_seg) {
+                float maxmt = NEG;
+                for (size_t k = 0; k < nc; k++)
+                    maxmt = FMAX(maxmt, mt[k]);
+                int conv = maxmt <= z + t->seg_z0[0];
+                for (int it = 0; it < ROUGH_REACH_ITERS && !conv; it++) {
+                    edt(A, d2, d->NX, d->NY, d->hx, d->hy, &ws);
+                    float maxfm = NEG;
+                    for (size_t k = 0; k < nc; k++) {
+                        fm[k] = d2[k] <= r * r * (1 + 1e-9) ? NEG : mt[k];
+                        maxfm = FMAX(maxfm, fm[k]);
+                    }
+                    int changed = 0;
+                    for (int sgi = 0; sgi < t->n_seg; sgi++) {
+                        double zb = z + t->seg_z0[sgi], rs = t->seg_r[sgi];
+                        if (maxfm <= zb)
+                            continue;
+                        for (size_t k = 0; k < nc; k++)
+                            ob[k] = fm[k] > zb;
+                        edt(ob, d2, d->NX, d->NY, d->hx, d->hy, &ws);
+                        for (size_t k = 0; k < nc; k++)
+                            if (A[k] && d2[k] <= rs * rs * (1 + 1e-9)) {
+                                A[k] = 0;
+                                changed = 1;
+                            }
+                    }
+                    conv = !changed;
+                }
+                if (!conv) /* not settled: this tool does not go to z here */
+                    memset(A, 0, nc);
+            }
+            na = 0;
+            for (size_t k = 0; k < nc; k++) {
+                na += A[k];
+                Aall[k] |= A[k];
+            }
+            if (!na)
+                continue;
+            /* rest machining: a smaller tool (at most 0.6 of the last radius), or a longer one
+             * that reaches centres the tools used at this level could not */
+            int rest = !used || r <= 0.6 * last_r, longer = used && t->reach > last_reach + 1e-9;
+            if ((!rest && !longer) || used >= 5)
                 continue;
             if (!dm_tool[oi] && !(dm_tool[oi] = cnc_calloc(nc, sizeof(float)))) {
                 rc = CNC_ENOMEM;
@@ -664,7 +899,7 @@ static int plan_direction(vol_t *g, const dir_t *d, const double *radii, const i
             const float *dmt = dm_tool[oi];
             long nu = 0;
             for (size_t k = 0; k < nc; k++) {
-                U[k] = A[k] && dmt[k] > z + 0.5 * d->hz;
+                U[k] = A[k] && dmt[k] > z + 0.5 * d->hz && (rest || !Aused[k]);
                 du[k] = U[k] ? 1.0f : 0.0f;
                 nu += U[k];
             }
@@ -681,22 +916,62 @@ static int plan_direction(vol_t *g, const dir_t *d, const double *radii, const i
                 continue;
             if ((rc = plan_pass(g, d, A, U, r, slot, z, n_path, 0.25 * vmin, mt, out)) < 0)
                 goto done;
+            for (size_t k = 0; k < nc; k++)
+                Aused[k] |= A[k];
             version++;
             used++;
             last_r = r;
+            last_reach = fmax(last_reach, t->reach);
         }
+        if (cx->timed_out || !cx->reach)
+            continue;
+        /* what the bare cutter of the smallest mill could reach and no assembly can: note the
+         * material left there (within its radius, above z) for the report */
+        if (!all_seen)
+            continue; /* the level stopped early (nothing worth a pass is left) */
+        long nb = 0;
+        for (size_t k = 0; k < nc; k++)
+            nb += (ob[k] = Abare[k] && !Aall[k]);
+        if (!nb)
+            continue;
+        edt(ob, d2, d->NX, d->NY, d->hx, d->hy, &ws);
+        double rs2 = cx->r_small * cx->r_small * (1 + 1e-9);
+        long marked = 0;
+        for (int uy = 0; uy < d->ny; uy++)
+            for (int ux = 0; ux < d->nx; ux++) {
+                size_t k = (size_t)(uy + d->E) * d->NX + ux + d->E;
+                if (d2[k] > rs2 || mt[k] <= z)
+                    continue;
+                for (int uz = d->nz - 1; uz >= 0; uz--) {
+                    if (-d->Hz + (uz + 0.5) * d->hz <= z)
+                        break;
+                    size_t vi = dir_vidx(g, d, ux, uy, uz);
+                    if (!g->part[vi] && !g->gone[vi]) {
+                        cx->reach[vi] |= (uint8_t)(1 << cx->kdir);
+                        marked++;
+                    }
+                }
+            }
+        if (marked)
+            cx->left_depth = fmax(cx->left_depth, d->Hz - z);
     }
 done:
-    for (int k = 0; k < 64; k++) {
-        free(dh_tool[k]);
+    for (int k = 0; k < 64; k++)
         free(dm_tool[k]);
-    }
+    edt_ws_free(&ws);
     free(ht);
     free(mt);
     free(dm);
     free(du);
+    free(fm);
+    free(d2L);
+    free(d2);
     free(A);
     free(U);
+    free(ob);
+    free(Aused);
+    free(Aall);
+    free(Abare);
     free(levels);
     free(lcount);
     free(fl);
@@ -725,6 +1000,11 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
     CNC_CHECK(o->cells >= 8 && o->cells <= VOXEL_MAX_N, CNC_EINVAL,
               "rough: --rough-cells %d must be in 8..%d", o->cells, VOXEL_MAX_N);
     CNC_CHECK(n_path >= 2 && n_mills >= 1, CNC_EINVAL, "rough: needs mills and n_path >= 2");
+    for (int a = 0; a < 3; a++) /* a degenerate stock would give cells of size 0 */
+        CNC_CHECK(isfinite(half[a]) && half[a] > 1e-9 && half[a] < 1e9, CNC_EINVAL,
+                  "rough: stock half-extent %g is degenerate", half[a]);
+    if (o->report)
+        memset(o->report, 0, sizeof *o->report);
     vol_t g;
     memset(&g, 0, sizeof g);
     double side = 2 * fmax(half[0], fmax(half[1], half[2])), hh = side / o->cells;
@@ -746,23 +1026,47 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
     g.gone = cnc_calloc(nv, 1);
     g.mesh = part_unit;
     int order[64];
+    rough_tool_t bare[64];
+    uint8_t *reach = o->report ? cnc_calloc(nv, 1) : NULL;
     oplist_t L = {0};
     double *val = NULL;
     int *idx = NULL;
-    if (!g.part || !g.gone) {
+    if (!g.part || !g.gone || (o->report && !reach)) {
         rc = CNC_ENOMEM;
         goto done;
     }
     if ((rc = voxel_inside(part_unit, &gr, g.part)) < 0)
         goto done;
     n_mills = n_mills > 64 ? 64 : n_mills;
-    double rmax = 0;
-    for (int i = 0; i < n_mills; i++) { /* mills by radius, largest first */
-        order[i] = i;
-        rmax = fmax(rmax, mill_radii[i]);
+    const rough_tool_t *tools = o->tools;
+    if (!tools) { /* bare cylinders of unlimited length */
+        for (int i = 0; i < n_mills; i++) {
+            memset(&bare[i], 0, sizeof bare[i]);
+            bare[i].radius = mill_radii[i];
+            bare[i].flute_len = bare[i].reach = 1e30;
+        }
+        tools = bare;
     }
+    /* mills by radius, largest first (the shorter first on a tie); a mill larger than the part
+     * is left out: it could only face the stock, and its tool-centre maps would grow with
+     * (radius / cell)^2 */
+    double rmax = 0, rsmall = INFINITY;
+    int nm = 0;
+    for (int i = 0; i < n_mills; i++) {
+        if (!(mill_radii[i] > 0) || mill_radii[i] > ROUGH_MAX_TOOL_RATIO * side) {
+            if (o->report)
+                o->report->skipped_tools++;
+            continue;
+        }
+        order[nm++] = i;
+        rmax = fmax(rmax, mill_radii[i]);
+        rsmall = fmin(rsmall, mill_radii[i]);
+    }
+    n_mills = nm;
+#define TOOL_BEFORE(a, b)                                                                          \
+    (mill_radii[a] > mill_radii[b] || (mill_radii[a] == mill_radii[b] && tools[a].reach < tools[b].reach))
     for (int i = 1; i < n_mills; i++)
-        for (int j = i; j > 0 && mill_radii[order[j]] > mill_radii[order[j - 1]]; j--) {
+        for (int j = i; j > 0 && TOOL_BEFORE(order[j], order[j - 1]); j--) {
             int t = order[j];
             order[j] = order[j - 1];
             order[j - 1] = t;
@@ -772,12 +1076,45 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
                                       {M_PI / 2, 0},  {-M_PI / 2, 0}, {M_PI, 0}};
     int nd = o->rotations ? 6 : 1;
     double vmin = o->min_volume * (double)nv;
-    for (int k = 0; k < nd; k++) {
+    pdctx_t cx = {.tools = tools, .order = order, .n_mills = n_mills, .n_path = n_path,
+                  .vmin = vmin, .r_small = rsmall, .deadline = o->deadline, .reach = reach};
+    for (int k = 0; k < nd && n_mills > 0 && !cx.timed_out; k++) {
         dir_t d;
-        if ((rc = dir_init(&d, &g, dirs[k][0], dirs[k][1], rmax + 2 * hh)) < 0)
+        /* the bottom is set-up 2 (the part flipped by hand), the others set-up 1 */
+        if ((rc = dir_init(&d, &g, dirs[k][0], dirs[k][1], rmax + 2 * hh, o->fixture,
+                           k == 5 ? 1 : 0)) < 0)
             goto done;
-        if ((rc = plan_direction(&g, &d, mill_radii, order, n_mills, vmin, n_path, &L)) < 0)
+        cx.kdir = k;
+        if ((rc = plan_direction(&g, &d, &cx, &L)) < 0)
             goto done;
+    }
+    if (o->report) { /* what no assembly could reach and is still there */
+        rough_report_t *rp = o->report;
+        rp->timed_out = cx.timed_out;
+        rp->left_depth = cx.left_depth;
+        for (int a = 0; a < 3; a++) {
+            rp->left_lo[a] = INFINITY;
+            rp->left_hi[a] = -INFINITY;
+        }
+        for (int i0 = 0; i0 < g.n[0]; i0++)
+            for (int i1 = 0; i1 < g.n[1]; i1++)
+                for (int i2 = 0; i2 < g.n[2]; i2++) {
+                    int ii[3] = {i0, i1, i2};
+                    size_t vi = vidx(&g, ii);
+                    if (!reach[vi] || g.part[vi] || g.gone[vi])
+                        continue;
+                    rp->left_cells++;
+                    rp->left_dirs |= reach[vi];
+                    for (int a = 0; a < 3; a++) {
+                        double c = -half[a] + (ii[a] + 0.5) * g.h[a];
+                        rp->left_lo[a] = fmin(rp->left_lo[a], c - 0.5 * g.h[a]);
+                        rp->left_hi[a] = fmax(rp->left_hi[a], c + 0.5 * g.h[a]);
+                    }
+                }
+        rp->left_volume = (double)rp->left_cells * g.h[0] * g.h[1] * g.h[2];
+        if (!rp->left_cells)
+            for (int a = 0; a < 3; a++)
+                rp->left_lo[a] = rp->left_hi[a] = 0;
     }
     /* keep the max_ops that removed the most, in the order they were planned */
     int keep = L.n < o->max_ops ? L.n : o->max_ops;
@@ -814,5 +1151,58 @@ done:
     free(idx);
     free(g.part);
     free(g.gone);
+    free(reach);
     return rc;
 }
+
+/* A library tool as the roughing planner sees it (rough.h), normalised by `scale`. */
+void rough_tool_from(const tool_t *t, double scale, rough_tool_t *o)
+{
+    tool_seg_t seg[TOOL_MAX_SEGS];
+    int n = tools_profile(t, seg);
+    memset(o, 0, sizeof *o);
+    o->radius = 0.5 * t->diameter * scale;
+    o->flute_len = t->flute_len * scale;
+    o->reach = tools_reach_within(t, 0.5 * t->diameter) * scale;
+    for (int i = 0; i < n && o->n_seg < ROUGH_MAX_SEGS; i++) {
+        if (seg[i].part == TOOL_PART_FLUTE)
+            continue;
+        /* a segment no wider than the cutter rides inside the column it cut: no clearance */
+        double rs = fmax(seg[i].r0, seg[i].r1);
+        const double c = rs > 0.5 * t->diameter + 1e-9 ? ROUGH_ASSEMBLY_CLEAR_MM : 0;
+        o->seg_z0[o->n_seg] = fmax(seg[i].z0 - c, 0.5 * t->flute_len) * scale;
+        o->seg_z1[o->n_seg] = seg[i].z1 * scale;
+        o->seg_r[o->n_seg] = (rs + c) * scale;
+        o->n_seg++;
+    }
+}
+
+void rough_fixture_from(const machfile_t *mach, const double half[3], double sc,
+                        rough_fixture_t *fx)
+{
+    double hmm[3];
+    for (int a = 0; a < 3; a++)
+        hmm[a] = half[a] / sc;
+    memset(fx, 0, sizeof *fx);
+    fx->use = 1;
+    mf_solid_t sol[MF_MAX_SOLIDS];
+    int ns = machfile_keepout(mach, hmm, sol);
+    for (int s = 0; s < 2; s++) {
+        /* set-up 2 turns the part 180 degrees about X (or Y): the same half-extents */
+        fx->floor_z[s] = machfile_floor_z(mach, hmm) * sc;
+        machfile_setup_rotation(mach, s + 1, fx->Rs[s]);
+        for (int i = 0; i < ns && fx->n_box[s] < ROUGH_MAX_BOXES; i++) {
+            int b = fx->n_box[s]++;
+            for (int a = 0; a < 3; a++) {
+                double lo = sol[i].lo[a], hi = sol[i].hi[a];
+                if (sol[i].shape == MF_SOLID_CYL && a < 2) { /* its bounding box */
+                    lo = -sol[i].r;
+                    hi = sol[i].r;
+                }
+                fx->box_lo[s][b][a] = lo * sc;
+                fx->box_hi[s][b][a] = hi * sc;
+            }
+        }
+    }
+}
+

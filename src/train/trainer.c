@@ -33,10 +33,13 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
         fprintf(o->curve, "iter,seconds,loss,loss_m,loss_d,loss_s,loss_c,train_iou,n_mill,n_drill,"
                           "infer_iou,best_iou\n");
     int rc = 0;
+    double slowest = 0, t_it = t0;
     for (long it = 0;; it++) {
         if (o->iters > 0 && it >= o->iters)
             break;
-        if (o->iters <= 0 && o->seconds > 0 && cnc_now() - t0 >= o->seconds)
+        /* the budget: stop when the next iteration (as long as the slowest so far) would end
+         * past it, so that --time bounds the run, not just the start of its last iteration */
+        if (o->iters <= 0 && o->seconds > 0 && cnc_now() - t0 + (it ? slowest : 0) >= o->seconds)
             break;
         if (o->iters <= 0 && o->seconds <= 0)
             break;
@@ -78,6 +81,8 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
         model_update(m);
         pr->iter = it + 1;
         pr->seconds = cnc_now() - t0;
+        slowest = fmax(slowest, cnc_now() - t_it);
+        t_it = cnc_now();
         if (o->iters > 0)
             pr->eta = pr->seconds / pr->iter * (o->iters - pr->iter);
         else if (o->seconds > 0)

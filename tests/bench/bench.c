@@ -11,6 +11,7 @@
 #include "mesh.h"
 #include "metrics.h"
 #include "model.h"
+#include "nn.h"
 #include "norm.h"
 #include "gen.h"
 #include "plan.h"
@@ -220,9 +221,51 @@ static double bench_fc16_raw(int n_trips)
     return ok && one && t > 0 ? n_trips / t : -1;
 }
 
+/* ---- the linear layer: OpenBLAS (2 and 1 threads) against its naive twin ---- */
+static nn_real *bvec(int n) { return calloc((size_t)n, sizeof(nn_real)); }
+static void bfill(nn_real *x, int n, double lo, double hi)
+{
+    static cnc_rng_t r;
+    static int seeded;
+    if (!seeded)
+        cnc_rng_seed(&r, 42), seeded = 1;
+    for (int i = 0; i < n; i++)
+        x[i] = (nn_real)cnc_rng_range(&r, lo, hi);
+}
+
+static void bench_linear(void)
+{
+    enum { B = 100, C = 256, OC = 256 };
+    nn_real *inp = bvec(B * C), *w = bvec(OC * C), *b = bvec(OC), *out = bvec(B * OC);
+    nn_real *dout = bvec(B * OC), *di = bvec(B * C), *dw = bvec(OC * C), *db = bvec(OC);
+    bfill(inp, B * C, -1, 1), bfill(w, OC * C, -1, 1), bfill(dout, B * OC, -1, 1);
+    /* passes: OpenBLAS on 2 threads, on 1 thread, then the naive loops */
+    for (int pass = 0; pass < 3; pass++) {
+        int reps = pass == 2 ? 5 : 200;
+        nn_blas_set_threads(pass == 0 ? 2 : 1);
+        double t0 = cnc_now();
+        for (int k = 0; k < reps; k++) {
+            if (pass == 2) nn_linear_forward_naive(out, inp, w, b, B, C, OC);
+            else nn_linear_forward(out, inp, w, b, B, C, OC);
+        }
+        double t1 = cnc_now();
+        for (int k = 0; k < reps; k++) {
+            if (pass == 2) nn_linear_backward_naive(di, dw, db, dout, inp, w, B, C, OC);
+            else nn_linear_backward(di, dw, db, dout, inp, w, B, C, OC);
+        }
+        double t2 = cnc_now(), f = (t1 - t0) / reps, bw = (t2 - t1) / reps;
+        printf("  linear 256->256 B=100 %-10s: forward %.1f us (%.1f GFLOP/s), backward %.1f us "
+               "(%.1f GFLOP/s)\n",
+               pass == 2 ? "naive" : pass ? "OpenBLAS 1" : "OpenBLAS 2", f * 1e6, 2.0 * B * C * OC / f * 1e-9, bw * 1e6,
+               4.0 * B * C * OC / bw * 1e-9);
+    }
+    free(inp), free(w), free(b), free(out), free(dout), free(di), free(dw), free(db);
+}
+
 int main(void)
 {
     printf("cncnet bench (%d OpenMP threads)\n", omp_get_max_threads());
+    bench_linear();
     mesh_t part = {0};
     double ax[3] = {60, 40, 12};
     ellipsoid(&part, 250, 101, ax);

@@ -1,6 +1,8 @@
 #!/bin/sh
 # `cncnet controller` runs programs through the dry-run simulator (docs/modbus.md "How programs
-# run"): a program that does not parse is in ERROR at COMMIT with its line; a rapid plunge into
+# run"): a program that does not parse is in ERROR at COMMIT with its line (the client names the
+# line and the parser's reason and exits 2, bad input: also for a syntax error on line 3, and
+# for a file with a UTF-8 BOM and comments whether the reader takes them or not); a rapid plunge into
 # the stock (--stock) ends the run in ERROR at that line; a good program reaches DONE after the
 # simulator's cycle time (`cncnet sim --json` cycle_time_s) divided by --speed.
 set -u
@@ -44,14 +46,36 @@ grep -q "RUNNING -> ERROR at line 11: line 11: rapid move through material.*rapi
     || no "crash in the controller's log: $(grep ERROR "$T/log")"
 
 # CLEAR (command 8, CMD_SEQ 1000) through mbpoll's FC16, then a parse error: ERROR at COMMIT
-# with its line (3), no START, exit 1
+# with its line (3), no START; the client names the file's line and the parser's reason: exit 2
 mbpoll -m tcp -a 1 -t 4 -0 -r 16 -1 -p "$port" 127.0.0.1 8 1000 > "$T/mbp" 2>&1 || no "CLEAR: $(cat "$T/mbp")"
 grep -q "ERROR -> IDLE" "$T/log" || no "CLEAR did not clear: $(tail -2 "$T/log")"
 "$C" stream "$T/bad.nc" $fast > "$T/out" 2> "$T/err"; rc=$?
-[ $rc -eq 1 ] || no "parse error: exit $rc $(cat "$T/out" "$T/err")"
-grep -q "^state ERROR line 3 error G-code error" "$T/out" || no "parse error: $(cat "$T/out")"
-grep -q "RECEIVING -> ERROR at line 3: program:3: " "$T/log" || no "parse error in the log: $(grep ERROR "$T/log")"
+[ $rc -eq 2 ] || no "parse error: exit $rc $(cat "$T/out" "$T/err")"
+grep -q "^cncnet stream: $T/bad.nc:3: G0 and G1 on one line are in the same modal group (the controller refused the program at COMMIT: error 16, G-code error)$" "$T/err" \
+    || no "parse error message: $(cat "$T/err")"
+[ "$(wc -l < "$T/err")" -eq 1 ] || no "parse error: not one line: $(cat "$T/err")"
+grep -q "BUSY -> ERROR at line 3: program:3: " "$T/log" || no "parse error in the log: $(grep ERROR "$T/log")"
 [ "$(grep -c -- '-> RUNNING' "$T/log")" -eq 2 ] || no "runs: $(grep -- '-> RUNNING' "$T/log")"
+# a syntax error on line 3 whatever the parser's reason: a word given twice
+"$C" stream --host 127.0.0.1 --port "$port" --clear --quiet || no "--clear after the parse error"
+printf 'G21 G90\nG0 Z5\nG1 X1 X2 F100\nM2\n' > "$T/bad3.nc"
+"$C" stream "$T/bad3.nc" $fast > "$T/out" 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "G1 X1 X2: exit $rc $(cat "$T/out" "$T/err")"
+grep -q "^cncnet stream: $T/bad3.nc:3: .*(the controller refused the program at COMMIT: error 16, G-code error)$" "$T/err" \
+    || no "G1 X1 X2 message: $(cat "$T/err")"
+# a UTF-8 BOM and UTF-8 comments: never "the chunk at byte 0" any more; either the reader takes
+# them (DONE) or it refuses a line, and the message names that line (exit 2)
+"$C" stream --host 127.0.0.1 --port "$port" --clear --quiet || no "--clear after G1 X1 X2"
+printf '\357\273\277(T1 mill D6.000 L50.000)\n(Fr\303\244ser \303\2306)\nG21 G90\nM2\n' > "$T/bom.nc"
+"$C" stream "$T/bom.nc" $fast > "$T/out" 2> "$T/err"; rc=$?
+if [ $rc -eq 0 ]; then
+    grep -q "^state DONE line 4$" "$T/out" || no "BOM program: $(cat "$T/out")"
+else
+    [ $rc -eq 2 ] || no "BOM program: exit $rc $(cat "$T/out" "$T/err")"
+    grep -q "^cncnet stream: $T/bom.nc:[1-4]: " "$T/err" || no "BOM message names no line: $(cat "$T/err")"
+    "$C" stream --host 127.0.0.1 --port "$port" --clear --quiet || no "--clear after the BOM program"
+fi
+grep -q "rejected the chunk" "$T/err" && no "BOM program: a chunk rejection: $(cat "$T/err")"
 
 "$C" controller --help | grep -q -- "--stock X,Y,Z" || no "controller --help"
 "$C" controller --listen 127.0.0.1:0 --stock 1,2 2> "$T/err"; [ $? -eq 2 ] || no "--stock 1,2"

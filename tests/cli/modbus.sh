@@ -45,7 +45,7 @@ crc() { $PY -c 'import sys,zlib; print("%08x" % zlib.crc32(open(sys.argv[1],"rb"
 # once NAME PROGRAM: the controller NAME loaded PROGRAM exactly (its dump) and ran it once
 once() {
     cmp -s "$2" "$T/$1.nc" || no "$1: the program the controller holds differs from $2"
-    [ "$(grep -c 'LOADED -> RUNNING\|DONE -> RUNNING' "$T/$1.log")" -eq 1 ] || \
+    [ "$(grep -c -- '-> RUNNING (run ' "$T/$1.log")" -eq 1 ] || \
         no "$1: expected exactly one run: $(grep RUNNING "$T/$1.log" | head -3)"
 }
 
@@ -125,15 +125,21 @@ wait $sp || no "stream across a controller restart: exit $? $(cat "$T/out")"
 once cr2 "$T/big.nc"
 stop cr2
 
-# --- failures are clear: unreachable (3), a byte the controller refuses (3), busy machine (3) ---
+# --- failures are clear: unreachable (3), a byte the controller refuses (2, naming the line),
+# busy machine (3) ---
 start_ctl cb --speed 0.01
 "$C" stream "$T/small.nc" --host 127.0.0.1 --port 1 $fast --retries 2 > "$T/out" 2>&1
 [ $? -eq 3 ] || no "unreachable: expected exit 3"
 grep -q "cncnet stream: cannot reach 127.0.0.1 port 1 after" "$T/out" || no "unreachable message: $(cat "$T/out")"
 printf 'G0 X1\nG0 Y\0001\n' > "$T/nul.nc"
 "$C" stream "$T/nul.nc" --host 127.0.0.1 --port "$cb_port" $fast > "$T/out" 2>&1
-[ $? -eq 3 ] || no "NUL byte: expected exit 3"
-grep -q "upload failed: controller rejected the chunk at byte 0 (exception 3: byte not allowed in a program)" "$T/out" || no "NUL message: $(cat "$T/out")"
+[ $? -eq 2 ] || no "NUL byte: expected exit 2"
+grep -q "^cncnet stream: $T/nul.nc:2: byte 0x00 at offset 10: the controller refused it (error 8: byte not allowed in a program)$" "$T/out" || no "NUL message: $(cat "$T/out")"
+awk 'BEGIN { printf "G0 X1\nG0 Y1 ("; for (i = 0; i < 300; i++) printf "x"; print ")" }' > "$T/long.nc"
+"$C" stream "$T/long.nc" --host 127.0.0.1 --port "$cb_port" $fast > "$T/out" 2>&1
+[ $? -eq 2 ] || no "long line: expected exit 2"
+grep -q "^cncnet stream: $T/long.nc:2: line longer than 256 bytes" "$T/out" || no "long line message: $(cat "$T/out")"
+"$C" stream --host 127.0.0.1 --port "$cb_port" --clear --quiet || no "--clear of the refused upload"
 # mbpoll: STOP (FC06 to CMD) ends a running program; the following client exits 1
 "$C" stream "$T/big.nc" --host 127.0.0.1 --port "$cb_port" --start --follow $fast > "$T/outf" 2>&1 &
 sp=$!

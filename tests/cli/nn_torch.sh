@@ -1,12 +1,13 @@
 #!/bin/sh
-# Optional oracle: the linear layer and the LSTM cell of nn.h against PyTorch with the same
-# weights (outputs and gradients). Skipped, with a message, where /usr/bin/python3 has no torch
-# (Debian python3-torch); it is not a build dependency.
+# Oracle: the linear layer and the LSTM cell of nn.h against PyTorch with the same weights
+# (outputs and gradients). Needs Debian's python3-torch, which `make test-oracle` installs; in
+# `make test` without it the script exits 77, which tests/run-tests.sh reports as SKIP (never as
+# a pass).
 set -eu
 CNCNET=${CNCNET:-build/cncnet}
 if ! /usr/bin/python3 -c 'import torch' 2>/dev/null; then
-    echo "skip: /usr/bin/python3 has no torch (Debian python3-torch); PyTorch oracle not run"
-    exit 0
+    echo "skip: /usr/bin/python3 has no torch (Debian python3-torch; make test-oracle installs it)"
+    exit 77
 fi
 B=$(dirname "$CNCNET")
 T=$(mktemp -d)

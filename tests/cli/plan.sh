@@ -28,5 +28,87 @@ grep -q "missing.json" "$T/err" || no "missing plan: message names the file"
 grep -q -- "--res" "$T/err" || no "--res message"
 "$C" carve --help | grep -q "usage: cncnet carve" || no "carve --help"
 ls "$T" | grep -q tmp && no "temporary files left behind"
+
+# `cncnet plan` on bad or odd parts (issue 11): cubes written here as ASCII STL
+cube() { # cube SIZE FILE [open]: a closed cube (open: its top two facets left out)
+    awk -v s="$1" -v o="${3:-}" 'BEGIN {
+        split("0 1 3 0 3 2 4 6 7 4 7 5 0 4 5 0 5 1 2 3 7 2 7 6 0 2 6 0 6 4 1 5 7 1 7 3", f, " ");
+        n = o == "" ? 12 : 10; print "solid c";
+        for (i = 0; i < n; i++) { print " facet normal 0 0 0"; print "  outer loop";
+            for (j = 1; j <= 3; j++) { v = f[3 * i + j];
+                printf "   vertex %.17g %.17g %.17g\n", int(v / 4) % 2 * s, int(v / 2) % 2 * s, v % 2 * s }
+            print "  endloop"; print " endfacet" }
+        print "endsolid c" }' > "$2"
+}
+cube 1e-30 "$T/tiny.stl"
+"$C" plan "$T/tiny.stl" -o "$T/p" --time 5 --quiet 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "1e-30 mm cube: exit $rc, expected 2"
+grep -q "degenerate part" "$T/err" || no "1e-30 mm cube: message '$(cat "$T/err")'"
+[ $(wc -l < "$T/err") -eq 1 ] || no "1e-30 mm cube: one line of error"
+# an open mesh enclosing nothing: two parallel squares, no walls
+sq() { printf ' facet normal 0 0 1\n  outer loop\n   vertex %s\n   vertex %s\n   vertex %s\n  endloop\n endfacet\n' "$1" "$2" "$3"; }
+{ echo "solid s"; sq "0 0 0" "10 0 0" "10 10 0"; sq "0 0 0" "10 10 0" "0 10 0"
+  sq "0 0 5" "10 10 5" "10 0 5"; sq "0 0 5" "0 10 5" "10 10 5"; echo "endsolid s"; } > "$T/sheet.stl"
+"$C" plan "$T/sheet.stl" -o "$T/p" --time 5 --quiet 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "open sheet: exit $rc, expected 2"
+grep -q "not solid" "$T/err" || no "open sheet: message '$(cat "$T/err")'"
+[ $(wc -l < "$T/err") -eq 1 ] || no "open sheet: one line of error"
+# a 1 mm cube (a file in metres read as mm): a units hint, and --time bounds the run and the
+# memory stays bounded (the planner skips tools larger than the part)
+cube 1 "$T/one.stl"
+if [ -x /usr/bin/time ]; then
+    /usr/bin/time -f "%e %M" -o "$T/tv" "$C" plan "$T/one.stl" -o "$T/p1" --time 5 --quiet 2> "$T/err"
+    rc=$?
+    read secs kb < "$T/tv"
+    echo "plan.sh: 1 mm cube, --time 5: ${secs} s, ${kb} KB"
+    # --time bounds the warm start and the training; the result mesh, the metrics and the
+    # G-code add a few CPU seconds after it, which a loaded machine stretches: a loose bound
+    awk -v s="$secs" 'BEGIN { exit !(s < 120) }' || no "1 mm cube: ${secs} s for --time 5"
+    [ "$kb" -lt 2000000 ] || no "1 mm cube: ${kb} KB resident"
+else
+    "$C" plan "$T/one.stl" -o "$T/p1" --time 5 --quiet 2> "$T/err"; rc=$?
+fi
+[ $rc -eq 0 ] || no "1 mm cube: exit $rc ($(cat "$T/err"))"
+grep -q "did you mean --units" "$T/err" || no "1 mm cube: no units hint"
+[ -s "$T/p1/one.report.json" ] || no "1 mm cube: no report"
+
+# tool identity from the planner to the G-code: a 30 x 20 x 36 mm block with a 14 x 4 mm pocket
+# 26 mm deep. In the default library T2 (3 mm, stick-out 22) and T12 (3 mm long-reach, neck to
+# 30 mm, stick-out 38) have the same diameter; only T12 reaches the floor without its holder
+# entering the stock, so the warm start uses T12, the plan records "tool": 12 and the post must
+# change to T12 for that operation (matching by radius alone would give T2).
+awk 'function q(a, v, u0, u1, w0, w1, s,   i, P, U, W, k, x) { # quad at x_a = v, facing s e_a
+        U[1] = u0; W[1] = w0; U[2] = u1; W[2] = w0; U[3] = u1; W[3] = w1; U[4] = u0; W[4] = w1
+        for (i = 1; i <= 4; i++) { P[i, a] = v; P[i, (a + 1) % 3] = U[i]; P[i, (a + 2) % 3] = W[i] }
+        split(s > 0 ? "1 2 3 1 3 4" : "1 3 2 1 4 3", k, " ")
+        for (i = 0; i < 2; i++) {
+            printf " facet normal 0 0 0\n  outer loop\n"
+            for (x = 1; x <= 3; x++)
+                printf "   vertex %g %g %g\n", P[k[3*i+x], 0], P[k[3*i+x], 1], P[k[3*i+x], 2]
+            printf "  endloop\n endfacet\n" } }
+    function t(x1, y1, x2, y2, x3, y3) {
+        printf " facet normal 0 0 1\n  outer loop\n   vertex %g %g 36\n   vertex %g %g 36\n", x1, y1, x2, y2
+        printf "   vertex %g %g 36\n  endloop\n endfacet\n", x3, y3 }
+    BEGIN { print "solid deep"
+        q(0, 0, 0, 20, 0, 36, -1); q(0, 30, 0, 20, 0, 36, 1)      # x faces (u = y, w = z)
+        q(1, 0, 0, 36, 0, 30, -1); q(1, 20, 0, 36, 0, 30, 1)      # y faces (u = z, w = x)
+        q(2, 0, 0, 30, 0, 20, -1)                                 # bottom (u = x, w = y)
+        q(0, 8, 8, 12, 10, 36, 1); q(0, 22, 8, 12, 10, 36, -1)    # the pocket walls face in
+        q(1, 8, 10, 36, 8, 22, 1); q(1, 12, 10, 36, 8, 22, -1)
+        q(2, 10, 8, 22, 8, 12, 1)                                 # its floor, 26 mm down
+        split("0 30 30 0", OX, " "); split("0 0 20 20", OY, " ")  # the top: a ring between
+        split("8 22 22 8", IX, " "); split("8 8 12 12", IY, " ")  # the outline and the pocket
+        for (i = 1; i <= 4; i++) { j = i % 4 + 1
+            t(OX[i], OY[i], OX[j], OY[j], IX[j], IY[j]); t(OX[i], OY[i], IX[j], IY[j], IX[i], IY[i]) }
+        print "endsolid deep" }' > "$T/deep.stl"
+"$C" plan "$T/deep.stl" -o "$T/pd" --iters 1 --no-drill --quiet 2> "$T/err"; rc=$?
+[ $rc -eq 0 ] || no "deep pocket: exit $rc ($(cat "$T/err"))"
+grep -q '"tool":[[:space:]]*12,' "$T/pd/deep.plan.json" || no "deep pocket: the plan records no \"tool\": 12"
+# the operation comment names the tool and the depth below the stock top: T12, deeper than T2's
+# 22 mm stick-out; no tool change to the short T2
+awk '/^\(OP [0-9]+ MILL T12 D3.000 Z-/ { z = $6; sub(/^Z/, "", z); if (z + 0 < -22) ok = 1 }
+     END { exit !ok }' "$T/pd/deep.nc" || no "deep pocket: no T12 operation below 22 mm in deep.nc"
+grep -q "^T12 M6" "$T/pd/deep.nc" || no "deep pocket: deep.nc does not change to T12"
+grep -q "^T2 M6" "$T/pd/deep.nc" && no "deep pocket: deep.nc uses the short T2"
 [ $fail -eq 0 ] && echo "plan.sh: all passed"
 exit $fail

@@ -13,9 +13,11 @@ for d in linuxcnc fanuc haas mach3 grbl; do
     "$C" post $P --post $d $common $extra -o "$T/$d.nc" || no "$d: exit $?"
     cmp -s "$T/$d.nc" tests/golden/$d/asym.nc || { no "$d: differs from tests/golden/$d/asym.nc"; diff "$T/$d.nc" tests/golden/$d/asym.nc | head -n 10; }
     cmp -s "$T/$d.tbl" tests/golden/$d/asym.tbl || no "$d: tool table differs from the golden one"
+    cmp -s "$T/$d.setup.md" tests/golden/$d/asym.setup.md || { no "$d: set-up sheet differs from tests/golden/$d/asym.setup.md"; diff "$T/$d.setup.md" tests/golden/$d/asym.setup.md | head -n 10; }
 done
 # the mirrored-axis check of the golden files: op 1 (theta_x +90) needs A-90 with RS274 signs
-grep -q "^G0 A-90.000 B0.000$" tests/golden/linuxcnc/asym.nc || no "golden linuxcnc: A-90 index"
+# (the default machine is the A/C trunnion: C0)
+grep -q "^G0 A-90.000 C0.000$" tests/golden/linuxcnc/asym.nc || no "golden linuxcnc: A-90 index"
 grep -q "^(CNCNET SETUP A=-90.000 B=0.000)$" tests/golden/grbl/asym.nc || no "golden grbl: set-up line"
 grep -v '^(' tests/golden/grbl/asym.nc | grep -q 'G8[0-3]\|G43\|A-\{0,1\}[0-9]' && no "grbl output has canned cycles, G43 or A words"
 head -n 2 tests/golden/fanuc/asym.nc | tr '\n' ' ' | grep -q "^% O1000 " || no "fanuc: % and O1000 first"
@@ -40,6 +42,33 @@ grep -q "^G3 X-17.000 Y0.000 I0.000 J12.000 F800$" "$T/arcs.nc" || no "arcs: the
 grep "^G[23] " "$T/arcs.nc" | grep -q "K" && no "arcs: K word in a G17 arc"
 [ "$(wc -l < "$T/arcs.nc")" -lt "$(wc -l < "$T/lines.nc")" ] || no "arcs: not shorter"
 echo "arcs.json: $(wc -l < "$T/lines.nc") lines without arcs, $(wc -l < "$T/arcs.nc") with --arc-tolerance 0.01"
+
+# --- the header's tool list: the line the simulator reads, then the assembly (tools.h) ---
+grep -q "^(T5 mill D6.000 L[0-9.]* F800 S12000 " tests/golden/linuxcnc/asym.nc || no "golden: T5 tool line"
+grep -q "^(T5 ASSEMBLY flute=[0-9.]* shank=[0-9.]* holder=[0-9x.,-]*)$" tests/golden/linuxcnc/asym.nc || no "golden: T5 assembly line"
+awk 'length($0) > 80 { bad = 1 } END { exit bad }' "$T/linuxcnc.nc" || no "linuxcnc: a line over max_line 80"
+
+# --- the set-up sheet beside the program ---
+[ -s "$T/linuxcnc.setup.md" ] || no "no set-up sheet linuxcnc.setup.md"
+grep -q "^## Set-up 1 of 1" "$T/linuxcnc.setup.md" && grep -q "minimum stick-out" "$T/linuxcnc.setup.md" || no "set-up sheet content"
+grep -q "^| T5 | mill D6.000 .* | 5.000 | ok |$" "$T/linuxcnc.setup.md" || no "set-up sheet: T5 needs 5 mm below the stock top"
+"$C" post $P $common --setup-sheet "$T/sheet.md" -o "$T/named.nc" && [ -s "$T/sheet.md" ] && [ ! -e "$T/named.setup.md" ] || no "--setup-sheet FILE"
+
+# --- set-up 2: op 2 from below (-Z) is out of the A/C trunnion's reach (A ±120) ---
+sed '14s/"theta_x": 0,/"theta_x": 3.141592653589793,/' $P > "$T/flip.json"
+"$C" post "$T/flip.json" $common -o "$T/flip.nc" || no "flip: exit $?"
+grep -q "^(MSG, SET-UP 2: turn the part 180 deg about X, clamp the other end)$" "$T/flip.nc" || no "flip: operator message"
+[ "$(grep -A3 '^M0$' "$T/flip.nc" | tr '\n' ' ')" = "M0 (CNCNET SETUP N=2 RX=180 RY=0 RZ=0) G55 G53 G0 Z0 " ] || no "flip: M0, set-up comment, G55: $(grep -A3 '^M0$' "$T/flip.nc" | tr '\n' ' ')"
+sed -n '/^G55$/,$p' "$T/flip.nc" | grep -q "^(OP 2 MILL .* A0.000 C0.000 SET-UP 2)$" || no "flip: op 2 after G55, at A0 C0"
+sed -n '1,/^G55$/p' "$T/flip.nc" | grep -q "(OP 2 " && no "flip: op 2 before the flip"
+grep -q "^## Set-up 2 of 2" "$T/flip.setup.md" && grep -q "G55 at the stock's top centre" "$T/flip.setup.md" || no "flip: set-up sheet set-up 2"
+
+# --- orientation snapping: a plate with 0.3 deg tilts is a 3-axis job ---
+sed 's/"theta_x": 0,/"theta_x": 0.005236,/g' samples/demo-plate.plan.json > "$T/tilt.json"
+grep -q '0.005236' "$T/tilt.json" || no "tilt.json: no tilt"
+"$C" post "$T/tilt.json" $common --post grbl -o "$T/tilt.nc" || no "grbl refuses a 0.3 deg tilt"
+grep -q "SNAPPED WITHIN 0.5 DEG: [1-9]" "$T/tilt.nc" || no "tilt: header snap line"
+"$C" post "$T/tilt.json" $common -o "$T/tilt-lc.nc" && ! grep -q "^G0 A" "$T/tilt-lc.nc" || no "tilt: index moves on a plate"
 
 # --- the same run, units and order options ---
 "$C" post $P $common --output-units in -o "$T/in.nc" || no "--output-units in: exit $?"
@@ -66,6 +95,9 @@ sed 's/"radius_mm": 5,/"radius_mm": 4.4,/; s/"milling_radii_mm": \[3, 5\]/"milli
 bad "operation 2 (mill, radius 4.4 mm): no mill of radius 4.4 mm" "$T/tool.json" $common
 sed 's/^a_limits .*/a_limits -30 30/' posts/default.machine > "$T/lim.machine"
 bad "operation 1 (theta_x=90.000 deg, theta_y=0.000 deg): needs A=-90.000" $P --post-dir posts --tools posts/default.tools --machine "$T/lim.machine"
+bad "in set-up 2 (the part turned 180 deg about X)" $P --post-dir posts --tools posts/default.tools --machine "$T/lim.machine"
+bad "--angle-tolerance must be in 0..45 degrees" $P $common --angle-tolerance -1
+bad "operation 0 (theta_x=0.300 deg" "$T/tilt.json" $common --post grbl --angle-tolerance 0.1
 bad "unknown post 'nosuch'" $P $common --post nosuch
 printf 'name x\nrotary 1\nspeed 3\n' > "$T/bad.post"
 bad "bad.post:3: unknown key 'speed'" $P $common --post "$T/bad.post"
@@ -90,12 +122,21 @@ ls "$T" | grep -q tmp && no "temporary files left behind"
 if [ "${CNCNET_NO_RS274:-0}" = 1 ]; then
     echo "SKIP rs274 (CNCNET_NO_RS274=1)"
 else
+    swap_bc() {
+        awk '{ if (match($0, /(STRAIGHT_TRAVERSE|STRAIGHT_FEED|ARC_FEED)\(/)) {
+                   pre = substr($0, 1, RSTART + RLENGTH - 1); rest = substr($0, RSTART + RLENGTH)
+                   i = index(rest, ")"); n = split(substr(rest, 1, i - 1), f, ", *")
+                   b = ($0 ~ /ARC_FEED/) ? 8 : 5; t = f[b]; f[b] = f[b + 1]; f[b + 1] = t
+                   s = f[1]; for (k = 2; k <= n; k++) s = s ", " f[k]; print pre s substr(rest, i)
+               } else print }' "$1" > "$1.bc" && mv "$1.bc" "$1"
+    }
     R=$(scripts/fetch-rs274.sh "$(dirname "$C")/rs274") || { no "cannot fetch rs274 (set CNCNET_NO_RS274=1 to skip)"; R=""; }
     if [ -n "$R" ]; then
         n=0
         # the arcs plan twice: with fitted G2/G3 (rs274 prints ARC_FEED) and without
+        # and the two set-up program (M0, G55: rs274 has zero work offsets, so G55 = G54)
         for run in "$P" tests/data/plans/good.json samples/demo-plate.plan.json \
-                   "tests/data/post/arcs.json --arc-tolerance 0.01" tests/data/post/arcs.json; do
+                   "tests/data/post/arcs.json --arc-tolerance 0.01" tests/data/post/arcs.json "$T/flip.json"; do
             plan=${run%% *}; opts=""; [ "$plan" != "$run" ] && opts=${run#* }
             for u in mm in; do
                 n=$((n + 1)); W="$T/rs$n"; mkdir -p "$W"
@@ -104,6 +145,9 @@ else
                 (cd "$W" && HOME="$W" "$R" -t p.tbl -v "$W/run.var" -g p.ngc p.canon < /dev/null 2> p.err)
                 rc=$?
                 [ $rc -eq 0 ] || { no "rs274 refused $plan ($u): $(grep -v 'executing\|link (upd' "$W/p.err" | head -n 2)"; continue; }
+                # rs274 prints every axis (x y z a b c) with no .ini; on an A/C machine our second
+                # rotary slot is C: compare it with rs274's c (swap b and c)
+                grep -q "^G0 A[-0-9.]* C" "$W/p.ngc" && swap_bc "$W/p.canon"
                 # half a unit of our last printed digit, plus rs274's own 4-decimal rounding
                 tol=0.00055; [ $u = in ] && tol=0.0001
                 awk -v tol=$tol -v atol=0.00055 -f tests/cli/rs274-motion.awk "$W/ours.mot" "$W/p.canon" > "$W/cmp" || no "rs274 motion differs for $plan $opts ($u): $(cat "$W/cmp")"

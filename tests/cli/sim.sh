@@ -19,12 +19,16 @@ done
 "$C" sim missing.nc --stock 1,1,1 2> /dev/null; [ $? -eq 2 ] || no "missing program: exit 2"
 
 # --- the chain: every bundled plan, posted for LinuxCNC, Fanuc (G68.2) and Grbl (set-ups) ---
+# --fixture none: this measures fidelity to the plan; with the default vise these programs do
+# meet the fixture, rightly (demo-plate drills through into the vise body; asym's side
+# orientations stand the 125 mm jaws above its 60 mm part), which the crash checks below and
+# tests/test_sim_crash.c cover.
 common="--post-dir posts --tools posts/default.tools --machine posts/default.machine --quiet"
 for plan in tests/data/post/asym.json tests/data/plans/good.json samples/demo-plate.plan.json; do
     for d in linuxcnc fanuc grbl; do
         extra=""; [ $d = grbl ] && extra="--manual-setup"
         "$C" post $plan --post $d $common $extra -o "$T/p.nc" || { no "post $plan $d"; continue; }
-        "$C" sim "$T/p.nc" --plan $plan --tools posts/default.tools --json > "$T/j" || no "sim $plan $d: exit $?"
+        "$C" sim "$T/p.nc" --plan $plan --tools posts/default.tools --fixture none --json > "$T/j" || no "sim $plan $d: exit $?"
         iou=$(grep '"iou_vs_plan_grid"' "$T/j" | sed 's/.*:[[:space:]]*\([0-9.e-]*\).*/\1/')
         awk -v v="$iou" 'BEGIN { exit !(v >= 0.99) }' || no "$plan ($d): iou_vs_plan_grid $iou < 0.99"
         grep -q '"errors":[[:space:]]*0,' "$T/j" || no "$plan ($d): findings: $(grep -A3 '"findings"' "$T/j" | head -n 5)"
@@ -41,10 +45,37 @@ grep -q "crash.nc:8: error: rapid move through material" "$T/out" || no "crash o
 "$C" sim "$T/crash.nc" --stock 40,20,10 --tools posts/default.tools --json | grep -q '"kind":[[:space:]]*"rapid-in-material"' || no "json finding"
 "$C" post tests/data/post/asym.json $common -o "$T/a.nc" && "$C" carve tests/data/post/asym.json -o "$T/target.stl" > /dev/null 2>&1
 if [ -s "$T/target.stl" ]; then
-    "$C" sim "$T/a.nc" --plan tests/data/post/asym.json --tools posts/default.tools --target "$T/target.stl" --json > "$T/j" || no "sim vs target: exit $?"
+    "$C" sim "$T/a.nc" --plan tests/data/post/asym.json --tools posts/default.tools --fixture none --target "$T/target.stl" --json > "$T/j" || no "sim vs target: exit $?"
     grep -q '"iou_vs_target"' "$T/j" && grep -q '"max_overcut_mm"' "$T/j" || no "json target keys"
 fi
 ls "$T" | grep -q tmp && no "temporary files left behind"
+
+# --- crashes: the tool assembly, the fixture, arcs against the travel, the cycle time ---
+# the program's own tool list: a 3 mm mill of gauge length 45 (default assembly: flutes 9, a
+# 6 mm shank to 15, an ER11 holder) cut 58 mm deep on line 10
+printf '%%\n(T1 mill D3.000 L45.000 3mm mill)\nG21 G90\nG53 G0 Z0\nT1 M6\nG43 H1\nS16000 M3\nG0 X0 Y0\nZ2\nG1 Z-58 F100\nG0 Z2\nM5\nG53 G0 Z0\nM30\n%%\n' > "$T/deep.nc"
+"$C" sim "$T/deep.nc" --stock 40,40,70 > "$T/out"; rc=$?
+[ $rc -eq 1 ] || no "deep cut: exit $rc, expected 1"
+for k in holder-collision shank-collision flute-length; do
+    grep -q "deep.nc:10: error: .*\[$k\]" "$T/out" || no "deep cut: no $k on line 10: $(cat "$T/out")"
+done
+"$C" sim "$T/deep.nc" --stock 40,40,70 --json > "$T/j"
+grep -q '"kind":[[:space:]]*"holder-collision"' "$T/j" && grep -q '"depth_mm":[[:space:]]*43' "$T/j" || no "deep cut: json holder-collision 43 mm deep: $(grep -A8 holder-collision "$T/j")"
+# a plunge through the 10 mm stock's bottom: into the vise's grip and body; fine with no fixture
+printf '%%\nG21 G90\nG53 G0 Z0\nT5 M6\nG43 H5\nS12000 M3\nG0 X0 Y0\nZ2\nG1 Z-11 F200\nG0 Z2\nM5\nG53 G0 Z0\nM30\n%%\n' > "$T/thru.nc"
+"$C" sim "$T/thru.nc" --stock 40,20,10 --tools posts/default.tools > "$T/out"; rc=$?
+[ $rc -eq 1 ] && grep -q "thru.nc:9: error: .*vise body.*\[fixture-collision\]" "$T/out" && grep -q "thru.nc:9: error: .*\[below-fixture\]" "$T/out" || no "through the bottom: exit $rc: $(cat "$T/out")"
+"$C" sim "$T/thru.nc" --stock 40,20,10 --tools posts/default.tools --fixture none --quiet || no "through the bottom with --fixture none: exit $?"
+"$C" sim "$T/thru.nc" --stock 40,20,10 --fixture clamp 2> /dev/null; [ $? -eq 2 ] || no "--fixture clamp: exit 2"
+# a full circle reaching X800 (limits +-500) with both ends at X0, on line 8
+printf '%%\nG21 G90\nG53 G0 Z0\nT5 M6\nG43 H5\nS12000 M3\nG0 X0 Y0 Z50\nG2 X0 Y0 I400 J0 F5000\nM5\nG53 G0 Z0\nM30\n%%\n' > "$T/arc.nc"
+"$C" sim "$T/arc.nc" --stock 40,20,10 --tools posts/default.tools > "$T/out"; rc=$?
+[ $rc -eq 1 ] && grep -q "arc.nc:8: error: the arc reaches X800.000 .*\[limit\]" "$T/out" || no "arc over the limit: exit $rc: $(cat "$T/out")"
+# a cycle time over 24 h (299 mm at F0.1: 50 h): a warning naming the line that takes the most
+# (exit 0: no error)
+printf '%%\nG21 G90\nG53 G0 Z0\nT5 M6\nG43 H5\nG0 X0 Y0 Z50\nG1 X1 F1\nG1 X300 F0.1\nG53 G0 Z0\nM30\n%%\n' > "$T/slow.nc"
+"$C" sim "$T/slow.nc" --stock 40,20,10 --tools posts/default.tools > "$T/out" || no "slow program: exit $?"
+grep -q "slow.nc:8: warning: the estimated cycle time .*\[cycle-time\]" "$T/out" || no "cycle-time warning on line 8: $(cat "$T/out")"
 
 # --- rs274 judges the interpreter ---
 if [ "${CNCNET_NO_RS274:-0}" = 1 ]; then

@@ -5,13 +5,16 @@ import zlib
 MAGIC, PROTO_VER, MAX_CHUNK, BUF_CAP, MAX_PROG = 0, 1, 2, 3, 5
 CMD = 16                      # CMD, CMD_SEQ, ARG0 (u32), ARG1 (u32)
 CHUNK = 100                   # SEQ, LEN, CRC16, FLAGS, 116 payload registers
-ST = 300                      # status block, 36 registers
+ST = 300                      # status block, 38 registers (36 before JOB, JOB_MS)
 STATE, ERROR, LAST_CMD_SEQ, LAST_CMD_RES, ACK_SEQ, LAST_REJECT = range(300, 306)
 BYTES_RX, BUF_FREE, LINES_RX, CUR_LINE, TOTAL_LINES, POS = 306, 308, 310, 312, 314, 316
 HEARTBEAT, PROG_CRC, UPLOAD_LEN, UPLOAD_CRC = 326, 327, 329, 331
+JOB, JOB_MS = 336, 337        # the background job (J_*) and how long it has run
+ERR_TEXT, ERR_TEXT_N = 340, 64  # why STATE is ERROR: 128 bytes, high byte first, NUL-padded
+J_NONE, J_PARSE, J_SIMULATE = range(3)
 C_BEGIN, C_COMMIT, C_ABORT, C_START, C_PAUSE, C_RESUME, C_STOP, C_CLEAR = range(1, 9)
-S_IDLE, S_RECEIVING, S_LOADED, S_RUNNING, S_PAUSED, S_DONE, S_ERROR, S_STOPPED = range(8)
-NAMES = ["IDLE", "RECEIVING", "LOADED", "RUNNING", "PAUSED", "DONE", "ERROR", "STOPPED"]
+S_IDLE, S_RECEIVING, S_LOADED, S_RUNNING, S_PAUSED, S_DONE, S_ERROR, S_STOPPED, S_BUSY = range(9)
+NAMES = ["IDLE", "RECEIVING", "LOADED", "RUNNING", "PAUSED", "DONE", "ERROR", "STOPPED", "BUSY"]
 
 
 def crc16(data, crc=0xFFFF):

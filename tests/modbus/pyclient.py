@@ -41,10 +41,21 @@ for off in range(0, len(prog), chunk):
     part = prog[off:off + chunk]
     s = 1 if s == 0xFFFF else s + 1
     wr(M.CHUNK, M.chunk_regs(s, part, off + chunk >= len(prog)))
+def settle():
+    """COMMIT and START run their parse / simulation in the background: STATE BUSY until then."""
+    t0 = time.time()
+    while True:
+        st = rd(M.ST, 38)
+        if st[0] != M.S_BUSY or time.time() - t0 > 10:
+            return st
+        time.sleep(0.01)
+
+
 command(M.C_COMMIT)
-st = rd(M.ST, 36)
+st = settle()
 assert st[0] == M.S_LOADED, "after COMMIT: %s" % M.NAMES[st[0]]
 command(M.C_START)
+settle()
 t0 = time.time()
 while time.time() - t0 < 10:
     st = rd(M.ST, 36)

@@ -1,0 +1,256 @@
+/* test_reach.c — planning respects the machine (issue 10 item 5): on a deep narrow pocket
+ * (narrower than any holder, deeper than the short tools' stick-out) the warm start never puts
+ * a short tool's holder below the stock top inside it, uses a long-reach tool there or leaves
+ * the material and reports it, and never goes below the vise's floor; the inference's exact
+ * gouge check refuses a cut into a wall that the training grid cannot see; the planner's cost
+ * does not grow with the tool radius in cells. */
+#include "cnc_error.h"
+#include "cnc_util.h"
+#include "machfile.h"
+#include "mesh.h"
+#include "model.h"
+#include "norm.h"
+#include "rough.h"
+#include "testlib.h"
+#include "tools.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Append quad a b c d (planar, any order around it) facing n. */
+static void quad(mesh_t *m, const double q[4][3], const double n[3])
+{
+    int b = m->nv;
+    m->v = realloc(m->v, (size_t)(m->nv + 4) * 3 * sizeof *m->v);
+    m->t = realloc(m->t, (size_t)(m->nt + 2) * 3 * sizeof *m->t);
+    for (int i = 0; i < 4; i++)
+        memcpy(m->v + 3 * (size_t)(b + i), q[i], 3 * sizeof(double));
+    m->nv += 4;
+    double e1[3], e2[3], c[3];
+    for (int a = 0; a < 3; a++) {
+        e1[a] = q[1][a] - q[0][a];
+        e2[a] = q[2][a] - q[0][a];
+    }
+    c[0] = e1[1] * e2[2] - e1[2] * e2[1];
+    c[1] = e1[2] * e2[0] - e1[0] * e2[2];
+    c[2] = e1[0] * e2[1] - e1[1] * e2[0];
+    int flip = c[0] * n[0] + c[1] * n[1] + c[2] * n[2] < 0;
+    int t[6] = {0, 1, 2, 0, 2, 3};
+    for (int k = 0; k < 6; k++)
+        m->t[3 * (size_t)m->nt + k] = b + t[flip ? (k % 3 == 1 ? k + 1 : k % 3 == 2 ? k - 1 : k) : k];
+    m->nt += 2;
+}
+
+/* An axis box face: axis a at value v, spanning [lo, hi] on the other two, facing s·e_a. */
+static void face(mesh_t *m, int a, double v, const double lo[2], const double hi[2], int s)
+{
+    int u = (a + 1) % 3, w = (a + 2) % 3;
+    double q[4][3], n[3] = {0, 0, 0};
+    double uu[4] = {lo[0], hi[0], hi[0], lo[0]}, ww[4] = {lo[1], lo[1], hi[1], hi[1]};
+    for (int i = 0; i < 4; i++) {
+        q[i][a] = v;
+        q[i][u] = uu[i];
+        q[i][w] = ww[i];
+    }
+    n[a] = s;
+    quad(m, q, n);
+}
+
+/* A 40 x 40 x 60 mm block with an 8 x 8 mm pocket 50 mm deep in its top (mm). */
+static void pocket_part(mesh_t *m)
+{
+    memset(m, 0, sizeof *m);
+    const double W = 40, H = 60, p0 = 16, p1 = 24, fl = 10;
+    /* faces (a, value, u-range, w-range, sign); u = a+1, w = a+2 (mod 3) */
+    double full[2][2] = {{0, 0}, {W, H}};
+    face(m, 0, 0, (double[]){0, 0}, (double[]){W, H}, -1); /* x = 0: u = y, w = z */
+    face(m, 0, W, (double[]){0, 0}, (double[]){W, H}, 1);
+    face(m, 1, 0, (double[]){0, 0}, (double[]){H, W}, -1); /* y: u = z, w = x */
+    face(m, 1, W, (double[]){0, 0}, (double[]){H, W}, 1);
+    face(m, 2, 0, (double[]){0, 0}, (double[]){W, W}, -1); /* z: u = x, w = y */
+    (void)full;
+    /* the top ring */
+    face(m, 2, H, (double[]){0, 0}, (double[]){W, p0}, 1);
+    face(m, 2, H, (double[]){0, p1}, (double[]){W, W}, 1);
+    face(m, 2, H, (double[]){0, p0}, (double[]){p0, p1}, 1);
+    face(m, 2, H, (double[]){p1, p0}, (double[]){W, p1}, 1);
+    /* the pocket: walls facing in, the floor up */
+    face(m, 0, p0, (double[]){p0, fl}, (double[]){p1, H}, 1);
+    face(m, 0, p1, (double[]){p0, fl}, (double[]){p1, H}, -1);
+    face(m, 1, p0, (double[]){fl, p0}, (double[]){H, p1}, 1);
+    face(m, 1, p1, (double[]){fl, p0}, (double[]){H, p1}, -1);
+    face(m, 2, fl, (double[]){p0, p0}, (double[]){p1, p1}, 1);
+}
+
+int main(void)
+{
+    mesh_t part;
+    pocket_part(&part);
+    mesh_weld(&part, 1e-9);
+    norm_t nm;
+    CHECK(norm_from_mesh(&part, &nm) == 0, "norm");
+    mesh_t unit = {0};
+    mesh_alloc(&unit, part.nv, part.nt);
+    memcpy(unit.v, part.v, (size_t)part.nv * 3 * sizeof *unit.v);
+    memcpy(unit.t, part.t, (size_t)part.nt * 3 * sizeof *unit.t);
+    norm_mesh_to_unit(&nm, &unit);
+    double sc = nm.scale;
+
+    tool_lib_t lib;
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "tools: %s", cnc_last_error());
+    double radii[64];
+    rough_tool_t rt[64];
+    const tool_t *tl[64];
+    int nm_ = 0;
+    for (int i = 0; i < lib.n && nm_ < 64; i++)
+        if (lib.t[i].type == TOOL_MILL) {
+            tl[nm_] = &lib.t[i];
+            rough_tool_from(&lib.t[i], sc, &rt[nm_]);
+            radii[nm_] = rt[nm_].radius;
+            nm_++;
+        }
+    machfile_t mach;
+    machfile_default(&mach);
+    rough_fixture_t fx;
+    rough_fixture_from(&mach, nm.half, sc, &fx);
+    double floor1 = fx.floor_z[0], floor2 = fx.floor_z[1];
+    CHECK(fabs(floor1 - (-nm.half[2] + mach.fix.grip_depth * sc)) < 1e-12, "floor %g", floor1);
+
+    /* the pocket in the normalised part frame */
+    double px0 = (16 - nm.center[0]) * sc, px1 = (24 - nm.center[0]) * sc;
+    double py0 = (16 - nm.center[1]) * sc, py1 = (24 - nm.center[1]) * sc;
+
+    for (int pass = 0; pass < 2; pass++) { /* 0: the bare model (before), 1: the machine */
+        rough_opts_t o;
+        rough_opts_default(&o);
+        o.cells = 96;
+        o.max_ops = 60;
+        rough_report_t rep;
+        o.report = &rep;
+        if (pass) {
+            o.tools = rt;
+            o.fixture = &fx;
+        }
+        machine_op_t *ops = NULL;
+        int *slots = NULL, n = 0;
+        double t0 = cnc_now();
+        CHECK(rough_plan(&unit, nm.half, radii, nm_, &o, 50, &ops, &slots, &n) == 0, "rough: %s",
+              cnc_last_error());
+        double secs = cnc_now() - t0;
+        int holder_in = 0, below_floor = 0, long_in = 0, in_pocket = 0;
+        double deepest = INFINITY;
+        for (int i = 0; i < n; i++) {
+            const machine_op_t *op = &ops[i];
+            const tool_t *t = tl[slots[i]];
+            int top = op->theta[0] == 0 && op->theta[1] == 0;
+            int bottom = fabs(op->theta[0] - M_PI) < 1e-9 && op->theta[1] == 0;
+            if (top && op->depth < floor1 - 1e-9)
+                below_floor++;
+            if (bottom && op->depth < floor2 - 1e-9)
+                below_floor++;
+            if (!top)
+                continue;
+            for (int k = 0; k < op->n_path; k++) {
+                double x = op->path[2 * k], y = op->path[2 * k + 1];
+                if (x < px0 || x > px1 || y < py0 || y > py1 || op->depth > nm.half[2] - 1e-9)
+                    continue;
+                in_pocket++;
+                deepest = fmin(deepest, op->depth);
+                /* the holder's nose is stick-out above the tip: above the stock top */
+                if (op->depth + t->stickout * sc < nm.half[2] - 1e-9)
+                    holder_in++;
+                if (t->reach >= 30)
+                    long_in++;
+            }
+        }
+        printf("%s: %d ops in %.2f s; %d path points in the pocket (deepest %.1f mm below the "
+               "top), %d with the holder inside, %d by a long-reach tool, %d below the floor; "
+               "left for reach %.1f mm^3\n",
+               pass ? "machine" : "bare   ", n, secs, in_pocket,
+               in_pocket ? (nm.half[2] - deepest) / sc : 0.0, holder_in, long_in, below_floor,
+               rep.left_volume / (sc * sc * sc));
+        if (pass) {
+            CHECK(holder_in == 0, "%d pocket path points put the holder below the stock top",
+                  holder_in);
+            CHECK(below_floor == 0, "%d passes below the vise's floor", below_floor);
+            CHECK(long_in > 0 || rep.left_cells > 0,
+                  "the pocket is neither cut by a long-reach tool nor reported");
+            CHECK(rep.left_cells == 0 || (rep.left_dirs & 1), "left material names the top");
+        } else {
+            CHECK(holder_in > 0, "the bare model did put a holder inside (the case is real)");
+        }
+        rough_ops_free(ops, n);
+        free(slots);
+    }
+
+    /* the exact gouge check: a drill in the pocket's centre, narrower and wider than it */
+    {
+        model_config_t c;
+        model_config_default(&c);
+        c.enc.res = 16;
+        int widths[5] = {2, 3, 3, 4, 4};
+        memcpy(c.enc.width, widths, sizeof widths);
+        c.hidden = 8;
+        c.head_width = 8;
+        c.n_res = 1;
+        c.n_path = 4;
+        model_t *m = model_new(&c, 1);
+        model_target_t *t = model_target_new(m, &unit, nm.half);
+        CHECK(t && model_target_n_inside(t) > 0, "target");
+        double cxy[2] = {(20 - nm.center[0]) * sc, (20 - nm.center[1]) * sc};
+        machine_op_t op;
+        memset(&op, 0, sizeof op);
+        op.type = MACHINE_OP_DRILL;
+        op.n_path = 1;
+        op.path = cxy;
+        op.depth = (12 - nm.center[2]) * sc; /* 2 mm above the pocket's floor */
+        machine_op_update_rotation(&op);
+        op.radius = 3.9 * sc;
+        CHECK(!model_target_op_gouges(t, &op), "a 7.8 mm drill in the 8 mm pocket is no gouge");
+        op.radius = 4.1 * sc;
+        CHECK(model_target_op_gouges(t, &op), "an 8.2 mm drill in the 8 mm pocket gouges");
+        op.radius = 3.9 * sc; /* 0.2 mm off the centre of the pocket: into a wall by 0.1 mm */
+        cxy[0] += 0.2 * sc;
+        CHECK(model_target_op_gouges(t, &op), "a drill 0.2 mm off centre gouges");
+        op.depth = (8 - nm.center[2]) * sc; /* below the pocket's floor */
+        cxy[0] -= 0.2 * sc;
+        CHECK(model_target_op_gouges(t, &op), "a drill through the floor gouges");
+        model_target_free(t);
+        model_free(m);
+    }
+
+    /* a huge tool on a small part: skipped, and the planner's time and memory stay bounded */
+    {
+        double big[2] = {50.0, 0.02};
+        rough_opts_t o;
+        rough_opts_default(&o);
+        o.cells = 128;
+        rough_report_t rep;
+        o.report = &rep;
+        machine_op_t *ops = NULL;
+        int *slots = NULL, n = 0;
+        double t0 = cnc_now();
+        CHECK(rough_plan(&unit, nm.half, big, 2, &o, 20, &ops, &slots, &n) == 0, "huge tool: %s",
+              cnc_last_error());
+        double secs = cnc_now() - t0;
+        printf("huge tool: %d ops, %d tools skipped, %.2f s\n", n, rep.skipped_tools, secs);
+        CHECK(rep.skipped_tools == 1, "the tool 50 x the part is skipped");
+        CHECK(secs < 20, "%.1f s", secs);
+        for (int i = 0; i < n; i++)
+            CHECK(slots[i] == 1, "op %d uses the skipped tool", i);
+        rough_ops_free(ops, n);
+        free(slots);
+        /* a deadline already past: no pass, no error */
+        o.deadline = cnc_now() - 1;
+        double small[1] = {0.02};
+        CHECK(rough_plan(&unit, nm.half, small, 1, &o, 20, &ops, &slots, &n) == 0, "deadline");
+        CHECK(n == 0 && rep.timed_out, "a past deadline adds no pass (%d)", n);
+        rough_ops_free(ops, n);
+        free(slots);
+    }
+    tools_free(&lib);
+    mesh_free(&unit);
+    mesh_free(&part);
+    return test_report("test_reach");
+}
