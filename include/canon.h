@@ -16,6 +16,7 @@
 #ifndef CANON_H
 #define CANON_H
 
+#include <stdint.h>
 #include "machfile.h"
 #include "plan.h"
 #include "tools.h"
@@ -137,6 +138,17 @@ void canon_opts_default(canon_opts_t *o);
  * An operation whose direction does not move is left untouched. Returns the number of
  * operations changed (>= 0), or CNC_EINVAL for a tolerance that is not a number in [0, 45]. */
 int canon_snap_plan(plan_t *p, double tol_deg);
+
+/* The plan's hash, as the post writes it in the program's header, "(PLAN CRC32 1a2b3c4d)", and
+ * the simulator checks it against --plan (docs/posts.md "What the program does", docs/sim.md
+ * "plan-mismatch"): the CRC-32 (cnc_crc32) of the plan's canonical content as read (plan_read),
+ * before any snapping: every number that decides what is cut, printed with %.17g (exact for a
+ * double) in a fixed order: the normalisation (centre, scale), the allowance, the stock, the
+ * tool sets, and per operation its type, theta_x, theta_y, radius, depth, library tool number
+ * and path. The source mesh's path, its units and the file's layout (white space, key order, the
+ * mm twins) are not hashed, so a plan moved, renamed or reformatted keeps its hash, and any
+ * change to what it cuts changes it. */
+uint32_t canon_plan_crc32(const plan_t *p);
 
 /* Lower a plan (a copy, snapped with opt->angle_tol_deg: canon_snap_plan). Set-ups: an
  * operation whose tool direction the machine cannot index to with the part as clamped

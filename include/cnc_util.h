@@ -75,4 +75,17 @@ uint32_t cnc_crc32(uint32_t crc, const void *data, size_t n);
 int cnc_parse_double(const char *s, const char *what, double *out);
 int cnc_parse_int(const char *s, const char *what, long lo, long hi, long *out);
 
+/* ---- grid resolution (--res) ----------------------------------------------------------- */
+/* The one accepted range of every command's --res N (cells along the longest side: voxel,
+ * carve, sim, eval, plan). The upper bound is the largest every command can honour:
+ * plan_carve_mesh pads its lattice by 8 cells (VOXEL_MAX_N - 8 = 1016), the simulator by 4; at
+ * 1016 a grid is 1.05e9 cells (4.2 GB per float field; `voxel` writes one). The lower bound is
+ * the coarsest grid the simulator and the carver take. */
+#define CNC_RES_MIN 8
+#define CNC_RES_MAX 1016
+/* Parse a --res value: a whole number in CNC_RES_MIN..CNC_RES_MAX, else CNC_EINVAL with the one
+ * message every command prints: "--res: 7 is out of range [8, 1016]" (or "--res: 'x' is not an
+ * integer"). */
+int cnc_parse_res(const char *s, long *out);
+
 #endif

@@ -22,6 +22,7 @@
 #define GCODE_H
 
 #include <stddef.h>
+#include <stdint.h>
 #include <stdio.h>
 #include "machfile.h"
 #include "tools.h"
@@ -139,6 +140,9 @@ typedef struct {
     tool_t tools[64];
     char rot_letter[2];     /* the letters of the rotary slots p[3], p[4] it was read with ('A',
                                'B' without a machine file; 'A','C' ...) */
+    int plan_crc_line;      /* the line of the first "(PLAN CRC32 1a2b3c4d)" comment (our post's
+                               header: canon_plan_crc32 of the plan it was posted from), 0: none */
+    uint32_t plan_crc;      /* its value */
 } gc_prog_t;
 
 void gcode_opts_default(gcode_opts_t *o);

@@ -33,6 +33,10 @@ typedef struct {
     int percent;               /* '%' first and last line */
     int program_number;        /* O number (0: none) */
     int line_numbers, line_start, line_step;
+    int line_max;              /* the largest N word (line_number_max, default 99999: Fanuc's five
+                                * digits; some controls take 8) */
+    int line_wrap;             /* past line_max: 1 restart at line_start (default), 0 stop
+                                * numbering (line_number_wrap) */
     int comment_paren;         /* 1: (...)  0: ; ... */
     int comment_upper;
     int max_line;              /* longest line (comments are cut to fit) */
@@ -87,8 +91,9 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *prog, const plan_t *p
 
 /* The set-up sheet (docs/posts.md "Set-up sheet"), Markdown: per set-up the orientation, the
  * workholding, the work offset and where it is, the stock, every tool with its holder,
- * stick-out, flute length and the minimum stick-out the program needs there (the deepest its
- * tip goes below the turned stock's top, canon_opinfo_t.depth), the set-up's cycle time and its
+ * stick-out, flute length and the deepest its tip goes below the turned stock's top
+ * (canon_opinfo_t.depth: the stick-out that keeps the holder above the whole stock), the
+ * set-up's cycle time and its
  * operations. d gives the work offsets' names (NULL: G54, G55); plan the source part and
  * allowance; m the fixture. post_setup_sheet writes through w; post_write_setup_sheet writes
  * `path` atomically (cnc_afile_*). */

@@ -92,6 +92,9 @@ typedef struct {
     int left_dirs;          /* bit k: direction k (rough_dir_name) blocked some of them */
     double left_depth;      /* deepest blocked level below its direction's stock top */
     int timed_out;          /* the deadline stopped the planner (what was done is kept) */
+    int dirs_done, dirs_total;     /* directions finished, and planned (6, or 1) */
+    int levels_done, levels_total; /* floor levels finished, and found in the directions
+                                      started (the directions not started are not counted) */
     int skipped_tools;      /* mills left out for being larger than the part */
 } rough_report_t;
 
@@ -102,7 +105,8 @@ typedef struct {
     double min_volume;  /* skip a pass removing less than this fraction of the stock (2e-4) */
     const rough_tool_t *tools;   /* n_mills assemblies, as mill_radii (NULL: bare cylinders) */
     const rough_fixture_t *fixture; /* NULL: floating part */
-    double deadline;    /* cnc_now() time after which no pass is added (0: none) */
+    double deadline;    /* cnc_now() time after which no pass, level or direction is begun
+                           (0: none); checked before every mill at every level */
     rough_report_t *report;      /* filled when not NULL */
 } rough_opts_t;
 

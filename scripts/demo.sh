@@ -3,7 +3,9 @@
 #  1. the ground floor: generate a part, carve the bundled hand-written plan (four drilled holes)
 #     out of its stock, and evaluate the machined part against the generated one;
 #  2. the main job: learn a plan for the bundled bracket (samples/bracket.stl) within a short
-#     budget, write its G-code for LinuxCNC, and evaluate the plan's machined part.
+#     budget, write its G-code for LinuxCNC and its set-up sheet, evaluate the plan's machined
+#     part, and dry-run the program in the simulator (holder, shank, vise and table included)
+#     against the part; the demo fails if the simulator finds an error.
 set -eu
 B=${B:-build}
 C="$B/cncnet"
@@ -22,5 +24,10 @@ echo "== cncnet plan samples/bracket.stl --time $T (learning the operations; pro
 "$C" plan samples/bracket.stl -o "$O" --time "$T" --manual-setup
 echo "== the learned plan's G-code (LinuxCNC), first lines"
 grep -v '^(' "$O/bracket.nc" | head -n 12
+echo "== the set-up sheet, first lines"
+head -n 12 "$O/bracket.setup.md"
+echo "== cncnet sim (dry run against the part, on the default A/C trunnion with its vise)"
+"$C" sim "$O/bracket.nc" --plan "$O/bracket.plan.json" --target samples/bracket.stl > "$O/bracket.sim.txt"
+tail -n 5 "$O/bracket.sim.txt"
 echo "demo outputs are in $O/: bracket.plan.json bracket.result.stl bracket.report.json"
-echo "bracket.curve.csv bracket.nc bracket.tbl, and the plate files"
+echo "bracket.curve.csv bracket.nc bracket.tbl bracket.setup.md bracket.sim.txt, and the plate files"

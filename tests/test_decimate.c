@@ -1,8 +1,11 @@
-/* test_decimate.c — mesh_decimate on a carved box with a through hole (surface.h): the result
- * stays closed, keeps its volume, loses most triangles and stays near the original surface. */
+/* test_decimate.c — mesh_decimate on a carved box with a through hole (surface.h) and on the
+ * demo plate's plan carved at 64 cells (plan.h): the result stays closed, keeps its volume, loses
+ * most triangles and stays within the tolerance of the original surface, both ways (distances
+ * measured exactly, point to triangle, on dense samples); mesh_simplify_result's default. */
 #include "cnc_error.h"
 #include "mesh.h"
 #include "mesh_decimate.h"
+#include "plan.h"
 #include "surface.h"
 #include "testlib.h"
 
@@ -195,9 +198,163 @@ static void test_small_untouched(void)
     mesh_free(&m);
 }
 
+/* Triangles of a mesh in a uniform grid of cubes of side cs, for distance queries. */
+typedef struct {
+    const mesh_t *m;
+    double lo[3], cs;
+    int n[3];
+    int *start, *list;
+} tgrid_t;
+
+static void tgrid_build(tgrid_t *g, const mesh_t *m, double cs)
+{
+    double hi[3];
+    mesh_bbox(m, g->lo, hi);
+    g->m = m, g->cs = cs;
+    for (int a = 0; a < 3; a++) {
+        g->lo[a] -= cs;
+        g->n[a] = (int)((hi[a] - g->lo[a]) / cs) + 2;
+    }
+    size_t nc = (size_t)g->n[0] * g->n[1] * g->n[2];
+    g->start = calloc(nc + 1, sizeof(int));
+    int *fill = calloc(nc, sizeof(int));
+    for (int pass = 0; pass < 2; pass++) {
+        if (pass) {
+            for (size_t c = 0; c < nc; c++)
+                g->start[c + 1] += g->start[c];
+            g->list = malloc(sizeof(int) * (size_t)g->start[nc]);
+        }
+        for (int f = 0; f < m->nt; f++) {
+            int i0[3], i1[3];
+            for (int a = 0; a < 3; a++) {
+                double l = INFINITY, h = -INFINITY;
+                for (int c = 0; c < 3; c++) {
+                    double x = m->v[3 * m->t[3 * f + c] + a];
+                    l = fmin(l, x), h = fmax(h, x);
+                }
+                i0[a] = (int)((l - g->lo[a]) / cs), i1[a] = (int)((h - g->lo[a]) / cs);
+            }
+            for (int i = i0[0]; i <= i1[0]; i++)
+                for (int j = i0[1]; j <= i1[1]; j++)
+                    for (int k = i0[2]; k <= i1[2]; k++) {
+                        size_t c = ((size_t)i * g->n[1] + j) * g->n[2] + k;
+                        if (!pass)
+                            g->start[c + 1]++;
+                        else
+                            g->list[g->start[c] + fill[c]++] = f;
+                    }
+        }
+    }
+    free(fill);
+}
+
+/* Distance from p to the mesh, exact when below r (else r). */
+static double tgrid_dist(const tgrid_t *g, const double *p, double r)
+{
+    double best = r * r;
+    int i0[3], i1[3];
+    for (int a = 0; a < 3; a++) {
+        i0[a] = (int)((p[a] - r - g->lo[a]) / g->cs), i1[a] = (int)((p[a] + r - g->lo[a]) / g->cs);
+        i0[a] = i0[a] < 0 ? 0 : i0[a], i1[a] = i1[a] >= g->n[a] ? g->n[a] - 1 : i1[a];
+    }
+    for (int i = i0[0]; i <= i1[0]; i++)
+        for (int j = i0[1]; j <= i1[1]; j++)
+            for (int k = i0[2]; k <= i1[2]; k++) {
+                size_t c = ((size_t)i * g->n[1] + j) * g->n[2] + k;
+                for (int q = g->start[c]; q < g->start[c + 1]; q++) {
+                    const int *t = g->m->t + 3 * g->list[q];
+                    double d = dist2_tri(p, g->m->v + 3 * t[0], g->m->v + 3 * t[1], g->m->v + 3 * t[2]);
+                    if (d < best)
+                        best = d;
+                }
+            }
+    return sqrt(best);
+}
+
+/* Largest distance from a's surface to b's: every triangle of a sampled on a barycentric lattice
+ * of spacing <= step (corners, edges and inside). */
+static double max_dev_grid(const mesh_t *a, const mesh_t *b, double step, double r)
+{
+    tgrid_t g;
+    tgrid_build(&g, b, fmax(r, 0.25));
+    double worst = 0;
+    for (int f = 0; f < a->nt; f++) {
+        const double *p0 = a->v + 3 * a->t[3 * f], *p1 = a->v + 3 * a->t[3 * f + 1],
+                     *p2 = a->v + 3 * a->t[3 * f + 2];
+        double e1[3], e2[3], e3[3];
+        vsub(p1, p0, e1), vsub(p2, p0, e2), vsub(p2, p1, e3);
+        double l = sqrt(fmax(vdot(e1, e1), fmax(vdot(e2, e2), vdot(e3, e3))));
+        int n = (int)ceil(l / step);
+        n = n < 1 ? 1 : n > 400 ? 400 : n;
+        for (int i = 0; i <= n; i++)
+            for (int j = 0; i + j <= n; j++) {
+                double q[3];
+                for (int c = 0; c < 3; c++)
+                    q[c] = p0[c] + (e1[c] * i + e2[c] * j) / n;
+                double d = tgrid_dist(&g, q, r);
+                if (d > worst)
+                    worst = d;
+            }
+    }
+    free(g.start), free(g.list);
+    return worst;
+}
+
+/* The demo plate's plan (four holes, a pocket) carved at 64 cells: simplified by
+ * mesh_simplify_result's default (0.01 mm here), it stays closed and within the tolerance of
+ * the full mesh both ways, and --tolerance 0 (tol_mm 0) leaves it whole. */
+static void test_carved_plan(void)
+{
+    plan_t p;
+    if (plan_read("samples/demo-plate.plan.json", &p) < 0) {
+        CHECK(0, "read samples/demo-plate.plan.json (run from the repository root): %s",
+              cnc_last_error());
+        return;
+    }
+    const int res = 64;
+    mesh_t full = {0}, dec = {0};
+    CHECK(plan_carve_mesh(&p, res, &full) == 0, "carve: %s", cnc_last_error());
+    double size[3];
+    plan_stock_size_mm(&p, size);
+    double cell = fmax(size[0], fmax(size[1], size[2])) / res; /* 1.08 mm */
+    double tol = mesh_decimate_default_tol(cell);
+    CHECK(tol == MESH_DECIMATE_DEFAULT_MM, "default tolerance %g for a %g mm cell", tol, cell);
+    CHECK(fabs(mesh_decimate_default_tol(0.1) - 0.005) < 1e-12, "default for 0.1 mm cells: %g",
+          mesh_decimate_default_tol(0.1));
+    CHECK(mesh_alloc(&dec, full.nv, full.nt) == 0, "alloc copy");
+    memcpy(dec.v, full.v, sizeof(double) * 3 * full.nv);
+    memcpy(dec.t, full.t, sizeof(int) * 3 * full.nt);
+    double used = -1;
+    CHECK(mesh_simplify_result(&dec, 0, cell, &used) == 0 && dec.nt == full.nt && used == 0,
+          "tolerance 0 keeps every triangle");
+    CHECK(mesh_simplify_result(&dec, -1, cell, &used) == 0 && used == tol, "default: %s",
+          cnc_last_error());
+    mesh_stats_t s0, s1;
+    mesh_compute_stats(&full, &s0);
+    mesh_compute_stats(&dec, &s1);
+    printf("demo plate at %d cells: %d -> %d triangles at %g mm\n", res, full.nt, dec.nt, tol);
+    CHECK(s1.n_boundary_edges == 0 && s1.n_nonmanifold_edges == 0 && s1.n_inconsistent_edges == 0,
+          "not closed: %d boundary, %d non-manifold, %d inconsistent edges", s1.n_boundary_edges,
+          s1.n_nonmanifold_edges, s1.n_inconsistent_edges);
+    CHECK(s1.n_degenerate == 0 && s1.n_components == s0.n_components, "degenerate %d, components "
+          "%d vs %d", s1.n_degenerate, s1.n_components, s0.n_components);
+    CHECK(dec.nt * 10 < full.nt, "only %d -> %d triangles", full.nt, dec.nt);
+    CHECK(fabs(s1.volume - s0.volume) < 1e-4 * s0.volume, "volume %.9g vs %.9g", s1.volume,
+          s0.volume);
+    double d_new = max_dev_grid(&dec, &full, 0.2, 0.1), d_old = max_dev_grid(&full, &dec, 0.2, 0.1);
+    printf("max deviation: simplified->full %.4g mm, full->simplified %.4g mm (tol %g)\n", d_new,
+           d_old, tol);
+    CHECK(d_new <= tol * 1.0001, "simplified surface %.4g mm from the full one", d_new);
+    CHECK(d_old <= tol * 1.0001, "full surface %.4g mm from the simplified one", d_old);
+    mesh_free(&dec);
+    mesh_free(&full);
+    plan_free(&p);
+}
+
 int main(void)
 {
     test_box_with_hole();
+    test_carved_plan();
     test_small_untouched();
     return test_report("test_decimate");
 }

@@ -430,6 +430,19 @@ static void test_header_assembly(void)
            "before the tool list entry of T7", NULL);
 }
 
+/* A work offset after a set-up comment is that set-up's own touch-off: no assumption to warn
+ * about (docs/sim.md "Set-ups"); before one it is (it is taken equal to G54). */
+static void test_setup_offset(void)
+{
+    gc_prog_t p;
+    int rc = parse(PRE "G53 G0 Z0\nM5\n(CNCNET SETUP N=2 RX=180 RY=0 RZ=0)\nG55\nM3 S1000\n"
+                       "G1 X5 F100\nM30\n",
+                   &p);
+    CHECK(rc == 0, "%s", cnc_last_error());
+    CHECK(find_note(&p, "work-offset", -1) == NULL, "no work-offset warning after a set-up");
+    gcode_free(&p);
+}
+
 int main(void)
 {
     test_cycles();
@@ -441,5 +454,6 @@ int main(void)
     test_feeds();
     test_notes();
     test_header_assembly();
+    test_setup_offset();
     return test_report("test_gcode_bounds");
 }

@@ -284,6 +284,7 @@ static void test_parse(void)
         {"axes XYZCA\n", "m:1: axes: expected XYZAC, XYZBC, XYZAB"},
         {"axes XYZAC extra\n", "m:1: axes:"},
         {"rapid_xyz 0\n", "m:1: rapid_xyz: expected one number > 0"},
+        {"clearance_mm 1e300\n", "m:1: clearance_mm: expected a number at most 1e+06"},
         {"index_s -1\n", "m:1: index_s: expected one number >= 0"},
         {"pivot 1 2\n", "m:1: pivot:"},
         {"kinematics head-head\n", "m:1: kinematics: only 'table-table'"},

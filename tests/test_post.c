@@ -1197,8 +1197,8 @@ static void test_setup2(void)
           "sheet set-up 2:\n%s", b.data ? b.data : "");
     /* set-up 2: the hole (T25) 5 mm below centre from below -> 5 mm below the top... the
      * pocket (T5) at 8 mm: stock half-height 10, so 2 mm below the top */
-    CHECK(s2 && strstr(s2, "| T5 |") && strstr(s2, "| 2.000 | ok |") && strstr(s2, "| T25 |") &&
-              strstr(s2, "| 5.000 | ok |"),
+    CHECK(s2 && strstr(s2, "| T5 |") && strstr(s2, "| 2.000 | above the stock |") && strstr(s2, "| T25 |") &&
+              strstr(s2, "| 5.000 | above the stock |"),
           "set-up 2 tools:\n%s", s2 ? s2 : "");
     post_buf_free(&b);
     canon_free(&p);
@@ -1252,7 +1252,7 @@ static void test_setup2(void)
     tools_free(&lib);
 }
 
-/* The set-up sheet's minimum stick-out: for each tool the deepest its tip goes below the turned
+/* The set-up sheet's deepest tip: for each tool the deepest its tip goes below the turned
  * stock's top, by hand from the plan (the top of a box of half-extents h turned so that the
  * tool axis is d is h·|d| summed over the axes). */
 static void test_setup_sheet(void)
@@ -1290,11 +1290,11 @@ static void test_setup_sheet(void)
     for (int t = 0; t < 3; t++) {
         char row[32], val[48];
         snprintf(row, sizeof row, "| T%d |", num[t]);
-        snprintf(val, sizeof val, "| %.3f | ok |", need[t]);
+        snprintf(val, sizeof val, "| %.3f | above the stock |", need[t]);
         const char *r = b.data ? strstr(b.data, row) : NULL;
         const char *e = r ? strchr(r, '\n') : NULL;
         const char *v = r ? strstr(r, val) : NULL;
-        CHECK(r && v && v < e, "T%d: minimum stick-out %s in\n%s", num[t], val, b.data ? b.data : "");
+        CHECK(r && v && v < e, "T%d: deepest tip %s in\n%s", num[t], val, b.data ? b.data : "");
     }
     CHECK(b.data && strstr(b.data, "## Set-up 1 of 1") && !strstr(b.data, "Set-up 2") &&
               strstr(b.data, "G54 at the stock's top centre") &&
@@ -1306,12 +1306,12 @@ static void test_setup_sheet(void)
     for (const char *c = b.data ? strstr(b.data, "### Operations") : NULL; c && (c = strstr(c, "\n| ")); c++)
         rows++;
     CHECK(rows == 1 + plan.n_ops, "operation rows %d", rows - 1);
-    /* a tool too short for its op: TOO SHORT */
+    /* a tool whose holder goes below the stock's top: flagged */
     p.ops[0].depth = p.tools[p.ops[0].tool].stickout + 1;
     post_buf_t b2 = {0};
     w.ctx = &b2;
-    CHECK(post_setup_sheet(&p, &plan, &m, NULL, &w) == 0 && b2.data && strstr(b2.data, "**TOO SHORT**"),
-          "too short");
+    CHECK(post_setup_sheet(&p, &plan, &m, NULL, &w) == 0 && b2.data && strstr(b2.data, "**below the stock top: in cleared room only**"),
+          "holder below the stock top");
     post_buf_free(&b2);
     /* written atomically, the same text */
     char path[] = "/tmp/cncnet-sheet-XXXXXX";
@@ -1494,8 +1494,101 @@ static void test_tool_numbers(void)
     tools_free(&lib);
 }
 
+/* Issue 11: N words past the control's limit (line_number_max, line_number_wrap). A dialect with
+ * step 1000 and max 9999 passes its limit every 10 lines: with wrap the numbers restart at
+ * line_start, without it the lines after the max carry no N word; no N word is ever past the max.
+ * The keys' defaults (99999, wrap) leave the bundled posts' programs as they were. */
+static void test_line_numbers(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    canon_opts_t o;
+    canon_prog_t p;
+    if (plan_read("tests/data/post/asym.json", &plan) < 0 || tools_read("posts/default.tools", &lib) < 0) {
+        CHECK(0, "%s", cnc_last_error());
+        return;
+    }
+    machfile_default(&m);
+    canon_opts_default(&o);
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    post_dialect_t d;
+    CHECK(post_dialect_find("fanuc", "posts", &d) == 0 && d.line_max == 99999 && d.line_wrap == 1,
+          "fanuc defaults: max %d wrap %d", d.line_max, d.line_wrap);
+    post_info_t info = {"asym.json", m.name, "default.tools", 0};
+    for (int wrap = 0; wrap <= 1; wrap++) {
+        char text[256];
+        snprintf(text, sizeof text, "name n\nline_numbers 1\nline_start 1000\nline_step 1000\n"
+                                    "line_number_max 9999\nline_number_wrap %d\n", wrap);
+        CHECK(post_dialect_parse(text, "n.post", &d) == 0, "%s", cnc_last_error());
+        post_buf_t b = {0};
+        post_writer_t w = {post_buf_write, &b};
+        CHECK(post_emit(&d, &p, &plan, &info, &w) == 0, "%s", cnc_last_error());
+        int lines = 0, numbered = 0, over = 0, wraps = 0, bad_seq = 0, prev = 0, unnumbered_after = 0;
+        for (const char *s = b.data; s && *s; s = strchr(s, '\n') ? strchr(s, '\n') + 1 : s + strlen(s)) {
+            lines++;
+            if (*s == '%')
+                continue;
+            if (*s != 'N') {
+                unnumbered_after += numbered > 0;
+                continue;
+            }
+            int v = atoi(s + 1);
+            numbered++;
+            over += v > 9999;
+            if (prev && v < prev)
+                wraps++, bad_seq += v != 1000;
+            else if (prev)
+                bad_seq += v != prev + 1000;
+            prev = v;
+        }
+        CHECK(over == 0, "wrap %d: %d N words past 9999", wrap, over);
+        CHECK(bad_seq == 0, "wrap %d: %d breaks in the sequence 1000, 2000, ...", wrap, bad_seq);
+        if (wrap)
+            CHECK(numbered == lines && wraps == (numbered - 1) / 9, "wrap: %d numbered of %d "
+                  "lines, %d wraps (expected %d)", numbered, lines, wraps, (numbered - 1) / 9);
+        else
+            CHECK(numbered == 9 && wraps == 0 && unnumbered_after == lines - 9,
+                  "no wrap: %d numbered, %d wraps, %d unnumbered after", numbered, wraps,
+                  unnumbered_after);
+        post_buf_free(&b);
+    }
+    /* the comment room follows the N word's width: max_line 40 with 8-digit numbers */
+    CHECK(post_dialect_parse("name n\nline_numbers 1\nline_number_max 99999999\nmax_line 40\n",
+                             "n.post", &d) == 0, "%s", cnc_last_error());
+    {
+        post_buf_t b = {0};
+        post_writer_t w = {post_buf_write, &b};
+        CHECK(post_emit(&d, &p, &plan, &info, &w) == 0, "%s", cnc_last_error());
+        int longest = 0;
+        for (const char *s = b.data; s && *s;) {
+            const char *e = strchr(s, '\n');
+            int L = (int)(e ? e - s : (long)strlen(s));
+            const char *c = strchr(s, '(');
+            if (s[0] == 'N' && c && c < s + L) /* the comment, whatever the N word's width */
+                longest = (int)(s + L - c) > longest ? (int)(s + L - c) : longest;
+            s = e ? e + 1 : s + L;
+        }
+        CHECK(longest == 40 - 10, "8-digit room: longest comment %d, not 40 - 10 (N99999999 + blank)",
+              longest);
+        post_buf_free(&b);
+    }
+    /* bad values */
+    CHECK(post_dialect_parse("name n\nline_number_max 0\n", "n.post", &d) == CNC_EFORMAT,
+          "line_number_max 0 accepted");
+    CHECK(post_dialect_parse("name n\nline_number_wrap 2\n", "n.post", &d) == CNC_EFORMAT,
+          "line_number_wrap 2 accepted");
+    CHECK(post_dialect_parse("name n\nline_numbers 1\nline_start 100\nline_number_max 99\n",
+                             "n.post", &d) == CNC_EFORMAT && strstr(cnc_last_error(), "line_start"),
+          "line_start above the max: %s", cnc_last_error());
+    canon_free(&p);
+    tools_free(&lib);
+    plan_free(&plan);
+}
+
 int main(void)
 {
+    test_line_numbers();
     test_tools();
     test_machfile();
     test_index();

@@ -155,6 +155,51 @@ int main(void)
         mesh_free(&part);
     }
 
+    /* the deadline (docs/training.md, "The time budget"): without one every direction and level
+     * is finished and the report counts them; one already past stops the planner before its
+     * first pass, and one a little ahead stops it within a mill's work of it */
+    {
+        mesh_t part = {0};
+        norm_t nm;
+        norm_part("pocket", 3, &part, &nm);
+        double radii[3] = {6 * nm.scale, 4 * nm.scale, 2.5 * nm.scale};
+        rough_opts_t o;
+        rough_opts_default(&o);
+        o.cells = 96;
+        rough_report_t rep;
+        o.report = &rep;
+        machine_op_t *ops;
+        int *slots, n;
+        CHECK(rough_plan(&part, nm.half, radii, 3, &o, 50, &ops, &slots, &n) == 0, "no deadline");
+        CHECK(!rep.timed_out && rep.dirs_done == 6 && rep.dirs_total == 6, "%d of %d directions",
+              rep.dirs_done, rep.dirs_total);
+        CHECK(rep.levels_total > 0 && rep.levels_done == rep.levels_total, "%d of %d levels",
+              rep.levels_done, rep.levels_total);
+        CHECK(n > 0, "no deadline: %d passes", n);
+        int n_full = n;
+        rough_ops_free(ops, n);
+        free(slots);
+        o.deadline = cnc_now() - 1;
+        CHECK(rough_plan(&part, nm.half, radii, 3, &o, 50, &ops, &slots, &n) == 0, "past deadline");
+        CHECK(rep.timed_out && n == 0 && rep.dirs_done == 0 && rep.levels_done == 0,
+              "a past deadline: timed_out %d, %d passes, %d directions, %d levels", rep.timed_out,
+              n, rep.dirs_done, rep.levels_done);
+        rough_ops_free(ops, n);
+        free(slots);
+        double t0 = cnc_now();
+        o.deadline = t0 + 0.05;
+        CHECK(rough_plan(&part, nm.half, radii, 3, &o, 50, &ops, &slots, &n) == 0, "deadline");
+        double took = cnc_now() - t0;
+        printf("         deadline 0.05 s: %.2f s, %d of %d passes, %d of %d levels, timed out %d\n",
+               took, n, n_full, rep.levels_done, rep.levels_total, rep.timed_out);
+        CHECK(n <= n_full && rep.levels_done <= rep.levels_total, "a deadline adds no pass");
+        CHECK(!rep.timed_out || rep.levels_done < rep.levels_total || rep.dirs_done < 6,
+              "timed out with everything done");
+        rough_ops_free(ops, n);
+        free(slots);
+        mesh_free(&part);
+    }
+
     /* a warm-started model (zeroed milling outputs) infers exactly the rough plan's passes,
      * less any that would lower the training-grid IoU, in order */
     {

@@ -397,6 +397,13 @@ static void chain(const plan_t *plan, const tool_lib_t *lib, const char *post_na
         CHECK(iou >= 0.99, "%s (%s): IoU vs the plan %.5f < 0.99", what, post_name, iou);
         CHECK(r.n_errors == 0, "%s (%s): %d errors, first: line %d %s", what, post_name, r.n_errors,
               r.n_notes ? r.notes[0].line : 0, r.n_notes ? r.notes[0].text : "");
+        /* the program carries its plan's hash, and it is this plan's (issue 11) */
+        CHECK(gp.plan_crc_line > 0 && gp.plan_crc == canon_plan_crc32(plan),
+              "%s (%s): plan hash line %d, %08x vs %08x", what, post_name, gp.plan_crc_line,
+              (unsigned)gp.plan_crc, (unsigned)canon_plan_crc32(plan));
+        for (int i = 0; i < r.n_notes; i++)
+            CHECK(strncmp(r.notes[i].kind, "plan-", 5) != 0, "%s (%s): line %d: %s [%s]", what,
+                  post_name, r.notes[i].line, r.notes[i].text, r.notes[i].kind);
         printf("chain %-28s %-8s IoU %.5f, %d moves, %d orientations, cycle %.1f s (post: %.1f s)\n",
                what, post_name, iou, r.n_moves, r.n_orient, r.cycle_s, cp.cycle_s);
     }
@@ -404,6 +411,119 @@ static void chain(const plan_t *plan, const tool_lib_t *lib, const char *post_na
     gcode_free(&gp);
     post_buf_free(&buf);
     canon_free(&cp);
+}
+
+/* Issue 11: `sim --plan` with a plan that is not the program's. The post writes the plan's hash
+ * (canon_plan_crc32) in the header, "(PLAN CRC32 1a2b3c4d)"; the simulator compares it with the
+ * plan given: a plan-mismatch warning on that line when they differ, nothing when they agree, an
+ * info note when the program carries no hash. */
+static int count_kind(const sim_result_t *r, const char *kind)
+{
+    int k = 0;
+    for (int i = 0; i < r->n_notes; i++)
+        k += strcmp(r->notes[i].kind, kind) == 0;
+    return k;
+}
+
+static void hash_sim(const char *text, const plan_t *plan, sim_result_t *r, gc_prog_t *gp)
+{
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.mach.fix.kind = MF_FIX_NONE;
+    so.plan = plan;
+    so.res = 32;
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    memset(r, 0, sizeof *r);
+    CHECK(gcode_parse(text, strlen(text), "hash.nc", &go, gp) == 0, "%s", cnc_last_error());
+    CHECK(sim_run(gp, &so, r) == 0, "%s", cnc_last_error());
+}
+
+static void test_plan_hash(void)
+{
+    plan_t a, a2, b;
+    if (plan_read("tests/data/post/asym.json", &a) < 0 || plan_read("tests/data/post/asym.json", &a2) < 0 ||
+        plan_read("tests/data/plans/good.json", &b) < 0) {
+        CHECK(0, "%s", cnc_last_error());
+        return;
+    }
+    const uint32_t ha = canon_plan_crc32(&a);
+    CHECK(ha == canon_plan_crc32(&a2), "the same file read twice: %08x vs %08x", (unsigned)ha,
+          (unsigned)canon_plan_crc32(&a2));
+    CHECK(ha != canon_plan_crc32(&b), "two plans, one hash %08x", (unsigned)ha);
+    /* the source path is not hashed; any number that decides the cut is */
+    snprintf(a2.source, sizeof a2.source, "elsewhere/part.stl");
+    CHECK(canon_plan_crc32(&a2) == ha, "the source path changed the hash");
+    a2.ops[a2.n_ops - 1].path[0] += 1e-9;
+    CHECK(canon_plan_crc32(&a2) != ha, "a path point moved by 1e-9: same hash");
+    a2.ops[a2.n_ops - 1].path[0] -= 1e-9;
+    a2.ops[0].depth = nextafter(a2.ops[0].depth, 1);
+    CHECK(canon_plan_crc32(&a2) != ha, "a depth one ulp deeper: same hash");
+
+    /* a program posted from plan A, simulated with A and with B */
+    tool_lib_t lib;
+    machfile_t mach;
+    machfile_default(&mach);
+    canon_opts_t co;
+    canon_opts_default(&co);
+    post_dialect_t d;
+    canon_prog_t cp;
+    post_buf_t buf = {0};
+    post_writer_t w = {post_buf_write, &buf};
+    post_info_t info = {"asym.json", mach.name, "default.tools", 0};
+    if (tools_read("posts/default.tools", &lib) < 0 || post_dialect_find("fanuc", "posts", &d) < 0 ||
+        canon_build(&a, &lib, &mach, &co, &cp) < 0) {
+        CHECK(0, "%s", cnc_last_error());
+        plan_free(&a), plan_free(&a2), plan_free(&b);
+        return;
+    }
+    CHECK(post_emit(&d, &cp, &a, &info, &w) == 0, "%s", cnc_last_error());
+    char want[40];
+    snprintf(want, sizeof want, "N40 (PLAN CRC32 %08X)\n", (unsigned)ha);
+    CHECK(buf.data && strstr(buf.data, want), "fanuc header lacks '%s'", want);
+    sim_result_t r;
+    gc_prog_t gp;
+    hash_sim(buf.data ? buf.data : "", &a, &r, &gp);
+    CHECK(gp.plan_crc_line == 6 && gp.plan_crc == ha, "hash line %d, %08x", gp.plan_crc_line,
+          (unsigned)gp.plan_crc);
+    CHECK(count_kind(&r, "plan-mismatch") == 0 && count_kind(&r, "plan-unverified") == 0,
+          "the program's own plan: %d mismatch, %d unverified", count_kind(&r, "plan-mismatch"),
+          count_kind(&r, "plan-unverified"));
+    const int w_own = r.n_warnings, e_own = r.n_errors;
+    sim_free(&r);
+    gcode_free(&gp);
+    hash_sim(buf.data ? buf.data : "", &b, &r, &gp);
+    CHECK(has_finding(&r, "plan-mismatch", 6) && count_kind(&r, "plan-mismatch") == 1,
+          "another plan: no plan-mismatch warning on line 6");
+    for (int i = 0; i < r.n_notes; i++)
+        if (!strcmp(r.notes[i].kind, "plan-mismatch"))
+            CHECK(r.notes[i].level == GC_NOTE_WARNING, "plan-mismatch is not a warning");
+    CHECK(r.n_warnings >= 1, "another plan: %d warnings (own plan %d, errors %d)", r.n_warnings,
+          w_own, e_own);
+    sim_free(&r);
+    gcode_free(&gp);
+    /* a hand-written program: an info note, no warning */
+    hash_sim("G0 X0 Y0 Z5\nM2\n", &a, &r, &gp);
+    CHECK(count_kind(&r, "plan-unverified") == 1 && r.n_warnings == 0 && r.n_errors == 0,
+          "no hash: %d plan-unverified, %d warnings", count_kind(&r, "plan-unverified"),
+          r.n_warnings);
+    sim_free(&r);
+    gcode_free(&gp);
+    /* not a hash: 7 digits, 9 digits, a non-hex digit; lower case is one */
+    const char *odd[] = {"(PLAN CRC32 1234567)\nM2\n", "(PLAN CRC32 123456789)\nM2\n",
+                         "(PLAN CRC32 1234567G)\nM2\n", "(plan crc32 0000abcd)\nM2\n"};
+    for (int k = 0; k < 4; k++) {
+        hash_sim(odd[k], &a, &r, &gp);
+        CHECK(gp.plan_crc_line == (k == 3 ? 1 : 0), "'%s': hash line %d", odd[k], gp.plan_crc_line);
+        CHECK(count_kind(&r, k == 3 ? "plan-mismatch" : "plan-unverified") == 1,
+              "'%s': no %s note", odd[k], k == 3 ? "plan-mismatch" : "plan-unverified");
+        sim_free(&r);
+        gcode_free(&gp);
+    }
+    post_buf_free(&buf);
+    canon_free(&cp);
+    tools_free(&lib);
+    plan_free(&a), plan_free(&a2), plan_free(&b);
 }
 
 static void test_chain(void)
@@ -552,6 +672,7 @@ int main(void)
     test_interpreter(&lib);
     test_known_answers(&lib);
     test_findings(&lib);
+    test_plan_hash();
     test_chain();
     test_fuzz(&lib);
     tools_free(&lib);

@@ -19,9 +19,11 @@ static const char *help =
     "  -o, --output FILE  the machined part (required; written atomically)\n"
     "  --res N            lattice cells along the stock's longest side (8..1016, default 256)\n"
     "  --tolerance MM     simplify the mesh (flat faces need few triangles) while keeping it\n"
-    "                     closed and within about MM of the extracted surface; 'auto' is 1e-4 x\n"
-    "                     the part's bounding-box diagonal. Default 0: keep every triangle (the\n"
-    "                     simplifier is slow: ~40 s at --res 128, minutes at 256)\n"
+    "                     closed and within MM of the extracted surface (a plane-quadric\n"
+    "                     bound); 'auto' is 1e-4 x the part's bounding-box diagonal. Default:\n"
+    "                     0.01 mm, or 1/20 of a lattice cell if that is less (a 100 mm part at\n"
+    "                     256 cells: ~1 MB of STL instead of ~80 MB, a few seconds).\n"
+    "                     --tolerance 0: keep every triangle of the extracted surface\n"
     "  --ascii            write ASCII STL instead of binary\n"
     "  --quiet            print nothing on success\n\n"
     "exit status: 0 written, 2 bad plan or option (or a result that cannot be written: no\n"
@@ -31,7 +33,8 @@ int cmd_carve(int argc, char **argv)
 {
     const char *plan_path = NULL, *out = NULL;
     long res = 256;
-    double tol = 0; /* 0: no simplification (default); < 0: 'auto', relative to the part */
+    double tol = -2; /* -2: the default (mesh_decimate.h); -1: 'auto', relative to the part;
+                      * 0: no simplification */
     int ascii = 0, quiet = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v;
@@ -44,7 +47,7 @@ int cmd_carve(int argc, char **argv)
         } else if (!strcmp(a, "--res")) {
             if (!(v = cli_value("carve", argc, argv, &i)))
                 return 2;
-            int rc = cnc_parse_int(v, "--res", 8, 1016, &res);
+            int rc = cnc_parse_res(v, &res);
             if (rc < 0)
                 return cli_fail("carve", rc);
         } else if (!strcmp(a, "--tolerance")) {
@@ -85,14 +88,18 @@ int cmd_carve(int argc, char **argv)
     /* an empty result (a plan that cuts the whole stock away) goes straight to mesh_write, which
      * refuses it with one line; there is nothing to simplify */
     if (rc == 0 && tol != 0 && m.nt > 0) {
-        if (tol < 0) { /* auto, 1e-4 x diagonal: far below a lattice step (1/res of the side) */
+        if (tol == -1) { /* auto, 1e-4 x diagonal: far below a lattice step (1/res of the side) */
             double lo[3], hi[3];
             mesh_bbox(&m, lo, hi);
             tol = 1e-4 * sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
                               (hi[2] - lo[2]) * (hi[2] - lo[2]));
         }
-        if (tol > 0)
-            rc = mesh_decimate(&m, tol, 0, NULL);
+        double size[3];
+        plan_stock_size_mm(&plan, size);
+        double cell = fmax(size[0], fmax(size[1], size[2])) / (double)res; /* the lattice step */
+        /* the same call as plan's NAME.result.stl, so the two meshes are identical */
+        if (mesh_simplify_result(&m, tol, cell, &tol) != 0)
+            fprintf(stderr, "cncnet carve: %s: writing every triangle\n", cnc_last_error());
     }
     if (rc == 0)
         rc = mesh_write(out, &m, ascii);

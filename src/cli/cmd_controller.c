@@ -154,7 +154,7 @@ int cmd_controller(int argc, char **argv)
         else if (!strcmp(a, "--max-line")) INT(1, 65535, o.max_line);
         else if (!strcmp(a, "--speed")) DBL(1e-3, o.speed);
         else if (!strcmp(a, "--rapid")) DBL(1e-3, rapid);
-        else if (!strcmp(a, "--res")) INT(8, 2000, res);
+        else if (!strcmp(a, "--res")) INT(CNC_RES_MIN, CNC_RES_MAX, res);
         else if (!strcmp(a, "--tick")) INT(1, 60000, o.tick_ms);
         else if (!strcmp(a, "--job-limit")) INT(0, 86400000, o.job_limit_ms);
         else if (!strcmp(a, "--max-moves")) INT(1, 1000000000, o.max_moves);

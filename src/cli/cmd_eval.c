@@ -35,14 +35,14 @@ static void eval_help(void)
            "               target result) instead of the table\n"
            "  --units U    units of both files: mm (default), cm, m or in (the metrics are\n"
            "               unit-free: both meshes are scaled by the target's transform)\n"
-           "  --res N      grid resolution for IoU and F1, 1..%d (default 256, the paper's)\n"
+           "  --res N      grid resolution for IoU and F1, %d..%d (default 256, the paper's)\n"
            "  --points N   surface samples per mesh for CD and NC, 1..10000000 (default 8192)\n"
            "  --seed N     sampling seed, 0..2^63-1 (default 1); both meshes are sampled with\n"
            "               the same seed, so the figures are reproducible\n"
            "  -h, --help   this help\n\n"
            "exit status: 0 evaluated, 2 unreadable mesh or bad usage, 3 runtime failure.\n"
            "See docs/metrics.md.\n",
-           VOXEL_MAX_N);
+           CNC_RES_MIN, CNC_RES_MAX);
 }
 
 static int eval_json(const char *target, const char *result, const metrics_opts_t *o,
@@ -107,7 +107,7 @@ int cmd_eval(int argc, char **argv)
         } else if (strcmp(a, "--res") == 0) {
             if (!(v = cli_value(CMD, argc, argv, &i)))
                 return 2;
-            if (cnc_parse_int(v, "--res", 1, VOXEL_MAX_N, &x) < 0)
+            if (cnc_parse_res(v, &x) < 0)
                 return cli_fail(CMD, CNC_EINVAL);
             mo.res = (int)x;
         } else if (strcmp(a, "--points") == 0) {

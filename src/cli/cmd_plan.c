@@ -8,6 +8,7 @@
 #include "cnc_error.h"
 #include "cnc_util.h"
 #include "mesh.h"
+#include "mesh_decimate.h"
 #include "metrics.h"
 #include "model.h"
 #include "norm.h"
@@ -23,6 +24,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <time.h>
 #include <unistd.h>
 
 static const char *help =
@@ -37,13 +39,16 @@ static const char *help =
     "to it; --paper trains the network alone, as the paper. Writes into DIR, with NAME the\n"
     "part's file name:\n"
     "  NAME.plan.json    the best plan seen (judged on the training grid, argmax tools)\n"
-    "  NAME.result.stl   the machined part (carved from the plan at --res cells), in mm\n"
+    "  NAME.result.stl   the machined part (carved from the plan at --res cells), in mm,\n"
+    "                    simplified to within 0.01 mm (or 1/20 of a cell if less) as\n"
+    "                    cncnet carve does; every triangle: carve NAME.plan.json --tolerance 0\n"
     "  NAME.report.json  iou f1 cd nc (256^3 / 8192 points against the part), seconds, ops, iters\n"
     "  NAME.curve.csv    the training curve, one line per iteration\n"
     "  NAME.nc NAME.tbl  the G-code and its tool table (cncnet post, unless --no-post)\n\n"
     "options:\n"
     "  -o DIR          output directory (created if missing)\n"
-    "  --time S        wall-clock training budget in seconds (default 300)\n"
+    "  --time S        wall-clock budget of the whole run in seconds (default 300): the\n"
+    "                  warm start, training and the final stages share it (docs/training.md)\n"
     "  --iters N       run exactly N iterations (wins over --time; with --seed it reproduces\n"
     "                  a run exactly for the same thread count)\n"
     "  --tools FILE    tool library (the post's format): the radius decoders choose among its\n"
@@ -133,6 +138,135 @@ static void progress(void *ctx, const trainer_progress_t *p)
             p->infer_iou, p->best_iou, p->seconds, eta, g->tty ? "   " : "\n");
     if (g->tty)
         fflush(stderr);
+}
+
+/* --time bounds the whole run (issue 11; docs/training.md, "The time budget"): the wall and CPU
+ * seconds of each stage, for the report and stderr. */
+typedef struct {
+    const char *name[16];
+    double wall[16], cpu[16];
+    int n;
+    double t, c; /* when the current stage began */
+    double c0;   /* CPU time at the start of the run */
+} stages_t;
+
+static double cpu_now(void)
+{
+    struct timespec ts;
+    if (clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts) != 0)
+        return 0;
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* End the current stage as `name` (its time: since the previous mark) and start the next. */
+static void stage_mark(stages_t *st, const char *name)
+{
+    double t = cnc_now(), c = cpu_now();
+    if (st->n < 16) {
+        st->name[st->n] = name;
+        st->wall[st->n] = t - st->t;
+        st->cpu[st->n] = c - st->c;
+        st->n++;
+    }
+    st->t = t;
+    st->c = c;
+}
+
+/* The CPU seconds of the final stages (carve, result mesh written and read back, metrics, post)
+ * at --res `res` (docs/training.md, "The time budget"): the carve visits the lattice's nodes once
+ * per operation, and the mesh has about 8 triangles per cell of the part's surface. Constants
+ * measured on the bundled samples and a 1 mm cube (2 AVX-512 cores); they overestimate a part
+ * whose machined surface is smaller than its own. */
+static double tail_cpu_estimate(const plan_t *p, double area_mm2, int res, int n_ops)
+{
+    double hmax = fmax(p->stock_half[0], fmax(p->stock_half[1], p->stock_half[2]));
+    double h = 2 * hmax / res, nodes = 1, h_mm = h / p->norm.scale;
+    for (int a = 0; a < 3; a++)
+        nodes *= ceil(2 * p->stock_half[a] / h) + 4;
+    double tris = 8 * area_mm2 / (h_mm * h_mm);
+    return 0.5 + 1e-7 * nodes * (n_ops + 1) + 4.7e-6 * tris;
+}
+
+/* What --time did (docs/training.md, "The time budget"): report["time"] and one line on stderr,
+ * e.g. "--time 5: 6.1 s (setup 0.4, warm start 1.9, ...); warm start stopped after 3 of 7
+ * levels (1 of 6 directions); training stopped after 2 iterations (...)". budget 0: --iters. */
+static void time_summary(const stages_t *st, double budget, double reserve, double total,
+                         const rough_report_t *rr, const trainer_progress_t *pr, int quiet,
+                         cJSON *extra)
+{
+    cJSON *o = cJSON_CreateObject(), *sa = cJSON_CreateArray(), *cut = cJSON_CreateArray();
+    char line[2048], msg[512];
+    int n = 0;
+    double cpu = 0;
+    n += snprintf(line + n, sizeof line - (size_t)n, "%.1f s (", total);
+    for (int i = 0; i < st->n; i++) {
+        cJSON *e = cJSON_CreateObject();
+        cJSON_AddStringToObject(e, "stage", st->name[i]);
+        cJSON_AddNumberToObject(e, "wall_s", st->wall[i]);
+        cJSON_AddNumberToObject(e, "cpu_s", st->cpu[i]);
+        cJSON_AddItemToArray(sa, e);
+        cpu += st->cpu[i];
+        if (n < (int)sizeof line - 64)
+            n += snprintf(line + n, sizeof line - (size_t)n, "%s%s %.1f", i ? ", " : "",
+                          st->name[i], st->wall[i]);
+    }
+    n += snprintf(line + n, sizeof line - (size_t)n, "; %.1f s CPU)", cpu);
+    if (budget > 0) {
+        cJSON_AddNumberToObject(o, "budget_s", budget);
+        cJSON_AddNumberToObject(o, "reserve_s", reserve);
+    } else {
+        cJSON_AddNullToObject(o, "budget_s");
+    }
+    cJSON_AddNumberToObject(o, "wall_s", total);
+    cJSON_AddNumberToObject(o, "cpu_s", cpu);
+    cJSON_AddItemToObject(o, "stages", sa);
+    if (rr && rr->timed_out) {
+        snprintf(msg, sizeof msg, "warm start stopped after %d of %d levels (%d of %d directions)",
+                 rr->levels_done, rr->levels_total, rr->dirs_done, rr->dirs_total);
+        cJSON_AddItemToArray(cut, cJSON_CreateString(msg));
+    }
+    if (rr) {
+        cJSON *w = cJSON_CreateObject();
+        cJSON_AddNumberToObject(w, "levels_done", rr->levels_done);
+        cJSON_AddNumberToObject(w, "levels_total", rr->levels_total);
+        cJSON_AddNumberToObject(w, "directions_done", rr->dirs_done);
+        cJSON_AddNumberToObject(w, "directions_total", rr->dirs_total);
+        cJSON_AddBoolToObject(w, "cut", rr->timed_out);
+        cJSON_AddItemToObject(o, "warm_start", w);
+    }
+    if (pr->cut) {
+        char after[64] = "before its first iteration";
+        if (pr->iter > 0)
+            snprintf(after, sizeof after, "after %ld iteration%s", pr->iter, pr->iter == 1 ? "" : "s");
+        snprintf(msg, sizeof msg, "training stopped %s (the next, about %.1f s, would have ended "
+                 "past the deadline)", after, pr->next_estimate);
+        cJSON_AddItemToArray(cut, cJSON_CreateString(msg));
+    }
+    cJSON *tr = cJSON_CreateObject();
+    cJSON_AddNumberToObject(tr, "iters", (double)pr->iter);
+    cJSON_AddBoolToObject(tr, "cut", pr->cut);
+    cJSON_AddNumberToObject(tr, "step_s", pr->step_seconds);
+    cJSON_AddNumberToObject(tr, "infer_s", pr->infer_seconds);
+    if (pr->cut)
+        cJSON_AddNumberToObject(tr, "next_estimate_s", pr->next_estimate);
+    cJSON_AddItemToObject(o, "train", tr);
+    cJSON_AddBoolToObject(o, "deadline_cut", cJSON_GetArraySize(cut) > 0);
+    for (cJSON *c = cut->child; c && n < (int)sizeof line - 8; c = c->next)
+        n += snprintf(line + n, sizeof line - (size_t)n, "; %s", c->valuestring);
+    if (budget > 0) {
+        cJSON_AddNumberToObject(o, "over_s", fmax(0, total - budget));
+        if (total > budget && n < (int)sizeof line - 64)
+            n += snprintf(line + n, sizeof line - (size_t)n, "; %.1f s over the budget",
+                          total - budget);
+    }
+    cJSON_AddItemToObject(o, "cut", cut);
+    cJSON_AddItemToObject(extra, "time", o);
+    if (!quiet) {
+        if (budget > 0)
+            fprintf(stderr, "cncnet plan: --time %g: %s\n", budget, line);
+        else
+            fprintf(stderr, "cncnet plan: %s\n", line);
+    }
 }
 
 static int write_report(const char *path, const metrics_t *mt, double secs, int ops, long iters,
@@ -250,6 +384,8 @@ int cmd_plan(int argc, char **argv)
     const char *stream_to = NULL, *mach_path = NULL;
     double angle_tol = 0.5;
     double t_start = cnc_now();
+    stages_t stg = {.t = t_start, .c = cpu_now()};
+    stg.c0 = stg.c;
     mesh_read_opts_t ro;
     mesh_read_opts_default(&ro);
     for (int i = 1; i < argc; i++) {
@@ -308,7 +444,7 @@ int cmd_plan(int argc, char **argv)
                 return cli_usage("plan", "--lr must be > 0");
         } else if (!strcmp(a, "--res")) {
             VAL();
-            rc = cnc_parse_int(v, "--res", 8, 1016, &res);
+            rc = cnc_parse_res(v, &res);
         } else if (!strcmp(a, "--tools")) {
             VAL();
             tools_path = v;
@@ -565,9 +701,24 @@ int cmd_plan(int argc, char **argv)
                                                 slot_tools.n_drill)) < 0)
             goto done;
     }
+    stage_mark(&stg, "setup");
+    /* --time bounds the whole run (docs/training.md, "The time budget"): one deadline from the
+     * start; the final stages get a reserve estimated from --res (CPU seconds, made wall seconds
+     * by this run's wall/CPU ratio so far), the warm start half of what is left (at least a
+     * fifth of --time), training the rest */
+    double deadline = iters ? 0 : t_start + seconds;
+    int n_ops_est = 8; /* the plan's operations: a guess until the warm start has its passes */
+    double tail_cpu = tail_cpu_estimate(&best, mst.area, (int)res, n_ops_est);
+    double wall_per_cpu = fmin(4, fmax(0.5, (cnc_now() - t_start) / fmax(1e-3, cpu_now() - stg.c0)));
+    double reserve = tail_cpu * wall_per_cpu;
+    if (deadline > 0 && !quiet && cnc_now() + reserve > deadline)
+        fprintf(stderr, "cncnet plan: --time %g: the result mesh and metrics at --res %ld alone "
+                        "need about %.0f s here: the run will take longer (a lower --res is "
+                        "faster)\n", seconds, res, reserve);
     rough_report_t rrep;
     memset(&rrep, 0, sizeof rrep);
     double t_rough = 0;
+    int n_rough = 0;
     if (warm && mc.use_mill) { /* the classical roughing plan the network learns corrections to */
         double t0 = cnc_now();
         rough_opts_t rop;
@@ -580,8 +731,10 @@ int cmd_plan(int argc, char **argv)
         rop.tools = have_tools ? rtools : NULL;
         rop.fixture = &fixture;
         rop.report = &rrep;
-        if (!iters) /* --time bounds the whole run: the warm start gets at most half of it */
-            rop.deadline = t_start + 0.5 * seconds;
+        if (deadline > 0) {
+            double left = deadline - reserve - cnc_now();
+            rop.deadline = cnc_now() + fmax(0.5 * left, 0.2 * seconds);
+        }
         machine_op_t *rops = NULL;
         int *slots = NULL, nr = 0;
         const model_config_t *kc = model_config(m);
@@ -594,6 +747,7 @@ int cmd_plan(int argc, char **argv)
         if (rc < 0)
             goto done;
         model_zero_mill_outputs(m);
+        n_rough = nr;
         t_rough = cnc_now() - t0;
         if (!quiet)
             fprintf(stderr, "cncnet plan: warm start: %d roughing operations (%.1f s)%s\n", nr,
@@ -619,6 +773,7 @@ int cmd_plan(int argc, char **argv)
         }
         cJSON_AddBoolToObject(extra, "rough_timed_out", rrep.timed_out);
         cJSON_AddNumberToObject(extra, "rough_skipped_tools", rrep.skipped_tools);
+        stage_mark(&stg, "warm_start");
     }
     cnc_tmp_path(p_tmp, sizeof p_tmp, p_curve);
     curve = fopen(p_tmp, "w");
@@ -627,13 +782,17 @@ int cmd_plan(int argc, char **argv)
         goto done;
     }
     prog_t pg = {quiet, isatty(2), 0};
-    /* what is left of --time after the warm start, less a reserve for the result mesh, the
-     * metrics and the G-code */
-    double train_secs = t_start + 0.9 * seconds - cnc_now();
-    train_secs = train_secs > 1e-3 ? train_secs : 1e-3;
-    trainer_opts_t to = {.iters = iters, .seconds = iters ? 0 : train_secs, .seed = (uint64_t)seed,
-                         .eval_every = 1, .stop = &stop_flag, .progress = progress, .ctx = &pg,
-                         .curve = curve, .w_start = w_start};
+    /* training: up to the deadline less the reserve, now for the warm start's passes and a few
+     * drilling steps */
+    n_ops_est = n_rough + 2;
+    tail_cpu = tail_cpu_estimate(&best, mst.area, (int)res, n_ops_est);
+    wall_per_cpu = fmin(4, fmax(0.5, (cnc_now() - t_start) / fmax(1e-3, cpu_now() - stg.c0)));
+    reserve = tail_cpu * wall_per_cpu;
+    trainer_opts_t to = {.iters = iters, .deadline = deadline > 0 ? deadline - reserve : 0,
+                         .seed = (uint64_t)seed, .eval_every = 1, .stop = &stop_flag,
+                         .progress = progress, .ctx = &pg, .curve = curve, .w_start = w_start};
+    if (deadline > 0 && to.deadline <= cnc_now())
+        to.deadline = cnc_now() + 1e-3; /* no time: the initial inference only */
     struct sigaction sa, old;
     memset(&sa, 0, sizeof sa);
     sa.sa_handler = on_sigint;
@@ -655,6 +814,7 @@ int cmd_plan(int argc, char **argv)
     }
     if ((rc = cnc_rename_commit(p_tmp, p_curve)) < 0)
         goto done;
+    stage_mark(&stg, "train");
     /* orientations within --angle-tolerance of each other merge, and near 0/±90/180 become
      * exact, before the plan is written and carved (canon.h) */
     if ((rc = canon_snap_plan(&best, angle_tol)) < 0)
@@ -666,22 +826,32 @@ int cmd_plan(int argc, char **argv)
     plan_free(&best);
     if ((rc = plan_read(p_plan, &best)) < 0)
         goto done;
-    if ((rc = plan_carve_mesh(&best, (int)res, &result)) < 0 || (rc = mesh_write(p_mesh, &result, 0)) < 0)
+    if ((rc = plan_carve_mesh(&best, (int)res, &result)) < 0)
+        goto done;
+    { /* simplified to the default tolerance exactly as `cncnet carve NAME.plan.json` does
+       * (mesh_decimate.h); the full mesh is `cncnet carve ... --tolerance 0` */
+        double ssz[3];
+        plan_stock_size_mm(&best, ssz);
+        if (mesh_simplify_result(&result, -1, fmax(ssz[0], fmax(ssz[1], ssz[2])) / (double)res,
+                                 NULL) != 0 && !quiet)
+            fprintf(stderr, "cncnet plan: result mesh: %s: writing every triangle\n",
+                    cnc_last_error());
+    }
+    if ((rc = mesh_write(p_mesh, &result, 0)) < 0)
         goto done;
     /* judge the mesh as written (float32 STL, welded on reading), exactly what
      * `cncnet eval PART NAME.result.stl` and `cncnet carve` + `eval` see */
     mesh_free(&result);
     if ((rc = mesh_read(p_mesh, NULL, &result, NULL)) < 0)
         goto done;
+    stage_mark(&stg, "result_mesh");
     metrics_opts_t mo;
     metrics_opts_default(&mo);
     metrics_t mt;
     if ((rc = metrics_eval(&part, &result, &mo, &mt)) < 0)
         goto done;
+    stage_mark(&stg, "metrics");
     cJSON_AddNumberToObject(extra, "gouges_refused", (double)model_target_gouges_refused(t));
-    if ((rc = write_report(p_rep, &mt, cnc_now() - t_start, best.n_ops, pr.iter, pr.best_iou,
-                           part_path, (uint64_t)seed, extra)) < 0)
-        goto done;
     if (!no_post && best.n_ops == 0) { /* nothing to machine: a program would only be a header */
         fprintf(stderr, "cncnet plan: %s: no operation improves on the stock with these tools "
                         "(IoU %.4f): no G-code written\n", part_path, mt.iou);
@@ -724,6 +894,13 @@ int cmd_plan(int argc, char **argv)
             post_failed = 1;
         }
     }
+    stage_mark(&stg, "post");
+    /* the report last, so that it has the time of every stage (the stream is not counted) */
+    time_summary(&stg, iters ? 0 : seconds, reserve, cnc_now() - t_start,
+                 warm && mc.use_mill ? &rrep : NULL, &pr, quiet, extra);
+    if ((rc = write_report(p_rep, &mt, cnc_now() - t_start, best.n_ops, pr.iter, pr.best_iou,
+                           part_path, (uint64_t)seed, extra)) < 0)
+        goto done;
     if (stream_to && !no_post && !post_failed) { /* send the program to a controller */
         char p_nc[4096], host[256], port[16];
         int pnum = 0;

@@ -183,6 +183,10 @@ int cmd_post(int argc, char **argv)
             VAL();
             if (parse_triple(v, opt.work_zero) < 0)
                 return cli_usage("post", "--work-zero needs X,Y,Z in mm, not '%s'", v);
+            for (int k = 0; k < 3; k++) /* plan.h's bound on a plan's own lengths: 1 km */
+                if (!(fabs(opt.work_zero[k]) <= PLAN_MAX_MM))
+                    return cli_usage("post", "--work-zero must be within %g mm of the stock's "
+                                             "top centre, got %.6g", PLAN_MAX_MM, opt.work_zero[k]);
         } else if (!strcmp(a, "--rotation-strategy")) {
             VAL();
             if (strcmp(v, "dwo") && strcmp(v, "tilted-plane"))

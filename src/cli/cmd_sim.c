@@ -1,5 +1,6 @@
 /* cmd_sim.c — `cncnet sim PROGRAM`: the dry-run simulator (sim.h) on a G-code program read by
  * our interpreter (gcode.h): what it cut, what it hit and how long it took. */
+#include "canon.h"
 #include "cli.h"
 #include "cnc_error.h"
 #include "cnc_util.h"
@@ -41,7 +42,7 @@ static const char *help =
     "  --tools FILE       tool library (default: the tool list in the program's comments, as\n"
     "                     our post writes it: (T5 mill D6.000 L55.000 ...))\n"
     "  -o, --output FILE  write the machined part as a mesh (.stl .obj .off .ply; atomic)\n"
-    "  --res N            cells along the stock's longest side (default 256)\n"
+    "  --res N            cells along the stock's longest side (8..1016, default 256)\n"
     "  --allow CODES      comma-separated codes to ignore with a warning instead of refusing\n"
     "                     the program (e.g. M7,M48)\n"
     "  --motion FILE      write the motion as LinuxCNC's rs274 prints it, in program units\n"
@@ -119,13 +120,16 @@ int cmd_sim(int argc, char **argv)
         else if (strcmp(a, "--motion") == 0) VAL(motion_path);
         else if (strcmp(a, "--allow") == 0) VAL(allow);
         else if (strcmp(a, "--gouge-tol") == 0) VAL(gouge_s);
-        else if (strcmp(a, "--res") == 0 || strcmp(a, "--max-findings") == 0) {
+        else if (strcmp(a, "--res") == 0) {
             const char *v;
             VAL(v);
-            int r = strcmp(a, "--res") == 0
-                        ? cnc_parse_int(v, "--res", 8, VOXEL_MAX_N - 4, &res)
-                        : cnc_parse_int(v, "--max-findings", 0, 1000000, &maxf);
+            int r = cnc_parse_res(v, &res);
             if (r < 0)
+                return cli_fail(cmd, r); /* the message every command gives for --res */
+        } else if (strcmp(a, "--max-findings") == 0) {
+            const char *v;
+            VAL(v);
+            if (cnc_parse_int(v, "--max-findings", 0, 1000000, &maxf) < 0)
                 return cli_usage(cmd, "%s", cnc_last_error());
         } else if (strcmp(a, "--json") == 0) json = 1;
         else if (strcmp(a, "--quiet") == 0) quiet = 1;
@@ -161,10 +165,18 @@ int cmd_sim(int argc, char **argv)
     double mm_per_unit = 1;
     if (stock_s && (rc = parse_vec3(stock_s, "--stock", so.stock_mm)) < 0)
         return cli_usage(cmd, "%s", cnc_last_error());
-    if (stock_s && (so.stock_mm[0] <= 0 || so.stock_mm[1] <= 0 || so.stock_mm[2] <= 0))
-        return cli_usage(cmd, "--stock sizes must be positive, got '%s'", stock_s);
+    /* the plan file's bounds (plan.h PLAN_MAX_MM, 1 km): beyond them a number is a unit
+     * mistake or garbage, and the grid's cell would be kilometres */
+    for (int a = 0; stock_s && a < 3; a++)
+        if (!(so.stock_mm[a] > 0 && so.stock_mm[a] <= PLAN_MAX_MM))
+            return cli_usage(cmd, "--stock sizes must be positive and at most %g mm, got %.6g",
+                             PLAN_MAX_MM, so.stock_mm[a]);
     if (origin_s && (rc = parse_vec3(origin_s, "--origin", so.origin)) < 0)
         return cli_usage(cmd, "%s", cnc_last_error());
+    for (int a = 0; origin_s && a < 3; a++)
+        if (!(fabs(so.origin[a]) <= PLAN_MAX_MM))
+            return cli_usage(cmd, "--origin must be within %g mm of the stock's top centre, got "
+                                  "%.6g", PLAN_MAX_MM, so.origin[a]);
     if (gouge_s && (cnc_parse_double(gouge_s, "--gouge-tol", &so.gouge_tol_mm) < 0 || so.gouge_tol_mm < 0))
         return cli_usage(cmd, "--gouge-tol must be a length >= 0 in mm, got '%s'", gouge_s);
     if (units_s && mesh_units_parse(units_s, &mm_per_unit) < 0)
@@ -291,6 +303,17 @@ int cmd_sim(int argc, char **argv)
         add_num(j, "cd_vs_plan", have_mp, mp.cd);
         add_num(j, "nc_vs_plan", have_mp, mp.nc);
         add_num(j, "iou_vs_plan_grid", have_grid, iou_grid);
+        char hx[16];
+        if (plan_path) {
+            snprintf(hx, sizeof hx, "%08x", (unsigned)canon_plan_crc32(&plan));
+            cJSON_AddStringToObject(j, "plan_crc32", hx);
+        } else
+            cJSON_AddNullToObject(j, "plan_crc32");
+        if (prog.plan_crc_line > 0) {
+            snprintf(hx, sizeof hx, "%08x", (unsigned)prog.plan_crc);
+            cJSON_AddStringToObject(j, "program_plan_crc32", hx);
+        } else
+            cJSON_AddNullToObject(j, "program_plan_crc32");
         add_num(j, "iou_vs_target", have_mt, mt.iou);
         add_num(j, "f1_vs_target", have_mt, mt.f1);
         add_num(j, "cd_vs_target", have_mt, mt.cd);

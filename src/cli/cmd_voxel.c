@@ -19,7 +19,7 @@ static const char *help =
     "by ray parity along the grid's x, y and z columns with a 2-of-3 vote (deterministic, and\n"
     "tolerant of small holes in the mesh).\n\n"
     "options:\n"
-    "  --res N      cells per axis (1..1024; default 64, or 256 with --eval)\n"
+    "  --res N      cells per axis (8..1016; default 64, or 256 with --eval)\n"
     "  --eval       the evaluation grid: [-0.5, 0.5]^3 after normalising the part to unit\n"
     "               bounding-box diagonal; default is N^3 over the part's bounding box\n"
     "  --units U    mesh units: mm (default), cm, m or in\n"
@@ -42,7 +42,7 @@ int cmd_voxel(int argc, char **argv)
         } else if (!strcmp(a, "--res")) {
             if (!(v = cli_value("voxel", argc, argv, &i)))
                 return 2;
-            rc = cnc_parse_int(v, "--res", 1, VOXEL_MAX_N, &res);
+            rc = cnc_parse_res(v, &res);
         } else if (!strcmp(a, "--units")) {
             if (!(v = cli_value("voxel", argc, argv, &i)))
                 return 2;

@@ -5,6 +5,7 @@
 #include "cnc_util.h"
 
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -499,7 +500,7 @@ static int check_limits(const machfile_t *m, int op, const double w[3])
     for (int a = 0; a < 3; a++)
         if (w[a] < m->lim[a][0] - 1e-9 || w[a] > m->lim[a][1] + 1e-9)
             return cnc_error_set(CNC_EINVAL,
-                                 "operation %d: %c=%.3f mm is outside %s's %c travel (%g..%g mm "
+                                 "operation %d: %c=%.6g mm is outside %s's %c travel (%g..%g mm "
                                  "from the work zero)",
                                  op, ax[a], w[a], m->name, ax[a], m->lim[a][0], m->lim[a][1]);
     return 0;
@@ -1215,4 +1216,49 @@ int canon_write_motion(FILE *f, const canon_prog_t *prog, int inch, int dec)
         }
     }
     return 0;
+}
+
+/* ---- the plan's hash --------------------------------------------------------------------- */
+
+typedef struct {
+    uint32_t crc;
+} hash_t;
+
+static void hash_num(hash_t *h, double v)
+{
+    char b[40];
+    int n = snprintf(b, sizeof b, "%.17g;", v);
+    h->crc = cnc_crc32(h->crc, b, (size_t)(n > 0 && n < (int)sizeof b ? n : 0));
+}
+
+uint32_t canon_plan_crc32(const plan_t *p)
+{
+    hash_t h = {0};
+    h.crc = cnc_crc32(h.crc, "cncnet-plan-hash 1;", 19);
+    for (int a = 0; a < 3; a++)
+        hash_num(&h, p->norm.center[a]);
+    hash_num(&h, p->norm.scale);
+    hash_num(&h, p->allowance_mm);
+    for (int a = 0; a < 3; a++)
+        hash_num(&h, p->stock_half[a]);
+    hash_num(&h, p->n_mill_tools);
+    for (int i = 0; i < p->n_mill_tools && i < PLAN_MAX_TOOLS; i++)
+        hash_num(&h, p->mill_radii[i]);
+    hash_num(&h, p->n_drill_tools);
+    for (int i = 0; i < p->n_drill_tools && i < PLAN_MAX_TOOLS; i++)
+        hash_num(&h, p->drill_radii[i]);
+    hash_num(&h, p->n_ops);
+    for (int i = 0; i < p->n_ops; i++) {
+        const machine_op_t *op = &p->ops[i];
+        hash_num(&h, op->type);
+        hash_num(&h, op->theta[0]);
+        hash_num(&h, op->theta[1]);
+        hash_num(&h, op->radius);
+        hash_num(&h, op->depth);
+        hash_num(&h, op->tool);
+        hash_num(&h, op->n_path);
+        for (int k = 0; k < 2 * op->n_path && op->path; k++)
+            hash_num(&h, op->path[k]);
+    }
+    return h.crc;
 }

@@ -306,6 +306,10 @@ int machfile_parse(const char *text, const char *name, machfile_t *m)
                               "about)");
             m->flip_axis = tok[1][0] == 'Y';
         } else if (ni >= 0) {
+            /* Every size, rate and time has a physical ceiling too: nothing on a machine tool
+             * is 10 km long, takes a day, or moves faster than 1e6 per minute. */
+            if (nt == 2 && nv == 1 && v[0] > 1e6)
+                return mf_err(name, ln, k, "expected a number at most 1e+06");
             if (nt != 2 || nv != 1 || (mf_nums[ni].strict ? !(v[0] > mf_nums[ni].lo)
                                                           : !(v[0] >= mf_nums[ni].lo)))
                 return mf_err(name, ln, k, mf_nums[ni].strict ? "expected one number > 0"

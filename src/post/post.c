@@ -64,6 +64,8 @@ static const struct {
     B("line_numbers", line_numbers),
     I("line_start", line_start, 0, 99999),
     I("line_step", line_step, 1, 1000),
+    I("line_number_max", line_max, 1, 99999999),
+    B("line_number_wrap", line_wrap),
     B("comment_upper", comment_upper),
     I("max_line", max_line, 20, 252),
     I("decimals_mm", dec_mm, 0, 6),
@@ -98,6 +100,8 @@ static void dialect_default(post_dialect_t *d)
     memset(d, 0, sizeof *d);
     d->line_start = 10;
     d->line_step = 10;
+    d->line_max = 99999;
+    d->line_wrap = 1;
     d->comment_paren = 1;
     d->comment_upper = 1;
     d->max_line = 80;
@@ -191,6 +195,9 @@ int post_dialect_parse(const char *text, const char *fname, post_dialect_t *d)
     }
     if (!strstr(d->tool_change, "{T}"))
         return cnc_error_set(CNC_EFORMAT, "%s: tool_change: the template must contain {T}", fname);
+    if (d->line_numbers && d->line_start > d->line_max)
+        return cnc_error_set(CNC_EFORMAT, "%s: line_start %d is above line_number_max %d", fname,
+                             d->line_start, d->line_max);
     return 0;
 }
 
@@ -289,6 +296,7 @@ typedef struct {
     const post_dialect_t *d;
     post_writer_t *w;
     int inch, lineno, rc;
+    int numbering;             /* N words still written (line_number_wrap 0 stops them) */
     double k;                  /* mm → output length unit */
     int have[6];               /* modal state known: x y z a b f */
     double last[6];
@@ -298,13 +306,32 @@ typedef struct {
     int tool_number;           /* the loaded tool (0: none) */
 } out_t;
 
+/* The room an N word takes at the start of a line: "N" + the digits of line_max + a blank (7 for
+ * N99999), 0 without line numbers. */
+static int n_width(const post_dialect_t *d)
+{
+    if (!d->line_numbers)
+        return 0;
+    int k = 1;
+    for (int v = d->line_max; v >= 10; v /= 10)
+        k++;
+    return k + 2;
+}
+
 static void emit_line(out_t *o, const char *text)
 {
     if (o->rc < 0)
         return;
     char buf[512];
     int n;
-    if (o->d->line_numbers && text[0] != '%' && text[0] != 'O') {
+    if (o->numbering && o->lineno > o->d->line_max) {
+        /* past the control's largest N word: restart the sequence, or stop numbering */
+        if (o->d->line_wrap)
+            o->lineno = o->d->line_start;
+        else
+            o->numbering = 0;
+    }
+    if (o->numbering && text[0] != '%' && text[0] != 'O') {
         n = snprintf(buf, sizeof buf, "N%d %s\n", o->lineno, text);
         o->lineno += o->d->line_step;
     } else
@@ -318,7 +345,7 @@ static void emit_comment(out_t *o, const char *text)
 {
     char c[256];
     size_t k = 0;
-    int room = o->d->max_line - 2 - (o->d->line_numbers ? 7 : 0);
+    int room = o->d->max_line - 2 - n_width(o->d);
     for (const char *s = text; *s && k + 1 < sizeof c && (int)k < room; s++) {
         char ch = *s;
         if (ch == '(' )
@@ -543,7 +570,7 @@ static void tool_assembly_lines(out_t *o, const tool_t *t)
 {
     char a[512], line[600];
     tools_format_assembly(t, a, sizeof a);
-    const int room = o->d->max_line - 2 - (o->d->line_numbers ? 7 : 0); /* as emit_comment */
+    const int room = o->d->max_line - 2 - n_width(o->d); /* as emit_comment */
     int n = snprintf(line, sizeof line, "T%d ASSEMBLY", t->number);
     const int head = n;
     for (char *s = a, *e; *s; s = e) {
@@ -573,6 +600,10 @@ static void header(out_t *o, const canon_prog_t *p, const plan_t *plan, const po
     snprintf(b, sizeof b, "POST: %s - %s", o->d->name, o->d->description);
     emit_comment(o, b);
     snprintf(b, sizeof b, "PLAN: %s", in->plan_path ? in->plan_path : "-");
+    emit_comment(o, b);
+    /* the plan's hash on a line of its own (never cut by max_line), which `cncnet sim --plan`
+     * compares with the plan it is given (canon_plan_crc32) */
+    snprintf(b, sizeof b, "PLAN CRC32 %08x", (unsigned)canon_plan_crc32(plan));
     emit_comment(o, b);
     snprintf(b, sizeof b, "SOURCE PART: %s", plan->source[0] ? plan->source : "-");
     emit_comment(o, b);
@@ -640,7 +671,8 @@ static void header(out_t *o, const canon_prog_t *p, const plan_t *plan, const po
 int post_emit(const post_dialect_t *d, const canon_prog_t *p, const plan_t *plan,
               const post_info_t *in, post_writer_t *w)
 {
-    out_t o = {.d = d, .w = w, .inch = in->inch, .lineno = d->line_start, .k = in->inch ? 1 / 25.4 : 1,
+    out_t o = {.d = d, .w = w, .inch = in->inch, .lineno = d->line_start,
+               .numbering = d->line_numbers, .k = in->inch ? 1 / 25.4 : 1,
                .last_g = -1, .twp = d->rotary && !strcmp(d->rotation, "tilted-plane")};
     if (o.twp && !p->planes)
         return cnc_error_set(CNC_EINVAL, "post %s: tilted-plane output needs the operations' planes",
@@ -896,8 +928,11 @@ int post_setup_sheet(const canon_prog_t *p, const plan_t *plan, const machfile_t
         sh(&s, "- **Cycle time**: %.2f min (estimated).\n\n",
            (p->n_setups == 1 ? p->cycle_s : p->setup_cycle_s[su - 1]) / 60);
         sh(&s, "### Tools\n\n");
-        sh(&s, "| T | tool | holder | stick-out mm | flute length mm | minimum stick-out mm | "
-               "|\n|---|---|---|---|---|---|---|\n");
+        /* The deepest tip below the stock's top is the stick-out that keeps the holder above
+         * the whole stock; a shorter one is fine only where earlier passes cleared room for the
+         * holder, which the set-up sheet cannot see but `cncnet sim` checks (holder-collision). */
+        sh(&s, "| T | tool | holder | stick-out mm | flute length mm | deepest tip below stock top "
+               "mm | holder |\n|---|---|---|---|---|---|---|\n");
         for (int ti = 0; ti < p->n_tools; ti++) {
             double need = -1;
             for (int i = 0; i < p->n_ops; i++)
@@ -910,7 +945,9 @@ int post_setup_sheet(const canon_prog_t *p, const plan_t *plan, const machfile_t
             holder_text(t, h, sizeof h);
             sh(&s, "| T%d | %s D%.3f %s | %s | %.3f | %.3f | %.3f | %s |\n", t->number,
                tools_type_name(t->type), t->diameter, t->name, h, t->stickout, t->flute_len,
-               need, t->stickout + 1e-9 >= need ? "ok" : "**TOO SHORT**");
+               need,
+               t->stickout + 1e-9 >= need ? "above the stock"
+                                          : "**below the stock top: in cleared room only**");
         }
         sh(&s, "\n### Operations (in program order)\n\n");
         sh(&s, "| # | op | type | T | orientation | depth below stock top mm |\n"

@@ -104,6 +104,7 @@ typedef struct {
     double tw_o[3], tw_E[9]; /* its origin and axes (columns) */
     double printed[5]; /* the end of the last motion pushed */
     int warned_wcs;
+    int setup_seen;  /* a (CNCNET SETUP N=k ...) set-up with its own touch-off has been read */
     int warned_long; /* the line of the last long-move note */
     int wcs;         /* 0 = G54 ... 5 = G59 */
     char rot[2];     /* the letters of the rotary slots p[3], p[4] (rot_letter) */
@@ -429,6 +430,23 @@ static int comment(interp_t *s, block_t *b, const char *c, size_t n)
     }
     if (strncasecmp(t, "CNCNET SETUP", 12) == 0)
         return setup_comment(s, b, t + 12);
+    /* the plan's hash in our post's header, "(PLAN CRC32 1a2b3c4d)" (either case): exactly 8
+     * hex digits, then the end or a blank; anything else is an ordinary comment. First wins. */
+    if (strncasecmp(t, "PLAN CRC32", 10) == 0 && (t[10] == ' ' || t[10] == '\t')) {
+        const char *h = t + 11;
+        while (*h == ' ' || *h == '\t')
+            h++;
+        int k = 0;
+        while (k < 8 && isxdigit((unsigned char)h[k]))
+            k++;
+        if (k == 8 && (h[8] == 0 || h[8] == ' ' || h[8] == '\t')) {
+            if (!s->p->plan_crc_line) {
+                s->p->plan_crc = (uint32_t)strtoul(h, NULL, 16);
+                s->p->plan_crc_line = s->line;
+            }
+            return 0;
+        }
+    }
     int tnum;
     /* a manual tool change as our post writes it for controllers without a changer */
     if (strncasecmp(t, "LOAD T", 6) == 0 && sscanf(t + 6, "%d", &tnum) == 1 && tnum >= 0 &&
@@ -923,6 +941,8 @@ static int execute(interp_t *s, const block_t *b)
          * that no table-equivalent turn was made */
         m->p[3] = b->setup_ab[0], m->p[4] = b->setup_ab[1];
         m->setup_n = b->setup_n;
+        if (b->setup_n >= 2)
+            s->setup_seen = 1;
         memcpy(m->setup_rot, b->setup_rot, sizeof m->setup_rot);
     }
     /* 3. feed (G94 units per minute; the units this line leaves in force) */
@@ -1003,7 +1023,9 @@ static int execute(interp_t *s, const block_t *b)
      * entries record which one is in force (gc_move_t.wcs) */
     if (b->g[GG_WCS] >= 540)
         s->wcs = (b->g[GG_WCS] - 540) / 10;
-    if (b->g[GG_WCS] > 540 && !s->warned_wcs) {
+    /* After a set-up comment the operator touched the new offset off at the turned stock's top
+     * centre, the set-up's documented zero (docs/sim.md "Set-ups"): nothing is assumed. */
+    if (b->g[GG_WCS] > 540 && !s->warned_wcs && !s->setup_seen) {
         s->warned_wcs = 1;
         CNC_TRY(gcode_note(s->p, s->line, GC_NOTE_WARNING, "work-offset",
                            "G%d: work offsets are not known; it is taken equal to G54",

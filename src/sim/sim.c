@@ -1195,6 +1195,19 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
         const gc_note_t *gn = &prog->notes[i];
         CNC_TRY(note(r, mpk, gn->line, gn->level, gn->kind, NULL, 0, 0, "%s", gn->text));
     }
+    /* the plan the program was posted from (its header's hash) against the plan given */
+    if (o->plan) {
+        const uint32_t crc = canon_plan_crc32(o->plan);
+        if (prog->plan_crc_line > 0 && prog->plan_crc != crc)
+            CNC_TRY(note(r, mpk, prog->plan_crc_line, GC_NOTE_WARNING, "plan-mismatch", NULL, 0, 0,
+                         "the program was posted from another plan (CRC-32 %08x; the plan given "
+                         "has %08x): its stock, and the comparisons with it, may not be this "
+                         "program's", (unsigned)prog->plan_crc, (unsigned)crc));
+        else if (prog->plan_crc_line == 0)
+            CNC_TRY(note(r, mpk, 0, GC_NOTE_INFO, "plan-unverified", NULL, 0, 0,
+                         "the program carries no (PLAN CRC32 ...) line, so it is not checked "
+                         "against the plan given (CRC-32 %08x)", (unsigned)crc));
+    }
     /* the machine starts homed: at its Z top (the program's first move starts there) */
     double pos[5] = {0, 0, o->mach.lim[MF_Z][1], 0, 0};
     int at_top = 1, spindle = 0, tool = -1, tu = -1;

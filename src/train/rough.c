@@ -650,8 +650,16 @@ typedef struct {
     double vmin, r_small, deadline;
     uint8_t *reach;            /* per part-grid cell: directions whose tools could not reach it */
     int timed_out;
+    int levels_done, levels_total;
     double left_depth;
 } pdctx_t;
+
+static int past_deadline(pdctx_t *cx)
+{
+    if (cx->deadline > 0 && cnc_now() > cx->deadline)
+        cx->timed_out = 1;
+    return cx->timed_out;
+}
 
 /* The tool-centre cell's coordinate along machine axis m (0 x, 1 y). */
 static double cell_c(const dir_t *d, int m, int X, int Y)
@@ -784,6 +792,7 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
      * planned on, and the part's surface between column centres is bounded by the floors of
      * the columns around it (0.71 cells more) */
     double mg = 1.5 * fmax(d->hx, d->hy);
+    cx->levels_total += nl;
     int version = 1; /* bumped whenever a pass removes material */
     int dm_version[64] = {0};
     for (int li = 0; li < nl && !cx->timed_out; li++) {
@@ -805,10 +814,8 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
                 all_seen = 1;
                 break;
             }
-            if (cx->deadline > 0 && cnc_now() > cx->deadline) {
-                cx->timed_out = 1;
+            if (past_deadline(cx))
                 break;
-            }
             int slot = order[oi];
             const rough_tool_t *t = &tools[slot];
             double r = t->radius;
@@ -849,7 +856,7 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
                 for (size_t k = 0; k < nc; k++)
                     maxmt = FMAX(maxmt, mt[k]);
                 int conv = maxmt <= z + t->seg_z0[0];
-                for (int it = 0; it < ROUGH_REACH_ITERS && !conv; it++) {
+                for (int it = 0; it < ROUGH_REACH_ITERS && !conv && !past_deadline(cx); it++) {
                     edt(A, d2, d->NX, d->NY, d->hx, d->hy, &ws);
                     float maxfm = NEG;
                     for (size_t k = 0; k < nc; k++) {
@@ -872,6 +879,8 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
                     }
                     conv = !changed;
                 }
+                if (cx->timed_out)
+                    break;
                 if (!conv) /* not settled: this tool does not go to z here */
                     memset(A, 0, nc);
             }
@@ -923,7 +932,10 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
             last_r = r;
             last_reach = fmax(last_reach, t->reach);
         }
-        if (cx->timed_out || !cx->reach)
+        if (cx->timed_out)
+            continue;
+        cx->levels_done++;
+        if (!cx->reach)
             continue;
         /* what the bare cutter of the smallest mill could reach and no assembly can: note the
          * material left there (within its radius, above z) for the report */
@@ -1078,7 +1090,8 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
     double vmin = o->min_volume * (double)nv;
     pdctx_t cx = {.tools = tools, .order = order, .n_mills = n_mills, .n_path = n_path,
                   .vmin = vmin, .r_small = rsmall, .deadline = o->deadline, .reach = reach};
-    for (int k = 0; k < nd && n_mills > 0 && !cx.timed_out; k++) {
+    int dirs_done = 0;
+    for (int k = 0; k < nd && n_mills > 0 && !past_deadline(&cx); k++) {
         dir_t d;
         /* the bottom is set-up 2 (the part flipped by hand), the others set-up 1 */
         if ((rc = dir_init(&d, &g, dirs[k][0], dirs[k][1], rmax + 2 * hh, o->fixture,
@@ -1087,10 +1100,15 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
         cx.kdir = k;
         if ((rc = plan_direction(&g, &d, &cx, &L)) < 0)
             goto done;
+        dirs_done += !cx.timed_out;
     }
     if (o->report) { /* what no assembly could reach and is still there */
         rough_report_t *rp = o->report;
         rp->timed_out = cx.timed_out;
+        rp->dirs_done = n_mills > 0 ? dirs_done : nd;
+        rp->dirs_total = nd;
+        rp->levels_done = cx.levels_done;
+        rp->levels_total = cx.levels_total;
         rp->left_depth = cx.left_depth;
         for (int a = 0; a < 3; a++) {
             rp->left_lo[a] = INFINITY;

@@ -19,6 +19,28 @@ static void plan_take_ops(plan_t *best, plan_t *src)
     src->n_ops = 0;
 }
 
+/* One inference of the current weights: keep its plan in best if it beats the best IoU. */
+static int judge(model_t *m, model_target_t *t, plan_t *best, trainer_progress_t *pr)
+{
+    plan_t cand = *best;
+    cand.ops = NULL;
+    cand.n_ops = 0;
+    model_stats_t is;
+    double t0 = cnc_now();
+    int rc = model_infer(m, t, &cand, &is);
+    if (rc == 0) {
+        pr->infer_iou = is.iou;
+        if (is.iou > pr->best_iou) {
+            pr->best_iou = is.iou;
+            pr->best_ops = cand.n_ops;
+            plan_take_ops(best, &cand);
+        }
+    }
+    plan_free(&cand);
+    pr->infer_seconds = fmax(pr->infer_seconds, cnc_now() - t0);
+    return rc;
+}
+
 int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_t *o,
                 trainer_progress_t *pr)
 {
@@ -29,64 +51,75 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
     pr->eta = -1;
     int every = o->eval_every > 0 ? o->eval_every : 1;
     double t0 = cnc_now();
+    /* the deadline: the earlier of o->deadline and t0 + o->seconds (--iters wins over both) */
+    double deadline = 0;
+    if (o->iters <= 0) {
+        if (o->seconds > 0)
+            deadline = t0 + o->seconds;
+        if (o->deadline > 0 && (deadline == 0 || o->deadline < deadline))
+            deadline = o->deadline;
+    }
+    double span = deadline > 0 ? deadline - t0 : 0; /* for the w schedule */
     if (o->curve)
         fprintf(o->curve, "iter,seconds,loss,loss_m,loss_d,loss_s,loss_c,train_iou,n_mill,n_drill,"
                           "infer_iou,best_iou\n");
-    int rc = 0;
-    double slowest = 0, t_it = t0;
+    int rc = 0, judged = 0; /* judged: the current weights have had their inference */
     for (long it = 0;; it++) {
         if (o->iters > 0 && it >= o->iters)
             break;
-        /* the budget: stop when the next iteration (as long as the slowest so far) would end
-         * past it, so that --time bounds the run, not just the start of its last iteration */
-        if (o->iters <= 0 && o->seconds > 0 && cnc_now() - t0 + (it ? slowest : 0) >= o->seconds)
+        if (o->iters <= 0 && deadline <= 0)
+            break; /* no budget: the initial inference only */
+        /* no time left for even this iteration's inference: the one after the loop judges the
+         * weights (the previous step was only started if both fitted) */
+        if (deadline > 0 && it > 0 && cnc_now() + pr->infer_seconds > deadline) {
+            pr->cut = 1;
+            pr->next_estimate = pr->infer_seconds + pr->step_seconds;
             break;
-        if (o->iters <= 0 && o->seconds <= 0)
-            break;
+        }
         if (o->stop && *o->stop) {
             rc = CNC_EINTR;
             break;
         }
-        /* inference first, so iteration 0 judges the initial model too */
+        /* inference first, so iteration 0 judges the initial model too (with a warm start,
+         * the roughing plan: it always runs, else there would be no plan) */
         if (it % every == 0) {
-            plan_t cand = *best;
-            cand.ops = NULL;
-            cand.n_ops = 0;
-            model_stats_t is;
-            rc = model_infer(m, t, &cand, &is);
-            if (rc < 0) {
-                plan_free(&cand);
+            if ((rc = judge(m, t, best, pr)) < 0)
+                break;
+            judged = 1;
+        }
+        /* the budget: no step starts that (as long as the slowest so far, or before the first,
+         * its estimate) would end, with the inference after it, past the deadline */
+        if (deadline > 0) {
+            double est = pr->step_seconds > 0
+                             ? pr->step_seconds
+                             : (o->step_estimate > 0 ? o->step_estimate
+                                                     : TRAINER_STEP_PER_INFER * pr->infer_seconds);
+            if (cnc_now() + est + pr->infer_seconds > deadline) {
+                pr->cut = 1;
+                pr->next_estimate = est + pr->infer_seconds;
                 break;
             }
-            pr->infer_iou = is.iou;
-            if (is.iou > pr->best_iou) {
-                pr->best_iou = is.iou;
-                pr->best_ops = cand.n_ops;
-                plan_take_ops(best, &cand);
-            }
-            for (int i = 0; i < cand.n_ops; i++)
-                free(cand.ops[i].path);
-            free(cand.ops);
         }
         if (o->w_start > 0) { /* coarse-to-fine: a smooth σ first, the paper's w at the end */
             double frac = o->iters > 0 ? (double)it / (double)o->iters
-                                       : (cnc_now() - t0) / (o->seconds > 0 ? o->seconds : 1);
+                                       : (cnc_now() - t0) / (span > 0 ? span : 1);
             frac = frac > 1 ? 1 : frac;
             double w1 = model_config(m)->w;
             model_target_set_w(t, o->w_start * pow(w1 / o->w_start, frac));
         }
+        double ts = cnc_now();
         rc = model_forward_backward(m, t, &rng, 0, &pr->train);
         if (rc < 0)
             break;
         model_update(m);
+        judged = 0;
+        pr->step_seconds = fmax(pr->step_seconds, cnc_now() - ts);
         pr->iter = it + 1;
         pr->seconds = cnc_now() - t0;
-        slowest = fmax(slowest, cnc_now() - t_it);
-        t_it = cnc_now();
         if (o->iters > 0)
             pr->eta = pr->seconds / pr->iter * (o->iters - pr->iter);
-        else if (o->seconds > 0)
-            pr->eta = o->seconds - pr->seconds;
+        else if (deadline > 0)
+            pr->eta = fmax(0, deadline - cnc_now());
         const model_stats_t *s = &pr->train;
         if (o->curve)
             fprintf(o->curve, "%ld,%.3f,%.6g,%.6g,%.6g,%.6g,%.6g,%.6f,%d,%d,%.6f,%.6f\n", pr->iter,
@@ -97,18 +130,9 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
         if (o->progress)
             o->progress(o->ctx, pr);
     }
-    /* a last inference, so the final weights are judged too */
-    if (rc == 0 || rc == CNC_EINTR) {
-        plan_t cand = *best;
-        cand.ops = NULL;
-        cand.n_ops = 0;
-        model_stats_t is;
-        if (model_infer(m, t, &cand, &is) == 0 && is.iou > pr->best_iou) {
-            pr->best_iou = is.iou;
-            pr->best_ops = cand.n_ops;
-            plan_take_ops(best, &cand);
-        }
-        plan_free(&cand);
+    /* a last inference, so the final weights are judged too (unless they just were) */
+    if ((rc == 0 || rc == CNC_EINTR) && !judged) {
+        (void)judge(m, t, best, pr); /* a failure keeps the best plan so far */
     }
     pr->seconds = cnc_now() - t0;
     return rc;

@@ -272,3 +272,8 @@ int cnc_parse_int(const char *s, const char *what, long lo, long hi, long *out)
     *out = v;
     return 0;
 }
+
+int cnc_parse_res(const char *s, long *out)
+{
+    return cnc_parse_int(s, "--res", CNC_RES_MIN, CNC_RES_MAX, out);
+}

@@ -127,6 +127,56 @@ grep -qF "warning: $T/open.stl: the mesh is not closed (3 boundary edges" "$T/er
     no "eval closed: exit $?"
 [ -s "$T/err" ] && no "eval closed: stderr '$(cat "$T/err")'"
 
+# --- issue 11: one --res range for every command (cnc_util.h CNC_RES_MIN..CNC_RES_MAX), one
+# message, exit 2 ---
+printf 'G0 X0 Y0 Z5\nM2\n' > "$T/res.nc"
+for r in 7 1017 1025 0 x; do
+    want="--res: $r is out of range [8, 1016]"
+    [ $r = x ] && want="--res: 'x' is not an integer"
+    for cmd in voxel carve sim eval plan; do
+        case $cmd in
+            voxel) set -- samples/bracket.stl ;;
+            carve) set -- "$T/ok.plan.json" -o "$T/res.stl" ;;
+            sim)   set -- "$T/res.nc" --stock 10,10,10 ;;
+            eval)  set -- samples/bracket.stl samples/bracket.stl ;;
+            plan)  set -- samples/bracket.stl -o "$T/res-plan" ;;
+        esac
+        "$C" $cmd "$@" --res $r > /dev/null 2> "$T/err"; rc=$?
+        [ $rc -eq 2 ] || no "$cmd --res $r: exit $rc"
+        [ "$(cat "$T/err")" = "cncnet $cmd: $want" ] || no "$cmd --res $r: '$(cat "$T/err")', expected 'cncnet $cmd: $want'"
+    done
+done
+[ -e "$T/res.stl" ] || [ -e "$T/res-plan" ] && no "--res refused, but an output was written"
+# the bounds themselves are accepted (8 everywhere; 1016 costs gigabytes, so only its parse is
+# checked, through sim's refusal of a later bad option)
+"$C" carve "$T/ok.plan.json" -o "$T/res8.stl" --res 8 --quiet || no "carve --res 8: exit $?"
+"$C" sim "$T/res.nc" --stock 10,10,10 --res 8 --quiet || no "sim --res 8: exit $?"
+"$C" sim "$T/res.nc" --stock 10,10,10 --res 1016 --bogus 2> "$T/err"; [ $? -eq 2 ] && grep -q -- "--bogus" "$T/err" || no "sim --res 1016 refused: $(cat "$T/err")"
+
+# --- issue 11: numbers echoed in errors are %g-short, never 300 digits ---
+short() { # FILE WHAT: exit 2 was checked by the caller; one line under 200 characters
+    [ "$(wc -l < "$1")" -eq 1 ] && [ "$(wc -c < "$1")" -lt 200 ] || no "$2: not one short line: $(cut -c1-120 "$1")"
+}
+"$C" sim "$T/res.nc" --stock 1e300,10,10 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "sim --stock 1e300: exit $rc"; short "$T/err" "sim --stock 1e300"
+grep -q "1e+300" "$T/err" || no "sim --stock 1e300: the value not named: $(cat "$T/err")"
+"$C" sim "$T/res.nc" --stock 10,10,10 --origin 0,-1e300,0 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "sim --origin 1e300: exit $rc"; short "$T/err" "sim --origin -1e300"
+"$C" post "$T/ok.plan.json" --post-dir posts -o "$T/wz.nc" --work-zero 1e300,0,0 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "post --work-zero 1e300: exit $rc"; short "$T/err" "post --work-zero 1e300"
+[ -e "$T/wz.nc" ] && no "post --work-zero 1e300 wrote a program"
+# a machine file whose pivot puts every point 1e300 mm away: the travel message
+printf 'pivot 1e300 0 0\n' > "$T/far.machine"
+"$C" post tests/data/post/asym.json --post-dir posts -o "$T/far.nc" --machine "$T/far.machine" 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "post, pivot 1e300: exit $rc"; short "$T/err" "post, pivot 1e300"
+grep -q "e+[0-9]* mm is outside" "$T/err" || no "post, pivot 1e300: '$(cut -c1-120 "$T/err")'"
+# a tool file with a 1e300 length
+printf '5 mill 6 1e300 3 1.5 800 250 12000 huge\n' > "$T/huge.tools"
+"$C" post "$T/ok.plan.json" --post-dir posts -o "$T/huge.nc" --tools "$T/huge.tools" 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "post, tool length 1e300: exit $rc"; short "$T/err" "post, tool length 1e300"
+"$C" sim "$T/res.nc" --stock 10,10,10 --tools "$T/huge.tools" 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] || no "sim, tool length 1e300: exit $rc"; short "$T/err" "sim, tool length 1e300"
+
 ls "$T" | grep -q tmp && no "temporary files left behind"
 [ $fail -eq 0 ] && echo "harden.sh: all passed"
 exit $fail

@@ -53,24 +53,67 @@ sq() { printf ' facet normal 0 0 1\n  outer loop\n   vertex %s\n   vertex %s\n  
 [ $rc -eq 2 ] || no "open sheet: exit $rc, expected 2"
 grep -q "not solid" "$T/err" || no "open sheet: message '$(cat "$T/err")'"
 [ $(wc -l < "$T/err") -eq 1 ] || no "open sheet: one line of error"
-# a 1 mm cube (a file in metres read as mm): a units hint, and --time bounds the run and the
-# memory stays bounded (the planner skips tools larger than the part)
+# --time bounds the whole run (issue 11; docs/training.md, "The time budget"). A 1 mm cube (a
+# file in metres read as mm: a units hint, and the planner skips the tools larger than the part,
+# so the memory stays bounded) and a bundled sample at --time 5 --res 64 (a result lattice whose
+# cost --time covers): their CPU time (user + system, the bound of a shared CI box) stays within
+# 2 threads x (5 s + the documented margin of 3 s), their wall time within a loose 60 s, and the
+# report has the time of every stage and says what the deadline cut.
 cube 1 "$T/one.stl"
-if [ -x /usr/bin/time ]; then
-    /usr/bin/time -f "%e %M" -o "$T/tv" "$C" plan "$T/one.stl" -o "$T/p1" --time 5 --quiet 2> "$T/err"
-    rc=$?
-    read secs kb < "$T/tv"
-    echo "plan.sh: 1 mm cube, --time 5: ${secs} s, ${kb} KB"
-    # --time bounds the warm start and the training; the result mesh, the metrics and the
-    # G-code add a few CPU seconds after it, which a loaded machine stretches: a loose bound
-    awk -v s="$secs" 'BEGIN { exit !(s < 120) }' || no "1 mm cube: ${secs} s for --time 5"
-    [ "$kb" -lt 2000000 ] || no "1 mm cube: ${kb} KB resident"
-else
-    "$C" plan "$T/one.stl" -o "$T/p1" --time 5 --quiet 2> "$T/err"; rc=$?
-fi
+timed_plan() { # timed_plan LABEL PART DIR: sets rc, wall, cpu (s) and kb (0 if unknown)
+    kb=0
+    if [ -x /usr/bin/time ]; then
+        /usr/bin/time -f "%e %U %S %M" -o "$T/tv" "$C" plan "$2" -o "$3" --time 5 --res 64 > /dev/null \
+            2> "$T/err"
+        rc=$?
+        tail -n 1 "$T/tv" > "$T/tv1" # after "Command exited with non-zero status N", if any
+        read wall us ss kb < "$T/tv1"
+    else # the shell's own `times`: the children's user and system time on its second line
+        t0=$(date +%s)
+        ( "$C" plan "$2" -o "$3" --time 5 --res 64 > /dev/null 2> "$T/err"; echo $? > "$T/rc"; times > "$T/tv" )
+        rc=$(cat "$T/rc")
+        wall=$(( $(date +%s) - t0 ))
+        set -- "$1" $(sed -n 2p "$T/tv" | sed 's/m/ /g; s/s//g')
+        us=$(awk -v m="$2" -v s="$3" 'BEGIN { print 60 * m + s }')
+        ss=$(awk -v m="$4" -v s="$5" 'BEGIN { print 60 * m + s }')
+    fi
+    cpu=$(awk -v u="$us" -v s="$ss" 'BEGIN { print u + s }')
+    echo "plan.sh: $1, --time 5 --res 64: ${wall} s wall, ${cpu} s CPU (user ${us}), ${kb} KB"
+}
+check_time() { # check_time LABEL REPORT: the bounds, and the report's account of the deadline
+    awk -v c="$cpu" 'BEGIN { exit !(c <= 16) }' || no "$1: ${cpu} s CPU for --time 5 (bound 16)"
+    awk -v w="$wall" 'BEGIN { exit !(w < 60) }' || no "$1: ${wall} s wall for --time 5"
+    python3 - "$2" "$T/err" <<'PY' || no "$1: the report's time ($(cat "$T/err"))"
+import json, sys
+t = json.load(open(sys.argv[1]))["time"]
+err = open(sys.argv[2]).read()
+names = [s["stage"] for s in t["stages"]]
+assert names == ["setup", "warm_start", "train", "result_mesh", "metrics", "post"], names
+assert t["budget_s"] == 5 and t["reserve_s"] > 0 and t["over_s"] >= 0, t
+assert abs(sum(s["wall_s"] for s in t["stages"]) - t["wall_s"]) < 0.5, t
+# with a budget, training always ends on it, so something is always cut, and said so
+assert t["deadline_cut"] and t["train"]["cut"] and t["cut"], t
+assert any(c.startswith("training stopped") for c in t["cut"]), t["cut"]
+assert t["warm_start"]["cut"] == any(c.startswith("warm start stopped") for c in t["cut"]), t
+for c in t["cut"]:
+    assert c in err, (c, err)
+assert "--time 5: " in err, err
+PY
+}
+timed_plan "1 mm cube" "$T/one.stl" "$T/p1"
 [ $rc -eq 0 ] || no "1 mm cube: exit $rc ($(cat "$T/err"))"
 grep -q "did you mean --units" "$T/err" || no "1 mm cube: no units hint"
 [ -s "$T/p1/one.report.json" ] || no "1 mm cube: no report"
+[ "$kb" -lt 2000000 ] || no "1 mm cube: ${kb} KB resident"
+check_time "1 mm cube" "$T/p1/one.report.json"
+timed_plan "bracket" samples/bracket.stl "$T/pb"
+[ $rc -eq 0 ] || no "bracket: exit $rc ($(cat "$T/err"))"
+check_time "bracket" "$T/pb/bracket.report.json"
+# with --iters nothing is cut, and the report still has the stages' times
+"$C" plan "$T/one.stl" -o "$T/pi" --iters 1 --res 32 --no-post --quiet 2> /dev/null || no "--iters 1: exit $?"
+python3 -c 'import json, sys; t = json.load(open(sys.argv[1]))["time"]
+assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 6, t' \
+    "$T/pi/one.report.json" || no "--iters 1: the report's time"
 
 # tool identity from the planner to the G-code: a 30 x 20 x 36 mm block with a 14 x 4 mm pocket
 # 26 mm deep. In the default library T2 (3 mm, stick-out 22) and T12 (3 mm long-reach, neck to

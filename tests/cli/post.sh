@@ -50,8 +50,8 @@ awk 'length($0) > 80 { bad = 1 } END { exit bad }' "$T/linuxcnc.nc" || no "linux
 
 # --- the set-up sheet beside the program ---
 [ -s "$T/linuxcnc.setup.md" ] || no "no set-up sheet linuxcnc.setup.md"
-grep -q "^## Set-up 1 of 1" "$T/linuxcnc.setup.md" && grep -q "minimum stick-out" "$T/linuxcnc.setup.md" || no "set-up sheet content"
-grep -q "^| T5 | mill D6.000 .* | 5.000 | ok |$" "$T/linuxcnc.setup.md" || no "set-up sheet: T5 needs 5 mm below the stock top"
+grep -q "^## Set-up 1 of 1" "$T/linuxcnc.setup.md" && grep -q "deepest tip below stock top" "$T/linuxcnc.setup.md" || no "set-up sheet content"
+grep -q "^| T5 | mill D6.000 .* | 5.000 | above the stock |$" "$T/linuxcnc.setup.md" || no "set-up sheet: T5 needs 5 mm below the stock top"
 "$C" post $P $common --setup-sheet "$T/sheet.md" -o "$T/named.nc" && [ -s "$T/sheet.md" ] && [ ! -e "$T/named.setup.md" ] || no "--setup-sheet FILE"
 
 # --- set-up 2: op 2 from below (-Z) is out of the A/C trunnion's reach (A ±120) ---
@@ -157,5 +157,41 @@ else
         done
     fi
 fi
+# --- issue 11: N words past the control's five digits (line_number_max, line_number_wrap) ---
+# one zigzag pass of 10,500 points: about 10,600 numbered lines at step 10, past N99999
+awk 'BEGIN { n = 10500; printf "{ \"format\": \"cncnet-plan\", \"version\": 1, \"source\": { \"path\": \"long\", \"mm_per_unit\": 1 },\n";
+  printf "  \"normalization\": { \"center_mm\": [0, 0, 10], \"scale_per_mm\": 0.01 }, \"stock\": { \"size_mm\": [60, 40, 20], \"allowance_mm\": 0 },\n";
+  printf "  \"tools\": { \"milling_radii_mm\": [3], \"drilling_radii_mm\": [2] },\n";
+  printf "  \"operations\": [ { \"type\": \"mill\", \"rotation\": { \"theta_x\": 0, \"theta_y\": 0 }, \"radius_mm\": 3, \"depth_mm\": 9, \"path_mm\": [";
+  for (i = 0; i < n; i++) printf "%s[%.4f, %.4f]", i ? ", " : "", (i % 2) ? 20 : -20, -15 + 30 * i / n;
+  printf "] } ] }\n" }' > "$T/long.json"
+"$C" post "$T/long.json" --post fanuc $common -o "$T/long.nc" || no "long plan (fanuc): exit $?"
+sed -n 's/^N\([0-9]*\) .*/\1/p' "$T/long.nc" > "$T/n.txt"
+[ "$(wc -l < "$T/n.txt")" -gt 10000 ] || no "long plan: only $(wc -l < "$T/n.txt") numbered lines"
+awk '$1 > 99999 { print "N" $1 " exceeds 99999"; exit 1 }' "$T/n.txt" || no "fanuc: an N word past 99999"
+# wrapped once: N99990, then N10 again (line_start), the sequence going on from there
+[ "$(grep -c '^99990$' "$T/n.txt")" -eq 1 ] || no "fanuc: N99990 not exactly once"
+[ "$(grep -A1 '^99990$' "$T/n.txt" | tail -n 1)" = 10 ] || no "fanuc: after N99990 comes N$(grep -A1 '^99990$' "$T/n.txt" | tail -n 1), not N10"
+[ "$(grep -c '^10$' "$T/n.txt")" -eq 2 ] || no "fanuc: N10 not twice (one wrap)"
+grep -q '^N[0-9]* M30$' "$T/long.nc" || no "fanuc: the end is not numbered after the wrap"
+# line_number_wrap 0: numbering stops after the max; a larger max: no wrap
+sed 's/^name .*/name fanuc-nowrap/' posts/fanuc.post > "$T/nowrap.post"; printf 'line_number_wrap 0\n' >> "$T/nowrap.post"
+"$C" post "$T/long.json" --post "$T/nowrap.post" $common -o "$T/nowrap.nc" || no "line_number_wrap 0: exit $?"
+[ "$(sed -n 's/^N\([0-9]*\) .*/\1/p' "$T/nowrap.nc" | tail -n 1)" = 99990 ] || no "line_number_wrap 0: the last N word is not N99990"
+[ "$(tail -n 2 "$T/nowrap.nc" | head -n 1)" = M30 ] || no "line_number_wrap 0: the end is '$(tail -n 2 "$T/nowrap.nc" | head -n 1)', not an unnumbered M30"
+sed 's/^name .*/name fanuc-8/' posts/fanuc.post > "$T/eight.post"; printf 'line_number_max 99999999\n' >> "$T/eight.post"
+"$C" post "$T/long.json" --post "$T/eight.post" $common -o "$T/eight.nc" || no "line_number_max 99999999: exit $?"
+[ "$(sed -n 's/^N\([0-9]*\) .*/\1/p' "$T/eight.nc" | sort -n | tail -n 1)" -gt 99999 ] || no "line_number_max 99999999: no N word past 99999"
+[ "$(grep -c '^N10 ' "$T/eight.nc")" -eq 1 ] || no "line_number_max 99999999: wrapped"
+# the line after the max: the same program up to it, whatever the keys
+cmp -s "$T/long.nc" "$T/nowrap.nc" && no "line_number_wrap 0 made no difference"
+for bad in 'line_number_max 0' 'line_number_max 100000000' 'line_number_wrap 2' 'line_number_max 5'; do
+    { cat posts/fanuc.post; echo "$bad"; } > "$T/bad.post"
+    "$C" post $P --post "$T/bad.post" $common -o "$T/bad.nc" 2> "$T/err"; rc=$?
+    [ $rc -eq 2 ] || no "'$bad': exit $rc"
+    grep -q "line_number_\(max\|wrap\)\|line_start" "$T/err" || no "'$bad': message '$(cat "$T/err")'"
+    [ -e "$T/bad.nc" ] && no "'$bad': a program was written"
+done
+
 [ $fail -eq 0 ] && echo "post.sh: all passed"
 exit $fail

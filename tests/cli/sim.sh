@@ -77,6 +77,35 @@ printf '%%\nG21 G90\nG53 G0 Z0\nT5 M6\nG43 H5\nG0 X0 Y0 Z50\nG1 X1 F1\nG1 X300 F
 "$C" sim "$T/slow.nc" --stock 40,20,10 --tools posts/default.tools > "$T/out" || no "slow program: exit $?"
 grep -q "slow.nc:8: warning: the estimated cycle time .*\[cycle-time\]" "$T/out" || no "cycle-time warning on line 8: $(cat "$T/out")"
 
+# --- issue 11: the plan the program was posted from (its header's PLAN CRC32) vs --plan ---
+A=tests/data/post/asym.json; B=tests/data/plans/good.json
+for d in linuxcnc fanuc; do
+    "$C" post $A --post $d --post-dir posts --tools posts/default.tools --quiet -o "$T/h-$d.nc" || no "post $A ($d)"
+    grep -qi "^\(N[0-9]* \)\{0,1\}(PLAN CRC32 [0-9a-f]\{8\})$" "$T/h-$d.nc" || no "$d: no (PLAN CRC32 ...) header line"
+    # another plan: a warning named plan-mismatch, on the hash's line, in the text and the JSON; exit 0
+    "$C" sim "$T/h-$d.nc" --plan $B --fixture none --res 32 > "$T/hb.out" 2>&1; rc=$?
+    [ $rc -eq 0 ] || no "$d: sim with another plan: exit $rc (a warning: 0)"
+    grep -q "h-$d.nc:[0-9]*: warning: .*\[plan-mismatch\]$" "$T/hb.out" || no "$d: no plan-mismatch warning: $(head -n 3 "$T/hb.out")"
+    "$C" sim "$T/h-$d.nc" --plan $B --fixture none --res 32 --json > "$T/hb.json"; rc=$?
+    [ $rc -eq 0 ] || no "$d: sim --json with another plan: exit $rc"
+    grep -q '"kind":[[:space:]]*"plan-mismatch"' "$T/hb.json" || no "$d: --json lacks the plan-mismatch finding"
+    grep -q '"level":[[:space:]]*"warning"' "$T/hb.json" || no "$d: --json: plan-mismatch is not a warning"
+    grep -q '"program_plan_crc32":[[:space:]]*"[0-9a-f]\{8\}"' "$T/hb.json" || no "$d: --json lacks program_plan_crc32"
+    # its own plan, also moved and reformatted (the hash is of the content, not the bytes): nothing
+    tr -d '\n' < $A > "$T/flat.json"
+    for p in $A "$T/flat.json"; do
+        "$C" sim "$T/h-$d.nc" --plan "$p" --fixture none --res 32 --json > "$T/ha.json" || no "$d: sim with its own plan $p: exit $?"
+        grep -q '"plan-' "$T/ha.json" && no "$d: a plan-... finding with its own plan $p"
+        [ "$(grep -o '"plan_crc32":[[:space:]]*"[0-9a-f]*"' "$T/ha.json" | grep -o '[0-9a-f]\{8\}')" = \
+          "$(grep -o '"program_plan_crc32":[[:space:]]*"[0-9a-f]*"' "$T/ha.json" | grep -o '[0-9a-f]\{8\}')" ] || no "$d: plan_crc32 differs from program_plan_crc32 with $p"
+    done
+done
+# a hand-written program (no hash): an info note, no warning
+grep -v "PLAN CRC32" "$T/h-linuxcnc.nc" > "$T/nohash.nc"
+"$C" sim "$T/nohash.nc" --plan $B --fixture none --res 32 > "$T/hn.out" 2>&1 || no "no hash: exit $?"
+grep -q "nohash.nc: info: .*\[plan-unverified\]$" "$T/hn.out" || no "no hash: no plan-unverified info: $(head -n 2 "$T/hn.out")"
+grep -q "plan-mismatch" "$T/hn.out" && no "no hash: a plan-mismatch"
+
 # --- rs274 judges the interpreter ---
 if [ "${CNCNET_NO_RS274:-0}" = 1 ]; then
     echo "SKIP rs274 (CNCNET_NO_RS274=1)"
