@@ -72,6 +72,17 @@ size_t model_num_params(const model_t *m);
 nn_real *model_params(model_t *m);
 nn_real *model_grads(model_t *m);
 long model_iterations(const model_t *m);
+/* One named tensor of the parameter slab (the same layout serves the gradient slab and Adam's
+ * moments): reals [offset, offset + count). */
+typedef struct {
+    char name[48];  /* e.g. "encoder.conv_1.weight", "lstm.1.w_hh", "mill_xy.block_0.fc1.bias" */
+    size_t offset, count;
+} model_block_t;
+/* Fills b[0 .. min(n, max) − 1] with the slab's blocks in slab order and returns n, the number
+ * of blocks: every encoder layer's weight and bias, both LSTM layers' w_ih, w_hh, b_ih, b_hh,
+ * and every decoder's input layer, ResNet blocks (fc0, fc1) and output layer. The blocks tile
+ * the slab: consecutive, without gaps, summing to model_num_params. b may be NULL (max 0). */
+int model_param_blocks(const model_t *m, model_block_t *b, int max);
 
 /* part_unit: the part mesh in normalised units (norm.h); half: stock half-extents (normalised). */
 model_target_t *model_target_new(const model_t *m, const mesh_t *part_unit, const double half[3]);

@@ -1,8 +1,10 @@
-/* test_fd_model.c — finite differences through the WHOLE model (issue 3 §4): encoder → LSTM →
- * every decoder → carving → L^M + L^D + L^S + L^C, in double precision (this file is built with
- * -DNN_DOUBLE) on a reduced-width configuration with a small w, at a random initialisation.
- * A sample of parameters from every part of the slab is perturbed by ±h and the central
- * difference of the total loss is compared with the analytic gradient. */
+/* test_fd_model.c — finite differences through the WHOLE model (docs/training.md, "Checked by
+ * finite differences"): encoder → LSTM → every decoder → carving → L^M + L^D + L^S + L^C
+ * (eqs. 10–14), in double precision (this file is built with -DNN_DOUBLE) on a reduced-width
+ * configuration with a small w, at a random initialisation. Parameters from every block of the
+ * slab are perturbed by ±h and the central difference of the total loss is compared with the
+ * analytic gradient. FD_N: random parameters per block besides its first and last (2);
+ * FD_VERBOSE: a line per block; FD_H: the step h (1e-6). */
 #include "gen.h"
 #include "model.h"
 #include "norm.h"
@@ -13,40 +15,123 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Central differences of the total loss at N sampled parameters against the analytic gradient
- * in the slab (model_forward_backward has just filled it). */
+/* The central difference of the total loss at parameter i (the loss is evaluated without a
+ * backward, so the analytic gradient in ga stays as it was). */
+static double fd_at(model_t *m, model_target_t *t, size_t i)
+{
+    nn_real *p = model_params(m);
+    double h = getenv("FD_H") ? atof(getenv("FD_H")) : 1e-6, pi = p[i];
+    model_stats_t sp, sm;
+    p[i] = pi + h;
+    model_forward_backward(m, t, NULL, 1, &sp);
+    p[i] = pi - h;
+    model_forward_backward(m, t, NULL, 1, &sm);
+    p[i] = pi;
+    return (sp.loss - sm.loss) / (2 * h);
+}
+
+/* Central differences against the analytic gradient (model_forward_backward has just filled the
+ * gradient slab) at parameters of EVERY block of the slab (model_param_blocks): the first and
+ * the last of each block, FD_N (default 2) more drawn at random inside it and the one with the
+ * largest analytic gradient, so that a wrong gradient in a small block (a bias, an output layer)
+ * cannot hide. No disagreement is allowed: a pair agrees when the relative error is at most 1e-4
+ * or the absolute one at most 1e-8 (gradients near zero, where the ±h difference of a loss of
+ * about 5 is at the level of rounding; the encoder's gradients, about 1e-6, often agree only so).
+ *
+ * Where the loss is not differentiable: the stop rule is a step function (fixed_steps avoids
+ * it); the ROI volumes fed to the encoder are binary (csg_roi) and taken as data, which is exact
+ * wherever ±h flips no cell, and the carving's min/max (docs/training.md, "Subgradients") has
+ * kinks: h = 1e-6 crosses none here (FD_H=1e-4 does, and the encoder's blocks then disagree);
+ * the machine's depth clamp (model_limits_t) is off. */
 static void fd_check(model_t *m, model_target_t *t, cnc_rng_t *rng, const char *label)
 {
     size_t n = model_num_params(m);
-    nn_real *p = model_params(m), *g = model_grads(m);
+    nn_real *g = model_grads(m);
     nn_real *ga = malloc(n * sizeof *ga);
     memcpy(ga, g, n * sizeof *ga);
+    int nb = model_param_blocks(m, NULL, 0);
+    model_block_t *b = malloc((size_t)nb * sizeof *b);
+    CHECK(b && model_param_blocks(m, b, nb) == nb, "model_param_blocks");
+    if (!b) {
+        free(ga);
+        return;
+    }
+    /* the blocks tile the slab: in order, without gaps or overlaps */
+    size_t end = 0;
+    for (int k = 0; k < nb; k++) {
+        CHECK(b[k].offset == end && b[k].count > 0, "block %s at %zu (expected %zu)", b[k].name,
+              b[k].offset, end);
+        end = b[k].offset + b[k].count;
+    }
+    CHECK(end == n, "the blocks cover %zu of %zu parameters", end, n);
+    int n_rand = getenv("FD_N") ? atoi(getenv("FD_N")) : 2;
     int checked = 0, bad = 0, nonzero = 0;
     double worst = 0;
-    for (int k = 0; k < (getenv("FD_N") ? atoi(getenv("FD_N")) : 100); k++) {
-        size_t i = (size_t)(cnc_rng_u64(rng) % n);
-        double h = 1e-6, pi = p[i];
-        model_stats_t sp, sm;
-        p[i] = pi + h;
-        model_forward_backward(m, t, NULL, 1, &sp);
-        p[i] = pi - h;
-        model_forward_backward(m, t, NULL, 1, &sm);
-        p[i] = pi;
-        double fd = (sp.loss - sm.loss) / (2 * h);
-        double err = fabs(fd - ga[i]) / fmax(1e-6, fabs(fd) + fabs(ga[i]));
-        checked++;
-        nonzero += fabs(ga[i]) > 1e-9;
-        if (err > 1e-4 && fabs(fd - ga[i]) > 1e-8) {
-            bad++;
-            if (bad <= 10)
-                printf("param %zu (of %zu): analytic %.10g fd %.10g\n", i, n, ga[i], fd);
-        } else if (err > worst && fabs(fd) + fabs(ga[i]) > 1e-6)
-            worst = err;
+    size_t *idx = malloc((size_t)(3 + (n_rand > 0 ? n_rand : 0)) * sizeof *idx);
+    CHECK(idx != NULL, "malloc");
+    for (int k = 0; k < nb; k++) {
+        /* the block's first and last parameters, distinct random ones from inside it, and the
+         * one with the largest analytic gradient (so that a block whose sampled parameters all
+         * happen to get none, e.g. kernel taps that only ever see padding, is still checked
+         * where it gets some) */
+        size_t cnt = b[k].count, rmax = 0;
+        const nn_real *gb = ga + b[k].offset;
+        for (size_t r = 1; r < cnt; r++)
+            if (fabs(gb[r]) > fabs(gb[rmax]))
+                rmax = r;
+        int ni = 0;
+        if (cnt <= (size_t)(2 + n_rand)) {
+            for (size_t r = 0; r < cnt; r++)
+                idx[ni++] = r;
+        } else {
+            idx[ni++] = 0;
+            idx[ni++] = cnt - 1;
+            while (ni < 2 + n_rand) {
+                size_t r = 1 + (size_t)(cnc_rng_u64(rng) % (cnt - 2)), d = 2;
+                while (d < (size_t)ni && idx[d] != r)
+                    d++;
+                if (d == (size_t)ni)
+                    idx[ni++] = r;
+            }
+            int d = 0;
+            while (d < ni && idx[d] != rmax)
+                d++;
+            if (d == ni)
+                idx[ni++] = rmax;
+        }
+        int bchecked = 0, bnonzero = 0, bbad = 0, babs = 0;
+        double bworst = 0, bmax = 0;
+        for (int j = 0; j < ni; j++) {
+            size_t r = idx[j], i = b[k].offset + r;
+            double fd = fd_at(m, t, i);
+            double err = fabs(fd - ga[i]) / fmax(1e-6, fabs(fd) + fabs(ga[i]));
+            bchecked++;
+            bnonzero += fabs(ga[i]) > 1e-9;
+            bmax = fmax(bmax, fabs(ga[i]));
+            if (err > 1e-4 && fabs(fd - ga[i]) > 1e-8) {
+                bbad++;
+                printf("  %s[%zu] (parameter %zu): analytic %.10g fd %.10g\n", b[k].name, r, i,
+                       ga[i], fd);
+            } else {
+                babs += err > 1e-4; /* agreed within 1e-8 only */
+                if (err > bworst && fabs(fd) + fabs(ga[i]) > 1e-6)
+                    bworst = err;
+            }
+        }
+        if (getenv("FD_VERBOSE") || bbad)
+            printf("  %-28s %5zu: %d checked, %d nonzero (max |g| %.2g), worst %.3g, %d within 1e-8 only, %d disagree\n",
+                   b[k].name, b[k].count, bchecked, bnonzero, bmax, bworst, babs, bbad);
+        checked += bchecked;
+        nonzero += bnonzero;
+        bad += bbad;
+        worst = fmax(worst, bworst);
     }
-    printf("%s: checked %d parameters (%d with nonzero gradient): worst relative error %.3g, %d disagree\n",
-           label, checked, nonzero, worst, bad);
+    printf("%s: %d blocks, checked %d parameters (%d with nonzero gradient): worst relative error %.3g, %d disagree\n",
+           label, nb, checked, nonzero, worst, bad);
     CHECK(nonzero > checked / 3, "most sampled parameters receive gradient (%d)", nonzero);
-    CHECK(bad <= checked / 50, "%d of %d gradients disagree with finite differences", bad, checked);
+    CHECK(bad == 0, "%d of %d gradients disagree with finite differences", bad, checked);
+    free(idx);
+    free(b);
     free(ga);
 }
 

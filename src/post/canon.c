@@ -603,9 +603,10 @@ static int group_order(const opinfo_t *oi, int n, int *ord)
     return k == n ? 0 : cnc_error_set(CNC_EINTERNAL, "grouping lost operations");
 }
 
-static int emit_tool_change(em_t *e, int slot, const machfile_t *m)
+/* Coolant off, spindle off, then the tool to the machine's Z top (G53 Z0): what comes before
+ * a tool change and a hand set-up alike. */
+static int stop_and_home(em_t *e)
 {
-    /* retract (G53 Z0), M9, M5, T M6, G43 H, S M3, M8 (the sequence). */
     canon_move_t *mv;
     if (e->coolant) {
         if (!(mv = push(e, CANON_COOLANT, -1)))
@@ -620,6 +621,14 @@ static int emit_tool_change(em_t *e, int slot, const machfile_t *m)
     e->st[2] = NAN;
     if (!push(e, CANON_HOME_Z, -1))
         return CNC_ENOMEM;
+    return 0;
+}
+
+static int emit_tool_change(em_t *e, int slot, const machfile_t *m)
+{
+    /* retract (G53 Z0), M9, M5, T M6, G43 H, S M3, M8 (the sequence). */
+    canon_move_t *mv;
+    CNC_TRY(stop_and_home(e));
     if (!(mv = push(e, CANON_TOOL_CHANGE, -1)))
         return CNC_ENOMEM;
     mv->tool = slot;
@@ -824,19 +833,7 @@ static int emit_setup_change(em_t *e, const canon_opts_t *opt, int to, int next_
     canon_prog_t *p = e->p;
     canon_move_t *mv;
     CNC_TRY(retract_to(e, p->index_z));
-    if (e->coolant) {
-        if (!(mv = push(e, CANON_COOLANT, -1)))
-            return CNC_ENOMEM;
-        mv->on = e->coolant = 0;
-    }
-    if (e->spindle) {
-        if (!(mv = push(e, CANON_SPINDLE, -1)))
-            return CNC_ENOMEM;
-        mv->s = e->spindle = 0;
-    }
-    e->st[2] = NAN;
-    if (!push(e, CANON_HOME_Z, -1))
-        return CNC_ENOMEM;
+    CNC_TRY(stop_and_home(e));
     if (opt->rotary && !same_ab(e->st + 3, (double[2]){0, 0})) {
         e->st[3] = e->st[4] = 0; /* level, for the operator */
         if (!push(e, CANON_INDEX, -1))

@@ -7,6 +7,8 @@
 #include "voxel.h"
 
 #include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -28,21 +30,51 @@ typedef struct {
     head_t head[N_HEADS];
 } params_t;
 
-/* What one operation step keeps for its backward. */
+/* One operation step's activations, the tensors its backward reads: their offsets in reals into
+ * the step's slab (as llm.c's ActivationTensors), computed once from the configuration
+ * (act_layout), each rounded up to 16 reals. F: features, H: hidden, W: decoder width, T:
+ * MODEL_MAX_TOOLS, np: n_path. */
+typedef struct {
+    size_t enc;                    /* encoder activations (encoder_num_acts) */
+    size_t x;                      /* LSTM input: features and [l, w, h] (F + 3) */
+    size_t h1, c1, k1;             /* LSTM layer 1: h, c (H), cache (5H) */
+    size_t h2, c2, k2;             /* LSTM layer 2: h, c (H), cache (5H) */
+    size_t hc[N_HEADS];            /* decoder caches (head_cache_size; B = np for the xy head) */
+    size_t xin;                    /* xy decoder input: (h2, t) per path sample (np, H + 1) */
+    size_t o_rot, theta;           /* rotation decoder output, π·tanh of it (2 each) */
+    size_t logits, probs, hard;    /* tool decoder output, softmax, Gumbel one-hot (T each) */
+    size_t o_pos;                  /* path (np, 2) or drill position (3) decoder output */
+    size_t n;                      /* reals in the slab */
+    /* the operation's numbers (doubles, a second slab) */
+    size_t path;                   /* the operation's path (np, 2) */
+    size_t gpath;                  /* the M, S, D, C gradients' paths (4, np, 2) */
+    size_t nd;                     /* doubles in that slab */
+} act_layout_t;
+
+/* The backward's work memory (one slab, model.work): offsets in reals (work_layout). */
+typedef struct {
+    size_t d_cur, d_prev;          /* a decoder's backward: gradients at a layer's out, in (np, W) */
+    size_t rs;                     /* the ResNet block's backward scratch (2, np, W) */
+    size_t lstm;                   /* nn_lstm_backward's scratch (4H) */
+    size_t dxin;                   /* the xy decoder's input gradient (np, H + 1) */
+    size_t dh2p, dc2p, dh1p, dc1p; /* the recurrent gradients to the previous step (H each) */
+    size_t dx;                     /* the LSTM input's gradient (F + 3) */
+    size_t dpos;                   /* the path's (np, 2) or the drill position's (3) gradient */
+    size_t carry;                  /* dh2, dc2, dh1, dc1 carried back over the steps (4H) */
+    size_t n;
+} work_layout_t;
+
+/* What one operation step keeps for its backward: pointers into its two slabs. */
 typedef struct {
     int type;
-    nn_real *acts;                  /* encoder activations */
-    nn_real *x;                     /* LSTM input (F + 3) */
-    nn_real *h1, *c1, *k1, *h2, *c2, *k2; /* LSTM states and caches (k: 5H) */
-    nn_real *hc[N_HEADS];           /* head caches */
-    nn_real *xin;                   /* xy head input (n_path, H + 1) */
-    nn_real *o_rot, *theta, *logits, *probs, *hard, *o_pos; /* head outputs */
-    double radius_w[MODEL_MAX_TOOLS];
+    nn_real *slab;                  /* act_layout_t.n reals */
+    double *dslab;                  /* act_layout_t.nd doubles */
+    nn_real *acts, *x, *h1, *c1, *k1, *h2, *c2, *k2, *hc[N_HEADS], *xin;
+    nn_real *o_rot, *theta, *logits, *probs, *hard, *o_pos;
     int depth_clamped;              /* the machine's depth limit won: no depth gradient */
     machine_op_t op;
-    double *path;                   /* (n_path, 2) */
-    csg_grad_t g[4];                /* M, S, D, C */
-    double *gpath;                  /* (4, n_path, 2) */
+    double *path;
+    csg_grad_t g[4];                /* M, S, D, C (their paths in dslab) */
 } step_t;
 
 struct model {
@@ -53,12 +85,14 @@ struct model {
     nn_adam_t adam;
     long iters;
     encoder_t *enc;
+    act_layout_t al;
     step_t steps[MODEL_MAX_STEPS];
     int steps_ready;
-    nn_real *roi, *scratch, *dbuf;  /* work buffers */
-    float *roi_f;
-    double tm[6];  /* stage timers of the current call */
-    size_t scratch_n;
+    work_layout_t wl;
+    nn_real *work;     /* wl.n reals */
+    nn_real *roi;      /* the encoder's input V_{s−1} (res³) ... */
+    float *roi_f;      /* ... as csg_roi writes it */
+    double tm[6];      /* stage timers of the current call */
 };
 
 struct model_target {
@@ -192,6 +226,67 @@ static size_t layout(params_t *p, const model_config_t *c, nn_real *slab)
     return cu.off;
 }
 
+/* ---- the slab's blocks (model_param_blocks) ------------------------------------------------------ */
+
+static const char *const head_name[N_HEADS] = {"mill_rot", "mill_tool", "mill_xy", "mill_z",
+                                               "drill_rot", "drill_tool", "drill_xyz"};
+
+typedef struct {
+    const nn_real *base;
+    model_block_t *b;
+    int n, max;
+} blocks_t;
+
+static void block_add(blocks_t *bl, const nn_real *p, size_t count, const char *fmt, ...)
+    __attribute__((format(printf, 4, 5)));
+static void block_add(blocks_t *bl, const nn_real *p, size_t count, const char *fmt, ...)
+{
+    if (bl->n < bl->max) {
+        model_block_t *b = &bl->b[bl->n];
+        va_list ap;
+        va_start(ap, fmt);
+        vsnprintf(b->name, sizeof b->name, fmt, ap);
+        va_end(ap);
+        b->offset = (size_t)(p - bl->base);
+        b->count = count;
+    }
+    bl->n++;
+}
+
+int model_param_blocks(const model_t *m, model_block_t *b, int max)
+{
+    const model_config_t *c = &m->c;
+    const params_t *P = &m->P;
+    blocks_t bl = {m->params, b, 0, b ? max : 0};
+    int F = encoder_feat_dim(&c->enc), H = c->hidden, W = c->head_width;
+    for (int l = 0; l < ENCODER_LAYERS; l++) {
+        block_add(&bl, P->enc.w[l], encoder_layer_wsize(&c->enc, l), "encoder.conv_%d.weight", l + 1);
+        block_add(&bl, P->enc.b[l], (size_t)c->enc.width[l], "encoder.conv_%d.bias", l + 1);
+    }
+    for (int l = 0; l < 2; l++) {
+        int in = l == 0 ? F + 3 : H;
+        block_add(&bl, P->w_ih[l], (size_t)4 * H * in, "lstm.%d.w_ih", l);
+        block_add(&bl, P->w_hh[l], (size_t)4 * H * H, "lstm.%d.w_hh", l);
+        block_add(&bl, P->b_ih[l], (size_t)4 * H, "lstm.%d.b_ih", l);
+        block_add(&bl, P->b_hh[l], (size_t)4 * H, "lstm.%d.b_hh", l);
+    }
+    for (int h = 0; h < N_HEADS; h++) {
+        const head_t *hd = &P->head[h];
+        const char *nm = head_name[h];
+        block_add(&bl, hd->w_in, (size_t)W * hd->in, "%s.fc_in.weight", nm);
+        block_add(&bl, hd->b_in, (size_t)W, "%s.fc_in.bias", nm);
+        for (int k = 0; k < c->n_res; k++) {
+            block_add(&bl, hd->w0[k], (size_t)W * W, "%s.block_%d.fc0.weight", nm, k);
+            block_add(&bl, hd->b0[k], (size_t)W, "%s.block_%d.fc0.bias", nm, k);
+            block_add(&bl, hd->w1[k], (size_t)W * W, "%s.block_%d.fc1.weight", nm, k);
+            block_add(&bl, hd->b1[k], (size_t)W, "%s.block_%d.fc1.bias", nm, k);
+        }
+        block_add(&bl, hd->w_out, (size_t)hd->out * W, "%s.fc_out.weight", nm);
+        block_add(&bl, hd->b_out, (size_t)hd->out, "%s.fc_out.bias", nm);
+    }
+    return bl.n;
+}
+
 static void init_head(const head_t *h, int W, int nr, cnc_rng_t *rng)
 {
     /* PyTorch's default Linear init; the blocks' second layer starts at zero (reference
@@ -213,19 +308,69 @@ static size_t head_cache_size(const model_config_t *c, int B)
     return (size_t)(2 + 4 * c->n_res) * B * c->head_width;
 }
 
+/* ---- activation and work layouts ------------------------------------------------------------- */
+
+/* Hands out n reals at *off (rounded up to 16) and returns their offset. */
+static size_t place(size_t *off, size_t n)
+{
+    size_t at = *off;
+    *off += (n + 15) / 16 * 16;
+    return at;
+}
+
+static void act_layout(act_layout_t *a, const model_config_t *c)
+{
+    size_t F = (size_t)encoder_feat_dim(&c->enc), H = (size_t)c->hidden, np = (size_t)c->n_path;
+    size_t T = MODEL_MAX_TOOLS, off = 0;
+    a->enc = place(&off, encoder_num_acts(&c->enc));
+    a->x = place(&off, F + 3);
+    a->h1 = place(&off, H);
+    a->c1 = place(&off, H);
+    a->k1 = place(&off, 5 * H);
+    a->h2 = place(&off, H);
+    a->c2 = place(&off, H);
+    a->k2 = place(&off, 5 * H);
+    for (int h = 0; h < N_HEADS; h++)
+        a->hc[h] = place(&off, head_cache_size(c, h == H_MXY ? (int)np : 1));
+    a->xin = place(&off, np * (H + 1));
+    a->o_rot = place(&off, 2);
+    a->theta = place(&off, 2);
+    a->logits = place(&off, T);
+    a->probs = place(&off, T);
+    a->hard = place(&off, T);
+    a->o_pos = place(&off, 2 * np + 3);
+    a->n = off;
+    off = 0;
+    a->path = place(&off, 2 * np);
+    a->gpath = place(&off, 4 * 2 * np);
+    a->nd = off;
+}
+
+static void work_layout(work_layout_t *w, const model_config_t *c)
+{
+    size_t F = (size_t)encoder_feat_dim(&c->enc), H = (size_t)c->hidden, np = (size_t)c->n_path;
+    size_t W = (size_t)c->head_width, off = 0;
+    w->d_cur = place(&off, np * W);
+    w->d_prev = place(&off, np * W);
+    w->rs = place(&off, 2 * np * W);
+    w->lstm = place(&off, 4 * H);
+    w->dxin = place(&off, np * (H + 1));
+    w->dh2p = place(&off, H);
+    w->dc2p = place(&off, H);
+    w->dh1p = place(&off, H);
+    w->dc1p = place(&off, H);
+    w->dx = place(&off, F + 3);
+    w->dpos = place(&off, 2 * np + 3);
+    w->carry = place(&off, 4 * H);
+    w->n = off;
+}
+
 /* ---- lifecycle --------------------------------------------------------------------------------- */
 
 static void step_free(step_t *s)
 {
-    free(s->acts);
-    free(s->x);
-    free(s->h1);
-    for (int h = 0; h < N_HEADS; h++)
-        free(s->hc[h]);
-    free(s->xin);
-    free(s->o_rot);
-    free(s->path);
-    free(s->gpath);
+    free(s->slab);
+    free(s->dslab);
     memset(s, 0, sizeof *s);
 }
 
@@ -242,40 +387,37 @@ void model_free(model_t *m)
     free(m->v);
     free(m->roi);
     free(m->roi_f);
-    free(m->scratch);
-    free(m->dbuf);
+    free(m->work);
     free(m);
 }
 
-static int step_alloc(const model_config_t *c, step_t *s)
+static int step_alloc(const act_layout_t *a, int np, step_t *s)
 {
-    int F = encoder_feat_dim(&c->enc), H = c->hidden, np = c->n_path, nt = MODEL_MAX_TOOLS;
-    s->acts = cnc_calloc(encoder_num_acts(&c->enc), sizeof(nn_real));
-    s->x = cnc_calloc((size_t)F + 3, sizeof(nn_real));
-    s->h1 = cnc_calloc((size_t)H * 14, sizeof(nn_real));
-    for (int h = 0; h < N_HEADS; h++)
-        s->hc[h] = cnc_calloc(head_cache_size(c, h == H_MXY ? np : 1), sizeof(nn_real));
-    s->xin = cnc_calloc((size_t)np * (H + 1), sizeof(nn_real));
-    s->o_rot = cnc_calloc((size_t)(2 + 2 + 3 * nt + 2 * np + 3), sizeof(nn_real));
-    s->path = cnc_calloc((size_t)np * 2, sizeof(double));
-    s->gpath = cnc_calloc((size_t)4 * np * 2, sizeof(double));
-    if (!s->acts || !s->x || !s->h1 || !s->xin || !s->o_rot || !s->path || !s->gpath)
+    s->slab = cnc_calloc(a->n, sizeof(nn_real));
+    s->dslab = cnc_calloc(a->nd, sizeof(double));
+    if (!s->slab || !s->dslab)
         return CNC_ENOMEM;
+    nn_real *p = s->slab;
+    s->acts = p + a->enc;
+    s->x = p + a->x;
+    s->h1 = p + a->h1;
+    s->c1 = p + a->c1;
+    s->k1 = p + a->k1;
+    s->h2 = p + a->h2;
+    s->c2 = p + a->c2;
+    s->k2 = p + a->k2;
     for (int h = 0; h < N_HEADS; h++)
-        if (!s->hc[h])
-            return CNC_ENOMEM;
-    s->c1 = s->h1 + H;
-    s->k1 = s->c1 + H;      /* 5H */
-    s->h2 = s->k1 + 5 * H;
-    s->c2 = s->h2 + H;
-    s->k2 = s->c2 + H;      /* 5H: total 14H */
-    s->theta = s->o_rot + 2;
-    s->logits = s->theta + 2;
-    s->probs = s->logits + nt;
-    s->hard = s->probs + nt;
-    s->o_pos = s->hard + nt;  /* (np, 2) or 3 */
+        s->hc[h] = p + a->hc[h];
+    s->xin = p + a->xin;
+    s->o_rot = p + a->o_rot;
+    s->theta = p + a->theta;
+    s->logits = p + a->logits;
+    s->probs = p + a->probs;
+    s->hard = p + a->hard;
+    s->o_pos = p + a->o_pos;
+    s->path = s->dslab + a->path;
     for (int k = 0; k < 4; k++)
-        s->g[k].path = s->gpath + (size_t)k * np * 2;
+        s->g[k].path = s->dslab + a->gpath + (size_t)k * np * 2;
     return 0;
 }
 
@@ -292,16 +434,15 @@ model_t *model_new(const model_config_t *c, uint64_t seed)
     m->grads = cnc_calloc(m->n_params, sizeof(nn_real));
     m->m = cnc_calloc(m->n_params, sizeof(nn_real));
     m->v = cnc_calloc(m->n_params, sizeof(nn_real));
-    int H = c->hidden, W = c->head_width, np = c->n_path, F = encoder_feat_dim(&c->enc);
+    int H = c->hidden, W = c->head_width, F = encoder_feat_dim(&c->enc);
     size_t nvox = (size_t)c->enc.res * c->enc.res * c->enc.res;
     m->roi = cnc_calloc(nvox, sizeof(nn_real));
     m->roi_f = cnc_calloc(nvox, sizeof(float));
-    /* scratch: resblock (2, np, W) + two (np, W) gradient buffers + LSTM (4H) */
-    m->scratch_n = (size_t)4 * np * W + 4 * (size_t)H + (size_t)np * (H + 1);
-    m->scratch = cnc_calloc(m->scratch_n, sizeof(nn_real));
-    m->dbuf = cnc_calloc((size_t)16 * H + F + 3 + (size_t)np * 2 + 64, sizeof(nn_real));
+    act_layout(&m->al, c);
+    work_layout(&m->wl, c);
+    m->work = cnc_calloc(m->wl.n, sizeof(nn_real));
     m->enc = encoder_new(&c->enc);
-    if (!m->params || !m->grads || !m->m || !m->v || !m->roi || !m->roi_f || !m->scratch || !m->dbuf || !m->enc) {
+    if (!m->params || !m->grads || !m->m || !m->v || !m->roi || !m->roi_f || !m->work || !m->enc) {
         model_free(m);
         return NULL;
     }
@@ -342,14 +483,14 @@ static void head_forward(const head_t *h, const model_config_t *c, nn_real *cach
     nn_linear_forward(out, cur, h->w_out, h->b_out, B, W, h->out);
 }
 
-/* dx (B, in) += ∂/∂x; parameter gradients into g. Uses m->scratch. */
+/* dx (B, in) += ∂/∂x; parameter gradients into g. Uses the work slab's d_cur, d_prev, rs. */
 static void head_backward(model_t *m, const head_t *h, const head_t *g, const nn_real *cache,
                           const nn_real *x, const nn_real *dout, nn_real *dx, int B)
 {
     const model_config_t *c = &m->c;
     int W = c->head_width;
     size_t bw = (size_t)B * W;
-    nn_real *d_cur = m->scratch, *d_prev = d_cur + bw, *rs = d_prev + bw;
+    nn_real *d_cur = m->work + m->wl.d_cur, *d_prev = m->work + m->wl.d_prev, *rs = m->work + m->wl.rs;
     const nn_real *a0 = cache + bw;
     const nn_real *last = c->n_res ? cache + 2 * bw + (size_t)(c->n_res - 1) * 4 * bw + 3 * bw : a0;
     memset(d_cur, 0, bw * sizeof *d_cur);
@@ -667,20 +808,11 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
     m->tm[0] += t1 - t0;
     for (int a = 0; a < 3; a++)
         st->x[F + a] = (nn_real)(2 * t->half[a]); /* the bounding-box size [l, w, h] */
-    /* two LSTM layers, one time step */
-    static const nn_real zeros[1024];
-    nn_real *zh = NULL;
-    if (!prev && H > 1024) {
-        zh = cnc_calloc((size_t)H, sizeof *zh);
-        if (!zh)
-            return CNC_ENOMEM;
-    }
-    const nn_real *z = zh ? zh : zeros;
-    nn_lstm_forward(st->h1, st->c1, st->k1, st->x, prev ? prev->h1 : z, prev ? prev->c1 : z,
+    /* two LSTM layers, one time step (the first step's state is zero: NULL) */
+    nn_lstm_forward(st->h1, st->c1, st->k1, st->x, prev ? prev->h1 : NULL, prev ? prev->c1 : NULL,
                     m->P.w_ih[0], m->P.w_hh[0], m->P.b_ih[0], m->P.b_hh[0], 1, F + 3, H);
-    nn_lstm_forward(st->h2, st->c2, st->k2, st->h1, prev ? prev->h2 : z, prev ? prev->c2 : z,
+    nn_lstm_forward(st->h2, st->c2, st->k2, st->h1, prev ? prev->h2 : NULL, prev ? prev->c2 : NULL,
                     m->P.w_ih[1], m->P.w_hh[1], m->P.b_ih[1], m->P.b_hh[1], 1, H, H);
-    free(zh);
     double t2 = cnc_now();
     m->tm[1] += t2 - t1;
     /* heads */
@@ -780,7 +912,7 @@ static void step_backward(model_t *m, int s, const double sc[4], nn_real *dh2, n
     const head_t *hd = m->P.head, *gd = m->G.head;
     /* dL/d(op parameters): M, S, D, C terms with their factors */
     double dth[2] = {0, 0}, dr = 0, dz = 0;
-    nn_real *dpos = m->dbuf + 16 * H + F + 3; /* (np, 2) or 3 */
+    nn_real *dpos = m->work + m->wl.dpos; /* (np, 2) or 3 */
     memset(dpos, 0, (size_t)(2 * np + 3) * sizeof *dpos);
     for (int k = 0; k < 4; k++) {
         if (sc[k] == 0)
@@ -818,7 +950,7 @@ static void step_backward(model_t *m, int s, const double sc[4], nn_real *dh2, n
     } else {
         nn_real dzz = (nn_real)dz;
         head_backward(m, &hd[H_MZ], &gd[H_MZ], st->hc[H_MZ], st->h2, &dzz, dh2, 1);
-        nn_real *dxin = m->scratch + 4 * (size_t)np * c->head_width + 4 * (size_t)H;
+        nn_real *dxin = m->work + m->wl.dxin;
         memset(dxin, 0, (size_t)np * (H + 1) * sizeof *dxin);
         head_backward(m, &hd[H_MXY], &gd[H_MXY], st->hc[H_MXY], st->xin, dpos, dxin, np);
         for (int k = 0; k < np; k++)
@@ -826,18 +958,20 @@ static void step_backward(model_t *m, int s, const double sc[4], nn_real *dh2, n
                 dh2[j] += dxin[(size_t)k * (H + 1) + j];
     }
     /* LSTM layer 2, then layer 1 (carrying dh, dc to the previous step) */
-    nn_real *dh2p = m->dbuf, *dc2p = dh2p + H, *dh1p = dc2p + H, *dc1p = dh1p + H;
-    nn_real *dx = dc1p + H, *ls = m->scratch + 4 * (size_t)np * c->head_width; /* 4H */
-    static const nn_real zeros[1024];
-    const nn_real *z = zeros; /* H ≤ 1024 is checked in model_forward_backward */
-    memset(dh2p, 0, (size_t)4 * H * sizeof *dh2p);
+    nn_real *w = m->work;
+    nn_real *dh2p = w + m->wl.dh2p, *dc2p = w + m->wl.dc2p, *dh1p = w + m->wl.dh1p;
+    nn_real *dc1p = w + m->wl.dc1p, *dx = w + m->wl.dx, *ls = w + m->wl.lstm;
+    memset(dh2p, 0, (size_t)H * sizeof *dh2p);
+    memset(dc2p, 0, (size_t)H * sizeof *dc2p);
+    memset(dh1p, 0, (size_t)H * sizeof *dh1p);
+    memset(dc1p, 0, (size_t)H * sizeof *dc1p);
     memset(dx, 0, (size_t)(F + 3) * sizeof *dx);
     nn_lstm_backward(dh1, dh2p, dc2p, m->G.w_ih[1], m->G.w_hh[1], m->G.b_ih[1], m->G.b_hh[1], ls, dh2,
-                     dc2, st->k2, st->h1, prev ? prev->h2 : z, prev ? prev->c2 : z, m->P.w_ih[1],
-                     m->P.w_hh[1], 1, H, H);
+                     dc2, st->k2, st->h1, prev ? prev->h2 : NULL, prev ? prev->c2 : NULL,
+                     m->P.w_ih[1], m->P.w_hh[1], 1, H, H);
     nn_lstm_backward(dx, dh1p, dc1p, m->G.w_ih[0], m->G.w_hh[0], m->G.b_ih[0], m->G.b_hh[0], ls, dh1,
-                     dc1, st->k1, st->x, prev ? prev->h1 : z, prev ? prev->c1 : z, m->P.w_ih[0],
-                     m->P.w_hh[0], 1, F + 3, H);
+                     dc1, st->k1, st->x, prev ? prev->h1 : NULL, prev ? prev->c1 : NULL,
+                     m->P.w_ih[0], m->P.w_hh[0], 1, F + 3, H);
     /* encoder (the ROI voxels are data: no gradient to them) */
     double t0 = cnc_now();
     encoder_backward(m->enc, &m->P.enc, dx, &m->G.enc, NULL, st->acts);
@@ -852,16 +986,14 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
                plan_t *plan)
 {
     const model_config_t *c = &m->c;
-    CNC_CHECK(c->hidden <= 1024, CNC_EINVAL, "model: hidden size above 1024 is not supported");
     memset(stats, 0, sizeof *stats);
     memset(m->tm, 0, sizeof m->tm);
-    double t_start = cnc_now();
     int n_mill_steps = t->n_prior > 0 ? t->n_prior : c->max_mill;
     int n_steps = n_mill_steps + c->max_drill;
     CNC_CHECK(n_steps <= MODEL_MAX_STEPS, CNC_EINVAL, "model: %d steps exceed %d", n_steps,
               MODEL_MAX_STEPS);
     for (; m->steps_ready < n_steps; m->steps_ready++) /* allocated as first needed */
-        CNC_TRY(step_alloc(c, &m->steps[m->steps_ready]));
+        CNC_TRY(step_alloc(&m->al, c->n_path, &m->steps[m->steps_ready]));
     if (mode == RUN_TRAIN)
         memset(m->grads, 0, m->n_params * sizeof *m->grads);
     csg_reset(t->csg);
@@ -938,17 +1070,14 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
     if (mode != RUN_TRAIN)
         return 0;
     double t_bw = cnc_now();
-    (void)t_start;
     int H = c->hidden;
-    nn_real *carry = cnc_calloc((size_t)4 * H, sizeof *carry);
-    if (!carry)
-        return CNC_ENOMEM;
+    nn_real *carry = m->work + m->wl.carry;
+    memset(carry, 0, (size_t)4 * H * sizeof *carry);
     for (int k = total - 1; k >= 0; k--) {
         int drill = m->steps[k].type == MACHINE_OP_DRILL;
         double sc[4] = {drill ? 0 : 1, 1, drill && nd ? 1.0 / nd : 0, 1.0 / total};
         step_backward(m, k, sc, carry, carry + H, carry + 2 * H, carry + 3 * H);
     }
-    free(carry);
     stats->t_backward_encoder = m->tm[4];
     stats->t_backward_rest = cnc_now() - t_bw - m->tm[4];
     return 0;
