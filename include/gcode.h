@@ -31,7 +31,7 @@
 #define GCODE_MAX_FILE (64L * 1024 * 1024) /* bytes per program */
 #define GCODE_MAX_NUMBER 1e9               /* largest magnitude of any number word */
 /* Bounds on what one program may expand to, so that a short program cannot make the reader (and
- * the simulator after it) run for minutes or take gigabytes (issue 11): */
+ * the simulator after it) run for minutes or take gigabytes: */
 #define GCODE_MAX_PECKS 10000L       /* pecks of one G83 cycle: (R - Z) / Q, rs274's loop count */
 #define GCODE_MAX_MOVES 5000000L     /* motion-list entries per program (gc_prog_t.n), about
                                         150 bytes each: ~0.75 GB at the limit */

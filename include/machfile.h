@@ -31,7 +31,7 @@ enum { MF_X = 0, MF_Y, MF_Z, MF_A, MF_B, MF_AXES };
  *    table; the tool must stay above the jaws' top inside the grip;
  *  - plate: the stock sits (bolted) on a fixture plate `plate_height` thick, `plate_margin` mm
  *    wider than the stock on every side; nothing is gripped;
- *  - none: the stock floats (the old model; keep-outs are the table only, far below).
+ *  - none: the stock floats (the old model): no keep-out at all, not even the table.
  * The table (a C table of `table_diameter`) is below the vise or plate. */
 typedef enum { MF_FIX_VISE = 0, MF_FIX_PLATE = 1, MF_FIX_NONE = 2 } mf_fixture_kind_t;
 

@@ -19,7 +19,7 @@
 #define PLAN_MAX_PATH 100000
 #define PLAN_MAX_TOOL_NUMBER 99999 /* operations[i].tool: a library T number, 1..99999 */
 
-/* Physical bounds (docs/plan-format.md, "Physical bounds"; issue 11). plan_read and
+/* Physical bounds (docs/plan-format.md, "Physical bounds"). plan_read and
  * plan_validate refuse any number outside them, naming the field:
  *  - the stock's reach: PLAN_REACH_DIAGONALS stock diagonals from the part centre. Every path
  *    and drill coordinate and every depth lies within ± the reach, and every tool radius is

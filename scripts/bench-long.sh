@@ -1,5 +1,5 @@
 #!/bin/sh
-# make bench-long: the training stage's quality table (issue 3, "Done when"). For every bundled
+# make bench-long: the training stage's quality table. For every bundled
 # sample and 10 generated parts that were never used to tune anything (cncnet gen seeds 101-110:
 # one per kind and a second mixed part), cncnet plan for BENCH_LONG_TIME seconds (120) each in
 # three configurations:

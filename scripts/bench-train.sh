@@ -1,5 +1,5 @@
 #!/bin/sh
-# make bench-train: the training stage's quality against time (issue 3 §8): for every bundled
+# make bench-train: the training stage's quality against time: for every bundled
 # sample, `cncnet plan` for 10 minutes in the default configuration (warm start) and in the
 # paper's (--paper), and the best training-grid IoU reached after 1, 2, 5 and 10 minutes, read
 # from the training curve; then the 256^3 IoU of the final plan. About 100 minutes on 2 cores.

@@ -1,4 +1,4 @@
-/* test_gcode_bounds.c — the reader's hardening (issue 11): bounded canned-cycle expansion and
+/* test_gcode_bounds.c — the reader's hardening: bounded canned-cycle expansion and
  * motion list, huge arcs kept as one entry, UTF-8 (a byte-order mark, comments) and non-ASCII
  * bytes outside comments, short messages for huge numbers, work offsets G54..G59 and the N=
  * set-up comment, rotary axis letters, feed warnings and the bounded note list. Every refusal is

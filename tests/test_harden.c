@@ -1,4 +1,4 @@
-/* test_harden.c — issue 11, hardening: every bad number ends in one clear line or a correct
+/* test_harden.c — hardening: every bad number ends in one clear line or a correct
  * result, never a crash, an endless run or an unbounded allocation.
  *  - the cases of the issue, each with its expected message: a path point at 1e10 mm, a centre at
  *    1e308 mm, a scale of 1e-308, a drill radius of 1e6 mm, mm and normalised values that

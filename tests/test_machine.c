@@ -1,4 +1,4 @@
-/* test_machine.c — the machining model against closed forms (issue 2 §5, §10):
+/* test_machine.c — the machining model against closed forms:
  * box minus one drilled hole, box minus a straight slot, a slot cut after a 90° rotation,
  * the rotation convention and its round trip, the continuous sweep, and the banded fast carver
  * against the naive exact evaluator. */

@@ -303,7 +303,7 @@ static int upload_all(int fd, uint16_t *seq, const char *p)
     return bad ? bad : cmd(fd, RM_C_COMMIT, ++*seq, 0, 0);
 }
 
-/* Programs run through the simulator (issue 6 §1): a parse error at COMMIT and a crash finding
+/* Programs run through the simulator: a parse error at COMMIT and a crash finding
  * end in ERROR at their lines; a good program reaches DONE at the simulator's cycle time. */
 static void test_sim_runs(void)
 {

@@ -3,7 +3,7 @@
  *  - the optional per-operation library tool number: round trip, absent in old plans, bad values;
  *  - the carved surface (plan_carve_mesh) is closed and its volume matches the exact occupancy;
  *  - `eval`'s IoU between two carved meshes agrees with an independent occupancy computation
- *    straight from the machining model at the same 256³ cell centres (issue 2, "Done when"). */
+ *    straight from the machining model at the same 256³ cell centres. */
 #include "cnc_error.h"
 #include "cnc_util.h"
 #include "metrics.h"

@@ -590,7 +590,7 @@ static int program_positions(const char *text, int order_ab, const double sign[2
     return n;
 }
 
-/* Property (issue 4 §2): applying the G68.2 transform, as a Fanuc controller would, to the
+/* Property: applying the G68.2 transform, as a Fanuc controller would, to the
  * tilted-plane coordinates gives the machine coordinates of the DWO output, for random rotations,
  * orders, signs and pivots: exactly for the stream (canon_work_to_plane + post_euler_angles, the
  * test's own Euler composition and table rotation), and within the printed precision for the

@@ -1,4 +1,4 @@
-/* test_reach.c — planning respects the machine (issue 10 item 5): on a deep narrow pocket
+/* test_reach.c — planning respects the machine: on a deep narrow pocket
  * (narrower than any holder, deeper than the short tools' stick-out) the warm start never puts
  * a short tool's holder below the stock top inside it, uses a long-reach tool there or leaves
  * the material and reports it, and never goes below the vise's floor; the inference's exact

@@ -397,7 +397,7 @@ static void chain(const plan_t *plan, const tool_lib_t *lib, const char *post_na
         CHECK(iou >= 0.99, "%s (%s): IoU vs the plan %.5f < 0.99", what, post_name, iou);
         CHECK(r.n_errors == 0, "%s (%s): %d errors, first: line %d %s", what, post_name, r.n_errors,
               r.n_notes ? r.notes[0].line : 0, r.n_notes ? r.notes[0].text : "");
-        /* the program carries its plan's hash, and it is this plan's (issue 11) */
+        /* the program carries its plan's hash, and it is this plan's */
         CHECK(gp.plan_crc_line > 0 && gp.plan_crc == canon_plan_crc32(plan),
               "%s (%s): plan hash line %d, %08x vs %08x", what, post_name, gp.plan_crc_line,
               (unsigned)gp.plan_crc, (unsigned)canon_plan_crc32(plan));

@@ -241,14 +241,15 @@ static void test_floor(const tool_lib_t *lib)
 
 /* (c, tilted) A-90 turns the part a quarter turn about X: its +Y face comes up to Z5, and the +Y
  * jaw, beside that face and 125 mm long, now stands from Z5 to Z30 over work y 0..40. The 6 mm
- * mill coming down at Y0 overlaps it by its radius, 3 mm (the sampled discs find it exactly: a
- * ring point lies at y = 3). */
+ * mill coming down at Y0 overlaps it by its radius, 3 mm. A tilted cylinder is sampled on the
+ * 12-gon around its rim (docs/sim.md "Crashes"): a ring point lies at y = 3 / cos 15 deg, so the
+ * depth is reported at most 3.5 % of the radius deep, never shallow: 3.106 here. */
 static void test_vise_tilted(const tool_lib_t *lib)
 {
     const char *prog = START "G0 A-90\nT4 M6\nG43 H4\nS12000 M3\nG0 X-10 Y0\nZ7 (TZ7)\n" END;
     sim_result_t r;
     CHECK(run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
-    const gc_note_t *n = expect(&r, prog, "fixture-collision", "(TZ7)", 3.0, 0.01);
+    const gc_note_t *n = expect(&r, prog, "fixture-collision", "(TZ7)", 3.0 / cos(M_PI / 12), 0.01);
     if (n)
         CHECK(strstr(n->text, "vise jaw (+Y)") != NULL, "tilted: message '%s'", n->text);
     sim_free(&r);

@@ -133,6 +133,7 @@ static void test_bad_assemblies(void)
         {"1 mill 6 100 3 1.5 800 250 1 flute=18 neck=5x10\n", "neck reach 10 mm"},
         {"1 mill 16 100 3 1.5 800 250 1 holder=ER16\n", "does not fit an ER16"},
         {"1 mill 6 100 3 1.5 800 250 1 holder=5x30\n", "narrower than the mill's shank"},
+        {"1 mill 6 100 3 20 800 250 1 flute=18\n", "T1: max depth of cut 20 mm is deeper than"},
     };
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
         tool_lib_t lib;

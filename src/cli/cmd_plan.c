@@ -140,7 +140,7 @@ static void progress(void *ctx, const trainer_progress_t *p)
         fflush(stderr);
 }
 
-/* --time bounds the whole run (issue 11; docs/training.md, "The time budget"): the wall and CPU
+/* --time bounds the whole run (docs/training.md, "The time budget"): the wall and CPU
  * seconds of each stage, for the report and stderr. */
 typedef struct {
     const char *name[16];
@@ -301,7 +301,7 @@ static int write_report(const char *path, const metrics_t *mt, double secs, int 
     return rc;
 }
 
-/* The model's tool sets from a tool library (issue 3 §6): every mill and drill of the library
+/* The model's tool sets from a tool library: every mill and drill of the library
  * becomes one slot of the R^M / R^D softmax, in the library's order, its radius normalised by the
  * part's scale. A tool smaller than one training-grid voxel cannot cut anything the grid sees,
  * so it is refused with the reason (or, for the default library, skipped). */

@@ -111,7 +111,7 @@ double machine_eval_point(const double half[3], const machine_op_t *ops, int n_o
 /* A 2D bucket grid over an operation's path in the machine xy plane: each bucket lists the
  * segments that pass within `reach` of it, so a point looks only at nearby segments.
  *
- * Robustness (issue 11): the trainer hands this code raw network outputs, and a plan file may
+ * Robustness: the trainer hands this code raw network outputs, and a plan file may
  * hold anything plan_read lets through, so no number here is trusted to fit an int. Every
  * double is clamped BEFORE it is converted (a cast of NaN or of a value outside int's range is
  * undefined behaviour; on x86 it gives INT_MIN, which once indexed an array from a path point at

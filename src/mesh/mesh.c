@@ -898,7 +898,7 @@ int mesh_write(const char *path, const mesh_t *m, int ascii)
                   strcmp(ext, "ply") == 0,
               CNC_EINVAL, "%s: unknown mesh extension '.%s' (expected .stl, .obj, .off or .ply)",
               path, ext);
-    /* Refuse what no reader could use rather than write it (issue 11): an empty mesh (a plan
+    /* Refuse what no reader could use rather than write it: an empty mesh (a plan
      * that cuts the whole stock away), and vertices that are not finite -- or that OpenMesh's
      * single-precision writers would turn into infinities (|x| > FLT_MAX, e.g. a centre at
      * 1e308 mm): the file would be valid but its part unreadable (mesh_read refuses it). */

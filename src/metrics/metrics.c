@@ -1,4 +1,4 @@
-/* metrics.c — the evaluation protocol of CNC-Net §4.2 (issue 2 §8; docs/metrics.md).
+/* metrics.c — the evaluation protocol of CNC-Net §4.2 (docs/metrics.md).
  *
  *  1. Both meshes are normalised by the TARGET's transform (norm.h: bbox centre to the origin,
  *     unit bbox diagonal), so the result is judged in the target's frame and a result that is
@@ -202,7 +202,7 @@ int metrics_eval(const mesh_t *target, const mesh_t *result, const metrics_opts_
     if ((rc = norm_from_mesh(target, &nt)) < 0 || (rc = mesh_copy(target, &t)) < 0 ||
         (rc = mesh_copy(result, &r)) < 0)
         goto done;
-    /* Both in the TARGET's frame (§4.2 / issue 2 §8). */
+    /* Both in the TARGET's frame (§4.2). */
     norm_mesh_to_unit(&nt, &t);
     norm_mesh_to_unit(&nt, &r);
 

@@ -7,7 +7,7 @@
  *  - nn_conv3d_t: in float builds, oneDNN 2.6 primitives (forward, backward-data,
  *    backward-weights) created once per layer shape with format_tag_any, so oneDNN picks its
  *    blocked layouts (nCdhw16c, OIdhw16i16o, ...) for its AVX-512 JIT kernels; our arrays stay
- *    plain NCDHW / OIDHW and are reordered at the edges of each call (issue 3 §8: the encoder's
+ *    plain NCDHW / OIDHW and are reordered at the edges of each call (the encoder's
  *    forward takes ~17 ms this way against ~30 ms with plain layouts). Exception: a layer with
  *    a 1³ output (conv_5) keeps plain weights, see conv_build.
  *  - One process-wide oneDNN stream: calls on layer objects must not run concurrently from

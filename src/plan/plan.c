@@ -272,7 +272,7 @@ int plan_write(const char *path, const plan_t *p)
 /* ---- reading ---------------------------------------------------------------------------------
  *
  * Every number is checked against what is physically possible, not only for being finite
- * (issue 11: a path point at 1e10 mm used to crash the carver, a centre at 1e308 mm gave an STL
+ * (a path point at 1e10 mm used to crash the carver, a centre at 1e308 mm gave an STL
  * of infinite vertices, a scale of 1e-308 turned every mm value into 0). The bounds are in
  * plan.h and docs/plan-format.md ("Physical bounds"). Messages use %g, never 300-digit numbers,
  * and name the field as it appears in the file (path_mm[17], not an internal index). */

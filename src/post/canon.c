@@ -704,7 +704,7 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         m->p[2] = zc;
         m->r = zr;
         m->f = t->plunge;
-        /* Peck (G83) when the hole is deeper than 3 diameters (issue 4 §5). */
+        /* Peck (G83) when the hole is deeper than 3 diameters. */
         m->q = (top - zc) > 3 * t->diameter ? fmin(t->max_doc, t->diameter) : 0;
         return 0; /* G98 with the initial level at zr: the drill ends at zr */
     }
@@ -1011,6 +1011,19 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
             oi[i].group = n_groups++;
         ord[i] = i;
     }
+    if (rc < 0)
+        goto done;
+    /* A hand turn (--manual-setup) leaves the part turned, and the set-up-2 flip is stated
+     * relative to set-up 1's clamping: one program cannot ask the operator for both without
+     * the two disagreeing about where the part is. */
+    for (int i = 0; i < n && rc == 0; i++)
+        for (int j = 0; j < n && rc == 0; j++)
+            if (oi[i].manual && oi[j].setup == 2)
+                rc = cnc_error_set(CNC_EINVAL,
+                                   "operation %d needs a hand turn (--manual-setup) and operation "
+                                   "%d the set-up-2 flip: one program cannot do both; post the "
+                                   "plan for a machine that reaches operation %d's direction",
+                                   i, j, i);
     if (rc < 0)
         goto done;
     prog->n_orientations = n_groups;

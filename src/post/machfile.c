@@ -102,6 +102,9 @@ int machfile_keepout(const machfile_t *m, const double h[3], mf_solid_t *s)
     } else {
         table_top = bottom - f->vise_height;
     }
+    /* A floating stock (fixture none) stands on nothing: no table under it either. */
+    if (f->kind == MF_FIX_NONE)
+        return n;
     mf_solid_t *t = &s[n++];
     memset(t, 0, sizeof *t);
     t->shape = MF_SOLID_CYL;

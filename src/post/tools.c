@@ -342,6 +342,13 @@ int tools_default_assembly(tool_t *t)
                              "T%d: flute length %g mm is longer than the stick-out %g mm "
                              "(gauge length %g − holder %g)",
                              t->number, t->flute_len, t->stickout, t->length, t->holder_len);
+    /* A pass cannot cut deeper than the flutes are long; and since everything wider than the
+     * cutter starts at or above the flutes' top, a step-down within the flutes keeps the shank
+     * and holder clear of the step above it. */
+    if (t->type == TOOL_MILL && t->max_doc > t->flute_len + 1e-9)
+        return cnc_error_set(CNC_EINVAL,
+                             "T%d: max depth of cut %g mm is deeper than the flute length %g mm",
+                             t->number, t->max_doc, t->flute_len);
     if (t->reach > 0) {
         if (t->reach < t->flute_len - 1e-9 || t->reach > t->stickout + 1e-9)
             return cnc_error_set(CNC_EINVAL,

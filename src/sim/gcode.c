@@ -114,7 +114,7 @@ typedef struct {
     int n_allowed_seen;
 } interp_t;
 
-/* Numbers from the input are echoed with %.6g: never 300 digits, whatever the value (issue 11).
+/* Numbers from the input are echoed with %.6g: never 300 digits, whatever the value.
  * num(v).s is a temporary that lives to the end of the full expression (C11 6.2.4p8), long
  * enough for the printf that takes it. */
 typedef struct {

@@ -922,7 +922,11 @@ static void fixture_check(ctx_t *c, int oi, const double a[3], const double b[3]
                     for (int iz = 0; iz <= nz; iz++) {
                         const double z = cy->z0 + (cy->z1 - cy->z0) * iz / nz;
                         for (int ip = 0; ip < 19; ip++) {
-                            const double rr = ip == 0 ? 0 : ip <= 12 ? cy->r : 0.5 * cy->r;
+                            /* the rim as the 12-gon around the circle (r / cos 15 deg), so
+                             * that a box corner between two samples is never missed */
+                            const double rr = ip == 0    ? 0
+                                              : ip <= 12 ? cy->r / cos(M_PI / 12)
+                                                         : 0.5 * cy->r;
                             const double ph = ip <= 12 ? ip * M_PI / 6 : (ip - 13) * M_PI / 3;
                             const double p[3] = {w[0] + rr * cos(ph), w[1] + rr * sin(ph), w[2] + z};
                             double s[3];

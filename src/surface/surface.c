@@ -1,4 +1,4 @@
-/* surface.c — iso-surface extraction by marching tetrahedra (surface.h; issue 2 §7).
+/* surface.c — iso-surface extraction by marching tetrahedra (surface.h).
  *
  * Why tetrahedra and not the marching-cubes table: every cube is split into the six Kuhn
  * (Freudenthal) tetrahedra around its main diagonal (0,0,0)-(1,1,1). Each tetrahedron is the

@@ -1,5 +1,5 @@
 #!/bin/sh
-# The whole chain on every bundled sample and on generated parts (issue 5, "fidelity of the whole
+# The whole chain on every bundled sample and on generated parts ("fidelity of the whole
 # chain"): cncnet plan learns a plan (briefly, on a 16³ grid) and writes its G-code through the
 # post-processor; cncnet sim machines that G-code and must give the part the plan predicts:
 # IoU >= 0.99 on the 256 grid, and no error-level finding (crash, gouge, limit, missing retract).

@@ -127,7 +127,7 @@ grep -qF "warning: $T/open.stl: the mesh is not closed (3 boundary edges" "$T/er
     no "eval closed: exit $?"
 [ -s "$T/err" ] && no "eval closed: stderr '$(cat "$T/err")'"
 
-# --- issue 11: one --res range for every command (cnc_util.h CNC_RES_MIN..CNC_RES_MAX), one
+# --- one --res range for every command (cnc_util.h CNC_RES_MIN..CNC_RES_MAX), one
 # message, exit 2 ---
 printf 'G0 X0 Y0 Z5\nM2\n' > "$T/res.nc"
 for r in 7 1017 1025 0 x; do
@@ -153,7 +153,7 @@ done
 "$C" sim "$T/res.nc" --stock 10,10,10 --res 8 --quiet || no "sim --res 8: exit $?"
 "$C" sim "$T/res.nc" --stock 10,10,10 --res 1016 --bogus 2> "$T/err"; [ $? -eq 2 ] && grep -q -- "--bogus" "$T/err" || no "sim --res 1016 refused: $(cat "$T/err")"
 
-# --- issue 11: numbers echoed in errors are %g-short, never 300 digits ---
+# --- numbers echoed in errors are %g-short, never 300 digits ---
 short() { # FILE WHAT: exit 2 was checked by the caller; one line under 200 characters
     [ "$(wc -l < "$1")" -eq 1 ] && [ "$(wc -c < "$1")" -lt 200 ] || no "$2: not one short line: $(cut -c1-120 "$1")"
 }

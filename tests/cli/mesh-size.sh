@@ -1,5 +1,5 @@
 #!/bin/sh
-# Result meshes are simplified by default (issue 11; docs/mesh.md, "Result meshes"): carve's
+# Result meshes are simplified by default (docs/mesh.md, "Result meshes"): carve's
 # default output of the demo plate at 256 cells is under 2 MB (the full mesh is ~72 MB), closed
 # (0 boundary and non-manifold edges), with IoU >= 0.999 against the full mesh (so its IoU
 # against the part is the full mesh's within 0.001) and a Chamfer distance to it at the

@@ -1,5 +1,5 @@
 #!/bin/sh
-# Recovering a controller without mbpoll (issue 11): `cncnet stream --stop`, `--clear`,
+# Recovering a controller without mbpoll: `cncnet stream --stop`, `--clear`,
 # `--status [--json]` against a `cncnet controller` started here: usage errors exit 2, an
 # unreachable controller exits 3 with one line, nothing to do is exit 0, --clear of a running
 # program is refused (1). Then the controller's own limits: eight idle connections fill the cap

@@ -29,7 +29,7 @@ grep -q -- "--res" "$T/err" || no "--res message"
 "$C" carve --help | grep -q "usage: cncnet carve" || no "carve --help"
 ls "$T" | grep -q tmp && no "temporary files left behind"
 
-# `cncnet plan` on bad or odd parts (issue 11): cubes written here as ASCII STL
+# `cncnet plan` on bad or odd parts: cubes written here as ASCII STL
 cube() { # cube SIZE FILE [open]: a closed cube (open: its top two facets left out)
     awk -v s="$1" -v o="${3:-}" 'BEGIN {
         split("0 1 3 0 3 2 4 6 7 4 7 5 0 4 5 0 5 1 2 3 7 2 7 6 0 2 6 0 6 4 1 5 7 1 7 3", f, " ");
@@ -53,7 +53,7 @@ sq() { printf ' facet normal 0 0 1\n  outer loop\n   vertex %s\n   vertex %s\n  
 [ $rc -eq 2 ] || no "open sheet: exit $rc, expected 2"
 grep -q "not solid" "$T/err" || no "open sheet: message '$(cat "$T/err")'"
 [ $(wc -l < "$T/err") -eq 1 ] || no "open sheet: one line of error"
-# --time bounds the whole run (issue 11; docs/training.md, "The time budget"). A 1 mm cube (a
+# --time bounds the whole run (docs/training.md, "The time budget"). A 1 mm cube (a
 # file in metres read as mm: a units hint, and the planner skips the tools larger than the part,
 # so the memory stays bounded) and a bundled sample at --time 5 --res 64 (a result lattice whose
 # cost --time covers): their CPU time (user + system, the bound of a shared CI box) stays within

@@ -157,7 +157,7 @@ else
         done
     fi
 fi
-# --- issue 11: N words past the control's five digits (line_number_max, line_number_wrap) ---
+# --- N words past the control's five digits (line_number_max, line_number_wrap) ---
 # one zigzag pass of 10,500 points: about 10,600 numbered lines at step 10, past N99999
 awk 'BEGIN { n = 10500; printf "{ \"format\": \"cncnet-plan\", \"version\": 1, \"source\": { \"path\": \"long\", \"mm_per_unit\": 1 },\n";
   printf "  \"normalization\": { \"center_mm\": [0, 0, 10], \"scale_per_mm\": 0.01 }, \"stock\": { \"size_mm\": [60, 40, 20], \"allowance_mm\": 0 },\n";

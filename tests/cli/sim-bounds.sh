@@ -1,5 +1,5 @@
 #!/bin/sh
-# `cncnet sim` on hostile programs (issue 11): each ends within seconds in one clear error line
+# `cncnet sim` on hostile programs: each ends within seconds in one clear error line
 # naming its line (exit 2), or in a correct result with the warning it deserves. The unit-level
 # answers are in tests/test_gcode_bounds.c; this checks what a user of the command sees.
 . tests/cli/preamble.inc

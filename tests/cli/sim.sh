@@ -77,7 +77,7 @@ printf '%%\nG21 G90\nG53 G0 Z0\nT5 M6\nG43 H5\nG0 X0 Y0 Z50\nG1 X1 F1\nG1 X300 F
 "$C" sim "$T/slow.nc" --stock 40,20,10 --tools posts/default.tools > "$T/out" || no "slow program: exit $?"
 grep -q "slow.nc:8: warning: the estimated cycle time .*\[cycle-time\]" "$T/out" || no "cycle-time warning on line 8: $(cat "$T/out")"
 
-# --- issue 11: the plan the program was posted from (its header's PLAN CRC32) vs --plan ---
+# --- the plan the program was posted from (its header's PLAN CRC32) vs --plan ---
 A=tests/data/post/asym.json; B=tests/data/plans/good.json
 for d in linuxcnc fanuc; do
     "$C" post $A --post $d --post-dir posts --tools posts/default.tools --quiet -o "$T/h-$d.nc" || no "post $A ($d)"

@@ -6,7 +6,7 @@
                                   and an FC06 STOP; print the times; exit 1 if any took 100 ms
                                   or more, or the controller was not BUSY at every read
   latency.py PORT now             one status read and one FC06 STOP on a new connection, both
-                                  within 1 s (also at the connection cap: issue 11)"""
+                                  within 1 s (also at the connection cap)"""
 import socket, struct, sys, time
 
 port, mode = int(sys.argv[1]), sys.argv[2]
