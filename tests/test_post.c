@@ -914,6 +914,37 @@ static double angle_deg(const double a[3], const double b[3])
     return atan2(sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]), c) / DEG;
 }
 
+/* Property: however the directions chain, no operation is turned by more than the tolerance
+ * (these are far from 0/90/180, so no axis snap adds to it): a merged centre that drifted away
+ * from a member leaves that member at its own direction. */
+static void test_snap_bounded(void)
+{
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 7);
+    const double line[4] = {-20, -10, 20, 10};
+    double worst = 0;
+    for (int trial = 0; trial < 40; trial++) {
+        plan_t plan;
+        CHECK(frame_plan(&plan) == 0, "%s", cnc_last_error());
+        for (int i = 0; i < 30; i++) /* a 2-degree spread about a compound direction */
+            add_op(&plan, 0, 30 + cnc_rng_range(&rng, -1, 1), 20 + cnc_rng_range(&rng, -1, 1), 3,
+                   5, line, 2);
+        double d0[30][3];
+        for (int i = 0; i < 30; i++)
+            for (int a = 0; a < 3; a++)
+                d0[i][a] = plan.ops[i].R[6 + a];
+        CHECK(canon_snap_plan(&plan, 0.5) >= 0, "%s", cnc_last_error());
+        for (int i = 0; i < 30; i++) {
+            double c = 0;
+            for (int a = 0; a < 3; a++)
+                c += d0[i][a] * plan.ops[i].R[6 + a];
+            worst = fmax(worst, acos(fmin(1, c)) / DEG);
+        }
+        plan_free(&plan);
+    }
+    CHECK(worst <= 0.5 + 1e-6, "an operation was turned by %.4f deg (tolerance 0.5)", worst);
+}
+
 static void test_snap(void)
 {
     plan_t plan;
@@ -1597,6 +1628,7 @@ int main(void)
     test_tilted_plane();
     test_arcs();
     test_snap();
+    test_snap_bounded();
     test_setup2();
     test_setup_sheet();
     test_header_assembly();

@@ -297,6 +297,14 @@ int canon_snap_plan(plan_t *p, double tol_deg)
         machine_op_t *op = &p->ops[i];
         const double *dn = cl[memb[i]].d;
         const double d0[3] = {op->R[6], op->R[7], op->R[8]};
+        /* Merging moves a centre, so a chain of close directions could drag a member farther
+         * than the tolerance: such a member keeps its own (axis-snapped) direction instead, so
+         * that no operation is ever turned by more than the tolerance plus the axis snap. */
+        double ds[3] = {d0[0], d0[1], d0[2]};
+        unit(ds);
+        snap_dir(ds, tol);
+        if (dir_angle(ds, dn) > tol * (1 + 1e-9))
+            dn = ds;
         if (fabs(dn[0] - d0[0]) + fabs(dn[1] - d0[1]) + fabs(dn[2] - d0[2]) < 1e-12)
             continue; /* already there: untouched */
         /* The representation of dn nearest the old angles: (tx, ty) or (tx + 180, 180 - ty),
