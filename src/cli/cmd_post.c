@@ -279,6 +279,12 @@ int cmd_post(int argc, char **argv)
         post_writer_t w = {post_buf_write, &buf};
         rc = post_emit(&d, &prog, &plan, &info, &w);
     }
+    /* The tool table and the set-up sheet first, the program last: a failure part-way never
+     * leaves a new program beside an old table or sheet (each file is itself atomic). */
+    if (rc == 0)
+        rc = tools_save_tbl(tbl, prog.tools, prog.n_tools, tbl_inch < 0 ? inch : tbl_inch);
+    if (rc == 0)
+        rc = post_write_setup_sheet(&prog, &plan, &mach, &d, sheet);
     if (rc == 0) {
         cnc_afile_t af;
         rc = cnc_afile_open(&af, out, "w");
@@ -290,10 +296,6 @@ int cmd_post(int argc, char **argv)
                 rc = cnc_afile_commit(&af);
         }
     }
-    if (rc == 0)
-        rc = tools_save_tbl(tbl, prog.tools, prog.n_tools, tbl_inch < 0 ? inch : tbl_inch);
-    if (rc == 0)
-        rc = post_write_setup_sheet(&prog, &plan, &mach, &d, sheet);
     if (rc == 0 && motion) {
         cnc_afile_t af;
         rc = cnc_afile_open(&af, motion, "w");

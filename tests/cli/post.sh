@@ -53,6 +53,9 @@ awk 'length($0) > 80 { bad = 1 } END { exit bad }' "$T/linuxcnc.nc" || no "linux
 grep -q "^## Set-up 1 of 1" "$T/linuxcnc.setup.md" && grep -q "deepest tip below stock top" "$T/linuxcnc.setup.md" || no "set-up sheet content"
 grep -q "^| T5 | mill D6.000 .* | 5.000 | above the stock |$" "$T/linuxcnc.setup.md" || no "set-up sheet: T5 needs 5 mm below the stock top"
 "$C" post $P $common --setup-sheet "$T/sheet.md" -o "$T/named.nc" && [ -s "$T/sheet.md" ] && [ ! -e "$T/named.setup.md" ] || no "--setup-sheet FILE"
+# a set-up sheet that cannot be written: no program either (the program is written last)
+"$C" post $P $common --setup-sheet "$T/no/such/dir/sheet.md" -o "$T/half.nc" 2> "$T/err"
+rc=$?; [ $rc -ne 0 ] && [ ! -e "$T/half.nc" ] || no "unwritable set-up sheet: exit $rc, program left: $(ls "$T"/half.nc 2>/dev/null)"
 
 # --- set-up 2: op 2 from below (-Z) is out of the A/C trunnion's reach (A ±120) ---
 sed '14s/"theta_x": 0,/"theta_x": 3.141592653589793,/' $P > "$T/flip.json"
