@@ -6,10 +6,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "encoder.h"
-#include "nn.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "nn/encoder.h"
+#include "nn/nn.h"
 #include "testlib.h"
 
 static nn_real *rnd(size_t n, cnc_rng_t *r)

@@ -2,11 +2,11 @@
  * demo plate's plan carved at 64 cells (plan.h): the result stays closed, keeps its volume, loses
  * most triangles and stays within the tolerance of the original surface, both ways (distances
  * measured exactly, point to triangle, on dense samples); mesh_simplify_result's default. */
-#include "cnc_error.h"
-#include "mesh.h"
-#include "mesh_decimate.h"
-#include "plan.h"
-#include "surface.h"
+#include "util/cnc_error.h"
+#include "mesh/mesh.h"
+#include "mesh/mesh_decimate.h"
+#include "plan/plan.h"
+#include "surface/surface.h"
 #include "testlib.h"
 
 #include <math.h>

@@ -10,10 +10,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "encoder.h"
-#include "nn.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "nn/encoder.h"
+#include "nn/nn.h"
 #include "testlib.h"
 
 /* h for the convolution alone (linear: any h is exact) and for the encoder (piecewise linear:

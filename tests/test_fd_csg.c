@@ -2,8 +2,8 @@
  * (csg.h): L^M, L^D, L^S, L^C with respect to every parameter of every operation (rotation
  * angles, radius, depth, path points), in double precision with a small w (smooth σ) so the
  * central differences are accurate, at random parameters away from the min/max kinks. */
-#include "csg.h"
-#include "cnc_util.h"
+#include "train/csg.h"
+#include "util/cnc_util.h"
 #include "testlib.h"
 
 #include <stdlib.h>

@@ -5,11 +5,11 @@
  * slab are perturbed by ±h and the central difference of the total loss is compared with the
  * analytic gradient. FD_N: random parameters per block besides its first and last (2);
  * FD_VERBOSE: a line per block; FD_H: the step h (1e-6). */
-#include "gen.h"
-#include "model.h"
-#include "norm.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "gen/gen.h"
+#include "train/model.h"
+#include "voxel/norm.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 #include "testlib.h"
 
 #include <stdlib.h>

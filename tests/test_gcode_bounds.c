@@ -3,9 +3,9 @@
  * bytes outside comments, short messages for huge numbers, work offsets G54..G59 and the N=
  * set-up comment, rotary axis letters, feed warnings and the bounded note list. Every refusal is
  * checked for its line. */
-#include "cnc_error.h"
-#include "gcode.h"
-#include "machfile.h"
+#include "util/cnc_error.h"
+#include "sim/gcode.h"
+#include "workcell/workcell.h"
 #include "testlib.h"
 
 #include <math.h>
@@ -401,7 +401,7 @@ static void test_notes(void)
     free(prog);
 }
 
-/* The header's tool list with assembly lines (post.c writes them; tools.h columns): the reader
+/* The header's tool list with assembly lines (post.c writes them; workcell.h columns): the reader
  * gives the listed tool its flutes, neck, shank and holder stack; a bad column or an assembly of
  * an unlisted tool is a bad line. */
 static void test_header_assembly(void)

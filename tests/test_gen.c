@@ -2,9 +2,9 @@
  * the raw triangles, not by the mesh module), positive volume, no degenerate triangles, inside
  * the size ranges docs/gen.md gives; generation is deterministic; a plate's volume matches
  * its closed form L*W*T - k*A*T. Set GEN_STRESS=N to run N seeds per kind. */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "gen.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "gen/gen.h"
 #include "testlib.h"
 
 #include <stdlib.h>

@@ -12,11 +12,11 @@
  *    plan_read either refuses it with one short line naming the file, or the plan carves (at a
  *    small resolution) into a finite mesh inside its stock.
  * Run it once under ASan/UBSan as well (see the issue): `make B=build-h-asan OPT=-O1 SAN=...`. */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "machine.h"
-#include "mesh.h"
-#include "plan.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "machine/machine.h"
+#include "mesh/mesh.h"
+#include "plan/plan.h"
 #include "testlib.h"
 
 #include <ctype.h>

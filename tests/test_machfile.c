@@ -1,13 +1,13 @@
-/* test_machfile.c — machine files (machfile.h): the parser (every key, its errors named by file,
+/* test_machfile.c — machine files (workcell.h): the parser (every key, its errors named by file,
  * line and key; the bundled files; the built-in default equal to posts/default.machine), the
  * table kinematics of A/B, A/C, B/C and 4-axis machines against the test's own rotation
  * matrices, closed-form index solutions, and the property that machfile_reachable is exact:
  * every direction it accepts is brought onto the spindle within the limits, and for every one it
  * refuses a brute-force search over the limits finds no angles that do. Then the set-up rule. */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "machfile.h"
-#include "machine.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "workcell/workcell.h"
+#include "machine/machine.h"
 #include "testlib.h"
 
 #include <math.h>

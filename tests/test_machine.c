@@ -2,9 +2,9 @@
  * box minus one drilled hole, box minus a straight slot, a slot cut after a 90° rotation,
  * the rotation convention and its round trip, the continuous sweep, and the banded fast carver
  * against the naive exact evaluator. */
-#include "machine.h"
-#include "plan.h"
-#include "cnc_util.h"
+#include "machine/machine.h"
+#include "plan/plan.h"
+#include "util/cnc_util.h"
 #include "testlib.h"
 
 #include <stdlib.h>

@@ -7,9 +7,9 @@
  * so a mirrored or rotated read-back would change the bbox. All offsets are exact in float, so
  * even STL round trips are exact.
  */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "mesh.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "mesh/mesh.h"
 #include "testlib.h"
 
 #include <dirent.h>

@@ -7,10 +7,10 @@
  *  - the Chamfer distance of two cubes offset by d along x against its closed form (derived
  *    below), both on dense samples and through metrics_eval at the paper's 8,192 points;
  *  - IoU / F1 of the offset cubes against the count of grid cell centres in each box. */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "mesh.h"
-#include "metrics.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "mesh/mesh.h"
+#include "metrics/metrics.h"
 #include "testlib.h"
 
 #include <math.h>

@@ -5,12 +5,12 @@
  * its expected answer), the timing model in closed form, the background job (a status read and
  * a STOP answered within 100 ms while a long program is parsed; its bounds), the connection cap
  * (a new client replaces the idle one), and a bounded random-frame fuzz loop. */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "controller.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "modbus/controller.h"
 #include "modbus/modbus_internal.h"
-#include "regmap.h"
-#include "sim.h"
+#include "modbus/regmap.h"
+#include "sim/sim.h"
 #include "testlib.h"
 
 #include <errno.h>

@@ -4,10 +4,10 @@
  *  - the carved surface (plan_carve_mesh) is closed and its volume matches the exact occupancy;
  *  - `eval`'s IoU between two carved meshes agrees with an independent occupancy computation
  *    straight from the machining model at the same 256³ cell centres. */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "metrics.h"
-#include "plan.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "metrics/metrics.h"
+#include "plan/plan.h"
 #include "testlib.h"
 
 #include <stdlib.h>

@@ -1,14 +1,13 @@
 /* test_post.c — the post-processor: tool library and machine file parsers, the 3+2 index
  * solver (closed-form angles and the property that the machine-frame path maps back onto the
  * plan's path), the safety rules of the canonical stream, grouping counts, and the dialects. */
-#include "canon.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "machfile.h"
-#include "plan.h"
-#include "post.h"
+#include "post/canon.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "workcell/workcell.h"
+#include "plan/plan.h"
+#include "post/post.h"
 #include "testlib.h"
-#include "tools.h"
 
 #include <math.h>
 #include <stdlib.h>

@@ -4,15 +4,14 @@
  * the material and reports it, and never goes below the vise's floor; the inference's exact
  * gouge check refuses a cut into a wall that the training grid cannot see; the planner's cost
  * does not grow with the tool radius in cells. */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "machfile.h"
-#include "mesh.h"
-#include "model.h"
-#include "norm.h"
-#include "rough.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "workcell/workcell.h"
+#include "mesh/mesh.h"
+#include "train/model.h"
+#include "voxel/norm.h"
+#include "plan/rough.h"
 #include "testlib.h"
-#include "tools.h"
 
 #include <math.h>
 #include <stdlib.h>

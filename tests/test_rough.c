@@ -1,14 +1,14 @@
 /* test_rough.c — the roughing plan that warm-starts training (rough.h): it never cuts a part
  * voxel of its own grid, it removes most of what can be removed on generated parts, its
  * operations are well formed, and a warm-started model's first inference is that plan. */
-#include "gen.h"
-#include "machine.h"
-#include "model.h"
-#include "norm.h"
-#include "rough.h"
-#include "voxel.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "gen/gen.h"
+#include "machine/machine.h"
+#include "train/model.h"
+#include "voxel/norm.h"
+#include "plan/rough.h"
+#include "voxel/voxel.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 #include "testlib.h"
 
 #include <stdint.h>

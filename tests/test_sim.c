@@ -2,17 +2,16 @@
  * against hand-computed values, line-numbered refusals, known-answer cuts against their closed
  * forms (slot, pocket, arc, drilled hole, rotated cut), each check found on its line, the whole
  * chain plan → post → sim against carving the plan directly, and a fuzz of mutated programs. */
-#include "canon.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "gcode.h"
-#include "gen.h"
-#include "machfile.h"
-#include "plan.h"
-#include "post.h"
-#include "sim.h"
+#include "post/canon.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "sim/gcode.h"
+#include "gen/gen.h"
+#include "workcell/workcell.h"
+#include "plan/plan.h"
+#include "post/post.h"
+#include "sim/sim.h"
 #include "testlib.h"
-#include "tools.h"
 
 #include <math.h>
 #include <stdlib.h>

@@ -5,13 +5,12 @@
  * ends are inside (and a program passing close to every limit without touching one), a cycle
  * time over 24 h, a second set-up turned by hand, and a program's own tool list getting default
  * assemblies. Each finding is looked for on its line, with its penetration depth. */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "gcode.h"
-#include "machfile.h"
-#include "sim.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "sim/gcode.h"
+#include "workcell/workcell.h"
+#include "sim/sim.h"
 #include "testlib.h"
-#include "tools.h"
 
 #include <math.h>
 #include <stdlib.h>

@@ -2,9 +2,9 @@
  * outward), a box with faces between lattice nodes (flat faces come out flat), material reaching
  * the lattice border (still closed: the cap sits half a step inside), and nodes exactly on the
  * iso value (no zero-area triangles). Closedness is checked here independently of mesh.c. */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "surface.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "surface/surface.h"
 #include "testlib.h"
 
 #include <math.h>

@@ -1,9 +1,9 @@
-/* test_tools.c — tool assemblies (tools.h): the documented defaults for old-format libraries,
+/* test_tools.c — tool assemblies (workcell.h): the documented defaults for old-format libraries,
  * the key=value assembly columns and their errors, the outline (profile, radius at a height,
  * reach within a clearance), the drill tip, and the header round trip (format, then parse). */
-#include "cnc_error.h"
+#include "util/cnc_error.h"
 #include "testlib.h"
-#include "tools.h"
+#include "workcell/workcell.h"
 
 #include <math.h>
 #include <string.h>
@@ -14,7 +14,7 @@
 
 static void test_old_format_defaults(void)
 {
-    /* Nine columns only: the defaults of tools.h / docs/posts.md "Tool assemblies". */
+    /* Nine columns only: the defaults of workcell.h / docs/posts.md "Tool assemblies". */
     tool_lib_t lib;
     int rc = tools_parse("1 mill 6 55 3 1.5 800 250 12000 6mm\n"
                          "2 mill 3 45 2 0.8 500 150 16000\n"

@@ -1,7 +1,7 @@
 /* test_util.c — shared helpers: the CRC-32 check value, number parsing, the RNG's determinism,
  * atomic files (no temporary left behind, the old file intact after an abort). */
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 #include "testlib.h"
 
 #include <stdlib.h>

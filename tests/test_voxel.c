@@ -1,9 +1,9 @@
 /* test_voxel.c — the inside test (voxel.h) on meshes with known answers: boxes (counts in closed
  * form, with columns passing exactly through shared edges and vertices), a box with a missing
  * triangle (the vote repairs it), a UV sphere (volume), determinism, and the grid convention. */
-#include "voxel.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "voxel/voxel.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 #include "testlib.h"
 
 #include <stdlib.h>

@@ -1,10 +1,10 @@
 /* cmd_carve.c — `cncnet carve PLAN -o part.stl`: apply a plan to its stock (machine.h) and
  * write the machined part in the part's own units and placement. */
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "mesh_decimate.h"
-#include "plan.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "mesh/mesh_decimate.h"
+#include "plan/plan.h"
 
 #include <math.h>
 #include <stdio.h>

@@ -1,12 +1,11 @@
 /* cmd_controller.c — `cncnet controller`: a Modbus TCP controller simulator (controller.h,
  * docs/modbus.md). Runs until SIGINT/SIGTERM; prints one line per state change. */
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "controller.h"
-#include "machfile.h"
-#include "sim.h"
-#include "tools.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "modbus/controller.h"
+#include "workcell/workcell.h"
+#include "sim/sim.h"
 
 #include <math.h>
 #include <signal.h>

@@ -2,11 +2,11 @@
  * a target (IoU, F1, Chamfer ×1000, normal consistency), as a table or JSON (docs/metrics.md).
  * Exit 0 when both meshes were read and evaluated; 2 for a bad file or usage; 3 at run time. */
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "mesh.h"
-#include "metrics.h"
-#include "voxel.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "mesh/mesh.h"
+#include "metrics/metrics.h"
+#include "voxel/voxel.h"
 
 #include <cjson/cJSON.h>
 #include <limits.h>

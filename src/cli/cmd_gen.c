@@ -1,10 +1,10 @@
 /* cmd_gen.c — `cncnet gen --kind KIND --seed N -o PART`: write a procedural CAD-like part
  * (docs/gen.md). The part is watertight and in mm; (kind, seed) always gives the same file. */
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "gen.h"
-#include "mesh.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "gen/gen.h"
+#include "mesh/mesh.h"
 
 #include <cjson/cJSON.h>
 #include <limits.h>

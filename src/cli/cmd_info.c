@@ -2,9 +2,9 @@
  * A readable mesh exits 0 whatever its defects (they are reported, not errors); a file that
  * cannot be read as a mesh exits 2 with one line saying why (docs/mesh.md). */
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "mesh.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "mesh/mesh.h"
 
 #include <cjson/cJSON.h>
 #include <stdio.h>

@@ -1,21 +1,20 @@
 /* cmd_plan.c — `cncnet plan PART -o DIR`: learn the operations that carve one part (zero-shot:
  * the model is trained on this part alone, CNC-Net §4.3), keep the best plan, and write the plan,
  * the machined part, a metrics report and the training curve. */
-#include "canon.h"
+#include "post/canon.h"
 #include "cli.h"
-#include "machfile.h"
-#include "regmap.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "mesh.h"
-#include "mesh_decimate.h"
-#include "metrics.h"
-#include "model.h"
-#include "norm.h"
-#include "plan.h"
-#include "rough.h"
-#include "tools.h"
-#include "trainer.h"
+#include "workcell/workcell.h"
+#include "modbus/regmap.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "mesh/mesh.h"
+#include "mesh/mesh_decimate.h"
+#include "metrics/metrics.h"
+#include "train/model.h"
+#include "voxel/norm.h"
+#include "plan/plan.h"
+#include "plan/rough.h"
+#include "train/trainer.h"
 
 #include <cjson/cJSON.h>
 #include <math.h>

@@ -1,13 +1,12 @@
 /* cmd_post.c — `cncnet post PLAN -o part.nc`: a plan (plan.h) through the canonical move stream
  * (canon.h) and a dialect (post.h) into a G-code program and a LinuxCNC tool table. */
-#include "canon.h"
+#include "post/canon.h"
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "machfile.h"
-#include "plan.h"
-#include "post.h"
-#include "tools.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "workcell/workcell.h"
+#include "plan/plan.h"
+#include "post/post.h"
 
 #include <math.h>
 #include <stdio.h>

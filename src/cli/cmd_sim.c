@@ -1,16 +1,15 @@
 /* cmd_sim.c — `cncnet sim PROGRAM`: the dry-run simulator (sim.h) on a G-code program read by
  * our interpreter (gcode.h): what it cut, what it hit and how long it took. */
-#include "canon.h"
+#include "post/canon.h"
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "gcode.h"
-#include "machfile.h"
-#include "mesh.h"
-#include "metrics.h"
-#include "plan.h"
-#include "sim.h"
-#include "tools.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "sim/gcode.h"
+#include "workcell/workcell.h"
+#include "mesh/mesh.h"
+#include "metrics/metrics.h"
+#include "plan/plan.h"
+#include "sim/sim.h"
 
 #include <cjson/cJSON.h>
 #include <math.h>

@@ -5,10 +5,10 @@
  * (or the controller's state refused the command), 2 bad input (also a program line the
  * controller refused), 3 unreachable or upload failed. */
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "regmap.h"
-#include "stream.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "modbus/regmap.h"
+#include "modbus/stream.h"
 
 #include <cjson/cJSON.h>
 #include <signal.h>

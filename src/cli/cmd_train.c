@@ -1,11 +1,11 @@
 /* cmd_train.c — `cncnet train CORPUS_DIR -o model.ckpt`: pretrain one model over a corpus of
  * meshes (CNC-Net §4.3), with periodic atomic checkpoints and --resume. */
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "mesh.h"
-#include "model.h"
-#include "norm.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "mesh/mesh.h"
+#include "train/model.h"
+#include "voxel/norm.h"
 
 #include <dirent.h>
 #include <signal.h>

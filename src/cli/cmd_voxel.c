@@ -2,11 +2,11 @@
  * training stage sees them (N³ over the bounding box) or as the evaluation does (--eval: 256³
  * over [-0.5, 0.5]³ after normalisation). */
 #include "cli.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "mesh.h"
-#include "norm.h"
-#include "voxel.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "mesh/mesh.h"
+#include "voxel/norm.h"
+#include "voxel/voxel.h"
 
 #include <cjson/cJSON.h>
 #include <stdio.h>

@@ -1,6 +1,6 @@
 /* main.c — the cncnet binary: dispatch to subcommands (cli.h). Only main() exits. */
 #include "cli.h"
-#include "cnc_error.h"
+#include "util/cnc_error.h"
 
 #include <stdarg.h>
 #include <stdio.h>

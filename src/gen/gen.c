@@ -16,10 +16,10 @@
  * construction, flat faces are exactly flat, edges exactly sharp, and cylinders are n-gons with
  * a chord error of at most GEN_CHORD_TOL.
  */
-#include "gen.h"
+#include "gen/gen.h"
 
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 #include "gen/gen_internal.h"
 
 #include <math.h>

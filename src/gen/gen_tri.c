@@ -8,8 +8,8 @@
  */
 #include "gen/gen_internal.h"
 
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <math.h>
 #include <stdlib.h>

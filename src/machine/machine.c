@@ -1,7 +1,7 @@
 /* machine.c — the CNC machining model (machine.h; CNC-Net §3.1, eqs. 1–6 and 9). */
-#include "machine.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "machine/machine.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <math.h>
 #include <stdlib.h>

@@ -7,9 +7,9 @@
  * text file silently becomes 0. So every file is looked at here first, cheaply (no allocation
  * driven by a claim), and gets one clear line naming what is wrong.
  */
-#include "mesh.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "mesh/mesh.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 #include "mesh_om.h"
 
 #include <ctype.h>

@@ -11,11 +11,11 @@
 #ifndef NDEBUG
 #define NDEBUG
 #endif
-#include "mesh_decimate.h"
+#include "mesh/mesh_decimate.h"
 
 extern "C" {
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 }
 
 // OpenMesh's VectorT leaves its elements uninitialised by design; GCC 12 warns about that

@@ -7,7 +7,7 @@
 #ifndef MESH_OM_H
 #define MESH_OM_H
 
-#include "mesh.h"
+#include "mesh/mesh.h"
 
 #ifdef __cplusplus
 extern "C" {

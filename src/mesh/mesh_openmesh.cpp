@@ -11,8 +11,8 @@
 #include "mesh_om.h"
 
 extern "C" {
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 }
 
 // OpenMesh's VectorT leaves its elements uninitialised by design; GCC 12 warns about that

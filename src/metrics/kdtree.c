@@ -9,9 +9,9 @@
  * each such mid is stored. Building is O(n log n) with a deterministic quickselect (median of
  * three pivots, no randomness), so the tree — and every answer — depends on the points alone.
  */
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "metrics.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "metrics/metrics.h"
 
 #include <math.h>
 #include <stdlib.h>

@@ -14,11 +14,11 @@
  * writes its own slot and the sums run serially in index order, so the figures do not depend on
  * the number of threads.
  */
-#include "metrics.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "norm.h"
-#include "voxel.h"
+#include "metrics/metrics.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "voxel/norm.h"
+#include "voxel/voxel.h"
 
 #include <math.h>
 #include <stdlib.h>

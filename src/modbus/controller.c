@@ -15,9 +15,9 @@
  */
 /* setpriority (XSI) for the worker's nice value */
 #define _XOPEN_SOURCE 700
-#include "controller.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "modbus/controller.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 #include "modbus_internal.h"
 
 #include <errno.h>

@@ -5,7 +5,7 @@
 
 #include <stddef.h>
 #include <stdint.h>
-#include "gcode.h"
+#include "sim/gcode.h"
 
 enum { RUN_ACTIVE = 0, RUN_PAUSED = 1, RUN_DONE = 2, RUN_ERROR = 3 };
 

@@ -1,7 +1,7 @@
 /* regmap.c — CRCs, chunk encoding and names for the register map (regmap.h, docs/modbus.md). */
-#include "regmap.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "modbus/regmap.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <string.h>
 

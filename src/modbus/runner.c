@@ -3,7 +3,7 @@
  * index moves at the machine file's times, dwells) on the controller's clock, publishing the
  * line and the interpolated position (modbus_internal.h). */
 #include "modbus_internal.h"
-#include "cnc_util.h"
+#include "util/cnc_util.h"
 
 #include <math.h>
 #include <stdlib.h>

@@ -1,9 +1,9 @@
 /* stream.c — the streaming client (stream.h): upload with sequence numbers, backpressure,
  * retransmission, bounded reconnects and resume; START; follow. docs/modbus.md "Upload". */
-#include "stream.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "regmap.h"
+#include "modbus/stream.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "modbus/regmap.h"
 
 #include <errno.h>
 #include <modbus/modbus.h>

@@ -4,7 +4,7 @@
  *   p ← p − (lr / (1 − β1^t)) · m / (sqrt(v) / sqrt(1 − β2^t) + eps),
  * i.e. eps is added to sqrt(v̂), not inside the root. The reference trains with lr 1e-4 and
  * betas (0.5, 0.999) (reference-code §4); the caller sets them. */
-#include "nn.h"
+#include "nn/nn.h"
 
 #include <math.h>
 

@@ -23,9 +23,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "nn.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "nn/nn.h"
 
 #ifndef NN_DOUBLE
 #include <oneapi/dnnl/dnnl.h>

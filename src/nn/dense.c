@@ -9,7 +9,7 @@
  * batch of path samples); the double build (-DNN_DOUBLE, finite-difference tests) runs the naive
  * loops, which are also the reference the float tests compare sgemm against.
  */
-#include "nn.h"
+#include "nn/nn.h"
 
 #include <math.h>
 #include <string.h>

@@ -10,8 +10,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "cnc_error.h"
-#include "encoder.h"
+#include "util/cnc_error.h"
+#include "nn/encoder.h"
 
 struct encoder {
     encoder_config_t cfg;

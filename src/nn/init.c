@@ -1,5 +1,5 @@
 /* init.c — seeded weight initialisation (nn.h), matching the reference's PyTorch defaults. */
-#include "nn.h"
+#include "nn/nn.h"
 
 #include <math.h>
 

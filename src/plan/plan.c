@@ -1,8 +1,8 @@
 /* plan.c — plan files (plan.h; schema in docs/plan-format.md), read and written with cJSON. */
-#include "plan.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "surface.h"
+#include "plan/plan.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "surface/surface.h"
 
 #include <cjson/cJSON.h>
 #include <errno.h>

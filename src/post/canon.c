@@ -1,8 +1,8 @@
 /* canon.c — plan operations lowered to the canonical move stream (canon.h): tool matching, 3+2
  * indexing (machfile_solve_index), grouping, clearance rules, step-down passes, drilling. */
-#include "canon.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "post/canon.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -32,82 +32,41 @@ void canon_free(canon_prog_t *prog)
 
 /* ---- geometry -------------------------------------------------------------------------- */
 
-/* Part centre and pivot in the work frame at A = B = 0. The stock is centred on the part
- * centre (plan-format.md), so with the work zero at the stock's top centre the part centre is
- * H/2 below it. */
-static void frame_setup(const plan_t *plan, const machfile_t *m, const double wz[3], double c0[3],
-                        double P[3])
+/* The set-up frame of a plan's stock (workcell_frame_init). A plan's stock size is positive
+ * and the work zero finite (both validated when read), so the frame always exists. */
+static void frame_of(const plan_t *plan, const machfile_t *m, const double wz[3],
+                     workcell_frame_t *f)
 {
     double size[3];
     plan_stock_size_mm(plan, size);
-    c0[0] = -wz[0], c0[1] = -wz[1], c0[2] = -0.5 * size[2] - wz[2];
-    if (m->pivot_at_part)
-        memcpy(P, c0, 3 * sizeof *P);
-    else
-        memcpy(P, m->pivot, 3 * sizeof *P);
-}
-
-static void mat_vec(const double M[9], const double v[3], double o[3])
-{
-    for (int i = 0; i < 3; i++)
-        o[i] = M[3 * i] * v[0] + M[3 * i + 1] * v[1] + M[3 * i + 2] * v[2];
-}
-
-/* Where the table puts a part-frame point x (mm, relative to the part centre): the work frame
- * position P + Rt (c0 + x − P). */
-static void place(const double Rt[9], const double c0[3], const double P[3], const double x[3],
-                  double w[3])
-{
-    double v[3] = {c0[0] + x[0] - P[0], c0[1] + x[1] - P[1], c0[2] + x[2] - P[2]};
-    mat_vec(Rt, v, w);
-    for (int i = 0; i < 3; i++)
-        w[i] += P[i];
+    if (workcell_frame_init(f, m, size, wz) < 0)
+        memset(f, 0, sizeof *f);
 }
 
 double canon_index_height(const plan_t *plan, const machfile_t *mach, const double wz[3])
 {
-    double c0[3], P[3], size[3];
-    frame_setup(plan, mach, wz, c0, P);
-    plan_stock_size_mm(plan, size);
-    /* The stock turning about the pivot stays inside the sphere through its farthest corner. */
-    double r2 = 0;
-    for (int k = 0; k < 8; k++) {
-        double d2 = 0;
-        for (int a = 0; a < 3; a++) {
-            double x = c0[a] + ((k >> a) & 1 ? 0.5 : -0.5) * size[a] - P[a];
-            d2 += x * x;
-        }
-        r2 = fmax(r2, d2);
-    }
-    return P[2] + sqrt(r2) + mach->clearance_mm;
+    workcell_frame_t f;
+    frame_of(plan, mach, wz, &f);
+    return workcell_index_height(&f, mach);
 }
 
 double canon_rapid_height(const plan_t *plan, const machfile_t *mach, const double wz[3],
                           double a_deg, double b_deg)
 {
-    double c0[3], P[3], size[3], Rt[9];
-    frame_setup(plan, mach, wz, c0, P);
-    plan_stock_size_mm(plan, size);
-    machfile_table_rotation(mach, a_deg, b_deg, Rt);
-    double top = -INFINITY;
-    for (int k = 0; k < 8; k++) {
-        double x[3], w[3];
-        for (int a = 0; a < 3; a++)
-            x[a] = ((k >> a) & 1 ? 0.5 : -0.5) * size[a];
-        place(Rt, c0, P, x, w);
-        top = fmax(top, w[2]);
-    }
-    return top + mach->rapid_clear_mm;
+    workcell_frame_t f;
+    frame_of(plan, mach, wz, &f);
+    return workcell_rapid_height(&f, mach, a_deg, b_deg);
 }
 
 void canon_plan_to_work(const plan_t *plan, const machfile_t *mach, const double wz[3],
                         double a_deg, double b_deg, double phi, const double q[3], double w[3])
 {
     /* Rt = Rz(phi)·R, so Rt p = Rz(phi) q for the plan's q = R p: w = Rz(phi) q + P + Rt(c0 − P). */
-    double c0[3], P[3], Rt[9], zero[3] = {0, 0, 0}, d[3];
-    frame_setup(plan, mach, wz, c0, P);
+    workcell_frame_t f;
+    double Rt[9], zero[3] = {0, 0, 0}, d[3];
+    frame_of(plan, mach, wz, &f);
     machfile_table_rotation(mach, a_deg, b_deg, Rt);
-    place(Rt, c0, P, zero, d);
+    workcell_frame_place(&f, Rt, zero, d);
     double c = cos(phi), s = sin(phi);
     w[0] = c * q[0] - s * q[1] + d[0];
     w[1] = s * q[0] + c * q[1] + d[1];
@@ -131,14 +90,16 @@ static void plane_setup(const plan_t *plan, const machfile_t *m, const double wz
                         const double R[9], const double ab[2], double phi, int setup,
                         canon_plane_t *pl)
 {
-    double P[3], Rt[9], zero[3] = {0, 0, 0};
+    workcell_frame_t f;
+    double Rt[9], zero[3] = {0, 0, 0};
     memset(pl, 0, sizeof *pl);
-    frame_setup(plan, m, wz, pl->origin, P);
+    frame_of(plan, m, wz, &f);
+    memcpy(pl->origin, f.c0, sizeof pl->origin);
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++)
             pl->E[3 * i + j] = R[3 * j + i];
     machfile_table_rotation(m, ab[0], ab[1], Rt);
-    place(Rt, pl->origin, P, zero, pl->d);
+    workcell_frame_place(&f, Rt, zero, pl->d);
     pl->phi = phi;
     pl->ab[0] = ab[0], pl->ab[1] = ab[1];
     /* A manual set-up has no table angles the controller knows of: those ops stay DWO. */
@@ -886,9 +847,14 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
     const int n = plan->n_ops;
     const double mm = 1 / plan->norm.scale;
     plan_stock_size_mm(plan, prog->stock_mm);
-    double P[3];
-    frame_setup(plan, mach, opt->work_zero, prog->part_centre, P);
-    prog->index_z = canon_index_height(plan, mach, opt->work_zero);
+    workcell_frame_t frame;
+    int rc = workcell_frame_init(&frame, mach, prog->stock_mm, opt->work_zero);
+    if (rc < 0) {
+        plan_free(&wp);
+        return rc;
+    }
+    memcpy(prog->part_centre, frame.c0, sizeof prog->part_centre);
+    prog->index_z = workcell_index_height(&frame, mach);
     prog->n_ops = n;
     prog->n_setups = 1;
     prog->angle_tol_deg = fmax(opt->angle_tol_deg, CANON_MIN_ANGLE_TOL);
@@ -900,7 +866,7 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
     int *ord = NULL;
     double *scratch = NULL;
     canon_seg_t *seg = NULL;
-    int rc = 0;
+    rc = 0;
     if (n == 0) {
         rc = cnc_error_set(CNC_EINVAL, "the plan has no operations");
         goto done;

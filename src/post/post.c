@@ -1,8 +1,8 @@
 /* post.c — dialect files and the G-code emitter (post.h). */
-#include "post.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "post/post_internal.h"
+#include "post/post.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "util/cnc_text.h"
 
 #include <ctype.h>
 #include <math.h>
@@ -125,7 +125,7 @@ int post_dialect_parse(const char *text, const char *fname, post_dialect_t *d)
     const char *pos = text;
     char line[512];
     int ln = 0;
-    while (postio_next_line(&pos, line, sizeof line)) {
+    while (cnc_text_next_line(&pos, line, sizeof line)) {
         ln++;
         char *s = line;
         while (isspace((unsigned char)*s))
@@ -163,7 +163,7 @@ int post_dialect_parse(const char *text, const char *fname, post_dialect_t *d)
             memcpy(dst, v, strlen(v) + 1);
         } else {
             long x;
-            if (postio_int(v, &x) < 0 || x < keys[i].lo || x > keys[i].hi)
+            if (cnc_text_int(v, &x) < 0 || x < keys[i].lo || x > keys[i].hi)
                 return cnc_error_set(CNC_EFORMAT, "%s:%d: %s: '%s' is not %s", fname, ln, k, v,
                                      keys[i].type == K_BOOL ? "0 or 1" : "a whole number in range");
             *(int *)dst = (int)x;
@@ -255,7 +255,7 @@ int post_euler_angles(const double E[9], const char *conv, double deg[3])
 int post_dialect_read(const char *path, post_dialect_t *d)
 {
     char *text = NULL;
-    CNC_TRY(postio_read_text(path, &text));
+    CNC_TRY(cnc_text_read(path, &text));
     int rc = post_dialect_parse(text, path, d);
     free(text);
     return rc;

@@ -4,9 +4,9 @@
  * execution (NIST RS274NGC v3 §3.8: comments, feed mode, F, S, T, M6, spindle, coolant, dwell,
  * plane, units, cutter radius compensation, tool length offset, work offset, path control,
  * distance mode, retract mode, G28/G53, motion, stops). A refused line changes nothing. */
-#include "gcode.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "sim/gcode.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <ctype.h>
 #include <math.h>

@@ -1,10 +1,10 @@
 /* sim.c — the dry-run simulator (sim.h): per-orientation height maps of the lowest tool tip,
  * the checks read at the time of each move, and the final part on the cell-centre grid. */
-#include "sim.h"
-#include "canon.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "surface.h"
+#include "sim/sim.h"
+#include "post/canon.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "surface/surface.h"
 
 #include <math.h>
 #include <stdarg.h>
@@ -1121,7 +1121,7 @@ static int check_arc_limits(ctx_t *c, const gc_move_t *m, const double pos[3], c
     return 0;
 }
 
-/* The retracted rule shared with the post (canon_index_height): before an index or a tool
+/* The retracted rule shared with the post (workcell_index_height): before an index or a tool
  * change the tip is above the sphere the stock sweeps about the pivot, or at the machine top. */
 static int check_retract(ctx_t *c, const double pos[5], int at_top, double idx_h, int line,
                          const char *what)
@@ -1145,32 +1145,19 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
     if (!st)
         return CNC_ENOMEM;
     r->st = st;
-    /* the stock and the frames (canon.c frame_setup) */
+    /* the stock and the set-up frame (workcell_frame_init, as the post places it) */
     double size[3];
-    plan_t fake;
-    const plan_t *pl = o->plan;
-    if (pl) {
-        plan_stock_size_mm(pl, size);
-    } else {
-        memset(&fake, 0, sizeof fake);
-        fake.norm.scale = 1;
-        for (int a = 0; a < 3; a++) {
-            CNC_CHECK(isfinite(o->stock_mm[a]) && o->stock_mm[a] > 0, CNC_EINVAL,
-                      "stock size %g mm must be positive", o->stock_mm[a]);
-            size[a] = o->stock_mm[a];
-            fake.stock_half[a] = 0.5 * size[a];
-        }
-        pl = &fake;
-    }
+    if (o->plan)
+        plan_stock_size_mm(o->plan, size);
+    else
+        memcpy(size, o->stock_mm, sizeof size);
+    workcell_frame_t frame;
+    CNC_TRY(workcell_frame_init(&frame, &o->mach, size, o->origin));
     for (int a = 0; a < 3; a++)
         st->S[a] = 0.5 * size[a];
-    st->c0[0] = -o->origin[0], st->c0[1] = -o->origin[1];
-    st->c0[2] = -0.5 * size[2] - o->origin[2];
-    if (o->mach.pivot_at_part)
-        memcpy(st->P, st->c0, sizeof st->P);
-    else
-        memcpy(st->P, o->mach.pivot, sizeof st->P);
-    const double idx_h = canon_index_height(pl, &o->mach, o->origin);
+    memcpy(st->c0, frame.c0, sizeof st->c0);
+    memcpy(st->P, frame.pivot, sizeof st->P);
+    const double idx_h = workcell_index_height(&frame, &o->mach);
     if (o->plan)
         memcpy(r->out_offset, o->plan->norm.center, sizeof r->out_offset);
     else

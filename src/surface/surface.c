@@ -15,9 +15,9 @@
  * the vertex and triangle order (and so the output file) deterministic; it is fast because a
  * cube whose eight corners lie on one side is rejected after eight comparisons.
  */
-#include "surface.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "surface/surface.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <float.h>
 #include <limits.h>

@@ -1,8 +1,8 @@
 /* checkpoint.c — model checkpoints (model.h, docs/checkpoint.md). */
-#include "model.h"
+#include "train/model.h"
 #include "model_internal.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <cjson/cJSON.h>
 #include <errno.h>

@@ -1,7 +1,7 @@
 /* csg.c — differentiable carving and the CNC-Net losses on the training grid (csg.h). */
-#include "csg.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "train/csg.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <math.h>
 #include <omp.h>

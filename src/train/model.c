@@ -1,10 +1,10 @@
 /* model.c — CNC-Net: the network, one training iteration's forward and backward, inference
  * (model.h). Layers are nn.h / encoder.h; the carving and the losses are csg.h. */
-#include "model.h"
+#include "train/model.h"
 #include "model_internal.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
-#include "voxel.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "voxel/voxel.h"
 
 #include <math.h>
 #include <stdarg.h>

@@ -1,7 +1,7 @@
 /* model_internal.h — what checkpoint.c needs of model.c's private state. */
 #ifndef MODEL_INTERNAL_H
 #define MODEL_INTERNAL_H
-#include "model.h"
+#include "train/model.h"
 size_t model_slab_n(const model_t *m);
 nn_real *model_slab(model_t *m, int which); /* 0 params, 1 Adam m, 2 Adam v */
 void model_set_iterations(model_t *m, long iters, long adam_step);

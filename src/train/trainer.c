@@ -1,7 +1,7 @@
 /* trainer.c — the per-part training loop (trainer.h). */
-#include "trainer.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "train/trainer.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <math.h>
 #include <stdlib.h>

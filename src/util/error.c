@@ -1,5 +1,5 @@
 /* error.c — the stored error message (cnc_error.h). */
-#include "cnc_error.h"
+#include "util/cnc_error.h"
 
 #include <stdarg.h>
 #include <stdio.h>

@@ -1,7 +1,7 @@
 /* util.c — allocation, atomic files, paths, time, RNG and number parsing (cnc_util.h). */
 #define _POSIX_C_SOURCE 200809L
-#include "cnc_util.h"
-#include "cnc_error.h"
+#include "util/cnc_util.h"
+#include "util/cnc_error.h"
 
 #include <ctype.h>
 #include <errno.h>

@@ -1,6 +1,6 @@
 /* norm.c — the paper's normalisation: bounding-box centre to the origin, unit bbox diagonal. */
-#include "norm.h"
-#include "cnc_error.h"
+#include "voxel/norm.h"
+#include "util/cnc_error.h"
 
 #include <math.h>
 

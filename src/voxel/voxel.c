@@ -9,9 +9,9 @@
  *
  * Cost: O(triangles + columns covered) per axis plus a sort per column, parallel with OpenMP.
  */
-#include "voxel.h"
-#include "cnc_error.h"
-#include "cnc_util.h"
+#include "voxel/voxel.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
 
 #include <math.h>
 #include <stdlib.h>

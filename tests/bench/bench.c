@@ -3,20 +3,20 @@
  *   carving a 20-operation plan at 256³ (banded) against the naive exact evaluator (ratio);
  *   surface extraction at 256 cells; metrics_eval (IoU/F1 at 256³ + CD/NC on 8192 points).
  * Times are wall-clock seconds with the machine's OpenMP threads (OMP_NUM_THREADS). */
-#include "cnc_util.h"
-#include "controller.h"
-#include "sim.h"
-#include "stream.h"
-#include "machine.h"
-#include "mesh.h"
-#include "metrics.h"
-#include "model.h"
-#include "nn.h"
-#include "norm.h"
-#include "gen.h"
-#include "plan.h"
-#include "rough.h"
-#include "voxel.h"
+#include "util/cnc_util.h"
+#include "modbus/controller.h"
+#include "sim/sim.h"
+#include "modbus/stream.h"
+#include "machine/machine.h"
+#include "mesh/mesh.h"
+#include "metrics/metrics.h"
+#include "train/model.h"
+#include "nn/nn.h"
+#include "voxel/norm.h"
+#include "gen/gen.h"
+#include "plan/plan.h"
+#include "plan/rough.h"
+#include "voxel/voxel.h"
 
 #include <math.h>
 #include <modbus/modbus.h>

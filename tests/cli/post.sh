@@ -43,7 +43,7 @@ grep "^G[23] " "$T/arcs.nc" | grep -q "K" && no "arcs: K word in a G17 arc"
 [ "$(wc -l < "$T/arcs.nc")" -lt "$(wc -l < "$T/lines.nc")" ] || no "arcs: not shorter"
 echo "arcs.json: $(wc -l < "$T/lines.nc") lines without arcs, $(wc -l < "$T/arcs.nc") with --arc-tolerance 0.01"
 
-# --- the header's tool list: the line the simulator reads, then the assembly (tools.h) ---
+# --- the header's tool list: the line the simulator reads, then the assembly (workcell.h) ---
 grep -q "^(T5 mill D6.000 L[0-9.]* F800 S12000 " tests/golden/linuxcnc/asym.nc || no "golden: T5 tool line"
 grep -q "^(T5 ASSEMBLY flute=[0-9.]* shank=[0-9.]* holder=[0-9x.,-]*)$" tests/golden/linuxcnc/asym.nc || no "golden: T5 assembly line"
 awk 'length($0) > 80 { bad = 1 } END { exit bad }' "$T/linuxcnc.nc" || no "linuxcnc: a line over max_line 80"

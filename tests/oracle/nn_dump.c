@@ -4,7 +4,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 
-#include "nn.h"
+#include "nn/nn.h"
 
 static cnc_rng_t rng;
 

@@ -1,0 +1,134 @@
+/* rough.h — a classical 3+2 roughing plan, the training stage's warm start (docs/training.md,
+ * "Warm start").
+ *
+ * Learning a part's operations from scratch with the paper's losses is slow: with σ = tanh(w·x)
+ * and w = 1000 an operation only feels the voxels within ~0.02 of its tool, so a pass that misses
+ * the material learns nothing and the plan grows from the edges of the cuts inward, a voxel at a
+ * time. `cncnet plan` therefore starts from a plan made the way a CAM programmer roughs a
+ * prismatic part, and the network learns corrections to it (rough ops + head outputs; model.h):
+ *
+ *   for each of the six axis directions (top first, then the four sides, then the bottom):
+ *     floors of the part seen along the tool axis: the highest crossing of its surface at each
+ *     column centre (exact for flat faces)
+ *     for each floor level z (floors clustered within half a cell; the 16 largest), from the top
+ *     down, and each mill, largest first (then at most two smaller ones, rest machining):
+ *       A = tool-centre cells whose tool disk (radius r plus 1.5 cells of margin) sees no floor
+ *           above z, and where the whole assembly fits (below): the tool can go down to z
+ *           there without cutting the part or meeting material, fixture or table
+ *       U = cells of A within r of material that is still there above z
+ *       zig-zag lanes over U (1.5 r apart, plus the first and last row of every run), chained
+ *       boustrophedon while the link between two lanes stays inside A; each chain is one
+ *       milling operation at depth z (more if it has more than n_path vertices)
+ *   passes that would remove less than a quarter of min_volume are dropped; the plan is capped
+ *   at max_ops operations, keeping those that remove the most material.
+ *
+ * Everything is on a grid of `cells` cells along the stock's longest side (near-cubic cells over
+ * the stock), in the model's frame (normalised units, machine.h). The cut never enters the part
+ * (tests check it on a grid 2.3 times finer); it may leave up to about two cells of material on
+ * walls and none on flat floors, which the training then refines. */
+#ifndef ROUGH_H
+#define ROUGH_H
+
+#include "workcell/workcell.h"
+#include "machine/machine.h"
+#include "mesh/mesh.h"
+
+/* The machine (docs/training.md, "Warm start: what the machine can reach"). With tools == NULL
+ * and no fixture the planner models bare cylinders of unlimited length around a floating part
+ * (the old model).
+ *
+ * A tool assembly seen by the planner, normalised units: the cutting radius, then the segments
+ * above the flutes (neck, shank, holder stack: from height z0 above the tip, radius r = the
+ * segment's largest). The tool may go to level L at a centre only if
+ *   - the flutes' disk (radius + 1.5 cells) sees no part floor above L (exact: a Euclidean
+ *     distance transform of the "floor above L" set per level, so the cost does not depend on
+ *     the radius in cells);
+ *   - every segment's disk (r + 1.5 cells) sees no part floor above L + z0, and (r, exactly)
+ *     no in-process material above L + z0 that this pass cannot clear (material farther than
+ *     the cutting radius from every centre the tool may use at L: a fixed point, since
+ *     dropping centres leaves more material; not converged in ROUGH_REACH_ITERS rounds: the
+ *     tool is not used at L). With a neck or shank no wider than the cutter this never binds,
+ *     otherwise it bounds the depth below the material to the flute length or the reach;
+ *   - no segment (flutes included) enters a keep-out box of its set-up (vise jaws, body,
+ *     table), and in the set-up frame nothing of the cutter is below floor_z (the jaws' top);
+ *     the bottom direction is set-up 2 (the part flipped 180 degrees about X).
+ * Mills whose radius exceeds the stock's longest side are skipped (ROUGH_MAX_TOOL_RATIO). */
+#define ROUGH_MAX_SEGS 8
+#define ROUGH_REACH_ITERS 6
+#define ROUGH_MAX_TOOL_RATIO 1.0 /* skip a mill of radius > this x the stock's longest side */
+#define ROUGH_MAX_BOXES 8
+/* Clearance kept between the non-cutting assembly (neck, shank, holder) and the stock, mm: the
+ * segments wider than the cutter are seen 1 mm wider and 1 mm lower than they are, so that column sampling and the
+ * post's rounding can never turn a holder placed exactly at the stock's top into a rub. */
+#define ROUGH_ASSEMBLY_CLEAR_MM 1.0
+
+typedef struct {
+    double radius;                  /* cutting radius (== the mill's entry in mill_radii) */
+    int n_seg;                      /* segments above the flutes */
+    double seg_z0[ROUGH_MAX_SEGS];  /* height of the segment's bottom above the tip */
+    double seg_z1[ROUGH_MAX_SEGS];  /* its top */
+    double seg_r[ROUGH_MAX_SEGS];   /* its largest radius */
+    double flute_len;
+    double reach;                   /* height up to which the tool is no wider than its cutter
+                                       (tools_reach_within(radius)): ties on the radius are
+                                       broken by it, and a longer tool may rest-machine where a
+                                       shorter one of the same radius could not reach */
+} rough_tool_t;
+
+typedef struct {
+    int use;                        /* 0: no fixture (floating part) */
+    double floor_z[2];              /* set-up 1 and 2: lowest z of the cutter, set-up frame */
+    double Rs[2][9];                /* part frame -> set-up frame (machfile_setup_rotation) */
+    int n_box[2];
+    double box_lo[2][ROUGH_MAX_BOXES][3], box_hi[2][ROUGH_MAX_BOXES][3]; /* set-up frame */
+} rough_fixture_t;
+
+/* What the planner could not do, for the report (NULL: not wanted). */
+typedef struct {
+    long left_cells;        /* stock cells left because no tool assembly could reach them */
+    double left_volume;     /* their volume (normalised units cubed) */
+    double left_lo[3], left_hi[3]; /* their bounding box (part frame, normalised) */
+    int left_dirs;          /* bit k: direction k (rough_dir_name) blocked some of them */
+    double left_depth;      /* deepest blocked level below its direction's stock top */
+    int timed_out;          /* the deadline stopped the planner (what was done is kept) */
+    int dirs_done, dirs_total;     /* directions finished, and planned (6, or 1) */
+    int levels_done, levels_total; /* floor levels finished, and found in the directions
+                                      started (the directions not started are not counted) */
+    int skipped_tools;      /* mills left out for being larger than the part */
+} rough_report_t;
+
+typedef struct {
+    int cells;          /* grid cells along the stock's longest side (256) */
+    int max_ops;        /* cap on the operations (30) */
+    int rotations;      /* 0: only the top direction (no workpiece rotation) */
+    double min_volume;  /* skip a pass removing less than this fraction of the stock (2e-4) */
+    const rough_tool_t *tools;   /* n_mills assemblies, as mill_radii (NULL: bare cylinders) */
+    const rough_fixture_t *fixture; /* NULL: floating part */
+    double deadline;    /* cnc_now() time after which no pass, level or direction is begun
+                           (0: none); checked before every mill at every level */
+    rough_report_t *report;      /* filled when not NULL */
+} rough_opts_t;
+
+void rough_opts_default(rough_opts_t *o);
+/* A library tool's assembly (tools.h) as the planner sees it, normalised by scale (per mm),
+ * the segments above the flutes that are wider than the cutter grown by
+ * ROUGH_ASSEMBLY_CLEAR_MM. */
+void rough_tool_from(const tool_t *t, double scale, rough_tool_t *o);
+/* A machine's workholding (machfile.h) for both set-ups: the floor (machfile_floor_z), the
+ * keep-out solids (a cylinder as its bounding box) and the set-up rotations, for a stock of
+ * normalised half-extents `half` and scale (normalised units per mm). */
+void rough_fixture_from(const machfile_t *mach, const double half[3], double scale,
+                        rough_fixture_t *fx);
+/* "top", "-x side", ...: the six directions in planning order (k = 0..5). */
+const char *rough_dir_name(int k);
+
+/* Plan milling operations for the part (normalised, centred in the stock of half-extents `half`)
+ * with the given mills (normalised radii). Each operation's path has exactly n_path points
+ * (vertices kept, long segments subdivided). On success *ops (each path owned: free with
+ * rough_ops_free), *slots (the mill index of each operation) and *n are set; n may be 0. */
+int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill_radii,
+               int n_mills, const rough_opts_t *o, int n_path, machine_op_t **ops, int **slots,
+               int *n);
+void rough_ops_free(machine_op_t *ops, int n);
+
+#endif

@@ -1,0 +1,105 @@
+/* post.h — dialects: the canonical stream (canon.h) written as G-code for one controller, driven
+ * by a post file posts/<name>.post (data, not code: docs/posts.md "Post files").
+ *
+ * Output goes through a writer callback, so the same emitter fills a file, a memory buffer (the
+ * tests) or a stream.
+ */
+#ifndef POST_H
+#define POST_H
+
+#include <stddef.h>
+#include <stdio.h>
+#include "post/canon.h"
+
+typedef int (*post_write_fn)(void *ctx, const char *data, size_t n);
+typedef struct {
+    post_write_fn fn;
+    void *ctx;
+} post_writer_t;
+
+/* A growable memory buffer (data is NUL-terminated, owned). */
+typedef struct {
+    char *data;
+    size_t n, cap;
+} post_buf_t;
+int post_buf_write(void *ctx, const char *data, size_t n); /* ctx: post_buf_t* */
+int post_file_write(void *ctx, const char *data, size_t n); /* ctx: FILE* */
+void post_buf_free(post_buf_t *b);
+
+#define POST_TXT 96
+
+typedef struct {
+    char name[64], path[1024], description[POST_TXT];
+    int percent;               /* '%' first and last line */
+    int program_number;        /* O number (0: none) */
+    int line_numbers, line_start, line_step;
+    int line_max;              /* the largest N word (line_number_max, default 99999: Fanuc's five
+                                * digits; some controls take 8) */
+    int line_wrap;             /* past line_max: 1 restart at line_start (default), 0 stop
+                                * numbering (line_number_wrap) */
+    int comment_paren;         /* 1: (...)  0: ; ... */
+    int comment_upper;
+    int max_line;              /* longest line (comments are cut to fit) */
+    int dec_mm, dec_in, dec_angle, dec_feed;
+    int rotary;                /* drives A and B */
+    int canned;                /* G81/G83 (else expanded to G0/G1) */
+    int arcs;                  /* G2/G3 */
+    int atc;                   /* automatic tool changer: T M6 (else a manual M0 stop) */
+    int tlo;                   /* G43 H after a tool change */
+    int coolant;               /* M8/M9 */
+    int modal;                 /* omit unchanged axis words and repeated G0/G1 */
+    char safe_start[POST_TXT]; /* e.g. "G17 G90 G94 G40 G49 G80" */
+    char work_offset[16];      /* "G54" */
+    char work_offset_2[16];    /* set-up 2 (the part turned by hand): "G55" */
+    char home_z[POST_TXT];     /* retract to the machine top, e.g. "G53 G0 Z0" */
+    char tool_change[POST_TXT];/* template: {T} tool number, e.g. "T{T} M6" */
+    char program_end[16];      /* "M2" or "M30" */
+    char rotation[16];         /* "dwo" (transformed XYZ + G0 A B), "tilted-plane" (G0 A B, then
+                                * G68.2-style plane, XYZ in the plane) or "none" */
+    char euler[8];             /* the plane's Euler convention: "ZXZ" (Fanuc G68.2) or "ZYZ" */
+    char tilted_plane[POST_TXT];     /* template with {X} {Y} {Z} {I} {J} {K}, "" = none */
+    char tilted_plane_on[POST_TXT];  /* after the plane, e.g. "G53.1" ('|' separates lines) */
+    char tilted_plane_off[POST_TXT]; /* cancel, e.g. "G69" */
+} post_dialect_t;
+
+/* The dialect named `name`: a path if it contains '/' or ends in ".post", else
+ * <dir>/<name>.post for dir in `dirs` (a ':'-separated list). */
+int post_dialect_find(const char *name, const char *dirs, post_dialect_t *d);
+int post_dialect_parse(const char *text, const char *fname, post_dialect_t *d);
+int post_dialect_read(const char *path, post_dialect_t *d);
+
+/* Choose the rotation strategy ("dwo" or "tilted-plane", --rotation-strategy). CNC_EINVAL, with
+ * a message naming the post, when it drives no rotary axes or has no tilted-plane template. */
+int post_dialect_set_rotation(post_dialect_t *d, const char *strategy);
+
+/* Euler angles (degrees) of the rotation E (row-major, columns = the plane's axes) in convention
+ * conv ("ZXZ": E = Rz(I)·Rx(J)·Rz(K), each about the rotated axes; "ZYZ": Rz·Ry·Rz), with
+ * I, K in (-180, 180], J in [-180, 180]: of the two equivalent triples the one with the smaller
+ * |I| + |K| (K = 0 when J is 0 or 180). CNC_EINVAL for another conv. */
+int post_euler_angles(const double E[9], const char *conv, double deg[3]);
+
+typedef struct {
+    const char *plan_path;
+    const char *machine_name;
+    const char *tools_path;
+    int inch;                  /* --output-units in: G20, lengths and feeds in inches */
+} post_info_t;
+
+/* Emit the program. */
+int post_emit(const post_dialect_t *d, const canon_prog_t *prog, const plan_t *plan,
+              const post_info_t *info, post_writer_t *w);
+
+/* The set-up sheet (docs/posts.md "Set-up sheet"), Markdown: per set-up the orientation, the
+ * workholding, the work offset and where it is, the stock, every tool with its holder,
+ * stick-out, flute length and the deepest its tip goes below the turned stock's top
+ * (canon_opinfo_t.depth: the stick-out that keeps the holder above the whole stock), the
+ * set-up's cycle time and its
+ * operations. d gives the work offsets' names (NULL: G54, G55); plan the source part and
+ * allowance; m the fixture. post_setup_sheet writes through w; post_write_setup_sheet writes
+ * `path` atomically (cnc_afile_*). */
+int post_setup_sheet(const canon_prog_t *prog, const plan_t *plan, const machfile_t *m,
+                     const post_dialect_t *d, post_writer_t *w);
+int post_write_setup_sheet(const canon_prog_t *prog, const plan_t *plan, const machfile_t *m,
+                           const post_dialect_t *d, const char *path);
+
+#endif

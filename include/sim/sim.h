@@ -1,0 +1,130 @@
+/* sim.h — the dry-run simulator: machine a G-code program (gcode.h) virtually on a 3+2 machine
+ * (machfile.h) and say what it cut, what it hit and how long it took (docs/sim.md).
+ *
+ * Frames. The part frame is the one of machine.h in mm: origin at the stock's centre (which is
+ * the part centre of a plan). The work frame is the program's (G54): with the post's convention
+ * its zero is the stock's top centre at A = B = 0, shifted by `origin`. A table orientation A, B
+ * puts a part point x at w = P + Rt (c0 + x − P) (machfile_table_rotation, pivot P, c0 the part
+ * centre in the work frame at A = B = 0: canon.c's frame), and the tool always points down the
+ * work −Z. So after undoing the table rotation every move is a tool moving along a straight or
+ * circular path with a fixed axis, and the cutter (a flat end mill, solid from its tip upward
+ * without end, machine.h eq. 2) removes, per orientation, exactly the points above the lowest
+ * tip height over its sweep: a height map in the work xy plane. Each orientation keeps one such
+ * map; a part point is removed when it lies above the map of any orientation (eq. 9: the carve
+ * is a max, so the order of cuts does not matter for the final part; the checks read the maps as
+ * they are at the time of each move).
+ *
+ * Crashes (docs/sim.md "Crashes"). The tool is its assembly (tools.h: flutes, neck, shank,
+ * holder; then the machine's spindle nose), from sim_opts_t.tools or the program's tool list
+ * (defaults by tools_default_assembly). Against the material left at each move: the holder and
+ * nose ("holder-collision"), a neck or shank wider than the cutter beside its path
+ * ("shank-collision"), material above tip + flute length in the cutter's footprint
+ * ("flute-length"; the move still removes its column). Against the workholding of mach.fix
+ * (machfile_keepout, in the set-up frame, turned with the table): any part of the tool
+ * ("fixture-collision"), the tip under machfile_floor_z inside the stock's footprint
+ * ("below-fixture"; none with MF_FIX_NONE). Each with its line, position, depth and volume in
+ * gc_note_t. A set-up (CNCNET SETUP N=k RX RY RZ) turns the part by Rz·Ry·Rx about its centre for
+ * the moves after it; the maps are kept per set-up and orientation, so the material carries over.
+ */
+#ifndef SIM_H
+#define SIM_H
+
+#include <stdint.h>
+#include "sim/gcode.h"
+#include "workcell/workcell.h"
+#include "mesh/mesh.h"
+#include "plan/plan.h"
+#include "voxel/voxel.h"
+
+typedef struct {
+    machfile_t mach;       /* kinematics, limits, times, workholding (mach.fix.kind = MF_FIX_NONE:
+                              the stock floats, no fixture checks) */
+    const tool_t *tools;   /* the tool table (NULL: the program's own tool list) */
+    int n_tools;
+    const char *tools_name;/* for messages */
+    const plan_t *plan;    /* stock and frame from a plan (NULL: stock_mm) */
+    double stock_mm[3];    /* stock box (full sizes) when plan is NULL */
+    double origin[3];      /* the work zero relative to the stock's top centre, mm */
+    int res;               /* cells along the stock's longest side (default 256) */
+    double map_refine;     /* height-map columns per cell for tilted orientations (default 2) */
+    int max_per_kind;      /* findings listed per kind (default 20; the rest are counted) */
+    double gouge_tol_mm;   /* a target cell counts as gouged only deeper than this below the
+                              target's surface (0: 1.01 cells, i.e. all but the surface layer of
+                              cells, where the target's own sampling decides) */
+} sim_opts_t;
+
+typedef struct {
+    int number;
+    double diameter;
+    double cut_mm;         /* feed length with this tool */
+    double feed_s;         /* time at feed */
+} sim_tool_use_t;
+
+typedef struct sim_state sim_state_t;
+
+typedef struct {
+    int n_notes, cap_notes;
+    gc_note_t *notes;      /* findings, in program order (then the target checks) */
+    int n_errors, n_warnings, n_suppressed;
+    double cycle_s, feed_s, rapid_s, tool_change_s, index_s, dwell_s;
+    double feed_mm, rapid_mm;
+    double stock_mm3, machined_mm3, removed_mm3;
+    int n_moves, n_tool_changes, n_index, n_orient;
+    int n_tools;
+    sim_tool_use_t tool[64];
+    /* the machined part on the grid (part frame, mm): occupancy at the cell centres */
+    grid_t g;
+    double h;
+    uint8_t *occ;
+    float *field;          /* material < 0, for the surface */
+    double out_offset[3];  /* part frame + out_offset = output frame (plan: the source part's
+                              placement; --stock: the work frame at A = B = 0) */
+    sim_state_t *st;       /* the height maps (for the target checks) */
+    double seconds;        /* wall time of sim_run */
+    double gouge_tol;      /* mm (sim_opts_t.gouge_tol_mm resolved) */
+    /* The timeline (for a controller that replays the run in real time): move_end_s[i] is the
+     * time from the program's start at which prog->m[i] ends, by the cycle time model above, so
+     * move i takes move_end_s[i] - move_end_s[i-1] and the last one equals cycle_s. n_timeline
+     * = prog->n. The machine starts homed at X0 Y0, Z at its travel's top, A0 B0. */
+    int n_timeline;
+    double *move_end_s;
+} sim_result_t;
+
+typedef struct {
+    double gouge_mm3;      /* target volume cut away deeper than the tolerance */
+    double max_overcut_mm; /* deepest cut into the target */
+    double overcut_pos[3]; /* where (output frame) */
+    int overcut_line;
+    double max_left_mm;    /* thickest material left outside the target */
+    double left_pos[3];
+    double missing_mm3;    /* target volume outside the stock (cannot be made) */
+} sim_target_t;
+
+void sim_opts_default(sim_opts_t *o);
+
+/* The interpreter options that go with a machine (G53/G28 reach the machine's Z top). */
+void sim_gcode_opts(const sim_opts_t *o, gcode_opts_t *go);
+
+/* Simulate the program. Findings (with lines) go into r->notes; CNC_E* only for bad options or
+ * resources. */
+int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r);
+
+/* The machined part as a closed mesh in the output frame (mm). */
+int sim_mesh(const sim_result_t *r, mesh_t *out);
+
+/* Compare with the target part (a mesh in the output frame): gouges become findings, one per
+ * program line that made them (with the volume cut), and the largest over-cut / material left. */
+int sim_check_target(sim_result_t *r, const mesh_t *target, sim_target_t *t);
+
+/* Volumetric IoU of the machined occupancy against the plan's own carve (plan_occupancy) at the
+ * same cell centres. */
+int sim_iou_vs_plan(const sim_result_t *r, const plan_t *plan, double *iou);
+
+/* Append a finding (counted in n_errors / n_warnings; beyond max_per_kind of a kind only
+ * counted). */
+int sim_note(sim_result_t *r, int line, gc_level_t level, const char *kind, const double *pos,
+             const char *fmt, ...) __attribute__((format(printf, 6, 7)));
+
+void sim_free(sim_result_t *r);
+
+#endif
