@@ -1,4 +1,4 @@
-# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-train bench-long demo deps clean (see README).
+# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-train bench-long bench-real demo deps clean (see README).
 CC      ?= gcc
 CXX     ?= g++
 OPT     ?= -O2
@@ -22,7 +22,7 @@ TESTS    = $(TESTS_C:tests/%.c=$(B)/tests/%)
 LIBA     = $(B)/libcncnet.a
 BIN      = $(B)/cncnet
 
-.PHONY: all test test-oracle asan bench bench-train bench-long demo deps clean
+.PHONY: all test test-oracle asan bench bench-train bench-long bench-real demo deps clean
 all: $(BIN) $(TESTS)
 
 $(B)/obj/%.o: %.c
@@ -84,6 +84,12 @@ bench-train: deps
 bench-long: deps
 	@$(MAKE) --no-print-directory $(BIN)
 	@B=$(B) scripts/bench-long.sh
+
+# Opt-in, long (about 3.5 hours): real third-party CAD parts (BENCH_REAL_PARTS, ../shared/parts)
+# at 60 s and 300 s; the table is docs/bench-real.md.
+bench-real: deps
+	@$(MAKE) --no-print-directory $(BIN)
+	@B=$(B) scripts/bench-real.sh
 
 # The main job on a bundled sample: generate, carve a hand-written plan, evaluate.
 demo: deps

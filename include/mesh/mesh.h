@@ -26,6 +26,8 @@ typedef struct {
     double mm_per_unit; /* file units → mm: 1 (mm), 10 (cm), 1000 (m), 25.4 (in). 0 means 1 */
     double weld_tol;    /* weld distance in file units; < 0: automatic (1e-6 × bbox diagonal);
                            0: exact duplicates only */
+    double scale_to_mm; /* > 0: after the units, scale uniformly (about the origin) so that the
+                           longest side of the bounding box is this many mm; 0: as read */
 } mesh_read_opts_t;
 
 typedef struct {

@@ -37,6 +37,9 @@ void metrics_iou_f1(const uint8_t *a, const uint8_t *b, size_t n, double *iou, d
 
 /* Sample n points uniformly by area, with their face normals (pts, nrm are (n, 3)). */
 int metrics_sample_surface(const mesh_t *m, int n, cnc_rng_t *rng, double *pts, double *nrm);
+/* The same, and each sample's triangle in face[0..n) (may be NULL). */
+int metrics_sample_surface_faces(const mesh_t *m, int n, cnc_rng_t *rng, double *pts, double *nrm,
+                                 int *face);
 
 /* Symmetric Chamfer distance (already multiplied by 1000) and normal consistency of
  * two sampled point sets, with a spatial index for the nearest neighbours. */
@@ -57,5 +60,59 @@ void metrics_kdtree_free(metrics_kdtree_t *t); /* NULL is fine */
 
 /* The naive twin: index of the nearest of n points by brute force, smallest index on ties. */
 int metrics_nearest_brute(const double *pts, int n, const double q[3], double *d2);
+
+/* ---- where the material is left (src/metrics/left.c, docs/metrics.md "Material left") ----
+ * On a grid over the target's bounding box (the stock), in the target's units (mm):
+ *  - the stock-alone IoU (the part against its uncut stock) and the six-direction reachability
+ *    bound: the IoU a cutter of vanishing radius could reach coming along ±X, ±Y or ±Z (a
+ *    stock cell is removable when its column toward one of the six sides holds no part);
+ *  - for a result: the volume it leaves (result cells outside the part) and over-cuts, that
+ *    volume by the kind of surface it is left on (METRICS_LEFT_*), and the thickness of the
+ *    material left, sampled on the result's surface (max and 95th percentile, over all of it
+ *    and over the cells some axis approach reaches).
+ * The classes, first match wins: undercuts (no axis approach reaches the cell); narrow (the air
+ * gap holding the cell along some axis is narrower than tool_d_mm: small holes and slots);
+ * corners (within corner_r_mm of the part along both axes across an approach that reaches the
+ * cell: inside corners under the tool's radius); angled (the nearest face's normal is more than
+ * angled_deg off every axis); floors (the nearest face is seen end-on from its own side);
+ * walls (the rest: faces only the side of a cutter reaches). */
+enum {
+    METRICS_LEFT_FLOOR = 0,
+    METRICS_LEFT_WALL,
+    METRICS_LEFT_ANGLED,
+    METRICS_LEFT_NARROW,
+    METRICS_LEFT_CORNER,
+    METRICS_LEFT_UNDERCUT,
+    METRICS_LEFT_N
+};
+
+typedef struct {
+    int res;            /* cells along the stock's longest side (default 256), >= 8 on the others */
+    int n_points;       /* result surface samples for the thickness (default 100000) */
+    int n_surface;      /* target surface samples for the nearest face (default 400000) */
+    double tool_d_mm;   /* the smallest mill's diameter (default 3): narrower gaps are "narrow" */
+    double corner_r_mm; /* inside corners within this of two faces (<= 0: tool_d_mm / 2) */
+    double angled_deg;  /* a face more than this off every axis is "angled" (default 10) */
+    uint64_t seed;      /* sampling seed (default 1) */
+} metrics_left_opts_t;
+
+typedef struct {
+    double cell_mm[3];
+    double part_mm3, stock_mm3, bound_mm3; /* volumes on the grid */
+    double stock_iou, bound_iou;           /* the part against the stock / the reachable bound */
+    double left_mm3, over_mm3;             /* result outside the part / part outside the result */
+    double class_mm3[METRICS_LEFT_N];      /* left_mm3 by kind of surface */
+    double left_max_mm, left_p95_mm;       /* material left on the result's surface */
+    double left_p95_reach_mm;              /* the same over reachable cells only */
+    double over_max_mm;                    /* deepest over-cut on the result's surface */
+} metrics_left_t;
+
+void metrics_left_opts_default(metrics_left_opts_t *o);
+/* The bounds of target, and with result (may be NULL: bounds only) where its material is left.
+ * CNC_EINVAL for an empty mesh or a bad option, CNC_ENOMEM. Reproducible for a seed. */
+int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_opts_t *o,
+                 metrics_left_t *out);
+/* "floors", "walls", "angled", "narrow", "corners", "undercuts". */
+const char *metrics_left_class_name(int k);
 
 #endif

@@ -19,7 +19,7 @@ static const char *CMD = "eval";
 static void eval_help(void)
 {
     printf("usage: cncnet eval TARGET RESULT [--json] [--units U] [--res N] [--points N]\n"
-           "                  [--seed N]\n\n"
+           "                  [--seed N] [--left [--tool-d MM]]\n\n"
            "Compares the RESULT mesh (e.g. a carved part) with the TARGET mesh by the CNC-Net\n"
            "paper's metrics (section 4.2). Both meshes are normalised by the TARGET's transform\n"
            "(bounding-box centre to the origin, unit bounding-box diagonal), then:\n"
@@ -39,18 +39,49 @@ static void eval_help(void)
            "  --points N   surface samples per mesh for CD and NC, 1..10000000 (default 8192)\n"
            "  --seed N     sampling seed, 0..2^63-1 (default 1); both meshes are sampled with\n"
            "               the same seed, so the figures are reproducible\n"
+           "  --left       also say where material is left (docs/metrics.md \"Material left\"):\n"
+           "               the stock-alone IoU, the six-direction reachability bound (what a\n"
+           "               cutter of vanishing radius along +-X +-Y +-Z could reach), the volume\n"
+           "               left and over-cut in mm^3, that volume on floors, walls, angled\n"
+           "               faces, narrow gaps (holes, slots), inside corners and undercuts, and\n"
+           "               the thickness left on the result's surface (max, 95th percentile),\n"
+           "               in the files' units on an N^3-like grid over the target's box\n"
+           "  --tool-d MM  with --left: the smallest mill's diameter; gaps narrower count as\n"
+           "               narrow, corners within half of it as corners (default 3)\n"
            "  -h, --help   this help\n\n"
            "exit status: 0 evaluated, 2 unreadable mesh or bad usage, 3 runtime failure.\n"
            "See docs/metrics.md.\n",
            CNC_RES_MIN, CNC_RES_MAX);
 }
 
+static void left_json(cJSON *j, const metrics_left_t *L)
+{
+    cJSON *o = cJSON_AddObjectToObject(j, "left");
+    if (!o)
+        return;
+    cJSON_AddNumberToObject(o, "stock_iou", L->stock_iou);
+    cJSON_AddNumberToObject(o, "bound_iou", L->bound_iou);
+    cJSON_AddNumberToObject(o, "part_mm3", L->part_mm3);
+    cJSON_AddNumberToObject(o, "stock_mm3", L->stock_mm3);
+    cJSON_AddNumberToObject(o, "left_mm3", L->left_mm3);
+    cJSON_AddNumberToObject(o, "over_mm3", L->over_mm3);
+    cJSON_AddNumberToObject(o, "left_max_mm", L->left_max_mm);
+    cJSON_AddNumberToObject(o, "left_p95_mm", L->left_p95_mm);
+    cJSON_AddNumberToObject(o, "left_p95_reach_mm", L->left_p95_reach_mm);
+    cJSON_AddNumberToObject(o, "over_max_mm", L->over_max_mm);
+    cJSON *c = cJSON_AddObjectToObject(o, "where_mm3");
+    for (int k = 0; c && k < METRICS_LEFT_N; k++)
+        cJSON_AddNumberToObject(c, metrics_left_class_name(k), L->class_mm3[k]);
+}
+
 static int eval_json(const char *target, const char *result, const metrics_opts_t *o,
-                     const metrics_t *m, double seconds)
+                     const metrics_t *m, const metrics_left_t *L, double seconds)
 {
     cJSON *j = cJSON_CreateObject();
     if (!j)
         return cli_fail(CMD, cnc_error_set(CNC_ENOMEM, "out of memory building JSON"));
+    if (L)
+        left_json(j, L);
     cJSON_AddNumberToObject(j, "iou", m->iou);
     cJSON_AddNumberToObject(j, "f1", m->f1);
     cJSON_AddNumberToObject(j, "cd", m->cd);
@@ -83,10 +114,28 @@ static void eval_table(const char *target, const char *result, const mesh_t *t, 
     printf("seconds  %.3f\n", seconds);
 }
 
+static void left_table(const metrics_left_t *L)
+{
+    printf("stock    IoU %.4f (the part against its uncut stock)\n", L->stock_iou);
+    printf("bound    IoU %.4f (what a cutter of no radius along +-X +-Y +-Z could reach)\n",
+           L->bound_iou);
+    printf("left     %.1f mm^3 of %.1f to remove; over-cut %.1f mm^3\n", L->left_mm3,
+           L->stock_mm3 - L->part_mm3, L->over_mm3);
+    printf("where   ");
+    for (int k = 0; k < METRICS_LEFT_N; k++)
+        printf(" %s %.1f", metrics_left_class_name(k), L->class_mm3[k]);
+    printf(" (mm^3)\n");
+    printf("thick    max %.3f mm, p95 %.3f mm (p95 where reachable %.3f); deepest over-cut %.3f "
+           "mm\n",
+           L->left_max_mm, L->left_p95_mm, L->left_p95_reach_mm, L->over_max_mm);
+}
+
 int cmd_eval(int argc, char **argv)
 {
     const char *pos[2] = {NULL, NULL};
-    int npos = 0, json = 0;
+    int npos = 0, json = 0, left = 0;
+    metrics_left_opts_t lo;
+    metrics_left_opts_default(&lo);
     mesh_read_opts_t ro;
     mesh_read_opts_default(&ro);
     metrics_opts_t mo;
@@ -99,6 +148,15 @@ int cmd_eval(int argc, char **argv)
             return 0;
         } else if (strcmp(a, "--json") == 0) {
             json = 1;
+        } else if (strcmp(a, "--left") == 0) {
+            left = 1;
+        } else if (strcmp(a, "--tool-d") == 0) {
+            if (!(v = cli_value(CMD, argc, argv, &i)))
+                return 2;
+            if (cnc_parse_double(v, "--tool-d", &lo.tool_d_mm) < 0)
+                return cli_fail(CMD, CNC_EINVAL);
+            if (!(lo.tool_d_mm > 0 && lo.tool_d_mm <= 1000))
+                return cli_usage(CMD, "--tool-d %s: the diameter must be in (0, 1000] mm", v);
         } else if (strcmp(a, "--units") == 0) {
             if (!(v = cli_value(CMD, argc, argv, &i)))
                 return 2;
@@ -147,16 +205,23 @@ int cmd_eval(int argc, char **argv)
             fprintf(stderr, "cncnet eval: warning: %s: %s\n", pos[k], why);
     }
     metrics_t m;
+    metrics_left_t L;
     if (rc >= 0)
         rc = metrics_eval(&target, &result, &mo, &m);
+    if (rc >= 0 && left) {
+        lo.res = mo.res, lo.seed = mo.seed;
+        rc = metrics_left(&target, &result, &lo, &L);
+    }
     double seconds = cnc_now() - t0;
     int status;
     if (rc < 0)
         status = cli_fail(CMD, rc);
     else if (json)
-        status = eval_json(pos[0], pos[1], &mo, &m, seconds);
+        status = eval_json(pos[0], pos[1], &mo, &m, left ? &L : NULL, seconds);
     else {
         eval_table(pos[0], pos[1], &target, &result, &mo, &m, seconds);
+        if (left)
+            left_table(&L);
         status = 0;
     }
     mesh_free(&target);

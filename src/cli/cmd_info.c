@@ -15,7 +15,7 @@ static const char *CMD = "info";
 
 static void info_help(void)
 {
-    printf("usage: cncnet info MESH [--units U] [--weld TOL] [--json]\n\n"
+    printf("usage: cncnet info MESH [--units U] [--weld TOL] [--scale-to MM] [--json] [-o OUT]\n\n"
            "Reads a mesh (.stl ASCII or binary, .obj, .off, .ply), welds its vertices and reports\n"
            "vertex and triangle counts (raw and welded), the bounding box, surface area, signed\n"
            "volume, boundary / non-manifold / inconsistently oriented edges, degenerate triangles,\n"
@@ -26,6 +26,10 @@ static void info_help(void)
            "  --units U    units of the file: mm (default), cm, m or in; all figures are in mm\n"
            "  --weld TOL   merge vertices closer than TOL mm; 0 merges exact duplicates only;\n"
            "               default: 1e-6 x the bounding-box diagonal\n"
+           "  --scale-to MM  scale the mesh uniformly (after --units) so that its longest side\n"
+           "               is MM mm (0 < MM <= 100000); the figures are of the scaled mesh\n"
+           "  -o OUT       also write the welded (and scaled) mesh in mm to OUT (.stl binary,\n"
+           "               .obj, .off or .ply), e.g. to plan a part at a stated size\n"
            "  --json       print one JSON object instead of the table\n"
            "  -h, --help   this help\n\n"
            "exit status: 0 the mesh was read (defects are reported, not errors), 2 bad file or\n"
@@ -123,9 +127,9 @@ static void info_table(const char *path, const char *units, double mm, const mes
 
 int cmd_info(int argc, char **argv)
 {
-    const char *path = NULL, *units = "mm";
+    const char *path = NULL, *units = "mm", *out_path = NULL;
     int json = 0;
-    double weld_mm = -1;
+    double weld_mm = -1, scale_to = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i];
         if (cli_is_help(a)) {
@@ -133,6 +137,17 @@ int cmd_info(int argc, char **argv)
             return 0;
         } else if (strcmp(a, "--json") == 0) {
             json = 1;
+        } else if (strcmp(a, "-o") == 0 || strcmp(a, "--output") == 0) {
+            if (!(out_path = cli_value(CMD, argc, argv, &i)))
+                return 2;
+        } else if (strcmp(a, "--scale-to") == 0) {
+            const char *v = cli_value(CMD, argc, argv, &i);
+            if (!v)
+                return 2;
+            if (cnc_parse_double(v, "--scale-to", &scale_to) < 0)
+                return cli_usage(CMD, "%s", cnc_last_error());
+            if (!(scale_to > 0 && scale_to <= 1e5))
+                return cli_usage(CMD, "--scale-to %s: must be in (0, 100000] mm", v);
         } else if (strcmp(a, "--units") == 0) {
             if (!(units = cli_value(CMD, argc, argv, &i)))
                 return 2;
@@ -161,13 +176,18 @@ int cmd_info(int argc, char **argv)
         return cli_usage(CMD, "%s", cnc_last_error());
     if (weld_mm >= 0)
         o.weld_tol = weld_mm / o.mm_per_unit; /* mesh_read takes file units */
+    o.scale_to_mm = scale_to;
 
     mesh_t m;
     mesh_stats_t s;
     int rc = mesh_read(path, &o, &m, &s);
     if (rc < 0)
         return cli_fail(CMD, rc);
+    if (out_path)
+        rc = mesh_write(out_path, &m, 0);
     mesh_free(&m);
+    if (rc < 0)
+        return cli_fail(CMD, rc);
     if (json)
         return info_json(path, units, o.mm_per_unit, &s);
     info_table(path, units, o.mm_per_unit, &s);

@@ -25,6 +25,7 @@
 /* ---- basics ------------------------------------------------------------------------------ */
 void mesh_read_opts_default(mesh_read_opts_t *o)
 {
+    memset(o, 0, sizeof *o);
     o->mm_per_unit = 1.0;
     o->weld_tol = -1.0;
 }
@@ -789,6 +790,8 @@ int mesh_read(const char *path, const mesh_read_opts_t *opts, mesh_t *out, mesh_
         o.mm_per_unit = 1;
     CNC_CHECK(isfinite(o.mm_per_unit) && o.mm_per_unit > 0, CNC_EINVAL,
               "units: factor %g to mm must be positive", o.mm_per_unit);
+    CNC_CHECK(isfinite(o.scale_to_mm) && o.scale_to_mm >= 0 && o.scale_to_mm <= 1e5, CNC_EINVAL,
+              "scale-to: %g mm must be in [0, 100000] (0: as read)", o.scale_to_mm);
     CNC_CHECK(isfinite(o.weld_tol), CNC_EINVAL, "weld tolerance %g is not finite", o.weld_tol);
 
     long long size;
@@ -862,6 +865,21 @@ int mesh_read(const char *path, const mesh_read_opts_t *opts, mesh_t *out, mesh_
         out->v[i] *= o.mm_per_unit;
     double lo[3], hi[3];
     mesh_bbox(out, lo, hi);
+    if (o.scale_to_mm > 0) {
+        const double longest = fmax(hi[0] - lo[0], fmax(hi[1] - lo[1], hi[2] - lo[2]));
+        if (!(longest > 0) || !isfinite(longest)) {
+            mesh_free(out);
+            return cnc_error_set(CNC_EINVAL, "%s: cannot scale an empty bounding box to %g mm",
+                                 path, o.scale_to_mm);
+        }
+        const double k = o.scale_to_mm / longest;
+        for (size_t i = 0; i < (size_t)out->nv * 3; i++)
+            out->v[i] *= k;
+        /* the weld tolerance scales with the part: given in file units, it follows them */
+        if (o.weld_tol > 0)
+            o.weld_tol *= k;
+        mesh_bbox(out, lo, hi);
+    }
     double diag = sqrt((hi[0] - lo[0]) * (hi[0] - lo[0]) + (hi[1] - lo[1]) * (hi[1] - lo[1]) +
                        (hi[2] - lo[2]) * (hi[2] - lo[2]));
     double tol = o.weld_tol < 0 ? 1e-6 * diag : o.weld_tol * o.mm_per_unit;

@@ -65,6 +65,12 @@ static void tri_cross(const mesh_t *m, int t, double c[3])
 
 int metrics_sample_surface(const mesh_t *m, int n, cnc_rng_t *rng, double *pts, double *nrm)
 {
+    return metrics_sample_surface_faces(m, n, rng, pts, nrm, NULL);
+}
+
+int metrics_sample_surface_faces(const mesh_t *m, int n, cnc_rng_t *rng, double *pts, double *nrm,
+                                 int *face)
+{
     CNC_CHECK(m && rng && pts && nrm, CNC_EINVAL, "sample: NULL argument");
     CNC_CHECK(n >= 1 && n <= METRICS_MAX_POINTS, CNC_EINVAL,
               "sample: point count %d must be in 1..%d", n, METRICS_MAX_POINTS);
@@ -120,6 +126,8 @@ int metrics_sample_surface(const mesh_t *m, int n, cnc_rng_t *rng, double *pts, 
             pts[3 * (size_t)s + x] = w0 * a[x] + w1 * b[x] + w2 * c[x];
             nrm[3 * (size_t)s + x] = cr[x] / len;
         }
+        if (face)
+            face[s] = f;
     }
     free(cum);
     return 0;

@@ -114,7 +114,21 @@ grep -q -- "--res" "$T/err" || no "--res 0 message: $(cat "$T/err")"
 "$C" eval "$T/a.stl" "$T/a.stl" --units furlong 2>/dev/null; rc=$?; [ $rc -eq 2 ] || no "--units furlong: exit $rc"
 "$C" eval "$T/a.stl" "$T/a.stl" --seed 2>/dev/null; rc=$?; [ $rc -eq 2 ] || no "--seed without value: exit $rc"
 "$C" eval "$T/a.stl" "$T/a.stl" --bogus 2>/dev/null; rc=$?; [ $rc -eq 2 ] || no "unknown option: exit $rc"
+"$C" eval "$T/a.stl" "$T/a.stl" --left --tool-d 0 2> "$T/err"; rc=$?; [ $rc -eq 2 ] || no "--tool-d 0: exit $rc"
+grep -q -- "--tool-d" "$T/err" || no "--tool-d 0 message: $(cat "$T/err")"
+
+# --left: a mesh against itself leaves nothing; the keys are there.
+"$C" eval "$T/a.stl" "$T/a.stl" --res 32 --points 256 --left --json > "$T/left.json" || no "--left: exit $?"
+python3 - "$T/left.json" <<'PY' || no "--left: $(cat "$T/left.json")"
+import json, sys
+L = json.load(open(sys.argv[1]))["left"]
+assert L["left_mm3"] == 0 and L["left_max_mm"] < 1e-9 and L["over_max_mm"] < 1e-9, L
+assert abs(L["bound_iou"] - 1) < 1e-12, L
+assert set(L["where_mm3"]) == {"floors", "walls", "angled", "narrow", "corners", "undercuts"}, L
+PY
+"$C" eval "$T/a.stl" "$T/a.stl" --res 32 --points 256 --left > "$T/table" || no "--left table: exit $?"
+for k in stock bound left where thick; do grep -q "^$k " "$T/table" || no "--left table lacks $k"; done
 "$C" eval --help > "$T/help"; rc=$?; [ $rc -eq 0 ] || no "--help: exit $rc"
-for o in --json --units --res --points --seed; do grep -q -- "$o" "$T/help" || no "--help lacks $o"; done
+for o in --json --units --res --points --seed --left --tool-d; do grep -q -- "$o" "$T/help" || no "--help lacks $o"; done
 [ $fail -eq 0 ] && echo "eval.sh: all passed"
 exit $fail

@@ -165,8 +165,24 @@ head -n -1 "$T/l.obj" > "$T/open.obj"
 grep -qF "boundary edges       3" "$T/table" || fail "open mesh: boundary edges"
 grep -qF "watertight           no" "$T/table" || fail "open mesh: watertight"
 
-# 4. Usage errors exit 2; --help exits 0 on stdout.
-for args in "" "--units ft $T/l.obj" "--weld -1 $T/l.obj" "--bogus $T/l.obj" "$T/l.obj $T/l.obj" "--units"; do
+# 4. --scale-to with -o: the written mesh's longest side is the stated size, its proportions kept.
+"$CNCNET" info "$T/l.obj" --json > "$T/orig.json" || fail "json: exit $?"
+"$CNCNET" info "$T/l.obj" --scale-to 250 -o "$T/scaled.stl" > /dev/null || fail "--scale-to: exit $?"
+"$CNCNET" info "$T/scaled.stl" --json > "$T/scaled.json" || fail "scaled: exit $?"
+python3 - "$T/orig.json" "$T/scaled.json" <<'PY' || fail "--scale-to: sizes"
+import json, sys
+a, b = (json.load(open(p)) for p in sys.argv[1:3])
+sa, sb = a["bbox_mm"]["size"], b["bbox_mm"]["size"]
+k = 250 / max(sa)
+assert abs(max(sb) - 250) < 1e-3, sb
+assert all(abs(x * k - y) < 1e-3 for x, y in zip(sa, sb)), (sa, sb)
+assert b["triangles"] == a["triangles"], (a["triangles"], b["triangles"])
+PY
+[ -f "$T/scaled.stl" ] || fail "-o wrote nothing"
+
+# 5. Usage errors exit 2; --help exits 0 on stdout.
+for args in "" "--units ft $T/l.obj" "--weld -1 $T/l.obj" "--bogus $T/l.obj" "$T/l.obj $T/l.obj" "--units" \
+    "--scale-to 0 $T/l.obj" "--scale-to -5 $T/l.obj" "--scale-to 1e6 $T/l.obj" "--scale-to x $T/l.obj" "-o"; do
     rc=0
     # shellcheck disable=SC2086
     "$CNCNET" info $args > /dev/null 2>&1 || rc=$?
