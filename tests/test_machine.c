@@ -184,6 +184,57 @@ static void test_banded_vs_naive(void)
     plan_free(&p);
 }
 
+/* Operations along the six axis directions take the column carver (the lateral term once per
+ * grid column): against the exact naive field, and against the per-cell banded carver it
+ * replaces, reached by tilting the same operations by 1e-9 rad (beyond the 1e-12 a direction
+ * may be off an axis to count as one). */
+static void test_column_carver(void)
+{
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 5);
+    plan_t p, q;
+    make_plan(&p);
+    make_plan(&q);
+    const double th[7][2] = {{0, 0}, {M_PI, 0}, {M_PI / 2, 0}, {-M_PI / 2, 0}, {0, M_PI / 2},
+                             {0, -M_PI / 2}, {0, 0}};
+    for (int o = 0; o < 7; o++) {
+        double path[40];
+        int n = o == 6 ? 1 : 20;
+        for (int k = 0; k < 2 * n; k++)
+            path[k] = cnc_rng_range(&rng, -0.3, 0.3);
+        double r = o == 6 ? p.drill_radii[1] : p.mill_radii[o % 4];
+        double d = cnc_rng_range(&rng, -0.1, 0.1);
+        int kind = o == 6 ? MACHINE_OP_DRILL : MACHINE_OP_MILL;
+        plan_add_op(&p, kind, th[o][0], th[o][1], r, d, path, n);
+        plan_add_op(&q, kind, th[o][0] + 1e-9, th[o][1] - 1e-9, r, d, path, n);
+    }
+    grid_t g;
+    double lo[3] = {-0.32, -0.22, -0.12}, hi[3] = {0.32, 0.22, 0.12};
+    grid_init_cube(&g, lo, hi, 48);
+    size_t cnt = grid_count(&g);
+    float *exact = malloc(cnt * sizeof *exact), *col = malloc(cnt * sizeof *col);
+    float *cell = malloc(cnt * sizeof *cell);
+    double tau = 0.01;
+    CHECK(machine_carve_grid(p.stock_half, p.ops, p.n_ops, &g, INFINITY, exact) == 0, "exact");
+    CHECK(machine_carve_grid(p.stock_half, p.ops, p.n_ops, &g, tau, col) == 0, "columns");
+    CHECK(machine_carve_grid(q.stock_half, q.ops, q.n_ops, &g, tau, cell) == 0, "per cell");
+    int bad = 0, bad2 = 0, cut = 0;
+    for (size_t i = 0; i < cnt; i++) {
+        double e = exact[i], c = e < -tau ? -tau : (e > tau ? tau : e);
+        bad += fabs(c - col[i]) > 1e-6;
+        bad2 += fabs(cell[i] - col[i]) > 1e-6; /* 1e-9 rad moves a point by < 1e-9 */
+        cut += exact[i] > 0;
+    }
+    CHECK(bad == 0, "%d of %zu column-carved values differ from clamp(exact)", bad, cnt);
+    CHECK(bad2 == 0, "%d of %zu column-carved values differ from the per-cell carver", bad2, cnt);
+    CHECK(cut > (int)(cnt / 50), "the ops cut something (%d cells)", cut);
+    free(exact);
+    free(col);
+    free(cell);
+    plan_free(&p);
+    plan_free(&q);
+}
+
 int main(void)
 {
     test_rotation_convention();
@@ -192,5 +243,6 @@ int main(void)
     test_rotated_slot();
     test_continuous_sweep();
     test_banded_vs_naive();
+    test_column_carver();
     return test_report("test_machine");
 }

@@ -282,20 +282,15 @@ machine_reach_t *machine_reach_new(const machine_op_t *op, double tau)
     return ix;
 }
 
-int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, const double p[3],
-                         double *value, machine_hit_t *hit)
+/* The lateral term of eq. 4 at machine-frame (x, y): the nearest segment of the bucket and
+ * d² − r², or 0 when no segment is within reach (then O ≥ tau wherever the depth term is). */
+static int op_lateral(const machine_op_t *op, const machine_reach_t *ix, double x, double y,
+                      double *lat, int *seg, double *useg)
 {
-    if (ix->none)
-        return 0;
-    double q[3];
-    rotate(op->R, p, q);
-    double dep = op->depth - q[2];
-    if (!(dep < ix->tau))
-        return 0; /* below the tool tip by more than the band (or not a number) */
     size_t bi = 0;
     if (!ix->all) {
         /* the bucket in double first: a far point must not be cast to int */
-        double fx = floor((q[0] - ix->lo[0]) / ix->cell), fy = floor((q[1] - ix->lo[1]) / ix->cell);
+        double fx = floor((x - ix->lo[0]) / ix->cell), fy = floor((y - ix->lo[1]) / ix->cell);
         if (!(fx >= 0 && fy >= 0 && fx < ix->nx && fy < ix->ny))
             return 0;
         bi = (size_t)fx * ix->ny + (size_t)fy;
@@ -306,7 +301,7 @@ int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, cons
         int k0 = ix->segs[s];
         const double *a = op->path + 2 * k0;
         const double *b = op->n_path > 1 ? a + 2 : a;
-        double d2 = seg_dist2(q[0], q[1], a, b, &u);
+        double d2 = seg_dist2(x, y, a, b, &u);
         if (d2 < best || (d2 == best && bs >= 0 && k0 < bs)) { /* ties: lowest segment */
             best = d2;
             bs = k0;
@@ -315,7 +310,26 @@ int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, cons
     }
     if (bs < 0)
         return 0;
-    double lat = best - ix->r2;
+    *lat = best - ix->r2;
+    *seg = bs;
+    *useg = bu;
+    return 1;
+}
+
+int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, const double p[3],
+                         double *value, machine_hit_t *hit)
+{
+    if (ix->none)
+        return 0;
+    double q[3];
+    rotate(op->R, p, q);
+    double dep = op->depth - q[2];
+    if (!(dep < ix->tau))
+        return 0; /* below the tool tip by more than the band (or not a number) */
+    double lat, bu;
+    int bs;
+    if (!op_lateral(op, ix, q[0], q[1], &lat, &bs, &bu))
+        return 0;
     *value = fmax(lat, dep);
     if (hit) {
         hit->term = dep > lat;
@@ -372,7 +386,43 @@ static inline float clampf(double v, double tau)
     return (float)(v < -tau ? -tau : (v > tau ? tau : v));
 }
 
-/* Apply one operation to the clamped field (tau finite). */
+/* The grid axis the tool axis lies along, when the rotation is a signed permutation to within
+ * 1e-12 (every direction snapped to 0/±90/180°: machine_rotation leaves cos 90° ≈ 6e-17 terms),
+ * else -1. */
+static int tool_grid_axis(const double R[9])
+{
+    int az = -1;
+    for (int r = 0; r < 3; r++) {
+        int c = -1;
+        for (int k = 0; k < 3; k++) {
+            const double v = fabs(R[3 * r + k]);
+            if (fabs(v - 1) < 1e-12) {
+                if (c >= 0)
+                    return -1;
+                c = k;
+            } else if (!(v < 1e-12)) {
+                return -1;
+            }
+        }
+        if (c < 0)
+            return -1;
+        if (r == 2)
+            az = c;
+    }
+    return az;
+}
+
+static void cell_update(float *cell, double o, double tau)
+{
+    const float c = clampf(-o, tau);
+    if (c > *cell)
+        *cell = c;
+}
+
+/* Apply one operation to the clamped field (tau finite). Along a grid axis, the lateral term
+ * of eq. 4 (the distance to the path, the costly part) does not change along a grid column
+ * parallel to the tool: it is found once per column and only the depth term is evaluated per
+ * cell (the per-cell evaluation, machine_op_eval_band, is the twin tests compare against). */
 static int carve_op_banded(const machine_op_t *op, const grid_t *g, double tau, float *field)
 {
     machine_reach_t *ix = machine_reach_new(op, tau);
@@ -389,6 +439,38 @@ static int carve_op_banded(const machine_op_t *op, const grid_t *g, double tau, 
         ilo[a] = clamp_int(floor((blo[a] - g->lo[a]) / h - 1), 0, g->n[a], 0);
         ihi[a] = clamp_int(ceil((bhi[a] - g->lo[a]) / h + 1), -1, g->n[a] - 1, g->n[a] - 1);
     }
+    const int az = ix->none ? -1 : tool_grid_axis(op->R);
+    if (az >= 0) {
+        const size_t st[3] = {(size_t)ny * nz, (size_t)nz, 1};
+        const int au = az == 0 ? 1 : 0, av = az == 2 ? 1 : 2;
+#pragma omp parallel for schedule(dynamic, 1)
+        for (int u = ilo[au]; u <= ihi[au]; u++) {
+            int c[3];
+            double p[3], q[3], lat, bu;
+            int bs;
+            c[au] = u;
+            for (int v = ilo[av]; v <= ihi[av]; v++) {
+                c[av] = v;
+                c[az] = ilo[az];
+                grid_point(g, c[0], c[1], c[2], p);
+                rotate(op->R, p, q);
+                if (!op_lateral(op, ix, q[0], q[1], &lat, &bs, &bu) || !(lat < tau))
+                    continue; /* O ≥ tau all along the column: nothing changes */
+                for (int t = ilo[az]; t <= ihi[az]; t++) {
+                    c[az] = t;
+                    float *cell = field + c[0] * st[0] + c[1] * st[1] + c[2] * st[2];
+                    if (*cell >= tau)
+                        continue;
+                    grid_point(g, c[0], c[1], c[2], p);
+                    const double dep = op->depth - (op->R[6] * p[0] + op->R[7] * p[1] + op->R[8] * p[2]);
+                    if (dep < tau)
+                        cell_update(cell, fmax(lat, dep), tau);
+                }
+            }
+        }
+        machine_reach_free(ix);
+        return 0;
+    }
 #pragma omp parallel for schedule(dynamic, 1)
     for (int i = ilo[0]; i <= ihi[0]; i++) {
         double p[3], o;
@@ -400,9 +482,7 @@ static int carve_op_banded(const machine_op_t *op, const grid_t *g, double tau, 
                 grid_point(g, i, j, k, p);
                 if (!machine_op_eval_band(op, ix, p, &o, NULL))
                     continue; /* O ≥ tau: −O ≤ −tau changes nothing */
-                float c = clampf(-o, tau);
-                if (c > row[k])
-                    row[k] = c;
+                cell_update(row + k, o, tau);
             }
         }
     }

@@ -310,9 +310,25 @@ int main(void)
     t0 = cnc_now();
     machine_carve_grid(p.stock_half, p.ops, p.n_ops, &g256, 4.0 / 256, f);
     double t_band256 = cnc_now() - t0;
+    /* the per-cell twin of the column carver: the same ops 1e-9 rad off their axes */
+    double th0[64];
+    for (int o = 0; o < p.n_ops && o < 64; o++) {
+        th0[o] = p.ops[o].theta[0];
+        p.ops[o].theta[0] += 1e-9;
+        machine_op_update_rotation(&p.ops[o]);
+    }
+    t0 = cnc_now();
+    machine_carve_grid(p.stock_half, p.ops, p.n_ops, &g256, 4.0 / 256, f);
+    double t_cell256 = cnc_now() - t0;
+    for (int o = 0; o < p.n_ops && o < 64; o++) {
+        p.ops[o].theta[0] = th0[o];
+        machine_op_update_rotation(&p.ops[o]);
+    }
     printf("%-44s %8.3f s\n", "carve 20 ops 64^3, naive exact", t_naive64);
     printf("%-44s %8.3f s  (%.1fx faster)\n", "carve 20 ops 64^3, banded", t_band64, t_naive64 / t_band64);
-    printf("%-44s %8.3f s\n", "carve 20 ops 256^3, banded", t_band256);
+    printf("%-44s %8.3f s\n", "carve 20 ops 256^3, banded, per cell", t_cell256);
+    printf("%-44s %8.3f s  (%.1fx faster)\n", "carve 20 ops 256^3, banded (columns on axis)",
+           t_band256, t_cell256 / t_band256);
     free(f);
     mesh_t res = {0};
     t0 = cnc_now();
