@@ -102,4 +102,51 @@ int post_setup_sheet(const canon_prog_t *prog, const plan_t *plan, const machfil
 int post_write_setup_sheet(const canon_prog_t *prog, const plan_t *plan, const machfile_t *m,
                            const post_dialect_t *d, const char *path);
 
+/* ---- The post job: what `cncnet post` and `cncnet plan` run -------------------------------
+ * A plan file (or a plan in memory) with a dialect, a machine file and a tool library into a
+ * program, its tool table and its set-up sheet (and, for the tests, the rs274 motion). The
+ * command line only parses options into a post_job_t and prints the post_result_t. */
+typedef struct {
+    const char *plan_path;    /* the plan file: read unless `plan` is given; named in the header */
+    const plan_t *plan;       /* a plan in memory (NULL: read plan_path) */
+    const char *post_name;    /* dialect name or .post path (NULL: "linuxcnc") */
+    const char *post_dirs;    /* ':'-separated folders of NAME.post, default.machine and
+                               * default.tools (cncnet's --post-dir search list) */
+    const char *machine_path; /* NULL: default.machine from post_dirs, else the built-in one */
+    const char *tools_path;   /* NULL: default.tools from post_dirs (required) */
+    const char *program;      /* the program (required; written atomically) */
+    const char *tbl;          /* tool table (NULL: program with the extension .tbl) */
+    const char *sheet;        /* set-up sheet (NULL: program with the extension .setup.md) */
+    const char *motion;       /* also the motion as rs274 prints it (NULL: none) */
+    const char *rotation;     /* "dwo" or "tilted-plane" (NULL: the post's own) */
+    int inch;                 /* G20: lengths and feeds in inches */
+    int tbl_inch;             /* the tool table's units: 1 in, 0 mm, -1 the program's */
+    canon_opts_t opt;         /* canon_opts_default, then the options (rotary is the post's) */
+} post_job_t;
+
+typedef struct {
+    char dialect[64];         /* the post's name */
+    char program[4096], tbl[4096], sheet[4096]; /* the files written */
+    size_t lines;             /* lines of the program */
+    int n_tools, n_ops, index_out, index_plan, tc_out, tc_plan;
+    int n_setups, flip_axis, n_setup_stops, n_snapped, n_arcs;
+    double cycle_s;           /* estimated cycle time, seconds */
+    int bad_option;           /* set with CNC_EINVAL when the job's options, not its files, are
+                               * wrong (no default.tools, arcs asked of a post without them, an
+                               * output path too long): the command line calls that a usage error */
+} post_result_t;
+
+/* The first readable DIR/name for DIR in the ':'-separated list dirs (1, the path in out), else
+ * 0: how the post, the plan and their defaults (default.machine, default.tools) are found. */
+int post_find_in_dirs(const char *dirs, const char *name, char *out, size_t n);
+
+/* post_job_t with its defaults: linuxcnc, the program's table units, canon_opts_default. */
+void post_job_default(post_job_t *job);
+
+/* Run the job: the tool table and the set-up sheet first, the program last, so a failure part-way
+ * never leaves a new program beside an old table or sheet. 0, or CNC_E* (nothing of the program
+ * written) with the stored message; out is filled as far as the job got. */
+int post_run(const post_job_t *job, post_result_t *out);
+/* ---- end of the post job ---------------------------------------------------------------- */
+
 #endif

@@ -18,10 +18,9 @@ int cmd_sim(int argc, char **argv);
 int cmd_controller(int argc, char **argv);
 int cmd_stream(int argc, char **argv);
 
-/* The post folders (--post-dir, $CNCNET_POSTS, ./posts, posts/ beside the binary), ':'-separated,
- * and the first readable DIR/name among them (1 if found). Shared by post and plan. */
+/* The post folders (--post-dir, $CNCNET_POSTS, ./posts, posts/ beside the binary), ':'-separated
+ * (post_find_in_dirs, post.h, finds a file among them). Shared by post and plan. */
 void cli_post_dirs(char *out, size_t n, const char *given);
-int cli_find_in_dirs(const char *dirs, const char *name, char *out, size_t n);
 
 /* Print "cncnet CMD: <last error>" to stderr and return the exit status for rc. */
 int cli_fail(const char *cmd, int rc);

@@ -1,7 +1,7 @@
 /* cmd_plan.c — `cncnet plan PART -o DIR`: learn the operations that carve one part (zero-shot:
  * the model is trained on this part alone, CNC-Net §4.3), keep the best plan, and write the plan,
  * the machined part, a metrics report and the training curve. */
-#include "post/canon.h"
+#include "post/post.h"
 #include "cli.h"
 #include "workcell/workcell.h"
 #include "modbus/regmap.h"
@@ -581,7 +581,7 @@ int cmd_plan(int argc, char **argv)
     else {
         char dirs[8192], mbuf[4096];
         cli_post_dirs(dirs, sizeof dirs, NULL);
-        if (cli_find_in_dirs(dirs, "default.machine", mbuf, sizeof mbuf))
+        if (post_find_in_dirs(dirs, "default.machine", mbuf, sizeof mbuf))
             rc = machfile_read(mbuf, &mach);
         else
             machfile_default(&mach);
@@ -609,7 +609,7 @@ int cmd_plan(int argc, char **argv)
     if (!tools_path && !paper_tools) { /* the same default library as `cncnet post` */
         char dirs[8192];
         cli_post_dirs(dirs, sizeof dirs, NULL);
-        if (cli_find_in_dirs(dirs, "default.tools", tools_buf, sizeof tools_buf)) {
+        if (post_find_in_dirs(dirs, "default.tools", tools_buf, sizeof tools_buf)) {
             tools_path = tools_buf;
             lenient = 1;
         } else {

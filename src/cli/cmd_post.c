@@ -81,25 +81,6 @@ void cli_post_dirs(char *out, size_t n, const char *given)
              exe[0] ? ":" : "", exe, exe[0] ? "/../posts" : "");
 }
 
-/* The first DIR/name that exists, or 0. */
-int cli_find_in_dirs(const char *dirs, const char *name, char *out, size_t n)
-{
-    const char *s = dirs;
-    while (*s) {
-        const char *e = strchr(s, ':');
-        size_t k = e ? (size_t)(e - s) : strlen(s);
-        if (k > 0) {
-            snprintf(out, n, "%.*s/%s", (int)k, s, name);
-            if (access(out, R_OK) == 0)
-                return 1;
-        }
-        s += k;
-        if (*s == ':')
-            s++;
-    }
-    return 0;
-}
-
 static int parse_triple(const char *v, double out[3])
 {
     char *e;
@@ -114,12 +95,11 @@ static int parse_triple(const char *v, double out[3])
 
 int cmd_post(int argc, char **argv)
 {
-    const char *plan_path = NULL, *out = NULL, *post_name = "linuxcnc", *mach_path = NULL,
-               *tools_path = NULL, *tbl = NULL, *motion = NULL, *dir_opt = NULL,
-               *strategy = NULL, *sheet = NULL;
-    int inch = 0, quiet = 0, tbl_inch = -1;
-    canon_opts_t opt;
-    canon_opts_default(&opt);
+    post_job_t job;
+    post_job_default(&job);
+    canon_opts_t *opt = &job.opt;
+    const char *dir_opt = NULL;
+    int quiet = 0;
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v;
 #define VAL()                                                                                    \
@@ -132,198 +112,115 @@ int cmd_post(int argc, char **argv)
             return 0;
         } else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
             VAL();
-            out = v;
+            job.program = v;
         } else if (!strcmp(a, "--post")) {
             VAL();
-            post_name = v;
+            job.post_name = v;
         } else if (!strcmp(a, "--post-dir")) {
             VAL();
             dir_opt = v;
         } else if (!strcmp(a, "--machine")) {
             VAL();
-            mach_path = v;
+            job.machine_path = v;
         } else if (!strcmp(a, "--tools")) {
             VAL();
-            tools_path = v;
+            job.tools_path = v;
         } else if (!strcmp(a, "--tbl")) {
             VAL();
-            tbl = v;
+            job.tbl = v;
         } else if (!strcmp(a, "--setup-sheet")) {
             VAL();
-            sheet = v;
+            job.sheet = v;
         } else if (!strcmp(a, "--angle-tolerance")) {
             VAL();
-            int rc = cnc_parse_double(v, "--angle-tolerance", &opt.angle_tol_deg);
+            int rc = cnc_parse_double(v, "--angle-tolerance", &opt->angle_tol_deg);
             if (rc < 0)
                 return cli_fail("post", rc);
-            if (!(opt.angle_tol_deg >= 0 && opt.angle_tol_deg <= 45))
+            if (!(opt->angle_tol_deg >= 0 && opt->angle_tol_deg <= 45))
                 return cli_usage("post", "--angle-tolerance must be in 0..45 degrees, not '%s'", v);
         } else if (!strcmp(a, "--motion")) {
             VAL();
-            motion = v;
+            job.motion = v;
         } else if (!strcmp(a, "--output-units")) {
             VAL();
             if (strcmp(v, "mm") && strcmp(v, "in"))
                 return cli_usage("post", "--output-units must be mm or in, not '%s'", v);
-            inch = !strcmp(v, "in");
+            job.inch = !strcmp(v, "in");
         } else if (!strcmp(a, "--tbl-units")) {
             VAL();
             if (strcmp(v, "mm") && strcmp(v, "in"))
                 return cli_usage("post", "--tbl-units must be mm or in, not '%s'", v);
-            tbl_inch = !strcmp(v, "in");
+            job.tbl_inch = !strcmp(v, "in");
         } else if (!strcmp(a, "--tool-tolerance")) {
             VAL();
-            int rc = cnc_parse_double(v, "--tool-tolerance", &opt.tool_tol_mm);
+            int rc = cnc_parse_double(v, "--tool-tolerance", &opt->tool_tol_mm);
             if (rc < 0)
                 return cli_fail("post", rc);
-            if (!(opt.tool_tol_mm >= 0))
+            if (!(opt->tool_tol_mm >= 0))
                 return cli_usage("post", "--tool-tolerance must be >= 0, not '%s'", v);
         } else if (!strcmp(a, "--work-zero")) {
             VAL();
-            if (parse_triple(v, opt.work_zero) < 0)
+            if (parse_triple(v, opt->work_zero) < 0)
                 return cli_usage("post", "--work-zero needs X,Y,Z in mm, not '%s'", v);
             for (int k = 0; k < 3; k++) /* plan.h's bound on a plan's own lengths: 1 km */
-                if (!(fabs(opt.work_zero[k]) <= PLAN_MAX_MM))
+                if (!(fabs(opt->work_zero[k]) <= PLAN_MAX_MM))
                     return cli_usage("post", "--work-zero must be within %g mm of the stock's "
-                                             "top centre, got %.6g", PLAN_MAX_MM, opt.work_zero[k]);
+                                             "top centre, got %.6g", PLAN_MAX_MM, opt->work_zero[k]);
         } else if (!strcmp(a, "--rotation-strategy")) {
             VAL();
             if (strcmp(v, "dwo") && strcmp(v, "tilted-plane"))
                 return cli_usage("post", "--rotation-strategy must be dwo or tilted-plane, not '%s'",
                                  v);
-            strategy = v;
+            job.rotation = v;
         } else if (!strcmp(a, "--arc-tolerance")) {
             VAL();
-            int rc = cnc_parse_double(v, "--arc-tolerance", &opt.arc_tol_mm);
+            int rc = cnc_parse_double(v, "--arc-tolerance", &opt->arc_tol_mm);
             if (rc < 0)
                 return cli_fail("post", rc);
-            if (!(opt.arc_tol_mm >= 0 && opt.arc_tol_mm <= 10))
+            if (!(opt->arc_tol_mm >= 0 && opt->arc_tol_mm <= 10))
                 return cli_usage("post", "--arc-tolerance must be in 0..10 mm, not '%s'", v);
         } else if (!strcmp(a, "--keep-order")) {
-            opt.keep_order = 1;
+            opt->keep_order = 1;
         } else if (!strcmp(a, "--manual-setup")) {
-            opt.manual_setup = 1;
+            opt->manual_setup = 1;
         } else if (!strcmp(a, "--quiet")) {
             quiet = 1;
         } else if (a[0] == '-' && a[1]) {
             return cli_usage("post", "unknown option '%s'", a);
-        } else if (!plan_path) {
-            plan_path = a;
+        } else if (!job.plan_path) {
+            job.plan_path = a;
         } else {
             return cli_usage("post", "unexpected argument '%s'", a);
         }
 #undef VAL
     }
-    if (!plan_path)
+    if (!job.plan_path)
         return cli_usage("post", "missing PLAN");
-    if (!out)
+    if (!job.program)
         return cli_usage("post", "missing -o PROGRAM");
-    char tbl_buf[4096], sheet_buf[4096];
-    if (!tbl || !sheet) {
-        /* PROGRAM with its extension replaced by .tbl / .setup.md */
-        char stem[4096];
-        snprintf(stem, sizeof stem, "%s", out);
-        char *slash = strrchr(stem, '/'), *dot = strrchr(stem, '.');
-        if (dot && (!slash || dot > slash))
-            *dot = 0;
-        if (strlen(stem) + 10 > sizeof stem)
-            return cli_usage("post", "output path too long");
-        snprintf(tbl_buf, sizeof tbl_buf, "%s.tbl", stem);
-        snprintf(sheet_buf, sizeof sheet_buf, "%s.setup.md", stem);
-        if (!tbl)
-            tbl = tbl_buf;
-        if (!sheet)
-            sheet = sheet_buf;
-    }
-    char dirs[8192], path_buf[4096], tools_buf[4096];
+    char dirs[8192];
     cli_post_dirs(dirs, sizeof dirs, dir_opt);
-
-    post_dialect_t d;
-    int rc = post_dialect_find(post_name, dirs, &d);
+    job.post_dirs = dirs;
+    post_result_t r;
+    int rc = post_run(&job, &r);
+    if (rc < 0 && r.bad_option)
+        return cli_usage("post", "%s", cnc_last_error());
     if (rc < 0)
         return cli_fail("post", rc);
-    if (strategy && (rc = post_dialect_set_rotation(&d, strategy)) < 0)
-        return cli_fail("post", rc); /* exit 2: CNC_EINVAL is bad input */
-    if (opt.arc_tol_mm > 0 && !d.arcs)
-        return cli_usage("post", "--arc-tolerance: post %s takes no arcs (arcs 0 in %s)", d.name,
-                         d.path);
-    machfile_t mach;
-    if (mach_path)
-        rc = machfile_read(mach_path, &mach);
-    else if (cli_find_in_dirs(dirs, "default.machine", path_buf, sizeof path_buf))
-        rc = machfile_read(path_buf, &mach);
-    else
-        machfile_default(&mach);
-    if (rc < 0)
-        return cli_fail("post", rc);
-    if (!tools_path) {
-        if (!cli_find_in_dirs(dirs, "default.tools", tools_buf, sizeof tools_buf))
-            return cli_usage("post", "no default.tools in %s: give --tools FILE", dirs);
-        tools_path = tools_buf;
-    }
-    tool_lib_t lib;
-    if ((rc = tools_read(tools_path, &lib)) < 0)
-        return cli_fail("post", rc);
-    plan_t plan;
-    if ((rc = plan_read(plan_path, &plan)) < 0) {
-        tools_free(&lib);
-        return cli_fail("post", rc);
-    }
-    opt.rotary = d.rotary;
-    canon_prog_t prog;
-    post_buf_t buf = {0};
-    rc = canon_build(&plan, &lib, &mach, &opt, &prog);
-    if (rc == 0) {
-        post_info_t info = {plan_path, mach.name, tools_path, inch};
-        post_writer_t w = {post_buf_write, &buf};
-        rc = post_emit(&d, &prog, &plan, &info, &w);
-    }
-    /* The tool table and the set-up sheet first, the program last: a failure part-way never
-     * leaves a new program beside an old table or sheet (each file is itself atomic). */
-    if (rc == 0)
-        rc = tools_save_tbl(tbl, prog.tools, prog.n_tools, tbl_inch < 0 ? inch : tbl_inch);
-    if (rc == 0)
-        rc = post_write_setup_sheet(&prog, &plan, &mach, &d, sheet);
-    if (rc == 0) {
-        cnc_afile_t af;
-        rc = cnc_afile_open(&af, out, "w");
-        if (rc == 0) {
-            if (fwrite(buf.data, 1, buf.n, af.fp) != buf.n) {
-                cnc_afile_abort(&af);
-                rc = cnc_error_set(CNC_EIO, "%s: write failed", out);
-            } else
-                rc = cnc_afile_commit(&af);
-        }
-    }
-    if (rc == 0 && motion) {
-        cnc_afile_t af;
-        rc = cnc_afile_open(&af, motion, "w");
-        if (rc == 0 && (rc = canon_write_motion(af.fp, &prog, inch, inch ? d.dec_in : d.dec_mm)) < 0)
-            cnc_afile_abort(&af);
-        else if (rc == 0)
-            rc = cnc_afile_commit(&af);
-    }
-    if (rc == 0 && !quiet) {
-        size_t lines = 0;
-        for (size_t i = 0; i < buf.n; i++)
-            lines += buf.data[i] == '\n';
-        printf("wrote %s (%s, %zu lines), %s (%d tools) and %s\n", out, d.name, lines, tbl,
-               prog.n_tools, sheet);
+    if (!quiet) {
+        printf("wrote %s (%s, %zu lines), %s (%d tools) and %s\n", r.program, r.dialect, r.lines,
+               r.tbl, r.n_tools, r.sheet);
         printf("operations %d; index moves %d (plan order %d); tool changes %d (plan order %d)",
-               prog.n_ops, prog.index_out, prog.index_plan, prog.tc_out, prog.tc_plan);
-        if (prog.n_setups == 2)
-            printf("; set-ups 2 (the part turned 180 deg about %c)", prog.flip_axis ? 'Y' : 'X');
-        if (prog.n_setup_stops)
-            printf("; set-up stops %d", prog.n_setup_stops);
-        if (prog.n_snapped)
-            printf("; orientations snapped %d", prog.n_snapped);
-        if (prog.n_arcs)
-            printf("; arcs %d", prog.n_arcs);
-        printf("; estimated cycle time %.2f min\n", prog.cycle_s / 60);
+               r.n_ops, r.index_out, r.index_plan, r.tc_out, r.tc_plan);
+        if (r.n_setups == 2)
+            printf("; set-ups 2 (the part turned 180 deg about %c)", r.flip_axis ? 'Y' : 'X');
+        if (r.n_setup_stops)
+            printf("; set-up stops %d", r.n_setup_stops);
+        if (r.n_snapped)
+            printf("; orientations snapped %d", r.n_snapped);
+        if (r.n_arcs)
+            printf("; arcs %d", r.n_arcs);
+        printf("; estimated cycle time %.2f min\n", r.cycle_s / 60);
     }
-    post_buf_free(&buf);
-    canon_free(&prog);
-    plan_free(&plan);
-    tools_free(&lib);
-    return rc < 0 ? cli_fail("post", rc) : 0;
+    return 0;
 }
