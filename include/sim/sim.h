@@ -127,4 +127,56 @@ int sim_note(sim_result_t *r, int line, gc_level_t level, const char *kind, cons
 
 void sim_free(sim_result_t *r);
 
+/* ---- The simulation job: what `cncnet sim` runs ------------------------------------------
+ * A program file read, simulated on its stock (a plan's or a box), written as a mesh and judged
+ * against the plan's own part and a target, then reported as JSON or text. The command line only
+ * parses options into a sim_job_t and prints the report. */
+#include "metrics/metrics.h"
+
+typedef struct {
+    const char *program;      /* the G-code file (required) */
+    const char *plan_path;    /* the stock and frame from a plan, compared with its carve (NULL:
+                               * opts.stock_mm) */
+    const char *target_path;  /* the part the program should make (NULL: none) */
+    double target_mm_per_unit;/* its units (1: mm) */
+    const char *machine_path; /* machine file (NULL: opts.mach as it is) */
+    int fixture;              /* MF_FIX_* overriding the machine file's, -1: the file's */
+    const char *tools_path;   /* tool library (NULL: the program's own tool list) */
+    const char *output_path;  /* the machined part as a mesh (NULL: none) */
+    const char *motion_path;  /* the motion as rs274 prints it (NULL: none) */
+    const char *allow;        /* codes warned about instead of refused (gcode_opts_t.allow) */
+    sim_opts_t opts;          /* sim_opts_default, then res, max_per_kind, stock, origin, gouge */
+} sim_job_t;
+
+typedef struct {
+    sim_result_t r;           /* the run */
+    gc_prog_t prog;           /* the program as read */
+    plan_t plan;              /* with plan_path */
+    tool_lib_t lib;           /* with tools_path */
+    sim_target_t tg;          /* with target_path */
+    int have_target;
+    metrics_t mt, mp;         /* vs the target, vs the plan's carve */
+    int have_mt, have_mp, have_grid;
+    double iou_grid;          /* vs the plan's occupancy on the simulator's grid */
+} sim_report_t;
+
+/* sim_job_t with its defaults (sim_opts_default, the file's fixture, mm). */
+void sim_job_default(sim_job_t *job);
+
+/* Run the job and fill rep (free it with sim_report_free, whatever this returns). 0, or CNC_E*
+ * for an unreadable program or file, bad options or resources; findings are not failures (they
+ * are in rep->r.notes, and rep->r.n_errors decides the exit status). */
+int sim_job_run(const sim_job_t *job, sim_report_t *rep);
+
+/* The report as one JSON object (docs/sim.md "--json"), malloc'ed text without a final newline;
+ * NULL when out of memory. */
+char *sim_report_json(const sim_job_t *job, const sim_report_t *rep);
+
+/* The report as the text summary `cncnet sim` prints: findings, counts, times, tools, volumes,
+ * the comparisons. */
+void sim_report_print(FILE *f, const sim_job_t *job, const sim_report_t *rep);
+
+void sim_report_free(sim_report_t *rep);
+/* ---- end of the simulation job ---------------------------------------------------------- */
+
 #endif
