@@ -128,9 +128,9 @@ typedef struct {
     char dialect[64];         /* the post's name */
     char program[4096], tbl[4096], sheet[4096]; /* the files written */
     size_t lines;             /* lines of the program */
-    int n_tools, n_ops, index_out, index_plan, tc_out, tc_plan;
-    int n_setups, flip_axis, n_setup_stops, n_snapped, n_arcs;
-    double cycle_s;           /* estimated cycle time, seconds */
+    canon_prog_t prog;        /* the canonical program behind them (its counts: operations,
+                               * index moves, tool changes, set-ups, cycle time); owned, freed by
+                               * post_result_free */
     int bad_option;           /* set with CNC_EINVAL when the job's options, not its files, are
                                * wrong (no default.tools, arcs asked of a post without them, an
                                * output path too long): the command line calls that a usage error */
@@ -145,8 +145,10 @@ void post_job_default(post_job_t *job);
 
 /* Run the job: the tool table and the set-up sheet first, the program last, so a failure part-way
  * never leaves a new program beside an old table or sheet. 0, or CNC_E* (nothing of the program
- * written) with the stored message; out is filled as far as the job got. */
+ * written) with the stored message; out is filled as far as the job got, and is freed with
+ * post_result_free either way. */
 int post_run(const post_job_t *job, post_result_t *out);
+void post_result_free(post_result_t *out);
 /* ---- end of the post job ---------------------------------------------------------------- */
 
 #endif

@@ -1,5 +1,6 @@
 /* cmd_post.c — `cncnet post PLAN -o part.nc`: a plan (plan.h) through the canonical move stream
- * (canon.h) and a dialect (post.h) into a G-code program and a LinuxCNC tool table. */
+ * (canon.h) and a dialect (post.h) into a G-code program and a LinuxCNC tool table. The work is
+ * the post job (post_run, post.h); this file parses the options into it and prints the result. */
 #include "post/canon.h"
 #include "cli.h"
 #include "util/cnc_error.h"
@@ -203,24 +204,26 @@ int cmd_post(int argc, char **argv)
     job.post_dirs = dirs;
     post_result_t r;
     int rc = post_run(&job, &r);
-    if (rc < 0 && r.bad_option)
-        return cli_usage("post", "%s", cnc_last_error());
-    if (rc < 0)
-        return cli_fail("post", rc);
+    if (rc < 0) {
+        post_result_free(&r);
+        return r.bad_option ? cli_usage("post", "%s", cnc_last_error()) : cli_fail("post", rc);
+    }
+    const canon_prog_t *prog = &r.prog;
     if (!quiet) {
         printf("wrote %s (%s, %zu lines), %s (%d tools) and %s\n", r.program, r.dialect, r.lines,
-               r.tbl, r.n_tools, r.sheet);
+               r.tbl, prog->n_tools, r.sheet);
         printf("operations %d; index moves %d (plan order %d); tool changes %d (plan order %d)",
-               r.n_ops, r.index_out, r.index_plan, r.tc_out, r.tc_plan);
-        if (r.n_setups == 2)
-            printf("; set-ups 2 (the part turned 180 deg about %c)", r.flip_axis ? 'Y' : 'X');
-        if (r.n_setup_stops)
-            printf("; set-up stops %d", r.n_setup_stops);
-        if (r.n_snapped)
-            printf("; orientations snapped %d", r.n_snapped);
-        if (r.n_arcs)
-            printf("; arcs %d", r.n_arcs);
-        printf("; estimated cycle time %.2f min\n", r.cycle_s / 60);
+               prog->n_ops, prog->index_out, prog->index_plan, prog->tc_out, prog->tc_plan);
+        if (prog->n_setups == 2)
+            printf("; set-ups 2 (the part turned 180 deg about %c)", prog->flip_axis ? 'Y' : 'X');
+        if (prog->n_setup_stops)
+            printf("; set-up stops %d", prog->n_setup_stops);
+        if (prog->n_snapped)
+            printf("; orientations snapped %d", prog->n_snapped);
+        if (prog->n_arcs)
+            printf("; arcs %d", prog->n_arcs);
+        printf("; estimated cycle time %.2f min\n", prog->cycle_s / 60);
     }
+    post_result_free(&r);
     return 0;
 }

@@ -1,5 +1,7 @@
 /* cmd_sim.c — `cncnet sim PROGRAM`: the dry-run simulator (sim.h) on a G-code program read by
- * our interpreter (gcode.h): what it cut, what it hit and how long it took. */
+ * our interpreter (gcode.h): what it cut, what it hit and how long it took. The work is the
+ * simulation job (sim_job_run, sim.h); this file parses the options into it and prints the
+ * report. */
 #include "cli.h"
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"

@@ -98,22 +98,17 @@ static int emit(const post_job_t *job, const post_dialect_t *d, const machfile_t
     if (rc == 0) {
         for (size_t i = 0; i < buf.n; i++)
             out->lines += buf.data[i] == '\n';
-        out->n_tools = prog.n_tools;
-        out->n_ops = prog.n_ops;
-        out->index_out = prog.index_out;
-        out->index_plan = prog.index_plan;
-        out->tc_out = prog.tc_out;
-        out->tc_plan = prog.tc_plan;
-        out->n_setups = prog.n_setups;
-        out->flip_axis = prog.flip_axis;
-        out->n_setup_stops = prog.n_setup_stops;
-        out->n_snapped = prog.n_snapped;
-        out->n_arcs = prog.n_arcs;
-        out->cycle_s = prog.cycle_s;
+        out->prog = prog; /* the caller's now */
+    } else {
+        canon_free(&prog);
     }
     post_buf_free(&buf);
-    canon_free(&prog);
     return rc;
+}
+
+void post_result_free(post_result_t *out)
+{
+    canon_free(&out->prog);
 }
 
 int post_run(const post_job_t *job, post_result_t *out)
