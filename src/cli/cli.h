@@ -5,6 +5,8 @@
 #define CLI_H
 
 #include <stddef.h>
+#include <stdint.h>
+#include "modbus/stream.h"
 
 int cmd_info(int argc, char **argv);
 int cmd_gen(int argc, char **argv);
@@ -21,6 +23,19 @@ int cmd_stream(int argc, char **argv);
 /* The post folders (--post-dir, $CNCNET_POSTS, ./posts, posts/ beside the binary), ':'-separated
  * (post_find_in_dirs, post.h, finds a file among them). Shared by post and plan. */
 void cli_post_dirs(char *out, size_t n, const char *given);
+
+/* The upload's output, shared by `stream` and `plan --stream`: the CRC-32 line on stdout before
+ * the upload, the progress on stderr (a live line on a terminal, a line per state change
+ * otherwise), and the outcome; cli_stream_finish returns stream's exit status. */
+typedef struct {
+    int tty, quiet, last_state; /* last_state: -1 before the first report */
+    uint32_t last_line;
+    double t_last;
+} cli_stream_ctx_t;
+void cli_stream_begin(const char *path, uint32_t crc32, size_t n);
+void cli_stream_progress(void *ctx, const stream_progress_t *p); /* ctx: cli_stream_ctx_t* */
+int cli_stream_finish(const stream_opts_t *o, const cli_stream_ctx_t *px, int rc,
+                      const stream_result_t *r);
 
 /* Print "cncnet CMD: <last error>" to stderr and return the exit status for rc. */
 int cli_fail(const char *cmd, int rc);

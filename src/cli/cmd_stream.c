@@ -17,15 +17,9 @@
 #include <string.h>
 #include <unistd.h>
 
-typedef struct {
-    int tty, quiet, last_state;
-    uint32_t last_line;
-    double t_last;
-} prog_ctx_t;
-
-static void on_progress(void *ctx, const stream_progress_t *p)
+void cli_stream_progress(void *ctx, const stream_progress_t *p)
 {
-    prog_ctx_t *x = ctx;
+    cli_stream_ctx_t *x = ctx;
     if (x->quiet)
         return;
     double now = cnc_now();
@@ -212,12 +206,50 @@ static int control(const stream_opts_t *o, int stop, int clear, int status, int 
     return 0;
 }
 
+void cli_stream_begin(const char *path, uint32_t crc32, size_t n)
+{
+    printf("crc32 %08x  %zu bytes  %s\n", crc32, n, path);
+    fflush(stdout); /* before the progress on stderr */
+}
+
+int cli_stream_finish(const stream_opts_t *o, const cli_stream_ctx_t *px, int rc,
+                      const stream_result_t *r)
+{
+    const char *C = "stream";
+    if (px->tty && !px->quiet)
+        fprintf(stderr, "\n");
+    if (r->chunks || r->upload_s > 0) {
+        printf("uploaded in %.3f s: %ld chunks, %ld retransmits, %ld reconnects, %ld busy",
+               r->upload_s, r->chunks, r->retransmits, r->reconnects, r->busy);
+        if (r->resumed_at >= 0)
+            printf(", resumed at byte %ld", r->resumed_at);
+        printf("\n");
+    }
+    if (rc < 0)
+        return cli_fail(C, rc);
+    printf("state %s line %u", regmap_state_name(r->state), r->line);
+    if (r->state == RM_S_ERROR)
+        printf(" error %s", regmap_error_name(r->error));
+    printf("\n");
+    if (r->state == RM_S_ERROR || (o->follow && r->state == RM_S_STOPPED)) {
+        fprintf(stderr, "cncnet stream: the program ended %s at line %u%s%s\n",
+                regmap_state_name(r->state), r->line, r->text[0] ? ": " : "", r->text);
+        return 1;
+    }
+    if (o->start && !r->started) { /* a STOP caught COMMIT's parse: nothing was started */
+        fprintf(stderr, "cncnet stream: the controller is %s: the program was not started\n",
+                regmap_state_name(r->state));
+        return 1;
+    }
+    return 0;
+}
+
 int cmd_stream(int argc, char **argv)
 {
     const char *C = "stream";
     stream_opts_t o;
     stream_opts_default(&o);
-    prog_ctx_t px = {.tty = isatty(2), .last_state = -1};
+    cli_stream_ctx_t px = {.tty = isatty(2), .last_state = -1};
     const char *path = NULL;
     int stop = 0, clear = 0, status = 0, json = 0, port_given = 0;
     char host[256];
@@ -298,38 +330,12 @@ int cmd_stream(int argc, char **argv)
         cnc_error_set(CNC_EINVAL, "%s: empty program", path);
         return cli_fail(C, CNC_EINVAL);
     }
-    printf("crc32 %08x  %zu bytes  %s\n", regmap_crc32(0, data, n), n, path);
-    fflush(stdout);
-    o.progress = on_progress;
+    cli_stream_begin(path, regmap_crc32(0, data, n), n);
+    o.progress = cli_stream_progress;
     o.ctx = &px;
     o.name = path;
     stream_result_t r;
     rc = stream_program(&o, data, n, &r);
     free(data);
-    if (px.tty && !px.quiet)
-        fprintf(stderr, "\n");
-    if (r.chunks || r.upload_s > 0) {
-        printf("uploaded in %.3f s: %ld chunks, %ld retransmits, %ld reconnects, %ld busy", r.upload_s,
-               r.chunks, r.retransmits, r.reconnects, r.busy);
-        if (r.resumed_at >= 0)
-            printf(", resumed at byte %ld", r.resumed_at);
-        printf("\n");
-    }
-    if (rc < 0)
-        return cli_fail(C, rc);
-    printf("state %s line %u", regmap_state_name(r.state), r.line);
-    if (r.state == RM_S_ERROR)
-        printf(" error %s", regmap_error_name(r.error));
-    printf("\n");
-    if (r.state == RM_S_ERROR || (o.follow && r.state == RM_S_STOPPED)) {
-        fprintf(stderr, "cncnet stream: the program ended %s at line %u%s%s\n",
-                regmap_state_name(r.state), r.line, r.text[0] ? ": " : "", r.text);
-        return 1;
-    }
-    if (o.start && !r.started) { /* a STOP caught COMMIT's parse: nothing was started */
-        fprintf(stderr, "cncnet stream: the controller is %s: the program was not started\n",
-                regmap_state_name(r.state));
-        return 1;
-    }
-    return 0;
+    return cli_stream_finish(&o, &px, rc, &r);
 }

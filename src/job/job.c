@@ -1,0 +1,797 @@
+/* job.c — `cncnet plan`'s learning job (job.h): learn the operations that carve one part
+ * (zero-shot: the model is trained on this part alone, CNC-Net §4.3), keep the best plan, and
+ * write the plan, the machined part, a metrics report and the training curve; then the G-code
+ * through the post job (post_run) and, if asked, the upload to a controller (stream_program).
+ * What the command line used to do itself: it now only parses options and prints the events. */
+#include "job/job.h"
+#include "mesh/mesh.h"
+#include "mesh/mesh_decimate.h"
+#include "plan/plan.h"
+#include "plan/rough.h"
+#include "post/post.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "voxel/norm.h"
+#include "workcell/workcell.h"
+
+#include <cjson/cJSON.h>
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+void job_plan_default(plan_job_t *job)
+{
+    /* the defaults `cncnet plan --help` gives */
+    *job = (plan_job_t){.mm_per_unit = 1, .seconds = 300, .seed = 1, .res = 256,
+                        .post_name = "linuxcnc", .warm = 1, .rough_cells = 256,
+                        .rough_ops = 30, .angle_tol = 0.5};
+    model_config_default(&job->mc);
+}
+
+static void emit(const plan_job_t *job, const job_event_t *e)
+{
+    if (job->event)
+        job->event(job->ctx, e);
+}
+
+/* One line for stderr, from `cmd` (the post's own messages keep saying "cncnet post:"). */
+static void note(const plan_job_t *job, const char *cmd, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+static void note(const plan_job_t *job, const char *cmd, const char *fmt, ...)
+{
+    if (!job->event)
+        return; /* nobody listening: not even the formatting */
+    char text[8192];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    job_event_t e = {.kind = JOB_EV_NOTE, .cmd = cmd, .text = text};
+    emit(job, &e);
+}
+
+/* --time bounds the whole run (docs/training.md, "The time budget"): the wall and CPU
+ * seconds of each stage, for the report and stderr. */
+typedef struct {
+    const char *name[16];
+    double wall[16], cpu[16];
+    int n;
+    double t, c; /* when the current stage began */
+    double c0;   /* CPU time at the start of the run */
+} stages_t;
+
+static double cpu_now(void)
+{
+    struct timespec ts;
+    if (clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts) != 0)
+        return 0;
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* End the current stage as `name` (its time: since the previous mark) and start the next. */
+static void stage_mark(stages_t *st, const char *name)
+{
+    double t = cnc_now(), c = cpu_now();
+    if (st->n < 16) {
+        st->name[st->n] = name;
+        st->wall[st->n] = t - st->t;
+        st->cpu[st->n] = c - st->c;
+        st->n++;
+    }
+    st->t = t;
+    st->c = c;
+}
+
+/* The CPU seconds of the final stages (carve, result mesh written and read back, metrics, post)
+ * at --res `res` (docs/training.md, "The time budget"): the carve visits the lattice's nodes once
+ * per operation, and the mesh has about 8 triangles per cell of the part's surface. Constants
+ * measured on the bundled samples and a 1 mm cube (2 AVX-512 cores); they overestimate a part
+ * whose machined surface is smaller than its own. */
+static double tail_cpu_estimate(const plan_t *p, double area_mm2, int res, int n_ops)
+{
+    double hmax = fmax(p->stock_half[0], fmax(p->stock_half[1], p->stock_half[2]));
+    double h = 2 * hmax / res, nodes = 1, h_mm = h / p->norm.scale;
+    for (int a = 0; a < 3; a++)
+        nodes *= ceil(2 * p->stock_half[a] / h) + 4;
+    double tris = 8 * area_mm2 / (h_mm * h_mm);
+    return 0.5 + 1e-7 * nodes * (n_ops + 1) + 4.7e-6 * tris;
+}
+
+/* What --time did (docs/training.md, "The time budget"): report["time"] and one line on stderr,
+ * e.g. "--time 5: 6.1 s (setup 0.4, warm start 1.9, ...); warm start stopped after 3 of 7
+ * levels (1 of 6 directions); training stopped after 2 iterations (...)". budget 0: --iters. */
+static void time_summary(const plan_job_t *job, const stages_t *st, double budget,
+                         double reserve, double total, const rough_report_t *rr,
+                         const trainer_progress_t *pr, cJSON *extra)
+{
+    cJSON *o = cJSON_CreateObject(), *sa = cJSON_CreateArray(), *cut = cJSON_CreateArray();
+    char line[2048], msg[512];
+    int n = 0;
+    double cpu = 0;
+    n += snprintf(line + n, sizeof line - (size_t)n, "%.1f s (", total);
+    for (int i = 0; i < st->n; i++) {
+        cJSON *e = cJSON_CreateObject();
+        cJSON_AddStringToObject(e, "stage", st->name[i]);
+        cJSON_AddNumberToObject(e, "wall_s", st->wall[i]);
+        cJSON_AddNumberToObject(e, "cpu_s", st->cpu[i]);
+        cJSON_AddItemToArray(sa, e);
+        cpu += st->cpu[i];
+        if (n < (int)sizeof line - 64)
+            n += snprintf(line + n, sizeof line - (size_t)n, "%s%s %.1f", i ? ", " : "",
+                          st->name[i], st->wall[i]);
+    }
+    n += snprintf(line + n, sizeof line - (size_t)n, "; %.1f s CPU)", cpu);
+    if (budget > 0) {
+        cJSON_AddNumberToObject(o, "budget_s", budget);
+        cJSON_AddNumberToObject(o, "reserve_s", reserve);
+    } else {
+        cJSON_AddNullToObject(o, "budget_s");
+    }
+    cJSON_AddNumberToObject(o, "wall_s", total);
+    cJSON_AddNumberToObject(o, "cpu_s", cpu);
+    cJSON_AddItemToObject(o, "stages", sa);
+    if (rr && rr->timed_out) {
+        snprintf(msg, sizeof msg, "warm start stopped after %d of %d levels (%d of %d directions)",
+                 rr->levels_done, rr->levels_total, rr->dirs_done, rr->dirs_total);
+        cJSON_AddItemToArray(cut, cJSON_CreateString(msg));
+    }
+    if (rr) {
+        cJSON *w = cJSON_CreateObject();
+        cJSON_AddNumberToObject(w, "levels_done", rr->levels_done);
+        cJSON_AddNumberToObject(w, "levels_total", rr->levels_total);
+        cJSON_AddNumberToObject(w, "directions_done", rr->dirs_done);
+        cJSON_AddNumberToObject(w, "directions_total", rr->dirs_total);
+        cJSON_AddBoolToObject(w, "cut", rr->timed_out);
+        cJSON_AddItemToObject(o, "warm_start", w);
+    }
+    if (pr->cut) {
+        char after[64] = "before its first iteration";
+        if (pr->iter > 0)
+            snprintf(after, sizeof after, "after %ld iteration%s", pr->iter, pr->iter == 1 ? "" : "s");
+        snprintf(msg, sizeof msg, "training stopped %s (the next, about %.1f s, would have ended "
+                 "past the deadline)", after, pr->next_estimate);
+        cJSON_AddItemToArray(cut, cJSON_CreateString(msg));
+    }
+    cJSON *tr = cJSON_CreateObject();
+    cJSON_AddNumberToObject(tr, "iters", (double)pr->iter);
+    cJSON_AddBoolToObject(tr, "cut", pr->cut);
+    cJSON_AddNumberToObject(tr, "step_s", pr->step_seconds);
+    cJSON_AddNumberToObject(tr, "infer_s", pr->infer_seconds);
+    if (pr->cut)
+        cJSON_AddNumberToObject(tr, "next_estimate_s", pr->next_estimate);
+    cJSON_AddItemToObject(o, "train", tr);
+    cJSON_AddBoolToObject(o, "deadline_cut", cJSON_GetArraySize(cut) > 0);
+    for (cJSON *c = cut->child; c && n < (int)sizeof line - 8; c = c->next)
+        n += snprintf(line + n, sizeof line - (size_t)n, "; %s", c->valuestring);
+    if (budget > 0) {
+        cJSON_AddNumberToObject(o, "over_s", fmax(0, total - budget));
+        if (total > budget && n < (int)sizeof line - 64)
+            n += snprintf(line + n, sizeof line - (size_t)n, "; %.1f s over the budget",
+                          total - budget);
+    }
+    cJSON_AddItemToObject(o, "cut", cut);
+    cJSON_AddItemToObject(extra, "time", o);
+    if (!job->quiet) {
+        if (budget > 0)
+            note(job, "plan", "--time %g: %s", budget, line);
+        else
+            note(job, "plan", "%s", line);
+    }
+}
+
+static int write_report(const char *path, const metrics_t *mt, double secs, int ops, long iters,
+                        double train_iou, const char *part, uint64_t seed, cJSON *extra)
+{
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddStringToObject(o, "part", part);
+    cJSON_AddNumberToObject(o, "iou", mt->iou);
+    cJSON_AddNumberToObject(o, "f1", mt->f1);
+    cJSON_AddNumberToObject(o, "cd", mt->cd);
+    cJSON_AddNumberToObject(o, "nc", mt->nc);
+    cJSON_AddNumberToObject(o, "train_iou", train_iou);
+    cJSON_AddNumberToObject(o, "seconds", secs);
+    cJSON_AddNumberToObject(o, "ops", ops);
+    cJSON_AddNumberToObject(o, "iters", (double)iters);
+    cJSON_AddNumberToObject(o, "seed", (double)seed);
+    if (extra) /* the machine's findings (left_for_reach, ...), moved into the report */
+        for (cJSON *it = extra->child; it;) {
+            cJSON *next = it->next;
+            cJSON_AddItemToObject(o, it->string, cJSON_DetachItemViaPointer(extra, it));
+            it = next;
+        }
+    char *s = cJSON_Print(o);
+    cJSON_Delete(o);
+    cnc_afile_t f;
+    int rc = cnc_afile_open(&f, path, "w");
+    if (rc == 0) {
+        fprintf(f.fp, "%s\n", s);
+        rc = cnc_afile_commit(&f);
+    }
+    free(s);
+    return rc;
+}
+
+/* The model's tool sets from a tool library: every mill and drill of the library
+ * becomes one slot of the R^M / R^D softmax, in the library's order, its radius normalised by the
+ * part's scale. A tool smaller than one training-grid voxel cannot cut anything the grid sees,
+ * so it is refused with the reason (or, for the default library, skipped). */
+/* The library tool behind each model slot (the reach data), filled by tools_from_library. */
+typedef struct {
+    int n_mill, n_drill;
+    tool_t mill[MODEL_MAX_TOOLS], drill[MODEL_MAX_TOOLS];
+} slot_tools_t;
+
+static int tools_from_library(const char *path, const plan_t *plan, model_config_t *mc, int lenient,
+                              slot_tools_t *st)
+{
+    tool_lib_t lib;
+    CNC_TRY(tools_read(path, &lib));
+    int nm = 0, nd = 0, rc = 0;
+    double voxel = 2 * fmax(plan->stock_half[0], fmax(plan->stock_half[1], plan->stock_half[2])) /
+                   mc->enc.res;
+    for (int i = 0; i < lib.n && rc == 0; i++) {
+        const tool_t *t = &lib.t[i];
+        double r = 0.5 * t->diameter * plan->norm.scale;
+        if (r > plan_reach(plan)) {
+            continue; /* far larger than the part (a plan refuses it): it could cut nothing */
+        } else if (r < voxel && lenient) {
+            continue; /* the default library: skip what this grid cannot use */
+        } else if (r < voxel) {
+            rc = cnc_error_set(CNC_EINVAL,
+                               "%s:%d: tool T%d (%g mm) is smaller than one voxel of the %d^3 "
+                               "training grid (%.3g mm): the network could not see what it cuts",
+                               path, t->line, t->number, t->diameter, mc->enc.res,
+                               voxel / plan->norm.scale);
+        } else if (t->type == TOOL_MILL && nm < MODEL_MAX_TOOLS) {
+            st->mill[nm] = *t;
+            mc->mill_radii[nm++] = r;
+        } else if (t->type == TOOL_DRILL && nd < MODEL_MAX_TOOLS) {
+            st->drill[nd] = *t;
+            mc->drill_radii[nd++] = r;
+        } else {
+            rc = cnc_error_set(CNC_EINVAL, "%s: more than %d %s tools", path, MODEL_MAX_TOOLS,
+                               tools_type_name(t->type));
+        }
+    }
+    /* the default library on a coarse grid: keep at least the largest tool of each type */
+    for (int ty = 0; ty < 2 && rc == 0 && lenient; ty++) {
+        int *cnt = ty ? &nd : &nm;
+        double *dst = ty ? mc->drill_radii : mc->mill_radii, best = 0;
+        int bi = -1;
+        for (int i = 0; i < lib.n && *cnt == 0; i++)
+            if ((int)lib.t[i].type == ty && 0.5 * lib.t[i].diameter * plan->norm.scale > best &&
+                0.5 * lib.t[i].diameter * plan->norm.scale <= plan_reach(plan)) {
+                best = 0.5 * lib.t[i].diameter * plan->norm.scale;
+                bi = i;
+            }
+        if (*cnt == 0 && best > 0) {
+            (ty ? st->drill : st->mill)[*cnt] = lib.t[bi];
+            dst[(*cnt)++] = best;
+        }
+    }
+    if (rc == 0 && (nm == 0 || nd == 0))
+        rc = cnc_error_set(CNC_EINVAL, "%s: the library needs at least one mill and one drill", path);
+    if (rc == 0) {
+        mc->n_mill_tools = nm;
+        mc->n_drill_tools = nd;
+        st->n_mill = nm;
+        st->n_drill = nd;
+    }
+    tools_free(&lib);
+    return rc;
+}
+
+/* ---- the run, stage by stage ------------------------------------------------------------- */
+
+/* Everything one run holds; run_free releases it whichever stage failed. */
+typedef struct {
+    const plan_job_t *job;
+    model_config_t mc;
+    const char *tools_path;  /* the library in use (job's, or the default one found) */
+    char tools_buf[4096];
+    int lenient;             /* the default library: skip tools this grid cannot use */
+    int no_post;
+    mesh_t part, unit, result;
+    mesh_stats_t mst;
+    plan_t best;
+    machfile_t mach;
+    slot_tools_t slot_tools;
+    model_t *m;
+    model_target_t *t;
+    rough_fixture_t fixture;
+    rough_tool_t rtools[MODEL_MAX_TOOLS];
+    int have_tools;          /* the model's slots are the library's tools (reach data) */
+    char stem[256], p_plan[4096], p_mesh[4096], p_rep[4096], p_curve[4096], p_nc[4096];
+    cJSON *extra;            /* findings for the report (left_for_reach, ...) */
+    stages_t stg;
+    double t_start, deadline, reserve;
+    rough_report_t rrep;
+    int n_rough;
+    trainer_progress_t pr;
+    int interrupted;
+    metrics_t mt;
+    plan_job_result_t *res;  /* the caller's, filled by the last stages */
+} run_t;
+
+static void run_free(run_t *r)
+{
+    cJSON_Delete(r->extra);
+    model_target_free(r->t);
+    model_free(r->m);
+    plan_free(&r->best);
+    mesh_free(&r->part);
+    mesh_free(&r->unit);
+    mesh_free(&r->result);
+}
+
+/* The part read and checked, the machine file, the output folder and the file names. */
+static int load_part(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    const char *part_path = job->part_path;
+    mesh_read_opts_t ro;
+    mesh_read_opts_default(&ro);
+    ro.mm_per_unit = job->mm_per_unit;
+    CNC_TRY(mesh_read(part_path, &ro, &r->part, &r->mst));
+    { /* a degenerate part: no grid could hold it (PLAN_MAX_SCALE, PLAN_MAX_MM) */
+        double sz[3], diag = 0;
+        for (int a = 0; a < 3; a++) {
+            sz[a] = r->mst.bbmax[a] - r->mst.bbmin[a];
+            diag += sz[a] * sz[a];
+        }
+        diag = sqrt(diag);
+        CNC_CHECK(diag >= 1.0 / PLAN_MAX_SCALE && diag <= PLAN_MAX_MM, CNC_EINVAL,
+                  "%s: degenerate part: its bounding box is %g x %g x %g mm (the diagonal must "
+                  "be %g mm to %g mm)",
+                  part_path, sz[0], sz[1], sz[2], 1.0 / PLAN_MAX_SCALE, PLAN_MAX_MM);
+        const char *hint = mesh_units_hint(sz); /* under 2 mm or over 2 m: a unit mistake? */
+        if (hint)
+            note(job, "plan", "%s: %s", part_path, hint);
+    }
+    char mbuf[4096];
+    if (job->machine_path)
+        CNC_TRY(machfile_read(job->machine_path, &r->mach));
+    else if (post_find_in_dirs(job->post_dirs, "default.machine", mbuf, sizeof mbuf))
+        CNC_TRY(machfile_read(mbuf, &r->mach));
+    else
+        machfile_default(&r->mach);
+    if (mkdir(job->dir, 0777) != 0) {
+        struct stat st;
+        CNC_CHECK(stat(job->dir, &st) == 0 && S_ISDIR(st.st_mode), CNC_EIO,
+                  "%s: cannot create the output directory", job->dir);
+    }
+    cnc_path_stem(part_path, r->stem, sizeof r->stem);
+    snprintf(r->p_plan, sizeof r->p_plan, "%s/%s.plan.json", job->dir, r->stem);
+    snprintf(r->p_mesh, sizeof r->p_mesh, "%s/%s.result.stl", job->dir, r->stem);
+    snprintf(r->p_rep, sizeof r->p_rep, "%s/%s.report.json", job->dir, r->stem);
+    snprintf(r->p_curve, sizeof r->p_curve, "%s/%s.curve.csv", job->dir, r->stem);
+    snprintf(r->p_nc, sizeof r->p_nc, "%s/%s.nc", job->dir, r->stem);
+    return plan_init_for_mesh(&r->best, &r->part, part_path, job->mm_per_unit, 0);
+}
+
+/* The plan's tools are the model's tool set. */
+static void plan_tools_from(plan_t *p, const model_config_t *mc)
+{
+    p->n_mill_tools = mc->n_mill_tools;
+    p->n_drill_tools = mc->n_drill_tools;
+    memcpy(p->mill_radii, mc->mill_radii, sizeof p->mill_radii);
+    memcpy(p->drill_radii, mc->drill_radii, sizeof p->drill_radii);
+}
+
+/* The tool set, the normalised part and the model (new, or a checkpoint to fine-tune). */
+static int setup_model(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    int paper_tools = job->paper_tools;
+    r->tools_path = job->tools_path;
+    if (job->model_path && !r->tools_path)
+        paper_tools = 1; /* the checkpoint's own (normalised) tool set: see below */
+    if (!r->tools_path && !paper_tools) { /* the same default library as `cncnet post` */
+        if (post_find_in_dirs(job->post_dirs, "default.tools", r->tools_buf, sizeof r->tools_buf)) {
+            r->tools_path = r->tools_buf;
+            r->lenient = 1;
+        } else {
+            r->no_post = 1; /* nothing to match the paper's normalised radii against */
+        }
+    }
+    if (paper_tools && !r->tools_path)
+        r->no_post = 1;
+    if (r->tools_path)
+        CNC_TRY(tools_from_library(r->tools_path, &r->best, &r->mc, r->lenient, &r->slot_tools));
+    plan_tools_from(&r->best, &r->mc);
+    if (mesh_alloc(&r->unit, r->part.nv, r->part.nt) < 0)
+        return CNC_ENOMEM;
+    memcpy(r->unit.v, r->part.v, (size_t)r->part.nv * 3 * sizeof *r->unit.v);
+    memcpy(r->unit.t, r->part.t, (size_t)r->part.nt * 3 * sizeof *r->unit.t);
+    norm_mesh_to_unit(&r->best.norm, &r->unit);
+    if (job->model_path) { /* fine-tune a pretrained model */
+        CNC_TRY(model_load(job->model_path, &r->m));
+        if (!r->tools_path) { /* its tool set is normalised, so no library tool matches it */
+            const model_config_t *kc = model_config(r->m);
+            r->mc.n_mill_tools = kc->n_mill_tools;
+            r->mc.n_drill_tools = kc->n_drill_tools;
+            memcpy(r->mc.mill_radii, kc->mill_radii, sizeof r->mc.mill_radii);
+            memcpy(r->mc.drill_radii, kc->drill_radii, sizeof r->mc.drill_radii);
+            plan_tools_from(&r->best, &r->mc);
+        }
+        if (model_check_compatible(r->m, &r->mc) < 0 || model_set_options(r->m, &r->mc) < 0) {
+            char msg[1024];
+            snprintf(msg, sizeof msg, "%s", cnc_last_error());
+            return cnc_error_set(CNC_EINVAL, "%s: %s", job->model_path, msg);
+        }
+    } else if (!(r->m = model_new(&r->mc, job->seed))) {
+        return CNC_ENOMEM;
+    }
+    if (!(r->t = model_target_new(r->m, &r->unit, r->best.stock_half)))
+        return CNC_ENOMEM;
+    /* an open mesh, or a sheet: nothing to carve to */
+    CNC_CHECK(model_target_n_inside(r->t) > 0, CNC_EINVAL,
+              "%s: the mesh is not solid: no cell of the %d^3 grid is inside it (%d boundary "
+              "edges, %d non-manifold; see cncnet info)",
+              job->part_path, r->mc.enc.res, r->mst.n_boundary_edges,
+              r->mst.n_nonmanifold_edges);
+    return 0;
+}
+
+/* What the machine can reach: the tool assemblies (with a library) and the workholding. */
+static int set_limits(run_t *r)
+{
+    const slot_tools_t *st = &r->slot_tools;
+    double scale = r->best.norm.scale;
+    model_limits_t limits;
+    memset(&limits, 0, sizeof limits);
+    rough_fixture_from(&r->mach, r->best.stock_half, scale, &r->fixture);
+    limits.floor_z[0] = r->fixture.floor_z[0];
+    limits.floor_z[1] = r->fixture.floor_z[1];
+    r->have_tools = r->tools_path && st->n_mill == r->mc.n_mill_tools &&
+                    st->n_drill == r->mc.n_drill_tools;
+    if (r->have_tools) {
+        for (int i = 0; i < st->n_mill; i++) {
+            rough_tool_from(&st->mill[i], scale, &r->rtools[i]);
+            limits.mill_reach[i] = (st->mill[i].stickout - ROUGH_ASSEMBLY_CLEAR_MM) * scale;
+        }
+        for (int i = 0; i < st->n_drill; i++)
+            limits.drill_reach[i] = (st->drill[i].stickout - ROUGH_ASSEMBLY_CLEAR_MM) * scale;
+    }
+    limits.use = 1;
+    model_target_set_limits(r->t, &limits);
+    if (!r->have_tools)
+        return 0;
+    /* each operation records its slot's library tool, so that the post uses that assembly (a
+     * long-reach mill and a short one share a radius) */
+    int mill_no[MODEL_MAX_TOOLS], drill_no[MODEL_MAX_TOOLS];
+    for (int i = 0; i < st->n_mill; i++)
+        mill_no[i] = st->mill[i].number;
+    for (int i = 0; i < st->n_drill; i++)
+        drill_no[i] = st->drill[i].number;
+    return model_target_set_tool_numbers(r->t, mill_no, st->n_mill, drill_no, st->n_drill);
+}
+
+/* The reserve of the final stages for n_ops operations: their CPU estimate made wall seconds by
+ * this run's wall/CPU ratio so far. */
+static double tail_reserve(const run_t *r, int n_ops)
+{
+    double tail_cpu = tail_cpu_estimate(&r->best, r->mst.area, (int)r->job->res, n_ops);
+    double wall_per_cpu = fmin(4, fmax(0.5, (cnc_now() - r->t_start) /
+                                                fmax(1e-3, cpu_now() - r->stg.c0)));
+    return tail_cpu * wall_per_cpu;
+}
+
+/* Material no tool assembly reaches, into the report and on stderr. */
+static void report_left(run_t *r)
+{
+    const rough_report_t *rr = &r->rrep;
+    double sc = r->best.norm.scale, lo[3], hi[3];
+    cJSON *lf = cJSON_CreateObject(), *dirs = cJSON_CreateArray();
+    norm_to_mm(&r->best.norm, rr->left_lo, lo);
+    norm_to_mm(&r->best.norm, rr->left_hi, hi);
+    cJSON_AddNumberToObject(lf, "volume_mm3", rr->left_volume / (sc * sc * sc));
+    cJSON_AddItemToObject(lf, "box_min_mm", cJSON_CreateDoubleArray(lo, 3));
+    cJSON_AddItemToObject(lf, "box_max_mm", cJSON_CreateDoubleArray(hi, 3));
+    cJSON_AddNumberToObject(lf, "max_depth_mm", rr->left_depth / sc);
+    for (int k = 0; k < 6; k++)
+        if (rr->left_dirs & (1 << k))
+            cJSON_AddItemToArray(dirs, cJSON_CreateString(rough_dir_name(k)));
+    cJSON_AddItemToObject(lf, "directions", dirs);
+    cJSON_AddItemToObject(r->extra, "left_for_reach", lf);
+    note(r->job, "plan", "%s: %.4g mm^3 of stock left where no tool reaches (from %g,%g,%g to "
+                         "%g,%g,%g mm; left_for_reach in the report)",
+         r->job->part_path, rr->left_volume / (sc * sc * sc), lo[0], lo[1], lo[2], hi[0], hi[1],
+         hi[2]);
+}
+
+/* The classical roughing plan the network learns corrections to. */
+static int warm_start(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    const model_config_t *mc = &r->mc;
+    if (!job->warm || !mc->use_mill)
+        return 0; /* --paper, or no milling: the network alone */
+    double t0 = cnc_now();
+    rough_opts_t rop;
+    rough_opts_default(&rop);
+    rop.cells = (int)job->rough_cells;
+    rop.max_ops = (int)job->rough_ops;
+    if (rop.max_ops + (mc->use_drill ? mc->max_drill : 0) > MODEL_MAX_STEPS)
+        rop.max_ops = MODEL_MAX_STEPS - (mc->use_drill ? mc->max_drill : 0);
+    rop.rotations = mc->use_rot;
+    rop.tools = r->have_tools ? r->rtools : NULL;
+    rop.fixture = &r->fixture;
+    rop.report = &r->rrep;
+    if (r->deadline > 0) {
+        double left = r->deadline - r->reserve - cnc_now();
+        rop.deadline = cnc_now() + fmax(0.5 * left, 0.2 * job->seconds);
+    }
+    machine_op_t *rops = NULL;
+    int *slots = NULL, nr = 0;
+    const model_config_t *kc = model_config(r->m);
+    CNC_TRY(rough_plan(&r->unit, r->best.stock_half, kc->mill_radii, kc->n_mill_tools, &rop,
+                       kc->n_path, &rops, &slots, &nr));
+    int rc = model_target_set_prior(r->t, r->m, rops, slots, nr);
+    rough_ops_free(rops, nr);
+    free(slots);
+    if (rc < 0)
+        return rc;
+    model_zero_mill_outputs(r->m);
+    r->n_rough = nr;
+    if (!job->quiet)
+        note(job, "plan", "warm start: %d roughing operations (%.1f s)%s", nr, cnc_now() - t0,
+             r->rrep.timed_out ? ", stopped by the time budget" : "");
+    if (r->rrep.left_cells > 0)
+        report_left(r);
+    cJSON_AddBoolToObject(r->extra, "rough_timed_out", r->rrep.timed_out);
+    cJSON_AddNumberToObject(r->extra, "rough_skipped_tools", r->rrep.skipped_tools);
+    stage_mark(&r->stg, "warm_start");
+    return 0;
+}
+
+/* The trainer's progress, passed on as events. */
+static void on_train_progress(void *ctx, const trainer_progress_t *p)
+{
+    const plan_job_t *job = ctx;
+    job_event_t e = {.kind = JOB_EV_TRAIN, .train = p};
+    emit(job, &e);
+}
+
+/* Training up to the deadline less the reserve (now for the warm start's passes and a few
+ * drilling steps), the curve written beside. */
+static int train(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    char p_tmp[4200];
+    cnc_tmp_path(p_tmp, sizeof p_tmp, r->p_curve);
+    FILE *curve = fopen(p_tmp, "w");
+    CNC_CHECK(curve, CNC_EIO, "%s: cannot create", r->p_curve);
+    r->reserve = tail_reserve(r, r->n_rough + 2);
+    trainer_opts_t to = {.iters = job->iters,
+                         .deadline = r->deadline > 0 ? r->deadline - r->reserve : 0,
+                         .seed = job->seed, .eval_every = 1, .stop = job->stop,
+                         .progress = on_train_progress, .ctx = (void *)job, .curve = curve,
+                         .w_start = job->w_start};
+    if (r->deadline > 0 && to.deadline <= cnc_now())
+        to.deadline = cnc_now() + 1e-3; /* no time: the initial inference only */
+    job_event_t e = {.kind = JOB_EV_TRAIN_BEGIN};
+    emit(job, &e);
+    if (!job->quiet)
+        note(job, "plan", "%s, %zu parameters, grid %d^3, %s", job->part_path,
+             model_num_params(r->m), r->mc.enc.res,
+             job->iters ? "fixed iterations" : "time budget");
+    int trc = trainer_fit(r->m, r->t, &r->best, &to, &r->pr);
+    e.kind = JOB_EV_TRAIN_END;
+    emit(job, &e);
+    fclose(curve);
+    if (trc < 0 && trc != CNC_EINTR) {
+        remove(p_tmp);
+        return trc;
+    }
+    r->interrupted = trc == CNC_EINTR;
+    CNC_TRY(cnc_rename_commit(p_tmp, r->p_curve));
+    stage_mark(&r->stg, "train");
+    return 0;
+}
+
+/* The plan written, then carved and judged as the file has it. */
+static int write_result(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    /* orientations within --angle-tolerance of each other merge, and near 0/±90/180 become
+     * exact, before the plan is written and carved (canon.h) */
+    CNC_TRY(canon_snap_plan(&r->best, job->angle_tol));
+    CNC_TRY(plan_write(r->p_plan, &r->best));
+    /* carve and judge the plan as the file has it: JSON keeps 15 significant digits when they
+     * read back within an ulp, so `cncnet carve NAME.plan.json` then gives these figures exactly */
+    plan_free(&r->best);
+    CNC_TRY(plan_read(r->p_plan, &r->best));
+    CNC_TRY(plan_carve_mesh(&r->best, (int)job->res, &r->result));
+    { /* simplified to the default tolerance exactly as `cncnet carve NAME.plan.json` does
+       * (mesh_decimate.h); the full mesh is `cncnet carve ... --tolerance 0` */
+        double ssz[3];
+        plan_stock_size_mm(&r->best, ssz);
+        if (mesh_simplify_result(&r->result, -1,
+                                 fmax(ssz[0], fmax(ssz[1], ssz[2])) / (double)job->res,
+                                 NULL) != 0 && !job->quiet)
+            note(job, "plan", "result mesh: %s: writing every triangle", cnc_last_error());
+    }
+    CNC_TRY(mesh_write(r->p_mesh, &r->result, 0));
+    /* judge the mesh as written (float32 STL, welded on reading), exactly what
+     * `cncnet eval PART NAME.result.stl` and `cncnet carve` + `eval` see */
+    mesh_free(&r->result);
+    CNC_TRY(mesh_read(r->p_mesh, NULL, &r->result, NULL));
+    stage_mark(&r->stg, "result_mesh");
+    metrics_opts_t mo;
+    metrics_opts_default(&mo);
+    CNC_TRY(metrics_eval(&r->part, &r->result, &mo, &r->mt));
+    stage_mark(&r->stg, "metrics");
+    cJSON_AddNumberToObject(r->extra, "gouges_refused",
+                            (double)model_target_gouges_refused(r->t));
+    return 0;
+}
+
+/* NAME.nc, NAME.tbl and NAME.setup.md through the post job, with the plan's options. A refusal
+ * is a finding about the plan (e.g. a rotation the machine cannot index to), not a failure of
+ * the run: everything else is written, and *failed says so. */
+static void post(run_t *r, int *failed)
+{
+    const plan_job_t *job = r->job;
+    if (r->no_post)
+        return;
+    if (r->best.n_ops == 0) { /* nothing to machine: a program would only be a header */
+        note(job, "plan", "%s: no operation improves on the stock with these tools (IoU %.4f): "
+                          "no G-code written", job->part_path, r->mt.iou);
+        r->no_post = 1;
+        char stale[4200]; /* a program from an earlier run would not be this plan's */
+        snprintf(stale, sizeof stale, "%s/%s.nc", job->dir, r->stem);
+        remove(stale);
+        snprintf(stale, sizeof stale, "%s/%s.tbl", job->dir, r->stem);
+        remove(stale);
+        return;
+    }
+    post_job_t pj;
+    post_job_default(&pj);
+    pj.plan_path = r->p_plan;
+    pj.post_name = job->post_name;
+    pj.post_dirs = job->post_dirs;
+    pj.tools_path = r->tools_path;
+    pj.machine_path = job->machine_path;
+    pj.program = r->p_nc;
+    pj.opt.manual_setup = job->manual_setup;
+    post_result_t pres;
+    int rc = post_run(&pj, &pres);
+    post_result_free(&pres); /* the files are what the plan job keeps */
+    if (rc == 0)
+        return;
+    /* the post's own message, as `cncnet post` prints it */
+    const char *msg = cnc_last_error()[0] ? cnc_last_error() : cnc_strerror(rc);
+    note(job, "post", "%s%s", msg, pres.bad_option ? " (see 'cncnet post --help')" : "");
+    note(job, "plan", "%s: the plan, mesh and report are written, but not the G-code (see the "
+                      "message above; --manual-setup turns unreachable rotations into set-up "
+                      "stops, --no-post skips the G-code)", r->p_plan);
+    *failed = 1;
+}
+
+/* The stream's progress, passed on as events. */
+static void on_stream_progress(void *ctx, const stream_progress_t *p)
+{
+    const plan_job_t *job = ctx;
+    job_event_t e = {.kind = JOB_EV_STREAM, .stream = p};
+    emit(job, &e);
+}
+
+/* Upload NAME.nc to the controller and start it. Its outcome is the controller's, not the
+ * run's: it goes into res and the events, never into the job's return value. */
+static void stream(const run_t *r)
+{
+    const plan_job_t *job = r->job;
+    plan_job_result_t *res = r->res;
+    stream_opts_t o;
+    stream_opts_default(&o);
+    o.host = job->stream_host;
+    o.start = 1;
+    o.name = r->p_nc;
+    o.progress = on_stream_progress;
+    o.ctx = (void *)job;
+    res->streamed = 1;
+    job_event_t e = {.kind = JOB_EV_STREAM_END, .stream_opts = &o};
+    char *data = NULL;
+    size_t n = 0;
+    long port;
+    char port_s[16];
+    /* the checks and messages of `cncnet stream --port` and its program file */
+    snprintf(port_s, sizeof port_s, "%d", job->stream_port);
+    int rc = cnc_parse_int(port_s, "--port", 1, 65535, &port);
+    if (rc == 0)
+        rc = cnc_file_read(r->p_nc, 0, &data, &n);
+    if (rc == 0 && n == 0)
+        rc = cnc_error_set(CNC_EINVAL, "%s: empty program", r->p_nc);
+    if (rc < 0) {
+        free(data);
+        res->stream_rc = e.rc = rc;
+        emit(job, &e);
+        return;
+    }
+    o.port = (int)port;
+    job_event_t b = {.kind = JOB_EV_STREAM_BEGIN, .stream_opts = &o, .path = r->p_nc,
+                     .crc32 = regmap_crc32(0, (const uint8_t *)data, n), .bytes = n};
+    emit(job, &b);
+    res->stream_rc = e.rc = stream_program(&o, (const uint8_t *)data, n, &res->stream);
+    free(data);
+    e.stream_result = &res->stream;
+    emit(job, &e);
+}
+
+/* The time budget, once the set-up is done: --time bounds the whole run (docs/training.md, "The
+ * time budget") with one deadline from the start; the final stages get a reserve estimated from
+ * --res, the warm start half of what is left (at least a fifth of --time), training the rest.
+ * 8 operations: a guess until the warm start has its passes. */
+static int budget(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    stage_mark(&r->stg, "setup");
+    r->deadline = job->iters ? 0 : r->t_start + job->seconds;
+    r->reserve = tail_reserve(r, 8);
+    if (r->deadline > 0 && !job->quiet && cnc_now() + r->reserve > r->deadline)
+        note(job, "plan", "--time %g: the result mesh and metrics at --res %ld alone need about "
+                          "%.0f s here: the run will take longer (a lower --res is faster)",
+             job->seconds, job->res, r->reserve);
+    return 0;
+}
+
+/* The G-code, then the report last, so that it has the time of every stage (the upload after it
+ * is not counted). */
+static int post_and_report(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    post(r, &r->res->post_failed);
+    stage_mark(&r->stg, "post");
+    time_summary(job, &r->stg, job->iters ? 0 : job->seconds, r->reserve,
+                 cnc_now() - r->t_start, job->warm && r->mc.use_mill ? &r->rrep : NULL, &r->pr,
+                 r->extra);
+    return write_report(r->p_rep, &r->mt, cnc_now() - r->t_start, r->best.n_ops, r->pr.iter,
+                        r->pr.best_iou, job->part_path, job->seed, r->extra);
+}
+
+/* The upload, only of a program this run wrote. */
+static int upload(run_t *r)
+{
+    if (r->job->stream_host && !r->no_post && !r->res->post_failed)
+        stream(r);
+    return 0;
+}
+
+int job_plan_run(const plan_job_t *job, plan_job_result_t *res)
+{
+    /* in order; the first failure ends the run (what is written stays: each file is atomic) */
+    static int (*const stages[])(run_t *) = {load_part,    setup_model,     set_limits,
+                                             budget,       warm_start,      train,
+                                             write_result, post_and_report, upload};
+    memset(res, 0, sizeof *res);
+    CNC_CHECK(job && job->part_path && job->dir, CNC_EINVAL,
+              "plan job: a part and an output folder are required");
+    run_t *r = cnc_calloc(1, sizeof *r);
+    if (!r)
+        return CNC_ENOMEM;
+    r->job = job;
+    r->res = res;
+    r->mc = job->mc;
+    r->no_post = job->no_post;
+    r->t_start = cnc_now();
+    r->stg.t = r->t_start;
+    r->stg.c = r->stg.c0 = cpu_now();
+    int rc = (r->extra = cJSON_CreateObject()) ? 0 : CNC_ENOMEM;
+    for (size_t i = 0; rc == 0 && i < sizeof stages / sizeof stages[0]; i++)
+        rc = stages[i](r);
+    if (rc == 0) {
+        res->n_ops = r->best.n_ops;
+        res->iters = r->pr.iter;
+        res->train_seconds = r->pr.seconds;
+        res->mt = r->mt;
+        res->interrupted = r->interrupted;
+    }
+    run_free(r);
+    free(r);
+    return rc;
+}

@@ -1,0 +1,208 @@
+/* test_job.c — the jobs the command line runs, called from C as another program would: the post
+ * job (post_run), the simulation job (sim_job_run and its JSON report) and the plan job
+ * (job_plan_run) on a generated part, in a scratch folder. The CLI tests check the printed
+ * output; these check the library contract: files written, results filled, events in order. */
+#include "gen/gen.h"
+#include "job/job.h"
+#include "mesh/mesh.h"
+#include "post/post.h"
+#include "sim/sim.h"
+#include "testlib.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+static char dir[256];
+
+static int exists(const char *path)
+{
+    return access(path, R_OK) == 0;
+}
+
+/* The program as post_run wrote it (malloc'ed, NUL-terminated). */
+static char *slurp(const char *path)
+{
+    char *s = NULL;
+    size_t n = 0;
+    return cnc_file_read(path, 0, &s, &n) == 0 ? s : NULL;
+}
+
+static void test_post_run(void)
+{
+    char nc[512], nc2[512];
+    snprintf(nc, sizeof nc, "%s/asym.nc", dir);
+    snprintf(nc2, sizeof nc2, "%s/asym2.nc", dir);
+    post_job_t job;
+    post_job_default(&job);
+    job.plan_path = "tests/data/post/asym.json";
+    job.post_dirs = "posts";
+    job.program = nc;
+    post_result_t r;
+    int rc = post_run(&job, &r);
+    CHECK(rc == 0, "post_run: %s", cnc_last_error());
+    CHECK(!strcmp(r.dialect, "linuxcnc"), "dialect '%s'", r.dialect);
+    CHECK(r.prog.n_ops > 0 && r.lines > 0 && r.prog.n_tools > 0 && r.prog.cycle_s > 0,
+          "ops %d lines %zu tools %d cycle %g", r.prog.n_ops, r.lines, r.prog.n_tools,
+          r.prog.cycle_s);
+    post_result_free(&r);
+    char want[600];
+    snprintf(want, sizeof want, "%s/asym.tbl", dir);
+    CHECK(!strcmp(r.tbl, want) && exists(r.tbl), "tool table '%s'", r.tbl);
+    snprintf(want, sizeof want, "%s/asym.setup.md", dir);
+    CHECK(!strcmp(r.sheet, want) && exists(r.sheet), "set-up sheet '%s'", r.sheet);
+
+    /* the same plan from memory: the same program, byte for byte */
+    plan_t plan;
+    CHECK(plan_read(job.plan_path, &plan) == 0, "%s", cnc_last_error());
+    job.plan = &plan;
+    job.program = nc2;
+    CHECK(post_run(&job, &r) == 0, "post_run (plan in memory): %s", cnc_last_error());
+    post_result_free(&r);
+    char *a = slurp(nc), *b = slurp(nc2);
+    CHECK(a && b && !strcmp(a, b), "a plan in memory posts differently from its file");
+    free(a);
+    free(b);
+    plan_free(&plan);
+
+    /* an option problem is flagged as such (the CLI makes it a usage error), and writes nothing */
+    char nc3[512];
+    snprintf(nc3, sizeof nc3, "%s/none.nc", dir);
+    job.plan = NULL;
+    job.program = nc3;
+    job.post_name = "posts/linuxcnc.post";
+    job.post_dirs = "/nonexistent";
+    rc = post_run(&job, &r);
+    CHECK(rc == CNC_EINVAL && r.bad_option, "no default.tools: rc %d bad_option %d", rc,
+          r.bad_option);
+    CHECK(strstr(cnc_last_error(), "default.tools") != NULL, "message '%s'", cnc_last_error());
+    CHECK(!exists(nc3), "a program was written after a refusal");
+    post_result_free(&r);
+}
+
+static void test_sim_job(void)
+{
+    char nc[512];
+    snprintf(nc, sizeof nc, "%s/asym.nc", dir);
+    sim_job_t job;
+    sim_job_default(&job);
+    job.program = nc;
+    job.plan_path = "tests/data/post/asym.json";
+    job.opts.res = 48;
+    sim_report_t rep;
+    int rc = sim_job_run(&job, &rep);
+    CHECK(rc == 0, "sim_job_run: %s", cnc_last_error());
+    CHECK(rep.r.n_moves > 0 && rep.have_grid, "moves %d, grid IoU %d", rep.r.n_moves,
+          rep.have_grid);
+    CHECK(rep.iou_grid > 0.5, "IoU against the plan %g", rep.iou_grid);
+    char *s = sim_report_json(&job, &rep);
+    CHECK(s && strstr(s, "\"iou_vs_plan_grid\""), "JSON report: %s", s ? s : "(null)");
+    /* the program names the plan it came from: both CRCs in the report, and equal */
+    const char *p = s ? strstr(s, "\"plan_crc32\":") : NULL;
+    const char *q = s ? strstr(s, "\"program_plan_crc32\":") : NULL;
+    CHECK(p && q && !strncmp(strchr(p, ':'), strchr(q, ':'), 12), "plan CRCs differ");
+    free(s);
+    sim_report_free(&rep);
+
+    sim_job_default(&job);
+    job.program = "tests/data/no-such-program.nc";
+    job.opts.stock_mm[0] = job.opts.stock_mm[1] = job.opts.stock_mm[2] = 10;
+    CHECK(sim_job_run(&job, &rep) < 0, "a missing program was simulated");
+    sim_report_free(&rep);
+}
+
+typedef struct {
+    int notes, train, begin, end, order_ok;
+} events_t;
+
+static void on_event(void *ctx, const job_event_t *e)
+{
+    events_t *ev = ctx;
+    switch (e->kind) {
+    case JOB_EV_NOTE:
+        ev->notes++;
+        if (!e->cmd || !e->text)
+            ev->order_ok = 0;
+        break;
+    case JOB_EV_TRAIN_BEGIN:
+        ev->begin++;
+        break;
+    case JOB_EV_TRAIN:
+        ev->train++;
+        if (ev->begin != 1 || ev->end != 0)
+            ev->order_ok = 0; /* progress only between begin and end */
+        break;
+    case JOB_EV_TRAIN_END:
+        ev->end++;
+        break;
+    default:
+        ev->order_ok = 0; /* no stream asked for */
+    }
+}
+
+static void test_job_plan(void)
+{
+    char part[512], out[512], f[700];
+    snprintf(part, sizeof part, "%s/step.stl", dir);
+    snprintf(out, sizeof out, "%s/plan", dir);
+    mesh_t m = {0};
+    CHECK(gen_part("step", 4, &m) == 0, "%s", cnc_last_error());
+    CHECK(mesh_write(part, &m, 0) == 0, "%s", cnc_last_error());
+    mesh_free(&m);
+    plan_job_t job;
+    job_plan_default(&job);
+    job.part_path = part;
+    job.dir = out;
+    job.iters = 1;
+    job.seed = 7;
+    job.res = 32;
+    job.mc.enc.res = 16;
+    job.post_dirs = "posts";
+    job.manual_setup = 1;
+    events_t ev = {.order_ok = 1};
+    job.event = on_event;
+    job.ctx = &ev;
+    plan_job_result_t r;
+    int rc = job_plan_run(&job, &r);
+    CHECK(rc == 0, "job_plan_run: %s", cnc_last_error());
+    CHECK(r.iters == 1 && r.n_ops > 0 && !r.interrupted && !r.streamed, "iters %ld ops %d",
+          r.iters, r.n_ops);
+    CHECK(r.mt.iou > 0 && r.mt.iou <= 1, "IoU %g", r.mt.iou);
+    CHECK(ev.begin == 1 && ev.end == 1 && ev.train >= 1 && ev.notes > 0 && ev.order_ok,
+          "events: begin %d end %d train %d notes %d order %d", ev.begin, ev.end, ev.train,
+          ev.notes, ev.order_ok);
+    static const char *ext[] = {"plan.json", "result.stl", "report.json", "curve.csv"};
+    for (int i = 0; i < 4; i++) {
+        snprintf(f, sizeof f, "%s/step.%s", out, ext[i]);
+        CHECK(exists(f), "%s not written", f);
+    }
+    /* the G-code through post_run, unless the post refused the plan (a finding, not a failure) */
+    snprintf(f, sizeof f, "%s/step.nc", out);
+    CHECK(r.post_failed || exists(f), "%s not written", f);
+
+    /* a bad part fails with a message and no result */
+    job.part_path = "tests/data/no-such-part.stl";
+    CHECK(job_plan_run(&job, &r) < 0 && strstr(cnc_last_error(), "no-such-part"), "missing part: %s",
+          cnc_last_error());
+}
+
+int main(void)
+{
+    /* a scratch folder of this run's own (removed at the end) */
+    const char *tmp = getenv("TMPDIR");
+    snprintf(dir, sizeof dir, "%s/cncnet-test-job.%ld", tmp && *tmp ? tmp : "/tmp", (long)getpid());
+    if (mkdir(dir, 0777) != 0) {
+        printf("cannot create %s\n", dir);
+        return 1;
+    }
+    test_post_run();
+    test_sim_job();
+    test_job_plan();
+    char cmd[300];
+    snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
+    CHECK(system(cmd) == 0, "could not remove %s", dir);
+    return test_report("test_job");
+}
