@@ -10,6 +10,7 @@
 #include "modbus/controller.h"
 #include "modbus/modbus_internal.h"
 #include "modbus/regmap.h"
+#include "modbus/stream.h"
 #include "sim/sim.h"
 #include "testlib.h"
 
@@ -1058,6 +1059,15 @@ static void test_hostport(void)
     for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++)
         CHECK(modbus_parse_hostport(bad[i], h, sizeof h, &p) == CNC_EINVAL, "'%s' accepted", bad[i]);
     CHECK(modbus_parse_hostport("abcdefgh:1", h, 8, &p) == CNC_EINVAL, "host too long for the buffer");
+    /* stream --host: the same form, or a host alone (a bare IPv6 address has no port) */
+    CHECK(stream_parse_address("cnc.local", h, sizeof h, &p) == 0 && !strcmp(h, "cnc.local") &&
+              p == -1, "host alone");
+    CHECK(stream_parse_address("::1", h, sizeof h, &p) == 0 && !strcmp(h, "::1") && p == -1,
+          "bare v6");
+    CHECK(stream_parse_address("[::1]:1502", h, sizeof h, &p) == 0 && !strcmp(h, "::1") &&
+              p == 1502, "[v6]:port");
+    CHECK(stream_parse_address("h:x", h, sizeof h, &p) == CNC_EINVAL, "bad port accepted");
+    CHECK(stream_parse_address("abcdefgh", h, 8, &p) == CNC_EINVAL, "host too long for the buffer");
 }
 
 int main(void)

@@ -92,4 +92,11 @@ int stream_status(const stream_opts_t *o, stream_status_t *st);
 int stream_control(const stream_opts_t *o, int cmd, int *sent, stream_status_t *before,
                    stream_status_t *after);
 
+/* A controller's address as `stream --host` takes it: "HOST:PORT" or "[V6]:PORT" (parsed by
+ * modbus_parse_hostport, the one parser of that form, which `controller --listen` and
+ * `plan --stream` use directly), or a host alone: "127.0.0.1", a name, or a bare IPv6 address
+ * ("::1": more than one colon and no brackets), which sets *port = -1. host gets at most n bytes.
+ * CNC_EINVAL with a message naming s otherwise. */
+int stream_parse_address(const char *s, char *host, size_t n, int *port);
+
 #endif

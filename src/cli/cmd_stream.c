@@ -252,7 +252,7 @@ int cmd_stream(int argc, char **argv)
     cli_stream_ctx_t px = {.tty = isatty(2), .last_state = -1};
     const char *path = NULL;
     int stop = 0, clear = 0, status = 0, json = 0, port_given = 0;
-    char host[256];
+    char host[1024]; /* a DNS name is at most 253 bytes */
     for (int i = 1; i < argc; i++) {
         const char *a = argv[i], *v;
         long n;
@@ -262,20 +262,15 @@ int cmd_stream(int argc, char **argv)
 #define INT(lo, hi, dst) do { VAL(); if (cnc_parse_int(v, a, lo, hi, &n) < 0) return cli_fail(C, CNC_EINVAL); dst = (int)n; } while (0)
         if (!strcmp(a, "--host")) {
             VAL();
-            o.host = v;
-            /* HOST:PORT, [V6]:PORT: the address as `controller --listen` takes it. A bare IPv6
-             * address ("::1") has more than one colon and no brackets: a host alone. */
-            const char *c1 = strchr(v, ':');
-            if (v[0] == '[' || (c1 && !strchr(c1 + 1, ':'))) {
-                int pn;
-                if (modbus_parse_hostport(v, host, sizeof host, &pn) < 0)
-                    return cli_usage(C, "--host: %s", cnc_last_error());
-                if (pn < 1)
-                    return cli_usage(C, "--host %s: port 0 cannot be connected to", v);
-                o.host = host;
-                if (!port_given)
-                    o.port = pn;
-            }
+            /* HOST:PORT, [V6]:PORT (the address as `controller --listen` takes it) or a host */
+            int pn;
+            if (stream_parse_address(v, host, sizeof host, &pn) < 0)
+                return cli_usage(C, "--host: %s", cnc_last_error());
+            if (pn == 0)
+                return cli_usage(C, "--host %s: port 0 cannot be connected to", v);
+            o.host = host;
+            if (pn > 0 && !port_given)
+                o.port = pn;
         }
         else if (!strcmp(a, "--port")) { INT(1, 65535, o.port); port_given = 1; }
         else if (!strcmp(a, "--stop")) stop = 1;

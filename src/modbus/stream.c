@@ -589,3 +589,14 @@ out:
     return rc;
 }
 #undef ST
+
+int stream_parse_address(const char *s, char *host, size_t n, int *port)
+{
+    const char *c1 = strchr(s, ':');
+    if (s[0] == '[' || (c1 && !strchr(c1 + 1, ':')))
+        return modbus_parse_hostport(s, host, n, port);
+    CNC_CHECK(strlen(s) < n, CNC_EINVAL, "address '%s': host too long", s);
+    memcpy(host, s, strlen(s) + 1);
+    *port = -1;
+    return 0;
+}
