@@ -68,6 +68,17 @@ double machine_path_dist2(const machine_op_t *op, double x, double y);
 double machine_eval_point(const double half[3], const machine_op_t *ops, int n_ops,
                           const double p[3]);
 
+/* The box of the op's path points in the machine xy plane, grown by margin on every side:
+ * x in [lo[0], hi[0]], y in [lo[1], hi[1]] (what a tool of radius margin can touch, laterally). A
+ * non-finite path point gives a non-finite bound; no path, an empty box (lo = +inf, hi = -inf). */
+void machine_op_path_box(const machine_op_t *op, double margin, double lo[2], double hi[2]);
+/* 1 if op cuts into the solid bounded by the nt triangles tri ((nt, 9): three part-frame vertices
+ * each) by more than tol, exactly against the triangles: some triangle, clipped above the tool's
+ * tip (c_z + tol), comes within r − tol of the path's segments (eq. 4's sweep, the tool running
+ * from its tip upward without end). Else 0, also for an op with no path, no radius or a depth
+ * that is not finite, or no triangles. */
+int machine_op_gouges(const machine_op_t *op, const double *tri, int nt, double tol);
+
 /* An operation's reach for banded evaluation: a bucket index of its path segments, so that
  * O_s can be found quickly wherever O_s < tau, which is all that a clamped field or a loss of
  * tanh(w·O) needs (beyond tau = ~20/w, tanh is ±1 and its derivative 0). */

@@ -130,7 +130,8 @@ int model_target_set_tool_numbers(model_target_t *t, const int *mill, int n_mill
 long model_target_gouges_refused(const model_target_t *t);
 /* Cells of the training grid inside the part (0: the mesh encloses nothing). */
 long model_target_n_inside(const model_target_t *t);
-/* 1 if op cuts into the part (exact against the triangles, tolerance MODEL_GOUGE_TOL). */
+/* 1 if op cuts into the part: machine_op_gouges against the part's triangles, tolerance
+ * MODEL_GOUGE_TOL. */
 int model_target_op_gouges(const model_target_t *t, const machine_op_t *op);
 /* Zero the last layer of the milling heads, so that a warm-started model starts exactly on the
  * rough plan (every gradient still reaches those layers). */
@@ -139,9 +140,27 @@ void model_zero_mill_outputs(model_t *m);
 void model_target_set_w(model_target_t *t, double w);
 /* One Adam step over the whole slab (with the lr schedule). */
 void model_update(model_t *m);
-/* Inference: argmax tools, no noise; appends the operations to plan (whose normalisation, stock
- * and tool sets are already set) and returns the training-grid IoU in st. An operation that
- * would lower the training-grid IoU is left out of the plan (and not carved). */
+/* One inference step as the network decoded and carved it, for the caller's verdict. */
+typedef struct {
+    const machine_op_t *op; /* the decoded operation (its tool: the slot's library number); valid
+                               during the call only */
+    int step;               /* s, counted over both phases */
+    int warm;               /* a warm-start milling step (model_target_set_prior) */
+    double iou_kept;        /* training-grid IoU of the steps kept so far */
+    double iou;             /* ... with this step carved too */
+} model_step_t;
+/* A verdict: 1 keeps the step, 0 drops it (its carving is undone, so later steps see the stock
+ * without it), a negative CNC_E* code stops the inference with that code. */
+typedef int (*model_judge_fn)(void *ctx, const model_step_t *s);
+/* Inference: argmax tools, no noise; each step is carved and judged (judge NULL: all kept).
+ * Returns the training-grid IoU of the kept steps in st. */
+int model_infer_judged(model_t *m, model_target_t *t, model_judge_fn judge, void *ctx,
+                       model_stats_t *st);
+/* Inference with the planner's verdict (defined in trainer.c): appends the kept operations to
+ * plan (NULL: none; its normalisation, stock and tool sets are already set) and returns the
+ * training-grid IoU in st. An operation that would lower the training-grid IoU, or (unless
+ * model_target_set_gouge_check turned it off) cut the part, is left out of the plan (and not
+ * carved). */
 int model_infer(model_t *m, model_target_t *t, plan_t *plan, model_stats_t *st);
 
 /* ---- checkpoints (docs/checkpoint.md) ---------------------------------------------------------

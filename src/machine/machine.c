@@ -106,6 +106,117 @@ double machine_eval_point(const double half[3], const machine_op_t *ops, int n_o
     return s;
 }
 
+/* ---- the exact gouge check ------------------------------------------------------------------ */
+
+void machine_op_path_box(const machine_op_t *op, double margin, double lo[2], double hi[2])
+{
+    double bx0 = INFINITY, bx1 = -INFINITY, by0 = INFINITY, by1 = -INFINITY;
+    for (int k = 0; k < op->n_path; k++) {
+        bx0 = fmin(bx0, op->path[2 * k]);
+        bx1 = fmax(bx1, op->path[2 * k]);
+        by0 = fmin(by0, op->path[2 * k + 1]);
+        by1 = fmax(by1, op->path[2 * k + 1]);
+    }
+    lo[0] = bx0 - margin;
+    hi[0] = bx1 + margin;
+    lo[1] = by0 - margin;
+    hi[1] = by1 + margin;
+}
+
+static double cross2(const double o[2], const double a[2], const double b[2])
+{
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
+}
+
+/* Squared distance between segments ab and cd (0 if they cross). */
+static double seg_seg_d2(const double a[2], const double b[2], const double c[2], const double d[2])
+{
+    double d1 = cross2(a, b, c), d2 = cross2(a, b, d), d3 = cross2(c, d, a), d4 = cross2(c, d, b);
+    if (((d1 > 0 && d2 < 0) || (d1 < 0 && d2 > 0)) && ((d3 > 0 && d4 < 0) || (d3 < 0 && d4 > 0)))
+        return 0;
+    double u, m = seg_dist2(c[0], c[1], a, b, &u);
+    m = fmin(m, seg_dist2(d[0], d[1], a, b, &u));
+    m = fmin(m, seg_dist2(a[0], a[1], c, d, &u));
+    return fmin(m, seg_dist2(b[0], b[1], c, d, &u));
+}
+
+/* Is p inside the convex polygon P (n vertices, either orientation)? */
+static int in_convex(const double (*P)[2], int n, const double p[2])
+{
+    int pos = 0, neg = 0;
+    for (int i = 0; i < n; i++) {
+        double c = cross2(P[i], P[(i + 1) % n], p);
+        pos += c > 0;
+        neg += c < 0;
+    }
+    return !(pos && neg);
+}
+
+int machine_op_gouges(const machine_op_t *op, const double *tri, int nt, double tol)
+{
+    if (!tri || nt <= 0 || op->n_path < 1 || !(op->radius > 0) || !isfinite(op->depth))
+        return 0;
+    const double *R = op->R;
+    double r = op->radius - tol, zc = op->depth + tol;
+    if (r <= 0)
+        return 0;
+    double blo[2], bhi[2];
+    machine_op_path_box(op, 0, blo, bhi);
+    if (!isfinite(blo[0] + bhi[0] + blo[1] + bhi[1]))
+        return 0;
+    double bx0 = blo[0] - r, bx1 = bhi[0] + r, by0 = blo[1] - r, by1 = bhi[1] + r;
+    for (int i = 0; i < nt; i++) {
+        double q[3][3];
+        const double *p = tri + 9 * (size_t)i;
+        double zmax = -INFINITY;
+        for (int v = 0; v < 3; v++) {
+            rotate(R, p + 3 * v, q[v]);
+            zmax = fmax(zmax, q[v][2]);
+        }
+        if (zmax <= zc)
+            continue;
+        /* the triangle above the tool's tip, clipped (Sutherland-Hodgman against z > zc) */
+        double P[4][2];
+        int n = 0;
+        for (int v = 0; v < 3; v++) {
+            const double *a = q[v], *b = q[(v + 1) % 3];
+            int ia = a[2] > zc, ib = b[2] > zc;
+            if (ia) {
+                P[n][0] = a[0];
+                P[n++][1] = a[1];
+            }
+            if (ia != ib) {
+                double u = (zc - a[2]) / (b[2] - a[2]);
+                P[n][0] = a[0] + u * (b[0] - a[0]);
+                P[n++][1] = a[1] + u * (b[1] - a[1]);
+            }
+        }
+        double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
+        for (int k = 0; k < n; k++) {
+            x0 = fmin(x0, P[k][0]);
+            x1 = fmax(x1, P[k][0]);
+            y0 = fmin(y0, P[k][1]);
+            y1 = fmax(y1, P[k][1]);
+        }
+        if (x1 < bx0 || x0 > bx1 || y1 < by0 || y0 > by1)
+            continue;
+        double r2 = r * r;
+        int ns = op->n_path > 1 ? op->n_path - 1 : 1;
+        for (int k = 0; k < ns; k++) {
+            const double *a = op->path + 2 * k, *b = op->path + 2 * (op->n_path > 1 ? k + 1 : k);
+            if (fmax(a[0], b[0]) + r < x0 || fmin(a[0], b[0]) - r > x1 ||
+                fmax(a[1], b[1]) + r < y0 || fmin(a[1], b[1]) - r > y1)
+                continue;
+            if (n >= 3 && in_convex((const double (*)[2])P, n, a))
+                return 1;
+            for (int e = 0; e < n; e++)
+                if (seg_seg_d2(a, b, P[e], P[(e + 1) % n]) < r2)
+                    return 1;
+        }
+    }
+    return 0;
+}
+
 /* ---- banded evaluation: an operation's reach ------------------------------------------------ */
 
 /* A 2D bucket grid over an operation's path in the machine xy plane: each bucket lists the

@@ -427,18 +427,13 @@ static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt
 {
     long removed = 0;
     double r2 = op->radius * op->radius;
-    double bx0 = INFINITY, bx1 = -INFINITY, by0 = INFINITY, by1 = -INFINITY;
-    for (int k = 0; k < op->n_path; k++) {
-        bx0 = fmin(bx0, op->path[2 * k]);
-        bx1 = fmax(bx1, op->path[2 * k]);
-        by0 = fmin(by0, op->path[2 * k + 1]);
-        by1 = fmax(by1, op->path[2 * k + 1]);
-    }
     /* only the columns within r of the path's box */
-    int ux0 = (int)floor((bx0 - op->radius + d->Hx) / d->hx) - 1;
-    int ux1 = (int)ceil((bx1 + op->radius + d->Hx) / d->hx) + 1;
-    int uy0 = (int)floor((by0 - op->radius + d->Hy) / d->hy) - 1;
-    int uy1 = (int)ceil((by1 + op->radius + d->Hy) / d->hy) + 1;
+    double lo[2], hi[2];
+    machine_op_path_box(op, op->radius, lo, hi);
+    int ux0 = (int)floor((lo[0] + d->Hx) / d->hx) - 1;
+    int ux1 = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
+    int uy0 = (int)floor((lo[1] + d->Hy) / d->hy) - 1;
+    int uy1 = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
     ux0 = ux0 < 0 ? 0 : ux0;
     uy0 = uy0 < 0 ? 0 : uy0;
     ux1 = ux1 > d->nx ? d->nx : ux1;

@@ -645,116 +645,15 @@ long model_target_n_inside(const model_target_t *t)
     return n;
 }
 
-/* ---- the exact gouge check ------------------------------------------------------------------- */
-
-static double seg_pt_d2(const double a[2], const double b[2], const double p[2])
-{
-    double dx = b[0] - a[0], dy = b[1] - a[1], l2 = dx * dx + dy * dy;
-    double u = l2 > 0 ? ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2 : 0;
-    u = u < 0 ? 0 : (u > 1 ? 1 : u);
-    double ex = a[0] + u * dx - p[0], ey = a[1] + u * dy - p[1];
-    return ex * ex + ey * ey;
-}
-
-static double cross2(const double o[2], const double a[2], const double b[2])
-{
-    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0]);
-}
-
-/* Squared distance between segments ab and cd (0 if they cross). */
-static double seg_seg_d2(const double a[2], const double b[2], const double c[2], const double d[2])
-{
-    double d1 = cross2(a, b, c), d2 = cross2(a, b, d), d3 = cross2(c, d, a), d4 = cross2(c, d, b);
-    if (((d1 > 0 && d2 < 0) || (d1 < 0 && d2 > 0)) && ((d3 > 0 && d4 < 0) || (d3 < 0 && d4 > 0)))
-        return 0;
-    double m = seg_pt_d2(a, b, c);
-    m = fmin(m, seg_pt_d2(a, b, d));
-    m = fmin(m, seg_pt_d2(c, d, a));
-    return fmin(m, seg_pt_d2(c, d, b));
-}
-
-/* Is p inside the convex polygon P (n vertices, either orientation)? */
-static int in_convex(const double (*P)[2], int n, const double p[2])
-{
-    int pos = 0, neg = 0;
-    for (int i = 0; i < n; i++) {
-        double c = cross2(P[i], P[(i + 1) % n], p);
-        pos += c > 0;
-        neg += c < 0;
-    }
-    return !(pos && neg);
-}
-
+/* The exact check lives with the machining model (machine_op_gouges); the target holds the
+ * part's triangles for it. */
 int model_target_op_gouges(const model_target_t *t, const machine_op_t *op)
 {
-    if (!t->tri || op->n_path < 1 || !(op->radius > 0) || !isfinite(op->depth))
-        return 0;
-    const double *R = op->R, tol = MODEL_GOUGE_TOL;
-    double r = op->radius - tol, zc = op->depth + tol;
-    if (r <= 0)
-        return 0;
-    double bx0 = INFINITY, bx1 = -INFINITY, by0 = INFINITY, by1 = -INFINITY;
-    for (int k = 0; k < op->n_path; k++) {
-        bx0 = fmin(bx0, op->path[2 * k]);
-        bx1 = fmax(bx1, op->path[2 * k]);
-        by0 = fmin(by0, op->path[2 * k + 1]);
-        by1 = fmax(by1, op->path[2 * k + 1]);
-    }
-    if (!isfinite(bx0 + bx1 + by0 + by1))
-        return 0;
-    bx0 -= r, bx1 += r, by0 -= r, by1 += r;
-    for (int i = 0; i < t->nt; i++) {
-        double q[3][3];
-        const double *p = t->tri + 9 * (size_t)i;
-        double zmax = -INFINITY;
-        for (int v = 0; v < 3; v++) {
-            for (int m = 0; m < 3; m++)
-                q[v][m] = R[3 * m] * p[3 * v] + R[3 * m + 1] * p[3 * v + 1] + R[3 * m + 2] * p[3 * v + 2];
-            zmax = fmax(zmax, q[v][2]);
-        }
-        if (zmax <= zc)
-            continue;
-        /* the triangle above the tool's tip, clipped (Sutherland-Hodgman against z > zc) */
-        double P[4][2];
-        int n = 0;
-        for (int v = 0; v < 3; v++) {
-            const double *a = q[v], *b = q[(v + 1) % 3];
-            int ia = a[2] > zc, ib = b[2] > zc;
-            if (ia) {
-                P[n][0] = a[0];
-                P[n++][1] = a[1];
-            }
-            if (ia != ib) {
-                double u = (zc - a[2]) / (b[2] - a[2]);
-                P[n][0] = a[0] + u * (b[0] - a[0]);
-                P[n++][1] = a[1] + u * (b[1] - a[1]);
-            }
-        }
-        double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
-        for (int k = 0; k < n; k++) {
-            x0 = fmin(x0, P[k][0]);
-            x1 = fmax(x1, P[k][0]);
-            y0 = fmin(y0, P[k][1]);
-            y1 = fmax(y1, P[k][1]);
-        }
-        if (x1 < bx0 || x0 > bx1 || y1 < by0 || y0 > by1)
-            continue;
-        double r2 = r * r;
-        int ns = op->n_path > 1 ? op->n_path - 1 : 1;
-        for (int k = 0; k < ns; k++) {
-            const double *a = op->path + 2 * k, *b = op->path + 2 * (op->n_path > 1 ? k + 1 : k);
-            if (fmax(a[0], b[0]) + r < x0 || fmin(a[0], b[0]) - r > x1 ||
-                fmax(a[1], b[1]) + r < y0 || fmin(a[1], b[1]) - r > y1)
-                continue;
-            if (n >= 3 && in_convex((const double (*)[2])P, n, a))
-                return 1;
-            for (int e = 0; e < n; e++)
-                if (seg_seg_d2(a, b, P[e], P[(e + 1) % n]) < r2)
-                    return 1;
-        }
-    }
-    return 0;
+    return machine_op_gouges(op, t->tri, t->nt, MODEL_GOUGE_TOL);
 }
+
+int model_target_gouge_check_on(const model_target_t *t) { return t->gouge_check; }
+void model_target_count_gouge(model_target_t *t) { t->gouges++; }
 
 /* ---- one pass over the operation steps ---------------------------------------------------------- */
 
@@ -982,8 +881,11 @@ static void step_backward(model_t *m, int s, const double sc[4], nn_real *dh2, n
     memcpy(dc1, dc1p, (size_t)H * sizeof *dc1);
 }
 
+/* One pass over the steps. In inference (RUN_INFER) judge gives each carved step its verdict
+ * (model_infer_judged); a dropped step's carving is undone, and its S, D and C terms leave the
+ * loss (its M term stays in eq. 10's sum over the milling steps, as its operation does). */
 static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_stats_t *stats,
-               plan_t *plan)
+               model_judge_fn judge, void *ctx)
 {
     const model_config_t *c = &m->c;
     memset(stats, 0, sizeof *stats);
@@ -1006,21 +908,17 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
         int cap = phase ? (c->use_drill ? c->max_drill : 0) : (c->use_mill ? n_mill_steps : 0);
         for (int k = 0; k < cap; k++, s++) {
             csg_step_t cs;
-            if (mode == RUN_INFER) /* a written plan keeps only operations that help */
+            if (mode == RUN_INFER) /* so that a dropped step can be undone */
                 CNC_TRY(csg_save(t->csg));
             CNC_TRY(step_forward(m, t, s, type, s ? &m->steps[s - 1] : NULL, mode, rng, &cs));
             ops[s] = m->steps[s].op;
             int warm = !phase && s < t->n_prior, keep = 1;
             if (mode == RUN_INFER) {
-                /* kept only if it does not lower the IoU and cuts no part material (exactly,
-                 * against the triangles: the grid cannot see a tool grazing a wall) */
                 double iou = csg_iou(t->csg);
-                keep = iou >= iou_kept;
-                if (keep && t->gouge_check &&
-                    model_target_op_gouges(t, &m->steps[s].op)) {
-                    keep = 0;
-                    t->gouges++;
-                }
+                model_step_t ms = {&m->steps[s].op, s, warm, iou_kept, iou};
+                keep = judge ? judge(ctx, &ms) : 1;
+                if (keep < 0)
+                    return keep;
                 if (keep)
                     iou_kept = iou;
                 else
@@ -1035,11 +933,6 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
                 nd++;
             else
                 nm++;
-            if (keep && plan) {
-                CNC_TRY(plan_add_op(plan, ops[s].type, ops[s].theta[0], ops[s].theta[1],
-                                    ops[s].radius, ops[s].depth, ops[s].path, ops[s].n_path));
-                plan->ops[plan->n_ops - 1].tool = ops[s].tool; /* the slot's library tool */
-            }
             if (!warm && !c->fixed_steps && cs.changed < c->stop_voxels)
                 break; /* this phase has stopped improving the occupancy */
         }
@@ -1086,12 +979,14 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
 int model_forward_backward(model_t *m, model_target_t *t, cnc_rng_t *rng, int no_backward,
                            model_stats_t *st)
 {
-    return run(m, t, rng, no_backward ? RUN_EVAL : RUN_TRAIN, st, NULL);
+    return run(m, t, rng, no_backward ? RUN_EVAL : RUN_TRAIN, st, NULL, NULL);
 }
 
-int model_infer(model_t *m, model_target_t *t, plan_t *plan, model_stats_t *st)
+/* model_infer, the planner's verdict on each step over this, is in trainer.c. */
+int model_infer_judged(model_t *m, model_target_t *t, model_judge_fn judge, void *ctx,
+                       model_stats_t *st)
 {
-    return run(m, t, NULL, RUN_INFER, st, plan);
+    return run(m, t, NULL, RUN_INFER, st, judge, ctx);
 }
 
 void model_update(model_t *m)

@@ -1,11 +1,48 @@
 /* trainer.c — the per-part training loop (trainer.h). */
 #include "train/trainer.h"
+#include "model_internal.h"
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+
+/* ---- the planner's verdict on each inferred step ---------------------------------------------- */
+
+typedef struct {
+    model_target_t *t;
+    plan_t *plan; /* NULL: judge only */
+} keep_ctx_t;
+
+/* A written plan keeps a step only if it does not lower the training-grid IoU and cuts no part
+ * material, exactly against the triangles (the grid cannot see a tool grazing a wall); a kept
+ * step is appended to the plan with the library tool of its slot. */
+static int keep_step(void *ctx, const model_step_t *s)
+{
+    keep_ctx_t *k = ctx;
+    if (!(s->iou >= s->iou_kept)) /* a NaN IoU is no improvement either */
+        return 0;
+    if (model_target_gouge_check_on(k->t) && model_target_op_gouges(k->t, s->op)) {
+        model_target_count_gouge(k->t);
+        return 0;
+    }
+    if (k->plan) {
+        const machine_op_t *op = s->op;
+        CNC_TRY(plan_add_op(k->plan, op->type, op->theta[0], op->theta[1], op->radius, op->depth,
+                            op->path, op->n_path));
+        k->plan->ops[k->plan->n_ops - 1].tool = op->tool;
+    }
+    return 1;
+}
+
+int model_infer(model_t *m, model_target_t *t, plan_t *plan, model_stats_t *st)
+{
+    keep_ctx_t k = {t, plan};
+    return model_infer_judged(m, t, keep_step, &k, st);
+}
+
+/* ---- the training loop -------------------------------------------------------------------------- */
 
 /* Replace best's operations by those of src (both share normalisation, stock and tools). */
 static void plan_take_ops(plan_t *best, plan_t *src)
