@@ -387,6 +387,28 @@ static char *long_program(int n, size_t *len)
     return t;
 }
 
+/* Send the m bytes of req, k write-multiple frames, in one go (pipelined), polling the
+ * controller while its k 12-byte replies come into rsp (cap bytes), for at most timeout seconds.
+ * Returns how many of the k frames were not acknowledged (function 0x10 in their reply). */
+static size_t pipeline(int fd, const uint8_t *req, size_t m, size_t k, uint8_t *rsp, size_t cap,
+                       double timeout)
+{
+    size_t sent = 0, have = 0, bad = 0;
+    double t0 = cnc_now();
+    while ((sent < m || have < 12 * k) && cnc_now() - t0 < timeout) {
+        ssize_t w = sent < m ? send(fd, req + sent, m - sent, 0) : 0;
+        if (w > 0)
+            sent += (size_t)w;
+        controller_poll(C, 0);
+        ssize_t r = recv(fd, rsp + have, cap - have, 0);
+        if (r > 0)
+            have += (size_t)r;
+    }
+    for (size_t i = 0; i < k; i++)
+        bad += have < 12 * k || rsp[12 * i + 7] != 0x10;
+    return bad;
+}
+
 /* Upload text on fd (BEGIN and all chunks, pipelined 32 at a time), without COMMIT. */
 static int upload_text(int fd, uint16_t *seq, const char *t, size_t n)
 {
@@ -403,20 +425,8 @@ static int upload_text(int fd, uint16_t *seq, const char *t, size_t n)
             m += f_write(req + m, RM_CHUNK_ADDR, nr, r);
             end += len;
         }
-        size_t sent = 0, have = 0;
-        double t0 = cnc_now();
-        while ((sent < m || have < 12 * k) && cnc_now() - t0 < 5) {
-            ssize_t w = sent < m ? send(fd, req + sent, m - sent, 0) : 0;
-            if (w > 0)
-                sent += (size_t)w;
-            controller_poll(C, 0);
-            ssize_t r = recv(fd, rsp + have, sizeof rsp - have, 0);
-            if (r > 0)
-                have += (size_t)r;
-        }
-        for (size_t i = 0; i < k; i++)
-            if (have < 12 * k || rsp[12 * i + 7] != 0x10)
-                return -1;
+        if (pipeline(fd, req, m, k, rsp, sizeof rsp, 5))
+            return -1;
         off = end;
     }
     return 0;
@@ -431,7 +441,7 @@ static int timed(int fd, const uint8_t *req, size_t n, uint8_t *rsp, double *ms)
     return x;
 }
 
-/* Issue 11: COMMIT's parse and START's simulation run in the worker. While a long program is
+/* COMMIT's parse and START's simulation run in the worker. While a long program is
  * parsed the loop answers status reads and a STOP within 100 ms; COMMIT, BEGIN and START are
  * busy (06, LAST_REJECT 25) while a job runs, also a voided one; STOP voids it; the wall-clock
  * limit and the move cap end in ERROR 26; a parse error names its line in ERR_TEXT. */
@@ -693,19 +703,7 @@ static void test_wrap_and_pipeline(void)
             regmap_chunk_encode(seq, (const uint8_t *)text + off + k, 1, off + k + 1 == n, r);
             m += f_write(req + m, RM_CHUNK_ADDR, 5, r);
         }
-        size_t sent = 0, have = 0;
-        double t0 = cnc_now();
-        while ((sent < m || have < 12 * k) && cnc_now() - t0 < 2) {
-            ssize_t w = sent < m ? send(a, req + sent, m - sent, 0) : 0;
-            if (w > 0)
-                sent += (size_t)w;
-            controller_poll(C, 0);
-            ssize_t r = recv(a, rsp + have, sizeof rsp - have, 0);
-            if (r > 0)
-                have += (size_t)r;
-        }
-        for (size_t i = 0; i < k; i++)
-            bad += have < 12 * k || rsp[12 * i + 7] != 0x10;
+        bad += pipeline(a, req, m, k, rsp, sizeof rsp, 2);
         off += k;
         if (seq == 65535)
             CHECK(stv(RM_ACK_SEQ) == 65535, "at 65535");

@@ -32,6 +32,22 @@ static void machine_ab(machfile_t *m)
     CHECK(rc == 0, "A/B machine: %s", cnc_last_error());
 }
 
+/* The A/B trunnion in the variant that the low bits of it pick: bit 0 the order, bits 1 and 2
+ * the axes' signs, bit 3 a pivot away from the part drawn from rng (property tests). */
+static void machine_ab_variant(machfile_t *m, int it, cnc_rng_t *rng)
+{
+    machine_ab(m);
+    m->order_ab = it & 1;
+    m->sign[0] = (it & 2) ? -1 : 1;
+    m->sign[1] = (it & 4) ? -1 : 1;
+    if (it & 8) {
+        m->pivot_at_part = 0;
+        m->pivot[0] = cnc_rng_range(rng, -50, 50);
+        m->pivot[1] = cnc_rng_range(rng, -50, 50);
+        m->pivot[2] = cnc_rng_range(rng, -80, 0);
+    }
+}
+
 static void test_tools(void)
 {
     tool_lib_t lib;
@@ -197,16 +213,7 @@ static void test_index(void)
     double worst = 0;
     int fails = 0;
     for (int it = 0; it < 400; it++) {
-        machine_ab(&m);
-        m.order_ab = it & 1;
-        m.sign[0] = (it & 2) ? -1 : 1;
-        m.sign[1] = (it & 4) ? -1 : 1;
-        if (it & 8) {
-            m.pivot_at_part = 0;
-            m.pivot[0] = cnc_rng_range(&rng, -50, 50);
-            m.pivot[1] = cnc_rng_range(&rng, -50, 50);
-            m.pivot[2] = cnc_rng_range(&rng, -80, 0);
-        }
+        machine_ab_variant(&m, it, &rng);
         double tx = cnc_rng_range(&rng, -85, 85) * DEG, ty = cnc_rng_range(&rng, -85, 85) * DEG;
         machine_rotation(tx, ty, R);
         if (machfile_solve_index(&m, R, ab, &phi) < 0) {
@@ -621,16 +628,7 @@ static void test_tilted_plane(void)
     static double pa[4096][4], pb[4096][4];
     for (int it = 0; it < 60; it++) {
         machfile_t m;
-        machine_ab(&m);
-        m.order_ab = it & 1;
-        m.sign[0] = (it & 2) ? -1 : 1;
-        m.sign[1] = (it & 4) ? -1 : 1;
-        if (it & 8) {
-            m.pivot_at_part = 0;
-            m.pivot[0] = cnc_rng_range(&rng, -50, 50);
-            m.pivot[1] = cnc_rng_range(&rng, -50, 50);
-            m.pivot[2] = cnc_rng_range(&rng, -80, 0);
-        }
+        machine_ab_variant(&m, it, &rng);
         for (int i = 0; i < plan.n_ops; i++) {
             plan.ops[i].theta[0] = cnc_rng_range(&rng, -85, 85) * DEG;
             plan.ops[i].theta[1] = cnc_rng_range(&rng, -85, 85) * DEG;
@@ -1524,7 +1522,7 @@ static void test_tool_numbers(void)
     tools_free(&lib);
 }
 
-/* Issue 11: N words past the control's limit (line_number_max, line_number_wrap). A dialect with
+/* N words past the control's limit (line_number_max, line_number_wrap). A dialect with
  * step 1000 and max 9999 passes its limit every 10 lines: with wrap the numbers restart at
  * line_start, without it the lines after the max carry no N word; no N word is ever past the max.
  * The keys' defaults (99999, wrap) leave the bundled posts' programs as they were. */

@@ -186,14 +186,7 @@ int main(void)
     /* the exact gouge check: a drill in the pocket's centre, narrower and wider than it */
     {
         model_config_t c;
-        model_config_default(&c);
-        c.enc.res = 16;
-        int widths[5] = {2, 3, 3, 4, 4};
-        memcpy(c.enc.width, widths, sizeof widths);
-        c.hidden = 8;
-        c.head_width = 8;
-        c.n_res = 1;
-        c.n_path = 4;
+        test_small_model_config(&c, 4);
         model_t *m = model_new(&c, 1);
         model_target_t *t = model_target_new(m, &unit, nm.half);
         CHECK(t && model_target_n_inside(t) > 0, "target");

@@ -204,14 +204,7 @@ int main(void)
      * less any that would lower the training-grid IoU, in order */
     {
         model_config_t c;
-        model_config_default(&c);
-        c.enc.res = 16;
-        int widths[5] = {2, 3, 3, 4, 4};
-        memcpy(c.enc.width, widths, sizeof widths);
-        c.hidden = 8;
-        c.head_width = 8;
-        c.n_res = 1;
-        c.n_path = 20;
+        test_small_model_config(&c, 20);
         c.max_drill = 2;
         model_t *m = model_new(&c, 3);
         mesh_t part = {0};

@@ -25,6 +25,8 @@ static const char *tools_text =
     "3 mill 3 60  2 1 500 150 16000 flute=9 neck=2.8x14 shank=6 holder=28x18 3mm necked\n"
     "4 mill 6 60  3 2 800 200 12000 flute=18 shank=6 holder=28x18 6mm\n";
 
+/* Parse and simulate prog on a sx x sy x sz stock held by fixture fix; a failure of either is a
+ * failed check (with the stored message). */
 static int run(const char *prog, const tool_lib_t *lib, double sx, double sy, double sz, int fix,
                sim_result_t *r)
 {
@@ -44,6 +46,7 @@ static int run(const char *prog, const tool_lib_t *lib, double sx, double sy, do
     if (rc == 0)
         rc = sim_run(&p, &so, r);
     gcode_free(&p);
+    CHECK(rc == 0, "%s", cnc_last_error());
     return rc;
 }
 
@@ -110,6 +113,21 @@ static const gc_note_t *expect(const sim_result_t *r, const char *prog, const ch
     return n;
 }
 
+/* expect(), and where found its point's z (within 0.01) and volume (within 10 %) as closed
+ * forms give them. */
+static const gc_note_t *expect_solid(const sim_result_t *r, const char *prog, const char *kind,
+                                     const char *mark, double depth, double z, double volume,
+                                     const char *what)
+{
+    const gc_note_t *n = expect(r, prog, kind, mark, depth, 0.01);
+    if (n) {
+        CHECK_NEAR(n->pos[2], z, 0.01, what);
+        CHECK(fabs(n->volume - volume) < 0.1 * volume, "%s: %.1f mm³, closed form %.1f", what,
+              n->volume, volume);
+    }
+    return n;
+}
+
 #define START "%\nG21 G90 G17 G94\nG53 G0 Z0\n"
 #define END "M5\nG53 G0 Z0\nM30\n%\n"
 
@@ -124,17 +142,14 @@ static void test_holder(const tool_lib_t *lib)
                              "G0 Z2 (UP30)\nG1 Z-34 F200 (DEEP)\nG0 Z2 (OUT)\nG0 Z-34 (RAPID)\n"
                              "G0 Z2\n" END;
     sim_result_t r;
-    CHECK(run(prog, lib, 60, 60, 50, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(prog, lib, 60, 60, 50, MF_FIX_VISE, &r);
     for (int l = 1; l < line_of(prog, "(DEEP)"); l++)
         CHECK(errors_on(&r, l) == 0, "holder: no error before the deep plunge (line %d)", l);
-    const gc_note_t *n = expect(&r, prog, "holder-collision", "(DEEP)", 2.0, 0.01);
-    if (n) {
-        CHECK_NEAR(n->pos[2], -2, 0.01, "holder: the nut's bottom at Z-2");
-        double ring = M_PI * (14 * 14 - 10 * 10) * 2;
-        CHECK(fabs(n->volume - ring) < 0.1 * ring, "holder: %.1f mm³ in the rim, closed form %.1f",
-              n->volume, ring);
+    /* the nut's bottom at Z-2, the ring between its radius and the pocket's 2 mm into the rim */
+    const gc_note_t *n = expect_solid(&r, prog, "holder-collision", "(DEEP)", 2.0, -2,
+                                      M_PI * (14 * 14 - 10 * 10) * 2, "holder");
+    if (n)
         CHECK(strstr(n->text, "holder") != NULL, "holder: message '%s'", n->text);
-    }
     expect(&r, prog, "holder-collision", "(OUT)", 2.0, 0.01);
     expect(&r, prog, "holder-collision", "(RAPID)", 2.0, 0.01);
     CHECK(count(&r, "shank-collision") == 0 && count(&r, "flute-length") == 0 &&
@@ -153,24 +168,18 @@ static void test_shank(const tool_lib_t *lib)
                              "X10 Y0\nG1 Z-12 F100 (N12)\nG0 Z2\nX0 Y10\nG1 Z-30 F100 (N30)\n"
                              "G0 Z2\n" END;
     sim_result_t r;
-    CHECK(run(prog, lib, 40, 40, 50, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(prog, lib, 40, 40, 50, MF_FIX_VISE, &r);
     CHECK(errors_on(&r, line_of(prog, "(N9)")) == 0, "shank: a plunge of the flute length is fine");
     expect(&r, prog, "flute-length", "(N12)", 3.0, 0.01);
     CHECK(!finding(&r, "shank-collision", line_of(prog, "(N12)")), "shank: not yet at 12");
-    const gc_note_t *f = expect(&r, prog, "flute-length", "(N30)", 21.0, 0.01);
-    if (f) {
-        CHECK_NEAR(f->pos[2], -21, 0.01, "flute-length: the flutes end at Z-21");
-        double v = M_PI * 1.5 * 1.5 * 21;
-        CHECK(fabs(f->volume - v) < 0.1 * v, "flute-length: %.1f mm³ above the flutes, closed form %.1f",
-              f->volume, v);
-    }
-    const gc_note_t *s = expect(&r, prog, "shank-collision", "(N30)", 16.0, 0.01);
-    if (s) {
-        CHECK_NEAR(s->pos[2], -16, 0.01, "shank: its bottom at Z-16");
-        double v = M_PI * (3 * 3 - 1.5 * 1.5) * 16;
-        CHECK(fabs(s->volume - v) < 0.1 * v, "shank: %.1f mm³, closed form %.1f", s->volume, v);
+    /* the flutes end at Z-21 (the cutter's column above them); the shank's bottom at Z-16 (the
+     * ring between the shank and the cutter) */
+    expect_solid(&r, prog, "flute-length", "(N30)", 21.0, -21, M_PI * 1.5 * 1.5 * 21,
+                 "flute-length");
+    const gc_note_t *s = expect_solid(&r, prog, "shank-collision", "(N30)", 16.0, -16,
+                                      M_PI * (3 * 3 - 1.5 * 1.5) * 16, "shank");
+    if (s)
         CHECK(strstr(s->text, "shank") != NULL, "shank: message '%s'", s->text);
-    }
     CHECK(count(&r, "holder-collision") == 0, "shank: the holder stays out (12 mm above the top)");
     /* the removal rule: each move still removes its column (docs/sim.md) */
     double v = M_PI * 1.5 * 1.5 * (9 + 12 + 30);
@@ -189,7 +198,7 @@ static void test_vise_side(const tool_lib_t *lib)
                              "X0 F800 (SIDE)\nG0 Z2 (LEAVE)\nX-70 Y12\nG1 Z-4.9 F200 (DOWN2)\n"
                              "X0 F800 (SIDE2)\nG0 Z2\n" END;
     sim_result_t r;
-    CHECK(run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r);
     CHECK(errors_on(&r, line_of(prog, "(DOWN)")) == 0, "vise: down outside the jaws is fine");
     const gc_note_t *n = expect(&r, prog, "fixture-collision", "(SIDE)", 2.0, 0.01);
     if (n)
@@ -214,7 +223,7 @@ static void test_floor(const tool_lib_t *lib)
     const char *prog = START "T4 M6\nG43 H4\nS12000 M3\nG0 X0 Y0\nZ2\nG1 Z-7 F200 (F7)\nG0 Z2\n"
                              "X10 Y0\nG1 Z-11 F200 (F11)\nG0 Z2\n" END;
     sim_result_t r;
-    CHECK(run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r);
     expect(&r, prog, "below-fixture", "(F7)", 2.0, 0.01);
     CHECK(!finding(&r, "fixture-collision", line_of(prog, "(F7)")), "floor: Z-7 hits no solid");
     expect(&r, prog, "below-fixture", "(F11)", 6.0, 0.01);
@@ -225,7 +234,7 @@ static void test_floor(const tool_lib_t *lib)
 
     const char *plate = START "T4 M6\nG43 H4\nS12000 M3\nG0 X0 Y0\nZ2\nG1 Z-9 F200 (P9)\nG0 Z2\n"
                               "X10 Y0\nG1 Z-10.5 F200 (P105)\nG0 Z2\n" END;
-    CHECK(run(plate, lib, 40, 20, 10, MF_FIX_PLATE, &r) == 0, "%s", cnc_last_error());
+    run(plate, lib, 40, 20, 10, MF_FIX_PLATE, &r);
     CHECK(errors_on(&r, line_of(plate, "(P9)")) == 0, "plate: 1 mm above the plate is fine");
     n = expect(&r, plate, "fixture-collision", "(P105)", 0.5, 0.01);
     if (n)
@@ -233,7 +242,7 @@ static void test_floor(const tool_lib_t *lib)
     expect(&r, plate, "below-fixture", "(P105)", 0.5, 0.01);
     sim_free(&r);
 
-    CHECK(run(prog, lib, 40, 20, 10, MF_FIX_NONE, &r) == 0, "%s", cnc_last_error());
+    run(prog, lib, 40, 20, 10, MF_FIX_NONE, &r);
     CHECK(r.n_errors == 0, "no fixture: %d errors", r.n_errors);
     sim_free(&r);
 }
@@ -247,12 +256,12 @@ static void test_vise_tilted(const tool_lib_t *lib)
 {
     const char *prog = START "G0 A-90\nT4 M6\nG43 H4\nS12000 M3\nG0 X-10 Y0\nZ7 (TZ7)\n" END;
     sim_result_t r;
-    CHECK(run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r);
     const gc_note_t *n = expect(&r, prog, "fixture-collision", "(TZ7)", 3.0 / cos(M_PI / 12), 0.01);
     if (n)
         CHECK(strstr(n->text, "vise jaw (+Y)") != NULL, "tilted: message '%s'", n->text);
     sim_free(&r);
-    CHECK(run(prog, lib, 40, 20, 10, MF_FIX_NONE, &r) == 0, "%s", cnc_last_error());
+    run(prog, lib, 40, 20, 10, MF_FIX_NONE, &r);
     CHECK(r.n_errors == 0, "tilted, no fixture: %d errors", r.n_errors);
     sim_free(&r);
 }
@@ -266,7 +275,7 @@ static void test_limits(const tool_lib_t *lib)
     const char *over = START "T4 M6\nG43 H4\nG0 X0 Y0 Z50\nG2 X0 Y0 I400 J0 F5000 (CIRCLE)\n"
                              "G0 Z300\nG18 G2 X0 Z300 I0 K150 (ZX)\nG17\n" END;
     sim_result_t r;
-    CHECK(run(over, lib, 40, 20, 10, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(over, lib, 40, 20, 10, MF_FIX_VISE, &r);
     int lc = line_of(over, "(CIRCLE)"), lz = line_of(over, "(ZX)");
     const gc_note_t *n = finding(&r, "limit", lc);
     CHECK(n && n->level == GC_NOTE_ERROR, "limit on the circle's line %d", lc);
@@ -287,7 +296,7 @@ static void test_limits(const tool_lib_t *lib)
                              "G3 X499 Y0 Z60 I-499 J0 P2\nG1 X0 Y0\nG0 Z499.9\nG0 Z300\n"
                              "G18 G2 X0 Z300 I0 K99.9\nG17\nG0 Z450\nG1 X-499.9 Y-499.9\n"
                              "G1 X499.9 Y499.9\n" END;
-    CHECK(run(near, lib, 40, 20, 10, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(near, lib, 40, 20, 10, MF_FIX_VISE, &r);
     CHECK(r.n_errors == 0, "close to the limits: %d errors", r.n_errors);
     if (r.n_errors)
         dump(&r);
@@ -301,7 +310,7 @@ static void test_cycle_time(const tool_lib_t *lib)
     const char *prog = START "T4 M6\nG43 H4\nG0 X0 Y0 Z50\nG1 X1 F1 (SHORT)\n"
                              "G2 X1 Y0 I500000000 J0 F0.000001 (LONG)\n" END;
     sim_result_t r;
-    CHECK(run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r);
     const gc_note_t *n = finding(&r, "cycle-time", line_of(prog, "(LONG)"));
     CHECK(n && n->level == GC_NOTE_WARNING, "cycle-time warning on the arc's line");
     if (n)
@@ -323,7 +332,7 @@ static void test_setups(const tool_lib_t *lib)
                              "S12000 M3\nG0 X-10 Y5\nZ2\nG1 Z-2 F200 (S2CUT)\nX10 F800\nG0 Z2\n"
                              "X0 Y0\nG1 Z-7 F200 (S2LOW)\nG0 Z2\n" END;
     sim_result_t r;
-    CHECK(run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(prog, lib, 40, 20, 10, MF_FIX_VISE, &r);
     CHECK(errors_on(&r, line_of(prog, "(S2CUT)")) == 0, "set-up 2: the slot is fine");
     expect(&r, prog, "below-fixture", "(S2LOW)", 2.0, 0.01);
     /* the part (origin at its centre, 10 high): set-up 1's slot in the top, set-up 2's in the
@@ -346,14 +355,14 @@ static void test_setups(const tool_lib_t *lib)
 
 /* The program's own tool list (no --tools): "(T1 mill D3.000 L45.000)" gets the default assembly
  * (tools_default_assembly: flutes 9, a 6 mm shank from 9 to 15, an ER11 holder from 15). The
- * issue's case, cut 58 mm deep: the engagement exceeds the flutes by 49, the shank's bottom goes
+ * reported case, cut 58 mm deep: the engagement exceeds the flutes by 49, the shank's bottom goes
  * 49 mm and the holder's 43 mm below the top. */
 static void test_header_tools(void)
 {
     const char *prog = "%\n(T1 mill D3.000 L45.000 3mm mill)\nG21 G90 G17 G94\nG53 G0 Z0\nT1 M6\n"
                        "G43 H1\nS16000 M3\nG0 X0 Y0\nZ2\nG1 Z-58 F100 (DEEP)\nG0 Z2\n" END;
     sim_result_t r;
-    CHECK(run(prog, NULL, 40, 40, 70, MF_FIX_VISE, &r) == 0, "%s", cnc_last_error());
+    run(prog, NULL, 40, 40, 70, MF_FIX_VISE, &r);
     expect(&r, prog, "flute-length", "(DEEP)", 49.0, 0.01);
     expect(&r, prog, "shank-collision", "(DEEP)", 49.0, 0.01);
     expect(&r, prog, "holder-collision", "(DEEP)", 43.0, 0.01);

@@ -6,21 +6,8 @@
 # and a new client still reads the status and sends STOP within 1 s; and while COMMIT parses a
 # long program, status reads and a STOP are answered within 100 ms (tests/modbus/latency.py
 # times raw requests).
-set -u
-C=${CNCNET:-build/cncnet}
-PY=/usr/bin/python3
-export PYTHONDONTWRITEBYTECODE=1
-D=tests/modbus
-T=$(mktemp -d)
-pids=""
-cleanup() {
-    for p in $pids; do kill "$p" 2>/dev/null; done
-    rm -rf "$T"
-}
-trap cleanup EXIT
-fail=0
-no() { echo "FAIL: $*"; fail=1; }
-waitfile() { i=0; while [ ! -s "$1" ] && [ $i -lt 250 ]; do sleep 0.02; i=$((i+1)); done; [ -s "$1" ]; }
+WAITFILE_TRIES=250 # the controller's start and the holder below get 5 s
+. tests/cli/lib-modbus.inc
 now() { date +%s.%N; }
 
 "$C" controller --listen 127.0.0.1:0 --port-file "$T/port" --max-conn 8 > "$T/log" 2>&1 &

@@ -7,21 +7,7 @@
 # pymodbus uploads and starts through the documented map; cncnet stream uploads to a pymodbus
 # server that implements the map's upload rules. Servers are started and stopped by PID on free
 # ports (port 0 + --port-file).
-set -u
-C=${CNCNET:-build/cncnet}
-PY=/usr/bin/python3
-export PYTHONDONTWRITEBYTECODE=1 # no __pycache__ in the tree
-D=tests/modbus
-T=$(mktemp -d)
-pids=""
-cleanup() {
-    for p in $pids; do kill "$p" 2>/dev/null; done
-    rm -rf "$T"
-}
-trap cleanup EXIT
-fail=0
-no() { echo "FAIL: $*"; fail=1; }
-waitfile() { i=0; while [ ! -s "$1" ] && [ $i -lt 200 ]; do sleep 0.02; i=$((i+1)); done; [ -s "$1" ]; }
+. tests/cli/lib-modbus.inc
 # start_ctl NAME ARGS...: a controller on 127.0.0.1 (any free port unless ARGS say --listen)
 start_ctl() {
     name=$1; shift
