@@ -81,7 +81,7 @@ static const gc_note_t *find_note(const gc_prog_t *p, const char *kind, int line
 /* 1. canned cycles: the peck cap, its exact boundary, the per-program cap */
 static void test_cycles(void)
 {
-    /* the line: 5e8 pecks, once 4 GB and a minute; now refused at once */
+    /* a line of 5e8 pecks (once 4 GB and a minute): refused at once */
     double t0 = now_s();
     refuse(PRE "G83 X0 Y0 Z-500 R1 Q0.000001 F100\nM30\n", 5, "G83 would need 5.01e+08 pecks",
            "(Q1e-06 over 501 mm); at most 10000");

@@ -1,6 +1,6 @@
 /* test_harden.c — hardening: every bad number ends in one clear line or a correct
  * result, never a crash, an endless run or an unbounded allocation.
- *  - the cases of the issue, each with its expected message: a path point at 1e10 mm, a centre at
+ *  - known bad inputs, each with its expected message: a path point at 1e10 mm, a centre at
  *    1e308 mm, a scale of 1e-308, a drill radius of 1e6 mm, mm and normalised values that
  *    disagree, degrees in a radian field (plan_read, docs/plan-format.md "Physical bounds");
  *  - the carver itself on out-of-range operations that bypass plan_read, as the trainer's raw
@@ -11,7 +11,7 @@
  *    replaced by huge, tiny, zero, negative and non-finite spellings (and seeded random values);
  *    plan_read either refuses it with one short line naming the file, or the plan carves (at a
  *    small resolution) into a finite mesh inside its stock.
- * Run it once under ASan/UBSan as well (see the issue): `make B=build-h-asan OPT=-O1 SAN=...`. */
+ * Run it once under ASan/UBSan as well: `make B=build-h-asan OPT=-O1 SAN=...`. */
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"
 #include "machine/machine.h"
@@ -51,7 +51,7 @@ static char *read_text(const char *path, size_t *len)
     return t;
 }
 
-/* An error message as the issue wants it: one line, naming the file, short, %g numbers only. */
+/* An error message as a user needs it: one line, naming the file, short, %g numbers only. */
 static int message_ok(const char *msg, const char *file)
 {
     if (!strstr(msg, file) || strchr(msg, '\n') || strlen(msg) > 400)
@@ -86,7 +86,7 @@ static int mesh_in_stock(const plan_t *p, const mesh_t *m, int res, char *why, s
     return 1;
 }
 
-/* ---- the issue's cases ----------------------------------------------------------------------- */
+/* ---- known bad inputs ------------------------------------------------------------------------- */
 
 static const char *good_plan =
     "{\"format\": \"cncnet-plan\", \"version\": 1,\n"
@@ -188,7 +188,7 @@ static void test_carver_robust(void)
     for (int a = 0; a < 3; a++)
         p.stock_half[a] = p.norm.half[a] = 0.5 * size[a] * p.norm.scale;
     plan_default_tools(&p);
-    /* the issue's crash: one path point far outside (1e8 normalised = 1e10 mm) */
+    /* a crash once: one path point far outside (1e8 normalised = 1e10 mm) */
     double far1[2] = {1e8, 0}, far2[4] = {-0.2, 0, 1e300, -1e300}, pt[2] = {0, 0};
     double nanp[4] = {NAN, 0, 0.1, 0}, big[2] = {1e17, 1e17};
     plan_add_op(&p, MACHINE_OP_MILL, 0, 0, 0.05, 0.05, far1, 1);

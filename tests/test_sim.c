@@ -412,7 +412,7 @@ static void chain(const plan_t *plan, const tool_lib_t *lib, const char *post_na
     canon_free(&cp);
 }
 
-/* Issue 11: `sim --plan` with a plan that is not the program's. The post writes the plan's hash
+/* `sim --plan` with a plan that is not the program's. The post writes the plan's hash
  * (canon_plan_crc32) in the header, "(PLAN CRC32 1a2b3c4d)"; the simulator compares it with the
  * plan given: a plan-mismatch warning on that line when they differ, nothing when they agree, an
  * info note when the program carries no hash. */

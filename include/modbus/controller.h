@@ -9,7 +9,7 @@
  * job_limit_ms. Everything else (the map, the state, the callbacks) stays on the loop's thread. Frames are read and framed by us (MBAP checks: protocol id 0, length 2..254, unit
  * id) before libmodbus builds the reply, because libmodbus 3.1.6 ignores the MBAP length and the
  * protocol id and flushes pipelined requests after an unknown function code
- * (../shared/reference/modbus-notes.md §1). Every write is validated in full before anything
+ * (docs/modbus.md "Server hardening"). Every write is validated in full before anything
  * changes; a rejected write changes no state (only the diagnostic LAST_REJECT/REJECTS registers).
  *
  * The loop is exposed step by step (controller_poll) so tests can drive it from one thread over

@@ -3,7 +3,7 @@
  * user-facing description of every address; this header is its single source of truth in code.
  *
  * Why a register map of our own: there is no Modbus standard for moving an NC program
- * (../shared/reference/modbus-notes.md §2). File-record FCs 0x14/0x15 and vendor FCs cannot pass
+ * (docs/modbus.md "The register map"). File-record FCs 0x14/0x15 and vendor FCs cannot pass
  * through libmodbus 3.1.6's modbus_receive, so everything is holding registers over FC 03/04/06/16
  * (and 23), which mbpoll, pymodbus and mb2hal all speak.
  *

@@ -1,5 +1,5 @@
 /* encoder.h — the CAPRI-Net 3D-convolution encoder of CNC-Net (paper eqs. 7–8; reference code
- * networks/capri.py `Encoder`, see shared/reference/cncnet-reference-code.md §2).
+ * networks/capri.py `Encoder`; docs/training.md "The network").
  *
  * Architecture (default configuration, input (B, 1, 64, 64, 64)):
  *   conv_1..conv_4: Conv3d 4³, stride 2, pad 1, widths 1→32→64→128→256 (64³ → 4³)

@@ -5,7 +5,7 @@
  * builds every reply (modbus_reply / modbus_reply_exception on a frame we have already checked);
  * we read the bytes, because its modbus_receive trusts the function code over the MBAP length,
  * ignores the protocol id, blocks on one socket and flushes pipelined frames after an unknown FC
- * (../shared/reference/modbus-notes.md §1 and §4). Function codes other than 03/04/06/16/23 never
+ * (docs/modbus.md "Server hardening"). Function codes other than 03/04/06/16/23 never
  * reach modbus_reply, which also keeps us clear of its FC 07/11 over-read (libmodbus #837).
  *
  * The parse (COMMIT) and the simulation (START) take time proportional to the program, and a

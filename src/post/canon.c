@@ -593,9 +593,10 @@ static int stop_and_home(em_t *e)
     return 0;
 }
 
-static int emit_tool_change(em_t *e, int slot, const machfile_t *m)
+static int emit_tool_change(em_t *e, int slot)
 {
-    /* retract (G53 Z0), M9, M5, T M6, G43 H, S M3, M8 (the sequence). */
+    /* retract (G53 Z0), M9, M5, T M6, G43 H, S M3, M8 (docs/posts.md "What the program does",
+     * item 1). */
     canon_move_t *mv;
     CNC_TRY(stop_and_home(e));
     if (!(mv = push(e, CANON_TOOL_CHANGE, -1)))
@@ -610,7 +611,6 @@ static int emit_tool_change(em_t *e, int slot, const machfile_t *m)
     if (!(mv = push(e, CANON_COOLANT, -1)))
         return CNC_ENOMEM;
     mv->on = e->coolant = 1;
-    (void)m;
     return 0;
 }
 
@@ -1028,7 +1028,7 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
         po->order = k;
         if (o->setup != e.setup && (rc = emit_setup_change(&e, opt, o->setup, o->tool)) < 0)
             break;
-        if (o->tool != e.tool && (rc = emit_tool_change(&e, o->tool, mach)) < 0)
+        if (o->tool != e.tool && (rc = emit_tool_change(&e, o->tool)) < 0)
             break;
         if (!same_ab(o->ab, e.st + 3)) {
             if ((rc = retract_to(&e, prog->index_z)) < 0)

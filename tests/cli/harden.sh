@@ -1,5 +1,5 @@
 #!/bin/sh
-# Issue 11, hardening, through the binary: each bad number ends in exit status 2 and one line
+# Hardening through the binary: each bad number ends in exit status 2 and one line
 # naming the field (docs/plan-format.md "Physical bounds"), leaving no output; carve refuses to
 # write an empty or non-finite mesh; `cncnet --version`; units hint and open-mesh warnings.
 # `post` and `sim --plan` read plans through plan_read too, so they must refuse the same plans.

@@ -36,7 +36,7 @@ accepted() {
     echo "$1: accepted (exit $rc) in $dt s"
 }
 
-# --- 1. canned-cycle expansion: the G83 line (once 4 GB and a minute) ---
+# --- 1. canned-cycle expansion: a G83 line that once took 4 GB and a minute ---
 { pre; echo 'G83 X0 Y0 Z-500 R1 Q0.000001 F100'; post; } > "$T/g83.nc"
 refused g83 8 "G83 would need 5.01e+08 pecks (Q1e-06 over 501 mm); at most 10000"
 { pre; echo 'G73 X0 Y0 Z-5 R1 Q0.5 F100'; post; } > "$T/g73.nc"
