@@ -48,6 +48,36 @@ static void machine_ab_variant(machfile_t *m, int it, cnc_rng_t *rng)
     }
 }
 
+/* A text that a parser must refuse (CNC_EFORMAT) with a message containing expect. */
+typedef struct {
+    const char *text, *expect;
+} refusal_t;
+
+static int parse_tools(const char *text, const char *name)
+{
+    tool_lib_t lib;
+    int rc = tools_parse(text, name, &lib);
+    if (rc == 0)
+        tools_free(&lib);
+    return rc;
+}
+
+static int parse_machine(const char *text, const char *name)
+{
+    machfile_t m;
+    return machfile_parse(text, name, &m);
+}
+
+static void check_refusals(int (*parse)(const char *text, const char *name), const char *name,
+                           const refusal_t *bad, size_t n)
+{
+    for (size_t i = 0; i < n; i++) {
+        int rc = parse(bad[i].text, name);
+        CHECK(rc == CNC_EFORMAT && strstr(cnc_last_error(), bad[i].expect), "bad %zu: %s", i,
+              cnc_last_error());
+    }
+}
+
 static void test_tools(void)
 {
     tool_lib_t lib;
@@ -79,9 +109,7 @@ static void test_tools(void)
     post_buf_free(&b);
     tools_free(&lib);
 
-    static const struct {
-        const char *text, *expect;
-    } bad[] = {
+    static const refusal_t bad[] = {
         {"1 mill 6 50 3 1.5 800 250\n", "t.tools:1: expected 9 fields"},
         {"\n\n1 lathe 6 50 3 1.5 800 250 100\n", "t.tools:3: type: 'lathe'"},
         {"1 mill 6 50 2.5 1.5 800 250 100\n", "t.tools:1: flutes: '2.5' is not a whole number"},
@@ -91,11 +119,7 @@ static void test_tools(void)
          "t.tools:2: tool number 1 already used on line 1"},
         {"# nothing\n", "t.tools: no tools"},
     };
-    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
-        rc = tools_parse(bad[i].text, "t.tools", &lib);
-        CHECK(rc == CNC_EFORMAT && strstr(cnc_last_error(), bad[i].expect), "bad %zu: %s", i,
-              cnc_last_error());
-    }
+    check_refusals(parse_tools, "t.tools", bad, sizeof bad / sizeof bad[0]);
 }
 
 static void test_machfile(void)
@@ -123,9 +147,7 @@ static void test_machfile(void)
     CHECK(machfile_parse("name x\naxes XYZAB\npivot 1 2 3\norder BA\na_sign -1\n", "m", &m) == 0, "%s",
           cnc_last_error());
     CHECK(!m.pivot_at_part && m.pivot[2] == 3 && !m.order_ab && m.sign[0] == -1, "fields");
-    static const struct {
-        const char *text, *expect;
-    } bad[] = {
+    static const refusal_t bad[] = {
         {"name x\nfoo 1\n", "m:2: unknown key 'foo'"},
         {"a_sign 2\n", "m:1: a_sign: expected 1 or -1"},
         {"a_limits 10 -10\n", "m:1: a_limits: expected two numbers MIN MAX"},
@@ -134,11 +156,7 @@ static void test_machfile(void)
         {"pivot 1 2\n", "m:1: pivot:"},
         {"kinematics head-head\n", "m:1: kinematics: only 'table-table'"},
     };
-    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
-        int rc = machfile_parse(bad[i].text, "m", &m);
-        CHECK(rc == CNC_EFORMAT && strstr(cnc_last_error(), bad[i].expect), "bad %zu: %s", i,
-              cnc_last_error());
-    }
+    check_refusals(parse_machine, "m", bad, sizeof bad / sizeof bad[0]);
 }
 
 /* The table rotation written out independently of machfile.c: the workpiece turns by
