@@ -176,8 +176,8 @@ static void table_rot(int order_ab, double sa, double sb, double A, double B, do
         }
 }
 
-/* Rotation about X (0), Y (1) or Z (2) by deg degrees, right-handed. */
-static void rot_axis_t(int axis, double deg, double M[9])
+/* Rotation about X (0), Y (1) or Z (2) by deg degrees, right-handed (the test's own). */
+static void rot_axis(int axis, double deg, double M[9])
 {
     const double c = cos(deg * DEG), s = sin(deg * DEG);
     const int i = (axis + 1) % 3, j = (axis + 2) % 3;
@@ -275,8 +275,8 @@ static void test_index(void)
             continue;
         }
         double Rx[9], Rz[9], Rt[9];
-        rot_axis_t(0, -ab[0], Rx);
-        rot_axis_t(2, -ab[1], Rz);
+        rot_axis(0, -ab[0], Rx);
+        rot_axis(2, -ab[1], Rz);
         for (int i = 0; i < 3; i++)
             for (int j = 0; j < 3; j++)
                 Rt[3 * i + j] = Rx[3 * i] * Rz[j] + Rx[3 * i + 1] * Rz[3 + j] + Rx[3 * i + 2] * Rz[6 + j];
@@ -476,16 +476,7 @@ static void test_canon(void)
     plan_free(&plan);
 }
 
-
-/* The test's own rotations: about X, Y, Z by degrees, and C = A·B. */
-static void rot_axis(int axis, double deg, double M[9])
-{
-    const double c = cos(deg * DEG), s = sin(deg * DEG);
-    const int i = (axis + 1) % 3, j = (axis + 2) % 3;
-    memset(M, 0, 9 * sizeof *M);
-    M[4 * axis] = 1;
-    M[3 * i + i] = c, M[3 * i + j] = -s, M[3 * j + i] = s, M[3 * j + j] = c;
-}
+/* The test's own rotations (rot_axis above) and C = A·B. */
 static void mul3(const double A[9], const double B[9], double C[9])
 {
     double T[9];
