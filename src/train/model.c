@@ -1,5 +1,7 @@
 /* model.c — CNC-Net: the network, one training iteration's forward and backward, inference
- * (model.h). Layers are nn.h / encoder.h; the carving and the losses are csg.h. */
+ * (model.h). Layers are nn.h / encoder.h; the carving and the losses are csg.h. Which inferred
+ * steps a plan keeps is the planner's verdict (trainer.c, model_infer); the exact gouge check is
+ * the machining model's (machine_op_gouges). */
 #include "train/model.h"
 #include "model_internal.h"
 #include "util/cnc_error.h"
@@ -882,8 +884,8 @@ static void step_backward(model_t *m, int s, const double sc[4], nn_real *dh2, n
 }
 
 /* One pass over the steps. In inference (RUN_INFER) judge gives each carved step its verdict
- * (model_infer_judged); a dropped step's carving is undone, and its S, D and C terms leave the
- * loss (its M term stays in eq. 10's sum over the milling steps, as its operation does). */
+ * (model_infer_judged): a dropped step's carving is undone, so L^M (eq. 10, on the carved state)
+ * no longer sees it, and its S, D and C terms are left out of the sums. */
 static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_stats_t *stats,
                model_judge_fn judge, void *ctx)
 {
