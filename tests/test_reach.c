@@ -208,6 +208,18 @@ int main(void)
         op.depth = (8 - nm.center[2]) * sc; /* below the pocket's floor */
         cxy[0] -= 0.2 * sc;
         CHECK(model_target_op_gouges(t, &op), "a drill through the floor gouges");
+        /* the machining model's check itself: no triangles, nothing to gouge */
+        CHECK(!machine_op_gouges(&op, NULL, 0, MODEL_GOUGE_TOL), "no triangles: no gouge");
+        /* the path's box grown by a margin (the columns a tool of that radius can reach) */
+        double seg[4] = {0.1, -0.2, -0.3, 0.4}, lo[2], hi[2];
+        machine_op_t sop = op;
+        sop.type = MACHINE_OP_MILL;
+        sop.n_path = 2;
+        sop.path = seg;
+        machine_op_path_box(&sop, 0.05, lo, hi);
+        CHECK(lo[0] == -0.3 - 0.05 && hi[0] == 0.1 + 0.05 && lo[1] == -0.2 - 0.05 &&
+                  hi[1] == 0.4 + 0.05,
+              "path box [%g, %g] x [%g, %g]", lo[0], hi[0], lo[1], hi[1]);
         model_target_free(t);
         model_free(m);
     }

@@ -37,6 +37,23 @@ static void norm_part(const char *kind, uint64_t seed, mesh_t *part, norm_t *nm)
     norm_mesh_to_unit(nm, part);
 }
 
+/* A verdict that drops every step, checking what the model tells it: the IoU of the steps
+ * kept (none) never changes, and the warm-start flag marks exactly the first n_warm steps. */
+typedef struct {
+    int calls, n_warm, same_ref, warm_ok;
+    double ref;
+} drop_all_t;
+
+static int drop_all(void *ctx, const model_step_t *s)
+{
+    drop_all_t *d = ctx;
+    if (d->calls++ == 0)
+        d->ref = s->iou_kept;
+    d->same_ref &= s->iou_kept == d->ref;
+    d->warm_ok &= s->warm == (s->step < d->n_warm);
+    return 0;
+}
+
 int main(void)
 {
     /* mills of 1.5 .. 10 mm radius, as a library would give them */
@@ -261,6 +278,19 @@ int main(void)
         CHECK(same && mills >= 1, "the first inference is the rough plan");
         CHECK(numbered, "every inferred operation records its slot's tool number");
         CHECK(st.iou > 0.9, "warm-start IoU %.4f", st.iou);
+        /* the model asks the verdict of every step (model_infer_judged): with every step
+         * dropped the stock's IoU stays the reference throughout and is the result; the first
+         * n steps are the warm-start passes */
+        {
+            drop_all_t d = {0, n, 1, 1, 0};
+            model_stats_t sd;
+            CHECK(model_infer_judged(m, t, drop_all, &d, &sd) == 0, "judged: %s", cnc_last_error());
+            CHECK(d.calls >= n && d.same_ref && d.warm_ok, "%d verdicts asked (%d passes): "
+                  "reference kept %d, warm flags %d", d.calls, n, d.same_ref, d.warm_ok);
+            CHECK(sd.iou == d.ref, "nothing kept: IoU %.6f, the stock's %.6f", sd.iou, d.ref);
+            CHECK(model_infer_judged(m, t, NULL, NULL, &sd) == 0 && sd.n_mill == n,
+                  "no judge keeps every step: %d milling steps for %d passes", sd.n_mill, n);
+        }
         /* the warm-start steps are the milling phase, whatever max_mill says */
         CHECK(model_forward_backward(m, t, NULL, 0, &st) == 0, "train: %s", cnc_last_error());
         CHECK(st.n_mill == n, "%d milling steps for %d passes", st.n_mill, n);
