@@ -32,6 +32,52 @@ static void machine_ab(machfile_t *m)
     CHECK(rc == 0, "A/B machine: %s", cnc_last_error());
 }
 
+/* The A/B trunnion in the variant that the low bits of it pick: bit 0 the order, bits 1 and 2
+ * the axes' signs, bit 3 a pivot away from the part drawn from rng (property tests). */
+static void machine_ab_variant(machfile_t *m, int it, cnc_rng_t *rng)
+{
+    machine_ab(m);
+    m->order_ab = it & 1;
+    m->sign[0] = (it & 2) ? -1 : 1;
+    m->sign[1] = (it & 4) ? -1 : 1;
+    if (it & 8) {
+        m->pivot_at_part = 0;
+        m->pivot[0] = cnc_rng_range(rng, -50, 50);
+        m->pivot[1] = cnc_rng_range(rng, -50, 50);
+        m->pivot[2] = cnc_rng_range(rng, -80, 0);
+    }
+}
+
+/* A text that a parser must refuse (CNC_EFORMAT) with a message containing expect. */
+typedef struct {
+    const char *text, *expect;
+} refusal_t;
+
+static int parse_tools(const char *text, const char *name)
+{
+    tool_lib_t lib;
+    int rc = tools_parse(text, name, &lib);
+    if (rc == 0)
+        tools_free(&lib);
+    return rc;
+}
+
+static int parse_machine(const char *text, const char *name)
+{
+    machfile_t m;
+    return machfile_parse(text, name, &m);
+}
+
+static void check_refusals(int (*parse)(const char *text, const char *name), const char *name,
+                           const refusal_t *bad, size_t n)
+{
+    for (size_t i = 0; i < n; i++) {
+        int rc = parse(bad[i].text, name);
+        CHECK(rc == CNC_EFORMAT && strstr(cnc_last_error(), bad[i].expect), "bad %zu: %s", i,
+              cnc_last_error());
+    }
+}
+
 static void test_tools(void)
 {
     tool_lib_t lib;
@@ -63,9 +109,7 @@ static void test_tools(void)
     post_buf_free(&b);
     tools_free(&lib);
 
-    static const struct {
-        const char *text, *expect;
-    } bad[] = {
+    static const refusal_t bad[] = {
         {"1 mill 6 50 3 1.5 800 250\n", "t.tools:1: expected 9 fields"},
         {"\n\n1 lathe 6 50 3 1.5 800 250 100\n", "t.tools:3: type: 'lathe'"},
         {"1 mill 6 50 2.5 1.5 800 250 100\n", "t.tools:1: flutes: '2.5' is not a whole number"},
@@ -75,11 +119,7 @@ static void test_tools(void)
          "t.tools:2: tool number 1 already used on line 1"},
         {"# nothing\n", "t.tools: no tools"},
     };
-    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
-        rc = tools_parse(bad[i].text, "t.tools", &lib);
-        CHECK(rc == CNC_EFORMAT && strstr(cnc_last_error(), bad[i].expect), "bad %zu: %s", i,
-              cnc_last_error());
-    }
+    check_refusals(parse_tools, "t.tools", bad, sizeof bad / sizeof bad[0]);
 }
 
 static void test_machfile(void)
@@ -107,9 +147,7 @@ static void test_machfile(void)
     CHECK(machfile_parse("name x\naxes XYZAB\npivot 1 2 3\norder BA\na_sign -1\n", "m", &m) == 0, "%s",
           cnc_last_error());
     CHECK(!m.pivot_at_part && m.pivot[2] == 3 && !m.order_ab && m.sign[0] == -1, "fields");
-    static const struct {
-        const char *text, *expect;
-    } bad[] = {
+    static const refusal_t bad[] = {
         {"name x\nfoo 1\n", "m:2: unknown key 'foo'"},
         {"a_sign 2\n", "m:1: a_sign: expected 1 or -1"},
         {"a_limits 10 -10\n", "m:1: a_limits: expected two numbers MIN MAX"},
@@ -118,11 +156,7 @@ static void test_machfile(void)
         {"pivot 1 2\n", "m:1: pivot:"},
         {"kinematics head-head\n", "m:1: kinematics: only 'table-table'"},
     };
-    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
-        int rc = machfile_parse(bad[i].text, "m", &m);
-        CHECK(rc == CNC_EFORMAT && strstr(cnc_last_error(), bad[i].expect), "bad %zu: %s", i,
-              cnc_last_error());
-    }
+    check_refusals(parse_machine, "m", bad, sizeof bad / sizeof bad[0]);
 }
 
 /* The table rotation written out independently of machfile.c: the workpiece turns by
@@ -142,8 +176,8 @@ static void table_rot(int order_ab, double sa, double sb, double A, double B, do
         }
 }
 
-/* Rotation about X (0), Y (1) or Z (2) by deg degrees, right-handed. */
-static void rot_axis_t(int axis, double deg, double M[9])
+/* Rotation about X (0), Y (1) or Z (2) by deg degrees, right-handed (the test's own). */
+static void rot_axis(int axis, double deg, double M[9])
 {
     const double c = cos(deg * DEG), s = sin(deg * DEG);
     const int i = (axis + 1) % 3, j = (axis + 2) % 3;
@@ -197,16 +231,7 @@ static void test_index(void)
     double worst = 0;
     int fails = 0;
     for (int it = 0; it < 400; it++) {
-        machine_ab(&m);
-        m.order_ab = it & 1;
-        m.sign[0] = (it & 2) ? -1 : 1;
-        m.sign[1] = (it & 4) ? -1 : 1;
-        if (it & 8) {
-            m.pivot_at_part = 0;
-            m.pivot[0] = cnc_rng_range(&rng, -50, 50);
-            m.pivot[1] = cnc_rng_range(&rng, -50, 50);
-            m.pivot[2] = cnc_rng_range(&rng, -80, 0);
-        }
+        machine_ab_variant(&m, it, &rng);
         double tx = cnc_rng_range(&rng, -85, 85) * DEG, ty = cnc_rng_range(&rng, -85, 85) * DEG;
         machine_rotation(tx, ty, R);
         if (machfile_solve_index(&m, R, ab, &phi) < 0) {
@@ -250,8 +275,8 @@ static void test_index(void)
             continue;
         }
         double Rx[9], Rz[9], Rt[9];
-        rot_axis_t(0, -ab[0], Rx);
-        rot_axis_t(2, -ab[1], Rz);
+        rot_axis(0, -ab[0], Rx);
+        rot_axis(2, -ab[1], Rz);
         for (int i = 0; i < 3; i++)
             for (int j = 0; j < 3; j++)
                 Rt[3 * i + j] = Rx[3 * i] * Rz[j] + Rx[3 * i + 1] * Rz[3 + j] + Rx[3 * i + 2] * Rz[6 + j];
@@ -451,16 +476,7 @@ static void test_canon(void)
     plan_free(&plan);
 }
 
-
-/* The test's own rotations: about X, Y, Z by degrees, and C = A·B. */
-static void rot_axis(int axis, double deg, double M[9])
-{
-    const double c = cos(deg * DEG), s = sin(deg * DEG);
-    const int i = (axis + 1) % 3, j = (axis + 2) % 3;
-    memset(M, 0, 9 * sizeof *M);
-    M[4 * axis] = 1;
-    M[3 * i + i] = c, M[3 * i + j] = -s, M[3 * j + i] = s, M[3 * j + j] = c;
-}
+/* The test's own rotations (rot_axis above) and C = A·B. */
 static void mul3(const double A[9], const double B[9], double C[9])
 {
     double T[9];
@@ -621,16 +637,7 @@ static void test_tilted_plane(void)
     static double pa[4096][4], pb[4096][4];
     for (int it = 0; it < 60; it++) {
         machfile_t m;
-        machine_ab(&m);
-        m.order_ab = it & 1;
-        m.sign[0] = (it & 2) ? -1 : 1;
-        m.sign[1] = (it & 4) ? -1 : 1;
-        if (it & 8) {
-            m.pivot_at_part = 0;
-            m.pivot[0] = cnc_rng_range(&rng, -50, 50);
-            m.pivot[1] = cnc_rng_range(&rng, -50, 50);
-            m.pivot[2] = cnc_rng_range(&rng, -80, 0);
-        }
+        machine_ab_variant(&m, it, &rng);
         for (int i = 0; i < plan.n_ops; i++) {
             plan.ops[i].theta[0] = cnc_rng_range(&rng, -85, 85) * DEG;
             plan.ops[i].theta[1] = cnc_rng_range(&rng, -85, 85) * DEG;
@@ -1524,7 +1531,7 @@ static void test_tool_numbers(void)
     tools_free(&lib);
 }
 
-/* Issue 11: N words past the control's limit (line_number_max, line_number_wrap). A dialect with
+/* N words past the control's limit (line_number_max, line_number_wrap). A dialect with
  * step 1000 and max 9999 passes its limit every 10 lines: with wrap the numbers restart at
  * line_start, without it the lines after the max carry no N word; no N word is ever past the max.
  * The keys' defaults (99999, wrap) leave the bundled posts' programs as they were. */
