@@ -1225,10 +1225,11 @@ static void test_setup2(void)
     CHECK(b.data && strstr(b.data, "## Set-up 1 of 2") && s2 && strstr(s2, "G55 at the stock's top centre") &&
               strstr(s2, "turned 180 deg about the part's X axis"),
           "sheet set-up 2:\n%s", b.data ? b.data : "");
-    /* set-up 2: the hole (T25) 5 mm below centre from below -> 5 mm below the top... the
-     * pocket (T5) at 8 mm: stock half-height 10, so 2 mm below the top */
+    /* set-up 2: the hole (T25) 5 mm below centre from below -> full diameter 5 mm below the
+     * top, the tip 1.202 deeper (4 mm at 118 deg: 2 / tan 59); the pocket (T5) at 8 mm: stock
+     * half-height 10, so 2 mm below the top */
     CHECK(s2 && strstr(s2, "| T5 |") && strstr(s2, "| 2.000 | above the stock |") && strstr(s2, "| T25 |") &&
-              strstr(s2, "| 5.000 | above the stock |"),
+              strstr(s2, "| 6.202 | above the stock |"),
           "set-up 2 tools:\n%s", s2 ? s2 : "");
     post_buf_free(&b);
     canon_free(&p);
@@ -1304,15 +1305,19 @@ static void test_setup_sheet(void)
         double top = h[0] * fabs(op->R[6]) + h[1] * fabs(op->R[7]) + h[2] * fabs(op->R[8]);
         double depth = top - op->depth * mm;
         int t = op->type == MACHINE_OP_DRILL ? 1 : fabs(op->radius * mm - 3) < 0.1 ? 0 : 2;
+        /* a drill's tip goes 2 / tan 59 deg below its full-diameter depth (T25: 4 mm, 118 deg) */
+        if (t == 1)
+            depth += 2 / tan(59 * DEG);
         need[t] = fmax(need[t], depth);
     }
-    /* asym.json: T5 5 mm (op 0 at the top, op 3 on the side), T7 2 mm, T25 17.796 mm (op 4 at
-     * theta (30, 20): top 30 sin20 + 20 cos20 sin30 + 10 cos20 cos30 = 27.796 above the centre,
-     * the tip 10 above it) */
+    /* asym.json: T5 5 mm (op 0 at the top, op 3 on the side), T7 2 mm, T25 17.796 + 1.202 mm
+     * (op 4 at theta (30, 20): top 30 sin20 + 20 cos20 sin30 + 10 cos20 cos30 = 27.796 above
+     * the centre, the full diameter 10 above it, the tip 1.202 below that) */
     CHECK_NEAR(need[0], 5, 1e-9, "T5 by hand");
     CHECK_NEAR(need[2], 2, 1e-9, "T7 by hand");
     CHECK_NEAR(need[1], 30 * sin(20 * DEG) + 20 * cos(20 * DEG) * sin(30 * DEG) +
-                            10 * cos(20 * DEG) * cos(30 * DEG) - 10, 1e-9, "T25 by hand");
+                            10 * cos(20 * DEG) * cos(30 * DEG) - 10 + 2 / tan(59 * DEG), 1e-9,
+               "T25 by hand");
     post_buf_t b = {0};
     post_writer_t w = {post_buf_write, &b};
     CHECK(post_setup_sheet(&p, &plan, &m, NULL, &w) == 0, "%s", cnc_last_error());

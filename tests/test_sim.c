@@ -249,13 +249,20 @@ static void test_known_answers(const tool_lib_t *lib)
     CHECK_NEAR(r.feed_s, 2.0 / 200 * 60 + 2 * M_PI * 5 / 800 * 60, 1e-9, "arc: feed time");
     sim_free(&r);
 
-    /* a drilled hole: G81 with a 4 mm drill 5 mm deep: π·2²·5 */
+    /* a drilled hole: G81 with a 4 mm 118° drill, its tip at Z-5: the full diameter down to
+     * Z-5 + tip (tip = 2 / tan 59° = 1.2017, docs/tools.md "Drills"), the cone below it:
+     * π·2²·(5 − tip) + π·2²·tip / 3 */
     const char *drill = START "T2 M6\nG43 H2\nS6000 M3\nG0 X3 Y2\nZ5\nG98 G81 X3 Y2 Z-5 R2 F150\n"
                               "G80\nM5\nG53 G0 Z0\nM30\n";
     CHECK(run(drill, lib, 40, 20, 10, &r) == 0, "%s", cnc_last_error());
-    v = M_PI * 4 * cells_between(&r, 10, -5, 0);
+    const double tip = 2 / tan(59 * M_PI / 180);
+    v = M_PI * 4 * (cells_between(&r, 10, -5 + tip, 0) + tip / 3);
     CHECK(fabs(r.removed_mm3 - v) < 0.03 * v, "drill: removed %.2f, closed form %.2f", r.removed_mm3, v);
-    CHECK(!material_at(&r, 3, 2, 5 - 4.9) && material_at(&r, 3, 2, 5 - 5.1), "drill: bottom at -5");
+    CHECK(!material_at(&r, 3, 2, 5 - 4.9) && material_at(&r, 3, 2, 5 - 5.1), "drill: tip at -5");
+    /* 1.8 mm off the axis the cone is 1.8·tip/2 = 1.08 mm above the tip: material at Z-4.5,
+     * none at Z-3.5 (a flat drill would have cut both) */
+    CHECK(material_at(&r, 4.8, 2, 5 - 4.5) && !material_at(&r, 4.8, 2, 5 - 3.5),
+          "drill: the cone's flank");
     CHECK(r.n_errors == 0, "drill: %d errors", r.n_errors);
     sim_free(&r);
 

@@ -90,7 +90,13 @@ typedef struct {
     int manual;          /* a manual set-up stop turns the part for it (--manual-setup) */
     double ab[2];        /* the table angles (slots 0, 1: canon_prog_t.axis_letter), degrees */
     double top;          /* the turned stock's top in the work frame (mm) */
-    double depth;        /* the deepest the tool tip goes below `top`, mm (0: stays above) */
+    double depth;        /* the deepest the tool tip goes below `top`, mm (0: stays above); a
+                          * drill's programmed tip, full-diameter depth + tip allowance */
+    double tip_mm;       /* drills: the tip allowance added below the plan's full-diameter depth
+                          * (tools_tip_len, or less where the floor cut it short), mm */
+    int clamped;         /* drills: 1 the allowance was cut short at the stock's bottom or the
+                          * fixture's top along the axis; 2 the plan's depth itself is below
+                          * that floor (left as planned: the simulator reports it) */
     int order;           /* position in the output order (0 first) */
 } canon_opinfo_t;
 

@@ -91,10 +91,11 @@ int post_emit(const post_dialect_t *d, const canon_prog_t *prog, const plan_t *p
 
 /* The set-up sheet (docs/posts.md "Set-up sheet"), Markdown: per set-up the orientation, the
  * workholding, the work offset and where it is, the stock, every tool with its holder,
- * stick-out, flute length and the deepest its tip goes below the turned stock's top
- * (canon_opinfo_t.depth: the stick-out that keeps the holder above the whole stock), the
- * set-up's cycle time and its
- * operations. d gives the work offsets' names (NULL: G54, G55); plan the source part and
+ * stick-out, the minimum stick-out the program needs (the deepest its tip goes below the turned
+ * stock's top, canon_opinfo_t.depth, plus the machine's rapid clearance: the stick-out that
+ * keeps the holder above the whole stock; a shorter one flagged), flute length and that
+ * deepest tip, the set-up's cycle time and its operations (drills: the full-diameter depth
+ * and the tip allowance, and whether it was clamped). d gives the work offsets' names (NULL: G54, G55); plan the source part and
  * allowance; m the fixture. post_setup_sheet writes through w; post_write_setup_sheet writes
  * `path` atomically (cnc_afile_*). */
 int post_setup_sheet(const canon_prog_t *prog, const plan_t *plan, const machfile_t *m,

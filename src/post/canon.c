@@ -622,6 +622,39 @@ static int retract_to(em_t *e, double z)
     return move_to(e, CANON_TRAVERSE, -1, e->st[0], e->st[1], z, 0);
 }
 
+/* The lowest work z a drill's tip may reach on the vertical (tool-axis) line through work
+ * (wx, wy) at table angles ab: where the line leaves the stock box going down, with the box's
+ * bottom raised to the fixture's top (machfile_floor_z: the vise's jaws, a plate, or the
+ * stock's bottom with no fixture; docs/posts.md "Drilling"). A manual set-up's fixture is not
+ * known, so there only the box counts. The set-up frame is workcell_frame_place's:
+ * w = P + Rt (c0 + y − P), so y = Rtᵀ (w − P) + P − c0 and the line's direction there is Rtᵀ e_z.
+ * -INFINITY when the line misses the stock (nothing to stop at). */
+static double drill_floor(const plan_t *plan, const machfile_t *mach, const double wz[3],
+                          const double ab[2], int manual, double wx, double wy)
+{
+    workcell_frame_t f;
+    double Rt[9];
+    frame_of(plan, mach, wz, &f);
+    machfile_table_rotation(mach, ab[0], ab[1], Rt);
+    const double h[3] = {0.5 * f.stock[0], 0.5 * f.stock[1], 0.5 * f.stock[2]};
+    const double lo[3] = {-h[0], -h[1], manual ? -h[2] : machfile_floor_z(mach, h)};
+    const double v[3] = {wx - f.pivot[0], wy - f.pivot[1], -f.pivot[2]};
+    double zlo = -INFINITY, zhi = INFINITY;
+    for (int i = 0; i < 3; i++) {
+        const double y0 = Rt[i] * v[0] + Rt[3 + i] * v[1] + Rt[6 + i] * v[2] + f.pivot[i] - f.c0[i];
+        const double g = Rt[6 + i];
+        if (fabs(g) < 1e-12) {
+            if (y0 < lo[i] || y0 > h[i])
+                return -INFINITY;
+            continue;
+        }
+        const double t1 = (lo[i] - y0) / g, t2 = (h[i] - y0) / g;
+        zlo = fmax(zlo, fmin(t1, t2));
+        zhi = fmin(zhi, fmax(t1, t2));
+    }
+    return zlo <= zhi ? zlo : -INFINITY;
+}
+
 static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
                    const opinfo_t *o, double *scratch, canon_seg_t *seg)
 {
@@ -643,10 +676,36 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
     }
     double q0[3] = {0, 0, op->depth * mm}, w0[3];
     canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q0, w0);
-    const double zc = w0[2];
+    /* A milling op's tip depth; a drill's full-diameter depth (docs/tools.md "Drills"). */
+    double zc = w0[2];
+    canon_opinfo_t *po = &e->p->ops[o->op];
+    po->tip_mm = 0;
+    po->clamped = 0;
+    if (op->type == MACHINE_OP_DRILL) {
+        /* The drill's point is below the full diameter by tools_tip_len: program the tip that
+         * much deeper, but never below the stock's bottom or the fixture's top on the drill's
+         * axis (a through hole stops there, its last tip_len not full diameter). A plan whose
+         * depth is already below that floor is left as planned: moving it up would cut less
+         * than the plan says, unseen; the simulator reports the tip in the fixture. */
+        const double tip = tools_tip_len(t);
+        const double zf = drill_floor(plan, mach, opt->work_zero, o->ab, o->manual, scratch[0],
+                                      scratch[1]);
+        double zt = zc - tip;
+        if (zc < zf - 1e-9) {
+            zt = zc;
+            po->clamped = 2;
+        } else if (zt < zf) {
+            zt = zf;
+            po->clamped = 1;
+        }
+        po->tip_mm = zc - zt;
+        zc = zt;
+        const double wt[3] = {scratch[0], scratch[1], zc};
+        CNC_TRY(check_limits(mach, o->op, wt));
+    }
     /* the deepest the tip goes below the turned stock's top: what the stick-out must clear */
-    e->p->ops[o->op].top = top;
-    e->p->ops[o->op].depth = fmax(0, top - zc);
+    po->top = top;
+    po->depth = fmax(0, top - zc);
     int ns = 0;
     if (op->type == MACHINE_OP_MILL) {
         n = merge_collinear(scratch, n, opt->merge_tol_mm);
@@ -659,8 +718,13 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                 seg[ns] = (canon_seg_t){.end = ns + 1, .dir = 0};
     }
     char buf[160];
-    snprintf(buf, sizeof buf, "OP %d %s T%d D%.3f Z%.3f %c%.3f %c%.3f%s", o->op,
-             op->type == MACHINE_OP_MILL ? "MILL" : "DRILL", t->number, t->diameter, zc,
+    /* Drills: Z is the programmed tip; TIP says how far below the full diameter it is. */
+    char tipbuf[48] = "";
+    if (op->type == MACHINE_OP_DRILL)
+        snprintf(tipbuf, sizeof tipbuf, " TIP%.3f%s", po->tip_mm,
+                 po->clamped == 1 ? " CLAMPED" : po->clamped == 2 ? " BELOW FLOOR" : "");
+    snprintf(buf, sizeof buf, "OP %d %s T%d D%.3f Z%.3f%s %c%.3f %c%.3f%s", o->op,
+             op->type == MACHINE_OP_MILL ? "MILL" : "DRILL", t->number, t->diameter, zc, tipbuf,
              e->p->axis_letter[0], o->ab[0], e->p->axis_letter[1], o->ab[1],
              o->setup == 2 ? " SET-UP 2" : "");
     CNC_TRY(push_text(e, CANON_COMMENT, o->op, buf));

@@ -928,30 +928,46 @@ int post_setup_sheet(const canon_prog_t *p, const plan_t *plan, const machfile_t
         sh(&s, "- **Cycle time**: %.2f min (estimated).\n\n",
            (p->n_setups == 1 ? p->cycle_s : p->setup_cycle_s[su - 1]) / 60);
         sh(&s, "### Tools\n\n");
-        /* The deepest tip below the stock's top is the stick-out that keeps the holder above
-         * the whole stock; a shorter one is fine only where earlier passes cleared room for the
-         * holder, which the set-up sheet cannot see but `cncnet sim` checks (holder-collision). */
-        sh(&s, "| T | tool | holder | stick-out mm | flute length mm | deepest tip below stock top "
-               "mm | holder |\n|---|---|---|---|---|---|---|\n");
+        /* The minimum stick-out this program needs (docs/posts.md "Set-up sheet"): the deepest
+         * the tool's tip goes below the top of the stock as turned for each of its operations
+         * (the rapid plane's stock top, workcell_rapid_height less its clearance; a drill's
+         * programmed tip, its full-diameter depth + tip allowance) plus the machine's rapid
+         * clearance as the margin the holder's nose keeps above it. With at least that much
+         * below the holder, the holder clears the whole stock whatever was cut; a shorter one is
+         * fine only where earlier passes cleared room for the holder, which the sheet cannot see
+         * but `cncnet sim` checks (holder-collision). */
+        const double margin = m ? m->rapid_clear_mm : 2.0;
+        sh(&s, "| T | tool | holder | stick-out mm | minimum stick-out mm | flute length mm | "
+               "deepest tip below stock top mm | holder |\n|---|---|---|---|---|---|---|---|\n");
         for (int ti = 0; ti < p->n_tools; ti++) {
-            double need = -1;
+            double deep = -1;
             for (int i = 0; i < p->n_ops; i++)
                 if (p->ops[i].setup == su && p->ops[i].tool == ti)
-                    need = fmax(need, p->ops[i].depth);
-            if (need < 0)
+                    deep = fmax(deep, p->ops[i].depth);
+            if (deep < 0)
                 continue;
             const tool_t *t = &p->tools[ti];
-            char h[160];
+            const double need = deep + margin;
+            char h[160], chk[160];
             holder_text(t, h, sizeof h);
-            sh(&s, "| T%d | %s D%.3f %s | %s | %.3f | %.3f | %.3f | %s |\n", t->number,
-               tools_type_name(t->type), t->diameter, t->name, h, t->stickout, t->flute_len,
-               need,
-               t->stickout + 1e-9 >= need ? "above the stock"
-                                          : "**below the stock top: in cleared room only**");
+            /* "above the stock": the whole stick-out needed is there */
+            if (t->stickout + 1e-9 >= need)
+                snprintf(chk, sizeof chk, "above the stock");
+            else
+                snprintf(chk, sizeof chk,
+                         "**below the stock top: in cleared room only** (%.3f mm short; "
+                         "`cncnet sim` checks the holder)",
+                         need - t->stickout);
+            sh(&s, "| T%d | %s D%.3f %s | %s | %.3f | %.3f | %.3f | %.3f | %s |\n", t->number,
+               tools_type_name(t->type), t->diameter, t->name, h, t->stickout, need,
+               t->flute_len, deep, chk);
         }
+        sh(&s, "\nMinimum stick-out = the deepest tip below the turned stock's top + %.3f mm "
+               "(the machine's rapid clearance).\n",
+           margin);
         sh(&s, "\n### Operations (in program order)\n\n");
-        sh(&s, "| # | op | type | T | orientation | depth below stock top mm |\n"
-               "|---|---|---|---|---|---|\n");
+        sh(&s, "| # | op | type | T | orientation | depth below stock top mm | note |\n"
+               "|---|---|---|---|---|---|---|\n");
         int k = 0;
         for (int ord = 0; ord < p->n_ops; ord++)
             for (int i = 0; i < p->n_ops; i++) {
@@ -961,11 +977,23 @@ int post_setup_sheet(const canon_prog_t *p, const plan_t *plan, const machfile_t
                 char oa[32], ob[32];
                 fmtnum(oa, sizeof oa, o->ab[0], 3);
                 fmtnum(ob, sizeof ob, o->ab[1], 3);
-                sh(&s, "| %d | %d | %s | T%d | %c%s %c%s%s | %.3f |\n", ++k, i,
-                   plan && i < plan->n_ops && plan->ops[i].type == MACHINE_OP_DRILL ? "drill"
-                                                                                    : "mill",
-                   p->tools[o->tool].number, la, oa, lb, ob, o->manual ? " (turned by hand)" : "",
-                   o->depth);
+                const int drill = plan && i < plan->n_ops &&
+                                  plan->ops[i].type == MACHINE_OP_DRILL;
+                /* Drills: the depth is the programmed tip's; the full diameter reaches tip_mm
+                 * less (docs/tools.md "Drills"). */
+                char note[200] = "";
+                if (drill)
+                    snprintf(note, sizeof note, "full diameter to %.3f, tip %.3f below it%s",
+                             o->depth - o->tip_mm, o->tip_mm,
+                             o->clamped == 1
+                                 ? "; **tip allowance clamped at the stock's bottom / fixture top**"
+                             : o->clamped == 2
+                                 ? "; **the plan's depth is below the stock's bottom / fixture "
+                                   "top**"
+                                 : "");
+                sh(&s, "| %d | %d | %s | T%d | %c%s %c%s%s | %.3f | %s |\n", ++k, i,
+                   drill ? "drill" : "mill", p->tools[o->tool].number, la, oa, lb, ob,
+                   o->manual ? " (turned by hand)" : "", o->depth, note);
             }
     }
     return s.rc;

@@ -212,6 +212,8 @@ typedef struct {
     sim_state_t *st;
     double h;
     const grid_t *g;
+    double cone;  /* the loaded tool's point: height above the tip per mm of radius
+                     (tools_tip_len / radius; 0 for a flat end mill) */
 } ctx_t;
 
 static void mat_mul(const double A[9], const double B[9], double C[9])
@@ -460,8 +462,38 @@ static int material_in_column(const sim_state_t *st, int oi, double u, double v,
     return found;
 }
 
-/* The sweep of a flat end mill of radius r whose tip moves from a to b (work frame) over the
- * columns of orientation oi. mode 0: carve (lower the map); 1: report whether it would cut
+/* The lowest height over a column at p − a = (pu, pv) (work xy) of a pointed tool's cutting
+ * surface, z = tip + k·ρ (ρ the column's distance from the tool axis; k = c->cone, a drill's
+ * cone: docs/tools.md "Drills"), as the tip moves from a (t = 0) by (dx, dy, dz) (t = 1),
+ * over the t-interval [tlo, thi] where the column is within the cutter's radius.
+ * f(t) = a_z + t dz + k ρ(t) is convex (a line plus a norm of an affine map), so its minimum
+ * over the interval is the unconstrained one, clamped: with ρ(t)² = A (t − t*)² + d²,
+ * s = √A (t − t*) and g = dz / (√A k), f'(t) = 0 at s = −g d / √(1 − g²) when |g| < 1; for
+ * |g| >= 1 f is monotone and the minimum is at an end. */
+static double cone_low(double az, double pu, double pv, double dx, double dy, double dz,
+                       double A, double k, double tlo, double thi)
+{
+    const double P2 = pu * pu + pv * pv;
+    double t;
+    if (A < 1e-24) {
+        t = dz >= 0 ? 0 : 1; /* plunge or lift: the column's distance is fixed */
+    } else {
+        const double B = pu * dx + pv * dy, sA = sqrt(A), ts = B / A;
+        const double d = sqrt(fmax(0, P2 - B * ts)), g = dz / (sA * k);
+        if (g >= 1)
+            t = tlo;
+        else if (g <= -1)
+            t = thi;
+        else
+            t = ts - g * d / sqrt(1 - g * g) / sA;
+        t = t < tlo ? tlo : t > thi ? thi : t;
+    }
+    const double ex = pu - t * dx, ey = pv - t * dy;
+    return az + t * dz + k * sqrt(ex * ex + ey * ey);
+}
+
+/* The sweep of a flat end mill of radius r (or, with c->cone > 0, a pointed drill: cone_low)
+ * whose tip moves from a to b (work frame) over the columns of orientation oi. mode 0: carve (lower the map); 1: report whether it would cut
  * material; 2: the volume of material it passes through (rapids). For a column centre p the tip
  * covers it while |p − a − t (b − a)|xy < r: a t-interval from a quadratic, and since the tip
  * height is linear in t the lowest covering tip is at an end of that interval (exact for lines;
@@ -502,7 +534,9 @@ static double sweep(ctx_t *c, int oi, const double a[3], const double b[3], doub
                 tlo = tlo < 0 ? 0 : tlo;
                 thi = thi > 1 ? 1 : thi;
             }
-            const double z = a[2] + (dz >= 0 ? tlo : thi) * dz;
+            const double z = c->cone > 0
+                                 ? cone_low(a[2], pu, pv, dx, dy, dz, A, c->cone, tlo, thi)
+                                 : a[2] + (dz >= 0 ? tlo : thi) * dz;
             const long k = i * o->n[1] + j;
             if (mode == 0) {
                 if (z < o->H[k]) {
@@ -1379,6 +1413,9 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
             const tool_t *tl = find_tool(tools, n_tools, tool);
             have_tool = tl != NULL;
             radius = tl ? 0.5 * tl->diameter : 0;
+            /* A drill cuts with its cone: the full diameter only tools_tip_len above its tip
+             * (docs/sim.md "Cutting"). */
+            c.cone = tl && radius > 0 ? tools_tip_len(tl) / radius : 0;
             if (tl)
                 build_assembly(tl, &o->mach, &as);
             else
