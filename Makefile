@@ -1,4 +1,4 @@
-# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-train bench-long demo deps clean (see README).
+# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-train bench-kinds bench-long demo deps clean (see README).
 CC      ?= gcc
 CXX     ?= g++
 OPT     ?= -O2
@@ -22,7 +22,7 @@ TESTS    = $(TESTS_C:tests/%.c=$(B)/tests/%)
 LIBA     = $(B)/libcncnet.a
 BIN      = $(B)/cncnet
 
-.PHONY: all test test-oracle asan bench bench-train bench-long demo deps clean
+.PHONY: all test test-oracle asan bench bench-train bench-kinds bench-long demo deps clean
 all: $(BIN) $(TESTS)
 
 $(B)/obj/%.o: %.c
@@ -78,6 +78,14 @@ bench: deps
 bench-train: deps
 	@$(MAKE) --no-print-directory $(BIN)
 	@B=$(B) scripts/bench-train.sh
+
+# Opt-in: every generated kind (seed 1) and every bundled sample planned with the defaults and a
+# time budget (BENCH_KINDS_TIME seconds each, default 60), posted and simulated against its part:
+# a table of IoU, simulator errors, gouges and cycle time; fails on any error or gouge (about
+# 15 minutes at the default budget; tests/cli/kinds_sim.sh is the fast version in `make test`).
+bench-kinds: deps
+	@$(MAKE) --no-print-directory $(BIN)
+	@B=$(B) scripts/bench-kinds.sh
 
 # Opt-in, long (about 95 minutes): the quality table, zero-shot / paper / fine-tuned, on the
 # bundled samples and 10 generated parts.
