@@ -30,16 +30,20 @@ done
 [ "${KINDS_ONLY:-0}" = 1 ] || for s in samples/*.stl; do parts="$parts $s"; done
 for p in $parts; do
     n=$(basename "$p" .stl)
-    d="$O/$n"
+    # a bundled sample shares its name with a kind (samples/plate.stl, kind plate): its own
+    # row and folder
+    label=$n
+    case "$p" in samples/*) label="samples/$n" ;; esac
+    d="$O/$(echo "$label" | tr / -)"
     # shellcheck disable=SC2086 # the option lists are word lists
     if ! "$C" plan "$p" -o "$d" $PLAN_OPTS --quiet > "$d.plan.log" 2>&1; then
-        printf '%-16s plan failed: %s\n' "$n" "$(tail -n 1 "$d.plan.log")"; bad=1; continue
+        printf '%-16s plan failed: %s\n' "$label" "$(tail -n 1 "$d.plan.log")"; bad=1; continue
     fi
     # No program: the planner found no operation that improves on the bare stock. A failure of
     # the claim here (nothing was machined); the fast test (NOPROG_OK=1, one iteration) lists
     # it and goes on.
     if [ ! -f "$d/$n.nc" ]; then
-        printf '%-16s no program: %s\n' "$n" "$(tail -n 1 "$d.plan.log" | sed 's/.*: no operation/no operation/')"
+        printf '%-16s no program: %s\n' "$label" "$(tail -n 1 "$d.plan.log" | sed 's/.*: no operation/no operation/')"
         [ "${NOPROG_OK:-0}" = 1 ] || bad=1
         continue
     fi
@@ -48,16 +52,16 @@ for p in $parts; do
     rc=$?
     # 0: clean, 1: findings (counted below); anything else is a failure of the run itself
     if [ $rc -gt 1 ]; then
-        printf '%-16s sim failed (%d): %s\n' "$n" $rc "$(tail -n 1 "$d.sim.err")"; bad=1; continue
+        printf '%-16s sim failed (%d): %s\n' "$label" $rc "$(tail -n 1 "$d.sim.err")"; bad=1; continue
     fi
     iou=$(num iou_vs_target "$d.sim.json")
     err=$(num errors "$d.sim.json")
     cyc=$(num cycle_time_s "$d.sim.json")
     gouge=$(grep -c '"kind":[[:space:]]*"gouge"' "$d.sim.json")
-    printf '%-16s %8.4f %7d %7d %10.2f\n' "$n" "${iou:-0}" "${err:-0}" "$gouge" "$(echo "${cyc:-0}" | awk '{print $1 / 60}')"
+    printf '%-16s %8.4f %7d %7d %10.2f\n' "$label" "${iou:-0}" "${err:-0}" "$gouge" "$(echo "${cyc:-0}" | awk '{print $1 / 60}')"
     if [ "${err:-1}" != 0 ] || [ "$gouge" != 0 ]; then
         bad=1
-        grep '"kind":' "$d.sim.json" | sort | uniq -c | sed "s/^/    $n: /"
+        grep '"kind":' "$d.sim.json" | sort | uniq -c | sed "s|^|    $label: |"
     fi
 done
 exit $bad
