@@ -92,6 +92,22 @@ static void test_drilled_hole(void)
     double box = 8 * HALF[0] * HALF[1] * HALF[2];
     double expect = box - M_PI * r * r * (HALF[2] - cz); /* blind hole from the top to depth cz */
     CHECK_NEAR(v, expect, 0.003 * box, "box minus a blind drilled hole");
+    /* the 118° point below the full-diameter depth: tip = r / tan 59° on the axis, falling
+     * linearly to 0 at the radius */
+    const double tip = r / tan(59 * M_PI / 180);
+    const double c0[2] = {pt[0], pt[1]};
+    struct { double d, z; int cut; } probe[] = {
+        {0, cz - 0.5 * tip, 1},        {0, cz - 1.05 * tip, 0},
+        {0.5 * r, cz - 0.45 * tip, 1}, {0.5 * r, cz - 0.55 * tip, 0},
+        {0.95 * r, cz - 0.1 * tip, 0}, {0.95 * r, cz + 0.01 * tip, 1},
+    };
+    for (size_t k = 0; k < sizeof probe / sizeof probe[0]; k++) {
+        double q[3] = {c0[0] + probe[k].d, c0[1], probe[k].z};
+        const double s = machine_eval_point(p.stock_half, p.ops, 1, q);
+        CHECK((s > 0) == probe[k].cut, "drill point: d %.3f r, %.2f tip below: %s (S %g)",
+              probe[k].d / r, (cz - probe[k].z) / tip, probe[k].cut ? "must be cut" : "must stay",
+              s);
+    }
     plan_free(&p);
 }
 

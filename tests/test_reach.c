@@ -82,6 +82,23 @@ static void pocket_part(mesh_t *m)
     face(m, 2, fl, (double[]){p0, p0}, (double[]){p1, p1}, 1);
 }
 
+/* The planner's assembly ends with the machine's spindle nose above the gauge line, as the
+ * simulator models it: a short tool in a deep pocket is refused by the planner, not crashed. */
+static void check_spindle_nose(const tool_lib_t *lib, const machfile_t *mach, double sc)
+{
+    const tool_t *t = &lib->t[0];
+    rough_tool_t bare, full;
+    rough_tool_from(t, NULL, sc, &bare);
+    rough_tool_from(t, mach, sc, &full);
+    CHECK(full.n_seg == bare.n_seg + 1, "the nose adds one segment (%d -> %d)", bare.n_seg,
+          full.n_seg);
+    const int k = full.n_seg - 1;
+    CHECK_NEAR(full.seg_z0[k], (t->length - ROUGH_ASSEMBLY_CLEAR_MM) * sc, 1e-12, "nose bottom");
+    CHECK_NEAR(full.seg_z1[k], (t->length + mach->spindle_nose_len) * sc, 1e-12, "nose top");
+    CHECK_NEAR(full.seg_r[k], (0.5 * mach->spindle_nose_d + ROUGH_ASSEMBLY_CLEAR_MM) * sc, 1e-12,
+               "nose radius");
+}
+
 int main(void)
 {
     mesh_t part;
@@ -98,6 +115,10 @@ int main(void)
 
     tool_lib_t lib;
     CHECK(tools_read("posts/default.tools", &lib) == 0, "tools: %s", cnc_last_error());
+    machfile_t mach;
+    machfile_default(&mach);
+    CHECK(mach.spindle_nose_d > 0 && mach.spindle_nose_len > 0, "the default machine has a nose");
+    check_spindle_nose(&lib, &mach, sc);
     double radii[64];
     rough_tool_t rt[64];
     const tool_t *tl[64];
@@ -105,12 +126,10 @@ int main(void)
     for (int i = 0; i < lib.n && nm_ < 64; i++)
         if (lib.t[i].type == TOOL_MILL) {
             tl[nm_] = &lib.t[i];
-            rough_tool_from(&lib.t[i], sc, &rt[nm_]);
+            rough_tool_from(&lib.t[i], &mach, sc, &rt[nm_]);
             radii[nm_] = rt[nm_].radius;
             nm_++;
         }
-    machfile_t mach;
-    machfile_default(&mach);
     rough_fixture_t fx;
     rough_fixture_from(&mach, nm.half, sc, &fx);
     double floor1 = fx.floor_z[0], floor2 = fx.floor_z[1];
@@ -196,10 +215,15 @@ int main(void)
         op.type = MACHINE_OP_DRILL;
         op.n_path = 1;
         op.path = cxy;
-        op.depth = (12 - nm.center[2]) * sc; /* 2 mm above the pocket's floor */
+        /* the full diameter 3 mm above the pocket's floor: the 118° point reaches
+         * 3.9 / tan 59° = 2.34 mm lower, still above it */
+        op.depth = (13 - nm.center[2]) * sc;
         machine_op_update_rotation(&op);
         op.radius = 3.9 * sc;
         CHECK(!model_target_op_gouges(t, &op), "a 7.8 mm drill in the 8 mm pocket is no gouge");
+        op.depth = (12 - nm.center[2]) * sc; /* 2 mm above: the point is 0.34 mm into the floor */
+        CHECK(model_target_op_gouges(t, &op), "a drill whose point reaches the floor gouges");
+        op.depth = (13 - nm.center[2]) * sc;
         op.radius = 4.1 * sc;
         CHECK(model_target_op_gouges(t, &op), "an 8.2 mm drill in the 8 mm pocket gouges");
         op.radius = 3.9 * sc; /* 0.2 mm off the centre of the pocket: into a wall by 0.1 mm */

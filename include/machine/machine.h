@@ -44,6 +44,13 @@ typedef struct {
                       * ignores it. */
 } machine_op_t;
 
+/* A drill's point: the machining model's drill has a 118° point (the library's default,
+ * docs/tools.md), so below its full-diameter depth c_z its cone reaches r / tan 59° deeper on
+ * the axis. The plan's drill depth is the full diameter's; the exact evaluator, the carver and
+ * the gouge check cut the cone too (as the simulator cuts the drill's own point); the training
+ * stage's banded evaluation (machine_op_eval_band) keeps the flat-bottomed hole of eq. 5. */
+#define MACHINE_DRILL_TIP_RATIO 0.60086061902756041 /* 1 / tan(59°) */
+
 /* Where an operation's value came from, for the training stage's subgradients. */
 typedef struct {
     int term;    /* 0: lateral term (d² − r²) is the max; 1: depth term (c_z − q_z) */
@@ -87,7 +94,9 @@ typedef struct machine_reach machine_reach_t;
  * infinite parameter, or no path, cuts nothing; huge finite values never overflow an index. */
 machine_reach_t *machine_reach_new(const machine_op_t *op, double tau); /* NULL: out of memory */
 void machine_reach_free(machine_reach_t *rx);
-/* If O_s(p) < tau: store it (and the hit) and return 1. Otherwise return 0: O_s(p) >= tau. */
+/* If O_s(p) < tau: store it (and the hit) and return 1. Otherwise return 0: O_s(p) >= tau.
+ * A drill is flat-bottomed here (the training's carving, eq. 5); machine_carve_grid adds its
+ * point. */
 int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *rx, const double p[3],
                          double *value, machine_hit_t *hit);
 /* The part-frame box of the points where O_s can be < tau, clipped to [lo, hi]. */

@@ -110,10 +110,11 @@ typedef struct {
 } rough_opts_t;
 
 void rough_opts_default(rough_opts_t *o);
-/* A library tool's assembly (tools.h) as the planner sees it, normalised by scale (per mm),
+/* A library tool's assembly (workcell.h) as the planner sees it, normalised by scale (per mm),
  * the segments above the flutes that are wider than the cutter grown by
- * ROUGH_ASSEMBLY_CLEAR_MM. */
-void rough_tool_from(const tool_t *t, double scale, rough_tool_t *o);
+ * ROUGH_ASSEMBLY_CLEAR_MM; with a machine file (may be NULL), its spindle nose above the gauge
+ * line as one more segment, grown the same way. */
+void rough_tool_from(const tool_t *t, const machfile_t *m, double scale, rough_tool_t *o);
 /* A machine's workholding (machfile.h) for both set-ups: the floor (machfile_floor_z), the
  * keep-out solids (a cylinder as its bounding box) and the set-up rotations, for a stock of
  * normalised half-extents `half` and scale (normalised units per mm). */

@@ -451,7 +451,7 @@ static int set_limits(run_t *r)
                     st->n_drill == r->mc.n_drill_tools;
     if (r->have_tools) {
         for (int i = 0; i < st->n_mill; i++) {
-            rough_tool_from(&st->mill[i], scale, &r->rtools[i]);
+            rough_tool_from(&st->mill[i], &r->mach, scale, &r->rtools[i]);
             limits.mill_reach[i] = (st->mill[i].stickout - ROUGH_ASSEMBLY_CLEAR_MM) * scale;
         }
         for (int i = 0; i < st->n_drill; i++)

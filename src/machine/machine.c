@@ -31,6 +31,23 @@ static inline void rotate(const double R[9], const double p[3], double q[3])
     q[2] = R[6] * p[0] + R[7] * p[1] + R[8] * p[2];
 }
 
+/* A drill's point (MACHINE_DRILL_TIP_RATIO): how far below the full-diameter depth c_z its
+ * cone reaches at squared distance d2 from the axis (0 for a mill, and beyond the radius). */
+static inline double drill_tip(const machine_op_t *op)
+{
+    return op->type == MACHINE_OP_DRILL && op->radius > 0 ? op->radius * MACHINE_DRILL_TIP_RATIO
+                                                           : 0;
+}
+
+static inline double cone_drop(const machine_op_t *op, double d2)
+{
+    const double tip = drill_tip(op);
+    if (!(tip > 0))
+        return 0;
+    const double d = sqrt(fmax(d2, 0));
+    return d < op->radius ? tip * (1 - d / op->radius) : 0;
+}
+
 /* ---- primitives (eqs. 1, 2, 4, 5) ---------------------------------------------------------- */
 
 double machine_stock_eval(const double half[3], const double p[3])
@@ -86,8 +103,9 @@ double machine_op_eval(const machine_op_t *op, const double p[3], machine_hit_t 
     int seg;
     double u;
     rotate(op->R, p, q);
-    double lat = path_dist2(op, q[0], q[1], &seg, &u) - op->radius * op->radius;
-    double dep = op->depth - q[2];
+    const double d2 = path_dist2(op, q[0], q[1], &seg, &u);
+    double lat = d2 - op->radius * op->radius;
+    double dep = op->depth - cone_drop(op, d2) - q[2];
     if (hit) {
         hit->term = dep > lat;
         hit->seg = seg;
@@ -157,7 +175,9 @@ int machine_op_gouges(const machine_op_t *op, const double *tri, int nt, double 
     if (!tri || nt <= 0 || op->n_path < 1 || !(op->radius > 0) || !isfinite(op->depth))
         return 0;
     const double *R = op->R;
-    double r = op->radius - tol, zc = op->depth + tol;
+    /* a drill's cone is checked as the cylinder that holds it, down to its point: never a
+     * gouge passed, at worst a drill refused that would have just missed a floor */
+    double r = op->radius - tol, zc = op->depth - drill_tip(op) + tol;
     if (r <= 0)
         return 0;
     double blo[2], bhi[2];
@@ -427,20 +447,24 @@ static int op_lateral(const machine_op_t *op, const machine_reach_t *ix, double 
     return 1;
 }
 
-int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, const double p[3],
-                         double *value, machine_hit_t *hit)
+/* O_s within the band; with cone, a drill's point below c_z as the carver and the simulator
+ * see it, without, the flat-bottomed hole the training stage's carving differentiates. */
+static int eval_band(const machine_op_t *op, const machine_reach_t *ix, const double p[3],
+                     double *value, machine_hit_t *hit, int cone)
 {
     if (ix->none)
         return 0;
     double q[3];
     rotate(op->R, p, q);
     double dep = op->depth - q[2];
-    if (!(dep < ix->tau))
+    if (!(dep - (cone ? drill_tip(op) : 0) < ix->tau))
         return 0; /* below the tool tip by more than the band (or not a number) */
     double lat, bu;
     int bs;
     if (!op_lateral(op, ix, q[0], q[1], &lat, &bs, &bu))
         return 0;
+    if (cone)
+        dep -= cone_drop(op, lat + ix->r2);
     *value = fmax(lat, dep);
     if (hit) {
         hit->term = dep > lat;
@@ -449,6 +473,12 @@ int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, cons
         memcpy(hit->q, q, sizeof q);
     }
     return 1;
+}
+
+int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, const double p[3],
+                         double *value, machine_hit_t *hit)
+{
+    return eval_band(op, ix, p, value, hit, 0);
 }
 
 void machine_reach_bounds(const machine_op_t *op, const machine_reach_t *ix, const double lo[3],
@@ -463,7 +493,7 @@ void machine_reach_bounds(const machine_op_t *op, const machine_reach_t *ix, con
     }
     /* the machine-frame box (path xy box ± reach) × [c_z − tau, top of the box], whose corners
      * are turned back to the part frame with Rᵀ */
-    double mlo[3] = {ix->lo[0], ix->lo[1], op->depth - ix->tau};
+    double mlo[3] = {ix->lo[0], ix->lo[1], op->depth - ix->tau - drill_tip(op)};
     double mhi[3] = {ix->lo[0] + ix->nx * ix->cell, ix->lo[1] + ix->ny * ix->cell, -INFINITY};
     for (int c = 0; c < 8; c++) { /* highest machine z of the box */
         double p[3] = {c & 1 ? hi[0] : lo[0], c & 2 ? hi[1] : lo[1], c & 4 ? hi[2] : lo[2]};
@@ -567,13 +597,15 @@ static int carve_op_banded(const machine_op_t *op, const grid_t *g, double tau, 
                 rotate(op->R, p, q);
                 if (!op_lateral(op, ix, q[0], q[1], &lat, &bs, &bu) || !(lat < tau))
                     continue; /* O ≥ tau all along the column: nothing changes */
+                const double drop = cone_drop(op, lat + ix->r2);
                 for (int t = ilo[az]; t <= ihi[az]; t++) {
                     c[az] = t;
                     float *cell = field + c[0] * st[0] + c[1] * st[1] + c[2] * st[2];
                     if (*cell >= tau)
                         continue;
                     grid_point(g, c[0], c[1], c[2], p);
-                    const double dep = op->depth - (op->R[6] * p[0] + op->R[7] * p[1] + op->R[8] * p[2]);
+                    const double dep =
+                        op->depth - drop - (op->R[6] * p[0] + op->R[7] * p[1] + op->R[8] * p[2]);
                     if (dep < tau)
                         cell_update(cell, fmax(lat, dep), tau);
                 }
@@ -591,7 +623,7 @@ static int carve_op_banded(const machine_op_t *op, const grid_t *g, double tau, 
                 if (row[k] >= tau)
                     continue; /* already air beyond the band */
                 grid_point(g, i, j, k, p);
-                if (!machine_op_eval_band(op, ix, p, &o, NULL))
+                if (!eval_band(op, ix, p, &o, NULL, 1))
                     continue; /* O ≥ tau: −O ≤ −tau changes nothing */
                 cell_update(row + k, o, tau);
             }

@@ -1168,7 +1168,7 @@ done:
 }
 
 /* A library tool as the roughing planner sees it (rough.h), normalised by `scale`. */
-void rough_tool_from(const tool_t *t, double scale, rough_tool_t *o)
+void rough_tool_from(const tool_t *t, const machfile_t *m, double scale, rough_tool_t *o)
 {
     tool_seg_t seg[TOOL_MAX_SEGS];
     int n = tools_profile(t, seg);
@@ -1185,6 +1185,16 @@ void rough_tool_from(const tool_t *t, double scale, rough_tool_t *o)
         o->seg_z0[o->n_seg] = fmax(seg[i].z0 - c, 0.5 * t->flute_len) * scale;
         o->seg_z1[o->n_seg] = seg[i].z1 * scale;
         o->seg_r[o->n_seg] = (rs + c) * scale;
+        o->n_seg++;
+    }
+    /* the spindle nose above the gauge line: the simulator's keep-out too (sim.c), so a deep
+     * pass with a short tool is refused here rather than found as a crash there */
+    if (m && m->spindle_nose_d > 0 && m->spindle_nose_len > 0 && t->length > 0 &&
+        o->n_seg < ROUGH_MAX_SEGS) {
+        const double c = ROUGH_ASSEMBLY_CLEAR_MM;
+        o->seg_z0[o->n_seg] = fmax(t->length - c, 0.5 * t->flute_len) * scale;
+        o->seg_z1[o->n_seg] = (t->length + m->spindle_nose_len) * scale;
+        o->seg_r[o->n_seg] = (0.5 * m->spindle_nose_d + c) * scale;
         o->n_seg++;
     }
 }

@@ -45,22 +45,12 @@ grep -q "crash.nc:8: error: rapid move through material" "$T/out" || no "crash o
 "$C" sim "$T/crash.nc" --stock 40,20,10 --tools posts/default.tools --json | grep -q '"kind":[[:space:]]*"rapid-in-material"' || no "json finding"
 "$C" post tests/data/post/asym.json $common -o "$T/a.nc" && "$C" carve tests/data/post/asym.json -o "$T/target.stl" > /dev/null 2>&1
 if [ -s "$T/target.stl" ]; then
-    # The carve (machine.c) models a drill flat at the plan's depth, the full-diameter depth;
-    # the program's drill goes its tip allowance deeper (docs/tools.md "Drills") and the
-    # simulator cuts that cone, so against the carved part the blind holes' cones show as
-    # gouges: on the drill cycles' lines only, never deeper than the tip (1.202 mm for the
-    # 4 mm drill, plus a cell). Anything else is a real disagreement.
+    # The carve (machine.c) and the simulator both cut the drills' 118° points below the
+    # full-diameter depth (docs/tools.md "Drills"), so the program machines what the plan
+    # carves: no gouge, no error at all.
     "$C" sim "$T/a.nc" --plan tests/data/post/asym.json --tools posts/default.tools --fixture none --target "$T/target.stl" > "$T/out"; rc=$?
-    [ $rc -le 1 ] || no "sim vs target: exit $rc"
-    grep ': error: ' "$T/out" | while IFS= read -r e; do
-        l=$(echo "$e" | sed -n 's/^[^:]*:\([0-9]*\): error: .*/\1/p')
-        dep=$(echo "$e" | sed -n 's/.*up to \([0-9.]*\) mm deep.*\[gouge\]$/\1/p')
-        if [ -z "$dep" ] || ! sed -n "${l}p" "$T/a.nc" | grep -q 'G8[13] ' ||
-            ! awk -v d="$dep" 'BEGIN { exit !(d <= 1.202 + 0.25) }'; then
-            echo "FAIL: sim vs target: not a drill's cone: $e"
-        fi
-    done > "$T/bad"
-    [ -s "$T/bad" ] && no "$(cat "$T/bad")"
+    [ $rc -eq 0 ] || no "sim vs target: exit $rc: $(grep ': error: ' "$T/out" | head -n 3)"
+    grep -q "^0 errors" "$T/out" || no "sim vs target: $(tail -n 2 "$T/out")"
     "$C" sim "$T/a.nc" --plan tests/data/post/asym.json --tools posts/default.tools --fixture none --target "$T/target.stl" --json > "$T/j"
     grep -q '"iou_vs_target"' "$T/j" && grep -q '"max_overcut_mm"' "$T/j" || no "json target keys"
 fi
