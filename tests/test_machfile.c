@@ -622,8 +622,31 @@ static void test_setup_for(void)
     CHECK(d[0] == -1 && d[2] == 0, "flip about Y turns +X to -X");
 }
 
+/* The vise's grip: grip_depth on a stock at least twice as high, half of a thinner one; the
+ * floor and the jaws' top follow it; nothing is gripped on a plate. */
+static void test_grip(void)
+{
+    machfile_t m;
+    machfile_default(&m);
+    const double thick[3] = {30, 20, 10}, thin[3] = {50, 50, 2.4};
+    CHECK_NEAR(machfile_grip(&m, thick), 5, 1e-12, "20 mm stock: the 5 mm grip");
+    CHECK_NEAR(machfile_grip(&m, thin), 2.4, 1e-12, "4.8 mm plate: its bottom 2.4 mm");
+    CHECK_NEAR(machfile_floor_z(&m, thin), 0, 1e-12, "thin plate: floor at its middle");
+    mf_solid_t sol[MF_MAX_SOLIDS];
+    int n = machfile_keepout(&m, thin, sol), jaws = 0;
+    for (int i = 0; i < n; i++)
+        if (strstr(sol[i].name, "jaw")) {
+            jaws++;
+            CHECK_NEAR(sol[i].hi[2], 0, 1e-12, "a jaw's top is the grip above the bottom");
+        }
+    CHECK(jaws == 2, "two jaws (%d)", jaws);
+    m.fix.kind = MF_FIX_PLATE;
+    CHECK_NEAR(machfile_grip(&m, thin), 0, 0, "a plate grips nothing");
+}
+
 int main(void)
 {
+    test_grip();
     test_files();
     test_parse();
     test_index();

@@ -254,8 +254,11 @@ int machfile_setup_for(const machfile_t *m, const double d[3]);
  * and the table, in the set-up frame (mf_fixture_t). Returns the count (<= MF_MAX_SOLIDS). */
 int machfile_keepout(const machfile_t *m, const double stock_half[3], mf_solid_t *solid);
 
+/* How deep the vise grips a stock of half-extents stock_half (mm): grip_depth, but at most half
+ * the stock's height (a thin plate on parallels); 0 on a plate or with no fixture. */
+double machfile_grip(const machfile_t *m, const double stock_half[3]);
 /* The lowest z (set-up frame, mm) a tool tip may reach in a set-up: the jaws' top for a vise
- * (stock bottom + grip depth), the stock's bottom on a plate or with no fixture. */
+ * (stock bottom + machfile_grip), the stock's bottom on a plate or with no fixture. */
 double machfile_floor_z(const machfile_t *m, const double stock_half[3]);
 
 /* Set-up rotation Rs (row-major, part frame -> set-up frame): identity for set-up 1; for set-up

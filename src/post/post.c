@@ -905,7 +905,9 @@ int post_setup_sheet(const canon_prog_t *p, const plan_t *plan, const machfile_t
                 sh(&s, "- **Fixture**: vise, jaws %.1f mm wide and %.1f mm high (%.1f mm thick), "
                        "gripping the bottom %.1f mm of the stock across Y; the tool stays above "
                        "the jaws' top.\n",
-                   f->jaw_width, f->jaw_height, f->jaw_thickness, f->grip_depth);
+                   f->jaw_width, f->jaw_height, f->jaw_thickness,
+                   machfile_grip(m, (const double[3]){0.5 * p->stock_mm[0], 0.5 * p->stock_mm[1],
+                                                      0.5 * p->stock_mm[2]}));
             else if (f->kind == MF_FIX_PLATE)
                 sh(&s, "- **Fixture**: fixture plate %.1f mm thick, %.1f mm wider than the stock "
                        "on every side; the stock bolted to it.\n",

@@ -60,6 +60,16 @@ void machfile_default(machfile_t *m)
     m->spindle_nose_len = 150;
 }
 
+double machfile_grip(const machfile_t *m, const double h[3])
+{
+    if (m->fix.kind != MF_FIX_VISE)
+        return 0;
+    /* a thin stock stands on parallels with at most its bottom half in the jaws, so that the two
+     * set-ups between them reach all of it: a 5 mm grip of a 4.8 mm plate would leave nothing
+     * to machine from either side */
+    return fmin(m->fix.grip_depth, h[2]);
+}
+
 int machfile_keepout(const machfile_t *m, const double h[3], mf_solid_t *s)
 {
     int n = 0;
@@ -67,7 +77,8 @@ int machfile_keepout(const machfile_t *m, const double h[3], mf_solid_t *s)
     double bottom = -h[2], table_top = bottom;
     if (f->kind == MF_FIX_VISE) {
         double hx = 0.5 * f->jaw_width, jy = h[1] + f->jaw_thickness;
-        /* The jaws, from the vise body up to grip_depth above the stock's bottom. */
+        const double grip = machfile_grip(m, h);
+        /* The jaws, from the vise body up to the grip above the stock's bottom. */
         for (int side = -1; side <= 1; side += 2) {
             mf_solid_t *j = &s[n++];
             memset(j, 0, sizeof *j);
@@ -76,8 +87,8 @@ int machfile_keepout(const machfile_t *m, const double h[3], mf_solid_t *s)
             j->lo[0] = -hx, j->hi[0] = hx;
             j->lo[1] = side < 0 ? -jy : h[1];
             j->hi[1] = side < 0 ? -h[1] : jy;
-            j->lo[2] = bottom - (f->jaw_height - f->grip_depth);
-            j->hi[2] = bottom + f->grip_depth;
+            j->lo[2] = fmax(bottom - (f->jaw_height - grip), bottom - f->vise_height);
+            j->hi[2] = bottom + grip;
             snprintf(j->name, sizeof j->name, side < 0 ? "vise jaw (-Y)" : "vise jaw (+Y)");
         }
         mf_solid_t *b = &s[n++];
@@ -118,7 +129,7 @@ int machfile_keepout(const machfile_t *m, const double h[3], mf_solid_t *s)
 
 double machfile_floor_z(const machfile_t *m, const double h[3])
 {
-    return -h[2] + (m->fix.kind == MF_FIX_VISE ? m->fix.grip_depth : 0);
+    return -h[2] + machfile_grip(m, h);
 }
 
 void machfile_setup_rotation(const machfile_t *m, int setup, double Rs[9])
