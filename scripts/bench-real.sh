@@ -37,7 +37,11 @@ for f in "$P"/*.stl "$P"/*.obj "$P"/*.off "$P"/*.ply; do
         continue
     fi
     part="$O/parts/$n.stl"
-    "$C" info "$f" --scale-to "$S" -o "$part" > /dev/null
+    if ! "$C" info "$f" --scale-to "$S" -o "$part" > /dev/null 2> "$O/parts/$n.err"; then
+        echo "bench-real: $n: unreadable: $(cat "$O/parts/$n.err")" >&2
+        printf '%s\t%s\t%s\n' "$n" unreadable "$O/parts" >> "$rows"
+        continue
+    fi
     echo "bench-real: $n" >&2
     "$C" plan "$part" -o "$O/warm" --iters 1 --quiet --no-post > /dev/null 2>&1 || true
     for t in warm $TIMES; do
@@ -70,6 +74,8 @@ def load(p):
 CLASSES = ["floors", "walls", "angled", "narrow", "corners", "undercuts"]
 warm = {}
 table = {}
+unreadable = [n for n, t, d in rows if t == "unreadable"]
+rows = [r for r in rows if r[1] != "unreadable"]
 for n, t, d in rows:
     e = load(os.path.join(d, n + ".eval.json"))
     if t == "warm":
@@ -125,6 +131,9 @@ for t in sorted(table, key=int):
             m["warm"], m["ops"], m["setups"], m["tc"], m["cycle"], sum(acc["errors"]),
             m["gouge"], m["lmax"], m["p95"]))
     emit()
+if unreadable:
+    emit("Unreadable (`cncnet info` refused them): " + ", ".join(unreadable))
+    bad += len(unreadable)
 open(sys.argv[2], "w").write("\n".join(out) + "\n")
 sys.exit(1 if bad else 0)
 PY

@@ -179,9 +179,9 @@ static void test_job_plan(void)
         snprintf(f, sizeof f, "%s/step.%s", out, ext[i]);
         CHECK(exists(f), "%s not written", f);
     }
-    /* the G-code through post_run, unless the post refused the plan (a finding, not a failure) */
+    /* the G-code through post_run: the step part's plan posts (manual set-up) */
     snprintf(f, sizeof f, "%s/step.nc", out);
-    CHECK(r.post_failed || exists(f), "%s not written", f);
+    CHECK(!r.post_failed && exists(f), "%s not written (post failed: %d)", f, r.post_failed);
 
     /* a bad part fails with a message and no result */
     job.part_path = "tests/data/no-such-part.stl";

@@ -172,7 +172,43 @@ int main(void)
     CHECK_NEAR(L.class_mm3[METRICS_LEFT_NARROW], 0, 1e-9, "hole, 0.5 mm tool: not narrow");
     o = opts();
 
-    /* 5. Bad input: an empty mesh, a bad option. */
+    /* 5. An over-cut: the result's pocket 1 mm deeper than the part's. 36 mm³ over, 1 mm deep,
+     * nothing left. */
+    CHECK(metrics_left(&shallow, &pocket, &o, &L) == 0, "%s", cnc_last_error());
+    CHECK_NEAR(L.over_mm3, 36, 40 * cell, "over-cut: volume");
+    CHECK_NEAR(L.left_mm3, 0, 1e-12, "over-cut: nothing left");
+    CHECK_NEAR(L.over_max_mm, 1, 1e-6, "over-cut: 1 mm deep");
+
+    /* 6. The exact distance against its naive twin: random points in and around the pocket
+     * part, every one equal to the last bit, sign included. */
+    {
+        cnc_rng_t rng;
+        cnc_rng_seed(&rng, 9);
+        enum { NQ = 3000 };
+        static double q[3 * NQ], fast[NQ], slow[NQ];
+        for (int i = 0; i < 3 * NQ; i++)
+            q[i] = cnc_rng_range(&rng, -3, 13);
+        CHECK(metrics_mesh_distance(&pocket, q, NQ, 0, fast) == 0, "%s", cnc_last_error());
+        CHECK(metrics_mesh_distance(&pocket, q, NQ, 1, slow) == 0, "%s", cnc_last_error());
+        int diff = 0, in = 0;
+        for (int i = 0; i < NQ; i++) {
+            diff += fast[i] != slow[i];
+            in += slow[i] < 0;
+        }
+        CHECK(diff == 0, "%d of %d distances differ from the brute-force search", diff, NQ);
+        CHECK(in > NQ / 10 && in < NQ / 2, "inside points %d of %d (a sign test that can fail)",
+              in, NQ);
+        const double c[3] = {5, 5, 5}, top[3] = {5, 5, 12};
+        double dc, dt;
+        metrics_mesh_distance(&pocket, c, 1, 0, &dc);
+        metrics_mesh_distance(&pocket, top, 1, 0, &dt);
+        CHECK_NEAR(dc, -2, 1e-12, "the pocket part's centre: 2 mm under the pocket's floor");
+        /* 2 mm above the top over the pocket's centre: the rim (3 mm aside, 2 mm down) is nearer
+         * than the floor 5 mm below */
+        CHECK_NEAR(dt, sqrt(13), 1e-12, "above the pocket: the distance to its rim");
+    }
+
+    /* 7. Bad input: an empty mesh, a bad option. */
     mesh_t empty = {0};
     CHECK(metrics_left(&empty, NULL, &o, &L) == CNC_EINVAL, "empty target accepted");
     o.tool_d_mm = -1;

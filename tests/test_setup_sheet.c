@@ -5,7 +5,7 @@
  *    machine's rapid clearance); with 10 mm it is "above the stock", with 7 mm the sheet flags
  *    it 1 mm short;
  *  - a blind hole whose full diameter reaches d = 8 mm below the top, drilled with a 6 mm 118°
- *    drill, posts Z = -(d + 3 / tan 59°) = -9.802;
+ *    drill, posts Z = -(d + 3 / tan 59°) = -9.803 (three decimals of -9.8026);
  *  - a through hole (the plan's depth at the stock's bottom) is not drilled deeper than the
  *    stock's bottom on a plate, and the sheet says the allowance was clamped; a hole whose full
  *    diameter ends 1 mm above the bottom gets 1 mm of tip; in a vise the floor is the jaws' top,

@@ -112,6 +112,11 @@ void metrics_left_opts_default(metrics_left_opts_t *o);
  * CNC_EINVAL for an empty mesh or a bad option, CNC_ENOMEM. Reproducible for a seed. */
 int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_opts_t *o,
                  metrics_left_t *out);
+/* Signed distance from each of n points pts (n, 3) to the mesh's surface, + outside along the
+ * nearest triangle's outward normal: exact, by triangles bucketed on a grid searched in growing
+ * shells (naive = 0), or by every triangle for every point (naive = 1, the twin tests compare
+ * against). CNC_EINVAL for an empty mesh, CNC_ENOMEM. */
+int metrics_mesh_distance(const mesh_t *m, const double *pts, int n, int naive, double *sd);
 /* "floors", "walls", "angled", "narrow", "corners", "undercuts". */
 const char *metrics_left_class_name(int k);
 

@@ -133,7 +133,7 @@ static void left_table(const metrics_left_t *L)
 int cmd_eval(int argc, char **argv)
 {
     const char *pos[2] = {NULL, NULL};
-    int npos = 0, json = 0, left = 0;
+    int npos = 0, json = 0, left = 0, tool_d_given = 0;
     metrics_left_opts_t lo;
     metrics_left_opts_default(&lo);
     mesh_read_opts_t ro;
@@ -153,6 +153,7 @@ int cmd_eval(int argc, char **argv)
         } else if (strcmp(a, "--tool-d") == 0) {
             if (!(v = cli_value(CMD, argc, argv, &i)))
                 return 2;
+            tool_d_given = 1;
             if (cnc_parse_double(v, "--tool-d", &lo.tool_d_mm) < 0)
                 return cli_fail(CMD, CNC_EINVAL);
             if (!(lo.tool_d_mm > 0 && lo.tool_d_mm <= 1000))
@@ -190,6 +191,8 @@ int cmd_eval(int argc, char **argv)
     }
     if (npos < 2)
         return cli_usage(CMD, "expected two meshes: TARGET RESULT");
+    if (!left && tool_d_given)
+        return cli_usage(CMD, "--tool-d is an option of --left");
 
     double t0 = cnc_now();
     mesh_t target = {0}, result = {0};

@@ -252,6 +252,8 @@ int cmd_plan(int argc, char **argv)
             /* parsed once, here: a bad address is a usage error before any work */
             if (modbus_parse_hostport(v, stream_host, sizeof stream_host, &job.stream_port) < 0)
                 return cli_usage("plan", "--stream: %s", cnc_last_error());
+            if (job.stream_port < 1) /* port 0 listens anywhere but connects nowhere */
+                return cli_usage("plan", "--stream %s: the port must be 1..65535", v);
             job.stream_host = stream_host;
         } else if (!strcmp(a, "--machine")) {
             VAL();

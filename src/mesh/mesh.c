@@ -1,5 +1,5 @@
 /* mesh.c — mesh_t basics, file checks before OpenMesh sees a file, welding and statistics
- * (include/mesh.h). The OpenMesh calls themselves live in mesh_openmesh.cpp (mesh_om.h).
+ * (include/mesh/mesh.h). The OpenMesh calls themselves live in mesh_openmesh.cpp (mesh_om.h).
  *
  * Why the pre-checks: OpenMesh trusts headers. A binary STL whose header claims 2^31 triangles
  * is "not binary-sized" to OpenMesh, so it is parsed as ASCII and yields garbage; an OFF whose
@@ -605,6 +605,132 @@ static int count_tokens(const char *path, long long from, long long *ntok)
     return 0;
 }
 
+/* A plain text "OFF" whose counts share the header's line ("OFF 432 880 0", as OpenSCAD and
+ * others write it): OpenMesh's reader takes the first vertex line for the counts and reads
+ * garbage, so such a file is read here. Is this one? */
+static int off_counts_inline(const char *path)
+{
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return 0;
+    char line[256];
+    int yes = 0;
+    if (fgets(line, sizeof line, f)) {
+        char w[16];
+        long long a, b;
+        yes = sscanf(line, " %15s %lld %lld", w, &a, &b) == 3 && strcmp(w, "OFF") == 0;
+    }
+    fclose(f);
+    return yes;
+}
+
+/* The next line that is not blank or a '#' comment, into buf; 0 at the end of the file. */
+static int off_next_line(FILE *f, char *buf, int n)
+{
+    while (fgets(buf, n, f)) {
+        const char *p = buf;
+        while (isspace((unsigned char)*p))
+            p++;
+        if (*p && *p != '#')
+            return 1;
+    }
+    return 0;
+}
+
+/* Read a plain text OFF with the counts on its header line (off_counts_inline; off_precheck
+ * has checked the counts against the file): vertices (extra values on a line, e.g. colours,
+ * ignored), faces fan-triangulated, a face with fewer than 3 corners or a corner out of range
+ * counted in rep->n_bad_faces and skipped, as OpenMesh's importer does. */
+static int off_read_inline(const char *path, mesh_t *out, mesh_om_report_t *rep)
+{
+    memset(out, 0, sizeof *out);
+    FILE *f = fopen(path, "rb");
+    if (!f)
+        return cnc_error_set(CNC_EIO, "%s: cannot open: %s", path, strerror(errno));
+    char line[65536];
+    long long nv = 0, nf = 0;
+    int rc = 0;
+    if (!off_next_line(f, line, sizeof line) || sscanf(line, " OFF %lld %lld", &nv, &nf) != 2) {
+        fclose(f);
+        return cnc_error_set(CNC_EFORMAT, "%s: OFF header: expected vertex, face and edge counts",
+                             path);
+    }
+    /* at most 3 triangles a face on average is what a fan of the counted corners gives; grow
+     * when a face has more */
+    long long cap_t = nf > 0 ? nf : 1;
+    out->v = cnc_calloc((size_t)(nv > 0 ? nv : 1), 3 * sizeof *out->v);
+    out->t = cnc_calloc((size_t)cap_t, 3 * sizeof *out->t);
+    if (!out->v || !out->t) {
+        fclose(f);
+        mesh_free(out);
+        return CNC_ENOMEM;
+    }
+    for (long long i = 0; rc == 0 && i < nv; i++) {
+        double *p = out->v + 3 * i;
+        if (!off_next_line(f, line, sizeof line) ||
+            sscanf(line, "%lf %lf %lf", &p[0], &p[1], &p[2]) != 3)
+            rc = cnc_error_set(CNC_EFORMAT, "%s: OFF vertex %lld: expected three numbers", path,
+                               i + 1);
+    }
+    out->nv = (int)nv;
+    long long nt = 0;
+    for (long long i = 0; rc == 0 && i < nf; i++) {
+        if (!off_next_line(f, line, sizeof line)) {
+            rc = cnc_error_set(CNC_EFORMAT, "%s: OFF face %lld: missing", path, i + 1);
+            break;
+        }
+        char *p = line, *e;
+        long k = strtol(p, &e, 10);
+        if (e == p || k < 3 || k > 65536) {
+            rep->n_bad_faces++;
+            continue;
+        }
+        p = e;
+        /* every corner checked before any triangle of the face is kept */
+        int bad = 0;
+        const char *q0 = p;
+        for (long c = 0; c < k && !bad; c++) {
+            long x = strtol(p, &e, 10);
+            bad = e == p || x < 0 || x >= nv;
+            p = e;
+        }
+        if (bad) {
+            rep->n_bad_faces++;
+            continue;
+        }
+        rep->n_polygons++;
+        p = (char *)q0;
+        long first = -1, prev = -1;
+        for (long c = 0; rc == 0 && c < k; c++) {
+            long x = strtol(p, &e, 10);
+            p = e;
+            if (c == 0)
+                first = x;
+            else if (c >= 2) {
+                if (nt >= cap_t) {
+                    cap_t *= 2;
+                    int *t = realloc(out->t, (size_t)cap_t * 3 * sizeof *t);
+                    if (!t) {
+                        rc = CNC_ENOMEM;
+                        break;
+                    }
+                    out->t = t;
+                }
+                out->t[3 * nt] = (int)first;
+                out->t[3 * nt + 1] = (int)prev;
+                out->t[3 * nt + 2] = (int)x;
+                nt++;
+            }
+            prev = x;
+        }
+    }
+    fclose(f);
+    out->nt = (int)nt;
+    if (rc)
+        mesh_free(out);
+    return rc;
+}
+
 /* OFF: "[ST][C][N][4][n]OFF [BINARY]" then "nV nF nE". Check that the file can hold what the
  * header claims (>= 3 numbers per vertex, >= 4 per face; binary: 12 and 16 bytes) before
  * OpenMesh loops over the claim. Sets *binary for the text scan. */
@@ -825,7 +951,10 @@ int mesh_read(const char *path, const mesh_read_opts_t *opts, mesh_t *out, mesh_
         CNC_TRY(text_scan(path, fmt, fmt == FMT_STL ? &facets : NULL));
 
     mesh_om_report_t rep = {0, 0, 0};
-    CNC_TRY(mesh_om_read(path, ext, binary, out, &rep));
+    if (fmt == FMT_OFF && !binary && off_counts_inline(path))
+        CNC_TRY(off_read_inline(path, out, &rep));
+    else
+        CNC_TRY(mesh_om_read(path, ext, binary, out, &rep));
 
     int rc = 0;
     int nv_raw = out->nv, nt_raw = out->nt;

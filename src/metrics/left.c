@@ -77,19 +77,21 @@ static void reach_scan(const lgrid_t *L, const uint8_t *part, uint8_t *reach)
     }
 }
 
-/* Along axis a through cell c: the distance (mm) to the nearest part cell on either side
- * (INFINITY when there is none: the column leaves the stock) and the width of the air gap that
- * holds c (the sum of both sides' runs, INFINITY when either side is open). */
-static void axis_runs(const lgrid_t *L, const uint8_t *part, const int c[3], int a, double *dist,
-                      double *gap)
+/* Along axis a through cell c: the distance (mm) to the nearest part cell on either side and
+ * the width of the air gap that holds c (the sum of both sides). Only distances up to `far` mm
+ * matter to the classes (a corner's radius, a narrow gap's width), so each side is walked at
+ * most that far and reads INFINITY beyond it (as it does when the column leaves the stock):
+ * the cost per left cell is bounded by far / h, whatever the resolution. */
+static void axis_runs(const lgrid_t *L, const uint8_t *part, const int c[3], int a, double far,
+                      double *dist, double *gap)
 {
     double side[2];
+    const int kmax = (int)ceil(far / L->h[a]) + 1;
     for (int s = 0; s < 2; s++) {
-        int q[3] = {c[0], c[1], c[2]}, k = 0;
+        int q[3] = {c[0], c[1], c[2]};
         side[s] = INFINITY;
-        for (;;) {
+        for (int k = 1; k <= kmax; k++) {
             q[a] += s ? 1 : -1;
-            k++;
             if (q[a] < 0 || q[a] >= L->n[a])
                 break;
             if (part[at(L, q)]) {
@@ -159,7 +161,7 @@ static void closest_on_tri(const double p[3], const double a[3], const double b[
 typedef struct {
     const mesh_t *m;
     int n[3];
-    double lo[3], h;
+    double lo[3], h, size; /* size: the mesh's longest side (the ties' scale) */
     int *start, *list; /* CSR: cell c's triangles are list[start[c] .. start[c+1]) */
 } tgrid_t;
 
@@ -185,6 +187,10 @@ static void tgrid_range(const tgrid_t *g, const double lo[3], const double hi[3]
     }
 }
 
+/* Entries (triangle, cell) at most: a coarser grid is tried when a mesh of long slivers would
+ * need more. */
+#define TGRID_MAX_ENTRIES (64L * 1024 * 1024)
+
 static int tgrid_build(tgrid_t *g, const mesh_t *m)
 {
     memset(g, 0, sizeof *g);
@@ -193,10 +199,27 @@ static int tgrid_build(tgrid_t *g, const mesh_t *m)
     mesh_bbox(m, lo, hi);
     for (int a = 0; a < 3; a++)
         longest = fmax(longest, hi[a] - lo[a]);
-    g->h = longest / 48;
-    for (int a = 0; a < 3; a++) {
-        g->lo[a] = lo[a];
-        g->n[a] = (int)ceil((hi[a] - lo[a]) / g->h) + 1;
+    CNC_CHECK(longest > 0 && isfinite(longest), CNC_EINVAL, "the mesh has an empty bounding box");
+    g->size = longest;
+    for (int cells = 48;; cells /= 2) {
+        g->h = longest / cells;
+        for (int a = 0; a < 3; a++) {
+            g->lo[a] = lo[a];
+            g->n[a] = (int)ceil((hi[a] - lo[a]) / g->h) + 1;
+        }
+        size_t total = 0; /* counted in size_t: no int can overflow before the limit says so */
+        for (int f = 0; f < m->nt; f++) {
+            double bl[3], bh[3];
+            int c0[3], c1[3];
+            tri_box(m, f, bl, bh);
+            tgrid_range(g, bl, bh, c0, c1);
+            total += (size_t)(c1[0] - c0[0] + 1) * (c1[1] - c0[1] + 1) * (c1[2] - c0[2] + 1);
+        }
+        if (total <= (size_t)TGRID_MAX_ENTRIES)
+            break;
+        if (cells <= 1)
+            return cnc_error_set(CNC_ENOMEM, "%d triangles need %zu bucket entries (at most %ld)",
+                                 m->nt, total, TGRID_MAX_ENTRIES);
     }
     const size_t nc = (size_t)g->n[0] * g->n[1] * g->n[2];
     g->start = cnc_calloc(nc + 1, sizeof *g->start);
@@ -243,6 +266,32 @@ static void tgrid_free(tgrid_t *g)
  * normal. At an edge or a vertex several faces are equally near; the one whose normal x − q
  * follows most closely decides (outside a convex edge x − q lies between both normals, inside
  * a concave one between both inward ones; a face x − q only grazes says nothing). */
+/* Offer triangle f as the nearest to x: keep it if nearer than the best, or as near (within tie)
+ * and the offset x − q more nearly along its normal (the side it decides is then reliable). */
+static void offer_tri(const mesh_t *m, int f, const double x[3], double tie, double *best,
+                      double *best_cos, double *sd)
+{
+    const double *a = m->v + 3 * (size_t)m->t[3 * (size_t)f];
+    const double *b = m->v + 3 * (size_t)m->t[3 * (size_t)f + 1];
+    const double *cc = m->v + 3 * (size_t)m->t[3 * (size_t)f + 2];
+    double q[3];
+    closest_on_tri(x, a, b, cc, q);
+    const double d[3] = {x[0] - q[0], x[1] - q[1], x[2] - q[2]};
+    const double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    if (len > *best + tie)
+        return;
+    const double n[3] = {(b[1] - a[1]) * (cc[2] - a[2]) - (b[2] - a[2]) * (cc[1] - a[1]),
+                         (b[2] - a[2]) * (cc[0] - a[0]) - (b[0] - a[0]) * (cc[2] - a[2]),
+                         (b[0] - a[0]) * (cc[1] - a[1]) - (b[1] - a[1]) * (cc[0] - a[0])};
+    const double nn = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+    const double dn = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
+    const double cs = len > 0 && nn > 0 ? fabs(dn) / (len * nn) : 1;
+    if (len < *best - tie || cs > *best_cos) {
+        *best = fmin(*best, len), *best_cos = cs;
+        *sd = dn >= 0 ? len : -len;
+    }
+}
+
 static double tgrid_distance(const tgrid_t *g, const double x[3])
 {
     const mesh_t *m = g->m;
@@ -257,11 +306,12 @@ static double tgrid_distance(const tgrid_t *g, const double x[3])
     }
     const double out = sqrt(out2);
     double best = INFINITY, best_cos = -1, sd = 0;
-    const double tie = 1e-9 * g->h * 48; /* relative to the part's size */
+    const double tie = 1e-9 * g->size;
     const int rmax = g->n[0] + g->n[1] + g->n[2];
     for (int r = 0; r <= rmax; r++) {
-        /* every unvisited cell is at least r − 1 cells (plus the way into the box) away */
-        if (r > 0 && best <= (r - 1) * g->h + out)
+        /* every unvisited cell is at least r − 1 cells away inside the box, and the way into
+         * the box across it */
+        if (r > 0 && best <= hypot((r - 1) * g->h, out))
             break;
         for (int i = c[0] - r; i <= c[0] + r; i++)
             for (int j = c[1] - r; j <= c[1] + r; j++)
@@ -271,34 +321,34 @@ static double tgrid_distance(const tgrid_t *g, const double x[3])
                     if (i < 0 || j < 0 || k < 0 || i >= g->n[0] || j >= g->n[1] || k >= g->n[2])
                         continue;
                     const size_t cell = ((size_t)i * g->n[1] + j) * g->n[2] + k;
-                    for (int e = g->start[cell]; e < g->start[cell + 1]; e++) {
-                        const int f = g->list[e];
-                        const double *a = m->v + 3 * (size_t)m->t[3 * (size_t)f];
-                        const double *b = m->v + 3 * (size_t)m->t[3 * (size_t)f + 1];
-                        const double *cc = m->v + 3 * (size_t)m->t[3 * (size_t)f + 2];
-                        double q[3];
-                        closest_on_tri(x, a, b, cc, q);
-                        const double d[3] = {x[0] - q[0], x[1] - q[1], x[2] - q[2]};
-                        const double len = sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
-                        if (len > best + tie)
-                            continue;
-                        const double n[3] = {
-                            (b[1] - a[1]) * (cc[2] - a[2]) - (b[2] - a[2]) * (cc[1] - a[1]),
-                            (b[2] - a[2]) * (cc[0] - a[0]) - (b[0] - a[0]) * (cc[2] - a[2]),
-                            (b[0] - a[0]) * (cc[1] - a[1]) - (b[1] - a[1]) * (cc[0] - a[0])};
-                        const double nn = sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-                        const double dn = d[0] * n[0] + d[1] * n[1] + d[2] * n[2];
-                        const double cs = len > 0 && nn > 0 ? fabs(dn) / (len * nn) : 1;
-                        /* equally near faces (x off an edge or a vertex): the one x − q is
-                         * most nearly normal to decides the side, not one it grazes */
-                        if (len < best - tie || cs > best_cos) {
-                            best = fmin(best, len), best_cos = cs;
-                            sd = dn >= 0 ? len : -len;
-                        }
-                    }
+                    for (int e = g->start[cell]; e < g->start[cell + 1]; e++)
+                        offer_tri(m, g->list[e], x, tie, &best, &best_cos, &sd);
                 }
     }
     return sd;
+}
+
+int metrics_mesh_distance(const mesh_t *m, const double *pts, int n, int naive, double *sd)
+{
+    CNC_CHECK(m && m->nt > 0 && pts && sd && n >= 0, CNC_EINVAL,
+              "distance: no mesh, points or output");
+    tgrid_t g;
+    CNC_TRY(tgrid_build(&g, m));
+    int rc = 0;
+    if (naive) { /* the twin: every triangle for every point, the same choice among ties */
+        for (int i = 0; i < n; i++) {
+            double best = INFINITY, best_cos = -1;
+            sd[i] = 0;
+            for (int f = 0; f < m->nt; f++)
+                offer_tri(m, f, pts + 3 * (size_t)i, 1e-9 * g.size, &best, &best_cos, &sd[i]);
+        }
+    } else {
+#pragma omp parallel for schedule(dynamic, 64)
+        for (int i = 0; i < n; i++)
+            sd[i] = tgrid_distance(&g, pts + 3 * (size_t)i);
+    }
+    tgrid_free(&g);
+    return rc;
 }
 
 static int cmp_double(const void *x, const void *y)
@@ -415,8 +465,9 @@ int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_
         (rc = tgrid_build(&tg, target)) < 0)
         goto done;
     const double cos_ang = cos(o->angled_deg * M_PI / 180);
+    const double far = fmax(o->tool_d_mm, corner_r);
     double cls[METRICS_LEFT_N] = {0}, left = 0, over = 0;
-#pragma omp parallel for schedule(dynamic, 64) reduction(+ : left, over)
+#pragma omp parallel for schedule(dynamic, 1) reduction(+ : left, over)
     for (int i = 0; i < L.n[0]; i++) {
         double cl[METRICS_LEFT_N] = {0};
         for (int j = 0; j < L.n[1]; j++)
@@ -434,7 +485,7 @@ int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_
                 int kind;
                 double dist[3], gap[3];
                 for (int a = 0; a < 3; a++)
-                    axis_runs(&L, part, c, a, &dist[a], &gap[a]);
+                    axis_runs(&L, part, c, a, far, &dist[a], &gap[a]);
                 const double *nv = tnrm + 3 * (size_t)s;
                 int ax = 0;
                 for (int a = 1; a < 3; a++)

@@ -116,6 +116,11 @@ int post_run(const post_job_t *job, post_result_t *out)
     memset(out, 0, sizeof *out);
     CNC_CHECK(job && job->program && (job->plan || job->plan_path), CNC_EINVAL,
               "post job: a plan and a program path are required");
+    /* every output path as given or refused: a path cut to fit a buffer would name another file */
+    if (strlen(job->program) >= sizeof out->program ||
+        (job->tbl && strlen(job->tbl) >= sizeof out->tbl) ||
+        (job->sheet && strlen(job->sheet) >= sizeof out->sheet))
+        return bad_option(out, "output path too long");
     snprintf(out->program, sizeof out->program, "%s", job->program);
     /* PROGRAM with its extension replaced by .tbl / .setup.md */
     char stem[4096];

@@ -88,7 +88,7 @@ void sim_gcode_opts(const sim_opts_t *o, gcode_opts_t *go)
     go->n_tools = o->n_tools;
     /* the machine's Z zero is the top of its Z travel */
     go->machine_zero[2] = o->mach.lim[MF_Z][1];
-    /* tilted planes turn about the table's pivot (canon.c frame_setup) */
+    /* tilted planes turn about the table's pivot (the set-up frame, workcell_frame_init) */
     go->mach = &o->mach;
     double size[3];
     if (o->plan)

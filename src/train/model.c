@@ -670,7 +670,10 @@ static double depth_limit(const model_target_t *t, const machine_op_t *op, int s
     for (int a = 0; a < 3; a++)
         top += fabs(R[6 + a]) * t->half[a];
     double reach = drill ? t->lim.drill_reach[slot] : t->lim.mill_reach[slot];
-    double zmin = reach > 0 ? top - reach : -INFINITY;
+    /* a drill's depth is its full diameter's; its point goes tip further (machine.h,
+     * MACHINE_DRILL_TIP_RATIO), and the reach and the floor bound the point */
+    const double tip = drill ? op->radius * MACHINE_DRILL_TIP_RATIO : 0;
+    double zmin = reach > 0 ? top - reach + tip : -INFINITY;
     if (pr)
         zmin = fmin(zmin, pr->depth);
     /* the tool axis in the part frame is R's third row; its set-up: 2 when it points up -Z */
@@ -682,7 +685,8 @@ static double depth_limit(const model_target_t *t, const machine_op_t *op, int s
         /* tip p = R^T (x, y, depth): its set-up z sz * (R02 x + R12 y + R22 depth) >= fz */
         double worst = -INFINITY;
         for (int k = 0; k < op->n_path; k++) {
-            double need = (fz * sz - R[2] * op->path[2 * k] - R[5] * op->path[2 * k + 1]) / R[8];
+            double need =
+                (fz * sz - R[2] * op->path[2 * k] - R[5] * op->path[2 * k + 1]) / R[8] + tip;
             worst = fmax(worst, need);
         }
         zmin = fmax(zmin, worst);

@@ -116,6 +116,7 @@ grep -q -- "--res" "$T/err" || no "--res 0 message: $(cat "$T/err")"
 "$C" eval "$T/a.stl" "$T/a.stl" --bogus 2>/dev/null; rc=$?; [ $rc -eq 2 ] || no "unknown option: exit $rc"
 "$C" eval "$T/a.stl" "$T/a.stl" --left --tool-d 0 2> "$T/err"; rc=$?; [ $rc -eq 2 ] || no "--tool-d 0: exit $rc"
 grep -q -- "--tool-d" "$T/err" || no "--tool-d 0 message: $(cat "$T/err")"
+"$C" eval "$T/a.stl" "$T/a.stl" --tool-d 3 2> "$T/err"; rc=$?; [ $rc -eq 2 ] || no "--tool-d without --left: exit $rc"
 
 # --left: a mesh against itself leaves nothing; the keys are there.
 "$C" eval "$T/a.stl" "$T/a.stl" --res 32 --points 256 --left --json > "$T/left.json" || no "--left: exit $?"

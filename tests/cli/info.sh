@@ -165,6 +165,35 @@ head -n -1 "$T/l.obj" > "$T/open.obj"
 grep -qF "boundary edges       3" "$T/table" || fail "open mesh: boundary edges"
 grep -qF "watertight           no" "$T/table" || fail "open mesh: watertight"
 
+# 3b. An OFF with its counts on the header line (OpenSCAD writes them so; OpenMesh's reader
+# misreads it): a unit cube of six quads with a colour on one, fan-split into 12 triangles.
+cat > "$T/inline.off" <<'OFF'
+OFF 8 6 0
+# a comment line
+0 0 0
+1 0 0
+1 1 0
+0 1 0
+0 0 1
+1 0 1
+1 1 1
+0 1 1
+4 0 3 2 1
+4 4 5 6 7
+4 0 1 5 4 255 0 0
+4 2 3 7 6
+4 1 2 6 5
+4 3 0 4 7
+OFF
+"$CNCNET" info "$T/inline.off" > "$T/table" || fail "inline OFF: exit $?"
+grep -qF "triangles            12 raw, 12 kept" "$T/table" || fail "inline OFF: $(grep triangles "$T/table")"
+grep -qF "watertight           yes" "$T/table" || fail "inline OFF: not watertight"
+grep -qF "volume (mm^3)        1" "$T/table" || fail "inline OFF: volume $(grep volume "$T/table")"
+sed 's/^4 3 0 4 7$/4 3 0 4 9/' "$T/inline.off" > "$T/inline-bad.off"
+"$CNCNET" info "$T/inline-bad.off" > "$T/table" || fail "inline OFF with a bad face: exit $?"
+grep -qF "triangles            10 raw" "$T/table" || fail "inline OFF, bad face: $(grep triangles "$T/table")"
+grep -qF "(1 more dropped" "$T/table" || fail "inline OFF, bad face not counted: $(grep -i dropped "$T/table")"
+
 # 4. --scale-to with -o: the written mesh's longest side is the stated size, its proportions kept.
 "$CNCNET" info "$T/l.obj" --json > "$T/orig.json" || fail "json: exit $?"
 "$CNCNET" info "$T/l.obj" --scale-to 250 -o "$T/scaled.stl" > /dev/null || fail "--scale-to: exit $?"
