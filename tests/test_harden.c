@@ -195,7 +195,9 @@ static void test_carver_robust(void)
     plan_add_op(&p, MACHINE_OP_MILL, 0.3, 0.2, 0.05, 0.05, far2, 2);
     plan_add_op(&p, MACHINE_OP_MILL, 0, 0, 0.05, 0.05, nanp, 2);
     plan_add_op(&p, MACHINE_OP_MILL, 0, 0, 0.05, 0.05, big, 1);
-    plan_add_op(&p, MACHINE_OP_DRILL, 0, 0, 1e200, -0.05, pt, 1); /* r² overflows: all above the tip goes */
+    /* r² overflows: all above the tip goes (a mill: a drill that wide has a point reaching
+     * 6e199 below, machine.h MACHINE_DRILL_TIP_RATIO, and would take the whole stock) */
+    plan_add_op(&p, MACHINE_OP_MILL, 0, 0, 1e200, -0.05, pt, 1);
     plan_add_op(&p, MACHINE_OP_DRILL, 1e300, NAN, 0.02, 0.0, pt, 1);
     plan_add_op(&p, MACHINE_OP_DRILL, 0, 0, INFINITY, -1e300, pt, 1);
     plan_add_op(&p, MACHINE_OP_DRILL, 0, 0, -0.05, 1e-308, pt, 1);
@@ -205,10 +207,10 @@ static void test_carver_robust(void)
     CHECK(rc == 0, "carving out-of-range operations: %s", cnc_last_error());
     char why[256] = "";
     CHECK(mesh_in_stock(&p, &m, res, why, sizeof why), "carved mesh: %s", why);
-    /* the 1e200 drill removes everything above its tip at -0.05 (-5 mm; machine z = part z) */
+    /* the 1e200 mill removes everything above its tip at -0.05 (-5 mm; machine z = part z) */
     double lo[3], hi[3];
     mesh_bbox(&m, lo, hi);
-    CHECK(m.nt > 0 && fabs(hi[2] - -5) < 1, "huge drill: top at %g mm, expected -5", hi[2]);
+    CHECK(m.nt > 0 && fabs(hi[2] - -5) < 1, "huge tool: top at %g mm, expected -5", hi[2]);
     mesh_free(&m);
 
     /* the banded index directly, as the trainer's differentiable carving uses it */
