@@ -73,9 +73,11 @@ int metrics_nearest_brute(const double *pts, int n, const double q[3], double *d
  * The classes, first match wins: undercuts (no axis approach reaches the cell); narrow (the air
  * gap holding the cell along some axis is narrower than tool_d_mm: small holes and slots);
  * corners (within corner_r_mm of the part along both axes across an approach that reaches the
- * cell: inside corners under the tool's radius); angled (the nearest face's normal is more than
- * angled_deg off every axis); floors (the nearest face is seen end-on from its own side);
- * walls (the rest: faces only the side of a cutter reaches). */
+ * cell: inside corners under the tool's radius); floors (the nearest face's normal within
+ * angled_deg of an axis and the cell reached from that side: seen end-on); walls (the face
+ * parallel, within angled_deg, to an axis the cell is reached along, whatever its azimuth: cut
+ * by the side of a cutter; or axis-aligned but reached only from the side); angled (the rest:
+ * faces a six-direction cutter meets at a slant). */
 enum {
     METRICS_LEFT_FLOOR = 0,
     METRICS_LEFT_WALL,
@@ -92,7 +94,7 @@ typedef struct {
     int n_surface;      /* target surface samples for the nearest face (default 400000) */
     double tool_d_mm;   /* the smallest mill's diameter (default 3): narrower gaps are "narrow" */
     double corner_r_mm; /* inside corners within this of two faces (<= 0: tool_d_mm / 2) */
-    double angled_deg;  /* a face more than this off every axis is "angled" (default 10) */
+    double angled_deg;  /* the tolerance of "end-on" and "parallel" to an axis (default 10) */
     uint64_t seed;      /* sampling seed (default 1) */
 } metrics_left_opts_t;
 

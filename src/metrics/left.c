@@ -464,7 +464,7 @@ int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_
         (rc = metrics_kdtree_build(tpts, o->n_surface, &kd)) < 0 ||
         (rc = tgrid_build(&tg, target)) < 0)
         goto done;
-    const double cos_ang = cos(o->angled_deg * M_PI / 180);
+    const double cos_ang = cos(o->angled_deg * M_PI / 180), sin_ang = sin(o->angled_deg * M_PI / 180);
     const double far = fmax(o->tool_d_mm, corner_r);
     double cls[METRICS_LEFT_N] = {0}, left = 0, over = 0;
 #pragma omp parallel for schedule(dynamic, 1) reduction(+ : left, over)
@@ -502,13 +502,21 @@ int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_
                     for (int a = 0; a < 3 && !corner; a++)
                         if (reach[idx] & (3u << (2 * a)))
                             corner = dist[(a + 1) % 3] <= corner_r && dist[(a + 2) % 3] <= corner_r;
+                    /* a face seen end-on from its own side is a floor; one parallel to an axis
+                     * the cell is reached along (a vertical wall of any azimuth, a bore) is
+                     * a wall, cut by the side of a cutter on that axis; the rest is angled */
+                    int wall = 0;
+                    for (int a = 0; a < 3 && !wall; a++)
+                        wall = fabs(nv[a]) <= sin_ang && (reach[idx] & (3u << (2 * a)));
                     if (corner)
                         kind = METRICS_LEFT_CORNER;
-                    else if (fabs(nv[ax]) < cos_ang)
+                    else if (fabs(nv[ax]) >= cos_ang &&
+                             (reach[idx] & (1u << (2 * ax + (nv[ax] > 0)))))
+                        kind = METRICS_LEFT_FLOOR;
+                    else if (wall || fabs(nv[ax]) >= cos_ang)
+                        kind = METRICS_LEFT_WALL;
+                    else
                         kind = METRICS_LEFT_ANGLED;
-                    else /* end-on from the face's own side: a floor; only from the side: a wall */
-                        kind = reach[idx] & (1u << (2 * ax + (nv[ax] > 0))) ? METRICS_LEFT_FLOOR
-                                                                            : METRICS_LEFT_WALL;
                 }
                 cl[kind] += 1;
             }
