@@ -35,7 +35,9 @@ t0=$(now)
 t1=$(now)
 grep -q "^state DONE line 13$" "$T/out" || no "good program: $(tail -1 "$T/out")"
 # never faster than the cycle at 10x; later only by the upload, the simulation and the polls
-awk -v a="$t0" -v b="$t1" -v c="$cyc" 'BEGIN { d = b - a; exit !(d >= c / 10 - 0.005 && d < c / 10 + 0.25) }' \
+# (a second of slack: under AddressSanitizer on 2 loaded cores they take up to ~0.3 s more than
+# the 0.25 s they take otherwise; running at 1x would take 11.6 s)
+awk -v a="$t0" -v b="$t1" -v c="$cyc" 'BEGIN { d = b - a; exit !(d >= c / 10 - 0.005 && d < c / 10 + 1.0) }' \
     || no "good program took $(awk -v a="$t0" -v b="$t1" 'BEGIN{print b-a}') s, expected $cyc / 10"
 
 # the crash: ERROR at line 11, error 17, exit 1
