@@ -119,6 +119,19 @@ int main(void)
     CHECK_NEAR(L.left_max_mm, 1, 1e-6, "pocket: 1 mm left on the floor");
     CHECK(L.over_max_mm < 1e-6, "pocket: deepest over-cut %g", L.over_max_mm);
 
+    /* 2b. More left cells than are classified (108,000 > 50,000): the uncut pocket. The classes
+     * are shares of the whole left volume and still sum to it; the four corners' columns
+     * (1.5 × 1.5 × 3 mm each, 27 mm³) within the sampling error of a third of the cells. */
+    CHECK(metrics_left(&pocket, &full, &o, &L) == 0, "%s", cnc_last_error());
+    CHECK_NEAR(L.left_mm3, 108, 1e-9, "uncut pocket: left");
+    {
+        double sum = 0;
+        for (int q = 0; q < METRICS_LEFT_N; q++)
+            sum += L.class_mm3[q];
+        CHECK_NEAR(sum, L.left_mm3, 1e-9, "sampled classes sum to the volume left");
+    }
+    CHECK_NEAR(L.class_mm3[METRICS_LEFT_CORNER], 27, 1.5, "uncut pocket: corners");
+
     /* 3. A closed 2×2×2 cavity: no cutter along an axis reaches it. Bound 992/1000; the uncut
      * stock leaves exactly the cavity, all of it an undercut. */
     fill(occ, 1);

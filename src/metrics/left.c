@@ -17,6 +17,9 @@
  * 1: +) along axis a meets no part cell before the cell, i.e. the cell's column toward that side
  * is free of the part. */
 #define REACH_ALL 0x3f
+/* Left cells classified at most (the rest by the same shares): each needs a nearest-sample
+ * query and six bounded axis walks. */
+#define LEFT_MAX_CLASSIFIED 50000
 
 static const char *class_name[METRICS_LEFT_N] = {"floors", "walls", "angled", "narrow",
                                                  "corners", "undercuts"};
@@ -466,6 +469,11 @@ int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_
         goto done;
     const double cos_ang = cos(o->angled_deg * M_PI / 180), sin_ang = sin(o->angled_deg * M_PI / 180);
     const double far = fmax(o->tool_d_mm, corner_r);
+    /* the left cells, counted first: at most LEFT_MAX_CLASSIFIED of them are classified */
+    size_t n_left = 0;
+    for (size_t i = 0; i < N; i++)
+        n_left += res[i] && !part[i];
+    const size_t stride = n_left > LEFT_MAX_CLASSIFIED ? (n_left + LEFT_MAX_CLASSIFIED - 1) / LEFT_MAX_CLASSIFIED : 1;
     double cls[METRICS_LEFT_N] = {0}, left = 0, over = 0;
 #pragma omp parallel for schedule(dynamic, 1) reduction(+ : left, over)
     for (int i = 0; i < L.n[0]; i++) {
@@ -479,6 +487,10 @@ int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_
                 if (!res[idx] || part[idx])
                     continue;
                 left += 1;
+                /* classify a fixed share of the left cells when there are many (a hash of the
+                 * cell, so the same cells for a seed and thread count): bounded time */
+                if (stride > 1 && (uint32_t)(idx * 2654435761u) % (uint32_t)stride)
+                    continue;
                 double p[3], d2;
                 grid_point(&L.g, i, j, k, p);
                 const int s = metrics_kdtree_nearest(kd, p, &d2);
@@ -526,8 +538,11 @@ int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_
     }
     out->left_mm3 = left * cell_mm3;
     out->over_mm3 = over * cell_mm3;
+    double ncls = 0;
     for (int q = 0; q < METRICS_LEFT_N; q++)
-        out->class_mm3[q] = cls[q] * cell_mm3;
+        ncls += cls[q];
+    for (int q = 0; q < METRICS_LEFT_N; q++) /* the sampled shares of the whole left volume */
+        out->class_mm3[q] = ncls > 0 ? cls[q] / ncls * out->left_mm3 : 0;
     /* Thickness on the result's surface: each sample's distance to the part's surface, signed
      * by the nearest sample's outward normal (+: material left, −: over-cut). All samples count
      * toward the percentiles (a sample on the part's surface leaves 0); "reachable" keeps those
