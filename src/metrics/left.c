@@ -337,7 +337,6 @@ int metrics_mesh_distance(const mesh_t *m, const double *pts, int n, int naive, 
               "distance: no mesh, points or output");
     tgrid_t g;
     CNC_TRY(tgrid_build(&g, m));
-    int rc = 0;
     if (naive) { /* the twin: every triangle for every point, the same choice among ties */
         for (int i = 0; i < n; i++) {
             double best = INFINITY, best_cos = -1;
@@ -351,7 +350,7 @@ int metrics_mesh_distance(const mesh_t *m, const double *pts, int n, int naive, 
             sd[i] = tgrid_distance(&g, pts + 3 * (size_t)i);
     }
     tgrid_free(&g);
-    return rc;
+    return 0;
 }
 
 static int cmp_double(const void *x, const void *y)
@@ -543,13 +542,12 @@ int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_
         ncls += cls[q];
     for (int q = 0; q < METRICS_LEFT_N; q++) /* the sampled shares of the whole left volume */
         out->class_mm3[q] = ncls > 0 ? cls[q] / ncls * out->left_mm3 : 0;
-    /* Thickness on the result's surface: each sample's distance to the part's surface, signed
-     * by the nearest sample's outward normal (+: material left, −: over-cut). All samples count
-     * toward the percentiles (a sample on the part's surface leaves 0); "reachable" keeps those
-     * whose cell some axis approach reaches. */
+    /* Thickness on the result's surface: each sample's exact signed distance to the part's
+     * surface (tgrid_distance; +: material left, −: over-cut). All samples count toward the
+     * percentiles (a sample on the part's surface leaves 0); "reachable" keeps those whose cell
+     * some axis approach reaches (the others marked NaN, then dropped). */
     size_t n_all = (size_t)o->n_points, n_reach = 0;
     double *th_all = thick, *th_reach = thick + n_all, over_max = 0, lmax = 0;
-    uint8_t *rflag = (uint8_t *)rnrm; /* the result's normals are not needed: reuse as flags */
 #pragma omp parallel for schedule(dynamic, 256) reduction(max : over_max, lmax)
     for (size_t q = 0; q < n_all; q++) {
         const double *x = rpts + 3 * q;
@@ -563,11 +561,11 @@ int metrics_left(const mesh_t *target, const mesh_t *result, const metrics_left_
             c[a] = (int)floor((x[a] - lo[a]) / L.h[a]);
             c[a] = c[a] < 0 ? 0 : c[a] >= L.n[a] ? L.n[a] - 1 : c[a];
         }
-        rflag[q] = reach[at(&L, c)] != 0;
+        th_reach[q] = reach[at(&L, c)] ? th : NAN;
     }
     for (size_t q = 0; q < n_all; q++)
-        if (rflag[q])
-            th_reach[n_reach++] = th_all[q];
+        if (!isnan(th_reach[q]))
+            th_reach[n_reach++] = th_reach[q];
     out->left_max_mm = lmax;
     out->over_max_mm = over_max;
     out->left_p95_mm = quantile(th_all, n_all, 0.95);
