@@ -25,6 +25,8 @@ static const struct {
     {"bracket", {40, 20, 30}, {120, 100, 100}},
     {"side", {40, 30, 20}, {120, 100, 60}},
     {"mixed", {40, 30, 5}, {150, 120, 125}},
+    {"chamfer", {40, 30, 15}, {120, 100, 50}},
+    {"angled", {50, 30, 25}, {130, 100, 60}},
 };
 
 typedef struct {
@@ -182,7 +184,7 @@ static void test_kinds(int n_seeds)
         for (int s = 1; s <= n_seeds; s++)
             check_part(k[nk], ki, (uint64_t)s, s <= 2);
     }
-    CHECK(nk == 9, "%d kinds", nk);
+    CHECK(nk == 11, "%d kinds", nk);
 }
 
 static int same_mesh(const mesh_t *a, const mesh_t *b)

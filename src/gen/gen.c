@@ -113,6 +113,8 @@ static int recipe_step(gen_t *g);
 static int recipe_bracket(gen_t *g);
 static int recipe_side(gen_t *g);
 static int recipe_mixed(gen_t *g);
+static int recipe_chamfer(gen_t *g);
+static int recipe_angled(gen_t *g);
 
 static const struct {
     const char *name, *help;
@@ -135,6 +137,12 @@ static const struct {
      recipe_side},
     {"mixed", "random base (plate, block, step, bracket) with 3-10 random features on any face",
      recipe_mixed},
+    {"chamfer", "block with a chamfered and a filleted top edge; holes, counterbores and pockets "
+                "on top, holes normal to the chamfer (a tilted tool)",
+     recipe_chamfer},
+    {"angled", "block with a sloped face at 10-40 degrees: holes and a pocket normal to the slope "
+               "(a 3+2 tilt), holes on the flat top and the sides",
+     recipe_angled},
 };
 #define N_KINDS (sizeof kinds / sizeof kinds[0])
 
@@ -1115,6 +1123,106 @@ static int recipe_mixed(gen_t *g)
     return 0;
 }
 
+/* The k-th face whose profile edge runs from profile vertex i (a face of the extrusion). */
+static int face_of_edge(const gen_t *g, int i)
+{
+    for (int k = 0; k < g->nface; k++)
+        if (g->face[k].edge == i)
+            return k;
+    return -1;
+}
+
+/* chamfer: block L 40-120, W 30-100, H 15-50 whose top edge at x = L is chamfered (c 2-8 mm
+ * at 30, 45 or 60 degrees) and whose top edge at x = 0 is a fillet (radius 3-10 mm, a 4-facet
+ * arc: what a CAD export of a rounded edge looks like at coarse tessellation). 1-4 holes,
+ * counterbores or pockets on the flat top; a hole normal to the chamfer when it is wide enough;
+ * sometimes a hole in a side face. Angled faces and the facets of a fillet are what real parts
+ * have and the other kinds do not (no face here but the chamfer is at a right angle). */
+static int recipe_chamfer(gen_t *g)
+{
+    double L = rng_r(g, 40, 120), W = rng_r(g, 30, 100), H = rng_r(g, 15, 50);
+    static const double angs[3] = {30, 45, 60};
+    double a = angs[rng_i(g, 0, 2)] * M_PI / 180; /* the chamfer face's angle to the top */
+    double c = rng_r(g, 2, fmin(8, H / 3)), cx = c * cos(a) / fmax(cos(a), sin(a)),
+           cz = c * sin(a) / fmax(cos(a), sin(a)); /* the longer leg is c */
+    double rf = rng_r(g, 3, fmin(10, H / 3));
+    double x[MAX_PROFILE], z[MAX_PROFILE];
+    int n = 0;
+    x[n] = 0, z[n++] = 0;
+    x[n] = L, z[n++] = 0;
+    x[n] = L, z[n++] = H - cz;
+    x[n] = L - cx, z[n++] = H;
+    for (int j = 0; j <= 4; j++) { /* the fillet from (rf, H) to (0, H - rf) */
+        double t = M_PI / 2 * (1 + j / 4.0);
+        x[n] = rf + rf * cos(t), z[n++] = H - rf + rf * sin(t);
+    }
+    x[n - 5] = rf, z[n - 5] = H; /* exact end points: no round-off at the tangent points */
+    x[n - 1] = 0, z[n - 1] = H - rf;
+    base_profile(g, "block", n, x, z, W);
+    faces_build(g);
+    int top = face_of_edge(g, 3), cham = face_of_edge(g, 2);
+    static const char *types[4] = {"hole", "hole", "counterbore", "pocket"};
+    int nt = rng_i(g, 1, 4), placed = 0;
+    for (int i = 0; placed < nt && i < 4 * nt; i++)
+        placed += random_feature(g, top, -1, types[rng_i(g, 0, 3)], face_scale(g, top)) >= 0;
+    if (face_scale(g, cham) >= 3 + 2 * WALL + 0.5 && chance(g, 0.8)) {
+        spec_t s = spec_hole(pick_drill(g, fmin(8, face_scale(g, cham) - 2 * WALL - 0.5)), 0,
+                             -rng_r(g, 0.3, 0.6));
+        place_random(g, cham, -1, &s, 20);
+    }
+    if (chance(g, 0.4)) {
+        int k = face_find(g, 0, chance(g, 0.5) ? 1 : -1, 0, 0);
+        random_feature(g, k, -1, "hole", face_scale(g, k));
+    }
+    if (!placed) {
+        spec_t s = spec_hole(4, 0, -0.5);
+        if (place_random(g, top, -1, &s, 50) < 0)
+            return cnc_error_set(CNC_EINTERNAL, "gen: chamfer: nothing fits");
+    }
+    return 0;
+}
+
+/* angled: block L 50-130, W 30-100 with a flat top at H 25-60 over x in [0, a] and a slope at
+ * 10-40 degrees down to x = L. 1-3 holes (blind or through to the bottom when the exit is clean)
+ * and sometimes a pocket normal to the slope: only a tilted tool reaches them square; 0-2 holes
+ * on the flat top, sometimes one in a side face. */
+static int recipe_angled(gen_t *g)
+{
+    double L = rng_r(g, 50, 130), W = rng_r(g, 30, 100), H = rng_r(g, 25, 60);
+    double th = rng_r(g, 10, 40) * M_PI / 180, a = rng_r(g, 0.2, 0.4) * L;
+    double h1 = H - (L - a) * tan(th);
+    if (h1 < 8) { /* too steep for the length: shorten the slope's run to keep an 8 mm end */
+        a = L - (H - 8) / tan(th);
+        h1 = 8;
+    }
+    if (a < 10)
+        a = 10, h1 = H - (L - a) * tan(th);
+    if (h1 < 5)
+        return cnc_error_set(CNC_EINTERNAL, "gen: angled: no room for the slope");
+    const double x[5] = {0, L, L, a, 0}, z[5] = {0, 0, h1, H, H};
+    base_profile(g, "block", 5, x, z, W);
+    faces_build(g);
+    int slope = face_of_edge(g, 2), top = face_of_edge(g, 3);
+    int ns = rng_i(g, 1, 3), placed = 0;
+    for (int i = 0; placed < ns && i < 5 * ns; i++) {
+        const char *t = chance(g, 0.25) ? "pocket" : chance(g, 0.3) ? "counterbore" : "hole";
+        placed += random_feature(g, slope, -1, t, face_scale(g, slope)) >= 0;
+    }
+    int nt = rng_i(g, 0, 2);
+    for (int i = 0; i < nt; i++)
+        random_feature(g, top, -1, "hole", face_scale(g, top));
+    if (chance(g, 0.3)) {
+        int k = face_find(g, 0, chance(g, 0.5) ? 1 : -1, 0, 0);
+        random_feature(g, k, -1, "hole", face_scale(g, k));
+    }
+    if (!placed) {
+        spec_t s = spec_hole(5, 0, -0.5);
+        if (place_random(g, slope, -1, &s, 50) < 0)
+            return cnc_error_set(CNC_EINTERNAL, "gen: angled: nothing fits on the slope");
+    }
+    return 0;
+}
+
 /* ---- public -------------------------------------------------------------------------------- */
 static uint64_t kind_hash(const char *s)
 {
@@ -1155,7 +1263,7 @@ static void fill_info(const gen_t *g, const char *kind, uint64_t seed, gen_info_
         o->angle_deg = F->sp.ang * 180 / M_PI;
         o->depth = fabs(F->level1 - F->level0);
         o->segments = F->np;
-        o->needs_rotation = !(fc->N[2] > 0.5);
+        o->needs_rotation = !(fc->N[2] > 1 - 1e-9); /* a tilted face too: its axis is not +z */
     }
 }
 
