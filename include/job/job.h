@@ -62,7 +62,7 @@ typedef struct {
     int no_post;             /* write no G-code */
     int manual_setup;        /* the post's --manual-setup */
     int warm;                /* start from the classical roughing plan */
-    long rough_cells, rough_ops;
+    long rough_cells, rough_ops; /* rough_ops 0: as many as the time budget affords (30 with --iters) */
     double angle_tol;        /* orientation snapping before the plan is written, degrees */
     const char *stream_host; /* upload the program to this controller (NULL: no upload) */
     int stream_port;

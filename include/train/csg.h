@@ -68,6 +68,6 @@ double csg_iou(const csg_t *c);
 void csg_set_w(csg_t *c, double w);
 /* The clamped field (n values), for tests. */
 const double *csg_field(const csg_t *c);
-#define CSG_MAX_OPS 64
+#define CSG_MAX_OPS 128
 
 #endif

@@ -26,7 +26,7 @@
 #include "plan/plan.h"
 
 #define MODEL_MAX_TOOLS 16
-#define MODEL_MAX_STEPS 64
+#define MODEL_MAX_STEPS 128
 /* added to a warm-start step's tool logit: softmax ~1 on the rough pass's tool at the start */
 #define MODEL_PRIOR_LOGIT 10.0
 

@@ -28,7 +28,7 @@ void job_plan_default(plan_job_t *job)
     /* the defaults `cncnet plan --help` gives */
     *job = (plan_job_t){.mm_per_unit = 1, .seconds = 300, .seed = 1, .res = 256,
                         .post_name = "linuxcnc", .warm = 1, .rough_cells = 256,
-                        .rough_ops = 30, .angle_tol = 0.5};
+                        .rough_ops = 0, .angle_tol = 0.5};
     model_config_default(&job->mc);
 }
 
@@ -504,6 +504,25 @@ static void report_left(run_t *r)
          hi[2]);
 }
 
+/* How many roughing passes the time budget affords when --rough-ops is not given (docs/
+ * training.md, "Warm start"): the number of passes follows the part (the planner keeps only
+ * passes that remove material), bounded by what the final stages can carve in time. The carve
+ * costs one visit of the result lattice per operation (tail_cpu_estimate), so the cap is the
+ * largest n whose reserve fits a quarter of the time left now (the warm start takes up to half
+ * of it, and training the rest), never below the classical 30. A fixed-iteration run (--iters,
+ * no deadline) keeps 30, so that its figures stay comparable from run to run. */
+#define ROUGH_OPS_CLASSIC 30
+static int auto_rough_ops(const run_t *r)
+{
+    if (r->deadline <= 0)
+        return ROUGH_OPS_CLASSIC;
+    double left = r->deadline - cnc_now();
+    int n = ROUGH_OPS_CLASSIC;
+    while (n < MODEL_MAX_STEPS && tail_reserve(r, n + 1 + 2) <= 0.25 * left)
+        n++;
+    return n;
+}
+
 /* The classical roughing plan the network learns corrections to. */
 static int warm_start(run_t *r)
 {
@@ -515,7 +534,7 @@ static int warm_start(run_t *r)
     rough_opts_t rop;
     rough_opts_default(&rop);
     rop.cells = (int)job->rough_cells;
-    rop.max_ops = (int)job->rough_ops;
+    rop.max_ops = job->rough_ops > 0 ? (int)job->rough_ops : auto_rough_ops(r);
     if (rop.max_ops + (mc->use_drill ? mc->max_drill : 0) > MODEL_MAX_STEPS)
         rop.max_ops = MODEL_MAX_STEPS - (mc->use_drill ? mc->max_drill : 0);
     rop.rotations = mc->use_rot;
@@ -539,11 +558,12 @@ static int warm_start(run_t *r)
     model_zero_mill_outputs(r->m);
     r->n_rough = nr;
     if (!job->quiet)
-        note(job, "plan", "warm start: %d roughing operations (%.1f s)%s", nr, cnc_now() - t0,
-             r->rrep.timed_out ? ", stopped by the time budget" : "");
+        note(job, "plan", "warm start: %d roughing operations of at most %d (%.1f s)%s", nr,
+             rop.max_ops, cnc_now() - t0, r->rrep.timed_out ? ", stopped by the time budget" : "");
     if (r->rrep.left_cells > 0)
         report_left(r);
     cJSON_AddBoolToObject(r->extra, "rough_timed_out", r->rrep.timed_out);
+    cJSON_AddNumberToObject(r->extra, "rough_ops_cap", rop.max_ops);
     cJSON_AddNumberToObject(r->extra, "rough_skipped_tools", r->rrep.skipped_tools);
     stage_mark(&r->stg, "warm_start");
     return 0;
