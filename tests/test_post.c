@@ -302,10 +302,13 @@ static void test_index(void)
 static void check_safety(const plan_t *plan, const machfile_t *m, const canon_opts_t *o,
                          const canon_prog_t *p, const tool_lib_t *lib)
 {
-    double z = NAN; /* NAN: at the machine top */
+    double z = NAN, x = NAN, y = NAN; /* z NAN: at the machine top */
     int tool = -1, bad_rapid = 0, bad_index = 0, bad_tc = 0, bad_doc = 0, bad_tool = 0;
-    double last_pass = NAN, ab[2] = {0, 0};
-    int last_op = -1, bad_same = 0;
+    double ab[2] = {0, 0};
+    int last_op = -1, bad_same = 0, bad_plunge = 0;
+    /* per operation: the level its passes have cleared over the whole path (the stock top
+     * before the first) */
+    double level = NAN;
     for (int i = 0; i < p->n; i++) {
         const canon_move_t *mv = &p->m[i];
         /* no index to the orientation the table is already at */
@@ -314,6 +317,11 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
             ab[0] = mv->p[3], ab[1] = mv->p[4];
         }
         const double zr = canon_rapid_height(plan, m, o->work_zero, mv->p[3], mv->p[4]);
+        const double top = zr - m->rapid_clear_mm;
+        if (mv->op != last_op && mv->op >= 0) {
+            last_op = mv->op;
+            level = top;
+        }
         if (mv->kind == CANON_TRAVERSE) {
             int moves_xy = i > 0 && (fabs(mv->p[0] - p->m[i - 1].p[0]) > 1e-12 ||
                                      fabs(mv->p[1] - p->m[i - 1].p[1]) > 1e-12);
@@ -321,8 +329,37 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
              * to the rapid height */
             if (moves_xy && ((!isnan(z) && z < zr - 1e-9) || (!isnan(mv->p[2]) && mv->p[2] < zr - 1e-9)))
                 bad_rapid++;
-            if (!isnan(mv->p[2]) && mv->p[2] < zr - 1e-9 && (isnan(z) || mv->p[2] < z))
+            /* ... or to the rapid clearance above a level the operation's previous pass cut
+             * right there: over one of its straight cuts at that level */
+            int into_cleared = 0;
+            if (!moves_xy && mv->p[2] >= level + m->rapid_clear_mm - 1e-9)
+                for (int j = i - 1; j > 0 && p->m[j].op == mv->op && !into_cleared; j--) {
+                    const canon_move_t *a = &p->m[j - 1], *b = &p->m[j];
+                    if (b->kind == CANON_FEED && fabs(a->p[2] - level) < 1e-12 &&
+                        fabs(b->p[2] - level) < 1e-12) {
+                        const double d[2] = {b->p[0] - a->p[0], b->p[1] - a->p[1]};
+                        const double L2 = d[0] * d[0] + d[1] * d[1];
+                        double u = L2 > 0 ? ((mv->p[0] - a->p[0]) * d[0] +
+                                             (mv->p[1] - a->p[1]) * d[1]) / L2 : 0;
+                        u = u < 0 ? 0 : u > 1 ? 1 : u;
+                        into_cleared = hypot(mv->p[0] - a->p[0] - u * d[0],
+                                             mv->p[1] - a->p[1] - u * d[1]) < 1e-6;
+                    }
+                }
+            if (!isnan(mv->p[2]) && mv->p[2] < zr - 1e-9 && (isnan(z) || mv->p[2] < z) &&
+                !into_cleared)
                 bad_rapid++;
+        }
+        if (mv->kind == CANON_FEED && tool >= 0 && p->tools[tool].type == TOOL_MILL &&
+            !isnan(z) && z - mv->p[2] > 1e-9 && mv->p[2] < level - 1e-9 &&
+            z - mv->p[2] > hypot(mv->p[0] - x, mv->p[1] - y))
+            bad_plunge++; /* steeper than 45 degrees below what is cleared */
+        if ((mv->kind == CANON_FEED || mv->kind == CANON_ARC) && !isnan(z) &&
+            fabs(mv->p[2] - z) < 1e-12 && mv->p[2] < level - 1e-9) {
+            /* a horizontal cut below the level: a new pass */
+            if (level - mv->p[2] > p->tools[tool].max_doc + 1e-9)
+                bad_doc++;
+            level = mv->p[2];
         }
         if (mv->kind == CANON_INDEX && !isnan(z) && z < p->index_z - 1e-9)
             bad_index++;
@@ -336,20 +373,15 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
                          lib->t[k].diameter == p->tools[tool].diameter;
             bad_tool += !found;
         }
-        if (mv->kind == CANON_FEED && i > 0 && p->m[i - 1].kind == CANON_TRAVERSE) {
-            /* a plunge: the start of a pass */
-            double top = zr - m->rapid_clear_mm;
-            double prev = (mv->op == last_op) ? last_pass : top;
-            if (prev - mv->p[2] > p->tools[tool].max_doc + 1e-9 && top > mv->p[2])
-                bad_doc++;
-            last_pass = mv->p[2];
-            last_op = mv->op;
-        }
         if (mv->kind == CANON_DRILL)
             z = mv->r;
-        else if (mv->kind == CANON_TRAVERSE || mv->kind == CANON_FEED || mv->kind == CANON_HOME_Z)
-            z = mv->p[2];
+        else if (mv->kind == CANON_TRAVERSE || mv->kind == CANON_FEED || mv->kind == CANON_ARC ||
+                 mv->kind == CANON_HOME_Z)
+            z = mv->p[2], x = mv->p[0], y = mv->p[1];
     }
+    /* the only straight plunges below a cleared level are the ones over open space */
+    CHECK(bad_plunge <= p->n_plunges_open, "%d straight plunges of an end mill (%d over open "
+          "space)", bad_plunge, p->n_plunges_open);
     CHECK(bad_rapid == 0, "%d rapids below the rapid height", bad_rapid);
     CHECK(bad_index == 0, "%d index moves below the index clearance", bad_index);
     CHECK(bad_tc == 0, "%d tool changes not at the machine top", bad_tc);
@@ -397,9 +429,19 @@ static void test_canon(void)
     /* op 1: 15 mm deep (stock top 20 above the part centre after the X turn, depth 5) with a
      * 4 mm drill: > 3 diameters, so G83; op 5 is 5 mm deep: G81; op 4 (30°, 20°) is deep. */
     CHECK(n_g83 == 2 && n_g81 == 1, "G83 %d, G81 %d", n_g83, n_g81);
-    /* op 0: 5 mm deep, max depth of cut 1.5 → 4 passes; its 5 points merge to 4 (one is on
-     * a straight segment): 4 × (plunge + 3 segments) feeds */
-    CHECK(feeds_op0 == 16, "op 0 feeds %d", feeds_op0);
+    /* op 0: 5 mm deep, max depth of cut 1.5 → 4 passes of 1.25 mm; its 5 points merge to 4
+     * (one is on a straight segment): legs of 20, 15, 15 mm, starting inside the stock. A 3°
+     * ramp for 1.25 mm is 1.25 / tan 3° = 23.85 mm: it starts 3.85 mm into the second leg and
+     * comes down over the corner to the start, then the path. Each pass: the feed down to the
+     * level (the stock top, then the level the previous pass left), 2 ramp moves, 3 segments =
+     * 6 feeds; 4 × 6 = 24. */
+    CHECK(feeds_op0 == 24, "op 0 feeds %d", feeds_op0);
+    int ramp0 = 0;
+    for (int i = 1; i < p.n; i++)
+        ramp0 += p.m[i].op == 0 && p.m[i].kind == CANON_FEED && p.m[i].p[2] < p.m[i - 1].p[2] &&
+                 hypot(p.m[i].p[0] - p.m[i - 1].p[0], p.m[i].p[1] - p.m[i - 1].p[1]) > 1e-9;
+    CHECK(ramp0 == 8 && p.n_plunges_open == 0, "op 0 ramp moves %d, open plunges %d", ramp0,
+          p.n_plunges_open);
     check_safety(&plan, &m, &o, &p, &lib);
 
     /* the plan's order kept */
@@ -1628,6 +1670,118 @@ static void test_line_numbers(void)
     plan_free(&plan);
 }
 
+/* Entry moves (docs/posts.md "Entry moves"): a ramp at the asked angle along the path itself,
+ * between the two levels, ending at the pass's start; a start over open space plunges;
+ * --ramp-angle 0 plunges everywhere. Known answers from the geometry. */
+static const char *ramp_plan =
+    "{\"format\": \"cncnet-plan\", \"version\": 1,\n"
+    " \"normalization\": {\"center_mm\": [0, 0, 0], \"scale_per_mm\": 0.01},\n"
+    " \"stock\": {\"size_mm\": [60, 40, 20], \"allowance_mm\": 0},\n"
+    " \"tools\": {\"milling_radii_mm\": [3], \"drilling_radii_mm\": [2]},\n"
+    " \"operations\": [\n"
+    "  {\"type\": \"mill\", \"rotation\": {\"theta_x\": 0, \"theta_y\": 0}, \"radius_mm\": 3,\n"
+    "   \"depth_mm\": 7, \"path_mm\": [[-10, -10], [10, -10], [10, 10], [-10, 10], [-10, -10]]},\n"
+    "  {\"type\": \"mill\", \"rotation\": {\"theta_x\": 0, \"theta_y\": 0}, \"radius_mm\": 3,\n"
+    "   \"depth_mm\": 7, \"path_mm\": [[-40, 0], [0, 0]]},\n"
+    "  {\"type\": \"mill\", \"rotation\": {\"theta_x\": 0, \"theta_y\": 0}, \"radius_mm\": 3,\n"
+    "   \"depth_mm\": 8.5, \"path_mm\": [[0, 5], [4, 5]]}]}\n";
+
+static double seg_dist2(const double p[2], const double a[2], const double b[2])
+{
+    const double dx = b[0] - a[0], dy = b[1] - a[1], L2 = dx * dx + dy * dy;
+    double t = L2 > 0 ? ((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / L2 : 0;
+    t = t < 0 ? 0 : t > 1 ? 1 : t;
+    return hypot(p[0] - a[0] - t * dx, p[1] - a[1] - t * dy);
+}
+
+static void test_ramp(void)
+{
+    char path[] = "/tmp/cncnet-ramp-XXXXXX";
+    int fd = mkstemp(path);
+    CHECK(fd >= 0, "temp file");
+    if (fd < 0)
+        return;
+    CHECK(write(fd, ramp_plan, strlen(ramp_plan)) == (ssize_t)strlen(ramp_plan), "write");
+    close(fd);
+    plan_t plan;
+    int rc = plan_read(path, &plan);
+    unlink(path);
+    CHECK(rc == 0, "%s", cnc_last_error());
+    if (rc < 0)
+        return;
+    tool_lib_t lib;
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_t m;
+    machfile_default(&m);
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    CHECK(o.ramp_deg == 3, "default ramp %g", o.ramp_deg);
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    check_safety(&plan, &m, &o, &p, &lib);
+    /* The stock top is work z 0; op 0 is 3 mm deep (depth 7 above the centre, top 10) with
+     * T5 (6 mm, max_doc 1.5): 2 passes of 1.5 mm round its closed square. Op 1 starts at x = -40, 10 mm outside the stock's
+     * -30 edge (more than the 3 mm radius): it plunges, twice. Op 2 is 1.5 mm deep on a 4 mm
+     * path: a 1.5 / tan 3° = 28.6 mm ramp zig-zags 7.2 times along it. */
+    CHECK(p.n_ramps == 3 && p.n_plunges_open == 2, "ramps %d, open plunges %d", p.n_ramps,
+          p.n_plunges_open);
+    const double sq[5][2] = {{-10, -10}, {10, -10}, {10, 10}, {-10, 10}, {-10, -10}};
+    const double slope = tan(3 * DEG);
+    int up0 = 0, ramp_moves = 0, off_path = 0, bad_slope = 0, steep = 0, zig = 0;
+    double prev[3] = {0, 0, NAN}, zmin0 = 0;
+    for (int i = 0; i < p.n; i++) {
+        const canon_move_t *mv = &p.m[i];
+        if (mv->op == 0 && mv->kind == CANON_TRAVERSE && mv->p[2] > prev[2] + 1e-9)
+            up0++;
+        if (mv->op == 0 && mv->kind == CANON_FEED) {
+            const double dz = prev[2] - mv->p[2], dxy = hypot(mv->p[0] - prev[0], mv->p[1] - prev[1]);
+            double best = INFINITY;
+            for (int k = 0; k < 4; k++)
+                best = fmin(best, seg_dist2(mv->p, sq[k], sq[k + 1]));
+            off_path += best > 1e-9;
+            if (dz > 1e-9 && dxy > 1e-9) {
+                ramp_moves++;
+                bad_slope += fabs(dz / dxy - slope) > 1e-9;
+            }
+            zmin0 = fmin(zmin0, mv->p[2]);
+        }
+        if (mv->op == 2 && mv->kind == CANON_FEED && prev[2] - mv->p[2] > 1e-9) {
+            const double dz = prev[2] - mv->p[2], dxy = hypot(mv->p[0] - prev[0], mv->p[1] - prev[1]);
+            steep += dxy > 0 && dz / dxy > slope + 1e-9;
+            zig += dxy > 0;
+        }
+        if (mv->kind != CANON_COMMENT && !isnan(mv->p[2]))
+            memcpy(prev, mv->p, sizeof prev);
+    }
+    /* op 0: the ramp of 1.5 / tan 3° = 28.62 mm ends at the square's start (-10,-10) in the
+     * path's own direction: it starts 8.62 mm along the top from (-10, 10), at (-1.38, 10):
+     * 2 moves at 3°, each pass; every feed on the square; 3 mm deep; a retract after each
+     * pass */
+    CHECK(up0 == 2, "op 0 retracts %d times", up0);
+    int q_seen = 0;
+    for (int i = 0; i < p.n; i++)
+        q_seen += p.m[i].op == 0 && p.m[i].kind == CANON_TRAVERSE &&
+                  fabs(p.m[i].p[0] - (-10 + (1.5 / slope - 20))) < 1e-9 &&
+                  fabs(p.m[i].p[1] - 10) < 1e-9;
+    CHECK(q_seen >= 2, "op 0: the ramps start at (-1.379, 10): %d rapids there", q_seen);
+    CHECK(ramp_moves == 4 && bad_slope == 0, "op 0 ramp moves %d, %d not at 3 deg", ramp_moves,
+          bad_slope);
+    CHECK(off_path == 0, "op 0: %d feeds off the path", off_path);
+    CHECK(fabs(zmin0 + 3) < 1e-9, "op 0 depth %g", zmin0);
+    /* op 2: 28.62 mm over 4 mm legs = 8 ramp moves (7 whole legs and a part), none steeper */
+    CHECK(zig == 8 && steep == 0, "op 2: %d ramp moves, %d steeper than 3 deg", zig, steep);
+    canon_free(&p);
+    /* --ramp-angle 0: straight plunges, as drills; the old stream */
+    o.ramp_deg = 0;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    CHECK(p.n_ramps == 0 && p.n_plunges_open == 0, "no ramps: %d %d", p.n_ramps,
+          p.n_plunges_open);
+    canon_free(&p);
+    tools_free(&lib);
+    plan_free(&plan);
+}
+
 int main(void)
 {
     test_line_numbers();
@@ -1644,5 +1798,6 @@ int main(void)
     test_setup_sheet();
     test_header_assembly();
     test_tool_numbers();
+    test_ramp();
     return test_report("test_post");
 }

@@ -668,6 +668,50 @@ static void test_fuzz(const tool_lib_t *lib)
     free(l);
 }
 
+/* Plunges and air (docs/sim.md "Plunges", "Air"): known answers from the program's geometry. */
+static void test_plunge_air(const tool_lib_t *lib)
+{
+    sim_result_t r;
+    const char *prog = START                  /* lines 1-3 */
+        "T1 M6\nG43 H1\nS12000 M3\n"          /* 4-6 */
+        "G0 X-10 Y0\nZ2\n"                     /* 7-8 */
+        "G1 Z-2 F200\n"                         /* 9: straight into the stock: a plunge */
+        "X0 F800\n"                             /* 10: a slot, cutting */
+        "G0 Z2\nX-10\n"                        /* 11-12 */
+        "G1 Z-2 F200\n"                         /* 13: down into the slot: air, 4 mm */
+        "X0 F800\n"                             /* 14: along the slot: air, 10 mm */
+        "X10 Z-3\n"                             /* 15: a 5.7 deg ramp into material */
+        "X12 Z-6\n"                             /* 16: 56 deg down into material: a plunge */
+        "G0 Z2\nM5\nG53 G0 Z0\n"               /* 17-19 */
+        "T2 M6\nG43 H2\nS6000 M3\nG0 X5 Y5\nZ2\n" /* 20-24 */
+        "G1 Z-4 F150\n"                         /* 25: a drill plunges: no finding */
+        "G0 Z5\nM5\nG53 G0 Z0\n"               /* 26-28 */
+        "T3 M6\nG43 H3\nS9000 M3\nG0 X-10 Y5\nZ2\n" /* 29-33 */
+        "G1 Z1 F300\n"                          /* 34: above the stock: air, 1 mm */
+        "G0 Z5\nM5\nG53 G0 Z0\nM30\n";         /* 35-38 */
+    CHECK(run_fix(prog, lib, 40, 20, 10, MF_FIX_NONE, &r) == 0, "%s", cnc_last_error());
+    CHECK(r.n_plunges == 2 && has_finding(&r, "plunge", 9) && has_finding(&r, "plunge", 16),
+          "plunges %d (lines 9 and 16)", r.n_plunges);
+    CHECK(!has_finding(&r, "plunge", 13) && !has_finding(&r, "plunge", 15) &&
+              !has_finding(&r, "plunge", 25),
+          "no plunge into the slot, on the ramp or by the drill");
+    CHECK(r.n_errors == 0, "%d errors (%s)", r.n_errors, r.n_notes ? r.notes[0].text : "");
+    CHECK_NEAR(r.air_mm, 4 + 10 + 1, 1e-9, "air length");
+    CHECK_NEAR(r.air_s, 4.0 / 200 * 60 + 10.0 / 800 * 60 + 1.0 / 300 * 60, 1e-9, "air time");
+    const double feed1 = 4 + 10 + 4 + 10 + hypot(10, 1) + hypot(2, 3);
+    CHECK_NEAR(r.feed_mm, feed1 + 6 + 1, 1e-9, "feed length");
+    CHECK(r.n_tools == 3, "tools %d", r.n_tools);
+    if (r.n_tools == 3) {
+        CHECK(r.tool[0].number == 1 && r.tool[0].n_plunges == 2, "T1 plunges %d", r.tool[0].n_plunges);
+        CHECK_NEAR(r.tool[0].air_mm, 14, 1e-9, "T1 air");
+        CHECK_NEAR(r.tool[1].air_mm, 0, 1e-12, "T2 air");
+        CHECK_NEAR(r.tool[2].air_s, 0.2, 1e-9, "T3 air time");
+        CHECK_NEAR(r.tool[2].tool_change_s, 6, 1e-12, "T3 tool change time");
+        CHECK(r.tool[1].n_plunges == 0, "T2 plunges %d", r.tool[1].n_plunges);
+    }
+    sim_free(&r);
+}
+
 int main(void)
 {
     tool_lib_t lib;
@@ -678,6 +722,7 @@ int main(void)
     test_interpreter(&lib);
     test_known_answers(&lib);
     test_findings(&lib);
+    test_plunge_air(&lib);
     test_plan_hash();
     test_chain();
     test_fuzz(&lib);

@@ -61,6 +61,10 @@ typedef struct {
     int paper_tools;         /* the paper's normalised tool sets (no G-code) */
     int no_post;             /* write no G-code */
     int manual_setup;        /* the post's --manual-setup */
+    double ramp_deg;         /* the post's --ramp-angle (canon_opts_t.ramp_deg) */
+    const char *material;    /* the post's --material (NULL: the tool file's feeds) */
+    const char *materials_path; /* the post's --materials */
+    double engagement;       /* the post's --engagement */
     int warm;                /* start from the classical roughing plan */
     long rough_cells, rough_ops;
     double angle_tol;        /* orientation snapping before the plan is written, degrees */

@@ -10,8 +10,12 @@
  * Safety rules the stream obeys (tests/test_post.c checks each one):
  *  - before every index and tool change the tool is at the index clearance (above the sphere
  *    the stock sweeps turning about the pivot) or at machine Z0 (G53);
- *  - rapids across XY happen only at or above the rapid height (rotated stock top + margin);
- *  - each milling pass is at most the tool's max depth of cut below the previous one.
+ *  - rapids across XY happen only at or above the rapid height (rotated stock top + margin); a
+ *    rapid down stops there, or at the margin above the level the operation's previous pass
+ *    cut at that point of its path;
+ *  - each milling pass is at most the tool's max depth of cut below the previous one;
+ *  - an end mill enters a pass on a ramp along its own path (canon_opts_t.ramp_deg), never
+ *    straight down into material, except over open space or along a path of no length.
  */
 #ifndef CANON_H
 #define CANON_H
@@ -64,7 +68,15 @@ typedef struct {
                           * (docs/posts.md "Arc fitting"); 0 (default): straight lines only */
     double angle_tol_deg;/* orientation snapping (canon_snap_plan) before grouping (default
                           * 0.5; values below CANON_MIN_ANGLE_TOL are taken as that) */
+    double ramp_deg;     /* entry ramp angle of a milling pass, degrees (docs/posts.md "Entry
+                          * moves"; default CANON_RAMP_DEG; 0: plunge straight, as drills do) */
 } canon_opts_t;
+
+/* The default entry ramp angle, degrees, and the largest accepted: a ramp steeper than this is
+ * no longer a ramp for a flat end mill (the simulator calls a descent steeper than 45 degrees
+ * into material a plunge). */
+#define CANON_RAMP_DEG 3.0
+#define CANON_RAMP_MAX_DEG 30.0
 
 /* The smallest snapping tolerance, degrees: two tool directions this far apart always differ
  * in a table angle printed with three decimals. */
@@ -115,6 +127,10 @@ typedef struct {
     double index_z;         /* index clearance height (work frame) */
     canon_plane_t *planes;  /* n_ops: the tilted plane of each operation (owned) */
     int n_arcs;             /* G2/G3 moves produced by arc fitting */
+    int n_ramps;            /* milling passes entered on a ramp along the path (docs/posts.md
+                             * "Entry moves") */
+    int n_plunges_open;     /* passes entered straight down: over open space (clear of the
+                             * stock), or on a path of no length (canon_opts_t.ramp_deg > 0) */
     canon_opinfo_t *ops;    /* n_ops, per plan operation (owned) */
     int n_setups;           /* 1, or 2 when some operations need the part turned by hand */
     double setup_cycle_s[2];/* cycle_s split by set-up (the stop between them in set-up 1) */

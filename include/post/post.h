@@ -122,6 +122,11 @@ typedef struct {
     const char *rotation;     /* "dwo" or "tilted-plane" (NULL: the post's own) */
     int inch;                 /* G20: lengths and feeds in inches */
     int tbl_inch;             /* the tool table's units: 1 in, 0 mm, -1 the program's */
+    const char *material;     /* feeds and speeds from this material's cutting data (NULL: the
+                               * tool file's; docs/tools.md "Feeds and speeds from a material") */
+    const char *materials_path; /* the material table (NULL: materials.tbl from post_dirs) */
+    double engagement;        /* radial engagement the feeds assume, a fraction of the diameter
+                               * (default 1: a full-width slot; below 0.5 the chip thins) */
     canon_opts_t opt;         /* canon_opts_default, then the options (rotary is the post's) */
 } post_job_t;
 

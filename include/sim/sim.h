@@ -58,7 +58,16 @@ typedef struct {
     double diameter;
     double cut_mm;         /* feed length with this tool */
     double feed_s;         /* time at feed */
+    double air_mm, air_s;  /* the part of it that removed nothing (docs/sim.md "Air") */
+    double rapid_s;        /* rapids with this tool in the spindle */
+    double tool_change_s;  /* the changes that loaded it */
+    int n_plunges;         /* straight plunges into material (an end mill's) */
 } sim_tool_use_t;
+
+/* A feed move of an end mill steeper than this below the horizontal that meets material is a
+ * straight plunge ("plunge" warning); PLUNGE_TOL_MM of material is below the G-code's rounding. */
+#define SIM_PLUNGE_DEG 45.0
+#define SIM_PLUNGE_TOL_MM 0.01
 
 typedef struct sim_state sim_state_t;
 
@@ -68,6 +77,8 @@ typedef struct {
     int n_errors, n_warnings, n_suppressed;
     double cycle_s, feed_s, rapid_s, tool_change_s, index_s, dwell_s;
     double feed_mm, rapid_mm;
+    double air_mm, air_s;  /* feed moves (parts of moves, for arcs' chords) that removed nothing */
+    int n_plunges;         /* "plunge" findings: an end mill fed straight down into material */
     double stock_mm3, machined_mm3, removed_mm3;
     int n_moves, n_tool_changes, n_index, n_orient;
     int n_tools;

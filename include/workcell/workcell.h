@@ -59,13 +59,20 @@ typedef struct {
     double stickout;   /* length − holder_len: tip to the holder's nose, mm */
     double point_angle;/* included point angle, degrees (drills 118 by default; mills 180) */
     char holder_name[16]; /* "ER16", ... or "" for an explicit stack */
+    int tool_mat;      /* TOOL_MAT_*: `material=carbide|hss` (default: mills carbide, drills HSS) */
+    int fixed_feeds;   /* `feeds=fixed`: the file's feed, plunge, rpm and max_doc win over a
+                        * --material's cutting data */
+    double entry_feed; /* the feed of an entry ramp, a full-width cut, mm/min (0: feed) */
     int assembly_given;/* bit mask of the key=value columns the file gave (TOOL_GIVEN_*) */
 } tool_t;
 
 enum {
     TOOL_GIVEN_FLUTE = 1, TOOL_GIVEN_NECK = 2, TOOL_GIVEN_SHANK = 4, TOOL_GIVEN_HOLDER = 8,
-    TOOL_GIVEN_POINT = 16,
+    TOOL_GIVEN_POINT = 16, TOOL_GIVEN_MATERIAL = 32,
 };
+
+typedef enum { TOOL_MAT_CARBIDE = 0, TOOL_MAT_HSS = 1 } tool_mat_t;
+const char *tools_mat_name(int tool_mat); /* "carbide", "hss" */
 
 /* The assembly's outline as segments from the tip up (radius r0 at z0 to r1 at z1, z above the
  * tip, mm); the last ends at the gauge line. */
@@ -204,6 +211,7 @@ typedef struct {
     double rapid_xyz;        /* linear rapid rate, mm/min */
     double rapid_ab;         /* rotary rapid rate, deg/min */
     double tool_change_s;    /* time of one tool change, s */
+    double spindle_max_rpm;  /* the spindle's top speed, rev/min (materials_cut_data stays below) */
     double index_s;          /* extra time of one index (unclamp, settle, clamp), s */
     double clearance_mm;     /* margin above the stock's sweep sphere for indexing */
     double rapid_clear_mm;   /* margin above the stock top for rapids */
@@ -264,6 +272,72 @@ double machfile_floor_z(const machfile_t *m, const double stock_half[3]);
 /* Set-up rotation Rs (row-major, part frame -> set-up frame): identity for set-up 1; for set-up
  * 2 the hand flip, 180° about flip_axis. */
 void machfile_setup_rotation(const machfile_t *m, int setup, double Rs[9]);
+
+/* ---- cutting data (src/workcell/materials.c) ----------------------------------------------
+ * The material table (docs/tools.md "Feeds and speeds from a material"; posts/materials.tbl):
+ * per work material, tool material (carbide, HSS) and tool kind (mill, drill) a cutting speed
+ * vc, an axial depth of cut per diameter, and a chip load per tooth at each of the table's
+ * diameters:
+ *
+ *   diameters  2      3      6      10     16     25
+ *   # material      tool     kind   vc    ap/D   fz (mm/tooth) at each diameter
+ *   aluminium-6061  carbide  mill   300   0.5    0.012  0.018  0.035  0.055  0.080  0.100
+ *
+ * Every number is checked against what is physically possible; errors name the file and line. */
+#define MAT_MAX_D 16
+#define MAT_NAME 32
+
+typedef struct {
+    char name[MAT_NAME];
+    int tool_mat;           /* TOOL_MAT_* */
+    tool_type_t kind;
+    double vc;              /* cutting speed, m/min */
+    double ap_d;            /* axial depth of cut / diameter (mills) */
+    double fz[MAT_MAX_D];   /* chip load per tooth at diameters[k], mm */
+    int line;
+} mat_row_t;
+
+typedef struct {
+    char path[1024];
+    int n_d;
+    double d[MAT_MAX_D];    /* the diameters, mm, increasing */
+    int n;
+    mat_row_t *row;         /* owned */
+} mat_table_t;
+
+int materials_parse(const char *text, const char *name, mat_table_t *mt);
+int materials_read(const char *path, mat_table_t *mt);
+void materials_free(mat_table_t *mt);
+
+/* What one tool gets in one material (materials_cut_data). */
+typedef struct {
+    double vc;         /* the table's cutting speed, m/min */
+    double rpm;        /* 1000 vc / (pi D), at most the spindle's top speed */
+    int rpm_limited;   /* 1: the spindle's limit lowered it (and with it the feed) */
+    double fz;         /* the table's chip load at D (linear between its diameters) */
+    double thinning;   /* the radial chip-thinning factor applied to fz (1: none) */
+    double feed;       /* fz x thinning x flutes x rpm, mm/min */
+    double entry_feed; /* fz x flutes x rpm: a full-width cut (ramps) */
+    double plunge;     /* mills: half the full-width feed; drills: the drilling feed */
+    double max_doc;    /* mills: min(ap/D x D, the tool's max_doc); drills: the tool's peck */
+} cut_data_t;
+
+/* The radial chip-thinning factor for a radial engagement ae of a cutter of diameter D: below
+ * half the diameter the chip is thinner than the feed per tooth, h = fz 2 sqrt(ae (D - ae)) / D,
+ * so fz is raised by D / (2 sqrt(ae (D - ae))) to keep the table's chip (1 at ae >= D/2). */
+double materials_thinning(double ae_over_d);
+
+/* The cutting data of tool t in `material` on machine m at radial engagement ae_over_d (a
+ * fraction of the diameter, 0.05..1; 1: a full-width slot). CNC_EINVAL naming the material
+ * (and the table's materials) when the table has no row for it with t's tool material and
+ * kind. */
+int materials_cut_data(const mat_table_t *mt, const char *material, const tool_t *t,
+                       const machfile_t *m, double ae_over_d, cut_data_t *cd);
+
+/* Replace every tool's feed, plunge, rpm and max_doc (and entry_feed) in lib by its cutting
+ * data, except a tool marked `feeds=fixed`. */
+int materials_apply(const mat_table_t *mt, const char *material, const machfile_t *m,
+                    double ae_over_d, tool_lib_t *lib);
 
 /* ---- the set-up frame (src/workcell/frame.c) ----------------------------------------------
  * Where the stock sits in the work frame at table angles 0: the part (= stock) centre c0, the

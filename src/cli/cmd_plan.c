@@ -6,6 +6,7 @@
 #include "job/job.h"
 #include "mesh/mesh.h"
 #include "modbus/regmap.h"
+#include "post/canon.h"
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"
 
@@ -54,6 +55,9 @@ static const char *help =
     "                  `cncnet post`): its workholding and set-ups bound what the plan may cut\n"
     "  --angle-tolerance DEG  merge orientations within DEG of each other and snap those\n"
     "                  within DEG of 0/+-90/180 before the plan is written (default 0.5)\n"
+    "  --ramp-angle DEG, --material NAME, --materials FILE, --engagement F  passed to the\n"
+    "                  post (cncnet post --help): entry ramps (default 3 deg) and feeds and\n"
+    "                  speeds from a material's cutting data (default: the tool file's)\n"
     "  --manual-setup  passed to the post: a rotation the machine cannot index to becomes an M0\n"
     "                  set-up stop instead of an error\n"
     "  --model CKPT    fine-tune a pretrained model (cncnet train) instead of starting from\n"
@@ -265,6 +269,24 @@ int cmd_plan(int argc, char **argv)
                 return cli_usage("plan", "--angle-tolerance must be in 0..45 degrees");
         } else if (!strcmp(a, "--manual-setup")) {
             job.manual_setup = 1;
+        } else if (!strcmp(a, "--ramp-angle")) {
+            VAL();
+            rc = cnc_parse_double(v, "--ramp-angle", &job.ramp_deg);
+            if (rc == 0 && !(job.ramp_deg >= 0 && job.ramp_deg <= CANON_RAMP_MAX_DEG))
+                return cli_usage("plan", "--ramp-angle must be in 0..%g degrees",
+                                 CANON_RAMP_MAX_DEG);
+        } else if (!strcmp(a, "--material")) {
+            VAL();
+            job.material = v;
+        } else if (!strcmp(a, "--materials")) {
+            VAL();
+            job.materials_path = v;
+        } else if (!strcmp(a, "--engagement")) {
+            VAL();
+            rc = cnc_parse_double(v, "--engagement", &job.engagement);
+            if (rc == 0 && !(job.engagement >= 0.05 && job.engagement <= 1))
+                return cli_usage("plan", "--engagement must be a fraction of the diameter in "
+                                         "0.05..1");
         } else if (!strcmp(a, "--warm-start")) {
             VAL();
             if (!strcmp(v, "rough"))

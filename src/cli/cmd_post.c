@@ -55,6 +55,17 @@ static const char *help =
     "                        0.01 is a good value). Only for posts with `arcs 1`\n"
     "  --angle-tolerance DEG orientations within DEG of each other merge, and within DEG of\n"
     "                        0/90/180 become exact, before grouping (default 0.5)\n"
+    "  --ramp-angle DEG      end mills enter each pass on a ramp of DEG degrees along the path\n"
+    "                        (default 3; at most 30; 0: plunge straight, as drills do)\n"
+    "  --material NAME       feeds and speeds from NAME's cutting data (aluminium-6061,\n"
+    "                        mild-steel, stainless-304, brass, pom, ...): rpm from the cutting\n"
+    "                        speed within the machine's spindle_max_rpm, feed = chip load x\n"
+    "                        flutes x rpm, depth of cut from the tool and material; tools marked\n"
+    "                        feeds=fixed keep their own (default: the tool file's feeds)\n"
+    "  --materials FILE      the material table (default: materials.tbl from the post folders)\n"
+    "  --engagement F        the radial engagement --material's feeds assume, a fraction of the\n"
+    "                        diameter in 0.05..1 (default 1, a full-width slot; below 0.5 the\n"
+    "                        feed rises to keep the chip: radial chip thinning)\n"
     "  --setup-sheet FILE    the set-up sheet (default: PROGRAM with the extension .setup.md)\n"
     "  --motion FILE         also write the motion as LinuxCNC's rs274 would print it (tests)\n"
     "  --quiet               print nothing on success\n\n"
@@ -180,6 +191,28 @@ int cmd_post(int argc, char **argv)
                 return cli_fail("post", rc);
             if (!(opt->arc_tol_mm >= 0 && opt->arc_tol_mm <= 10))
                 return cli_usage("post", "--arc-tolerance must be in 0..10 mm, not '%s'", v);
+        } else if (!strcmp(a, "--ramp-angle")) {
+            VAL();
+            int rc = cnc_parse_double(v, "--ramp-angle", &opt->ramp_deg);
+            if (rc < 0)
+                return cli_fail("post", rc);
+            if (!(opt->ramp_deg >= 0 && opt->ramp_deg <= CANON_RAMP_MAX_DEG))
+                return cli_usage("post", "--ramp-angle must be in 0..%g degrees, not '%s'",
+                                 CANON_RAMP_MAX_DEG, v);
+        } else if (!strcmp(a, "--material")) {
+            VAL();
+            job.material = v;
+        } else if (!strcmp(a, "--materials")) {
+            VAL();
+            job.materials_path = v;
+        } else if (!strcmp(a, "--engagement")) {
+            VAL();
+            int rc = cnc_parse_double(v, "--engagement", &job.engagement);
+            if (rc < 0)
+                return cli_fail("post", rc);
+            if (!(job.engagement >= 0.05 && job.engagement <= 1))
+                return cli_usage("post", "--engagement must be a fraction of the diameter in "
+                                         "0.05..1, not '%s'", v);
         } else if (!strcmp(a, "--keep-order")) {
             opt->keep_order = 1;
         } else if (!strcmp(a, "--manual-setup")) {
@@ -222,6 +255,11 @@ int cmd_post(int argc, char **argv)
             printf("; orientations snapped %d", prog->n_snapped);
         if (prog->n_arcs)
             printf("; arcs %d", prog->n_arcs);
+        if (prog->n_ramps)
+            printf("; ramped entries %d", prog->n_ramps);
+        if (prog->n_plunges_open)
+            printf("; straight entries %d (over open space or a path of no length)",
+                   prog->n_plunges_open);
         printf("; estimated cycle time %.2f min\n", prog->cycle_s / 60);
     }
     post_result_free(&r);

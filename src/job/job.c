@@ -28,7 +28,8 @@ void job_plan_default(plan_job_t *job)
     /* the defaults `cncnet plan --help` gives */
     *job = (plan_job_t){.mm_per_unit = 1, .seconds = 300, .seed = 1, .res = 256,
                         .post_name = "linuxcnc", .warm = 1, .rough_cells = 256,
-                        .rough_ops = 30, .angle_tol = 0.5};
+                        .rough_ops = 30, .angle_tol = 0.5, .ramp_deg = CANON_RAMP_DEG,
+                        .engagement = 1};
     model_config_default(&job->mc);
 }
 
@@ -659,6 +660,10 @@ static void post(run_t *r, int *failed)
     pj.machine_path = job->machine_path;
     pj.program = r->p_nc;
     pj.opt.manual_setup = job->manual_setup;
+    pj.opt.ramp_deg = job->ramp_deg;
+    pj.material = job->material;
+    pj.materials_path = job->materials_path;
+    pj.engagement = job->engagement;
     post_result_t pres;
     int rc = post_run(&pj, &pres);
     post_result_free(&pres); /* the files are what the plan job keeps */

@@ -18,6 +18,7 @@ void canon_opts_default(canon_opts_t *o)
     o->tool_tol_mm = 0.05;
     o->merge_tol_mm = 1e-4;
     o->angle_tol_deg = 0.5;
+    o->ramp_deg = CANON_RAMP_DEG;
 }
 
 void canon_free(canon_prog_t *prog)
@@ -655,8 +656,104 @@ static double drill_floor(const plan_t *plan, const machfile_t *mach, const doub
     return zlo <= zhi ? zlo : -INFINITY;
 }
 
+/* ---- entry moves (docs/posts.md "Entry moves") ----------------------------------------- */
+
+/* The most path traversals one ramp may take (a zig-zag on a short path); past it the ramp is
+ * steeper than asked (and the simulator judges it). */
+#define RAMP_MAX_LEGS 64
+#define RAMP_MAX_MOVES 4096
+
+/* Is the tool's column over work (wx, wy), tip from zlo up to zhi, clear of the stock box at
+ * table angles ab? The distance from the axis segment to the box (in the set-up frame, where
+ * the box is axis-aligned) is convex along the segment, so a ternary search finds its minimum;
+ * clear when it exceeds the radius (the capsule around the axis holds the cylinder) plus a
+ * margin. A manual set-up (its turn is the operator's) is never called clear. */
+static int start_in_air(const plan_t *plan, const machfile_t *mach, const double wz[3],
+                        const double ab[2], int manual, double wx, double wy, double zlo,
+                        double zhi, double r)
+{
+    if (manual)
+        return 0;
+    workcell_frame_t f;
+    double Rt[9];
+    frame_of(plan, mach, wz, &f);
+    machfile_table_rotation(mach, ab[0], ab[1], Rt);
+    const double h[3] = {0.5 * f.stock[0], 0.5 * f.stock[1], 0.5 * f.stock[2]};
+    double ya[3], yb[3];
+    for (int e = 0; e < 2; e++) {
+        const double v[3] = {wx - f.pivot[0], wy - f.pivot[1], (e ? zhi : zlo) - f.pivot[2]};
+        double *y = e ? yb : ya;
+        for (int i = 0; i < 3; i++)
+            y[i] = Rt[i] * v[0] + Rt[3 + i] * v[1] + Rt[6 + i] * v[2] + f.pivot[i] - f.c0[i];
+    }
+    double lo = 0, hi = 1, best = INFINITY;
+    for (int it = 0; it < 80; it++) {
+        double t[2] = {lo + (hi - lo) / 3, hi - (hi - lo) / 3}, d[2];
+        for (int c = 0; c < 2; c++) {
+            double s = 0;
+            for (int i = 0; i < 3; i++) {
+                const double y = ya[i] + t[c] * (yb[i] - ya[i]);
+                const double g = fmax(0, fabs(y) - h[i]);
+                s += g * g;
+            }
+            d[c] = sqrt(s);
+            best = fmin(best, d[c]);
+        }
+        if (d[0] < d[1])
+            hi = t[1];
+        else
+            lo = t[0];
+    }
+    return best > r + 0.01;
+}
+
+/* The walk of a ramp along the polyline xy[0..n) (merged points, work frame) from its first
+ * point, `need` mm long: an open path forward, turning at its ends (a zig-zag on a short path),
+ * a closed one backwards round the loop. pts[] gets the points passed (the first point first,
+ * the far end Q of the walk last) and dist[] the walked length to each; returns their count
+ * (1: a path of no length). The ramp runs it backwards, from Q down to the first point, so it
+ * ends where the pass starts, and a closed path is ramped in its own direction. Every point
+ * lies on the path, so the ramp, between the two levels over the path, cuts nothing the pass
+ * at the lower level would not (machining-model.md eq. 2: a flat end mill removes everything
+ * above its tip within its radius of the path). */
+static int ramp_walk(const double *xy, int n, int closed, double need, double *pts, double *dist)
+{
+    double L = 0;
+    for (int i = 1; i < n; i++)
+        L += hypot(xy[2 * i] - xy[2 * i - 2], xy[2 * i + 1] - xy[2 * i - 1]);
+    pts[0] = xy[0], pts[1] = xy[1], dist[0] = 0;
+    if (!(L > 1e-6))
+        return 1;
+    int legs_max = RAMP_MAX_MOVES / (n > 1 ? n - 1 : 1);
+    legs_max = legs_max < 1 ? 1 : legs_max > RAMP_MAX_LEGS ? RAMP_MAX_LEGS : legs_max;
+    if (need > legs_max * L)
+        need = legs_max * L; /* a steeper ramp: the simulator judges it */
+    int np = 1, i = closed ? n - 1 : 0, dir = closed ? -1 : 1;
+    double w = 0;
+    for (;;) {
+        if (closed && i == 0)
+            i = n - 1; /* the same point: round the loop */
+        if (!closed && (i + dir < 0 || i + dir >= n))
+            dir = -dir;
+        const int j = i + dir;
+        const double sl = hypot(xy[2 * j] - xy[2 * i], xy[2 * j + 1] - xy[2 * i + 1]);
+        if (w + sl >= need - 1e-9) {
+            const double t = sl > 0 ? fmin(1, (need - w) / sl) : 1;
+            pts[2 * np] = xy[2 * i] + t * (xy[2 * j] - xy[2 * i]);
+            pts[2 * np + 1] = xy[2 * i + 1] + t * (xy[2 * j + 1] - xy[2 * i + 1]);
+            dist[np++] = w + t * sl;
+            return np;
+        }
+        w += sl;
+        pts[2 * np] = xy[2 * j], pts[2 * np + 1] = xy[2 * j + 1];
+        dist[np++] = w;
+        i = j;
+    }
+}
+
 static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
-                   const opinfo_t *o, double *scratch, canon_seg_t *seg)
+                   const opinfo_t *o, double *scratch, canon_seg_t *seg, double *rpts,
+                   double *rdist)
 {
     const machine_op_t *op = &plan->ops[o->op];
     const tool_t *t = &e->p->tools[o->tool];
@@ -741,15 +838,58 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         m->q = (top - zc) > 3 * t->diameter ? fmin(t->max_doc, t->diameter) : 0;
         return 0; /* G98 with the initial level at zr: the drill ends at zr */
     }
-    /* Step-down passes no deeper than the tool's max depth of cut, from the turned stock top. */
+    /* Step-down passes no deeper than the tool's max depth of cut, from the turned stock top.
+     * Entry (docs/posts.md "Entry moves"): an end mill does not plunge into material. Pass k
+     * starts where pass k-1 left the material: at its depth along the whole path (the turned
+     * stock's top for the first), so the tool goes down to that level over the path's start
+     * (air or cleared) and ramps from there to the pass's depth along the path itself; a
+     * closed path needs no retract between passes. The start over open space (the column
+     * clear of the stock box) plunges straight. */
     int passes = top > zc ? (int)ceil((top - zc) / t->max_doc - 1e-9) : 1;
     if (passes < 1)
         passes = 1;
+    const double slope = opt->ramp_deg > 0 ? tan(opt->ramp_deg / DEG) : 0;
+    const int closed = n > 2 && fabs(scratch[0] - scratch[2 * (n - 1)]) <= opt->merge_tol_mm &&
+                       fabs(scratch[1] - scratch[2 * (n - 1) + 1]) <= opt->merge_tol_mm;
+    const int open_start =
+        slope > 0 && start_in_air(plan, mach, opt->work_zero, o->ab, o->manual, scratch[0],
+                                  scratch[1], fmin(zc, top), zr, 0.5 * t->diameter);
+    /* a ramp runs at the full-width feed (tools.h entry_feed): it cuts the cutter's whole width */
+    const double f_ramp = t->entry_feed > 0 ? fmin(t->entry_feed, t->feed) : t->feed;
+    double level = top; /* the material's level along the path before this pass */
     for (int k = 1; k <= passes; k++) {
         double z = k == passes ? zc : top - k * (top - zc) / passes;
-        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], e->st[2], 0));
-        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], zr, 0));
-        CNC_TRY(move_to(e, CANON_FEED, o->op, scratch[0], scratch[1], z, t->plunge));
+        int np = 1;
+        if (slope > 0 && !open_start && z < level - 1e-9)
+            np = ramp_walk(scratch, n, closed, (level - z) / slope, rpts, rdist);
+        /* Q: where the ramp starts (the pass's first point when there is none) */
+        const double qx = np > 1 ? rpts[2 * (np - 1)] : scratch[0];
+        const double qy = np > 1 ? rpts[2 * (np - 1) + 1] : scratch[1];
+        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, e->st[2], 0));
+        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zr, 0));
+        if (np > 1) {
+            /* Down to the level over Q: at the plunge feed through the air above the stock (it
+             * may be larger than modelled); into what pass k-1 cleared over the whole cutter
+             * (it swept all of the path at that level), a rapid down to the rapid clearance
+             * above the level, then the cutting feed. Then the ramp, back along the walk. */
+            const double zfast = level + mach->rapid_clear_mm;
+            /* Fitted arcs stray up to arc_tol from the path, so Q, on the path, is cleared only
+             * to within that: the feed all the way down there. */
+            if (k > 1 && !(opt->arc_tol_mm > 0) && e->st[2] > zfast + 1e-9)
+                CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zfast, 0));
+            if (e->st[2] > level + 1e-9)
+                CNC_TRY(move_to(e, CANON_FEED, o->op, qx, qy, level,
+                                k == 1 ? t->plunge : t->feed));
+            for (int j = np - 2; j >= 0; j--)
+                CNC_TRY(move_to(e, CANON_FEED, o->op, rpts[2 * j], rpts[2 * j + 1],
+                                z + (level - z) * rdist[j] / rdist[np - 1], f_ramp));
+            e->p->n_ramps++;
+        } else {
+            CNC_TRY(move_to(e, CANON_FEED, o->op, scratch[0], scratch[1], z, t->plunge));
+            if (slope > 0 && z < level - 1e-9)
+                e->p->n_plunges_open++; /* over open space, or a path of no length */
+        }
+        level = fmin(level, z);
         for (int i = 0; i < ns; i++) {
             const int j = seg[i].end;
             CNC_TRY(move_to(e, seg[i].dir ? CANON_ARC : CANON_FEED, o->op, scratch[2 * j],
@@ -928,7 +1068,7 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
     prog->flip_axis = mach->flip_axis == 1 ? 1 : 0;
     opinfo_t *oi = NULL;
     int *ord = NULL;
-    double *scratch = NULL;
+    double *scratch = NULL, *rpts = NULL, *rdist = NULL;
     canon_seg_t *seg = NULL;
     rc = 0;
     if (n == 0) {
@@ -945,10 +1085,14 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
     for (int i = 0; i < n; i++)
         maxpath = plan->ops[i].n_path > maxpath ? plan->ops[i].n_path : maxpath;
     scratch = cnc_calloc((size_t)maxpath, 2 * sizeof *scratch);
+    /* an entry ramp's walk: at most RAMP_MAX_MOVES points, or one traversal of the path */
+    const size_t nramp = (size_t)(maxpath > RAMP_MAX_MOVES ? maxpath : RAMP_MAX_MOVES) + 2;
+    rpts = cnc_calloc(nramp, 2 * sizeof *rpts);
+    rdist = cnc_calloc(nramp, sizeof *rdist);
     seg = cnc_calloc((size_t)maxpath, sizeof *seg);
     prog->planes = cnc_calloc((size_t)n, sizeof *prog->planes);
     prog->ops = cnc_calloc((size_t)n, sizeof *prog->ops);
-    if (!oi || !ord || !scratch || !seg || !prog->planes || !prog->ops) {
+    if (!oi || !ord || !scratch || !seg || !rpts || !rdist || !prog->planes || !prog->ops) {
         rc = CNC_ENOMEM;
         goto done;
     }
@@ -1139,7 +1283,7 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
                 }
             }
         }
-        rc = emit_op(&e, plan, mach, opt, o, scratch, seg);
+        rc = emit_op(&e, plan, mach, opt, o, scratch, seg, rpts, rdist);
     }
     if (rc < 0)
         goto done;
@@ -1169,6 +1313,8 @@ done:
     free(ord);
     free(scratch);
     free(seg);
+    free(rpts);
+    free(rdist);
     plan_free(&wp);
     if (rc < 0)
         canon_free(prog);

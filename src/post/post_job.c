@@ -15,6 +15,7 @@ void post_job_default(post_job_t *job)
     memset(job, 0, sizeof *job);
     job->post_name = "linuxcnc";
     job->tbl_inch = -1;
+    job->engagement = 1;
     canon_opts_default(&job->opt);
 }
 
@@ -170,6 +171,30 @@ int post_run(const post_job_t *job, post_result_t *out)
     }
     tool_lib_t lib;
     CNC_TRY(tools_read(tools_path, &lib));
+    if (job->material) {
+        /* the material's cutting data replace the file's feeds (but for feeds=fixed tools) */
+        char mat_buf[4096];
+        const char *mat_path = job->materials_path;
+        if (!mat_path) {
+            if (!post_find_in_dirs(dirs, "materials.tbl", mat_buf, sizeof mat_buf)) {
+                tools_free(&lib);
+                char msg[8400];
+                snprintf(msg, sizeof msg, "no materials.tbl in %s: give --materials FILE", dirs);
+                return bad_option(out, msg);
+            }
+            mat_path = mat_buf;
+        }
+        mat_table_t mt;
+        int rc_m = materials_read(mat_path, &mt);
+        if (rc_m == 0)
+            rc_m = materials_apply(&mt, job->material, &mach, job->engagement, &lib);
+        materials_free(&mt);
+        if (rc_m < 0) {
+            tools_free(&lib);
+            out->bad_option = rc_m == CNC_EINVAL;
+            return rc_m;
+        }
+    }
     plan_t own;
     const plan_t *plan = job->plan;
     int rc = 0;

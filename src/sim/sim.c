@@ -1237,7 +1237,7 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
     double pos[5] = {0, 0, o->mach.lim[MF_Z][1], 0, 0};
     int at_top = 1, spindle = 0, tool = -1, tu = -1;
     double radius = 0;
-    int have_tool = 0, warned_notool = 0;
+    int have_tool = 0, warned_notool = 0, mill = 0;
     assembly_t as;
     memset(&as, 0, sizeof as);
     hit_t hits[HIT_N];
@@ -1305,6 +1305,8 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
             }
             if (m->kind == GC_TRAVERSE) {
                 r->rapid_s += L / o->mach.rapid_xyz * 60;
+                if (tu >= 0)
+                    r->tool[tu].rapid_s += L / o->mach.rapid_xyz * 60;
                 r->rapid_mm += L;
                 if (!at_top && !(m->flags & GC_F_HOMEZ) && fmin(pos[2], m->p[2]) < st->o[cur].top &&
                     L > 0) {
@@ -1370,6 +1372,27 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
             }
             double prev[3] = {pos[0], pos[1], pos[2]};
             int spindle_noted = 0;
+            /* A straight plunge: an end mill fed down steeper than SIM_PLUNGE_DEG into material
+             * (deeper than SIM_PLUNGE_TOL_MM: a descent onto the stock's top, rounded to the
+             * program's decimals, is none). Drills plunge; mills ramp (docs/sim.md "Plunges"). */
+            if (have_tool && radius > 0 && mill && m->kind == GC_FEED &&
+                pos[2] - m->p[2] > SIM_PLUNGE_TOL_MM &&
+                pos[2] - m->p[2] > tan(SIM_PLUNGE_DEG / 180 * M_PI) * hypot(m->p[0] - pos[0],
+                                                                            m->p[1] - pos[1])) {
+                const double qt[3] = {m->p[0], m->p[1], m->p[2] + SIM_PLUNGE_TOL_MM};
+                double first[3] = {0, 0, 0};
+                if (sweep(&c, cur, pos, qt, radius, m->line, 1, first) > 0) {
+                    r->n_plunges++;
+                    if (tu >= 0)
+                        r->tool[tu].n_plunges++;
+                    TRY(note(r, mpk, m->line, GC_NOTE_WARNING, "plunge", first, 0,
+                             pos[2] - m->p[2],
+                             "T%d, an end mill, plunges straight into material (Z%.3f to Z%.3f, "
+                             "%.3f mm across): ramp in, or plunge over open space or a drilled "
+                             "hole", tool, pos[2], m->p[2], hypot(m->p[0] - pos[0],
+                                                                  m->p[1] - pos[1])));
+                }
+            }
             for (int k = 1; k <= nseg; k++) {
                 double q[3];
                 if (m->kind == GC_ARC) {
@@ -1388,7 +1411,15 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                              "feed move with no tool loaded (no M6 yet): not simulated"));
                 }
                 if (have_tool && radius > 0) {
-                    if (!spindle && !spindle_noted && sweep(&c, cur, prev, q, radius, m->line, 1, NULL) > 0) {
+                    /* air: the chord removes nothing (read before it carves) */
+                    const int cuts = sweep(&c, cur, prev, q, radius, m->line, 1, NULL) > 0;
+                    if (!cuts) {
+                        const double la = len / nseg, ta = t / nseg;
+                        r->air_mm += la, r->air_s += ta;
+                        if (tu >= 0)
+                            r->tool[tu].air_mm += la, r->tool[tu].air_s += ta;
+                    }
+                    if (!spindle && !spindle_noted && cuts) {
                         spindle_noted = 1;
                         TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "spindle-off", q, 0, 0,
                                  "cutting with the spindle off"));
@@ -1421,6 +1452,9 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
             else
                 memset(&as, 0, sizeof as);
             tu = tool_use(r, tool, tl ? tl->diameter : 0);
+            mill = tl && tl->type == TOOL_MILL;
+            if (tu >= 0)
+                r->tool[tu].tool_change_s += o->mach.tool_change_s;
             if (!tl && tool != 0)
                 TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "tool-missing", NULL, 0, 0,
                          "T%d is not in %s: its cuts are not simulated", tool, tname));

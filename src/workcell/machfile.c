@@ -36,6 +36,7 @@ void machfile_default(machfile_t *m)
     m->rapid_xyz = 10000;
     m->rapid_ab = 5400;
     m->tool_change_s = 6;
+    m->spindle_max_rpm = 24000; /* a high-speed SK40 spindle */
     m->index_s = 2;
     m->clearance_mm = 5;
     m->rapid_clear_mm = 2;
@@ -169,6 +170,7 @@ static const struct {
     {"rapid_xyz", offsetof(machfile_t, rapid_xyz), 0, 1},
     {"rapid_ab", offsetof(machfile_t, rapid_ab), 0, 1},
     {"tool_change_s", offsetof(machfile_t, tool_change_s), 0, 0},
+    {"spindle_max_rpm", offsetof(machfile_t, spindle_max_rpm), 0, 1},
     {"index_s", offsetof(machfile_t, index_s), 0, 0},
     {"clearance_mm", offsetof(machfile_t, clearance_mm), 0, 0},
     {"rapid_clearance_mm", offsetof(machfile_t, rapid_clear_mm), 0, 0},
@@ -328,6 +330,10 @@ int machfile_parse(const char *text, const char *name, machfile_t *m)
                                                           : !(v[0] >= mf_nums[ni].lo)))
                 return mf_err(name, ln, k, mf_nums[ni].strict ? "expected one number > 0"
                                                               : "expected one number >= 0");
+            /* the fastest spindles made turn about 100,000 rev/min (air-bearing micro
+             * spindles); a number past that is a typing error */
+            if (!strcmp(k, "spindle_max_rpm") && v[0] > 200000)
+                return mf_err(name, ln, k, "expected rev/min in (0, 200000]");
             *(double *)((char *)m + mf_nums[ni].off) = v[0];
             num_line[ni] = ln;
         } else {

@@ -12,6 +12,8 @@
 
 const char *tools_type_name(tool_type_t t) { return t == TOOL_DRILL ? "drill" : "mill"; }
 
+const char *tools_mat_name(int m) { return m == TOOL_MAT_HSS ? "hss" : "carbide"; }
+
 void tools_free(tool_lib_t *lib)
 {
     free(lib->t);
@@ -240,6 +242,19 @@ int tools_parse_assembly_token(tool_t *t, const char *tok, const char *what)
         t->neck_d = x;
         t->reach = y;
         t->assembly_given |= TOOL_GIVEN_NECK;
+    } else if (kl == 8 && !strncasecmp(tok, "material", 8)) {
+        if (!strcasecmp(buf, "carbide"))
+            t->tool_mat = TOOL_MAT_CARBIDE;
+        else if (!strcasecmp(buf, "hss"))
+            t->tool_mat = TOOL_MAT_HSS;
+        else
+            return bad_val(what, tok, "material: expected carbide or hss");
+        t->assembly_given |= TOOL_GIVEN_MATERIAL;
+    } else if (kl == 5 && !strncasecmp(tok, "feeds", 5)) {
+        if (strcasecmp(buf, "fixed"))
+            return bad_val(what, tok, "feeds: expected fixed (the file's feeds win over a "
+                                      "--material)");
+        t->fixed_feeds = 1;
     } else if (kl == 6 && !strncasecmp(tok, "holder", 6)) {
         int k = er_find(buf);
         t->n_holder = 0;
@@ -279,7 +294,8 @@ int tools_parse_assembly_token(tool_t *t, const char *tok, const char *what)
         char key[32];
         snprintf(key, sizeof key, "%.*s", (int)(kl < 31 ? kl : 31), tok);
         return cnc_error_set(CNC_EFORMAT,
-                             "%s: unknown tool column '%s' (flute, neck, shank, holder, point)",
+                             "%s: unknown tool column '%s' (flute, neck, shank, holder, point, "
+                             "material, feeds)",
                              what, key);
     }
     return 1;
@@ -291,6 +307,9 @@ int tools_default_assembly(tool_t *t)
     const char *ty = tools_type_name(t->type);
     if (!(t->assembly_given & TOOL_GIVEN_POINT))
         t->point_angle = t->type == TOOL_DRILL ? 118 : 180;
+    /* solid-carbide end mills and HSS jobber drills: what most shops use (default.tools) */
+    if (!(t->assembly_given & TOOL_GIVEN_MATERIAL))
+        t->tool_mat = t->type == TOOL_DRILL ? TOOL_MAT_HSS : TOOL_MAT_CARBIDE;
     if (!(t->assembly_given & TOOL_GIVEN_SHANK))
         t->shank_d = t->type == TOOL_MILL && D < 6 ? 6 : D;
     if (!(t->assembly_given & TOOL_GIVEN_FLUTE))

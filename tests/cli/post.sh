@@ -38,7 +38,8 @@ grep -q "^G268 X0.000 Y0.000 Z-10.000 I0.000 J-90.000 K0.000 Q313$" "$T/htwp.nc"
 "$C" post tests/data/post/arcs.json $common -o "$T/lines.nc" || no "arcs plan, lines: exit $?"
 "$C" post tests/data/post/arcs.json $common --arc-tolerance 0.01 -o "$T/arcs.nc" || no "arcs plan: exit $?"
 grep -q "^G[23] " "$T/lines.nc" && no "arcs without --arc-tolerance"
-grep -q "^G3 X-17.000 Y0.000 I0.000 J12.000 F800$" "$T/arcs.nc" || no "arcs: the 270 deg ccw arc of op 0 (centre -5,0, radius 12)"
+# (F800 is modal: the entry ramp before it set it)
+grep -q "^G3 X-17.000 Y0.000 I0.000 J12.000\( F800\)\{0,1\}$" "$T/arcs.nc" || no "arcs: the 270 deg ccw arc of op 0 (centre -5,0, radius 12)"
 grep "^G[23] " "$T/arcs.nc" | grep -q "K" && no "arcs: K word in a G17 arc"
 [ "$(wc -l < "$T/arcs.nc")" -lt "$(wc -l < "$T/lines.nc")" ] || no "arcs: not shorter"
 echo "arcs.json: $(wc -l < "$T/lines.nc") lines without arcs, $(wc -l < "$T/arcs.nc") with --arc-tolerance 0.01"
@@ -195,6 +196,31 @@ for bad in 'line_number_max 0' 'line_number_max 100000000' 'line_number_wrap 2' 
     grep -q "line_number_\(max\|wrap\)\|line_start" "$T/err" || no "'$bad': message '$(cat "$T/err")'"
     [ -e "$T/bad.nc" ] && no "'$bad': a program was written"
 done
+
+# --- entry ramps and feeds from a material: bad options, one line, exit 2, nothing written ---
+bad "--ramp-angle must be in 0..30 degrees, not '40'" $P $common --ramp-angle 40
+bad "material 'titanium' is not in posts/materials.tbl (aluminium-6061, mild-steel, stainless-304, brass, pom)" $P $common --material titanium
+bad "--engagement must be a fraction of the diameter in 0.05..1, not '0'" $P $common --material pom --engagement 0
+printf 'diameters 6\nalu carbide mill 300 0.5 0\n' > "$T/mat.tbl"
+bad "mat.tbl:2: chip load '0' at D6 is not mm per tooth in (0, 1]" $P $common --material alu --materials "$T/mat.tbl"
+
+# --- feeds and speeds from a material (docs/tools.md): T5 (6 mm, 3 flutes, carbide) in
+# aluminium: S = floor(300000 / (6 pi)) = 15915, F = 0.035 x 3 x 15915 = 1671 (whole mm/min);
+# T25 (4 mm HSS drill): S = floor(60000 / (4 pi)) = 4774, F = fz(4) x 2 x 4774 with
+# fz(4) = 0.040 + (0.075 - 0.040) / 3 = 0.05167: 493 ---
+"$C" post $P $common --material aluminium-6061 -o "$T/al.nc" || no "--material: exit $?"
+grep -q "^(T5 mill D6.000 L[0-9.]* F1671 S15915 " "$T/al.nc" || no "--material: T5 line $(grep '^(T5 ' "$T/al.nc")"
+grep -q "^S15915 M3$" "$T/al.nc" || no "--material: no S15915 M3"
+grep -q "F1671$" "$T/al.nc" || no "--material: no F1671"
+grep -q "^(T25 drill D4.000 L[0-9.]* F493 S4774 " "$T/al.nc" || no "--material: T25 line $(grep '^(T25 ' "$T/al.nc")"
+# without --material the output is the tool file's (the golden program)
+"$C" post $P $common -o "$T/plain.nc" && cmp -s "$T/plain.nc" tests/golden/linuxcnc/asym.nc || no "no --material: not the golden program"
+# feeds=fixed keeps a tool's own figures; T7 (10 mm, 3 flutes) takes S = floor(300000 /
+# (10 pi)) = 9549, F = 0.055 x 3 x 9549 = 1575.6: F1576
+sed 's/^\(  5   mill .*\)holder=ER16 /\1holder=ER16 feeds=fixed /' posts/default.tools > "$T/fixed.tools"
+"$C" post $P --post-dir posts --tools "$T/fixed.tools" --machine posts/default.machine --quiet --material aluminium-6061 -o "$T/fx.nc" || no "feeds=fixed: exit $?"
+grep -q "^(T5 mill D6.000 L[0-9.]* F800 S12000 " "$T/fx.nc" || no "feeds=fixed: T5 line $(grep '^(T5 ' "$T/fx.nc")"
+grep -q "^(T7 mill D10.000 L[0-9.]* F1576 S9549 " "$T/fx.nc" || no "feeds=fixed: T7 (not fixed) $(grep '^(T7 ' "$T/fx.nc")"
 
 [ $fail -eq 0 ] && echo "post.sh: all passed"
 exit $fail

@@ -36,6 +36,21 @@ for plan in tests/data/post/asym.json tests/data/plans/good.json samples/demo-pl
     done
 done
 
+# --- straight plunges (docs/sim.md "Plunges"): asym.json posted with --ramp-angle 0 plunges
+# each end-mill pass into material: op 0 (5 mm deep, T5 max_doc 1.5: 4 passes), op 2 (2 mm,
+# T7 2.5: 1), op 3 (5 mm into the -X side: 4) = 9; ramped (the default), none ---
+"$C" post tests/data/post/asym.json $common --ramp-angle 0 -o "$T/r0.nc" || no "ramp 0: exit $?"
+"$C" sim "$T/r0.nc" --plan tests/data/post/asym.json --tools posts/default.tools --fixture none --json > "$T/j0" || no "sim ramp 0: exit $?"
+grep -q '"plunges":[[:space:]]*9,' "$T/j0" || no "ramp 0: plunges $(grep '"plunges"' "$T/j0" | head -n 1)"
+[ "$(grep -c '"kind":[[:space:]]*"plunge"' "$T/j0")" -eq 9 ] || no "ramp 0: plunge findings"
+"$C" post tests/data/post/asym.json $common -o "$T/r3.nc" || no "ramp 3: exit $?"
+"$C" sim "$T/r3.nc" --plan tests/data/post/asym.json --tools posts/default.tools --fixture none --json > "$T/j3" || no "sim ramp 3: exit $?"
+grep -q '"plunges":[[:space:]]*0,' "$T/j3" || no "ramped: plunges $(grep '"plunges"' "$T/j3" | head -n 1)"
+grep -q '"air_fraction":' "$T/j3" && grep -q '"air_time_s":' "$T/j3" && grep -q '"tool_change_time_s":' "$T/j3" || no "air and tool-change keys"
+"$C" sim "$T/r0.nc" --plan tests/data/post/asym.json --tools posts/default.tools --fixture none > "$T/t0"
+grep -q "r0.nc:[0-9]*: warning: T5, an end mill, plunges straight into material" "$T/t0" || no "plunge text: $(grep plunge "$T/t0" | head -n 2)"
+grep -q "air fraction [0-9.]* %); 9 straight plunges" "$T/t0" || no "summary: $(grep 'air fraction' "$T/t0")"
+
 # --- findings, exit 1, the machined mesh, the target ---
 printf '%%\nG21 G90\nG53 G0 Z0\nT5 M6\nG43 H5\nS1000 M3\nG0 X-30 Y0 Z-1\nX30\nG53 G0 Z0\nM30\n%%\n' > "$T/crash.nc"
 "$C" sim "$T/crash.nc" --stock 40,20,10 --tools posts/default.tools -o "$T/m.stl" > "$T/out"; rc=$?
