@@ -5,12 +5,16 @@
 #include "gen/gen.h"
 #include "job/job.h"
 #include "mesh/mesh.h"
+#include "plan/rough.h"
 #include "post/post.h"
+#include "voxel/norm.h"
+#include "workcell/workcell.h"
 #include "sim/sim.h"
 #include "testlib.h"
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"
 
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -189,6 +193,82 @@ static void test_job_plan(void)
           cnc_last_error());
 }
 
+/* --iters 0 writes the warm start's roughing plan exactly: the plan file holds the very passes
+ * that rough_plan makes for the part on its own (same normalisation, tools, machine and
+ * grid), none dropped, none changed, no drilling step added. */
+static void test_job_plan_iters0(void)
+{
+    char part[512], out[512], f[700];
+    snprintf(part, sizeof part, "%s/bracket.stl", dir);
+    snprintf(out, sizeof out, "%s/plan0", dir);
+    mesh_t m = {0};
+    CHECK(gen_part("bracket", 5, &m) == 0, "%s", cnc_last_error());
+    CHECK(mesh_write(part, &m, 0) == 0, "%s", cnc_last_error());
+    mesh_free(&m);
+    plan_job_t job;
+    job_plan_default(&job);
+    job.part_path = part;
+    job.dir = out;
+    job.iters = 0;
+    job.no_train = 1;
+    job.res = 32;
+    job.mc.enc.res = 16;
+    job.rough_cells = 64;
+    job.paper_tools = 1;
+    job.no_post = 1;
+    job.post_dirs = "posts";
+    plan_job_result_t r;
+    CHECK(job_plan_run(&job, &r) == 0, "job_plan_run --iters 0: %s", cnc_last_error());
+    CHECK(r.iters == 0, "--iters 0 ran %ld iterations", r.iters);
+    snprintf(f, sizeof f, "%s/bracket.plan.json", out);
+    plan_t got;
+    CHECK(plan_read(f, &got) == 0, "%s", cnc_last_error());
+
+    /* the warm start on its own */
+    mesh_t part_mm = {0}, unit = {0};
+    CHECK(mesh_read(part, NULL, &part_mm, NULL) == 0, "%s", cnc_last_error());
+    plan_t ref;
+    CHECK(plan_init_for_mesh(&ref, &part_mm, part, 1, 0) == 0, "%s", cnc_last_error());
+    CHECK(mesh_alloc(&unit, part_mm.nv, part_mm.nt) == 0, "alloc");
+    memcpy(unit.v, part_mm.v, (size_t)part_mm.nv * 3 * sizeof *unit.v);
+    memcpy(unit.t, part_mm.t, (size_t)part_mm.nt * 3 * sizeof *unit.t);
+    norm_mesh_to_unit(&ref.norm, &unit);
+    machfile_t mach;
+    CHECK(machfile_read("posts/default.machine", &mach) == 0, "%s", cnc_last_error());
+    rough_fixture_t fx;
+    rough_fixture_from(&mach, ref.stock_half, ref.norm.scale, &fx);
+    rough_opts_t ro;
+    rough_opts_default(&ro);
+    ro.cells = 64;
+    ro.max_ops = 30;
+    ro.fixture = &fx;
+    static const double radii[] = {0.025, 0.05, 0.075, 0.1}; /* the paper's milling set */
+    machine_op_t *ops = NULL;
+    int *slots = NULL, n = 0;
+    CHECK(rough_plan(&unit, ref.stock_half, radii, 4, &ro, 100, &ops, &slots, &n) == 0, "%s",
+          cnc_last_error());
+    CHECK(n > 0, "the warm start made no passes");
+    CHECK(got.n_ops == n, "--iters 0 wrote %d operations, the warm start has %d", got.n_ops, n);
+    double worst = 0;
+    for (int i = 0; i < n && i < got.n_ops; i++) {
+        const machine_op_t *a = &got.ops[i], *b = &ops[i];
+        CHECK(a->type == MACHINE_OP_MILL && a->n_path == b->n_path, "op %d: type %d, %d points",
+              i, a->type, a->n_path);
+        double d = fmax(fabs(a->theta[0] - b->theta[0]), fabs(a->theta[1] - b->theta[1]));
+        d = fmax(d, fmax(fabs(a->radius - b->radius), fabs(a->depth - b->depth)));
+        for (int k = 0; k < 2 * b->n_path && a->n_path == b->n_path; k++)
+            d = fmax(d, fabs(a->path[k] - b->path[k]));
+        worst = fmax(worst, d);
+    }
+    CHECK(worst < 1e-12, "--iters 0 differs from the warm start by %g", worst);
+    rough_ops_free(ops, n);
+    free(slots);
+    plan_free(&got);
+    plan_free(&ref);
+    mesh_free(&part_mm);
+    mesh_free(&unit);
+}
+
 int main(void)
 {
     /* a scratch folder of this run's own (removed at the end) */
@@ -201,6 +281,7 @@ int main(void)
     test_post_run();
     test_sim_job();
     test_job_plan();
+    test_job_plan_iters0();
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     CHECK(system(cmd) == 0, "could not remove %s", dir);

@@ -49,6 +49,10 @@ typedef struct {
     double mm_per_unit;      /* the part's units (1: mm) */
     double seconds;          /* --time: the budget of the whole run (unused with iters) */
     long iters;              /* --iters: exactly this many iterations (0: --time) */
+    int no_train;            /* --iters 0: no training, no time budget: the warm start's plan
+                              * exactly as the roughing planner made it (no drilling steps, no
+                              * inference verdict); with --paper, the untrained network's
+                              * inference */
     uint64_t seed;           /* initial weights and Gumbel noise */
     long res;                /* lattice cells of the result mesh along the longest side */
     model_config_t mc;       /* model and training options (grid, steps, losses, w, lr, ...) */

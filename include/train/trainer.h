@@ -50,6 +50,9 @@ typedef struct {
                            the budget (coarse-to-fine; 0 = the model's w throughout) */
 } trainer_opts_t;
 
+/* The curve file's header line (the columns trainer_fit writes, one line per iteration). */
+void trainer_curve_header(FILE *curve);
+
 /* Train on the part and keep the best inferred plan: `best` must be initialised by the caller
  * (normalisation, stock, tools = the model's) with no operations; its operations are replaced
  * whenever an inference beats the best training-grid IoU. Returns CNC_EINTR if stopped by

@@ -38,7 +38,9 @@ static const char *help =
     "  --time S        wall-clock budget of the whole run in seconds (default 300): the\n"
     "                  warm start, training and the final stages share it (docs/training.md)\n"
     "  --iters N       run exactly N iterations (wins over --time; with --seed it reproduces\n"
-    "                  a run exactly for the same thread count)\n"
+    "                  a run exactly for the same thread count); --iters 0 trains nothing\n"
+    "                  and writes the warm start's roughing plan exactly (with --paper, the\n"
+    "                  untrained network's inference)\n"
     "  --tools FILE    tool library (the post's format): the radius decoders choose among its\n"
     "                  mills and drills (default: default.tools from the post folders, as\n"
     "                  `cncnet post`, skipping tools smaller than one training voxel; with\n"
@@ -203,7 +205,8 @@ int cmd_plan(int argc, char **argv)
                 return cli_usage("plan", "--time must be > 0");
         } else if (!strcmp(a, "--iters")) {
             VAL();
-            rc = cnc_parse_int(v, "--iters", 1, 100000000, &job.iters);
+            rc = cnc_parse_int(v, "--iters", 0, 100000000, &job.iters);
+            job.no_train = rc == 0 && job.iters == 0; /* the warm start's plan, untrained */
         } else if (!strcmp(a, "--seed")) {
             VAL();
             rc = cnc_parse_int(v, "--seed", 0, 2147483647, &seed);

@@ -311,6 +311,7 @@ typedef struct {
     double t_start, deadline, reserve;
     rough_report_t rrep;
     int n_rough;
+    int warm_done;           /* the warm start ran (its passes are the milling steps) */
     trainer_progress_t pr;
     int interrupted;
     metrics_t mt;
@@ -532,12 +533,24 @@ static int warm_start(run_t *r)
     CNC_TRY(rough_plan(&r->unit, r->best.stock_half, kc->mill_radii, kc->n_mill_tools, &rop,
                        kc->n_path, &rops, &slots, &nr));
     int rc = model_target_set_prior(r->t, r->m, rops, slots, nr);
+    /* --iters 0: the plan is the roughing plan itself, each pass with its slot's library
+     * tool, so that it can be measured against the trained variants (no inference: its
+     * verdict would judge the passes on the coarse training grid) */
+    for (int i = 0; rc == 0 && job->no_train && i < nr; i++) {
+        const machine_op_t *op = &rops[i];
+        rc = plan_add_op(&r->best, op->type, op->theta[0], op->theta[1], op->radius, op->depth,
+                         op->path, op->n_path);
+        if (rc == 0)
+            r->best.ops[r->best.n_ops - 1].tool =
+                r->have_tools ? r->slot_tools.mill[slots[i]].number : op->tool;
+    }
     rough_ops_free(rops, nr);
     free(slots);
     if (rc < 0)
         return rc;
     model_zero_mill_outputs(r->m);
     r->n_rough = nr;
+    r->warm_done = 1;
     if (!job->quiet)
         note(job, "plan", "warm start: %d roughing operations (%.1f s)%s", nr, cnc_now() - t0,
              r->rrep.timed_out ? ", stopped by the time budget" : "");
@@ -574,12 +587,24 @@ static int train(run_t *r)
                          .w_start = job->w_start};
     if (r->deadline > 0 && to.deadline <= cnc_now())
         to.deadline = cnc_now() + 1e-3; /* no time: the initial inference only */
+    if (job->no_train && r->warm_done) { /* --iters 0: the roughing plan, as it is */
+        trainer_curve_header(curve);
+        r->pr.best_iou = -1; /* not judged on the training grid */
+        r->pr.best_ops = r->best.n_ops;
+        fclose(curve);
+        CNC_TRY(cnc_rename_commit(p_tmp, r->p_curve));
+        if (!job->quiet)
+            note(job, "plan", "--iters 0: no training; the plan is the warm start's %d roughing "
+                              "operations", r->best.n_ops);
+        stage_mark(&r->stg, "train");
+        return 0;
+    }
     job_event_t e = {.kind = JOB_EV_TRAIN_BEGIN};
     emit(job, &e);
     if (!job->quiet)
         note(job, "plan", "%s, %zu parameters, grid %d^3, %s", job->part_path,
              model_num_params(r->m), r->mc.enc.res,
-             job->iters ? "fixed iterations" : "time budget");
+             job->iters || job->no_train ? "fixed iterations" : "time budget");
     int trc = trainer_fit(r->m, r->t, &r->best, &to, &r->pr);
     e.kind = JOB_EV_TRAIN_END;
     emit(job, &e);
@@ -731,7 +756,7 @@ static int budget(run_t *r)
 {
     const plan_job_t *job = r->job;
     stage_mark(&r->stg, "setup");
-    r->deadline = job->iters ? 0 : r->t_start + job->seconds;
+    r->deadline = job->iters || job->no_train ? 0 : r->t_start + job->seconds;
     r->reserve = tail_reserve(r, 8);
     if (r->deadline > 0 && !job->quiet && cnc_now() + r->reserve > r->deadline)
         note(job, "plan", "--time %g: the result mesh and metrics at --res %ld alone need about "
@@ -747,7 +772,7 @@ static int post_and_report(run_t *r)
     const plan_job_t *job = r->job;
     post(r, &r->res->post_failed);
     stage_mark(&r->stg, "post");
-    time_summary(job, &r->stg, job->iters ? 0 : job->seconds, r->reserve,
+    time_summary(job, &r->stg, job->iters || job->no_train ? 0 : job->seconds, r->reserve,
                  cnc_now() - r->t_start, job->warm && r->mc.use_mill ? &r->rrep : NULL, &r->pr,
                  r->extra);
     return write_report(r->p_rep, &r->mt, cnc_now() - r->t_start, r->best.n_ops, r->pr.iter,

@@ -78,6 +78,12 @@ static int judge(model_t *m, model_target_t *t, plan_t *best, trainer_progress_t
     return rc;
 }
 
+void trainer_curve_header(FILE *curve)
+{
+    fprintf(curve, "iter,seconds,loss,loss_m,loss_d,loss_s,loss_c,train_iou,n_mill,n_drill,"
+                   "infer_iou,best_iou\n");
+}
+
 int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_t *o,
                 trainer_progress_t *pr)
 {
@@ -98,8 +104,7 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
     }
     double span = deadline > 0 ? deadline - t0 : 0; /* for the w schedule */
     if (o->curve)
-        fprintf(o->curve, "iter,seconds,loss,loss_m,loss_d,loss_s,loss_c,train_iou,n_mill,n_drill,"
-                          "infer_iou,best_iou\n");
+        trainer_curve_header(o->curve);
     int rc = 0, judged = 0; /* judged: the current weights have had their inference */
     for (long it = 0;; it++) {
         if (o->iters > 0 && it >= o->iters)

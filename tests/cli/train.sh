@@ -86,6 +86,15 @@ kill $cpid 2>/dev/null; wait $cpid 2>/dev/null
 grep -q "warm start" "$T/err" && no "--paper still warm-starts"
 "$C" plan "$T/step.stl" -o "$T/warm" --grid 16 --iters 1 --res 32 --no-post 2> "$T/err" || no "plan (warm start)"
 grep -q "warm start: [0-9]* roughing operations" "$T/err" || no "no warm-start line: $(cat "$T/err")"
+# --iters 0: no training, the warm start's passes as the plan (test_job checks them exactly)
+"$C" plan "$T/step.stl" -o "$T/it0" --grid 16 --iters 0 --res 32 --no-post 2> "$T/err" || no "plan --iters 0: $(cat "$T/err")"
+nr=$(sed -n 's/.*warm start: \([0-9]*\) roughing operations.*/\1/p' "$T/err")
+python3 - "$T/it0/step.report.json" "$nr" <<'PY' || no "--iters 0: the plan is not the warm start's"
+import json, sys
+r = json.load(open(sys.argv[1]))
+assert r["iters"] == 0 and r["ops"] == int(sys.argv[2]) > 0, (r["iters"], r["ops"], sys.argv[2])
+PY
+"$C" plan "$T/step.stl" -o "$T/x" --iters -1 2>/dev/null; [ $? -eq 2 ] || no "--iters -1"
 "$C" plan --help | grep -q -- "--model" || no "plan --help"
 "$C" train --help | grep -q -- "--resume" || no "train --help"
 [ $fail -eq 0 ] && echo "train.sh: all passed"
