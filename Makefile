@@ -11,7 +11,18 @@ ALL_CXXFLAGS = -std=c++17 -Wall -Wextra -Wno-unused-parameter -fopenmp -Iinclude
 LDLIBS   = -lOpenMeshTools -lOpenMeshCore -lcjson -ldnnl -lopenblas -lmodbus -lstdc++ -lm
 LDFLAGS += -fopenmp $(SAN)
 
+# Open MPI for data-parallel pretraining (src/dist): found through its compiler wrapper;
+# without it (or with NO_MPI=1) src/dist builds its one-process fallback.
+ifeq ($(NO_MPI),)
+MPI_CFLAGS := $(shell mpicc --showme:compile 2>/dev/null)
+MPI_LIBS   := $(shell mpicc --showme:link 2>/dev/null)
+endif
+
 B       ?= build
+ifneq ($(strip $(MPI_LIBS)),)
+LDLIBS  += $(MPI_LIBS)
+$(B)/obj/src/dist/dist.o: ALL_CFLAGS += -DCNC_HAVE_MPI $(MPI_CFLAGS)
+endif
 LIB_C    = $(filter-out src/cli/%,$(wildcard src/*/*.c))
 LIB_CXX  = $(wildcard src/*/*.cpp)
 CLI_C    = $(wildcard src/cli/*.c)

@@ -52,6 +52,28 @@ for k in plate slot; do "$C" gen --kind $k --seed 3 -o "$T/corpus/$k.stl" > /dev
 [ -s "$T/m.ckpt" ] || no "no checkpoint"
 "$C" train "$T/corpus" -o "$T/m.ckpt" --iters 1 --resume > "$T/resume.out" || no "train --resume"
 grep -q "3 iterations" "$T/resume.out" || no "resume did not continue the count: $(cat "$T/resume.out")"
+# the curve: one line per step, every term, the gradient norm and its blocks (whose squares
+# sum to the norm's square); the loss is the sum of its terms
+"$C" train "$T/corpus" -o "$T/c.ckpt" --iters 3 --grid 16 --hidden 16 --width 16 --rough-cells 48 --curve "$T/c.csv" --quiet || no "train --curve"
+python3 - "$T/c.csv" <<'PY' || no "train --curve content"
+import csv, math, sys
+r = list(csv.DictReader(open(sys.argv[1])))
+assert len(r) == 3, len(r)
+gn = [k for k in r[0] if k.startswith("gn_")]
+for k in ("gn_encoder.conv_1", "gn_encoder.conv_5", "gn_lstm.0", "gn_lstm.1", "gn_mill_xy", "gn_drill_xyz"):
+    assert k in gn, (k, gn)
+assert len(gn) == 14, gn
+for x in r:
+    g = float(x["grad_norm"]); s = math.sqrt(sum(float(x[k]) ** 2 for k in gn))
+    assert g > 0 and abs(s - g) <= 1e-4 * g, (s, g)
+    t = sum(float(x[k]) for k in ("loss_m", "loss_d", "loss_s", "loss_c"))
+    assert abs(t - float(x["loss"])) <= 1e-4 * max(1, t), (t, x["loss"])
+    assert int(float(x["n_mill"])) >= 1 and x["clipped"] in ("0", "1"), x
+assert [int(x["iter"]) for x in r] == [1, 2, 3]
+PY
+"$C" train "$T/corpus" -o "$T/x.ckpt" --warm-start fast 2>/dev/null; [ $? -eq 2 ] || no "train --warm-start fast"
+"$C" train "$T/corpus" -o "$T/x.ckpt" --clip -1 2>/dev/null; [ $? -eq 2 ] || no "train --clip -1"
+"$C" train "$T/corpus" -o "$T/m.ckpt" --resume --lr 0.001 2>/dev/null; [ $? -eq 2 ] || no "train --resume --lr"
 "$C" plan "$T/step.stl" -o "$T/ft" --model "$T/m.ckpt" --grid 16 --iters 1 --res 32 --quiet || no "plan --model"
 head -c 1000 "$T/m.ckpt" > "$T/trunc.ckpt"
 "$C" plan "$T/step.stl" -o "$T/x" --model "$T/trunc.ckpt" --grid 16 --iters 1 2> "$T/err"; rc=$?
