@@ -1,4 +1,4 @@
-# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-train bench-kinds bench-long bench-real demo deps clean (see README).
+# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real demo deps clean (see README).
 CC      ?= gcc
 CXX     ?= g++
 OPT     ?= -O2
@@ -6,9 +6,13 @@ CFLAGS  ?= $(OPT) -g
 CXXFLAGS?= $(OPT) -g
 WARN     = -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wpointer-arith \
            -Wformat-security -Wno-unused-parameter
-ALL_CFLAGS   = -std=c11 -D_POSIX_C_SOURCE=200809L $(WARN) -fopenmp -Iinclude -Isrc $(CFLAGS) $(SAN)
+# FreeType's headers live under freetype2/ (Debian libfreetype-dev). OSMesa is not linked: it
+# is loaded when a picture is drawn (src/render/scene.c says why).
+ALL_CFLAGS   = -std=c11 -D_POSIX_C_SOURCE=200809L $(WARN) -fopenmp -Iinclude -Isrc \
+               -I/usr/include/freetype2 $(CFLAGS) $(SAN)
 ALL_CXXFLAGS = -std=c++17 -Wall -Wextra -Wno-unused-parameter -fopenmp -Iinclude -Isrc $(CXXFLAGS) $(SAN)
-LDLIBS   = -lOpenMeshTools -lOpenMeshCore -lcjson -ldnnl -lopenblas -lmodbus -lstdc++ -lm
+LDLIBS   = -lOpenMeshTools -lOpenMeshCore -lcjson -ldnnl -lopenblas -lmodbus -lpng -lfreetype \
+           -ldl -lstdc++ -lm
 LDFLAGS += -fopenmp $(SAN)
 
 B       ?= build
@@ -22,7 +26,7 @@ TESTS    = $(TESTS_C:tests/%.c=$(B)/tests/%)
 LIBA     = $(B)/libcncnet.a
 BIN      = $(B)/cncnet
 
-.PHONY: all test test-oracle asan bench bench-train bench-kinds bench-long bench-real demo deps clean
+.PHONY: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real demo deps clean
 all: $(BIN) $(TESTS)
 
 $(B)/obj/%.o: %.c
@@ -73,6 +77,11 @@ asan: deps
 bench: deps
 	@$(MAKE) --no-print-directory $(BIN) $(B)/bench
 	$(B)/bench
+
+# Opt-in (about a minute): the time of each picture at 1600x1200 (docs/render.md); fails at 2 s.
+bench-render: deps
+	@$(MAKE) --no-print-directory $(BIN)
+	@B=$(B) scripts/bench-render.sh
 
 # Opt-in, long (about 100 minutes): IoU against time for every bundled sample.
 bench-train: deps

@@ -67,6 +67,8 @@ typedef struct {
     const char *stream_host; /* upload the program to this controller (NULL: no upload) */
     int stream_port;
     int quiet;               /* no progress notes (findings and warnings are still reported) */
+    int no_pictures;         /* write no NAME.png, NAME.paths.png, NAME.ops.png, NAME.curve.png,
+                                NAME.report.html (render.h); stale ones are removed */
     volatile sig_atomic_t *stop; /* set to stop training (the best plan so far is kept) */
     void (*event)(void *ctx, const job_event_t *e); /* NULL: silent */
     void *ctx;
@@ -79,6 +81,7 @@ typedef struct {
     metrics_t mt;            /* the result mesh against the part */
     int interrupted;         /* training was stopped by plan_job_t.stop: all is written */
     int post_failed;         /* the post refused the plan: all but the G-code is written */
+    int pictures_failed;     /* a picture could not be made (noted): the rest is written */
     int streamed;            /* an upload was tried: stream_rc, stream */
     int stream_rc;
     stream_result_t stream;

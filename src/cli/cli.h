@@ -19,6 +19,7 @@ int cmd_post(int argc, char **argv);
 int cmd_sim(int argc, char **argv);
 int cmd_controller(int argc, char **argv);
 int cmd_stream(int argc, char **argv);
+int cmd_render(int argc, char **argv);
 
 /* The post folders (--post-dir, $CNCNET_POSTS, ./posts, posts/ beside the binary), ':'-separated
  * (post_find_in_dirs, post.h, finds a file among them). Shared by post and plan. */

@@ -32,7 +32,13 @@ static const char *help =
     "                    cncnet carve does; every triangle: carve NAME.plan.json --tolerance 0\n"
     "  NAME.report.json  iou f1 cd nc (256^3 / 8192 points against the part), seconds, ops, iters\n"
     "  NAME.curve.csv    the training curve, one line per iteration\n"
-    "  NAME.nc NAME.tbl  the G-code and its tool table (cncnet post, unless --no-post)\n\n"
+    "  NAME.nc NAME.tbl  the G-code and its tool table (cncnet post, unless --no-post)\n"
+    "  NAME.png          the target and the machined part coloured by deviation (mm), 4 views\n"
+    "  NAME.paths.png    the program's toolpaths, one panel per set-up and orientation\n"
+    "  NAME.ops.png      one panel per operation: its path and the shape after it\n"
+    "  NAME.curve.png    the training curve (loss terms, IoU)\n"
+    "  NAME.report.html  one self-contained page: figures, pictures, set-up sheet, tools\n"
+    "                    (the pictures unless --no-pictures; docs/render.md)\n\n"
     "options:\n"
     "  -o DIR          output directory (created if missing)\n"
     "  --time S        wall-clock budget of the whole run in seconds (default 300): the\n"
@@ -48,6 +54,7 @@ static const char *help =
     "  --post NAME     also write NAME.nc and NAME.tbl with this dialect (default linuxcnc;\n"
     "                  see cncnet post --help)\n"
     "  --no-post       do not write G-code\n"
+    "  --no-pictures   do not draw the pictures and the HTML report\n"
     "  --stream HOST:PORT  upload NAME.nc to a Modbus controller and start it (cncnet stream;\n"
     "                  [::1]:1502 for IPv6); its exit status becomes plan's\n"
     "  --machine FILE  machine file (default: default.machine from the post folders, as\n"
@@ -247,6 +254,8 @@ int cmd_plan(int argc, char **argv)
             job.post_name = v;
         } else if (!strcmp(a, "--no-post")) {
             job.no_post = 1;
+        } else if (!strcmp(a, "--no-pictures")) {
+            job.no_pictures = 1;
         } else if (!strcmp(a, "--stream")) {
             VAL();
             /* parsed once, here: a bad address is a usage error before any work */

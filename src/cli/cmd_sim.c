@@ -8,6 +8,7 @@
 #include "workcell/workcell.h"
 #include "mesh/mesh.h"
 #include "plan/plan.h"
+#include "render/render.h"
 #include "sim/sim.h"
 
 #include <math.h>
@@ -52,6 +53,10 @@ static const char *help =
     "                     iou_vs_plan_grid, iou_vs_target, f1_vs_target, cd_vs_target,\n"
     "                     nc_vs_target, max_overcut_mm, max_material_left_mm, gouge_mm3,\n"
     "                     removed_mm3, cycle_time_s, tools, findings, ...)\n"
+    "  --png FILE         also draw the program's toolpaths over the stock, one panel per set-up\n"
+    "                     and table orientation, as a PNG (docs/render.md)\n"
+    "  --png-part FILE    also draw the machined part as a PNG (with --target: coloured by its\n"
+    "                     deviation from it, in mm)\n"
     "  --quiet            print nothing but errors\n\n"
     "exit status: 0 no error-level finding, 1 error-level findings (crashes and collisions,\n"
     "gouges, limits, ...), 2 unreadable program or bad option, 3 I/O failure.\n";
@@ -71,7 +76,7 @@ int cmd_sim(int argc, char **argv)
     const char *prog_path = NULL, *plan_path = NULL, *stock_s = NULL, *origin_s = NULL;
     const char *target_path = NULL, *units_s = NULL, *machine_path = NULL, *tools_path = NULL;
     const char *out_path = NULL, *motion_path = NULL, *allow = NULL, *gouge_s = NULL;
-    const char *fixture_s = NULL;
+    const char *fixture_s = NULL, *png_path = NULL, *png_part = NULL;
     int json = 0, quiet = 0;
     long res = 256, maxf = 20;
     for (int i = 1; i < argc; i++) {
@@ -97,6 +102,8 @@ int cmd_sim(int argc, char **argv)
         else if (strcmp(a, "--motion") == 0) VAL(motion_path);
         else if (strcmp(a, "--allow") == 0) VAL(allow);
         else if (strcmp(a, "--gouge-tol") == 0) VAL(gouge_s);
+        else if (strcmp(a, "--png") == 0) VAL(png_path);
+        else if (strcmp(a, "--png-part") == 0) VAL(png_part);
         else if (strcmp(a, "--res") == 0) {
             const char *v;
             VAL(v);
@@ -169,6 +176,11 @@ int cmd_sim(int argc, char **argv)
     }
     sim_report_t rep;
     int rc = sim_job_run(&job, &rep), status = 0;
+    if (rc == 0 && (png_path || png_part)) {
+        render_opts_t ro;
+        render_opts_default(&ro);
+        rc = render_sim_pictures(&job, &rep, png_path, png_part, &ro);
+    }
     if (rc < 0) {
         status = cli_fail(cmd, rc);
     } else if (json) {

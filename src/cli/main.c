@@ -1,5 +1,6 @@
 /* main.c — the cncnet binary: dispatch to subcommands (cli.h). Only main() exits. */
 #include "cli.h"
+#include "render/render.h"
 #include "util/cnc_error.h"
 
 #include <stdarg.h>
@@ -30,6 +31,7 @@ static const command_t commands[] = {
     {"controller", cmd_controller, "a Modbus TCP/RTU CNC controller simulator (docs/modbus.md)"},
     {"stream", cmd_stream, "upload a program to a Modbus controller exactly once, start, follow"},
     {"eval", cmd_eval, "compare a result mesh with a target (IoU, F1, CD, NC)"},
+    {"render", cmd_render, "draw a mesh, a plan or a program's toolpaths as a PNG picture"},
 };
 #define N_COMMANDS (sizeof commands / sizeof commands[0])
 
@@ -92,8 +94,11 @@ int main(int argc, char **argv)
         return 0;
     }
     for (size_t i = 0; i < N_COMMANDS; i++)
-        if (strcmp(argv[1], commands[i].name) == 0)
-            return commands[i].fn(argc - 1, argv + 1);
+        if (strcmp(argv[1], commands[i].name) == 0) {
+            int status = commands[i].fn(argc - 1, argv + 1);
+            render_release(); /* the GL context and fonts, if a picture was drawn */
+            return status;
+        }
     fprintf(stderr, "cncnet: unknown command '%s' (see 'cncnet --help')\n", argv[1]);
     return 2;
 }

@@ -9,6 +9,9 @@
 #include "plan/plan.h"
 #include "plan/rough.h"
 #include "post/post.h"
+#include "render/render.h"
+#include "sim/gcode.h"
+#include "sim/sim.h"
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"
 #include "voxel/norm.h"
@@ -91,14 +94,19 @@ static void stage_mark(stages_t *st, const char *name)
  * per operation, and the mesh has about 8 triangles per cell of the part's surface. Constants
  * measured on the bundled samples and a 1 mm cube (2 AVX-512 cores); they overestimate a part
  * whose machined surface is smaller than its own. */
-static double tail_cpu_estimate(const plan_t *p, double area_mm2, int res, int n_ops)
+static double tail_cpu_estimate(const plan_t *p, double area_mm2, int res, int n_ops,
+                                int pictures)
 {
     double hmax = fmax(p->stock_half[0], fmax(p->stock_half[1], p->stock_half[2]));
     double h = 2 * hmax / res, nodes = 1, h_mm = h / p->norm.scale;
     for (int a = 0; a < 3; a++)
         nodes *= ceil(2 * p->stock_half[a] / h) + 4;
     double tris = 8 * area_mm2 / (h_mm * h_mm);
-    return 0.5 + 1e-7 * nodes * (n_ops + 1) + 4.7e-6 * tris;
+    /* the pictures (render.h): about 1 s of drawing and PNG encoding each at 1600x1200, the
+     * deviation of every result vertex (a simplified mesh: about 1/8 of the lattice's
+     * triangles), and one coarse carve and surface per operation on the contact sheet */
+    double pics = pictures ? 1.0 + 0.5e-6 * tris + 0.05 * n_ops : 0;
+    return 0.5 + 1e-7 * nodes * (n_ops + 1) + 4.7e-6 * tris + pics;
 }
 
 /* What --time did (docs/training.md, "The time budget"): report["time"] and one line on stderr,
@@ -306,6 +314,7 @@ typedef struct {
     rough_tool_t rtools[MODEL_MAX_TOOLS];
     int have_tools;          /* the model's slots are the library's tools (reach data) */
     char stem[256], p_plan[4096], p_mesh[4096], p_rep[4096], p_curve[4096], p_nc[4096];
+    char p_png[4][4096], p_html[4096]; /* NAME.png .paths.png .ops.png .curve.png, .report.html */
     cJSON *extra;            /* findings for the report (left_for_reach, ...) */
     stages_t stg;
     double t_start, deadline, reserve;
@@ -370,6 +379,10 @@ static int load_part(run_t *r)
     snprintf(r->p_rep, sizeof r->p_rep, "%s/%s.report.json", job->dir, r->stem);
     snprintf(r->p_curve, sizeof r->p_curve, "%s/%s.curve.csv", job->dir, r->stem);
     snprintf(r->p_nc, sizeof r->p_nc, "%s/%s.nc", job->dir, r->stem);
+    static const char *const pic[4] = {"png", "paths.png", "ops.png", "curve.png"};
+    for (int k = 0; k < 4; k++)
+        snprintf(r->p_png[k], sizeof r->p_png[k], "%s/%s.%s", job->dir, r->stem, pic[k]);
+    snprintf(r->p_html, sizeof r->p_html, "%s/%s.report.html", job->dir, r->stem);
     return plan_init_for_mesh(&r->best, &r->part, part_path, job->mm_per_unit, 0);
 }
 
@@ -475,7 +488,8 @@ static int set_limits(run_t *r)
  * this run's wall/CPU ratio so far. */
 static double tail_reserve(const run_t *r, int n_ops)
 {
-    double tail_cpu = tail_cpu_estimate(&r->best, r->mst.area, (int)r->job->res, n_ops);
+    double tail_cpu = tail_cpu_estimate(&r->best, r->mst.area, (int)r->job->res, n_ops,
+                                        !r->job->no_pictures);
     double wall_per_cpu = fmin(4, fmax(0.5, (cnc_now() - r->t_start) /
                                                 fmax(1e-3, cpu_now() - r->stg.c0)));
     return tail_cpu * wall_per_cpu;
@@ -740,18 +754,126 @@ static int budget(run_t *r)
     return 0;
 }
 
-/* The G-code, then the report last, so that it has the time of every stage (the upload after it
- * is not counted). */
+/* The toolpaths of the program this run wrote, read by the simulator's reader in the frame the
+ * post placed the stock in (the default work zero, the stock's top centre). */
+static int paths_picture(run_t *r, const render_opts_t *ro)
+{
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.mach = r->mach;
+    so.plan = &r->best;
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    gc_prog_t prog;
+    int rc = gcode_read(r->p_nc, &go, &prog);
+    if (rc == 0) {
+        double size[3], zero[3] = {0, 0, 0};
+        char title[512];
+        plan_stock_size_mm(&r->best, size);
+        snprintf(title, sizeof title, "%s.nc: toolpaths by set-up", r->stem);
+        rc = render_picture_paths(r->p_png[1], &prog, &r->mach, size, zero, title, ro);
+    }
+    gcode_free(&prog);
+    return rc;
+}
+
+/* The pictures beside the plan (render.h): a picture that cannot be made is noted, not fatal
+ * (the plan and the program are the run's product), and its file is not left behind. */
+static void pictures(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    if (job->no_pictures) { /* pictures from an earlier run would not be this plan's */
+        for (int k = 0; k < 4; k++)
+            remove(r->p_png[k]);
+        remove(r->p_html);
+        return;
+    }
+    render_opts_t ro;
+    render_opts_default(&ro);
+    double lo[3], hi[3], slo[3], shi[3];
+    for (int a = 0; a < 3; a++)
+        slo[a] = -r->best.stock_half[a], shi[a] = r->best.stock_half[a];
+    norm_to_mm(&r->best.norm, slo, lo);
+    norm_to_mm(&r->best.norm, shi, hi);
+    char title[512];
+    for (int k = 0; k < 4; k++) {
+        int rc = 0;
+        if (k == 0) {
+            snprintf(title, sizeof title, "%s: IoU %.4f, %d operations", r->stem, r->mt.iou,
+                     r->best.n_ops);
+            rc = render_picture_overview(r->p_png[0], &r->part, &r->result, lo, hi, title, &ro,
+                                         NULL, NULL);
+        } else if (k == 1) {
+            if (r->no_post || r->res->post_failed) {
+                remove(r->p_png[1]);
+                continue;
+            }
+            rc = paths_picture(r, &ro);
+        } else if (k == 2) {
+            if (r->best.n_ops == 0) {
+                remove(r->p_png[2]);
+                continue;
+            }
+            snprintf(title, sizeof title, "%s: the operations", r->stem);
+            rc = render_picture_ops(r->p_png[2], &r->best, title, &ro);
+        } else {
+            snprintf(title, sizeof title, "%s: training", r->stem);
+            rc = render_picture_curve(r->p_png[3], r->p_curve, title, &ro);
+        }
+        if (rc < 0) {
+            note(job, "plan", "%s: no picture: %s", r->p_png[k], cnc_last_error());
+            remove(r->p_png[k]);
+            r->res->pictures_failed = 1;
+        }
+    }
+}
+
+/* NAME.report.html: the report, the pictures that were made, the set-up sheet and tools. */
+static void report_html(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    if (job->no_pictures)
+        return;
+    static const char *const caption[4] = {
+        "the target part and the machined result, coloured by deviation (mm)",
+        "the toolpaths of each set-up and orientation over the stock",
+        "each operation: its path and the shape after it", "the training curve"};
+    char setup[4200], tbl[4200], title[512];
+    snprintf(setup, sizeof setup, "%s/%s.setup.md", job->dir, r->stem);
+    snprintf(tbl, sizeof tbl, "%s/%s.tbl", job->dir, r->stem);
+    snprintf(title, sizeof title, "%s: cncnet plan report", r->stem);
+    render_report_t rep = {.title = title, .report_json = r->p_rep};
+    if (!r->no_post && !r->res->post_failed)
+        rep.setup_md = setup, rep.tool_table = tbl;
+    struct stat st;
+    for (int k = 0; k < 4; k++)
+        if (stat(r->p_png[k], &st) == 0) {
+            rep.png[rep.n_png] = r->p_png[k];
+            rep.caption[rep.n_png++] = caption[k];
+        }
+    if (render_report_html(r->p_html, &rep) < 0) {
+        note(job, "plan", "%s: not written: %s", r->p_html, cnc_last_error());
+        r->res->pictures_failed = 1;
+    }
+}
+
+/* The G-code and the pictures, then the report last, so that it has the time of every stage
+ * (the upload after it is not counted), and the HTML page around it. */
 static int post_and_report(run_t *r)
 {
     const plan_job_t *job = r->job;
     post(r, &r->res->post_failed);
     stage_mark(&r->stg, "post");
+    pictures(r);
+    if (!job->no_pictures)
+        stage_mark(&r->stg, "pictures");
     time_summary(job, &r->stg, job->iters ? 0 : job->seconds, r->reserve,
                  cnc_now() - r->t_start, job->warm && r->mc.use_mill ? &r->rrep : NULL, &r->pr,
                  r->extra);
-    return write_report(r->p_rep, &r->mt, cnc_now() - r->t_start, r->best.n_ops, r->pr.iter,
-                        r->pr.best_iou, job->part_path, job->seed, r->extra);
+    CNC_TRY(write_report(r->p_rep, &r->mt, cnc_now() - r->t_start, r->best.n_ops, r->pr.iter,
+                         r->pr.best_iou, job->part_path, job->seed, r->extra));
+    report_html(r);
+    return 0;
 }
 
 /* The upload, only of a program this run wrote. */

@@ -49,7 +49,7 @@ python3 -c "import sys; a, b = float(sys.argv[1]), float(sys.argv[2]); sys.exit(
     "$c_self" "$c_def" || no "CD vs the full mesh $c_self, above the sampling level $c_def"
 
 # plan's NAME.result.stl is carve's default mesh of the plan it wrote (a quick plan)
-"$C" plan samples/plate.stl -o "$T/plan" --iters 1 --grid 32 --res 64 --rough-cells 64 --no-post --quiet \
+"$C" plan samples/plate.stl -o "$T/plan" --iters 1 --grid 32 --res 64 --rough-cells 64 --no-post --no-pictures --quiet \
     > /dev/null 2>&1 || no "plan: exit $?"
 "$C" carve "$T/plan/plate.plan.json" --res 64 -o "$T/plan-carve.stl" --quiet || no "carve plan: exit $?"
 cmp -s "$T/plan/plate.result.stl" "$T/plan-carve.stl" || no "plan's result.stl differs from carve's"

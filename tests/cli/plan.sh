@@ -88,7 +88,7 @@ import json, sys
 t = json.load(open(sys.argv[1]))["time"]
 err = open(sys.argv[2]).read()
 names = [s["stage"] for s in t["stages"]]
-assert names == ["setup", "warm_start", "train", "result_mesh", "metrics", "post"], names
+assert names == ["setup", "warm_start", "train", "result_mesh", "metrics", "post", "pictures"], names
 assert t["budget_s"] == 5 and t["reserve_s"] > 0 and t["over_s"] >= 0, t
 assert abs(sum(s["wall_s"] for s in t["stages"]) - t["wall_s"]) < 0.5, t
 # with a budget, training always ends on it, so something is always cut, and said so
@@ -110,7 +110,7 @@ timed_plan "bracket" samples/bracket.stl "$T/pb"
 [ $rc -eq 0 ] || no "bracket: exit $rc ($(cat "$T/err"))"
 check_time "bracket" "$T/pb/bracket.report.json"
 # with --iters nothing is cut, and the report still has the stages' times
-"$C" plan "$T/one.stl" -o "$T/pi" --iters 1 --res 32 --no-post --quiet 2> /dev/null || no "--iters 1: exit $?"
+"$C" plan "$T/one.stl" -o "$T/pi" --iters 1 --res 32 --no-post --no-pictures --quiet 2> /dev/null || no "--iters 1: exit $?"
 python3 -c 'import json, sys; t = json.load(open(sys.argv[1]))["time"]
 assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 6, t' \
     "$T/pi/one.report.json" || no "--iters 1: the report's time"
@@ -144,7 +144,7 @@ awk 'function q(a, v, u0, u1, w0, w1, s,   i, P, U, W, k, x) { # quad at x_a = v
         for (i = 1; i <= 4; i++) { j = i % 4 + 1
             t(OX[i], OY[i], OX[j], OY[j], IX[j], IY[j]); t(OX[i], OY[i], IX[j], IY[j], IX[i], IY[i]) }
         print "endsolid deep" }' > "$T/deep.stl"
-"$C" plan "$T/deep.stl" -o "$T/pd" --iters 1 --no-drill --quiet 2> "$T/err"; rc=$?
+"$C" plan "$T/deep.stl" -o "$T/pd" --iters 1 --no-drill --no-pictures --quiet 2> "$T/err"; rc=$?
 [ $rc -eq 0 ] || no "deep pocket: exit $rc ($(cat "$T/err"))"
 grep -q '"tool":[[:space:]]*12,' "$T/pd/deep.plan.json" || no "deep pocket: the plan records no \"tool\": 12"
 # the operation comment names the tool and the depth below the stock top: T12, deeper than T2's

@@ -9,7 +9,7 @@
 export OMP_NUM_THREADS=2
 
 "$C" gen --kind step --seed 4 -o "$T/step.stl" > /dev/null || no "gen"
-"$C" plan "$T/step.stl" -o "$T/a" --grid 16 --iters 3 --res 64 --seed 7 --quiet || no "plan: exit $?"
+"$C" plan "$T/step.stl" -o "$T/a" --grid 16 --iters 3 --res 64 --seed 7 --no-pictures --quiet || no "plan: exit $?"
 for f in step.plan.json step.result.stl step.report.json step.curve.csv step.nc step.tbl; do
     [ -s "$T/a/$f" ] || no "plan did not write $f"
 done
@@ -32,11 +32,11 @@ a, b = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
 assert a["iou"] == b["iou"] and a["cd"] == b["cd"], (a["iou"], b["iou"], a["cd"], b["cd"])
 PY
 # reproducible
-"$C" plan "$T/step.stl" -o "$T/b" --grid 16 --iters 3 --res 64 --seed 7 --quiet || no "plan again"
+"$C" plan "$T/step.stl" -o "$T/b" --grid 16 --iters 3 --res 64 --seed 7 --no-pictures --quiet || no "plan again"
 cmp -s "$T/a/step.plan.json" "$T/b/step.plan.json" || no "--iters 3 --seed 7 is not reproducible"
 
 # SIGINT: stops, writes the best plan so far, exit 130
-"$C" plan "$T/step.stl" -o "$T/int" --grid 16 --time 60 --res 32 --quiet &
+"$C" plan "$T/step.stl" -o "$T/int" --grid 16 --time 60 --res 32 --no-pictures --quiet &
 pid=$!
 sleep 3
 kill -INT $pid
@@ -52,7 +52,7 @@ for k in plate slot; do "$C" gen --kind $k --seed 3 -o "$T/corpus/$k.stl" > /dev
 [ -s "$T/m.ckpt" ] || no "no checkpoint"
 "$C" train "$T/corpus" -o "$T/m.ckpt" --iters 1 --resume > "$T/resume.out" || no "train --resume"
 grep -q "3 iterations" "$T/resume.out" || no "resume did not continue the count: $(cat "$T/resume.out")"
-"$C" plan "$T/step.stl" -o "$T/ft" --model "$T/m.ckpt" --grid 16 --iters 1 --res 32 --quiet || no "plan --model"
+"$C" plan "$T/step.stl" -o "$T/ft" --model "$T/m.ckpt" --grid 16 --iters 1 --res 32 --no-pictures --quiet || no "plan --model"
 head -c 1000 "$T/m.ckpt" > "$T/trunc.ckpt"
 "$C" plan "$T/step.stl" -o "$T/x" --model "$T/trunc.ckpt" --grid 16 --iters 1 2> "$T/err"; rc=$?
 [ $rc -eq 2 ] || no "truncated checkpoint: exit $rc"
@@ -67,7 +67,7 @@ grep -q "truncated" "$T/err" || no "truncated checkpoint message: $(cat "$T/err"
 cpid=$!
 for i in 1 2 3 4 5 6 7 8 9 10; do [ -s "$T/port" ] && break; sleep 0.2; done
 port=$(cat "$T/port" 2>/dev/null)
-"$C" plan "$T/step.stl" -o "$T/st" --grid 16 --iters 1 --res 32 --manual-setup --quiet --stream "127.0.0.1:$port" > "$T/stream.out" 2>&1 || no "plan --stream: exit $? $(cat "$T/stream.out")"
+"$C" plan "$T/step.stl" -o "$T/st" --grid 16 --iters 1 --res 32 --manual-setup --no-pictures --quiet --stream "127.0.0.1:$port" > "$T/stream.out" 2>&1 || no "plan --stream: exit $? $(cat "$T/stream.out")"
 cmp -s "$T/got.nc" "$T/st/step.nc" || no "plan --stream: the controller did not receive the program byte for byte"
 kill $cpid 2>/dev/null; wait $cpid 2>/dev/null
 "$C" plan "$T/step.stl" -o "$T/st" --grid 16 --iters 1 --res 32 --stream nowhere 2>/dev/null; [ $? -eq 2 ] || no "--stream without a port"
@@ -82,9 +82,9 @@ kill $cpid 2>/dev/null; wait $cpid 2>/dev/null
 "$C" plan "$T/step.stl" -o "$T/x" --rough-cells 4 2>/dev/null; [ $? -eq 2 ] || no "--rough-cells 4"
 # the paper's configuration runs without the warm start, and its first milling step is the
 # network's own (no roughing pass)
-"$C" plan "$T/step.stl" -o "$T/paper" --paper --grid 16 --iters 1 --res 32 --no-post 2> "$T/err" || no "plan --paper"
+"$C" plan "$T/step.stl" -o "$T/paper" --paper --grid 16 --iters 1 --res 32 --no-post --no-pictures 2> "$T/err" || no "plan --paper"
 grep -q "warm start" "$T/err" && no "--paper still warm-starts"
-"$C" plan "$T/step.stl" -o "$T/warm" --grid 16 --iters 1 --res 32 --no-post 2> "$T/err" || no "plan (warm start)"
+"$C" plan "$T/step.stl" -o "$T/warm" --grid 16 --iters 1 --res 32 --no-post --no-pictures 2> "$T/err" || no "plan (warm start)"
 grep -q "warm start: [0-9]* roughing operations" "$T/err" || no "no warm-start line: $(cat "$T/err")"
 "$C" plan --help | grep -q -- "--model" || no "plan --help"
 "$C" train --help | grep -q -- "--resume" || no "train --help"
