@@ -247,6 +247,34 @@ static void test_overcut(void)
     CHECK(n_in > 50 && w_in == n_in, "slot floor in the over-cut colour: %d of %d", w_in, n_in);
     CHECK(n_out > 500 && g_out == n_out, "top face on size: %d of %d", g_out, n_out);
     render_image_free(&im);
+    /* the roles swapped: the box (12 triangles, its top face two of them) as the result of a
+     * program that never cut the slot, the slotted part as the target: the slot shows as
+     * material left (blue) on every pixel 1.5 mm inside it, although no vertex of the box's
+     * top lies there (the colours are per vertex of the refined result) */
+    const char *png2 = tmp("left.png");
+    rc = render_picture_overview(png2, &result, &part, lo, hi, "left", &o, &max_left, &max_over);
+    CHECK(rc == 0, "overview (left): %s", cnc_last_error());
+    CHECK_NEAR(max_left, 1.0, 0.2, "thickest material left (mm)");
+    CHECK(render_png_read(png2, &im) == 0, "read back: %s", cnc_last_error());
+    n_in = w_in = n_out = g_out = 0;
+    for (double x = -19; x <= 19; x += 0.5)
+        for (double y = -14; y <= 14; y += 0.5) {
+            double dx = x < -10 ? x + 10 : x > 8 ? x - 8 : 0, d = hypot(dx, y);
+            int inside = d < 4 - 1.5, outside = d > 4 + 2 && fabs(x) < 18 && fabs(y) < 13;
+            if (!inside && !outside)
+                continue;
+            double q[3] = {x, y, 10}, px, py;
+            render_project(&pr[2], q, &px, &py);
+            const uint8_t *c = im.px + 4 * ((size_t)(int)py * im.w + (int)px);
+            if (inside)
+                n_in++, w_in += c[2] > c[0] + 60 && c[2] > c[1];
+            else
+                n_out++, g_out += greenish(c);
+        }
+    CHECK(n_in > 50 && w_in == n_in, "uncut slot in the material-left colour: %d of %d", w_in,
+          n_in);
+    CHECK(n_out > 500 && g_out == n_out, "top face on size: %d of %d", g_out, n_out);
+    render_image_free(&im);
     /* the colour function itself: on size inside +-tol, warm below, blue above */
     float c[3];
     render_deviation_rgb(0.1, 0.25, 2, c);

@@ -129,6 +129,73 @@ static int deviations(const mesh_t *target, const mesh_t *result, double **sd)
     return rc;
 }
 
+/* The colours are per vertex, so a large triangle of a simplified result mesh (a flat face is
+ * two triangles) would show only its corners' deviations blended across it: a slot the program
+ * never cut would look on size. Each triangle is split uniformly into k x k smaller ones, k =
+ * ceil(longest edge / L), and L grown until the whole has at most max_v vertices (the distance
+ * query's cost). */
+#define REFINE_MAX_K 64
+static int refine_k(const mesh_t *m, int t, double L)
+{
+    double e = 0;
+    for (int k = 0; k < 3; k++) {
+        const double *a = m->v + 3 * (size_t)m->t[3 * t + k];
+        const double *b = m->v + 3 * (size_t)m->t[3 * t + (k + 1) % 3];
+        e = fmax(e, sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                         (a[2] - b[2]) * (a[2] - b[2])));
+    }
+    int k = (int)ceil(e / L);
+    return k < 1 ? 1 : k > REFINE_MAX_K ? REFINE_MAX_K : k;
+}
+
+static int refine_mesh(const mesh_t *in, double L, long max_v, mesh_t *out)
+{
+    long nv = 0, nt = 0;
+    for (int pass = 0; pass < 20; pass++) {
+        nv = nt = 0;
+        for (int t = 0; t < in->nt; t++) {
+            long k = refine_k(in, t, L);
+            nv += (k + 1) * (k + 2) / 2;
+            nt += k * k;
+        }
+        if (nv <= max_v || nv <= 3L * in->nt)
+            break;
+        L *= 1.05 * sqrt((double)nv / (double)max_v);
+    }
+    if (nv > 3L * in->nt && nv > max_v) /* no L fits: the triangles as they are */
+        L = INFINITY;
+    if (nv > 0x7fffffffL / 3 || nt > 0x7fffffffL / 3)
+        return cnc_error_set(CNC_ENOMEM, "render: the refined mesh would be too large");
+    CNC_TRY(mesh_alloc(out, (int)nv, (int)nt));
+    int v = 0, f = 0;
+    for (int t = 0; t < in->nt; t++) {
+        int k = isfinite(L) ? refine_k(in, t, L) : 1, base = v;
+        const double *a = in->v + 3 * (size_t)in->t[3 * t], *b = in->v + 3 * (size_t)in->t[3 * t + 1],
+                     *c = in->v + 3 * (size_t)in->t[3 * t + 2];
+        /* vertex (i, j), i + j <= k, at a + i/k (b - a) + j/k (c - a), row i by row */
+        for (int i = 0; i <= k; i++)
+            for (int j = 0; j <= k - i; j++, v++)
+                for (int x = 0; x < 3; x++)
+                    out->v[3 * (size_t)v + x] =
+                        a[x] + (b[x] - a[x]) * i / k + (c[x] - a[x]) * j / k;
+        /* the index of (i, j): rows before i hold (k + 1) + k + ... + (k - i + 2) vertices */
+#define VID(i, j) (base + (i) * (k + 1) - (i) * ((i) - 1) / 2 + (j))
+        for (int i = 0; i < k; i++)
+            for (int j = 0; j < k - i; j++) {
+                int *q = out->t + 3 * (size_t)f++;
+                q[0] = VID(i, j), q[1] = VID(i + 1, j), q[2] = VID(i, j + 1);
+                if (j + 1 < k - i) {
+                    q = out->t + 3 * (size_t)f++;
+                    q[0] = VID(i + 1, j), q[1] = VID(i + 1, j + 1), q[2] = VID(i, j + 1);
+                }
+            }
+#undef VID
+    }
+    out->nv = v;
+    out->nt = f;
+    return 0;
+}
+
 /* ---- the overview ---------------------------------------------------------------------------- */
 int render_picture_overview(const char *path, const mesh_t *target, const mesh_t *result,
                             const double *stock_lo, const double *stock_hi, const char *title,
@@ -138,6 +205,8 @@ int render_picture_overview(const char *path, const mesh_t *target, const mesh_t
     render_scene_t *sp = NULL, *sr = NULL;
     double *sd = NULL;
     float *rgb = NULL;
+    mesh_t fine = {0};
+    const mesh_t *orig = result; /* its creases: the refined mesh has T-junctions */
     int rc;
     double lo[3], hi[3], vmax_left = 0, vmax_over = 0;
     mesh_bbox(result, lo, hi);
@@ -149,7 +218,10 @@ int render_picture_overview(const char *path, const mesh_t *target, const mesh_t
     double rl = 0, ro = 0;
     if ((rc = render_image_init(&im, o->w, o->h, BG)) < 0)
         goto done;
-    if (target) {
+    if (target) { /* the result refined to about 1/120 of its size, at most 120k vertices */
+        if ((rc = refine_mesh(result, span / 120, 120000, &fine)) < 0)
+            goto done;
+        result = &fine;
         if ((rc = deviations(target, result, &sd)) < 0)
             goto done;
         rgb = malloc((size_t)result->nv * 3 * sizeof *rgb);
@@ -175,7 +247,7 @@ int render_picture_overview(const char *path, const mesh_t *target, const mesh_t
     if (sp && ((rc = render_scene_add_mesh(sp, target, NULL, PART_RGB, 1)) < 0 ||
                (rc = render_scene_add_creases(sp, target, CREASE_DEG, CREASE, 1.0f)) < 0))
         goto done;
-    if ((rc = render_scene_add_creases(sr, result, CREASE_DEG, CREASE, 1.0f)) < 0)
+    if ((rc = render_scene_add_creases(sr, orig, CREASE_DEG, CREASE, 1.0f)) < 0)
         goto done;
     if (stock_lo && stock_hi) {
         if ((rc = render_scene_add_box(sr, stock_lo, stock_hi, STOCK_EDGE, 1.2f, 1)) < 0 ||
@@ -248,6 +320,7 @@ done:
     render_scene_free(sp);
     render_scene_free(sr);
     render_image_free(&im);
+    mesh_free(&fine);
     free(sd);
     free(rgb);
     return rc < 0 ? rc : 0;
@@ -530,10 +603,20 @@ int render_picture_paths(const char *path, const gc_prog_t *prog, const machfile
             double dz = m->p[2] - pos[2], dxy = hypot(m->p[0] - pos[0], m->p[1] - pos[1]);
             if (m->kind == GC_FEED && dz < 0 && dxy < 0.1 * -dz) {
                 int cycle = (m->flags & GC_F_CYCLE) != 0;
-                /* drill points: the bottom of a canned cycle's feed; plunges: any other
-                 * straight-down feed */
-                int bottom = !cycle || i + 1 >= prog->n || prog->m[i + 1].kind != GC_FEED ||
-                             prog->m[i + 1].p[2] >= m->p[2];
+                /* drill points: the deepest feed of a canned cycle at its XY (a peck cycle's
+                 * earlier pecks are not marked: the search ends at the first deeper one);
+                 * plunges: any other straight-down feed */
+                int bottom = 1;
+                for (int j = i + 1; cycle && j < prog->n; j++) {
+                    const gc_move_t *q = &prog->m[j];
+                    if (!(q->flags & GC_F_CYCLE) || fabs(q->p[0] - m->p[0]) > 1e-6 ||
+                        fabs(q->p[1] - m->p[1]) > 1e-6)
+                        break;
+                    if (q->p[2] < m->p[2] - 1e-9) {
+                        bottom = 0;
+                        break;
+                    }
+                }
                 if (bottom) {
                     if ((rc = render_scene_add_points(pp->s, m->p, 1, cycle ? drill_rgba : plunge_rgba,
                                                       cycle ? 7.0f : 5.0f)) < 0)
@@ -880,8 +963,8 @@ int render_picture_curve(const char *path, const char *csv_path, const char *tit
             }
         if (!isfinite(ymin))
             ymin = 0, ymax = 1;
-        if (side)
-            ymin = fmin(ymin, 0.5 > ymin ? ymin : 0.5), ymax = fmax(ymax, fmin(1, ymax + 0.02));
+        if (side) /* IoU: up to 1, from 0.5 or the tenth below the lowest */
+            ymin = fmin(0.5, floor(ymin * 10) / 10), ymax = 1;
         if (!side)
             ymin = floor(ymin), ymax = ceil(ymax);
         if (ymax - ymin < 1e-9)
@@ -900,9 +983,10 @@ int render_picture_curve(const char *path, const char *csv_path, const char *tit
                                   INK, s)) < 0)
                 goto done;
         }
-        for (int t = 0; t <= 4; t++) {
-            double xv = 1 + (xmax - 1) * t / 4;
-            int xx = ax + (int)lrint(aw * t / 4.0);
+        int nt = xmax - 1 < 4 ? (int)(xmax - 1) : 4; /* whole iterations only */
+        for (int t = 0; t <= nt; t++) {
+            double xv = 1 + (xmax - 1) * t / nt;
+            int xx = ax + (int)lrint(aw * t / (double)nt);
             render_fill_rect(&im, xx, ay + ah, 1, (int)(0.4 * fs), axis);
             char s[32];
             snprintf(s, sizeof s, "%.0f", xv);
