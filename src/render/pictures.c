@@ -3,6 +3,7 @@
  * sheet, the training curve and a plan's carve. */
 #include "render/render.h"
 #include "machine/machine.h"
+#include "mesh/mesh_decimate.h"
 #include "metrics/metrics.h"
 #include "surface/surface.h"
 #include "util/cnc_error.h"
@@ -1050,6 +1051,12 @@ int render_picture_plan(const char *path, const plan_t *plan, int res, const ren
     mesh_t result = {0}, part = {0};
     int have_part = 0;
     CNC_TRY(plan_carve_mesh(plan, res, &result));
+    { /* simplified as `cncnet carve` does (the deviation is sampled on it, refined): the
+       * lattice's own triangles would cost a distance query each */
+        double ssz[3];
+        plan_stock_size_mm(plan, ssz);
+        (void)mesh_simplify_result(&result, -1, fmax(ssz[0], fmax(ssz[1], ssz[2])) / res, NULL);
+    }
     if (plan->source[0]) {
         mesh_read_opts_t ro;
         mesh_read_opts_default(&ro);
