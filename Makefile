@@ -68,11 +68,13 @@ test-oracle: deps
 	@$(MAKE) --no-print-directory all
 	@CNCNET=$(B)/cncnet sh tests/cli/nn_torch.sh
 
-# The same suite under AddressSanitizer and UndefinedBehaviorSanitizer.
+# The same suite under AddressSanitizer and UndefinedBehaviorSanitizer (tests/lsan.supp: a
+# leak inside Mesa's OSMesa, not ours).
 asan: deps
 	@$(MAKE) --no-print-directory B=build-asan OPT=-O1 \
 	    SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" all
-	@ASAN_OPTIONS=detect_leaks=1 B=build-asan tests/run-tests.sh
+	@ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/lsan.supp \
+	    B=build-asan tests/run-tests.sh
 
 bench: deps
 	@$(MAKE) --no-print-directory $(BIN) $(B)/bench

@@ -434,8 +434,10 @@ void render_release_fonts(void);
 
 void render_release(void)
 {
-    if (gl_ctx)
+    if (gl_ctx) {
+        OSMesaMakeCurrent(NULL, NULL, 0, 0, 0); /* unbind, so the buffer goes with the context */
         OSMesaDestroyContext(gl_ctx);
+    }
     gl_ctx = NULL;
     free(gl_buf);
     gl_buf = NULL;
