@@ -5,7 +5,8 @@
 # stated size makes them comparable and keeps them inside the default vise and travel):
 #   - the warm start alone (`cncnet plan --iters 1`: the corrector is zero at its first
 #     iteration, so this is the classical roughing plan as decoded);
-#   - `cncnet plan` with the defaults for each budget in BENCH_REAL_TIMES ("60 300" seconds);
+#   - `cncnet plan` with the defaults (and BENCH_REAL_PLAN_ARGS) for each budget in
+#     BENCH_REAL_TIMES ("60 300" seconds);
 #   - `cncnet sim` of its program against the part (errors, gouges, cycle time, tool changes);
 #   - `cncnet eval --left` of its result against the part: IoU/F1/CD/NC, the stock-alone IoU,
 #     the six-direction reachability bound, material left (max, 95th percentile) and where the
@@ -22,6 +23,7 @@ TIMES=${BENCH_REAL_TIMES:-60 300}
 O=${BENCH_REAL_OUT:-out/bench-real}
 ONLY=${BENCH_REAL_ONLY:-}
 TD=${BENCH_REAL_TOOL_D:-2}  # the default library's smallest mill: narrower gaps count as "narrow"
+PA=${BENCH_REAL_PLAN_ARGS:-}  # more `cncnet plan` options for the timed runs (e.g. --no-holes)
 if [ ! -d "$P" ]; then
     echo "bench-real: no parts folder $P (set BENCH_REAL_PARTS)" >&2
     exit 2
@@ -50,7 +52,8 @@ for f in "$P"/*.stl "$P"/*.obj "$P"/*.off "$P"/*.ply; do
         else
             d="$O/t$t"
             mkdir -p "$d"
-            "$C" plan "$part" -o "$d" --time "$t" --quiet > "$d/$n.plan.log" 2>&1 || true
+            # shellcheck disable=SC2086 # PA is a list of options
+            "$C" plan "$part" -o "$d" --time "$t" --quiet $PA > "$d/$n.plan.log" 2>&1 || true
             "$C" sim "$d/$n.nc" --plan "$d/$n.plan.json" --target "$part" --json \
                 > "$d/$n.sim.json" 2> "$d/$n.sim.log" || true
         fi
@@ -99,8 +102,8 @@ bad = 0
 for t in sorted(table, key=int):
     emit("### %s s" % t)
     emit()
-    emit("| part | IoU | F1 | CD | NC | stock | bound | warm | ops | set-ups | tool chg | cycle s | errors | gouge mm³ | left max mm | left p95 mm | " + " | ".join(c + " %" for c in CLASSES) + " |")
-    emit("|" + "---|" * (16 + len(CLASSES)))
+    emit("| part | IoU | F1 | CD | NC | stock | bound | warm | ops | set-ups | tool chg | cycle s | errors | gouge mm³ | left max mm | left p95 mm | " + " | ".join(c + " %" for c in CLASSES) + " | holes made |")
+    emit("|" + "---|" * (17 + len(CLASSES)))
     acc = {}
     for n, e, s, r, setups in table[t]:
         if not e or not s or not r:
@@ -119,11 +122,13 @@ for t in sorted(table, key=int):
                     lmax=L["left_max_mm"], p95=L["left_p95_mm"])
         for k, v in vals.items():
             acc.setdefault(k, []).append(v)
-        emit("| %s | %.4f | %.4f | %.3f | %.4f | %.4f | %.4f | %.4f | %d | %d | %d | %.0f | %d | %.1f | %.2f | %.2f | %s |" % (
+        H = r.get("holes")
+        holes = "%d/%d" % (H["drilled"] + H["milled"], H["found"]) if H else "—"
+        emit("| %s | %.4f | %.4f | %.3f | %.4f | %.4f | %.4f | %.4f | %d | %d | %d | %.0f | %d | %.1f | %.2f | %.2f | %s | %s |" % (
             n, vals["iou"], vals["f1"], vals["cd"], vals["nc"], vals["stock"], vals["bound"],
             vals["warm"], vals["ops"], vals["setups"], vals["tc"], vals["cycle"], errs,
             vals["gouge"], vals["lmax"], vals["p95"],
-            " | ".join("%.0f" % (100 * L["where_mm3"][c] / left) for c in CLASSES)))
+            " | ".join("%.0f" % (100 * L["where_mm3"][c] / left) for c in CLASSES), holes))
     if acc:
         m = {k: sum(v) / len(v) for k, v in acc.items()}
         emit("| **mean (%d)** | %.4f | %.4f | %.3f | %.4f | %.4f | %.4f | %.4f | %.1f | %.1f | %.1f | %.0f | %d | %.1f | %.2f | %.2f |" % (

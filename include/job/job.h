@@ -62,6 +62,8 @@ typedef struct {
     int no_post;             /* write no G-code */
     int manual_setup;        /* the post's --manual-setup */
     int warm;                /* start from the classical roughing plan */
+    int holes;               /* drill or mill the part's cylindrical holes on their own axes
+                              * (rough_plan_holes; --no-holes: 0) */
     long rough_cells, rough_ops;
     double angle_tol;        /* orientation snapping before the plan is written, degrees */
     const char *stream_host; /* upload the program to this controller (NULL: no upload) */
@@ -85,7 +87,7 @@ typedef struct {
 } plan_job_result_t;
 
 /* plan_job_t with the command line's defaults (300 s, seed 1, --res 256, linuxcnc, warm start,
- * 256 roughing cells and 30 operations, 0.5 deg, model_config_default). */
+ * 256 roughing cells and 30 operations, holes on, 0.5 deg, model_config_default). */
 void job_plan_default(plan_job_t *job);
 
 /* Run the job: every file in job->dir as `cncnet plan` writes it. 0 when the plan, mesh, report

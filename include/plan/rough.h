@@ -30,8 +30,10 @@
 #define ROUGH_H
 
 #include "workcell/workcell.h"
+#include "feature/holes.h"
 #include "machine/machine.h"
 #include "mesh/mesh.h"
+#include "plan/plan.h"
 
 /* The machine (docs/training.md, "Warm start: what the machine can reach"). With tools == NULL
  * and no fixture the planner models bare cylinders of unlimited length around a floating part
@@ -131,5 +133,65 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
                int n_mills, const rough_opts_t *o, int n_path, machine_op_t **ops, int **slots,
                int *n);
 void rough_ops_free(machine_op_t *ops, int n);
+
+/* ---- holes as holes (src/plan/rough_holes.c; docs/drilling.md) ------------------------------
+ * Every cylindrical hole holes_find sees in the part becomes operations on its own axis:
+ *  - drilled with the library drill of its diameter (within -ROUGH_HOLE_DRILL_UNDER (at least
+ *    ROUGH_HOLE_DRILL_UNDER_MM) and +ROUGH_HOLE_DRILL_OVER_MM of it): a through hole to
+ *    ROUGH_HOLE_BREAK_MM past its exit at full diameter (the point beyond), a blind one to the
+ *    deepest full-diameter depth whose point cuts nothing of the part (a drilled cone: the wall's
+ *    end; a flat floor: the point touching it);
+ *  - otherwise (no drill of that size, or a flat floor the drill's point would leave a ring on)
+ *    milled: the largest end mill at most the hole's diameter less 2 ROUGH_HOLE_MILL_GAP_MM, on
+ *    a spiral from the axis out to the wall at the hole's depth (the plan's milling operation is
+ *    at one depth: the post steps it down by the mill's max_doc; there is no helix in the plan
+ *    format);
+ *  - from an entry whose direction the machine reaches (set-up 1, else set-up 2); a through hole
+ *    that no one entry covers (the vise's jaws bound the point's depth, machfile_floor_z) is
+ *    finished from its other end;
+ *  - only where the whole assembly clears the part (neck, shank and holder wider than the hole
+ *    ROUGH_ASSEMBLY_CLEAR_MM off it, exactly against the triangles with machine_op_gouges), only
+ *    the flutes go below the stock's surface along the axis, the assembly stays out of the
+ *    set-up's keep-out boxes (vise, table), and the cutter cuts no part material beyond the
+ *    tessellation's chord error (hole_t.sag).
+ * A hole none of this can make is left, with the reason. */
+#define ROUGH_HOLE_DRILL_UNDER 0.01   /* a drill up to 1 % ... */
+#define ROUGH_HOLE_DRILL_UNDER_MM 0.05 /* ... or 0.05 mm under the hole's diameter */
+#define ROUGH_HOLE_DRILL_OVER_MM 0.01  /* ... or 0.01 mm over it matches */
+#define ROUGH_HOLE_BREAK_MM 0.5        /* a through drill's full diameter past the exit */
+#define ROUGH_HOLE_MILL_GAP_MM 0.05    /* a hole-milling end mill at least this off the wall */
+
+typedef enum {
+    ROUGH_HOLE_DRILLED = 0,
+    ROUGH_HOLE_MILLED,
+    ROUGH_HOLE_PARTIAL, /* some of its length made (the rest: why) */
+    ROUGH_HOLE_LEFT,
+} rough_hole_action_t;
+
+typedef struct {
+    hole_t hole;          /* mm, part frame */
+    rough_hole_action_t action;
+    int tool;             /* the library tool's number (0: none) */
+    double tool_d;        /* its diameter, mm */
+    int n_ops;            /* operations appended for it */
+    int setup;            /* the set-up of its first operation (0: none) */
+    char why[160];        /* for PARTIAL and LEFT: the reason; else "" */
+} rough_hole_t;
+
+typedef struct {
+    const tool_lib_t *lib;         /* the library whose drills and mills may be used */
+    const machfile_t *mach;        /* reach (machfile_setup_for) */
+    const rough_fixture_t *fixture;/* the floor per set-up (NULL: none) */
+    int use_drill, use_mill;
+    const holes_opts_t *find;      /* NULL: holes_opts_default */
+} rough_holes_opts_t;
+
+/* Find the holes of part_mm (the part as read, mm; norm its normalisation in plan) and append
+ * their operations to plan (library tool numbers set, each tool's radius added to the plan's
+ * tool sets). *out (free()) receives one entry per hole found, *n their count. 0, or CNC_E*
+ * (CNC_EINVAL: the plan's tool set is full, naming the tool; CNC_ENOMEM). */
+int rough_plan_holes(const mesh_t *part_mm, const rough_holes_opts_t *o, plan_t *plan,
+                     rough_hole_t **out, int *n);
+const char *rough_hole_action_name(rough_hole_action_t a);
 
 #endif

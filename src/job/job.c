@@ -27,7 +27,7 @@ void job_plan_default(plan_job_t *job)
 {
     /* the defaults `cncnet plan --help` gives */
     *job = (plan_job_t){.mm_per_unit = 1, .seconds = 300, .seed = 1, .res = 256,
-                        .post_name = "linuxcnc", .warm = 1, .rough_cells = 256,
+                        .post_name = "linuxcnc", .warm = 1, .holes = 1, .rough_cells = 256,
                         .rough_ops = 30, .angle_tol = 0.5};
     model_config_default(&job->mc);
 }
@@ -594,6 +594,67 @@ static int train(run_t *r)
     return 0;
 }
 
+/* Holes as holes (rough_plan_holes): every cylindrical hole of the part drilled or milled on its
+ * own axis, appended after the trained plan (the training stage never sees or drops them),
+ * into the report as "holes" and one line on stderr. */
+static int plan_holes(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    if (!job->holes || !r->tools_path || !r->have_tools)
+        return 0; /* --no-holes, or the paper's normalised tools: no library to drill with */
+    tool_lib_t lib;
+    CNC_TRY(tools_read(r->tools_path, &lib));
+    rough_holes_opts_t ho = {.lib = &lib, .mach = &r->mach, .fixture = &r->fixture,
+                             .use_drill = r->mc.use_drill, .use_mill = r->mc.use_mill};
+    rough_hole_t *hr = NULL;
+    int nh = 0, n0 = r->best.n_ops;
+    int rc = rough_plan_holes(&r->part, &ho, &r->best, &hr, &nh);
+    tools_free(&lib);
+    if (rc < 0)
+        return rc;
+    int cnt[4] = {0};
+    cJSON *o = cJSON_CreateObject(), *list = cJSON_CreateArray();
+    for (int i = 0; i < nh; i++) {
+        const rough_hole_t *h = &hr[i];
+        cnt[h->action]++;
+        cJSON *e = cJSON_CreateObject();
+        cJSON_AddNumberToObject(e, "diameter_mm", h->hole.diameter);
+        cJSON_AddNumberToObject(e, "depth_mm", h->hole.depth);
+        cJSON_AddBoolToObject(e, "through", h->hole.through);
+        cJSON_AddBoolToObject(e, "flat_bottom", h->hole.flat_bottom);
+        cJSON_AddItemToObject(e, "entry_mm", cJSON_CreateDoubleArray(h->hole.entry, 3));
+        cJSON_AddItemToObject(e, "axis", cJSON_CreateDoubleArray(h->hole.axis, 3));
+        if (h->hole.parent >= 0)
+            cJSON_AddNumberToObject(e, "counterbore", h->hole.parent);
+        cJSON_AddStringToObject(e, "action", rough_hole_action_name(h->action));
+        if (h->tool > 0) {
+            cJSON_AddNumberToObject(e, "tool", h->tool);
+            cJSON_AddNumberToObject(e, "tool_d_mm", h->tool_d);
+            cJSON_AddNumberToObject(e, "ops", h->n_ops);
+            cJSON_AddNumberToObject(e, "setup", h->setup);
+        }
+        if (h->why[0])
+            cJSON_AddStringToObject(e, "why", h->why);
+        cJSON_AddItemToArray(list, e);
+    }
+    cJSON_AddNumberToObject(o, "found", nh);
+    cJSON_AddNumberToObject(o, "drilled", cnt[ROUGH_HOLE_DRILLED]);
+    cJSON_AddNumberToObject(o, "milled", cnt[ROUGH_HOLE_MILLED]);
+    cJSON_AddNumberToObject(o, "partial", cnt[ROUGH_HOLE_PARTIAL]);
+    cJSON_AddNumberToObject(o, "left", cnt[ROUGH_HOLE_LEFT]);
+    cJSON_AddNumberToObject(o, "ops", r->best.n_ops - n0);
+    cJSON_AddItemToObject(o, "holes", list);
+    cJSON_AddItemToObject(r->extra, "holes", o);
+    if (!job->quiet && nh > 0)
+        note(job, "plan", "holes: %d found: %d drilled, %d milled, %d in part, %d left (%d "
+                          "operations; \"holes\" in the report)",
+             nh, cnt[ROUGH_HOLE_DRILLED], cnt[ROUGH_HOLE_MILLED], cnt[ROUGH_HOLE_PARTIAL],
+             cnt[ROUGH_HOLE_LEFT], r->best.n_ops - n0);
+    free(hr);
+    stage_mark(&r->stg, "holes");
+    return 0;
+}
+
 /* The plan written, then carved and judged as the file has it. */
 static int write_result(run_t *r)
 {
@@ -767,7 +828,8 @@ int job_plan_run(const plan_job_t *job, plan_job_result_t *res)
     /* in order; the first failure ends the run (what is written stays: each file is atomic) */
     static int (*const stages[])(run_t *) = {load_part,    setup_model,     set_limits,
                                              budget,       warm_start,      train,
-                                             write_result, post_and_report, upload};
+                                             plan_holes,   write_result,    post_and_report,
+                                             upload};
     memset(res, 0, sizeof *res);
     CNC_CHECK(job && job->part_path && job->dir, CNC_EINVAL,
               "plan job: a part and an output folder are required");

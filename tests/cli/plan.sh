@@ -88,7 +88,7 @@ import json, sys
 t = json.load(open(sys.argv[1]))["time"]
 err = open(sys.argv[2]).read()
 names = [s["stage"] for s in t["stages"]]
-assert names == ["setup", "warm_start", "train", "result_mesh", "metrics", "post"], names
+assert names == ["setup", "warm_start", "train", "holes", "result_mesh", "metrics", "post"], names
 assert t["budget_s"] == 5 and t["reserve_s"] > 0 and t["over_s"] >= 0, t
 assert abs(sum(s["wall_s"] for s in t["stages"]) - t["wall_s"]) < 0.5, t
 # with a budget, training always ends on it, so something is always cut, and said so
@@ -112,7 +112,7 @@ check_time "bracket" "$T/pb/bracket.report.json"
 # with --iters nothing is cut, and the report still has the stages' times
 "$C" plan "$T/one.stl" -o "$T/pi" --iters 1 --res 32 --no-post --quiet 2> /dev/null || no "--iters 1: exit $?"
 python3 -c 'import json, sys; t = json.load(open(sys.argv[1]))["time"]
-assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 6, t' \
+assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 7, t' \
     "$T/pi/one.report.json" || no "--iters 1: the report's time"
 
 # tool identity from the planner to the G-code: a 30 x 20 x 36 mm block with a 14 x 4 mm pocket
