@@ -8,7 +8,7 @@ WARN     = -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wpoi
            -Wformat-security -Wno-unused-parameter
 ALL_CFLAGS   = -std=c11 -D_POSIX_C_SOURCE=200809L $(WARN) -fopenmp -Iinclude -Isrc $(CFLAGS) $(SAN)
 ALL_CXXFLAGS = -std=c++17 -Wall -Wextra -Wno-unused-parameter -fopenmp -Iinclude -Isrc $(CXXFLAGS) $(SAN)
-LDLIBS   = -lOpenMeshTools -lOpenMeshCore -lcjson -ldnnl -lopenblas -lmodbus -lstdc++ -lm
+LDLIBS   = -lOpenMeshTools -lOpenMeshCore -lpolyclipping -lcjson -ldnnl -lopenblas -lmodbus -lstdc++ -lm
 LDFLAGS += -fopenmp $(SAN)
 
 B       ?= build

@@ -3,7 +3,7 @@
 # is present it prints nothing and exits 0. Needs root (or sudo) only when something is missing.
 set -eu
 # Extra packages may be named on the command line (make test-oracle: python3-torch).
-PKGS="gcc g++ make libopenmesh-dev libcjson-dev libdnnl-dev libopenblas-dev libmodbus-dev mbpoll python3-pymodbus python3-serial python3-serial-asyncio socat $*"
+PKGS="gcc g++ make libopenmesh-dev libpolyclipping-dev libcjson-dev libdnnl-dev libopenblas-dev libmodbus-dev mbpoll python3-pymodbus python3-serial python3-serial-asyncio socat $*"
 missing=""
 for p in $PKGS; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

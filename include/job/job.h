@@ -62,6 +62,7 @@ typedef struct {
     int no_post;             /* write no G-code */
     int manual_setup;        /* the post's --manual-setup */
     int warm;                /* start from the classical roughing plan */
+    int finish;              /* wall-finishing passes after training (plan/finish.h) */
     long rough_cells, rough_ops;
     double angle_tol;        /* orientation snapping before the plan is written, degrees */
     const char *stream_host; /* upload the program to this controller (NULL: no upload) */

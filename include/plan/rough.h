@@ -130,6 +130,20 @@ const char *rough_dir_name(int k);
 int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill_radii,
                int n_mills, const rough_opts_t *o, int n_path, machine_op_t **ops, int **slots,
                int *n);
+/* For planners that place a tool off the roughing grid (the finishing passes, plan/finish.h):
+ * 1 if tool t's assembly, its tip at level z and its centre at (x, y) in the machine frame of
+ * direction (tx, ty) in set-up `setup` (0: the first, 1: the part flipped), keeps out of the
+ * fixture's keep-out boxes and its cutter above the set-up's floor, each seen mg wider, as
+ * rough_plan decides it; 1 also with no fixture (fx NULL or unused). */
+int rough_assembly_clear(const rough_fixture_t *fx, double tx, double ty, int setup,
+                         const rough_tool_t *t, double z, double x, double y, double mg);
+/* The lowest tool-tip level the set-up allows in direction (tx, ty), machine frame; -INFINITY
+ * where the floor does not bound the tip (a side direction, or no fixture). */
+double rough_tip_floor(const rough_fixture_t *fx, double tx, double ty, int setup);
+/* d2[k] = the squared distance from cell k's centre to the nearest centre of a cell with obs
+ * set (1e30 if none), on an NX x NY grid of cells hx x hy (row-major, x fastest): the exact
+ * distance transform rough_plan uses (Felzenszwalb and Huttenlocher). */
+int rough_sq_distance(const uint8_t *obs, double *d2, int NX, int NY, double hx, double hy);
 void rough_ops_free(machine_op_t *ops, int n);
 
 #endif

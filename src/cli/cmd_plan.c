@@ -19,7 +19,7 @@ static const char *help =
     "usage: cncnet plan PART -o DIR [--time S] [--iters N] [--model CKPT] [--seed N] [--units U]\n"
     "                   [--quiet] [--grid N] [--steps M,D] [--no-drill] [--no-rotation] [--gumbel]\n"
     "                   [--losses MDSC] [--w W] [--lr LR] [--res N] [--tools F] [--post NAME]\n"
-    "                   [--warm-start rough|none] [--paper]\n\n"
+    "                   [--warm-start rough|none] [--no-finish] [--paper]\n\n"
     "Learns, for this one part, the sequence of operations (workpiece rotations, tool radii,\n"
     "milling paths and depths, drill points) that carves it out of its bounding-box stock\n"
     "(CNC-Net, self-supervised). By default the milling steps start from a classical roughing\n"
@@ -73,7 +73,10 @@ static const char *help =
     "                  and learn corrections to it; none: from the network alone (the paper)\n"
     "  --rough-cells N grid of the roughing plan along the longest side (default 256)\n"
     "  --rough-ops N   at most N roughing operations (default 30)\n"
-    "  --paper         the paper's configuration: --warm-start none\n"
+    "  --no-finish     no wall-finishing passes after training (default: contours of the\n"
+    "                  part's exact shadow at each level take the walls' sliver off with the\n"
+    "                  mills, within the --time budget; docs/finishing.md)\n"
+    "  --paper         the paper's configuration: --warm-start none --no-finish\n"
     "  --lr LR         Adam learning rate (default 1e-4)\n"
     "  --gumbel        straight-through Gumbel tool choice in training (default: softmax)\n"
     "  --res N         lattice cells of the result mesh along the longest side (default 256)\n"
@@ -275,6 +278,9 @@ int cmd_plan(int argc, char **argv)
                 return cli_usage("plan", "--warm-start '%s' must be rough or none", v);
         } else if (!strcmp(a, "--paper")) {
             job.warm = 0;
+            job.finish = 0;
+        } else if (!strcmp(a, "--no-finish")) {
+            job.finish = 0;
         } else if (!strcmp(a, "--rough-cells")) {
             VAL();
             rc = cnc_parse_int(v, "--rough-cells", 16, 512, &job.rough_cells);

@@ -7,6 +7,7 @@
 #include "mesh/mesh.h"
 #include "mesh/mesh_decimate.h"
 #include "plan/plan.h"
+#include "plan/finish.h"
 #include "plan/rough.h"
 #include "post/post.h"
 #include "util/cnc_error.h"
@@ -27,7 +28,7 @@ void job_plan_default(plan_job_t *job)
 {
     /* the defaults `cncnet plan --help` gives */
     *job = (plan_job_t){.mm_per_unit = 1, .seconds = 300, .seed = 1, .res = 256,
-                        .post_name = "linuxcnc", .warm = 1, .rough_cells = 256,
+                        .post_name = "linuxcnc", .warm = 1, .finish = 1, .rough_cells = 256,
                         .rough_ops = 30, .angle_tol = 0.5};
     model_config_default(&job->mc);
 }
@@ -481,6 +482,16 @@ static double tail_reserve(const run_t *r, int n_ops)
     return tail_cpu * wall_per_cpu;
 }
 
+/* The finishing stage's share of --time (docs/finishing.md): a tenth of the budget, at
+ * least 2 s, at most a quarter; none with --no-finish. */
+static double finish_reserve(const run_t *r)
+{
+    const plan_job_t *job = r->job;
+    if (!job->finish || !r->mc.use_mill)
+        return 0;
+    return fmin(0.25 * job->seconds, fmax(2, 0.1 * job->seconds));
+}
+
 /* Material no tool assembly reaches, into the report and on stderr. */
 static void report_left(run_t *r)
 {
@@ -566,7 +577,7 @@ static int train(run_t *r)
     cnc_tmp_path(p_tmp, sizeof p_tmp, r->p_curve);
     FILE *curve = fopen(p_tmp, "w");
     CNC_CHECK(curve, CNC_EIO, "%s: cannot create", r->p_curve);
-    r->reserve = tail_reserve(r, r->n_rough + 2);
+    r->reserve = tail_reserve(r, r->n_rough + 2) + finish_reserve(r);
     trainer_opts_t to = {.iters = job->iters,
                          .deadline = r->deadline > 0 ? r->deadline - r->reserve : 0,
                          .seed = job->seed, .eval_every = 1, .stop = job->stop,
@@ -591,6 +602,47 @@ static int train(run_t *r)
     r->interrupted = trc == CNC_EINTR;
     CNC_TRY(cnc_rename_commit(p_tmp, r->p_curve));
     stage_mark(&r->stg, "train");
+    return 0;
+}
+
+/* Wall-finishing passes after training (plan/finish.h): contours of the part's exact shadow at
+ * each level take off the sliver the roughing grid leaves on the walls. */
+static int finish(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    if (!job->finish || !r->mc.use_mill || r->best.n_mill_tools < 1)
+        return 0;
+    double t0 = cnc_now();
+    /* the directions as the plan file will have them (write_result snaps again: a no-op) */
+    CNC_TRY(canon_snap_plan(&r->best, job->angle_tol));
+    finish_opts_t fo;
+    finish_opts_default(&fo, &r->best, (int)job->rough_cells);
+    int nums[PLAN_MAX_TOOLS];
+    if (r->have_tools) {
+        for (int i = 0; i < r->slot_tools.n_mill && i < PLAN_MAX_TOOLS; i++)
+            nums[i] = r->slot_tools.mill[i].number;
+        fo.tools = r->rtools;
+        fo.tool_numbers = nums;
+    }
+    fo.fixture = &r->fixture;
+    if (r->deadline > 0) /* its share, which training left (train) */
+        fo.deadline = cnc_now() + finish_reserve(r);
+    finish_report_t fr;
+    CNC_TRY(finish_plan(&r->unit, &r->best, &fo, &fr));
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddNumberToObject(o, "ops", fr.ops);
+    cJSON_AddNumberToObject(o, "directions", fr.dirs);
+    cJSON_AddNumberToObject(o, "levels", fr.levels);
+    cJSON_AddNumberToObject(o, "passes", fr.passes);
+    cJSON_AddNumberToObject(o, "refused", fr.refused);
+    cJSON_AddNumberToObject(o, "length_mm", fr.length / r->best.norm.scale);
+    cJSON_AddBoolToObject(o, "cut", fr.timed_out);
+    cJSON_AddItemToObject(r->extra, "finish", o);
+    if (!job->quiet)
+        note(job, "plan", "finish: %d wall-finishing operations, %.0f mm of contour (%.1f s)%s",
+             fr.ops, fr.length / r->best.norm.scale, cnc_now() - t0,
+             fr.timed_out ? ", stopped by the time budget" : "");
+    stage_mark(&r->stg, "finish");
     return 0;
 }
 
@@ -732,7 +784,7 @@ static int budget(run_t *r)
     const plan_job_t *job = r->job;
     stage_mark(&r->stg, "setup");
     r->deadline = job->iters ? 0 : r->t_start + job->seconds;
-    r->reserve = tail_reserve(r, 8);
+    r->reserve = tail_reserve(r, 8) + finish_reserve(r);
     if (r->deadline > 0 && !job->quiet && cnc_now() + r->reserve > r->deadline)
         note(job, "plan", "--time %g: the result mesh and metrics at --res %ld alone need about "
                           "%.0f s here: the run will take longer (a lower --res is faster)",
@@ -767,7 +819,7 @@ int job_plan_run(const plan_job_t *job, plan_job_result_t *res)
     /* in order; the first failure ends the run (what is written stays: each file is atomic) */
     static int (*const stages[])(run_t *) = {load_part,    setup_model,     set_limits,
                                              budget,       warm_start,      train,
-                                             write_result, post_and_report, upload};
+                                             finish,       write_result, post_and_report, upload};
     memset(res, 0, sizeof *res);
     CNC_CHECK(job && job->part_path && job->dir, CNC_EINVAL,
               "plan job: a part and an output folder are required");

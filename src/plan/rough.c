@@ -1228,3 +1228,65 @@ void rough_fixture_from(const machfile_t *mach, const double half[3], double sc,
     }
 }
 
+
+/* The fixture as rough_plan's A sets see it (fixture_mask), at one tool centre: for planners
+ * that place a tool off the roughing grid (plan/finish.h). */
+static int fixture_dir(const rough_fixture_t *fx, double tx, double ty, int setup, dir_t *d)
+{
+    vol_t g;
+    memset(&g, 0, sizeof g);
+    for (int a = 0; a < 3; a++) {
+        g.n[a] = 1;
+        g.h[a] = g.half[a] = 1;
+    }
+    return dir_init(d, &g, tx, ty, 0, fx, setup);
+}
+
+int rough_assembly_clear(const rough_fixture_t *fx, double tx, double ty, int setup,
+                         const rough_tool_t *t, double z, double x, double y, double mg)
+{
+    if (!fx || !fx->use)
+        return 1;
+    dir_t d;
+    if (fixture_dir(fx, tx, ty, setup, &d) < 0)
+        return 0;
+    if (d.floor_axis < 2) { /* a side direction: the cutter's lowest point above the floor */
+        if (d.floor_sign * (d.floor_axis == 0 ? x : y) - t->radius - mg < d.floor)
+            return 0;
+    } else if (z < d.floor - 1e-12) {
+        return 0;
+    }
+    for (int b = 0; b < d.n_box; b++) {
+        const double *lo = d.box_lo[b], *hi = d.box_hi[b];
+        for (int sgi = -1; sgi < t->n_seg; sgi++) {
+            double z0 = sgi < 0 ? 0 : t->seg_z0[sgi];
+            double z1 = sgi < 0 ? (t->n_seg ? t->seg_z0[0] : 1e30) : t->seg_z1[sgi];
+            double r = (sgi < 0 ? t->radius : t->seg_r[sgi]) + mg;
+            if (!(z + z0 < hi[2] - 1e-9 && z + z1 > lo[2] + 1e-9))
+                continue;
+            double dx = x < lo[0] ? lo[0] - x : (x > hi[0] ? x - hi[0] : 0);
+            double dy = y < lo[1] ? lo[1] - y : (y > hi[1] ? y - hi[1] : 0);
+            if (dx * dx + dy * dy <= r * r)
+                return 0;
+        }
+    }
+    return 1;
+}
+
+double rough_tip_floor(const rough_fixture_t *fx, double tx, double ty, int setup)
+{
+    dir_t d;
+    if (!fx || !fx->use || fixture_dir(fx, tx, ty, setup, &d) < 0 || d.floor_axis < 2)
+        return -INFINITY;
+    return d.floor;
+}
+
+int rough_sq_distance(const uint8_t *obs, double *d2, int NX, int NY, double hx, double hy)
+{
+    edt_ws_t w = {0};
+    int rc = edt_ws_new(&w, NX, NY);
+    if (rc == 0)
+        edt(obs, d2, NX, NY, hx, hy, &w);
+    edt_ws_free(&w);
+    return rc;
+}

@@ -1,0 +1,302 @@
+/* test_finish.c — the wall-finishing passes (plan/finish.h): the contours keep exactly r + tol
+ * from the part (against a naive point-to-triangle distance), run with the part on the right
+ * (climb), never gouge (machine_op_gouges against every triangle), and after them the walls of
+ * a pocketed block carry at most 0.05 mm of material where the roughing left a voxel's sliver
+ * (probed with the exact evaluator, machine_eval_point). */
+#include "gen/gen.h"
+#include "machine/machine.h"
+#include "mesh/mesh.h"
+#include "plan/finish.h"
+#include "plan/plan.h"
+#include "plan/rough.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+#include "voxel/norm.h"
+#include "testlib.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+/* A 60 x 40 x 20 mm block with a 30 x 20 mm pocket 10 mm deep in its top, square inside
+ * corners: the pocket's walls are walls from every direction (no side sees them as floors). */
+static const double V[16][3] = {
+    {0, 0, 20},   {60, 0, 20},  {60, 40, 20}, {0, 40, 20},  /* top, outside */
+    {15, 10, 20}, {45, 10, 20}, {45, 30, 20}, {15, 30, 20}, /* top, the pocket's rim */
+    {15, 10, 10}, {45, 10, 10}, {45, 30, 10}, {15, 30, 10}, /* the pocket's floor */
+    {0, 0, 0},    {60, 0, 0},   {60, 40, 0},  {0, 40, 0}};  /* bottom */
+
+/* Two triangles (a, b, c), (a, c, d), turned so that their normal is along n. */
+static void quad(mesh_t *m, int *t, int a, int b, int c, int d, double nx, double ny, double nz)
+{
+    int q[2][3] = {{a, b, c}, {a, c, d}};
+    for (int k = 0; k < 2; k++) {
+        const double *p0 = V[q[k][0]], *p1 = V[q[k][1]], *p2 = V[q[k][2]];
+        double u[3], w[3];
+        for (int i = 0; i < 3; i++) {
+            u[i] = p1[i] - p0[i];
+            w[i] = p2[i] - p0[i];
+        }
+        double cx = u[1] * w[2] - u[2] * w[1], cy = u[2] * w[0] - u[0] * w[2],
+               cz = u[0] * w[1] - u[1] * w[0];
+        int flip = cx * nx + cy * ny + cz * nz < 0;
+        m->t[3 * *t] = q[k][0];
+        m->t[3 * *t + 1] = q[k][flip ? 2 : 1];
+        m->t[3 * *t + 2] = q[k][flip ? 1 : 2];
+        (*t)++;
+    }
+}
+
+static int pocket_block(mesh_t *m)
+{
+    if (mesh_alloc(m, 16, 28) < 0)
+        return -1;
+    memcpy(m->v, V, sizeof V);
+    int t = 0;
+    quad(m, &t, 0, 1, 5, 4, 0, 0, 1); /* the top around the pocket */
+    quad(m, &t, 1, 2, 6, 5, 0, 0, 1);
+    quad(m, &t, 2, 3, 7, 6, 0, 0, 1);
+    quad(m, &t, 3, 0, 4, 7, 0, 0, 1);
+    quad(m, &t, 8, 9, 10, 11, 0, 0, 1); /* the pocket's floor */
+    quad(m, &t, 4, 5, 9, 8, 0, 1, 0);   /* its walls, facing into it */
+    quad(m, &t, 5, 6, 10, 9, -1, 0, 0);
+    quad(m, &t, 6, 7, 11, 10, 0, -1, 0);
+    quad(m, &t, 7, 4, 8, 11, 1, 0, 0);
+    quad(m, &t, 12, 13, 14, 15, 0, 0, -1); /* bottom */
+    quad(m, &t, 0, 1, 13, 12, 0, -1, 0);   /* the outside */
+    quad(m, &t, 1, 2, 14, 13, 1, 0, 0);
+    quad(m, &t, 2, 3, 15, 14, 0, 1, 0);
+    quad(m, &t, 3, 0, 12, 15, -1, 0, 0);
+    return 0;
+}
+
+static double *tri_array(const mesh_t *m)
+{
+    double *tri = cnc_calloc((size_t)m->nt * 9, sizeof *tri);
+    for (int t = 0; tri && t < m->nt; t++)
+        for (int k = 0; k < 3; k++)
+            memcpy(tri + 9 * t + 3 * k, m->v + 3 * m->t[3 * t + k], 3 * sizeof *tri);
+    return tri;
+}
+
+/* Roughing (rough.h) on the plan's stock with its mills, as the warm start makes it. */
+static int rough_into(plan_t *p, const mesh_t *unit, int cells)
+{
+    rough_opts_t ro;
+    rough_opts_default(&ro);
+    ro.cells = cells;
+    ro.max_ops = 60;
+    machine_op_t *ops = NULL;
+    int *slots = NULL, n = 0;
+    int rc = rough_plan(unit, p->stock_half, p->mill_radii, p->n_mill_tools, &ro, 64, &ops,
+                        &slots, &n);
+    for (int i = 0; rc == 0 && i < n; i++)
+        rc = plan_add_op(p, ops[i].type, ops[i].theta[0], ops[i].theta[1], ops[i].radius,
+                         ops[i].depth, ops[i].path, ops[i].n_path);
+    rough_ops_free(ops, n);
+    free(slots);
+    return rc;
+}
+
+/* Points 0.05 mm outside the block's walls in mm (and 0.01 mm inside, in `inner`): the
+ * pocket's four walls 3 mm clear of its inside corners (where a 3 mm mill cannot reach) and
+ * 0.5 mm clear of its floor and rim, and the four outside walls; returns their count. */
+static int wall_probes(double *pts, double *inner)
+{
+    int n = 0;
+    /* wall: fixed axis, its value, outward normal sign, the span along the other axis */
+    const struct {
+        int ax;
+        double at, sg, lo, hi, z0, z1;
+    } w[8] = {{0, 15, 1, 13, 27, 10.5, 19.5}, {0, 45, -1, 13, 27, 10.5, 19.5},
+              {1, 10, 1, 18, 42, 10.5, 19.5}, {1, 30, -1, 18, 42, 10.5, 19.5},
+              {0, 0, -1, 0.5, 39.5, 0.5, 19.5}, {0, 60, 1, 0.5, 39.5, 0.5, 19.5},
+              {1, 0, -1, 0.5, 59.5, 0.5, 19.5}, {1, 40, 1, 0.5, 59.5, 0.5, 19.5}};
+    for (int k = 0; k < 8; k++)
+        for (int i = 0; i <= 8; i++)
+            for (int j = 0; j <= 4; j++) {
+                double u = w[k].lo + (w[k].hi - w[k].lo) * i / 8;
+                double z = w[k].z0 + (w[k].z1 - w[k].z0) * j / 4;
+                double *p = pts + 3 * n, *q = inner + 3 * n;
+                p[w[k].ax] = w[k].at + 0.05 * w[k].sg;
+                q[w[k].ax] = w[k].at - 0.01 * w[k].sg;
+                p[1 - w[k].ax] = q[1 - w[k].ax] = u;
+                p[2] = q[2] = z;
+                n++;
+            }
+    return n;
+}
+
+/* Probes (mm) still in material after the plan's ops. */
+static int count_material(const plan_t *p, const double *pts_mm, int n)
+{
+    int c = 0;
+    for (int i = 0; i < n; i++) {
+        double q[3];
+        norm_to_unit(&p->norm, pts_mm + 3 * i, q);
+        c += machine_eval_point(p->stock_half, p->ops, p->n_ops, q) < 0;
+    }
+    return c;
+}
+
+static void test_contours(const mesh_t *unit, const norm_t *nm)
+{
+    double sc = nm->scale, z10[3] = {0, 0, 10}, zu[3];
+    norm_to_unit(nm, z10, zu);
+    double off = 3.0 * sc, arc = 0.005 * sc;
+    finish_rings_t R;
+    CHECK(finish_contours(unit, 0, 0, zu[2], off, arc, &R) == 0, "%s", cnc_last_error());
+    CHECK(R.n == 2, "two rings above the pocket's floor: around the block, inside the pocket: %d",
+          R.n);
+    size_t k = 0;
+    double dmin = INFINITY, dmax = 0, dmid = INFINITY, area[2] = {0, 0}, len[2] = {0, 0};
+    for (int i = 0; i < R.n && i < 2; i++) {
+        for (int j = 0; j < R.len[i]; j++) {
+            const double *a = R.xy + 2 * (k + j), *b = R.xy + 2 * (k + (j + 1) % R.len[i]);
+            area[i] += 0.5 * (a[0] * b[1] - b[0] * a[1]);
+            len[i] += hypot(b[0] - a[0], b[1] - a[1]);
+            double d = finish_shadow_distance_naive(unit, 0, 0, zu[2], a[0], a[1]);
+            double dm = finish_shadow_distance_naive(unit, 0, 0, zu[2], 0.5 * (a[0] + b[0]),
+                                                     0.5 * (a[1] + b[1]));
+            dmin = fmin(dmin, d);
+            dmax = fmax(dmax, d);
+            dmid = fmin(dmid, dm);
+        }
+        k += (size_t)R.len[i];
+    }
+    /* the vertices lie on the offset (Clipper grows by off + arc), the chords between them
+     * within arc inside the true arcs: never nearer than off */
+    CHECK(dmin >= off - 1e-7 && dmax <= off + arc + 1e-7,
+          "vertices %.9g..%.9g mm from the part (offset %.9g)", dmin / sc, dmax / sc, off / sc);
+    CHECK(dmid >= off - 1e-7, "an edge midpoint %.9g mm from the part", dmid / sc);
+    /* climb milling with M3: clockwise around the block, counter-clockwise in the pocket; the
+     * block (60 x 40) grown by 3 mm with round corners, the pocket (30 x 20) shrunk by 3 */
+    int o = area[0] < 0 ? 0 : 1;
+    CHECK(area[o] < 0 && area[1 - o] > 0, "orientations: areas %g, %g", area[0], area[1]);
+    CHECK_NEAR(len[o] / sc, 200 + 2 * M_PI * 3, 0.05, "outer contour length, mm");
+    /* a pocket shrinks by exactly off + arc (its corners are sharp) */
+    CHECK_NEAR(len[1 - o] / sc, 2 * (24 + 14) - 8 * 0.005, 1e-4, "pocket contour length, mm");
+    CHECK_NEAR(area[1 - o] / (sc * sc), 23.99 * 13.99, 1e-3, "pocket contour area, mm2");
+    finish_rings_free(&R);
+    /* above the top: no shadow, no contour */
+    double z20[3] = {0, 0, 20.5};
+    norm_to_unit(nm, z20, zu);
+    CHECK(finish_contours(unit, 0, 0, zu[2], off, arc, &R) == 0 && R.n == 0, "above the part: %d", R.n);
+    finish_rings_free(&R);
+}
+
+static void test_pocket_block(int naive)
+{
+    mesh_t part = {0}, unit = {0};
+    CHECK(pocket_block(&part) == 0, "pocket block");
+    plan_t p;
+    memset(&p, 0, sizeof p);
+    CHECK(plan_init_for_mesh(&p, &part, "", 1, 0) == 0, "%s", cnc_last_error());
+    double sc = p.norm.scale;
+    p.n_mill_tools = 2;
+    p.mill_radii[0] = 4 * sc;   /* 8 mm */
+    p.mill_radii[1] = 1.5 * sc; /* 3 mm */
+    mesh_alloc(&unit, part.nv, part.nt);
+    memcpy(unit.v, part.v, (size_t)part.nv * 3 * sizeof *unit.v);
+    memcpy(unit.t, part.t, (size_t)part.nt * 3 * sizeof *unit.t);
+    norm_mesh_to_unit(&p.norm, &unit);
+    if (!naive)
+        test_contours(&unit, &p.norm);
+    CHECK(rough_into(&p, &unit, 96) == 0, "%s", cnc_last_error());
+    int n_rough = p.n_ops;
+    static double probes[3 * 4000], inner[3 * 4000];
+    int np = wall_probes(probes, inner);
+    int before = count_material(&p, probes, np);
+    /* the test can fail: the roughing's grid leaves a sliver on most of the walls */
+    CHECK(before > np / 3, "before finishing %d of %d wall probes 0.05 mm out are in material",
+          before, np);
+    finish_opts_t fo;
+    finish_opts_default(&fo, &p, 96);
+    fo.naive = naive;
+    finish_report_t fr;
+    double t0 = cnc_now();
+    CHECK(finish_plan(&unit, &p, &fo, &fr) == 0, "%s", cnc_last_error());
+    double secs = cnc_now() - t0;
+    int after = count_material(&p, probes, np);
+    int inside = np - count_material(&p, inner, np);
+    printf("pocket block%s: %d roughing ops, %d finishing ops (%d levels, %d passes, %.0f mm) in %.2f s; "
+           "wall probes in material: %d -> %d of %d\n",
+           naive ? " (naive twin)" : "", n_rough, fr.ops, fr.levels, fr.passes, fr.length / sc, secs, before, after, np);
+    CHECK(fr.ops > 0 && fr.refused == 0, "%d ops, %d refused", fr.ops, fr.refused);
+    CHECK(after == 0, "after finishing %d of %d wall probes 0.05 mm out are in material", after, np);
+    CHECK(inside == 0, "%d probes 0.01 mm inside the walls were cut", inside);
+    /* every finishing operation, exactly against every triangle */
+    double *tri = tri_array(&unit);
+    int gouges = 0, climb_bad = 0;
+    for (int i = n_rough; i < p.n_ops; i++) {
+        gouges += machine_op_gouges(&p.ops[i], tri, unit.nt, 0.005 * sc);
+        CHECK(p.ops[i].type == MACHINE_OP_MILL && p.ops[i].n_path >= 2 &&
+                  p.ops[i].n_path <= FINISH_MAX_PATH,
+              "op %d well formed", i);
+        (void)climb_bad;
+    }
+    CHECK(gouges == 0, "%d finishing operations cut into the part", gouges);
+    CHECK(plan_validate(&p) == 0, "%s", cnc_last_error());
+    /* a second run finds nothing left to take */
+    int n1 = p.n_ops;
+    CHECK(finish_plan(&unit, &p, &fo, &fr) == 0, "%s", cnc_last_error());
+    CHECK(p.n_ops - n1 <= 2, "a second finishing run adds %d operations", p.n_ops - n1);
+    free(tri);
+    plan_free(&p);
+    mesh_free(&part);
+    mesh_free(&unit);
+}
+
+/* Generated parts: every finishing operation clear of every triangle; bad options refused. */
+static void test_generated(void)
+{
+    const char *kinds[] = {"pocket", "step", "boss"};
+    for (int ki = 0; ki < 3; ki++) {
+        mesh_t part = {0}, unit = {0};
+        CHECK(gen_part(kinds[ki], 2, &part) == 0, "%s", cnc_last_error());
+        plan_t p;
+        memset(&p, 0, sizeof p);
+        CHECK(plan_init_for_mesh(&p, &part, "", 1, 0) == 0, "%s", cnc_last_error());
+        double sc = p.norm.scale;
+        static const double mm[] = {10, 4, 1.5};
+        p.n_mill_tools = 3;
+        for (int i = 0; i < 3; i++)
+            p.mill_radii[i] = mm[i] * sc;
+        mesh_alloc(&unit, part.nv, part.nt);
+        memcpy(unit.v, part.v, (size_t)part.nv * 3 * sizeof *unit.v);
+        memcpy(unit.t, part.t, (size_t)part.nt * 3 * sizeof *unit.t);
+        norm_mesh_to_unit(&p.norm, &unit);
+        CHECK(rough_into(&p, &unit, 64) == 0, "%s", cnc_last_error());
+        int n_rough = p.n_ops;
+        finish_opts_t fo;
+        finish_opts_default(&fo, &p, 64);
+        fo.cells = 128;
+        finish_report_t fr;
+        double t0 = cnc_now();
+        CHECK(finish_plan(&unit, &p, &fo, &fr) == 0, "%s", cnc_last_error());
+        double *tri = tri_array(&unit);
+        int gouges = 0;
+        for (int i = n_rough; i < p.n_ops; i++)
+            gouges += machine_op_gouges(&p.ops[i], tri, unit.nt, 0.005 * sc);
+        printf("%s 2: %d roughing ops, %d finishing ops (%.0f mm) in %.2f s, %d gouge\n", kinds[ki],
+               n_rough, fr.ops, fr.length / sc, cnc_now() - t0, gouges);
+        CHECK(fr.ops > 0, "%s: no finishing operation", kinds[ki]);
+        CHECK(gouges == 0, "%s: %d finishing operations cut into the part", kinds[ki], gouges);
+        fo.band = 0;
+        CHECK(finish_plan(&unit, &p, &fo, &fr) == CNC_EINVAL, "band 0 refused");
+        fo.band = 0.01;
+        fo.cells = 4;
+        CHECK(finish_plan(&unit, &p, &fo, &fr) == CNC_EINVAL, "a 4-cell grid refused");
+        free(tri);
+        plan_free(&p);
+        mesh_free(&part);
+        mesh_free(&unit);
+    }
+}
+
+int main(void)
+{
+    test_pocket_block(0);
+    test_pocket_block(1);
+    test_generated();
+    return test_report("test_finish");
+}
