@@ -14,6 +14,7 @@
 #include "voxel/norm.h"
 #include "testlib.h"
 
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -293,8 +294,63 @@ static void test_generated(void)
     }
 }
 
+/* The helpers finishing shares with the roughing planner (rough.h): the distance transform
+ * against a brute-force twin, and the fixture test at one centre. */
+static void test_rough_helpers(void)
+{
+    enum { NX = 37, NY = 23 };
+    static uint8_t ob[NX * NY];
+    static double d2[NX * NY];
+    uint64_t st = 12345;
+    for (int k = 0; k < NX * NY; k++) {
+        st = st * 6364136223846793005ULL + 1442695040888963407ULL;
+        ob[k] = (st >> 60) == 0; /* about one cell in 16 */
+    }
+    CHECK(rough_sq_distance(ob, d2, NX, NY, 0.3, 0.5) == 0, "distance transform");
+    int bad = 0;
+    for (int y = 0; y < NY; y++)
+        for (int x = 0; x < NX; x++) {
+            double best = 1e30;
+            for (int v = 0; v < NY; v++)
+                for (int u = 0; u < NX; u++)
+                    if (ob[v * NX + u]) {
+                        double dx = (u - x) * 0.3, dy = (v - y) * 0.5;
+                        best = fmin(best, dx * dx + dy * dy);
+                    }
+            bad += fabs(d2[y * NX + x] - best) > 1e-9 * (1 + best);
+        }
+    CHECK(bad == 0, "%d cells differ from the brute-force distance", bad);
+    memset(ob, 0, sizeof ob);
+    CHECK(rough_sq_distance(ob, d2, NX, NY, 0.3, 0.5) == 0 && d2[0] >= 1e29, "no obstacle: %g", d2[0]);
+    /* a vise jaw as a keep-out box beside the part, the floor at z = -1 (set-up frame = part) */
+    rough_fixture_t fx;
+    memset(&fx, 0, sizeof fx);
+    fx.use = 1;
+    fx.floor_z[0] = fx.floor_z[1] = -1;
+    for (int s = 0; s < 2; s++) {
+        fx.Rs[s][0] = fx.Rs[s][4] = fx.Rs[s][8] = 1;
+        fx.n_box[s] = 1;
+        double lo[3] = {0.2, -0.1, -1}, hi[3] = {0.3, 0.1, 0};
+        memcpy(fx.box_lo[s][0], lo, sizeof lo);
+        memcpy(fx.box_hi[s][0], hi, sizeof hi);
+    }
+    rough_tool_t t;
+    memset(&t, 0, sizeof t);
+    t.radius = 0.05;
+    t.flute_len = t.reach = 1;
+    CHECK(!rough_assembly_clear(&fx, 0, 0, 0, &t, -0.5, 0.16, 0, 0), "the cutter 0.04 from the jaw");
+    CHECK(rough_assembly_clear(&fx, 0, 0, 0, &t, -0.5, 0.1, 0, 0), "the cutter 0.1 from the jaw");
+    CHECK(!rough_assembly_clear(&fx, 0, 0, 0, &t, -0.5, 0.1, 0, 0.06), "... seen 0.06 wider");
+    CHECK(rough_assembly_clear(&fx, 0, 0, 0, &t, 0.01, 0.25, 0, 0), "above the jaw");
+    CHECK(!rough_assembly_clear(&fx, 0, 0, 0, &t, -1.2, -0.5, 0, 0), "the tip under the floor");
+    CHECK(rough_assembly_clear(NULL, 0, 0, 0, &t, -5, 0.25, 0, 0), "no fixture");
+    CHECK(rough_tip_floor(&fx, 0, 0, 0) == -1, "top: the floor bounds the tip");
+    CHECK(rough_tip_floor(&fx, 0, -M_PI / 2, 0) == -INFINITY, "side: it does not");
+}
+
 int main(void)
 {
+    test_rough_helpers();
     test_pocket_block(0);
     test_pocket_block(1);
     test_generated();

@@ -784,7 +784,7 @@ static int budget(run_t *r)
     const plan_job_t *job = r->job;
     stage_mark(&r->stg, "setup");
     r->deadline = job->iters ? 0 : r->t_start + job->seconds;
-    r->reserve = tail_reserve(r, 8) + finish_reserve(r);
+    r->reserve = tail_reserve(r, 8);
     if (r->deadline > 0 && !job->quiet && cnc_now() + r->reserve > r->deadline)
         note(job, "plan", "--time %g: the result mesh and metrics at --res %ld alone need about "
                           "%.0f s here: the run will take longer (a lower --res is faster)",

@@ -6,7 +6,6 @@
 #include "voxel/voxel.h"
 
 #include <math.h>
-#include <stdio.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
@@ -793,8 +792,6 @@ static int run_ring(fctx_t *F, const fdir_t *d, pass_t *P, int slot, const doubl
     }
     if (nmat && P->hmax > *hmax)
         *hmax = P->hmax;
-    if (getenv("FINISH_DEBUG") && getenv("FINISH_DEBUG")[0] == '2')
-        fprintf(stderr, "ring n=%d zp=%g r=%g: %d samples, %d ok, %d mat, dry %d\n", n, P->zp, P->r, N, nok, nmat, dry);
     if (dry || !nmat)
         return 0;
     if (*bufcap < N + 8) {
@@ -1183,17 +1180,11 @@ int finish_plan(const mesh_t *part_unit, plan_t *plan, const finish_opts_t *o,
     v.occ = cnc_calloc(grid_count(&g), 1);
     F.tri = cnc_calloc((size_t)part_unit->nt * 9 + 1, sizeof *F.tri);
     int rc = v.occ && F.tri ? 0 : CNC_ENOMEM;
-    double t0 = cnc_now();
     if (rc == 0)
         rc = plan_occupancy(plan, &g, v.occ);
-    if (getenv("FINISH_DEBUG"))
-        fprintf(stderr, "occupancy %d x %d x %d: %.2f s\n", v.n[0], v.n[1], v.n[2], cnc_now() - t0);
     for (int k = 0; k < nd && rc == 0 && !past(o, rep); k++) {
         rep->dirs++;
-        t0 = cnc_now();
         rc = finish_direction(&F, &v, dth[k][0], dth[k][1], order, nm);
-        if (getenv("FINISH_DEBUG"))
-            fprintf(stderr, "direction %d: %.2f s, %d ops so far\n", k, cnc_now() - t0, rep->ops);
     }
     free(v.occ);
     free(F.tri);
