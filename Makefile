@@ -11,7 +11,7 @@ WARN     = -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wpoi
 ALL_CFLAGS   = -std=c11 -D_POSIX_C_SOURCE=200809L $(WARN) -fopenmp -Iinclude -Isrc \
                -I/usr/include/freetype2 $(CFLAGS) $(SAN)
 ALL_CXXFLAGS = -std=c++17 -Wall -Wextra -Wno-unused-parameter -fopenmp -Iinclude -Isrc $(CXXFLAGS) $(SAN)
-LDLIBS   = -lOpenMeshTools -lOpenMeshCore -lcjson -ldnnl -lopenblas -lmodbus -lpng -lfreetype \
+LDLIBS   = -lOpenMeshTools -lOpenMeshCore -lpolyclipping -lcjson -ldnnl -lopenblas -lmodbus -lpng -lfreetype \
            -ldl -lstdc++ -lm
 LDFLAGS += -fopenmp $(SAN)
 

@@ -70,6 +70,7 @@ typedef struct {
     const char *materials_path; /* the post's --materials */
     double engagement;       /* the post's --engagement */
     int warm;                /* start from the classical roughing plan */
+    int finish;              /* wall-finishing passes after training (plan/finish.h) */
     int holes;               /* drill or mill the part's cylindrical holes on their own axes
                               * (rough_plan_holes; --no-holes: 0) */
     long rough_cells, rough_ops; /* rough_ops 0: as many as the time budget affords (30 with --iters) */

@@ -88,7 +88,7 @@ import json, sys
 t = json.load(open(sys.argv[1]))["time"]
 err = open(sys.argv[2]).read()
 names = [s["stage"] for s in t["stages"]]
-assert names == ["setup", "warm_start", "train", "holes", "result_mesh", "metrics", "post", "pictures"], names
+assert names == ["setup", "warm_start", "train", "holes", "finish", "result_mesh", "metrics", "post", "pictures"], names
 assert t["budget_s"] == 5 and t["reserve_s"] > 0 and t["over_s"] >= 0, t
 assert abs(sum(s["wall_s"] for s in t["stages"]) - t["wall_s"]) < 0.5, t
 # with a budget, training always ends on it, so something is always cut, and said so
