@@ -211,6 +211,8 @@ static void test_job_plan_iters0(void)
     job.dir = out;
     job.iters = 0;
     job.no_train = 1;
+    job.holes = 0;  /* the stages after training add their own operations */
+    job.finish = 0;
     job.res = 32;
     job.mc.enc.res = 16;
     job.rough_cells = 64;

@@ -23,7 +23,7 @@ expect_usage() {
 
 # 1. Every kind listed by --list, two seeds each: exit 0, the file exists and is watertight.
 kinds=$("$CNCNET" gen --list | awk '{print $1}')
-[ "$(echo "$kinds" | wc -l)" -eq 9 ] || fail "--list gives $(echo "$kinds" | wc -l) kinds, want 9"
+[ "$(echo "$kinds" | wc -l)" -eq 11 ] || fail "--list gives $(echo "$kinds" | wc -l) kinds, want 11"
 for k in $kinds; do
     "$CNCNET" gen --help | grep -q "^  $k " || fail "--help does not list $k"
     for s in 1 2; do

@@ -112,7 +112,7 @@ check_time "bracket" "$T/pb/bracket.report.json"
 # with --iters nothing is cut, and the report still has the stages' times
 "$C" plan "$T/one.stl" -o "$T/pi" --iters 1 --res 32 --no-post --no-pictures --quiet 2> /dev/null || no "--iters 1: exit $?"
 python3 -c 'import json, sys; t = json.load(open(sys.argv[1]))["time"]
-assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 7, t' \
+assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 8, t' \
     "$T/pi/one.report.json" || no "--iters 1: the report's time"
 
 # tool identity from the planner to the G-code: a 30 x 20 x 36 mm block with a 14 x 4 mm pocket

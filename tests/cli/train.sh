@@ -109,7 +109,7 @@ grep -q "warm start" "$T/err" && no "--paper still warm-starts"
 "$C" plan "$T/step.stl" -o "$T/warm" --grid 16 --iters 1 --res 32 --no-post --no-pictures 2> "$T/err" || no "plan (warm start)"
 grep -q "warm start: [0-9]* roughing operations" "$T/err" || no "no warm-start line: $(cat "$T/err")"
 # --iters 0: no training, the warm start's passes as the plan (test_job checks them exactly)
-"$C" plan "$T/step.stl" -o "$T/it0" --grid 16 --iters 0 --res 32 --no-post 2> "$T/err" || no "plan --iters 0: $(cat "$T/err")"
+"$C" plan "$T/step.stl" -o "$T/it0" --grid 16 --iters 0 --res 32 --no-post --no-finish --no-holes 2> "$T/err" || no "plan --iters 0: $(cat "$T/err")"
 nr=$(sed -n 's/.*warm start: \([0-9]*\) roughing operations.*/\1/p' "$T/err")
 python3 - "$T/it0/step.report.json" "$nr" <<'PY' || no "--iters 0: the plan is not the warm start's"
 import json, sys
