@@ -10,6 +10,8 @@
 #include "testlib.h"
 
 #include <math.h>
+#include <stdio.h>
+#include <unistd.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
@@ -537,6 +539,59 @@ static void euler_compose(int zxz, const double a[3], double E[9])
     rot_axis(2, a[2], C);
     mul3(A, B, E);
     mul3(E, C, E);
+}
+
+/* The grouping keeps the planning phases in order within a set-up (the holes and the finishing
+ * passes were judged on the stock the earlier phases leave): op 0 (orientation 0, T5, which the
+ * grouping otherwise emits first) made a finishing pass and op 5 (X90) a hole must come after
+ * every main-phase operation of their set-up, and the finishing pass after the hole. */
+static void test_phase_order(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    canon_opts_t o;
+    canon_prog_t p;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    canon_opts_default(&o);
+    plan.ops[0].phase = MACHINE_PHASE_FINISH;
+    plan.ops[5].phase = MACHINE_PHASE_HOLES;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    CHECK(p.n_ops == 6, "ops %d", p.n_ops);
+    int bad = 0, first_main = -1;
+    for (int i = 0; i < 6; i++)
+        for (int j = 0; j < 6; j++)
+            if (p.ops[i].setup == p.ops[j].setup && plan.ops[i].phase < plan.ops[j].phase &&
+                p.ops[i].order > p.ops[j].order)
+                bad++;
+    for (int i = 0; i < 6; i++)
+        if (p.ops[i].order == 0)
+            first_main = i;
+    CHECK(bad == 0, "%d pairs out of phase order", bad);
+    CHECK(first_main != 0 && first_main != 5, "op %d emitted first", first_main);
+    CHECK(p.ops[0].order > p.ops[5].order || p.ops[0].setup != p.ops[5].setup,
+          "the finishing pass (order %d) before the hole (order %d)", p.ops[0].order,
+          p.ops[5].order);
+    canon_free(&p);
+    /* a plan file keeps the phase (the post reads the plan the job wrote) */
+    char path[] = "/tmp/cncnet-phase-XXXXXX";
+    int fd = mkstemp(path);
+    CHECK(fd >= 0, "mkstemp");
+    if (fd >= 0)
+        close(fd);
+    CHECK(plan_write(path, &plan) == 0, "%s", cnc_last_error());
+    plan_t back;
+    CHECK(plan_read(path, &back) == 0, "%s", cnc_last_error());
+    CHECK(back.n_ops == 6 && back.ops[0].phase == MACHINE_PHASE_FINISH &&
+              back.ops[5].phase == MACHINE_PHASE_HOLES && back.ops[1].phase == 0,
+          "phases after a round trip: %d %d %d", back.ops[0].phase, back.ops[5].phase,
+          back.ops[1].phase);
+    plan_free(&back);
+    remove(path);
+    plan_free(&plan);
+    tools_free(&lib);
 }
 
 static void test_euler(void)
@@ -1789,6 +1844,7 @@ int main(void)
     test_machfile();
     test_index();
     test_canon();
+    test_phase_order();
     test_euler();
     test_tilted_plane();
     test_arcs();

@@ -42,7 +42,14 @@ typedef struct {
     int tool;        /* the library tool number (tools.h, 1..99999) the planner chose for this
                       * operation, or 0: none (the post matches a tool by radius). The carver
                       * ignores it. */
+    int phase;       /* the planning stage that made it: MACHINE_PHASE_*. The stages after
+                      * training judge their passes on the stock the earlier phases leave, so
+                      * the post keeps the phases in order within each set-up. */
 } machine_op_t;
+#define MACHINE_PHASE_MAIN 0   /* the warm start and the trained operations */
+#define MACHINE_PHASE_HOLES 1  /* holes drilled or milled on their own axes (rough_holes.c) */
+#define MACHINE_PHASE_FINISH 2 /* wall-finishing contours (finish.c) */
+#define MACHINE_PHASE_MAX 2
 
 /* A drill's point: the machining model's drill has a 118° point (the library's default,
  * docs/tools.md), so below its full-diameter depth c_z its cone reaches r / tan 59° deeper on

@@ -176,14 +176,13 @@ int cmd_sim(int argc, char **argv)
     }
     sim_report_t rep;
     int rc = sim_job_run(&job, &rep), status = 0;
-    if (rc == 0 && (png_path || png_part)) {
-        render_opts_t ro;
-        render_opts_default(&ro);
-        rc = render_sim_pictures(&job, &rep, png_path, png_part, &ro);
-    }
     if (rc < 0) {
         status = cli_fail(cmd, rc);
-    } else if (json) {
+        sim_report_free(&rep);
+        return status;
+    }
+    /* the findings first: a picture that cannot be drawn must not hide a crash */
+    if (json) {
         char *s = sim_report_json(&job, &rep);
         if (s)
             puts(s);
@@ -191,8 +190,14 @@ int cmd_sim(int argc, char **argv)
     } else if (!quiet) {
         sim_report_print(stdout, &job, &rep);
     }
-    if (rc == 0)
-        status = rep.r.n_errors > 0 ? 1 : 0;
+    status = rep.r.n_errors > 0 ? 1 : 0;
+    if (png_path || png_part) {
+        render_opts_t ro;
+        render_opts_default(&ro);
+        rc = render_sim_pictures(&job, &rep, png_path, png_part, &ro);
+        if (rc < 0)
+            status = cli_fail(cmd, rc); /* 3 (or 2), worse than a finding's 1 */
+    }
     sim_report_free(&rep);
     return status;
 }

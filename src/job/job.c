@@ -738,7 +738,7 @@ static int finish(run_t *r)
     CNC_TRY(canon_snap_plan(&r->best, job->angle_tol));
     finish_opts_t fo;
     finish_opts_default(&fo, &r->best, (int)job->rough_cells);
-    int nums[PLAN_MAX_TOOLS];
+    int nums[PLAN_MAX_TOOLS] = {0};
     if (r->have_tools) {
         for (int i = 0; i < r->slot_tools.n_mill && i < PLAN_MAX_TOOLS; i++)
             nums[i] = r->slot_tools.mill[i].number;
@@ -747,9 +747,18 @@ static int finish(run_t *r)
     }
     fo.fixture = &r->fixture;
     if (r->deadline > 0) /* its share, which training left (train) */
-        fo.deadline = cnc_now() + finish_reserve(r);
+        fo.deadline = fmin(cnc_now() + finish_reserve(r),
+                           r->deadline - tail_reserve(r, r->best.n_ops + 2)); /* never past --time */
     finish_report_t fr;
-    CNC_TRY(finish_plan(&r->unit, &r->best, &fo, &fr));
+    int frc = finish_plan(&r->unit, &r->best, &fo, &fr);
+    if (frc == CNC_EINVAL) { /* a part too small for the tolerance, a plan full: no finishing */
+        if (!job->quiet)
+            note(job, "plan", "finish: skipped: %s", cnc_last_error());
+        stage_mark(&r->stg, "finish");
+        return 0;
+    }
+    if (frc < 0)
+        return frc;
     cJSON *o = cJSON_CreateObject();
     cJSON_AddNumberToObject(o, "ops", fr.ops);
     cJSON_AddNumberToObject(o, "directions", fr.dirs);

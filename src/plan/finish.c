@@ -690,6 +690,7 @@ static int emit_one(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const
     CNC_TRY(plan_add_op(F->plan, MACHINE_OP_MILL, d->th[0], d->th[1], op.radius, op.depth,
                         path, m));
     F->plan->ops[F->plan->n_ops - 1].tool = F->o->tool_numbers ? F->o->tool_numbers[slot] : 0;
+    F->plan->ops[F->plan->n_ops - 1].phase = MACHINE_PHASE_FINISH;
     F->rep->ops++;
     for (int i = 0; i + 1 < m; i++)
         F->rep->length += hypot(path[2 * i + 2] - path[2 * i], path[2 * i + 3] - path[2 * i + 1]);

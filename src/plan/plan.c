@@ -241,6 +241,8 @@ int plan_write(const char *path, const plan_t *p)
         cJSON_AddItemToObject(rot, "matrix", vec_json(op->R, 9, 1));
         if (op->tool > 0) /* the library tool the planner chose (0: the post matches by radius) */
             cJSON_AddNumberToObject(o, "tool", op->tool);
+        if (op->phase > 0) /* a stage after training (machine.h): the post keeps this order */
+            cJSON_AddNumberToObject(o, "phase", op->phase);
         cJSON_AddNumberToObject(o, "radius", op->radius);
         cJSON_AddNumberToObject(o, "radius_mm", op->radius * mm);
         cJSON_AddNumberToObject(o, "depth", op->depth);
@@ -608,6 +610,16 @@ static int rd_op(const rd_t *r, const cJSON *o, int i, plan_t *p)
             return rd_failf(r, g, "%g is not a tool number (a whole number 1..%d, the library's "
                                   "T number)", v, PLAN_MAX_TOOL_NUMBER);
         p->ops[p->n_ops - 1].tool = (int)v;
+    }
+    /* optional: the planning phase (machine.h, MACHINE_PHASE_*; absent: 0) */
+    const cJSON *ph = cJSON_GetObjectItemCaseSensitive(o, "phase");
+    if (ph) {
+        double v;
+        snprintf(g, sizeof g, "%s.phase", f);
+        CNC_TRY(rd_num_item(r, ph, g, &v));
+        if (!(v == floor(v)) || v < 0 || v > MACHINE_PHASE_MAX)
+            return rd_failf(r, g, "%g is not a phase (0 main, 1 holes, 2 finishing)", v);
+        p->ops[p->n_ops - 1].phase = (int)v;
     }
     /* a stored matrix must agree with the angles: it is derived data, and a mismatch means the
      * file was edited inconsistently */

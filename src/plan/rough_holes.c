@@ -137,9 +137,8 @@ static int plan_tool_slot(plan_t *p, machine_op_type_t type, double r, const too
     for (int i = 0; i < *n; i++)
         if (set[i] == r)
             return i;
-    CNC_CHECK(*n < PLAN_MAX_TOOLS, CNC_EINVAL,
-              "holes: T%d (%g mm): the plan's %s tool set is full (%d tools)", tl->number,
-              tl->diameter, type == MACHINE_OP_MILL ? "milling" : "drilling", PLAN_MAX_TOOLS);
+    if (*n >= PLAN_MAX_TOOLS)
+        return PLAN_MAX_TOOLS; /* full: the hole is left (emit), the run goes on */
     set[*n] = r;
     return (*n)++;
 }
@@ -201,6 +200,16 @@ static int probe_ok(const probe_t *pr, double t)
     make_op(&op, pr->buf, pr->type, pr->e->a, pr->e->p0, t, pr->r, pr->xy, pr->nxy);
     if (machine_op_gouges(&op, c->sub, c->nsub, pr->tol))
         return 0;
+    /* The gouge check cuts the machining model's 118 degree point (MACHINE_DRILL_TIP_RATIO); a
+     * drill of a sharper point reaches deeper on its axis: checked again with the model's cone
+     * lowered until its tip is the drill's own (a wider cone over the same tip: conservative). */
+    const double extra = pr->type == MACHINE_OP_DRILL
+                             ? fmax(0, pr->tip - pr->r * MACHINE_DRILL_TIP_RATIO) : 0;
+    if (extra > 0) {
+        make_op(&op, pr->buf, pr->type, pr->e->a, pr->e->p0, t + extra, pr->r, pr->xy, pr->nxy);
+        if (machine_op_gouges(&op, c->sub, c->nsub, pr->tol))
+            return 0;
+    }
     const double t_tip = t + pr->tip;
     tool_seg_t seg[TOOL_MAX_SEGS];
     int ns = tools_profile(pr->tl, seg);
@@ -281,10 +290,13 @@ static int emit(hctx_t *c, const probe_t *pr, double t)
 {
     machine_op_t op;
     make_op(&op, pr->buf, pr->type, pr->e->a, pr->e->p0, t, pr->r, pr->xy, pr->nxy);
-    CNC_TRY(plan_tool_slot(c->plan, pr->type, pr->r, pr->tl));
+    if (c->plan->n_ops >= PLAN_MAX_OPS || op.n_path > PLAN_MAX_PATH ||
+        plan_tool_slot(c->plan, pr->type, pr->r, pr->tl) >= PLAN_MAX_TOOLS)
+        return 1; /* no room in the plan: not an error of the run */
     CNC_TRY(plan_add_op(c->plan, op.type, op.theta[0], op.theta[1], op.radius, op.depth, op.path,
                         op.n_path));
     c->plan->ops[c->plan->n_ops - 1].tool = pr->tl->number;
+    c->plan->ops[c->plan->n_ops - 1].phase = MACHINE_PHASE_HOLES;
     return 0;
 }
 
@@ -367,8 +379,15 @@ static int make_with(hctx_t *c, const hole_t *h, const tool_t *tl, int emit_ops,
         }
         if (t < tmax - 1e-6 * sc)
             snprintf(why, nwhy, "T%d's assembly would touch the part deeper", tl->number);
-        if (emit_ops && (rc = emit(c, &pr, t)) < 0)
+        if (emit_ops && (rc = emit(c, &pr, t)) != 0) {
+            if (rc > 0) {
+                snprintf(why, nwhy, "no room in the plan for T%d's operation (%d tools or %d "
+                                    "operations or %d path points at most)",
+                         tl->number, PLAN_MAX_TOOLS, PLAN_MAX_OPS, PLAN_MAX_PATH);
+                rc = 0;
+            }
             break;
+        }
         if (!*setup)
             *setup = en->setup;
         nops++;
@@ -451,12 +470,16 @@ int rough_plan_holes(const mesh_t *part_mm, const rough_holes_opts_t *o, plan_t 
             if (got > 0 && cov_d >= 0.999 && !H->flat_bottom) {
                 if ((rc = make_with(&c, H, t, 1, &cov, &setup, why, sizeof why)) < 0)
                     break;
-                r->action = ROUGH_HOLE_DRILLED;
+                r->action = cov >= 0.999 ? ROUGH_HOLE_DRILLED
+                                         : cov > 0 ? ROUGH_HOLE_PARTIAL : ROUGH_HOLE_LEFT;
                 r->tool = t->number;
                 r->tool_d = t->diameter;
                 r->n_ops = rc;
                 r->setup = setup;
-                r->why[0] = 0;
+                if (r->action == ROUGH_HOLE_DRILLED)
+                    r->why[0] = 0;
+                else
+                    snprintf(r->why, sizeof r->why, "%s", why);
                 rc = 0;
                 continue;
             }

@@ -187,6 +187,7 @@ static void cluster_centre(snap_cl_t *c, double tol)
     snap_dir(c->d, tol);
 }
 
+#define CANON_HOLE_SNAP_DEG 0.005 /* a hole op turns at most this far (0.004 mm over 50 mm) */
 int canon_snap_plan(plan_t *p, double tol_deg)
 {
     if (!(tol_deg >= 0 && tol_deg <= 45))
@@ -269,6 +270,15 @@ int canon_snap_plan(plan_t *p, double tol_deg)
             dn = ds;
         if (fabs(dn[0] - d0[0]) + fabs(dn[1] - d0[1]) + fabs(dn[2] - d0[2]) < 1e-12)
             continue; /* already there: untouched */
+        /* A hole's operation was checked on the hole's own axis (rough_holes.c): turning it
+         * by up to the tolerance would tilt a drill off that axis or a mill into the wall
+         * (0.5 degree is 0.44 mm over 50 mm), so it moves only within the finder's own
+         * precision and otherwise keeps its exact axis as an orientation of its own. */
+        if (op->phase == MACHINE_PHASE_HOLES && dir_angle(ds, d0) > CANON_HOLE_SNAP_DEG &&
+            dir_angle(dn, d0) > CANON_HOLE_SNAP_DEG)
+            continue;
+        if (op->phase == MACHINE_PHASE_HOLES && dir_angle(dn, d0) > CANON_HOLE_SNAP_DEG)
+            dn = ds; /* the exact axis it is within the finder's precision of */
         /* The representation of dn nearest the old angles: (tx, ty) or (tx + 180, 180 - ty),
          * each within 180 degrees of the old; theta_y = ±90 leaves theta_x free (kept). */
         const double ox = op->theta[0] * DEG, oy = op->theta[1] * DEG;
@@ -435,6 +445,7 @@ static int move_to(em_t *e, canon_kind_t k, int op, double x, double y, double z
 
 typedef struct {
     int op, tool, group;
+    int phase;      /* MACHINE_PHASE_*: kept in order within a set-up */
     int setup;      /* 1 or 2 (the hand flip) */
     int manual;     /* a manual set-up stop turns the part (--manual-setup) */
     double ab[2], phi;
@@ -515,11 +526,14 @@ static int tool_slot(canon_prog_t *p, const tool_t *t)
     return p->n_tools++;
 }
 
-/* Order ops so that each orientation is visited once (fewest index moves), choosing greedily
- * the next orientation and the tool order inside it to save tool changes: the next group is the
- * first (in order of first appearance) that uses the current tool, else the first left; inside a
- * group the current tool goes first, the others follow in order of first appearance.
- * Subtraction commutes (eq. 9 takes a max), so the carved part does not change. */
+/* Order ops so that each orientation is visited once per block (fewest index moves), choosing
+ * greedily the next orientation and the tool order inside it to save tool changes: the next
+ * group is the first (in order of first appearance) that uses the current tool, else the first
+ * left; inside a group the current tool goes first, the others follow in order of first
+ * appearance. The blocks are set-up 1 then set-up 2 (one flip), and within a set-up the planning
+ * phases in order (machine.h): the holes and the finishing passes were judged on the stock the
+ * earlier phases leave, so none of them may run before those. The carved part does not depend
+ * on the order (eq. 9 takes a max); the load on the tool does. */
 static int group_order(const opinfo_t *oi, int n, int *ord)
 {
     int n_groups = 0, n_tools = 0;
@@ -527,7 +541,7 @@ static int group_order(const opinfo_t *oi, int n, int *ord)
         n_groups = oi[i].group + 1 > n_groups ? oi[i].group + 1 : n_groups;
         n_tools = oi[i].tool + 1 > n_tools ? oi[i].tool + 1 : n_tools;
     }
-    char *done = cnc_calloc((size_t)n_groups, 1);
+    char *done = cnc_calloc((size_t)n_groups + 1, 1);
     int *tl = cnc_calloc((size_t)n_tools + 1, sizeof *tl);
     if (!done || !tl) {
         free(done);
@@ -535,39 +549,44 @@ static int group_order(const opinfo_t *oi, int n, int *ord)
         return CNC_ENOMEM;
     }
     int cur = -1, k = 0;
-    for (int step = 0; step < n_groups; step++) {
-        int g = -1, su = 3;
-        for (int i = 0; i < n; i++) /* set-up 1's groups first */
-            if (!done[oi[i].group] && oi[i].setup < su)
-                su = oi[i].setup;
-        for (int i = 0; i < n && g < 0; i++)
-            if (!done[oi[i].group] && oi[i].setup == su && oi[i].tool == cur)
-                g = oi[i].group;
-        for (int i = 0; i < n && g < 0; i++)
-            if (!done[oi[i].group] && oi[i].setup == su)
-                g = oi[i].group;
-        done[g] = 1;
-        int nr = 0;
-        for (int i = 0; i < n; i++)
-            if (oi[i].group == g && oi[i].tool == cur) {
-                tl[nr++] = cur;
-                break;
+    for (int su = 1; su <= 2; su++)
+        for (int ph = 0; ph <= MACHINE_PHASE_MAX; ph++) {
+            memset(done, 0, (size_t)n_groups + 1);
+#define IN_BLOCK(i) (oi[i].setup == su && oi[i].phase == ph)
+            for (;;) {
+                int g = -1;
+                for (int i = 0; i < n && g < 0; i++)
+                    if (IN_BLOCK(i) && !done[oi[i].group] && oi[i].tool == cur)
+                        g = oi[i].group;
+                for (int i = 0; i < n && g < 0; i++)
+                    if (IN_BLOCK(i) && !done[oi[i].group])
+                        g = oi[i].group;
+                if (g < 0)
+                    break;
+                done[g] = 1;
+                int nr = 0;
+                for (int i = 0; i < n; i++)
+                    if (IN_BLOCK(i) && oi[i].group == g && oi[i].tool == cur) {
+                        tl[nr++] = cur;
+                        break;
+                    }
+                for (int i = 0; i < n; i++) {
+                    if (!IN_BLOCK(i) || oi[i].group != g)
+                        continue;
+                    int seen = 0;
+                    for (int j = 0; j < nr; j++)
+                        seen |= tl[j] == oi[i].tool;
+                    if (!seen)
+                        tl[nr++] = oi[i].tool;
+                }
+                for (int r = 0; r < nr; r++)
+                    for (int i = 0; i < n; i++)
+                        if (IN_BLOCK(i) && oi[i].group == g && oi[i].tool == tl[r])
+                            ord[k++] = i; /* plan order inside (group, tool) */
+                cur = tl[nr - 1];
             }
-        for (int i = 0; i < n; i++) {
-            if (oi[i].group != g)
-                continue;
-            int seen = 0;
-            for (int j = 0; j < nr; j++)
-                seen |= tl[j] == oi[i].tool;
-            if (!seen)
-                tl[nr++] = oi[i].tool;
+#undef IN_BLOCK
         }
-        for (int r = 0; r < nr; r++)
-            for (int i = 0; i < n; i++)
-                if (oi[i].group == g && oi[i].tool == tl[r])
-                    ord[k++] = i; /* plan order inside (group, tool) */
-        cur = tl[nr - 1];
-    }
     free(done);
     free(tl);
     return k == n ? 0 : cnc_error_set(CNC_EINTERNAL, "grouping lost operations");
@@ -1130,6 +1149,7 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
             break;
         oi[i].op = i;
         oi[i].tool = rc;
+        oi[i].phase = plan->ops[i].phase;
         oi[i].setup = 1;
         /* Set-up 1 (as clamped), else set-up 2 (the hand flip Rs: the op is solved with
          * R·Rs^T, machfile_setup_rotation), else a manual set-up stop or an error. */

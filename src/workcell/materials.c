@@ -214,6 +214,9 @@ int materials_cut_data(const mat_table_t *mt, const char *material, const tool_t
         cd->rpm_limited = 1;
     }
     cd->rpm = floor(cd->rpm); /* S is a whole number of rev/min, never above the limit */
+    if (!(cd->rpm >= 1) || !isfinite(cd->rpm))
+        return cnc_error_set(CNC_EINVAL, "T%d (D%g): cutting speed %g m/min gives %g rev/min: "
+                             "no spindle speed", t->number, D, r->vc, cd->rpm);
     cd->fz = fz_at(mt, r, D);
     cd->thinning = t->type == TOOL_MILL ? materials_thinning(ae) : 1;
     cd->entry_feed = cd->fz * t->flutes * cd->rpm;
