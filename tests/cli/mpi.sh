@@ -12,6 +12,10 @@ export OMP_NUM_THREADS=1
 command -v mpirun > /dev/null 2>&1 || { echo "mpirun not installed (openmpi-bin)"; exit 77; }
 # as root, and more ranks than cores on a small machine; shared memory only (no network)
 MPI="mpirun --allow-run-as-root --oversubscribe --mca btl self,vader"
+# Under `make asan`, Open MPI's runtime keeps allocations of MPI_Init and of components it
+# dlopens and unloads (no frame of ours, "<unknown module>": not suppressible by name), so this
+# script runs without leak checking; train.sh checks the single-process training for leaks.
+case "${ASAN_OPTIONS:-}" in *detect_leaks=1*) export ASAN_OPTIONS="$ASAN_OPTIONS:detect_leaks=0" ;; esac
 SMALL="--grid 16 --hidden 16 --width 16 --rough-cells 48 --quiet"
 mkdir "$T/corpus"
 for k in plate slot; do "$C" gen --kind $k --seed 3 -o "$T/corpus/$k.stl" > /dev/null || no "gen $k"; done
