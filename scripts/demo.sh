@@ -30,4 +30,6 @@ echo "== cncnet sim (dry run against the part, on the default A/C trunnion with 
 "$C" sim "$O/bracket.nc" --plan "$O/bracket.plan.json" --target samples/bracket.stl > "$O/bracket.sim.txt"
 tail -n 5 "$O/bracket.sim.txt"
 echo "demo outputs are in $O/: bracket.plan.json bracket.result.stl bracket.report.json"
-echo "bracket.curve.csv bracket.nc bracket.tbl bracket.setup.md bracket.sim.txt, and the plate files"
+echo "bracket.curve.csv bracket.nc bracket.tbl bracket.setup.md bracket.sim.txt, the pictures"
+echo "bracket.png bracket.paths.png bracket.ops.png bracket.curve.png and bracket.report.html"
+echo "(open it in a browser), and the plate files"
