@@ -79,8 +79,15 @@ static int panel(render_image_t *im, int x, int y, int w, int h, const char *lab
     static const uint8_t frame[3] = {214, 214, 210};
     render_fill_rect(im, x, y, w, h, frame);
     render_fill_rect(im, x + 1, y + 1, w - 2, h - 2, PANEL);
-    if (label && *label)
-        CNC_TRY(render_text(im, x + (int)(0.6 * fs), y + (int)(1.4 * fs), fs, 0, INK, label));
+    if (label && *label) {
+        /* a label wider than its panel is set smaller (down to 0.6 of the size), not cut */
+        int tw = render_text(NULL, 0, 0, fs, 0, INK, label);
+        CNC_TRY(tw);
+        double room = w - 1.2 * fs, px = fs;
+        if (tw > room && tw > 0)
+            px = fmax(0.6 * fs, fs * room / tw);
+        CNC_TRY(render_text(im, x + (int)(0.6 * fs), y + (int)(1.4 * fs), px, 0, INK, label));
+    }
     return 0;
 }
 
