@@ -44,6 +44,9 @@ int cli_fail(const char *cmd, int rc);
 int cli_usage(const char *cmd, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
 /* True if argv[i] is "-h" or "--help". */
 int cli_is_help(const char *arg);
+/* "X,Y,Z" in mm, every value finite (sim --stock/--origin, render --stock/--origin); CNC_EINVAL
+ * naming `what`. */
+int cli_parse_vec3(const char *s, const char *what, double v[3]);
 /* Fetch the value of option argv[*i] (advancing *i); NULL (after printing a usage error)
  * if it is missing. */
 const char *cli_value(const char *cmd, int argc, char **argv, int *i);

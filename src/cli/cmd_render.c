@@ -46,14 +46,6 @@ static const char *help =
     "  --sim-res N        the simulation's cells along the stock's longest side (default 256)\n\n"
     "exit status: 0 written, 2 bad input or option, 3 I/O or GL failure.\n";
 
-static int parse_vec3(const char *s, const char *what, double v[3])
-{
-    char extra;
-    if (sscanf(s, "%lf,%lf,%lf%c", &v[0], &v[1], &v[2], &extra) != 3 || !isfinite(v[0]) ||
-        !isfinite(v[1]) || !isfinite(v[2]))
-        return cnc_error_set(CNC_EINVAL, "%s must be X,Y,Z in mm, got '%s'", what, s);
-    return 0;
-}
 
 int cmd_render(int argc, char **argv)
 {
@@ -156,7 +148,7 @@ int cmd_render(int argc, char **argv)
     if (job.sim.plan_path && stock_s)
         return cli_usage(cmd, "--plan and --stock both give the stock: use one");
     if (stock_s) {
-        if (parse_vec3(stock_s, "--stock", job.sim.opts.stock_mm) < 0)
+        if (cli_parse_vec3(stock_s, "--stock", job.sim.opts.stock_mm) < 0)
             return cli_usage(cmd, "%s", cnc_last_error());
         for (int a = 0; a < 3; a++)
             if (!(job.sim.opts.stock_mm[a] > 0 && job.sim.opts.stock_mm[a] <= PLAN_MAX_MM))
@@ -164,7 +156,7 @@ int cmd_render(int argc, char **argv)
                                       "%.6g", PLAN_MAX_MM, job.sim.opts.stock_mm[a]);
     }
     if (origin_s) {
-        if (parse_vec3(origin_s, "--origin", job.sim.opts.origin) < 0)
+        if (cli_parse_vec3(origin_s, "--origin", job.sim.opts.origin) < 0)
             return cli_usage(cmd, "%s", cnc_last_error());
         for (int a = 0; a < 3; a++)
             if (!(fabs(job.sim.opts.origin[a]) <= PLAN_MAX_MM))

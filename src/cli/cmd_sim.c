@@ -61,14 +61,6 @@ static const char *help =
     "exit status: 0 no error-level finding, 1 error-level findings (crashes and collisions,\n"
     "gouges, limits, ...), 2 unreadable program or bad option, 3 I/O failure.\n";
 
-static int parse_vec3(const char *s, const char *what, double v[3])
-{
-    char extra;
-    if (sscanf(s, "%lf,%lf,%lf%c", &v[0], &v[1], &v[2], &extra) != 3 || !isfinite(v[0]) ||
-        !isfinite(v[1]) || !isfinite(v[2]))
-        return cnc_error_set(CNC_EINVAL, "%s must be X,Y,Z in mm, got '%s'", what, s);
-    return 0;
-}
 
 int cmd_sim(int argc, char **argv)
 {
@@ -145,7 +137,7 @@ int cmd_sim(int argc, char **argv)
     job.output_path = out_path;
     job.motion_path = motion_path;
     job.allow = allow;
-    if (stock_s && parse_vec3(stock_s, "--stock", so->stock_mm) < 0)
+    if (stock_s && cli_parse_vec3(stock_s, "--stock", so->stock_mm) < 0)
         return cli_usage(cmd, "%s", cnc_last_error());
     /* the plan file's bounds (plan.h PLAN_MAX_MM, 1 km): beyond them a number is a unit
      * mistake or garbage, and the grid's cell would be kilometres */
@@ -153,7 +145,7 @@ int cmd_sim(int argc, char **argv)
         if (!(so->stock_mm[a] > 0 && so->stock_mm[a] <= PLAN_MAX_MM))
             return cli_usage(cmd, "--stock sizes must be positive and at most %g mm, got %.6g",
                              PLAN_MAX_MM, so->stock_mm[a]);
-    if (origin_s && parse_vec3(origin_s, "--origin", so->origin) < 0)
+    if (origin_s && cli_parse_vec3(origin_s, "--origin", so->origin) < 0)
         return cli_usage(cmd, "%s", cnc_last_error());
     for (int a = 0; origin_s && a < 3; a++)
         if (!(fabs(so->origin[a]) <= PLAN_MAX_MM))

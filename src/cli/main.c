@@ -3,6 +3,7 @@
 #include "render/render.h"
 #include "util/cnc_error.h"
 
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
@@ -39,6 +40,15 @@ int cli_fail(const char *cmd, int rc)
 {
     fprintf(stderr, "cncnet %s: %s\n", cmd, cnc_last_error()[0] ? cnc_last_error() : cnc_strerror(rc));
     return cnc_exit_status(rc);
+}
+
+int cli_parse_vec3(const char *s, const char *what, double v[3])
+{
+    char extra;
+    if (sscanf(s, "%lf,%lf,%lf%c", &v[0], &v[1], &v[2], &extra) != 3 || !isfinite(v[0]) ||
+        !isfinite(v[1]) || !isfinite(v[2]))
+        return cnc_error_set(CNC_EINVAL, "%s must be X,Y,Z in mm, got '%s'", what, s);
+    return 0;
 }
 
 int cli_usage(const char *cmd, const char *fmt, ...)
