@@ -644,12 +644,55 @@ static void test_grip(void)
     CHECK_NEAR(machfile_grip(&m, thin), 0, 0, "a plate grips nothing");
 }
 
+/* The index clearance holds everything that turns with the table and stands over it: for every
+ * A, C on a 10-degree grid within the limits, every corner of the stock, the jaws and the vise
+ * body stays below it. The known answer: a 60 x 40 x 20 stock's own sphere about its centre is
+ * sqrt(30^2 + 20^2 + 10^2) = 37.4 mm, but A-90 stands the +Y jaw's outer face (20 + 25 mm from
+ * the centre) straight up, 45 mm above the pivot: the clearance must be above that. */
+static void test_index_height(void)
+{
+    machfile_t m;
+    machfile_default(&m);
+    const double stock[3] = {60, 40, 20}, wz[3] = {0, 0, 0}, half[3] = {30, 20, 10};
+    workcell_frame_t f;
+    CHECK(workcell_frame_init(&f, &m, stock, wz) == 0, "%s", cnc_last_error());
+    const double zi = workcell_index_height(&f, &m), pivot_z = -10;
+    CHECK(zi > pivot_z + 45 + m.clearance_mm - 1e-9, "index clearance Z%.3f under the jaw turned "
+          "up at A-90 (Z%.3f)", zi, pivot_z + 45);
+    mf_solid_t s[MF_MAX_SOLIDS];
+    const int n = machfile_keepout(&m, half, s);
+    int worst_ok = 1;
+    double worst = -INFINITY;
+    for (int ia = -12; ia <= 12; ia++)
+        for (int ic = -18; ic <= 18; ic++) {
+            double Rt[9];
+            machfile_table_rotation(&m, 10.0 * ia, 10.0 * ic, Rt);
+            for (int i = -1; i < n; i++) {
+                if (i >= 0 && s[i].what != MF_KEEP_FIXTURE)
+                    continue;
+                for (int k = 0; k < 8; k++) {
+                    double x[3], w[3];
+                    for (int a = 0; a < 3; a++)
+                        x[a] = i < 0 ? ((k >> a) & 1 ? half[a] : -half[a])
+                                     : ((k >> a) & 1 ? s[i].hi[a] : s[i].lo[a]);
+                    workcell_frame_place(&f, Rt, x, w);
+                    worst = fmax(worst, w[2]);
+                    if (w[2] > zi - m.clearance_mm + 1e-9)
+                        worst_ok = 0;
+                }
+            }
+        }
+    CHECK(worst_ok, "a corner reaches Z%.3f above the index clearance Z%.3f less its margin",
+          worst, zi);
+}
+
 int main(void)
 {
     test_grip();
     test_files();
     test_parse();
     test_index();
+    test_index_height();
     test_table_rotation();
     test_reachable_property();
     test_reachable_edges();

@@ -213,7 +213,7 @@ typedef struct {
     double tool_change_s;    /* time of one tool change, s */
     double spindle_max_rpm;  /* the spindle's top speed, rev/min (materials_cut_data stays below) */
     double index_s;          /* extra time of one index (unclamp, settle, clamp), s */
-    double clearance_mm;     /* margin above the stock's sweep sphere for indexing */
+    double clearance_mm;     /* margin above the sphere the stock and its workholding sweep */
     double rapid_clear_mm;   /* margin above the stock top for rapids */
     /* Rotary axes: slot 0 (MF_A) and slot 1 (MF_B) of every rotary array above and of the
      * programs' p[3], p[4] hold the machine's two rotary axes, named rot_letter[] ('A','C' by
@@ -359,8 +359,9 @@ int workcell_frame_init(workcell_frame_t *f, const machfile_t *m, const double s
  * part centre: w = P + Rt (c0 + x - P). */
 void workcell_frame_place(const workcell_frame_t *f, const double Rt[9], const double x[3],
                           double w[3]);
-/* The index clearance: the top of the sphere about the pivot that holds the whole stock in
- * every orientation, plus the machine's clearance (the one "retracted" rule). */
+/* The index clearance: the top of the sphere about the pivot that holds the whole stock and the
+ * workholding on it (jaws, vise body, plate; not the table) in every orientation, plus the
+ * machine's clearance (the one "retracted" rule). */
 double workcell_index_height(const workcell_frame_t *f, const machfile_t *m);
 /* The rapid height for one orientation (slot angles, degrees): the turned stock's top plus the
  * machine's rapid clearance. */

@@ -1156,7 +1156,8 @@ static int check_arc_limits(ctx_t *c, const gc_move_t *m, const double pos[3], c
 }
 
 /* The retracted rule shared with the post (workcell_index_height): before an index or a tool
- * change the tip is above the sphere the stock sweeps about the pivot, or at the machine top. */
+ * change the tip is above the sphere the stock and its workholding sweep about the pivot, or at
+ * the machine top. */
 static int check_retract(ctx_t *c, const double pos[5], int at_top, double idx_h, int line,
                          const char *what)
 {

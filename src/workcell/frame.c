@@ -37,18 +37,38 @@ void workcell_frame_place(const workcell_frame_t *f, const double Rt[9], const d
         w[i] = Rt[3 * i] * v[0] + Rt[3 * i + 1] * v[1] + Rt[3 * i + 2] * v[2] + P[i];
 }
 
-double workcell_index_height(const workcell_frame_t *f, const machfile_t *m)
+/* The farthest point from the pivot of a box lo..hi given relative to the part centre. */
+static double box_reach2(const workcell_frame_t *f, const double lo[3], const double hi[3])
 {
-    /* The stock turning about the pivot stays inside the sphere through its farthest corner. */
     double r2 = 0;
     for (int k = 0; k < 8; k++) {
         double d2 = 0;
         for (int a = 0; a < 3; a++) {
-            const double x = f->c0[a] + ((k >> a) & 1 ? 0.5 : -0.5) * f->stock[a] - f->pivot[a];
+            const double x = f->c0[a] + ((k >> a) & 1 ? hi[a] : lo[a]) - f->pivot[a];
             d2 += x * x;
         }
         r2 = fmax(r2, d2);
     }
+    return r2;
+}
+
+double workcell_index_height(const workcell_frame_t *f, const machfile_t *m)
+{
+    /* Everything that turns with the table and stands over its middle stays inside the sphere
+     * about the pivot through its farthest corner: the stock, and the workholding on it (the
+     * vise's jaws and body, a fixture plate). The jaws stand beside the stock, so an index that
+     * turns them up (A-90 lifts the +Y jaw a jaw's thickness above the turned stock's top)
+     * needs the tool above their sphere too, not only the stock's. The table itself is left to
+     * the simulator's swept check: a disc under the vise, it turns away from the spindle's
+     * column over the part instead of into it (docs/posts.md "Clearance heights"). */
+    const double half[3] = {0.5 * f->stock[0], 0.5 * f->stock[1], 0.5 * f->stock[2]};
+    const double lo[3] = {-half[0], -half[1], -half[2]};
+    double r2 = box_reach2(f, lo, half);
+    mf_solid_t s[MF_MAX_SOLIDS];
+    const int n = machfile_keepout(m, half, s);
+    for (int i = 0; i < n; i++)
+        if (s[i].what == MF_KEEP_FIXTURE)
+            r2 = fmax(r2, box_reach2(f, s[i].lo, s[i].hi));
     return f->pivot[2] + sqrt(r2) + m->clearance_mm;
 }
 
