@@ -322,7 +322,10 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
         const double top = zr - m->rapid_clear_mm;
         if (mv->op != last_op && mv->op >= 0) {
             last_op = mv->op;
-            level = top;
+            /* the rest stock's start (checked against the exact model in test_rest_passes) */
+            level = p->ops[mv->op].start > -INFINITY && p->ops[mv->op].start < top
+                        ? p->ops[mv->op].start
+                        : top;
         }
         if (mv->kind == CANON_TRAVERSE) {
             int moves_xy = i > 0 && (fabs(mv->p[0] - p->m[i - 1].p[0]) > 1e-12 ||
@@ -590,6 +593,121 @@ static void test_phase_order(void)
           back.ops[1].phase);
     plan_free(&back);
     remove(path);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
+/* Rest-aware passes (docs/posts.md "Rest-aware passes") on a plan of four 6 mm operations in
+ * the 60 x 40 x 20 stock of asym.json, top down, in plan order:
+ *   A clears the left half (x < 0) to 8 mm below the top, on rows 3.8 mm apart;
+ *   B, a square inside A's floor, goes to 12 mm: its passes must start at A's floor (to within
+ *     the rest grid), not at the top; the exact model says nothing is left above that start;
+ *   C, a line inside A, only to 6 mm: nothing left for it, so it is skipped;
+ *   D, a line across the whole stock at y = 0 to 10 mm: above A's floor its passes cut only the
+ *     right half, so it feeds less than without the rest stock. */
+static void set_op(machine_op_t *o, double s, const double *xy_mm, int n, double cz_mm)
+{
+    free(o->path);
+    memset(o, 0, sizeof *o);
+    o->type = MACHINE_OP_MILL;
+    machine_rotation(0, 0, o->R);
+    o->radius = 3 * s;
+    o->tool = 5;
+    o->depth = cz_mm * s;
+    o->n_path = n;
+    o->path = calloc((size_t)n, 2 * sizeof *o->path);
+    for (int i = 0; i < 2 * n; i++)
+        o->path[i] = xy_mm[i] * s;
+}
+
+static double op_feed_mm(const canon_prog_t *p, int op)
+{
+    double L = 0;
+    for (int i = 1; i < p->n; i++)
+        if (p->m[i].op == op && p->m[i].kind == CANON_FEED)
+            L += sqrt(pow(p->m[i].p[0] - p->m[i - 1].p[0], 2) +
+                      pow(p->m[i].p[1] - p->m[i - 1].p[1], 2) +
+                      pow(p->m[i].p[2] - p->m[i - 1].p[2], 2));
+    return L;
+}
+
+static void test_rest_passes(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    const double s = plan.norm.scale, half[3] = {30 * s, 20 * s, 10 * s};
+    /* the part centre is 10 mm below the stock's top: c_z = 10 - depth below the top */
+    double a[2 * 20];
+    int na = 0;
+    for (int r = 0; r < 10; r++) { /* rows y = -17 .. 17 (the stock's +-20 less the radius) */
+        const double y = -17 + r * 34.0 / 9;
+        a[2 * na] = r & 1 ? -3 : -30, a[2 * na + 1] = y, na++;
+        a[2 * na] = r & 1 ? -30 : -3, a[2 * na + 1] = y, na++;
+    }
+    const double b[10] = {-20, -8, -12, -8, -12, 8, -20, 8, -20, -8};
+    const double c[4] = {-22, 0, -10, 0};
+    const double d[4] = {-28, 0, 28, 0};
+    for (int i = 4; i < plan.n_ops; i++)
+        free(plan.ops[i].path), plan.ops[i].path = NULL;
+    plan.n_ops = 4;
+    set_op(&plan.ops[0], s, a, na, 10 - 8);
+    set_op(&plan.ops[1], s, b, 5, 10 - 12);
+    set_op(&plan.ops[2], s, c, 2, 10 - 6);
+    set_op(&plan.ops[3], s, d, 2, 10 - 10);
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    canon_prog_t p, q;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    o.rest = 0;
+    CHECK(canon_build(&plan, &lib, &m, &o, &q) == 0, "%s", cnc_last_error());
+    CHECK(p.ops[0].start == 0 && q.ops[1].start == 0, "A starts at the top: %g", p.ops[0].start);
+    CHECK(p.ops[1].start >= -8 && p.ops[1].start < -8 + 2.5, "B starts at Z%.3f (A's floor Z-8)",
+          p.ops[1].start);
+    CHECK(p.ops[2].skipped && !q.ops[2].skipped && p.n_rest_skipped == 1, "C skipped %d (%d)",
+          p.ops[2].skipped, p.n_rest_skipped);
+    int c_moves = 0;
+    for (int i = 0; i < p.n; i++)
+        c_moves += p.m[i].op == 2 && p.m[i].kind != CANON_COMMENT;
+    CHECK(c_moves == 0, "C has %d moves", c_moves);
+    /* the exact model (eq. 9, A alone): no material above B's start within its cutter's
+     * reach; the work frame is the part frame less the part centre (0, 0, -10) at A0 C0 */
+    int above = 0;
+    for (int k = 0; k < 4; k++)
+        for (int i = 0; i <= 16; i++)
+            for (int j = 0; j < 12; j++) {
+                const double u = i / 16.0, ang = j * M_PI / 6, rr = 2.99;
+                const double x = b[2 * k] + u * (b[2 * k + 2] - b[2 * k]) + rr * cos(ang);
+                const double y = b[2 * k + 1] + u * (b[2 * k + 3] - b[2 * k + 1]) + rr * sin(ang);
+                for (double z = p.ops[1].start + 0.01; z <= 0; z += 0.1) {
+                    const double pp[3] = {x * s, y * s, (z + 10) * s};
+                    above += machine_eval_point(half, plan.ops, 1, pp) < 0;
+                }
+            }
+    CHECK(above == 0, "%d points of material above B's start", above);
+    /* B: fewer passes; D: less feed; the same final depths */
+    const double fb = op_feed_mm(&p, 1), fbq = op_feed_mm(&q, 1);
+    const double fd = op_feed_mm(&p, 3), fdq = op_feed_mm(&q, 3);
+    CHECK(fb < 0.5 * fbq, "B feeds %.1f mm, %.1f without the rest stock", fb, fbq);
+    CHECK(fd < 0.9 * fdq, "D feeds %.1f mm, %.1f without the rest stock", fd, fdq);
+    double zmin_p = 0, zmin_q = 0;
+    for (int i = 0; i < p.n; i++)
+        if (p.m[i].op == 3 && p.m[i].kind == CANON_FEED)
+            zmin_p = fmin(zmin_p, p.m[i].p[2]);
+    for (int i = 0; i < q.n; i++)
+        if (q.m[i].op == 3 && q.m[i].kind == CANON_FEED)
+            zmin_q = fmin(zmin_q, q.m[i].p[2]);
+    CHECK(fabs(zmin_p - zmin_q) < 1e-9 && fabs(zmin_p + 10) < 1e-9, "D's floor %.3f / %.3f",
+          zmin_p, zmin_q);
+    CHECK(p.cycle_s < q.cycle_s, "cycle %.1f s, %.1f s without", p.cycle_s, q.cycle_s);
+    printf("rest passes: B %.0f -> %.0f mm fed, D %.0f -> %.0f mm, cycle %.1f -> %.1f s, %d lifts\n",
+           fbq, fb, fdq, fd, q.cycle_s, p.cycle_s, p.n_rest_runs);
+    canon_free(&p);
+    canon_free(&q);
     plan_free(&plan);
     tools_free(&lib);
 }
@@ -921,6 +1039,7 @@ static void test_arcs(void)
         canon_opts_default(&o);
         o.arc_tol_mm = tol;
         o.keep_order = 1;
+        o.rest = 0; /* every pass the whole path (it strays off the stock, where rest trims) */
         canon_prog_t p, q0;
         if (canon_build(&plan, &lib, &m, &o, &p) < 0) {
             CHECK(0, "%s", cnc_last_error());
@@ -1845,6 +1964,7 @@ int main(void)
     test_index();
     test_canon();
     test_phase_order();
+    test_rest_passes();
     test_euler();
     test_tilted_plane();
     test_arcs();

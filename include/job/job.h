@@ -66,6 +66,7 @@ typedef struct {
     int no_post;             /* write no G-code */
     int manual_setup;        /* the post's --manual-setup */
     double ramp_deg;         /* the post's --ramp-angle (canon_opts_t.ramp_deg) */
+    int no_rest;             /* the post's --no-rest (canon_opts_t.rest = 0) */
     const char *material;    /* the post's --material (NULL: the tool file's feeds) */
     const char *materials_path; /* the post's --materials */
     double engagement;       /* the post's --engagement */

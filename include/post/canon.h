@@ -70,6 +70,8 @@ typedef struct {
                           * 0.5; values below CANON_MIN_ANGLE_TOL are taken as that) */
     double ramp_deg;     /* entry ramp angle of a milling pass, degrees (docs/posts.md "Entry
                           * moves"; default CANON_RAMP_DEG; 0: plunge straight, as drills do) */
+    int rest;            /* 1 (default): passes start at the material the operations before left
+                          * (post/rest.h; docs/posts.md "Rest-aware passes"); 0: from the stock top */
 } canon_opts_t;
 
 /* The default entry ramp angle, degrees, and the largest accepted: a ramp steeper than this is
@@ -110,6 +112,10 @@ typedef struct {
                           * fixture's top along the axis; 2 the plan's depth itself is below
                           * that floor (left as planned: the simulator reports it) */
     int order;           /* position in the output order (0 first) */
+    double start;        /* milling: the level its first pass steps down from, work frame (mm):
+                          * `top`, or lower where the operations before it (in this order) left
+                          * no material within its reach above (canon_opts_t.rest) */
+    int skipped;         /* 1: nothing left within its reach, so not emitted (a comment only) */
 } canon_opinfo_t;
 
 typedef struct {
@@ -127,6 +133,10 @@ typedef struct {
     double index_z;         /* index clearance height (work frame) */
     canon_plane_t *planes;  /* n_ops: the tilted plane of each operation (owned) */
     int n_arcs;             /* G2/G3 moves produced by arc fitting */
+    int n_rest_lowered;     /* milling operations whose passes start below the stock top */
+    int n_rest_skipped;     /* operations with nothing left within reach, not emitted */
+    int n_passes_saved;     /* step-down passes the rest stock left out */
+    int n_rest_runs;        /* passes lifted out over cleared space and entered again */
     int n_ramps;            /* milling passes entered on a ramp along the path (docs/posts.md
                              * "Entry moves") */
     int n_plunges_open;     /* passes entered straight down: over open space (clear of the

@@ -68,6 +68,8 @@ static const char *help =
     "  --ramp-angle DEG, --material NAME, --materials FILE, --engagement F  passed to the\n"
     "                  post (cncnet post --help): entry ramps (default 3 deg) and feeds and\n"
     "                  speeds from a material's cutting data (default: the tool file's)\n"
+    "  --no-rest       passed to the post: milling passes from the stock top along the whole\n"
+    "                  path, not from the material the operations before left\n"
     "  --manual-setup  passed to the post: a rotation the machine cannot index to becomes an M0\n"
     "                  set-up stop instead of an error\n"
     "  --model CKPT    fine-tune a pretrained model (cncnet train) instead of starting from\n"
@@ -289,6 +291,8 @@ int cmd_plan(int argc, char **argv)
                 return cli_usage("plan", "--angle-tolerance must be in 0..45 degrees");
         } else if (!strcmp(a, "--manual-setup")) {
             job.manual_setup = 1;
+        } else if (!strcmp(a, "--no-rest")) {
+            job.no_rest = 1;
         } else if (!strcmp(a, "--ramp-angle")) {
             VAL();
             rc = cnc_parse_double(v, "--ramp-angle", &job.ramp_deg);

@@ -57,6 +57,9 @@ static const char *help =
     "                        0/90/180 become exact, before grouping (default 0.5)\n"
     "  --ramp-angle DEG      end mills enter each pass on a ramp of DEG degrees along the path\n"
     "                        (default 3; at most 30; 0: plunge straight, as drills do)\n"
+    "  --no-rest             every milling pass from the stock top along the whole path, as\n"
+    "                        before the rest stock (default: passes start at, and only cut,\n"
+    "                        the material the operations before left; docs/posts.md)\n"
     "  --material NAME       feeds and speeds from NAME's cutting data (aluminium-6061,\n"
     "                        mild-steel, stainless-304, brass, pom, ...): rpm from the cutting\n"
     "                        speed within the machine's spindle_max_rpm, feed = chip load x\n"
@@ -191,6 +194,8 @@ int cmd_post(int argc, char **argv)
                 return cli_fail("post", rc);
             if (!(opt->arc_tol_mm >= 0 && opt->arc_tol_mm <= 10))
                 return cli_usage("post", "--arc-tolerance must be in 0..10 mm, not '%s'", v);
+        } else if (!strcmp(a, "--no-rest")) {
+            opt->rest = 0;
         } else if (!strcmp(a, "--ramp-angle")) {
             VAL();
             int rc = cnc_parse_double(v, "--ramp-angle", &opt->ramp_deg);
@@ -260,6 +265,12 @@ int cmd_post(int argc, char **argv)
         if (prog->n_plunges_open)
             printf("; straight entries %d (over open space or a path of no length)",
                    prog->n_plunges_open);
+        if (prog->n_rest_lowered || prog->n_rest_skipped || prog->n_passes_saved ||
+            prog->n_rest_runs)
+            printf("; rest stock: %d operations start below the stock top, %d skipped (nothing "
+                   "left), %d passes left out, %d lifts over cleared space",
+                   prog->n_rest_lowered, prog->n_rest_skipped, prog->n_passes_saved,
+                   prog->n_rest_runs);
         printf("; estimated cycle time %.2f min\n", prog->cycle_s / 60);
     }
     post_result_free(&r);

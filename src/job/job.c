@@ -842,6 +842,7 @@ static void post(run_t *r, int *failed)
     pj.program = r->p_nc;
     pj.opt.manual_setup = job->manual_setup;
     pj.opt.ramp_deg = job->ramp_deg;
+    pj.opt.rest = !job->no_rest;
     pj.material = job->material;
     pj.materials_path = job->materials_path;
     pj.engagement = job->engagement;

@@ -1,5 +1,6 @@
 /* canon.c — plan operations lowered to the canonical move stream (canon.h): tool matching, 3+2
  * indexing (machfile_solve_index), grouping, clearance rules, step-down passes, drilling. */
+#include "post/rest.h"
 #include "post/canon.h"
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"
@@ -19,6 +20,7 @@ void canon_opts_default(canon_opts_t *o)
     o->merge_tol_mm = 1e-4;
     o->angle_tol_deg = 0.5;
     o->ramp_deg = CANON_RAMP_DEG;
+    o->rest = 1;
 }
 
 void canon_free(canon_prog_t *prog)
@@ -770,9 +772,319 @@ static int ramp_walk(const double *xy, int n, int closed, double need, double *p
     }
 }
 
+/* The map w = M p + c from the part frame (normalised) to the work frame (mm) of an operation:
+ * q = R p, then canon_plan_to_work, which is affine in q. */
+static int rest_frame(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
+                      const opinfo_t *o, double M[9], double c[3])
+{
+    const machine_op_t *op = &plan->ops[o->op];
+    const double mm = 1 / plan->norm.scale, zero[3] = {0, 0, 0};
+    canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, zero, c);
+    for (int a = 0; a < 3; a++) {
+        /* column a: the image of the part axis e_a, q = mm R e_a */
+        const double q[3] = {mm * op->R[a], mm * op->R[3 + a], mm * op->R[6 + a]};
+        double w[3];
+        canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q, w);
+        for (int i = 0; i < 3; i++)
+            M[3 * i + a] = w[i] - c[i];
+    }
+    for (int i = 0; i < 9; i++)
+        if (!isfinite(M[i]))
+            return cnc_error_set(CNC_EINVAL, "operation %d: its frame is not finite", o->op);
+    return 0;
+}
+
+/* The path of a milling operation cut into pieces (emit_op): xy (n points, n - 1 pieces; one
+ * point and one "piece" for a path of no length), of[j] the emitted segment (seg[]) piece j
+ * belongs to, h[j] the rest stock's height over it (NULL without one). A straight segment is
+ * cut into pieces no longer than `len`; an arc keeps the merged points it spans, which stay
+ * within the arc tolerance of it. */
+typedef struct {
+    int n;
+    double *xy, *h;
+    int *of;
+    double *ramp; /* room for a run's vertices (n points) */
+} pieces_t;
+
+static void pieces_free(pieces_t *pc)
+{
+    free(pc->xy);
+    free(pc->h);
+    free(pc->of);
+    free(pc->ramp);
+    memset(pc, 0, sizeof *pc);
+}
+
+static int pieces_build(pieces_t *pc, const double *xy, int n, const canon_seg_t *seg, int ns,
+                        double len)
+{
+    memset(pc, 0, sizeof *pc);
+    size_t cap = 1;
+    for (int s = 0; s < ns; s++) {
+        const int a = s == 0 ? 0 : seg[s - 1].end, b = seg[s].end;
+        if (seg[s].dir)
+            cap += (size_t)(b - a);
+        else {
+            const double L = hypot(xy[2 * b] - xy[2 * a], xy[2 * b + 1] - xy[2 * a + 1]);
+            const double k = isfinite(len) && len > 0 ? ceil(L / len) : 1;
+            if (!(k < 1e6))
+                return cnc_error_set(CNC_EINVAL, "a path segment of %g mm", L);
+            cap += k < 1 ? 1 : (size_t)k;
+        }
+    }
+    pc->xy = cnc_calloc(cap, 2 * sizeof *pc->xy);
+    pc->h = cnc_calloc(cap, sizeof *pc->h);
+    pc->of = cnc_calloc(cap, sizeof *pc->of);
+    pc->ramp = cnc_calloc(cap, 2 * sizeof *pc->ramp);
+    if (!pc->xy || !pc->h || !pc->of || !pc->ramp) {
+        pieces_free(pc);
+        return CNC_ENOMEM;
+    }
+    pc->xy[0] = xy[0], pc->xy[1] = xy[1];
+    int m = 1;
+    for (int s = 0; s < ns; s++) {
+        const int a = s == 0 ? 0 : seg[s - 1].end, b = seg[s].end;
+        if (seg[s].dir) {
+            for (int j = a + 1; j <= b; j++) {
+                pc->xy[2 * m] = xy[2 * j], pc->xy[2 * m + 1] = xy[2 * j + 1];
+                pc->of[m - 1] = s;
+                m++;
+            }
+        } else {
+            const double L = hypot(xy[2 * b] - xy[2 * a], xy[2 * b + 1] - xy[2 * a + 1]);
+            int k = isfinite(len) && len > 0 ? (int)ceil(L / len) : 1;
+            k = k < 1 ? 1 : k;
+            for (int i = 1; i <= k; i++) {
+                const double u = (double)i / k;
+                pc->xy[2 * m] = i == k ? xy[2 * b] : xy[2 * a] + u * (xy[2 * b] - xy[2 * a]);
+                pc->xy[2 * m + 1] =
+                    i == k ? xy[2 * b + 1] : xy[2 * a + 1] + u * (xy[2 * b + 1] - xy[2 * a + 1]);
+                pc->of[m - 1] = s;
+                m++;
+            }
+        }
+    }
+    pc->n = m;
+    return 0;
+}
+
+/* An arc is cut whole or not at all: its pieces take the highest height among them. */
+static void pieces_join_arcs(pieces_t *pc, const canon_seg_t *seg)
+{
+    for (int j = 0; j + 1 < pc->n;) {
+        int k = j;
+        double h = -INFINITY;
+        while (k + 1 < pc->n && pc->of[k] == pc->of[j])
+            h = fmax(h, pc->h[k++]);
+        if (seg[pc->of[j]].dir)
+            for (int i = j; i < k; i++)
+                pc->h[i] = h;
+        j = k;
+    }
+}
+
+/* The milling passes of one operation (docs/posts.md "Entry moves", "Rest-aware passes").
+ * Step-down passes no deeper than the tool's max depth of cut, from `start` (the turned stock
+ * top, or the highest material the rest stock says is left in reach). Entry: an end mill does
+ * not plunge into material. Pass k starts where pass k-1 left the material: at its depth along
+ * the whole path (start for the first), so the tool goes down to that level over the run's
+ * start (air or cleared) and ramps from there to the pass's depth along the path itself; a
+ * closed path cut whole needs no retract between passes. A start over open space (the column
+ * clear of the stock box) plunges straight.
+ *
+ * With a rest stock (pc->h), a pass cuts only the runs of pieces with material above its level;
+ * an air gap between two runs is fed through at the pass's depth when that is quicker than
+ * lifting out, crossing at rapid and entering again on a ramp. A pass with no material left
+ * anywhere along the path is left out. */
+static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
+                       const plan_t *plan, const opinfo_t *o, const tool_t *t, double top,
+                       double start, double zc, double zr, const double *scratch, int n,
+                       const canon_seg_t *seg, const pieces_t *pc, double rest_margin_mm,
+                       double *rpts, double *rdist)
+{
+    int passes = start > zc ? (int)ceil((start - zc) / t->max_doc - 1e-9) : 1;
+    if (passes < 1)
+        passes = 1;
+    const int lowered = start < top - 1e-9;
+    if (lowered) {
+        const int full = top > zc ? (int)ceil((top - zc) / t->max_doc - 1e-9) : 1;
+        e->p->n_rest_lowered++;
+        e->p->n_passes_saved += (full > 1 ? full : 1) - passes;
+    }
+    /* Above the rest start nothing is left over the whole cutter along the path, to within the
+     * rest grid's margin (which holds the arc tolerance of the cuts before): a rapid may come
+     * down to the clearance above it, as into a level this operation cut itself. */
+    const int rest_rapid = lowered && !(opt->arc_tol_mm >= rest_margin_mm);
+    const double slope = opt->ramp_deg > 0 ? tan(opt->ramp_deg / DEG) : 0;
+    const int closed = n > 2 && fabs(scratch[0] - scratch[2 * (n - 1)]) <= opt->merge_tol_mm &&
+                       fabs(scratch[1] - scratch[2 * (n - 1) + 1]) <= opt->merge_tol_mm;
+    /* a ramp runs at the full-width feed (tools.h entry_feed): it cuts the cutter's whole width */
+    const double f_ramp = t->entry_feed > 0 ? fmin(t->entry_feed, t->feed) : t->feed;
+    const int np_all = pc->n > 1 ? pc->n - 1 : 0; /* pieces; 0: a path of no length */
+    const double *h = pc->h;
+    double level = start; /* the material's level along the path before this pass */
+    int prev_whole = 1;   /* the previous pass cut all of the path */
+    for (int k = 1; k <= passes; k++) {
+        const double z = k == passes ? zc : start - k * (start - zc) / passes;
+#define MAT(j) (!h || h[j] > z + 1e-6)
+        int j = 0, whole = 1, any = 0;
+        for (;;) {
+            /* the next run of pieces [j0, j1] */
+            int j0 = j, j1;
+            if (np_all == 0) {
+                if (j > 0 || !MAT(0))
+                    break;
+                j1 = -1;
+            } else {
+                while (j0 < np_all && !MAT(j0))
+                    j0++;
+                if (j0 >= np_all)
+                    break;
+                j1 = j0;
+                for (;;) {
+                    int g = j1 + 1;
+                    while (g < np_all && MAT(g))
+                        g++;
+                    j1 = g - 1; /* the run's last piece with material */
+                    double gap = 0;
+                    while (g < np_all && !MAT(g)) {
+                        gap += hypot(pc->xy[2 * g + 2] - pc->xy[2 * g],
+                                     pc->xy[2 * g + 3] - pc->xy[2 * g + 1]);
+                        g++;
+                    }
+                    if (g >= np_all)
+                        break; /* trailing air: the run ends */
+                    /* feed through the gap, or lift out and enter again: the time of each */
+                    const double t_feed = gap / t->feed;
+                    const double t_lift = (2 * (zr - z) + gap) / mach->rapid_xyz +
+                                          (slope > 0 ? (level - z) / slope / f_ramp : 0) +
+                                          1.0 / 60;
+                    if (t_feed <= t_lift) {
+                        j1 = g; /* through the gap, on to the next run */
+                        continue;
+                    }
+                    break;
+                }
+                if (j0 > 0 || j1 < np_all - 1)
+                    whole = 0;
+            }
+            if (any)
+                e->p->n_rest_runs++; /* lifted out over cleared space, entering again */
+            any = 1;
+            /* the run's points for the ramp: its start, the path's own vertices inside it (the
+             * ends of its segments, an arc's merged points), its end */
+            double *sub = pc->ramp;
+            int nsub = 1;
+            sub[0] = pc->xy[2 * j0], sub[1] = pc->xy[2 * j0 + 1];
+            for (int i = j0 + 1; i <= j1 + 1 && np_all > 0; i++)
+                if (i == j1 + 1 || pc->of[i - 1] != pc->of[i] || seg[pc->of[i]].dir) {
+                    sub[2 * nsub] = pc->xy[2 * i], sub[2 * nsub + 1] = pc->xy[2 * i + 1];
+                    nsub++;
+                }
+            const int run_closed = closed && j0 == 0 && j1 == np_all - 1;
+            const int open_start =
+                slope > 0 && start_in_air(plan, mach, opt->work_zero, o->ab, o->manual, sub[0],
+                                          sub[1], fmin(zc, top), zr, 0.5 * t->diameter);
+            int nr = 1;
+            if (slope > 0 && !open_start && z < level - 1e-9)
+                nr = ramp_walk(sub, nsub, run_closed, (level - z) / slope, rpts, rdist);
+            /* Q: where the ramp starts (the run's first point when there is none) */
+            const double qx = nr > 1 ? rpts[2 * (nr - 1)] : sub[0];
+            const double qy = nr > 1 ? rpts[2 * (nr - 1) + 1] : sub[1];
+            CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, e->st[2], 0));
+            CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zr, 0));
+            if (nr > 1) {
+                /* Down to the level over Q: at the plunge feed through the air above the stock
+                 * (it may be larger than modelled); into what pass k-1 cleared over the whole
+                 * cutter (it swept all of the path at that level), a rapid down to the rapid
+                 * clearance above the level, then the cutting feed; the same over the first
+                 * pass's start where the rest stock has nothing left above it. Then the ramp,
+                 * back along the walk. */
+                const double zfast = level + mach->rapid_clear_mm;
+                /* Fitted arcs stray up to arc_tol from the path, so Q, on the path, is cleared
+                 * only to within that: the feed all the way down there. */
+                const int fast = (k > 1 && prev_whole && !(opt->arc_tol_mm > 0)) ||
+                                 (k == 1 && rest_rapid);
+                if (fast && e->st[2] > zfast + 1e-9)
+                    CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zfast, 0));
+                if (e->st[2] > level + 1e-9)
+                    CNC_TRY(move_to(e, CANON_FEED, o->op, qx, qy, level,
+                                    k == 1 && !lowered ? t->plunge : t->feed));
+                for (int i = nr - 2; i >= 0; i--)
+                    CNC_TRY(move_to(e, CANON_FEED, o->op, rpts[2 * i], rpts[2 * i + 1],
+                                    z + (level - z) * rdist[i] / rdist[nr - 1], f_ramp));
+                e->p->n_ramps++;
+            } else {
+                CNC_TRY(move_to(e, CANON_FEED, o->op, sub[0], sub[1], z, t->plunge));
+                if (slope > 0 && z < level - 1e-9)
+                    e->p->n_plunges_open++; /* over open space, or a path of no length */
+            }
+            /* the run's moves: a line to where its segment leaves the run, an arc whole */
+            for (int i = j0; i <= j1; i++) {
+                const int s = pc->of[i];
+                if (i < j1 && pc->of[i + 1] == s)
+                    continue;
+                CNC_TRY(move_to(e, seg[s].dir ? CANON_ARC : CANON_FEED, o->op,
+                                pc->xy[2 * i + 2], pc->xy[2 * i + 3], z, t->feed));
+                if (seg[s].dir) {
+                    canon_move_t *m = &e->p->m[e->p->n - 1];
+                    m->c[0] = seg[s].c[0], m->c[1] = seg[s].c[1];
+                    m->dir = seg[s].dir;
+                    e->p->n_arcs++;
+                }
+            }
+            CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, e->st[0], e->st[1], zr, 0));
+            j = j1 + 1;
+            if (np_all == 0)
+                break;
+        }
+#undef MAT
+        if (!any) {
+            e->p->n_passes_saved++;
+            whole = 0;
+        }
+        prev_whole = whole;
+        level = fmin(level, z);
+    }
+    return 0;
+}
+
+/* 1 when the rest stock has material above a milling operation's final depth within its
+ * cutter's reach of its path, 0 when it has none (the operation would cut only air), or an
+ * error. scratch receives the path in the work frame. */
+static int rest_has_material(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
+                             const opinfo_t *o, const tool_t *t, const rest_stock_t *rest,
+                             double *scratch)
+{
+    const machine_op_t *op = &plan->ops[o->op];
+    const double mm = 1 / plan->norm.scale;
+    const int n = op->n_path;
+    if (n < 1)
+        return 1;
+    for (int i = 0; i < n; i++) {
+        double q[3] = {op->path[2 * i] * mm, op->path[2 * i + 1] * mm, op->depth * mm}, w[3];
+        canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q, w);
+        scratch[2 * i] = w[0], scratch[2 * i + 1] = w[1];
+    }
+    double q0[3] = {0, 0, op->depth * mm}, w0[3], M[9], c[3];
+    canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q0, w0);
+    double *hp = cnc_calloc((size_t)(n > 1 ? n - 1 : 1), sizeof *hp);
+    if (!hp)
+        return CNC_ENOMEM;
+    int rc = rest_frame(plan, mach, opt, o, M, c);
+    if (rc == 0)
+        rc = rest_stock_heights(rest, M, c, mm, scratch, n,
+                                0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm, hp);
+    int left = 0;
+    for (int j = 0; rc == 0 && j < (n > 1 ? n - 1 : 1); j++)
+        left |= hp[j] > w0[2] + 1e-6;
+    free(hp);
+    return rc < 0 ? rc : left;
+}
+
 static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
-                   const opinfo_t *o, double *scratch, canon_seg_t *seg, double *rpts,
-                   double *rdist)
+                   const opinfo_t *o, const rest_stock_t *rest, double rest_margin_mm,
+                   double *scratch, canon_seg_t *seg, double *rpts, double *rdist)
 {
     const machine_op_t *op = &plan->ops[o->op];
     const tool_t *t = &e->p->tools[o->tool];
@@ -822,8 +1134,9 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
     /* the deepest the tip goes below the turned stock's top: what the stick-out must clear */
     po->top = top;
     po->depth = fmax(0, top - zc);
+    const int mill = op->type == MACHINE_OP_MILL;
     int ns = 0;
-    if (op->type == MACHINE_OP_MILL) {
+    if (mill) {
         n = merge_collinear(scratch, n, opt->merge_tol_mm);
         /* Arcs (G2/G3) replace runs of the merged points when they stay within the tolerance;
          * the collinear merge comes first, so straight runs stay single lines. */
@@ -833,6 +1146,39 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
             for (ns = 0; ns < n - 1; ns++)
                 seg[ns] = (canon_seg_t){.end = ns + 1, .dir = 0};
     }
+    /* Rest-aware passes (docs/posts.md "Rest-aware passes"): the path cut into pieces (a
+     * straight segment into pieces of about the rest grid's resolution, an arc into the merged
+     * points it spans), and hp[j], the highest material the operations before this one left
+     * within the cutter's reach of piece j, as a work z; the passes start at the highest of
+     * them, and each pass cuts only the runs of pieces with material above its level. */
+    pieces_t pc = {0};
+    double start = top;
+    if (mill) {
+        const double len = rest ? fmax(2 * rest_margin_mm, 0.5) : INFINITY;
+        int rc = pieces_build(&pc, scratch, n, seg, ns, len);
+        if (rc == 0 && rest) {
+            double M[9], c[3];
+            rc = rest_frame(plan, mach, opt, o, M, c);
+            if (rc == 0)
+                rc = rest_stock_heights(rest, M, c, mm, pc.xy, pc.n,
+                                        0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm,
+                                        pc.h);
+            if (rc == 0) {
+                pieces_join_arcs(&pc, seg);
+                start = -INFINITY;
+                for (int j = 0; j < (pc.n > 1 ? pc.n - 1 : 1); j++)
+                    start = fmax(start, pc.h[j]);
+                start = fmax(zc, fmin(top, start));
+            }
+        }
+        if (rc < 0) {
+            pieces_free(&pc);
+            return rc;
+        }
+        if (!rest)
+            pc.h = NULL;
+    }
+    po->start = start;
     char buf[160];
     /* Drills: Z is the programmed tip; TIP says how far below the full diameter it is. */
     char tipbuf[48] = "";
@@ -843,12 +1189,13 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
              op->type == MACHINE_OP_MILL ? "MILL" : "DRILL", t->number, t->diameter, zc, tipbuf,
              e->p->axis_letter[0], o->ab[0], e->p->axis_letter[1], o->ab[1],
              o->setup == 2 ? " SET-UP 2" : "");
-    CNC_TRY(push_text(e, CANON_COMMENT, o->op, buf));
-    if (op->type == MACHINE_OP_DRILL) {
-        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], e->st[2], 0));
-        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], zr, 0));
-        canon_move_t *m = push(e, CANON_DRILL, o->op);
-        if (!m)
+    int rc = push_text(e, CANON_COMMENT, o->op, buf);
+    if (rc == 0 && op->type == MACHINE_OP_DRILL) {
+        canon_move_t *m;
+        if ((rc = move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], e->st[2], 0)) < 0 ||
+            (rc = move_to(e, CANON_TRAVERSE, o->op, scratch[0], scratch[1], zr, 0)) < 0)
+            return rc;
+        if (!(m = push(e, CANON_DRILL, o->op)))
             return CNC_ENOMEM;
         m->p[2] = zc;
         m->r = zr;
@@ -857,72 +1204,11 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         m->q = (top - zc) > 3 * t->diameter ? fmin(t->max_doc, t->diameter) : 0;
         return 0; /* G98 with the initial level at zr: the drill ends at zr */
     }
-    /* Step-down passes no deeper than the tool's max depth of cut, from the turned stock top.
-     * Entry (docs/posts.md "Entry moves"): an end mill does not plunge into material. Pass k
-     * starts where pass k-1 left the material: at its depth along the whole path (the turned
-     * stock's top for the first), so the tool goes down to that level over the path's start
-     * (air or cleared) and ramps from there to the pass's depth along the path itself; a
-     * closed path needs no retract between passes. The start over open space (the column
-     * clear of the stock box) plunges straight. */
-    int passes = top > zc ? (int)ceil((top - zc) / t->max_doc - 1e-9) : 1;
-    if (passes < 1)
-        passes = 1;
-    const double slope = opt->ramp_deg > 0 ? tan(opt->ramp_deg / DEG) : 0;
-    const int closed = n > 2 && fabs(scratch[0] - scratch[2 * (n - 1)]) <= opt->merge_tol_mm &&
-                       fabs(scratch[1] - scratch[2 * (n - 1) + 1]) <= opt->merge_tol_mm;
-    const int open_start =
-        slope > 0 && start_in_air(plan, mach, opt->work_zero, o->ab, o->manual, scratch[0],
-                                  scratch[1], fmin(zc, top), zr, 0.5 * t->diameter);
-    /* a ramp runs at the full-width feed (tools.h entry_feed): it cuts the cutter's whole width */
-    const double f_ramp = t->entry_feed > 0 ? fmin(t->entry_feed, t->feed) : t->feed;
-    double level = top; /* the material's level along the path before this pass */
-    for (int k = 1; k <= passes; k++) {
-        double z = k == passes ? zc : top - k * (top - zc) / passes;
-        int np = 1;
-        if (slope > 0 && !open_start && z < level - 1e-9)
-            np = ramp_walk(scratch, n, closed, (level - z) / slope, rpts, rdist);
-        /* Q: where the ramp starts (the pass's first point when there is none) */
-        const double qx = np > 1 ? rpts[2 * (np - 1)] : scratch[0];
-        const double qy = np > 1 ? rpts[2 * (np - 1) + 1] : scratch[1];
-        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, e->st[2], 0));
-        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zr, 0));
-        if (np > 1) {
-            /* Down to the level over Q: at the plunge feed through the air above the stock (it
-             * may be larger than modelled); into what pass k-1 cleared over the whole cutter
-             * (it swept all of the path at that level), a rapid down to the rapid clearance
-             * above the level, then the cutting feed. Then the ramp, back along the walk. */
-            const double zfast = level + mach->rapid_clear_mm;
-            /* Fitted arcs stray up to arc_tol from the path, so Q, on the path, is cleared only
-             * to within that: the feed all the way down there. */
-            if (k > 1 && !(opt->arc_tol_mm > 0) && e->st[2] > zfast + 1e-9)
-                CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zfast, 0));
-            if (e->st[2] > level + 1e-9)
-                CNC_TRY(move_to(e, CANON_FEED, o->op, qx, qy, level,
-                                k == 1 ? t->plunge : t->feed));
-            for (int j = np - 2; j >= 0; j--)
-                CNC_TRY(move_to(e, CANON_FEED, o->op, rpts[2 * j], rpts[2 * j + 1],
-                                z + (level - z) * rdist[j] / rdist[np - 1], f_ramp));
-            e->p->n_ramps++;
-        } else {
-            CNC_TRY(move_to(e, CANON_FEED, o->op, scratch[0], scratch[1], z, t->plunge));
-            if (slope > 0 && z < level - 1e-9)
-                e->p->n_plunges_open++; /* over open space, or a path of no length */
-        }
-        level = fmin(level, z);
-        for (int i = 0; i < ns; i++) {
-            const int j = seg[i].end;
-            CNC_TRY(move_to(e, seg[i].dir ? CANON_ARC : CANON_FEED, o->op, scratch[2 * j],
-                            scratch[2 * j + 1], z, t->feed));
-            if (seg[i].dir) {
-                canon_move_t *m = &e->p->m[e->p->n - 1];
-                m->c[0] = seg[i].c[0], m->c[1] = seg[i].c[1];
-                m->dir = seg[i].dir;
-                e->p->n_arcs++;
-            }
-        }
-        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, e->st[0], e->st[1], zr, 0));
-    }
-    return 0;
+    if (rc == 0)
+        rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg, &pc,
+                         rest_margin_mm, rpts, rdist);
+    pieces_free(&pc);
+    return rc;
 }
 
 static double estimate_time(canon_prog_t *p, const machfile_t *m)
@@ -1086,6 +1372,7 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
     prog->axis_letter[1] = mach->rot_letter[1] ? mach->rot_letter[1] : 'B';
     prog->flip_axis = mach->flip_axis == 1 ? 1 : 0;
     opinfo_t *oi = NULL;
+    rest_stock_t *rest = NULL;
     int *ord = NULL;
     double *scratch = NULL, *rpts = NULL, *rdist = NULL;
     canon_seg_t *seg = NULL;
@@ -1246,6 +1533,19 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
      * program's first move. */
     em_t e = {.p = prog, .tool = -1, .setup = 1};
     e.st[2] = NAN;
+    /* The in-process stock, in the output order (docs/posts.md "Rest-aware passes"): a cell
+     * about 1/128 of the stock's longest side. */
+    if (opt->rest) {
+        double half[3];
+        for (int a = 0; a < 3; a++)
+            half[a] = 0.5 * prog->stock_mm[a] / mm;
+        const double longest = 2 * fmax(half[0], fmax(half[1], half[2]));
+        if (!(rest = rest_stock_new(half, longest / 128))) {
+            rc = CNC_ENOMEM;
+            goto done;
+        }
+    }
+    const double rest_margin_mm = rest ? rest_stock_margin(rest) * mm : 0;
     for (int k = 0; k < n && rc == 0; k++) {
         const opinfo_t *o = &oi[ord[k]];
         canon_opinfo_t *po = &prog->ops[o->op];
@@ -1256,6 +1556,25 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
         po->order = k;
         if (o->setup != e.setup && (rc = emit_setup_change(&e, opt, o->setup, o->tool)) < 0)
             break;
+        const machine_op_t *mop = &plan->ops[o->op];
+        if (rest && mop->type == MACHINE_OP_MILL) {
+            int left = rest_has_material(plan, mach, opt, o, &prog->tools[o->tool], rest, scratch);
+            if (left < 0) {
+                rc = left;
+                break;
+            }
+            if (!left) {
+                /* Nothing of the stock is left within its reach: no tool change, index or pass
+                 * for it, a comment in its place. */
+                char msg[120];
+                snprintf(msg, sizeof msg, "OP %d MILL T%d SKIPPED: NO MATERIAL LEFT IN ITS REACH",
+                         o->op, prog->tools[o->tool].number);
+                po->skipped = 1;
+                prog->n_rest_skipped++;
+                rc = push_text(&e, CANON_COMMENT, o->op, msg);
+                continue;
+            }
+        }
         if (o->tool != e.tool && (rc = emit_tool_change(&e, o->tool)) < 0)
             break;
         if (!same_ab(o->ab, e.st + 3)) {
@@ -1303,7 +1622,9 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
                 }
             }
         }
-        rc = emit_op(&e, plan, mach, opt, o, scratch, seg, rpts, rdist);
+        rc = emit_op(&e, plan, mach, opt, o, rest, rest_margin_mm, scratch, seg, rpts, rdist);
+        if (rc == 0 && rest)
+            rc = rest_stock_carve(rest, mop);
     }
     if (rc < 0)
         goto done;
@@ -1329,6 +1650,7 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
     }
     prog->cycle_s = estimate_time(prog, mach);
 done:
+    rest_stock_free(rest);
     free(oi);
     free(ord);
     free(scratch);

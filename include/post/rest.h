@@ -1,0 +1,46 @@
+/* rest.h — the in-process stock the post cuts against (docs/posts.md "Rest-aware passes").
+ *
+ * The post emits each milling operation as step-down passes from the turned stock's top. When
+ * earlier operations (in the program's order, after grouping) have already removed the material
+ * over an operation's path, those upper passes cut nothing but air. The rest stock is a voxel
+ * grid of the material left, in the part frame (normalised units, as the plan), that tells the
+ * post the highest point of material an operation can still reach, so that its passes start
+ * there, and that is carved by each operation once it is emitted.
+ *
+ * Conservative by construction (it may say "material" where there is none, never the reverse):
+ * a cell counts as removed only when an operation's cut holds the whole cell (the cut shrunk by
+ * the cell's half-diagonal), and a height asked for is that of the highest cell centre within
+ * the reach grown by the cell's and the height map's half-diagonals, plus the margin. The cuts
+ * are those of the machining model (machine.h eq. 4; a drill flat-bottomed at its full-diameter
+ * depth, which is less than it cuts). */
+#ifndef REST_H
+#define REST_H
+
+#include "machine/machine.h"
+
+typedef struct rest_stock rest_stock_t;
+
+/* A rest stock for a box stock of half-extents half[] (normalised), the full stock, in cells of
+ * about `cell` (normalised; at most REST_MAX_CELLS along the longest side). NULL with the error
+ * stored when out of memory or the sizes are not positive and finite. */
+#define REST_MAX_CELLS 256
+rest_stock_t *rest_stock_new(const double half[3], double cell);
+void rest_stock_free(rest_stock_t *rs);
+/* The grid's margin: half the diagonal of a cell (normalised). */
+double rest_stock_margin(const rest_stock_t *rs);
+
+/* Per segment of a polyline xy (n points, n - 1 segments; one "segment" for n == 1) in an
+ * output frame w = M p + c of the part frame p (M: a rotation times `unit`, the output units
+ * per normalised unit; the tool along -w_z), the highest w_z of material left within `reach`
+ * (output units) of the segment laterally, with the grid's margin added; -INFINITY where there
+ * is none. hseg has max(n - 1, 1) entries. 0, or CNC_ENOMEM / CNC_EINVAL. */
+int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                       const double *xy, int n, double reach, double *hseg);
+
+/* Remove what the operation cuts (only the cells its cut holds whole). 0, or CNC_ENOMEM. */
+int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op);
+
+/* The material cells left (for tests). */
+long rest_stock_count(const rest_stock_t *rs);
+
+#endif

@@ -1,0 +1,219 @@
+/* rest.c — the in-process stock of the post (rest.h): a byte per cell, 1 while any of the cell
+ * may still be material. */
+#include "post/rest.h"
+#include "util/cnc_error.h"
+#include "util/cnc_util.h"
+
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+struct rest_stock {
+    grid_t g;
+    double h[3];   /* cell sizes */
+    double margin; /* half a cell diagonal */
+    unsigned char *m;
+};
+
+rest_stock_t *rest_stock_new(const double half[3], double cell)
+{
+    double longest = 0;
+    for (int a = 0; a < 3; a++) {
+        if (!(isfinite(half[a]) && half[a] > 0)) {
+            cnc_error_set(CNC_EINVAL, "rest stock: half-extent %g is not positive", half[a]);
+            return NULL;
+        }
+        longest = fmax(longest, 2 * half[a]);
+    }
+    if (!(isfinite(cell) && cell > 0)) {
+        cnc_error_set(CNC_EINVAL, "rest stock: cell size %g is not positive", cell);
+        return NULL;
+    }
+    cell = fmax(cell, longest / REST_MAX_CELLS);
+    rest_stock_t *rs = cnc_calloc(1, sizeof *rs);
+    if (!rs)
+        return NULL;
+    int n[3];
+    double lo[3], hi[3], d2 = 0;
+    for (int a = 0; a < 3; a++) {
+        n[a] = (int)ceil(2 * half[a] / cell - 1e-9);
+        if (n[a] < 1)
+            n[a] = 1;
+        lo[a] = -half[a], hi[a] = half[a];
+        rs->h[a] = 2 * half[a] / n[a];
+        d2 += rs->h[a] * rs->h[a];
+    }
+    rs->margin = 0.5 * sqrt(d2);
+    if (grid_init(&rs->g, lo, hi, n) < 0) {
+        free(rs);
+        return NULL;
+    }
+    /* every cell lies in the stock: all material at first */
+    rs->m = malloc(grid_count(&rs->g));
+    if (!rs->m) {
+        cnc_error_set(CNC_ENOMEM, "out of memory for the rest stock (%d x %d x %d cells)", n[0],
+                      n[1], n[2]);
+        free(rs);
+        return NULL;
+    }
+    memset(rs->m, 1, grid_count(&rs->g));
+    return rs;
+}
+
+void rest_stock_free(rest_stock_t *rs)
+{
+    if (!rs)
+        return;
+    free(rs->m);
+    free(rs);
+}
+
+double rest_stock_margin(const rest_stock_t *rs) { return rs->margin; }
+
+long rest_stock_count(const rest_stock_t *rs)
+{
+    long c = 0;
+    const size_t n = grid_count(&rs->g);
+    for (size_t i = 0; i < n; i++)
+        c += rs->m[i];
+    return c;
+}
+
+/* The cell index range of the part-frame box [blo, bhi], clamped to the grid; 0 when empty. */
+static int cell_range(const rest_stock_t *rs, const double blo[3], const double bhi[3],
+                      int ilo[3], int ihi[3])
+{
+    for (int a = 0; a < 3; a++) {
+        const double l = (blo[a] - rs->g.lo[a]) / rs->h[a], u = (bhi[a] - rs->g.lo[a]) / rs->h[a];
+        if (!(l <= u) || u < 0 || l > rs->g.n[a])
+            return 0;
+        ilo[a] = l < 0 ? 0 : (int)floor(l);
+        ihi[a] = u >= rs->g.n[a] ? rs->g.n[a] - 1 : (int)floor(u);
+    }
+    return 1;
+}
+
+/* Clear the material cells whose centre `op` (the cut shrunk by the caller) holds, O < 0. */
+static int clear_cells(rest_stock_t *rs, const machine_op_t *op)
+{
+    if (!(op->radius > 0))
+        return 0;
+    /* tau: a positive sliver, so that the band answers for every point with O < 0 */
+    machine_reach_t *ix = machine_reach_new(op, 1e-12);
+    if (!ix)
+        return cnc_error_set(CNC_ENOMEM, "out of memory indexing an operation's path");
+    double blo[3], bhi[3];
+    int ilo[3], ihi[3];
+    machine_reach_bounds(op, ix, rs->g.lo, rs->g.hi, blo, bhi);
+    if (cell_range(rs, blo, bhi, ilo, ihi)) {
+        const int ny = rs->g.n[1], nz = rs->g.n[2];
+        for (int i = ilo[0]; i <= ihi[0]; i++)
+            for (int j = ilo[1]; j <= ihi[1]; j++)
+                for (int k = ilo[2]; k <= ihi[2]; k++) {
+                    unsigned char *c = &rs->m[((size_t)i * ny + j) * nz + k];
+                    if (!*c)
+                        continue;
+                    double p[3], v;
+                    grid_point(&rs->g, i, j, k, p);
+                    if (!machine_op_eval_band(op, ix, p, &v, NULL) || !(v < 0))
+                        continue;
+                    *c = 0;
+                }
+    }
+    machine_reach_free(ix);
+    return 0;
+}
+
+/* The squared distance from (x, y) to the segment a-b. */
+static double seg_dist2(double x, double y, const double *a, const double *b)
+{
+    const double dx = b[0] - a[0], dy = b[1] - a[1], L2 = dx * dx + dy * dy;
+    double u = L2 > 0 ? ((x - a[0]) * dx + (y - a[1]) * dy) / L2 : 0;
+    u = u < 0 ? 0 : u > 1 ? 1 : u;
+    const double ex = x - a[0] - u * dx, ey = y - a[1] - u * dy;
+    return ex * ex + ey * ey;
+}
+
+int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                       const double *xy, int n, double reach, double *hseg)
+{
+    const int ns = n > 1 ? n - 1 : 1;
+    for (int s = 0; s < ns; s++)
+        hseg[s] = -INFINITY;
+    if (n < 1)
+        return 0;
+    if (!(unit > 0) || !(reach >= 0))
+        return cnc_error_set(CNC_EINVAL, "rest stock: bad units %g or reach %g", unit, reach);
+    /* A height map over the polyline's box grown by the reach: the highest material cell
+     * centre over each bin, in the output frame. A cell's material lies within `margin` of its
+     * centre, a bin's points within bin_r of the bin's centre: both widen the query below. */
+    const double margin = rs->margin * unit, b = 0.5 * fmin(rs->h[0], fmin(rs->h[1], rs->h[2])) * unit;
+    const double bin_r = b * 0.70710678118654752, grow = reach + margin + bin_r;
+    double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+    for (int i = 0; i < n; i++)
+        for (int a = 0; a < 2; a++) {
+            if (!isfinite(xy[2 * i + a]))
+                return cnc_error_set(CNC_EINVAL, "rest stock: path point %d is not finite", i);
+            lo[a] = fmin(lo[a], xy[2 * i + a] - grow);
+            hi[a] = fmax(hi[a], xy[2 * i + a] + grow);
+        }
+    const double bx = (hi[0] - lo[0]) / b, by = (hi[1] - lo[1]) / b;
+    if (!(bx * by < 64.0 * 1024 * 1024)) /* a path far beyond the stock: answer for it all */
+        return cnc_error_set(CNC_EINVAL, "rest stock: a path box of %.0f x %.0f bins", bx, by);
+    const int nx = (int)ceil(bx) + 1, ny = (int)ceil(by) + 1;
+    float *H = malloc((size_t)nx * ny * sizeof *H);
+    if (!H)
+        return cnc_error_set(CNC_ENOMEM, "out of memory for a rest height map");
+    for (size_t i = 0; i < (size_t)nx * ny; i++)
+        H[i] = -INFINITY;
+    const int gy = rs->g.n[1], gz = rs->g.n[2];
+    for (int i = 0; i < rs->g.n[0]; i++)
+        for (int j = 0; j < gy; j++) {
+            const unsigned char *row = &rs->m[((size_t)i * gy + j) * gz];
+            for (int k = 0; k < gz; k++) {
+                if (!row[k])
+                    continue;
+                double p[3];
+                grid_point(&rs->g, i, j, k, p);
+                const double w0 = M[0] * p[0] + M[1] * p[1] + M[2] * p[2] + c[0];
+                const double w1 = M[3] * p[0] + M[4] * p[1] + M[5] * p[2] + c[1];
+                const double w2 = M[6] * p[0] + M[7] * p[1] + M[8] * p[2] + c[2];
+                const double u = (w0 - lo[0]) / b, v = (w1 - lo[1]) / b;
+                if (!(u >= 0 && v >= 0 && u < nx && v < ny))
+                    continue;
+                float *cell = &H[(size_t)(int)u * ny + (int)v];
+                if (w2 > *cell)
+                    *cell = (float)w2;
+            }
+        }
+    /* each segment: the bins whose centre is within reach + margin + bin_r of it */
+    const double r2 = (reach + margin + bin_r) * (reach + margin + bin_r);
+    for (int s = 0; s < ns; s++) {
+        const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
+        const int u0 = (int)floor((fmin(A[0], B[0]) - grow - lo[0]) / b);
+        const int u1 = (int)floor((fmax(A[0], B[0]) + grow - lo[0]) / b);
+        const int v0 = (int)floor((fmin(A[1], B[1]) - grow - lo[1]) / b);
+        const int v1 = (int)floor((fmax(A[1], B[1]) + grow - lo[1]) / b);
+        double top = -INFINITY;
+        for (int u = u0 < 0 ? 0 : u0; u <= u1 && u < nx; u++)
+            for (int v = v0 < 0 ? 0 : v0; v <= v1 && v < ny; v++) {
+                const float hv = H[(size_t)u * ny + v];
+                if (!(hv > top))
+                    continue;
+                if (seg_dist2(lo[0] + (u + 0.5) * b, lo[1] + (v + 0.5) * b, A, B) <= r2)
+                    top = hv;
+            }
+        hseg[s] = top > -INFINITY ? top + margin : top;
+    }
+    free(H);
+    return 0;
+}
+
+int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op)
+{
+    /* the cut shrunk by the margin: the cells it holds whole */
+    machine_op_t s = *op;
+    s.radius = op->radius - rs->margin;
+    s.depth = op->depth + rs->margin;
+    return clear_cells(rs, &s);
+}
