@@ -993,6 +993,12 @@ int post_setup_sheet(const canon_prog_t *p, const plan_t *plan, const machfile_t
                                  ? "; **the plan's depth is below the stock's bottom / fixture "
                                    "top**"
                                  : "");
+                else if (o->skipped)
+                    snprintf(note, sizeof note, "**skipped**: the operations before left nothing "
+                                                "in its reach (docs/posts.md \"Rest-aware passes\")");
+                else if (o->start < o->top - 1e-9)
+                    snprintf(note, sizeof note, "passes start %.3f below the stock top, at the "
+                                                "material left", o->top - o->start);
                 sh(&s, "| %d | %d | %s | T%d | %c%s %c%s%s | %.3f | %s |\n", ++k, i,
                    drill ? "drill" : "mill", p->tools[o->tool].number, la, oa, lb, ob,
                    o->manual ? " (turned by hand)" : "", o->depth, note);
