@@ -351,6 +351,13 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
                                              mv->p[1] - a->p[1] - u * d[1]) < 1e-6;
                     }
                 }
+            /* ... or, on the first pass of an operation the rest stock lowered, to the rapid
+             * clearance above its start: nothing is left above that within reach
+             * (docs/posts.md "Rest-aware passes") */
+            const double st = mv->op >= 0 ? p->ops[mv->op].start : NAN;
+            if (!moves_xy && st < top - 1e-9 && fabs(level - st) < 1e-12 &&
+                mv->p[2] >= st + m->rapid_clear_mm - 1e-9)
+                into_cleared = 1;
             if (!isnan(mv->p[2]) && mv->p[2] < zr - 1e-9 && (isnan(z) || mv->p[2] < z) &&
                 !into_cleared)
                 bad_rapid++;
@@ -663,6 +670,7 @@ static void test_rest_passes(void)
     o.keep_order = 1;
     canon_prog_t p, q;
     CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    check_safety(&plan, &m, &o, &p, &lib);
     o.rest = 0;
     CHECK(canon_build(&plan, &lib, &m, &o, &q) == 0, "%s", cnc_last_error());
     CHECK(p.ops[0].start == 0 && q.ops[1].start == 0, "A starts at the top: %g", p.ops[0].start);
@@ -708,6 +716,66 @@ static void test_rest_passes(void)
            fbq, fb, fdq, fd, q.cycle_s, p.cycle_s, p.n_rest_runs);
     canon_free(&p);
     canon_free(&q);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
+/* A set-up 2 whose first operation the rest stock skips: the set-up change restarts the
+ * spindle only for the tool that comes next, so it must be the next one emitted. A (set-up 1,
+ * T5) cuts the left half through; B (set-up 2, from below, T3) lies inside it: skipped; C
+ * (set-up 2, T5, the tool still in the spindle: no tool change) must cut with the spindle and
+ * coolant on. */
+static void test_rest_skip_setup(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    const double s = plan.norm.scale;
+    double a[2 * 20];
+    int na = 0;
+    for (int r = 0; r < 10; r++) {
+        const double y = -17 + r * 34.0 / 9;
+        a[2 * na] = r & 1 ? -3 : -30, a[2 * na + 1] = y, na++;
+        a[2 * na] = r & 1 ? -30 : -3, a[2 * na + 1] = y, na++;
+    }
+    const double b[4] = {-20, 0, -12, 0}, c[4] = {10, 0, 20, 0};
+    for (int i = 3; i < plan.n_ops; i++)
+        free(plan.ops[i].path), plan.ops[i].path = NULL;
+    plan.n_ops = 3;
+    set_op(&plan.ops[0], s, a, na, -10.5);
+    set_op(&plan.ops[1], s, b, 2, 8);
+    set_op(&plan.ops[2], s, c, 2, 8);
+    for (int i = 1; i <= 2; i++) { /* from below: set-up 2 */
+        plan.ops[i].theta[0] = M_PI;
+        machine_op_update_rotation(&plan.ops[i]);
+    }
+    plan.ops[1].radius = 2 * s, plan.ops[1].tool = 3;
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    CHECK(p.n_setups == 2 && p.ops[1].skipped && !p.ops[2].skipped, "set-ups %d, skipped %d %d",
+          p.n_setups, p.ops[1].skipped, p.ops[2].skipped);
+    int spindle = 0, coolant = 0, off = 0, cuts = 0;
+    for (int i = 0; i < p.n; i++) {
+        const canon_move_t *mv = &p.m[i];
+        if (mv->kind == CANON_SPINDLE)
+            spindle = mv->s > 0;
+        if (mv->kind == CANON_COOLANT)
+            coolant = mv->on;
+        if (mv->kind == CANON_FEED || mv->kind == CANON_ARC || mv->kind == CANON_DRILL) {
+            cuts += mv->op == 2;
+            off += !spindle || !coolant;
+        }
+    }
+    CHECK(cuts > 0 && off == 0, "%d feed moves with the spindle or coolant off (%d of C)", off,
+          cuts);
+    check_safety(&plan, &m, &o, &p, &lib);
+    canon_free(&p);
     plan_free(&plan);
     tools_free(&lib);
 }
@@ -1965,6 +2033,7 @@ int main(void)
     test_canon();
     test_phase_order();
     test_rest_passes();
+    test_rest_skip_setup();
     test_euler();
     test_tilted_plane();
     test_arcs();

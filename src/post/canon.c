@@ -1554,8 +1554,6 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
         po->manual = o->manual;
         po->ab[0] = o->ab[0], po->ab[1] = o->ab[1];
         po->order = k;
-        if (o->setup != e.setup && (rc = emit_setup_change(&e, opt, o->setup, o->tool)) < 0)
-            break;
         const machine_op_t *mop = &plan->ops[o->op];
         if (rest && mop->type == MACHINE_OP_MILL) {
             int left = rest_has_material(plan, mach, opt, o, &prog->tools[o->tool], rest, scratch);
@@ -1564,8 +1562,8 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
                 break;
             }
             if (!left) {
-                /* Nothing of the stock is left within its reach: no tool change, index or pass
-                 * for it, a comment in its place. */
+                /* Nothing of the stock is left within its reach: no set-up change, tool change,
+                 * index or pass for it, a comment in its place. */
                 char msg[120];
                 snprintf(msg, sizeof msg, "OP %d MILL T%d SKIPPED: NO MATERIAL LEFT IN ITS REACH",
                          o->op, prog->tools[o->tool].number);
@@ -1575,6 +1573,11 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
                 continue;
             }
         }
+        /* The set-up change after the skip test: it restarts the spindle for the tool it is
+         * told comes next, which must be the next operation emitted, and a set-up whose
+         * operations are all skipped needs no flip. */
+        if (o->setup != e.setup && (rc = emit_setup_change(&e, opt, o->setup, o->tool)) < 0)
+            break;
         if (o->tool != e.tool && (rc = emit_tool_change(&e, o->tool)) < 0)
             break;
         if (!same_ab(o->ab, e.st + 3)) {
