@@ -1626,8 +1626,21 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
             }
         }
         rc = emit_op(&e, plan, mach, opt, o, rest, rest_margin_mm, scratch, seg, rpts, rdist);
-        if (rc == 0 && rest)
-            rc = rest_stock_carve(rest, mop);
+        if (rc == 0 && rest) {
+            /* Carve what the program cuts, not the plan's op: the matched tool may be up to
+             * tool_tol_mm smaller than the plan's radius, the emitted path strays up to
+             * merge_tol (+ arc_tol) from the plan's, and a drill whose tip the post raised
+             * (clamped to the floor, or a plan already below it) has its full diameter that
+             * much higher than the plan's depth. */
+            machine_op_t cut = *mop;
+            const tool_t *t = &prog->tools[o->tool];
+            cut.radius = fmin(mop->radius, 0.5 * t->diameter / mm);
+            if (mop->type == MACHINE_OP_MILL)
+                cut.radius -= (fmax(opt->arc_tol_mm, 0) + fmax(opt->merge_tol_mm, 0)) / mm;
+            else
+                cut.depth += fmax(0, tools_tip_len(t) - po->tip_mm) / mm;
+            rc = rest_stock_carve(rest, &cut);
+        }
     }
     if (rc < 0)
         goto done;
