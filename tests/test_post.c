@@ -780,6 +780,46 @@ static void test_rest_skip_setup(void)
     tools_free(&lib);
 }
 
+/* The index clearance holds the vise (asym: Z129.3), above a machine whose Z travel ends at
+ * Z100 over the work zero: the post indexes at the machine top (G53 Z0) instead of sending Z
+ * past the travel, and every index still happens retracted. */
+static void test_index_above_travel(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    m.lim[MF_Z][1] = 100;
+    canon_opts_t o;
+    canon_opts_default(&o);
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    CHECK(p.index_z > 100, "index clearance Z%.3f (the test wants it above the travel)",
+          p.index_z);
+    int over = 0, indexes = 0, low = 0;
+    double z = NAN;
+    for (int i = 0; i < p.n; i++) {
+        const canon_move_t *mv = &p.m[i];
+        if (mv->kind == CANON_TRAVERSE || mv->kind == CANON_FEED || mv->kind == CANON_ARC ||
+            mv->kind == CANON_HOME_Z)
+            z = mv->p[2];
+        if (mv->kind == CANON_DRILL)
+            z = mv->r;
+        over += !isnan(z) && z > 100 + 1e-9;
+        if (mv->kind == CANON_INDEX) {
+            indexes++;
+            low += !isnan(z);
+        }
+    }
+    CHECK(indexes > 0 && over == 0 && low == 0, "%d moves past Z100, %d of %d indexes not at the "
+          "machine top", over, low, indexes);
+    canon_free(&p);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
 static void test_euler(void)
 {
     double E[9], a[3];
@@ -2034,6 +2074,7 @@ int main(void)
     test_phase_order();
     test_rest_passes();
     test_rest_skip_setup();
+    test_index_above_travel();
     test_euler();
     test_tilted_plane();
     test_arcs();

@@ -1306,11 +1306,14 @@ static void rot_times_transpose(const double A[9], const double B[9], double C[9
 /* The change-over to set-up `to` (2): the tool up and stopped, the table level, the operator's
  * messages and M0, the machine-readable set-up comment, the second work offset; then spindle and
  * coolant on again when the next operation keeps the tool. */
-static int emit_setup_change(em_t *e, const canon_opts_t *opt, int to, int next_tool)
+static int emit_setup_change(em_t *e, const machfile_t *mach, const canon_opts_t *opt, int to,
+                             int next_tool)
 {
     canon_prog_t *p = e->p;
     canon_move_t *mv;
-    CNC_TRY(retract_to(e, p->index_z));
+    /* (an index clearance above the Z travel: straight to the machine top below) */
+    if (p->index_z <= mach->lim[MF_Z][1] + 1e-9)
+        CNC_TRY(retract_to(e, p->index_z));
     CNC_TRY(stop_and_home(e));
     if (opt->rotary && !same_ab(e->st + 3, (double[2]){0, 0})) {
         e->st[3] = e->st[4] = 0; /* level, for the operator */
@@ -1576,12 +1579,22 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
         /* The set-up change after the skip test: it restarts the spindle for the tool it is
          * told comes next, which must be the next operation emitted, and a set-up whose
          * operations are all skipped needs no flip. */
-        if (o->setup != e.setup && (rc = emit_setup_change(&e, opt, o->setup, o->tool)) < 0)
+        if (o->setup != e.setup && (rc = emit_setup_change(&e, mach, opt, o->setup, o->tool)) < 0)
             break;
         if (o->tool != e.tool && (rc = emit_tool_change(&e, o->tool)) < 0)
             break;
         if (!same_ab(o->ab, e.st + 3)) {
-            if ((rc = retract_to(&e, prog->index_z)) < 0)
+            /* An index clearance above the machine's Z travel (a tall vise on a short Z): the
+             * machine top instead, the highest the tool goes, which the simulator also counts
+             * as retracted (docs/sim.md no-retract); its swept checks judge the turn. */
+            if (prog->index_z > mach->lim[MF_Z][1] + 1e-9) {
+                const int up = !isnan(e.st[2]);
+                e.st[2] = NAN;
+                if (up && !push(&e, CANON_HOME_Z, -1)) {
+                    rc = CNC_ENOMEM;
+                    break;
+                }
+            } else if ((rc = retract_to(&e, prog->index_z)) < 0)
                 break;
             if (o->manual) {
                 char msg[160];
