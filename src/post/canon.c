@@ -1175,8 +1175,10 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
             pieces_free(&pc);
             return rc;
         }
-        if (!rest)
+        if (!rest) { /* every piece material: no heights */
+            free(pc.h);
             pc.h = NULL;
+        }
     }
     po->start = start;
     char buf[160];
