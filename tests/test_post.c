@@ -774,6 +774,11 @@ static void test_rest_skip_setup(void)
     }
     CHECK(cuts > 0 && off == 0, "%d feed moves with the spindle or coolant off (%d of C)", off,
           cuts);
+    /* the header's counts are the program's: the skipped operation's tool is never loaded */
+    int tcs = 0;
+    for (int i = 0; i < p.n; i++)
+        tcs += p.m[i].kind == CANON_TOOL_CHANGE;
+    CHECK(p.tc_out == tcs, "tool changes: header %d, program %d", p.tc_out, tcs);
     check_safety(&plan, &m, &o, &p, &lib);
     canon_free(&p);
     plan_free(&plan);

@@ -1679,6 +1679,15 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
             }
         }
     }
+    /* The output's counts without the operations the rest stock skipped: the header and the
+     * set-up sheet describe the program as written. */
+    if (prog->n_rest_skipped) {
+        int k = 0;
+        for (int i = 0; i < n; i++)
+            if (!prog->ops[oi[ord[i]].op].skipped)
+                ord[k++] = ord[i];
+        count_changes(oi, ord, k, &prog->index_out, &prog->tc_out);
+    }
     prog->cycle_s = estimate_time(prog, mach);
 done:
     rest_stock_free(rest);

@@ -158,8 +158,13 @@ int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c
             hi[a] = fmax(hi[a], xy[2 * i + a] + grow);
         }
     const double bx = (hi[0] - lo[0]) / b, by = (hi[1] - lo[1]) / b;
-    if (!(bx * by < 64.0 * 1024 * 1024)) /* a path far beyond the stock: answer for it all */
-        return cnc_error_set(CNC_EINVAL, "rest stock: a path box of %.0f x %.0f bins", bx, by);
+    if (!(bx * by < 64.0 * 1024 * 1024)) {
+        /* too many bins (a path far beyond the stock, a foil-thin stock): material everywhere,
+         * at any height, which gives every pass from the stock top as without a rest stock */
+        for (int s = 0; s < ns; s++)
+            hseg[s] = INFINITY;
+        return 0;
+    }
     const int nx = (int)ceil(bx) + 1, ny = (int)ceil(by) + 1;
     float *H = malloc((size_t)nx * ny * sizeof *H);
     if (!H)
