@@ -267,6 +267,116 @@ static void test_errors(void)
  * from the entry to the bottom), every operation on its hole's axis, no cut into the part
  * (exactly, beyond the tessellation), drills within the documented tolerance of the hole. Holes
  * in the faces the vise grips (+-Y) or below its jaws cannot all be made: most must be. */
+/* A 40 x 40 x 3 mm plate with a 12-sided through hole of circumradius 5.4 mm: a coarse
+ * tessellation whose flats lie 5.4 (1 - cos 15 deg) = 0.184 mm inside the fitted circle. The
+ * hole must be found and made without cutting into the flats by more than
+ * ROUGH_HOLE_FACET_CUT_MM (milled to its circle it cut 0.18 mm into them). */
+static void polygon_hole_plate(mesh_t *m)
+{
+    const int n = 12;
+    const double S = 20, R = 5.4, H = 3;
+    mesh_alloc(m, 2 * (4 + n), 2 * (4 + n) + 2 * 4 + 2 * n);
+    for (int z = 0; z < 2; z++) {
+        for (int c = 0; c < 4; c++) {
+            double *v = m->v + 3 * (z * (4 + n) + c);
+            v[0] = S * (c == 0 || c == 3 ? 1 : -1);
+            v[1] = S * (c < 2 ? 1 : -1);
+            v[2] = z * H;
+        }
+        for (int i = 0; i < n; i++) {
+            double *v = m->v + 3 * (z * (4 + n) + 4 + i);
+            v[0] = R * cos(2 * M_PI * i / n);
+            v[1] = R * sin(2 * M_PI * i / n);
+            v[2] = z * H;
+        }
+    }
+    int nt = 0;
+#define TRI(a, b, c, dx, dy, dz)                                                                  \
+    do {                                                                                          \
+        int *t_ = m->t + 3 * nt++;                                                                \
+        t_[0] = (a), t_[1] = (b), t_[2] = (c);                                                    \
+        const double *A = m->v + 3 * t_[0], *B = m->v + 3 * t_[1], *C = m->v + 3 * t_[2];        \
+        double e1[3] = {B[0] - A[0], B[1] - A[1], B[2] - A[2]};                                   \
+        double e2[3] = {C[0] - A[0], C[1] - A[1], C[2] - A[2]};                                   \
+        double nx = e1[1] * e2[2] - e1[2] * e2[1], ny = e1[2] * e2[0] - e1[0] * e2[2];           \
+        double nz = e1[0] * e2[1] - e1[1] * e2[0];                                                \
+        if (nx * (dx) + ny * (dy) + nz * (dz) < 0) {                                              \
+            int s_ = t_[1];                                                                       \
+            t_[1] = t_[2], t_[2] = s_;                                                            \
+        }                                                                                         \
+    } while (0)
+    /* corners c at 45 + 90 c degrees (0: +x+y, 1: -x+y, 2: -x-y, 3: +x-y); hole vertex i
+     * at 30 i degrees: corner c's sector (90 c .. 90 c + 90) holds vertices 3c .. 3c+3 */
+    static const int cidx[4] = {0, 1, 2, 3};
+    for (int z = 0; z < 2; z++) {
+        const int o = z * (4 + n);
+        const double dz = z ? 1 : -1;
+        for (int c = 0; c < 4; c++) {
+            const int c0 = o + cidx[c], c1 = o + cidx[(c + 1) % 4];
+            for (int k = c * n / 4; k < (c + 1) * n / 4; k++)
+                TRI(c0, o + 4 + k, o + 4 + (k + 1) % n, 0, 0, dz);
+            TRI(c0, o + 4 + ((c + 1) * n / 4) % n, c1, 0, 0, dz);
+        }
+    }
+    for (int c = 0; c < 4; c++) { /* the outer walls, facing out */
+        const int a = cidx[c], b = cidx[(c + 1) % 4];
+        const double *pa = m->v + 3 * a, *pb = m->v + 3 * b;
+        const double ox = 0.5 * (pa[0] + pb[0]), oy = 0.5 * (pa[1] + pb[1]);
+        TRI(a, b, b + 4 + n, ox, oy, 0);
+        TRI(a, b + 4 + n, a + 4 + n, ox, oy, 0);
+    }
+    for (int i = 0; i < n; i++) { /* the hole's wall, facing the axis */
+        const int a = 4 + i, b = 4 + (i + 1) % n;
+        const double *pa = m->v + 3 * a, *pb = m->v + 3 * b;
+        const double ix = -0.5 * (pa[0] + pb[0]), iy = -0.5 * (pa[1] + pb[1]);
+        TRI(a, b, b + 4 + n, ix, iy, 0);
+        TRI(a, b + 4 + n, a + 4 + n, ix, iy, 0);
+    }
+#undef TRI
+    m->nt = nt;
+}
+
+static void test_coarse_hole(void)
+{
+    tool_lib_t lib;
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "default.tools: %s", cnc_last_error());
+    machfile_t mach;
+    machfile_default(&mach);
+    mesh_t m;
+    memset(&m, 0, sizeof m);
+    polygon_hole_plate(&m);
+    plan_t p;
+    memset(&p, 0, sizeof p);
+    CHECK(plan_init_for_mesh(&p, &m, "", 1, 0) == 0, "plan init: %s", cnc_last_error());
+    rough_fixture_t fx;
+    rough_fixture_from(&mach, p.stock_half, p.norm.scale, &fx);
+    rough_holes_opts_t ho = {.lib = &lib, .mach = &mach, .fixture = &fx, .use_drill = 1,
+                             .use_mill = 1};
+    rough_hole_t *hr = NULL;
+    int nh = 0;
+    CHECK(rough_plan_holes(&m, &ho, &p, &hr, &nh) == 0, "%s", cnc_last_error());
+    double *tri = calloc((size_t)m.nt * 9, sizeof *tri);
+    for (int t = 0; t < m.nt; t++)
+        for (int k = 0; k < 3; k++)
+            norm_to_unit(&p.norm, m.v + 3 * m.t[3 * t + k], tri + 9 * t + 3 * k);
+    int made = 0, gouge = 0;
+    for (int i = 0; i < nh; i++)
+        made += hr[i].action == ROUGH_HOLE_DRILLED || hr[i].action == ROUGH_HOLE_MILLED;
+    const double tol = (ROUGH_HOLE_FACET_CUT_MM + 0.003) * p.norm.scale;
+    for (int k = 0; k < p.n_ops; k++)
+        gouge += machine_op_gouges(&p.ops[k], tri, m.nt, tol);
+    CHECK(nh == 1 && made == 1, "the 12-sided hole: %d found, %d made", nh, made);
+    CHECK(nh < 1 || fabs(hr[0].hole.sag - 5.4 * (1 - cos(M_PI / 12))) < 0.01,
+          "its sag %.3f mm (0.184 expected)",
+          nh ? hr[0].hole.sag : -1);
+    CHECK(p.n_ops > 0 && gouge == 0, "%d of %d operations cut into its flats", gouge, p.n_ops);
+    free(tri);
+    free(hr);
+    plan_free(&p);
+    mesh_free(&m);
+    tools_free(&lib);
+}
+
 static void test_plan_holes(void)
 {
     tool_lib_t lib;
@@ -308,7 +418,9 @@ static void test_plan_holes(void)
         for (int i = 0; i < nh; i++) {
             const rough_hole_t *r = &hr[i];
             total++;
-            double tol = (r->hole.sag + r->hole.fit_error + 0.002) * p.norm.scale;
+            /* the cut goes at most ROUGH_HOLE_FACET_CUT_MM into the mesh's wall facets */
+            const double facet = r->hole.sag + r->hole.fit_error;
+            double tol = (fmin(facet, ROUGH_HOLE_FACET_CUT_MM) + 0.002) * p.norm.scale;
             for (int k = op0; k < op0 + r->n_ops; k++) {
                 const machine_op_t *op = &p.ops[k];
                 /* on the hole's axis: the tool direction is the axis (either sense) */
@@ -362,7 +474,9 @@ static void test_plan_holes(void)
             for (int s = 1; s < 10; s++)
                 for (int ring = 0; ring < 2; ring++)
                     for (int q = 0; q < 4; q++) {
-                        double rr = ring ? 0.97 * 0.5 * r->hole.diameter : 0, ph = q * M_PI / 2 + 0.2;
+                        const double over = fmax(0, facet - ROUGH_HOLE_FACET_CUT_MM);
+                        double rr = ring ? 0.97 * (0.5 * r->hole.diameter - over) : 0,
+                               ph = q * M_PI / 2 + 0.2;
                         double pm[3], pu[3];
                         for (int a = 0; a < 3; a++)
                             pm[a] = r->hole.entry[a] - r->hole.axis[a] * r->hole.depth * (s + 0.13) / 10.3 +
@@ -393,5 +507,6 @@ int main(void)
     test_not_holes();
     test_errors();
     test_plan_holes();
+    test_coarse_hole();
     return test_report("test_holes");
 }

@@ -92,6 +92,13 @@ int main(void)
                 CHECK(fabs(op->R[k]) < 1e-9 || fabs(fabs(op->R[k]) - 1) < 1e-9,
                       "op %d: rotation is an axis permutation", i);
             CHECK(op->depth > -top - 0.1 && op->depth < top, "op %d depth %g", i, op->depth);
+            /* a path of some length: an end mill cannot ramp into a single point */
+            double span = 0;
+            for (int k = 1; k < op->n_path; k++)
+                span = fmax(span, hypot(op->path[2 * k] - op->path[0],
+                                        op->path[2 * k + 1] - op->path[1]));
+            CHECK(span > 0, "%s: op %d is a path of no length (a straight plunge)",
+                  cases[ci].kind, i);
         }
         /* never into the part at the planner's grid; IoU of what is left */
         grid_t g;

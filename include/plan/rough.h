@@ -174,6 +174,10 @@ void rough_ops_free(machine_op_t *ops, int n);
 #define ROUGH_HOLE_DRILL_OVER_MM 0.01  /* ... or 0.01 mm over it matches */
 #define ROUGH_HOLE_BREAK_MM 0.5        /* a through drill's full diameter past the exit */
 #define ROUGH_HOLE_MILL_GAP_MM 0.05    /* a hole-milling end mill at least this off the wall */
+#define ROUGH_HOLE_FACET_CUT_MM 0.05   /* the deepest a hole's cut goes into the mesh's own wall
+                                        * facets (their chord error, as a CAD export's STL
+                                        * tolerance): a coarser hole is cut to within this of
+                                        * its facets, not to its fitted circle */
 
 typedef enum {
     ROUGH_HOLE_DRILLED = 0,

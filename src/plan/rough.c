@@ -372,6 +372,7 @@ static int link_ok(const dir_t *d, const uint8_t *A, int X0, int Y0, int X1, int
 
 typedef struct {
     int Y, x0, x1, used;
+    int a0, a1; /* the run of A (safe centres) the interval lies in */
 } lane_t;
 
 static int push_op(oplist_t *L, const planned_t *p)
@@ -523,6 +524,7 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                 continue;
             }
             int f = -1, l = -1;
+            const int run0 = X;
             while (X < NX && a[X]) {
                 if (u[X]) {
                     f = f < 0 ? X : f;
@@ -541,7 +543,7 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                 }
                 ln = nl;
             }
-            ln[nln++] = (lane_t){Y, f, l, 0};
+            ln[nln++] = (lane_t){Y, f, l, 0, run0, X - 1};
         }
     }
     verts = cnc_calloc((size_t)(2 * nln + 2) * 2, sizeof *verts);
@@ -589,6 +591,27 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                 break;
             cur = next;
             fwd = nfwd;
+        }
+        /* A chain of one point is an end mill plunging straight down, which the post cannot
+         * ramp (docs/posts.md "Entry moves"): grow it along its row inside A (safe centres) to
+         * a tool radius, or as far as A goes, so that the cut has a line to ramp along; a lone
+         * safe centre (a bore the tool's own size) is left to a smaller tool or to the hole
+         * stage's helix (rough_holes.c). */
+        if (nv == 1) {
+            const lane_t *c = &ln[start];
+            int f = c->x0, l = c->x1;
+            const int want = (int)ceil(r / d->hx);
+            while (l - f < want && (f > c->a0 || l < c->a1)) {
+                if (f > c->a0)
+                    f--;
+                if (l - f < want && l < c->a1)
+                    l++;
+            }
+            if (l == f)
+                continue;
+            verts[0] = cell_x(d, f), verts[1] = cell_y(d, c->Y);
+            verts[2] = cell_x(d, l), verts[3] = cell_y(d, c->Y);
+            nv = 2;
         }
         /* one operation per n_path vertices (consecutive ones share their end vertex) */
         for (int s0 = 0; s0 < nv;) {

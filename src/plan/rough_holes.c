@@ -306,9 +306,17 @@ static int emit(hctx_t *c, const probe_t *pr, double t)
 static int make_with(hctx_t *c, const hole_t *h, const tool_t *tl, int emit_ops, double *covered,
                      int *setup, char *why, size_t nwhy)
 {
-    const double sc = c->sc, R = 0.5 * h->diameter * sc, L = h->depth * sc;
+    /* The wall's facets lie up to sag + fit_error inside the fitted circle. The mesh is the
+     * part we are judged against (cncnet sim --target): cut into them by at most
+     * ROUGH_HOLE_FACET_CUT_MM (a fine tessellation of a round CAD hole: the drill of its
+     * diameter), and on a coarser one aim inside the circle by the rest, so that no cut goes
+     * deeper into the facets than that (a 10.8 mm hole milled to its circle cut 0.8 mm into
+     * its flats on a real part). */
+    const double facet = h->sag + h->fit_error;
+    const double over = fmax(0, facet - ROUGH_HOLE_FACET_CUT_MM);
+    const double sc = c->sc, R = (0.5 * h->diameter - over) * sc, L = h->depth * sc;
     const int drill = tl->type == TOOL_DRILL;
-    const double tol = (h->sag + h->fit_error + 0.002) * sc;
+    const double tol = (fmin(facet, ROUGH_HOLE_FACET_CUT_MM) + 0.002) * sc;
     entry_t e[2];
     int ne = 0;
     double back[3], na[3] = {-h->axis[0], -h->axis[1], -h->axis[2]};
