@@ -165,12 +165,30 @@ int model_infer(model_t *m, model_target_t *t, plan_t *plan, model_stats_t *st);
 
 /* ---- checkpoints (docs/checkpoint.md) ---------------------------------------------------------
  * "CNCNETCK" magic, format version, a JSON header (the configuration, the tool sets, the
- * parameter count, the iterations done, whether Adam's moments follow), the float32 parameters,
- * optionally Adam's m and v, and a CRC-32 of everything before it. Written atomically. */
+ * parameter count, the iterations done, whether Adam's moments follow, the dtype), the
+ * parameters, optionally Adam's m and v, and a CRC-32 of everything before it. Written
+ * atomically. Version 1: float32 (what `train` writes, to resume); version 2: weights only, in
+ * IEEE half precision (half the size: what is shipped, samples/pretrained.ckpt). */
 #define MODEL_CKPT_VERSION 1
+#define MODEL_CKPT_VERSION_FP16 2
 int model_save(const model_t *m, const char *path, int with_adam);
-/* Load a checkpoint into a new model. A foreign, truncated or corrupted file, or an unknown
- * version, is refused with a message naming the file and the problem. */
+/* A weights-only float16 checkpoint (version 2). A parameter beyond half precision's range
+ * (65504) is refused (CNC_EINVAL, nothing written). max_abs_err (may be NULL): the largest
+ * |half - original| over the parameters (the rounding, at most 2^-11 relative, 2^-25 absolute
+ * below 2^-14). */
+int model_save_fp16(const model_t *m, const char *path, double *max_abs_err);
+/* What a loaded checkpoint held. */
+typedef struct {
+    int version;        /* MODEL_CKPT_VERSION or MODEL_CKPT_VERSION_FP16 */
+    int fp16;           /* the weights were float16 */
+    int has_adam;       /* Adam's moments were restored (only then can training resume) */
+    long iterations;
+    long long bytes;    /* the file's size */
+} model_ckpt_info_t;
+/* Load a checkpoint (either version) into a new model. A foreign, truncated or corrupted file,
+ * an unknown version, a value that is not finite, or a header whose sizes disagree with the
+ * file is refused with a message naming the file and the problem. info may be NULL. */
+int model_load_info(const char *path, model_t **out, model_ckpt_info_t *info);
 int model_load(const char *path, model_t **out);
 /* 0 if the checkpoint's configuration can fine-tune with `want`'s tool sets and grid, else
  * CNC_EINVAL with the reason. */

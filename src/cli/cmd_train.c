@@ -20,7 +20,9 @@ static const char *help =
     "usage: cncnet train CORPUS_DIR -o MODEL.ckpt [--resume] [--iters N] [--time S]\n"
     "                    [--every N] [--seed N] [--units U] [--grid N] [--hidden N]\n"
     "                    [--width N] [--batch N] [--clip C] [--lr LR] [--warm-start rough|none]\n"
-    "                    [--rough-cells N] [--rough-ops N] [--curve FILE] [--quiet]\n"
+    "                    [--rough-cells N] [--rough-ops N] [--curve FILE] [--export-fp16 OUT]\n"
+    "                    [--quiet]\n"
+    "       cncnet train -o MODEL.ckpt --export-fp16 OUT   (convert only, no training)\n"
     "       mpirun -np N cncnet train CORPUS_DIR -o MODEL.ckpt ...   (data-parallel)\n\n"
     "Pretrains one model over every mesh (.stl .obj .off .ply) in CORPUS_DIR with the same\n"
     "self-supervised losses as 'plan'. Each step takes --batch parts, averages their\n"
@@ -50,6 +52,9 @@ static const char *help =
     "               rough), or from the network alone (the paper)\n"
     "  --rough-cells N, --rough-ops N  the roughing plans' grid and passes (default 128, 30)\n"
     "  --curve FILE one CSV line per step: every loss term, the gradient norm, per block too\n"
+    "  --export-fp16 OUT  also write OUT, the weights alone in half precision (a quarter of\n"
+    "               the size: what samples/pretrained.ckpt is; plan --model reads it, --resume\n"
+    "               refuses it); without CORPUS_DIR, just convert -o's checkpoint\n"
     "  --quiet      no progress lines\n"
     "exit status: 0 done, 2 bad corpus or option, 3 I/O or MPI failure, 130 interrupted (saved).\n";
 
@@ -91,6 +96,29 @@ static void on_note(void *ctx, const char *line)
     fprintf(stderr, "cncnet train: %s\n", line);
 }
 
+/* Write the weights of m (or of the checkpoint `from`) to `to` in half precision; prints one line
+ * (unless quiet) and returns the exit status. */
+static int export_fp16(const char *from, const char *to, model_t *m, int quiet)
+{
+    model_t *own = NULL;
+    int rc = 0;
+    if (!m) {
+        if ((rc = model_load(from, &own)) < 0)
+            return cli_fail("train", rc);
+        m = own;
+    }
+    double err = 0;
+    rc = model_save_fp16(m, to, &err);
+    long long bytes = 0;
+    if (rc == 0)
+        rc = cnc_file_check(to, &bytes);
+    if (rc == 0 && !quiet)
+        printf("%s: %zu parameters as float16, %lld bytes (largest rounding error %.3g)\n", to,
+               model_num_params(m), bytes, err);
+    model_free(own);
+    return rc < 0 ? cli_fail("train", rc) : 0;
+}
+
 /* The corpus' meshes, sorted (readdir's order is not reproducible). */
 static int list_corpus(const char *dir, char ***out, int *n_out)
 {
@@ -127,7 +155,7 @@ static int list_corpus(const char *dir, char ***out, int *n_out)
 
 int cmd_train(int argc, char **argv)
 {
-    const char *dir = NULL, *out = NULL, *curve_path = NULL;
+    const char *dir = NULL, *out = NULL, *curve_path = NULL, *fp16_path = NULL;
     long iters = 1000, every = 100, seed = 1, grid = 64, hidden = 256, width = 256, batch = 1;
     long rough_cells = 128, rough_ops = 30;
     double seconds = 0, clip = 1, lr = -1;
@@ -142,6 +170,9 @@ int cmd_train(int argc, char **argv)
             return 0;
         } else if (!strcmp(a, "-o") || !strcmp(a, "--output")) {
             if (!(out = cli_value("train", argc, argv, &i)))
+                return 2;
+        } else if (!strcmp(a, "--export-fp16")) {
+            if (!(fp16_path = cli_value("train", argc, argv, &i)))
                 return 2;
         } else if (!strcmp(a, "--curve")) {
             if (!(curve_path = cli_value("train", argc, argv, &i)))
@@ -219,6 +250,8 @@ int cmd_train(int argc, char **argv)
         if (rc < 0)
             return cli_fail("train", rc);
     }
+    if (!dir && fp16_path && out) /* convert only */
+        return export_fp16(out, fp16_path, NULL, quiet);
     if (!dir)
         return cli_usage("train", "missing CORPUS_DIR");
     if (resume && lr > 0) /* the checkpoint's configuration holds its learning rate */
@@ -237,11 +270,19 @@ int cmd_train(int argc, char **argv)
     model_t *m = NULL;
     FILE *curve = NULL;
     char curve_tmp[4200];
+    int export_status = 0; /* --export-fp16's exit status (its error already printed) */
     if ((rc = list_corpus(dir, &files, &nf)) < 0)
         goto done;
     if (resume) {
-        if ((rc = model_load(out, &m)) < 0)
+        model_ckpt_info_t info;
+        if ((rc = model_load_info(out, &m, &info)) < 0)
             goto done;
+        if (!info.has_adam) { /* Adam restarted from zero would not be the same run resumed */
+            rc = cnc_error_set(CNC_EINVAL, "%s: a weights-only checkpoint (%s, no Adam moments) "
+                               "cannot be resumed; resume from the float32 checkpoint train wrote",
+                               out, info.fp16 ? "float16" : "float32");
+            goto done;
+        }
     } else {
         model_config_t mc;
         model_config_default(&mc);
@@ -297,6 +338,8 @@ int cmd_train(int argc, char **argv)
     if ((rc == 0 || rc == CNC_EINTR) && !quiet)
         printf("%s: %ld iterations (%ld in this run), checkpoint %s\n", dir, model_iterations(m),
                pr.done, out);
+    if ((rc == 0 || rc == CNC_EINTR) && fp16_path && rank == 0)
+        export_status = export_fp16(NULL, fp16_path, m, quiet);
 done:
     if (curve) {
         fclose(curve);
@@ -309,5 +352,5 @@ done:
     dist_free(d);
     if (rc == CNC_EINTR)
         return 130;
-    return rc < 0 ? cli_fail("train", rc) : 0;
+    return rc < 0 ? cli_fail("train", rc) : export_status;
 }

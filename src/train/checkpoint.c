@@ -3,6 +3,7 @@
 #include "model_internal.h"
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"
+#include "util/cnc_half.h"
 
 #include <cjson/cJSON.h>
 #include <errno.h>
@@ -37,28 +38,62 @@ static cJSON *config_json(const model_config_t *c)
     return o;
 }
 
-int model_save(const model_t *m, const char *path, int with_adam)
+/* The parameters as float16 little-endian bit patterns, i.e. what a weights-only file stores;
+ * refuses a value half precision cannot hold (beyond 65504, or not finite), since the file would
+ * then be refused on load. */
+static int to_half(const nn_real *s, size_t k, size_t base, unsigned char *out, double *max_err,
+                   const char *path)
+{
+    for (size_t j = 0; j < k; j++) {
+        float f = (float)s[j];
+        uint16_t h = cnc_float_to_half(f);
+        if (!isfinite(f) || cnc_half_is_nonfinite(h))
+            return cnc_error_set(CNC_EINVAL, "%s: parameter %zu is %g: beyond half precision's "
+                                 "range (%g)", path, base + j, (double)f, (double)CNC_HALF_MAX);
+        double err = fabs((double)cnc_half_to_float(h) - (double)s[j]);
+        if (err > *max_err)
+            *max_err = err;
+        out[2 * j] = (unsigned char)(h & 0xff);
+        out[2 * j + 1] = (unsigned char)(h >> 8);
+    }
+    return 0;
+}
+
+/* fp16: version 2, weights only, float16; else version 1, float32, Adam's moments if asked. */
+static int save_common(const model_t *m, const char *path, int with_adam, int fp16,
+                       double *max_err)
 {
     const model_config_t *c = model_config(m);
+    if (fp16)
+        with_adam = 0;
     cJSON *h = cJSON_CreateObject();
     cJSON_AddStringToObject(h, "format", "cncnet-checkpoint");
     cJSON_AddItemToObject(h, "config", config_json(c));
     cJSON_AddNumberToObject(h, "n_params", (double)model_num_params(m));
     cJSON_AddNumberToObject(h, "iterations", (double)model_iterations(m));
-    cJSON_AddNumberToObject(h, "adam_step", (double)model_adam_step(m));
+    cJSON_AddNumberToObject(h, "adam_step", fp16 ? 0 : (double)model_adam_step(m));
     cJSON_AddBoolToObject(h, "adam", with_adam);
-    cJSON_AddStringToObject(h, "dtype", "float32-le");
+    cJSON_AddStringToObject(h, "dtype", fp16 ? "float16-le" : "float32-le");
     char *js = cJSON_PrintUnformatted(h);
     cJSON_Delete(h);
     if (!js)
         return CNC_ENOMEM;
+    size_t n = model_slab_n(m);
+    float *buf = malloc(65536 * sizeof *buf); /* also holds 65536 halves' bytes */
+    if (!buf) {
+        free(js);
+        return CNC_ENOMEM;
+    }
     cnc_afile_t f;
     int rc = cnc_afile_open(&f, path, "wb");
     if (rc < 0) {
         free(js);
+        free(buf);
         return rc;
     }
-    uint32_t ver = MODEL_CKPT_VERSION, hl = (uint32_t)strlen(js), crc = 0;
+    /* float32 files stay version 1, so that an older cncnet still reads them */
+    uint32_t ver = fp16 ? MODEL_CKPT_VERSION_FP16 : MODEL_CKPT_VERSION, hl = (uint32_t)strlen(js);
+    uint32_t crc = 0;
     crc = cnc_crc32(crc, MAGIC, 8);
     crc = cnc_crc32(crc, &ver, 4);
     crc = cnc_crc32(crc, &hl, 4);
@@ -68,16 +103,19 @@ int model_save(const model_t *m, const char *path, int with_adam)
     fwrite(&hl, 4, 1, f.fp);
     fwrite(js, 1, hl, f.fp);
     free(js);
-    size_t n = model_slab_n(m);
-    float *buf = malloc(65536 * sizeof *buf);
-    if (!buf) {
-        cnc_afile_abort(&f);
-        return CNC_ENOMEM;
-    }
-    for (int which = 0; which < (with_adam ? 3 : 1); which++) {
+    double err = 0;
+    for (int which = 0; which < (with_adam ? 3 : 1) && rc == 0; which++) {
         const nn_real *s = model_slab((model_t *)m, which);
-        for (size_t i = 0; i < n; i += 65536) {
+        for (size_t i = 0; i < n && rc == 0; i += 65536) {
             size_t k = n - i < 65536 ? n - i : 65536;
+            if (fp16) {
+                unsigned char *b = (unsigned char *)buf;
+                if ((rc = to_half(s + i, k, i, b, &err, path)) < 0)
+                    break;
+                crc = cnc_crc32(crc, b, 2 * k);
+                fwrite(b, 1, 2 * k, f.fp);
+                continue;
+            }
             for (size_t j = 0; j < k; j++)
                 buf[j] = (float)s[i + j];
             crc = cnc_crc32(crc, buf, k * sizeof *buf);
@@ -85,8 +123,24 @@ int model_save(const model_t *m, const char *path, int with_adam)
         }
     }
     free(buf);
+    if (rc < 0) {
+        cnc_afile_abort(&f);
+        return rc;
+    }
+    if (max_err)
+        *max_err = err;
     fwrite(&crc, 4, 1, f.fp);
     return cnc_afile_commit(&f);
+}
+
+int model_save(const model_t *m, const char *path, int with_adam)
+{
+    return save_common(m, path, with_adam, 0, NULL);
+}
+
+int model_save_fp16(const model_t *m, const char *path, double *max_abs_err)
+{
+    return save_common(m, path, 0, 1, max_abs_err);
 }
 
 static int read_config(const char *path, const cJSON *c, model_config_t *mc)
@@ -97,6 +151,9 @@ static int read_config(const char *path, const cJSON *c, model_config_t *mc)
         const cJSON *it_ = cJSON_GetObjectItemCaseSensitive(c, key);                               \
         if (!cJSON_IsNumber(it_))                                                                  \
             return cnc_error_set(CNC_EFORMAT, "%s: checkpoint header lacks config.%s", path, key); \
+        if (!(fabs(it_->valuedouble) < 1e9)) /* before any (int) cast: UB out of range */         \
+            return cnc_error_set(CNC_EFORMAT, "%s: checkpoint header's config.%s is out of range", \
+                                 path, key);                                                       \
         dst = it_->valuedouble;                                                                    \
     } while (0)
     double v;
@@ -144,12 +201,18 @@ static int read_config(const char *path, const cJSON *c, model_config_t *mc)
         else
             mc->n_mill_tools = n;
     }
+    /* a header is data: a width of 10^9 would have model_new allocate before the size check */
+    if (mc->hidden > 4096 || mc->head_width > 4096 || mc->enc.res > 256)
+        return cnc_error_set(CNC_EFORMAT, "%s: checkpoint header's sizes are out of range (hidden "
+                             "%d, width %d, grid %d)", path, mc->hidden, mc->head_width, mc->enc.res);
     return model_config_check(mc);
 }
 
-int model_load(const char *path, model_t **out)
+int model_load_info(const char *path, model_t **out, model_ckpt_info_t *info)
 {
     *out = NULL;
+    if (info)
+        memset(info, 0, sizeof *info);
     long long size;
     CNC_TRY(cnc_file_check(path, &size));
     FILE *fp = fopen(path, "rb");
@@ -170,9 +233,9 @@ int model_load(const char *path, model_t **out)
         rc = cnc_error_set(CNC_EFORMAT, "%s: truncated checkpoint header", path);
         goto done;
     }
-    if (ver != MODEL_CKPT_VERSION) {
-        rc = cnc_error_set(CNC_EFORMAT, "%s: checkpoint version %u (this cncnet reads version %d)",
-                           path, ver, MODEL_CKPT_VERSION);
+    if (ver != MODEL_CKPT_VERSION && ver != MODEL_CKPT_VERSION_FP16) {
+        rc = cnc_error_set(CNC_EFORMAT, "%s: checkpoint version %u (this cncnet reads versions %d "
+                           "and %d)", path, ver, MODEL_CKPT_VERSION, MODEL_CKPT_VERSION_FP16);
         goto done;
     }
     if (hl == 0 || (long long)hl > size - 20) {
@@ -195,6 +258,15 @@ int model_load(const char *path, model_t **out)
         rc = cnc_error_set(CNC_EFORMAT, "%s: checkpoint header is not valid", path);
         goto done;
     }
+    /* version 1 is float32 (its dtype was always "float32-le"); version 2 says which */
+    const cJSON *dt = cJSON_GetObjectItemCaseSensitive(h, "dtype");
+    const char *dtype = cJSON_IsString(dt) ? dt->valuestring : "";
+    int fp16 = ver == MODEL_CKPT_VERSION_FP16;
+    if (strcmp(dtype, fp16 ? "float16-le" : "float32-le") != 0) {
+        rc = cnc_error_set(CNC_EFORMAT, "%s: checkpoint version %u with dtype '%s' (expected %s)",
+                           path, ver, dtype, fp16 ? "float16-le" : "float32-le");
+        goto done;
+    }
     model_config_t mc;
     if ((rc = read_config(path, cJSON_GetObjectItemCaseSensitive(h, "config"), &mc)) < 0)
         goto done;
@@ -203,6 +275,14 @@ int model_load(const char *path, model_t **out)
     const cJSON *itn = cJSON_GetObjectItemCaseSensitive(h, "iterations");
     const cJSON *ast = cJSON_GetObjectItemCaseSensitive(h, "adam_step");
     int with_adam = cJSON_IsTrue(ad);
+    if (fp16 && with_adam) {
+        rc = cnc_error_set(CNC_EFORMAT, "%s: a float16 checkpoint cannot hold Adam's moments", path);
+        goto done;
+    }
+    if (cJSON_IsNumber(itn) && !(itn->valuedouble >= 0 && itn->valuedouble < 1e15)) {
+        rc = cnc_error_set(CNC_EFORMAT, "%s: bad iteration count %g", path, itn->valuedouble);
+        goto done;
+    }
     m = model_new(&mc, 0);
     if (!m) {
         rc = CNC_ENOMEM;
@@ -213,7 +293,8 @@ int model_load(const char *path, model_t **out)
         rc = cnc_error_set(CNC_EFORMAT, "%s: parameter count does not match its configuration", path);
         goto done;
     }
-    long long want = 16 + (long long)hl + (long long)n * 4 * (with_adam ? 3 : 1) + 4;
+    int es = fp16 ? 2 : 4; /* bytes per stored real */
+    long long want = 16 + (long long)hl + (long long)n * es * (with_adam ? 3 : 1) + 4;
     if (size != want) {
         rc = cnc_error_set(CNC_EFORMAT, "%s: truncated or padded checkpoint (%lld bytes, expected %lld)",
                            path, size, want);
@@ -228,17 +309,20 @@ int model_load(const char *path, model_t **out)
         nn_real *s = model_slab(m, which);
         for (size_t i = 0; i < n; i += 65536) {
             size_t k = n - i < 65536 ? n - i : 65536;
-            if (fread(buf, sizeof *buf, k, fp) != k) {
+            if (fread(buf, (size_t)es, k, fp) != k) {
                 rc = cnc_error_set(CNC_EFORMAT, "%s: truncated checkpoint", path);
                 goto done;
             }
-            crc = cnc_crc32(crc, buf, k * sizeof *buf);
+            crc = cnc_crc32(crc, buf, k * (size_t)es);
+            const unsigned char *b = (const unsigned char *)buf;
             for (size_t j = 0; j < k; j++) {
-                if (!isfinite(buf[j])) {
-                    rc = cnc_error_set(CNC_EFORMAT, "%s: checkpoint holds a non-finite value", path);
+                uint16_t hv = fp16 ? (uint16_t)(b[2 * j] | (b[2 * j + 1] << 8)) : 0;
+                if (fp16 ? cnc_half_is_nonfinite(hv) : !isfinite(buf[j])) {
+                    rc = cnc_error_set(CNC_EFORMAT, "%s: checkpoint holds a non-finite value "
+                                       "(parameter %zu)", path, i + j);
                     goto done;
                 }
-                s[i + j] = buf[j];
+                s[i + j] = fp16 ? cnc_half_to_float(hv) : buf[j];
             }
         }
     }
@@ -249,6 +333,13 @@ int model_load(const char *path, model_t **out)
     }
     model_set_iterations(m, cJSON_IsNumber(itn) ? (long)itn->valuedouble : 0,
                          with_adam && cJSON_IsNumber(ast) ? (long)ast->valuedouble : 0);
+    if (info) {
+        info->version = (int)ver;
+        info->fp16 = fp16;
+        info->has_adam = with_adam;
+        info->iterations = model_iterations(m);
+        info->bytes = size;
+    }
     *out = m;
     m = NULL;
 done:
@@ -258,6 +349,11 @@ done:
     cJSON_Delete(h);
     model_free(m);
     return rc;
+}
+
+int model_load(const char *path, model_t **out)
+{
+    return model_load_info(path, out, NULL);
 }
 
 int model_check_compatible(const model_t *m, const model_config_t *want)

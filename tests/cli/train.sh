@@ -4,6 +4,8 @@
 #  - --iters N --seed S reproduces a run byte for byte;
 #  - SIGINT stops a run and still writes the best plan (exit 130);
 #  - train writes a checkpoint, --resume continues it, plan --model fine-tunes from it;
+#  - --export-fp16 writes the weights alone in half precision: plan --model reads it, --resume
+#    refuses it, a cut or garbled copy is refused;
 #  - truncated, foreign and incompatible checkpoints and bad options are refused (exit 2).
 . tests/cli/preamble.inc
 export OMP_NUM_THREADS=2
@@ -83,6 +85,25 @@ grep -q "truncated" "$T/err" || no "truncated checkpoint message: $(cat "$T/err"
 [ $rc -eq 2 ] && grep -q "not a cncnet checkpoint" "$T/err" || no "foreign checkpoint: $rc $(cat "$T/err")"
 "$C" plan "$T/step.stl" -o "$T/x" --model "$T/m.ckpt" --iters 1 2> "$T/err"; rc=$?
 [ $rc -eq 2 ] && grep -q "16^3 grid, not 64^3" "$T/err" || no "incompatible checkpoint: $rc $(cat "$T/err")"
+
+# weights-only float16 (docs/checkpoint.md): export, read by plan --model, refused by --resume,
+# and a cut or garbled file is refused naming it
+"$C" train -o "$T/m.ckpt" --export-fp16 "$T/m16.ckpt" > "$T/exp.out" || no "train --export-fp16: exit $?"
+grep -q "m16.ckpt: [0-9]* parameters as float16" "$T/exp.out" || no "export line: $(cat "$T/exp.out")"
+s32=$(wc -c < "$T/m.ckpt"); s16=$(wc -c < "$T/m16.ckpt")
+[ $((s16 * 5)) -lt "$s32" ] || no "float16 file $s16 bytes, float32 with Adam $s32"
+"$C" plan "$T/step.stl" -o "$T/ft16" --model "$T/m16.ckpt" --grid 16 --iters 1 --res 32 --no-pictures --quiet || no "plan --model float16"
+"$C" train "$T/corpus" -o "$T/m16.ckpt" --resume --iters 1 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] && grep -q "m16.ckpt: a weights-only checkpoint (float16, no Adam moments) cannot be resumed" "$T/err" || no "--resume float16: $rc $(cat "$T/err")"
+[ "$(wc -l < "$T/err")" -eq 1 ] || no "--resume float16 says more than one line: $(cat "$T/err")"
+head -c 3000 "$T/m16.ckpt" > "$T/t16.ckpt"
+"$C" plan "$T/step.stl" -o "$T/x" --model "$T/t16.ckpt" --grid 16 --iters 1 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] && grep -q "t16.ckpt: truncated or padded checkpoint" "$T/err" || no "truncated float16: $rc $(cat "$T/err")"
+cp "$T/m16.ckpt" "$T/g16.ckpt"
+printf '\377\377\377\377' | dd of="$T/g16.ckpt" bs=1 seek=2000 conv=notrunc 2>/dev/null
+"$C" plan "$T/step.stl" -o "$T/x" --model "$T/g16.ckpt" --grid 16 --iters 1 2> "$T/err"; rc=$?
+[ $rc -eq 2 ] && grep -q "g16.ckpt: checkpoint" "$T/err" || no "garbled float16: $rc $(cat "$T/err")"
+
 
 # plan --stream: the program goes to a controller (ours, on a free loopback port)
 "$C" controller --listen 127.0.0.1:0 --port-file "$T/port" --speed 1000 --dump "$T/got.nc" --quiet > /dev/null 2>&1 &
