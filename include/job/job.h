@@ -57,7 +57,11 @@ typedef struct {
     long res;                /* lattice cells of the result mesh along the longest side */
     model_config_t mc;       /* model and training options (grid, steps, losses, w, lr, ...) */
     double w_start;          /* anneal w from this (0: off) */
-    const char *model_path;  /* fine-tune this checkpoint (NULL: from scratch) */
+    const char *model_path;  /* fine-tune this checkpoint (NULL: from scratch); one that does
+                              * not fit the plan's grid or tool set is an error */
+    const char *pretrained_path; /* without model_path: start from this checkpoint (the shipped
+                              * samples/pretrained.ckpt) if it loads and fits the plan's grid
+                              * and tool set, else say why and start from scratch (NULL: none) */
     const char *tools_path;  /* tool library (NULL: default.tools from post_dirs, lenient) */
     const char *machine_path;/* machine file (NULL: default.machine from post_dirs, built-in) */
     const char *post_name;   /* the post's dialect ("linuxcnc") */

@@ -17,7 +17,8 @@
 #include <unistd.h>
 
 static const char *help =
-    "usage: cncnet plan PART -o DIR [--time S] [--iters N] [--model CKPT] [--seed N] [--units U]\n"
+    "usage: cncnet plan PART -o DIR [--time S] [--iters N] [--seed N] [--units U]\n"
+    "                   [--model CKPT | --pretrained | --no-model]\n"
     "                   [--quiet] [--grid N] [--steps M,D] [--no-drill] [--no-rotation] [--gumbel]\n"
     "                   [--losses MDSC] [--w W] [--lr LR] [--res N] [--tools F] [--post NAME]\n"
     "                   [--warm-start rough|none] [--no-holes] [--no-finish] [--paper]\n\n"
@@ -72,9 +73,15 @@ static const char *help =
     "                  path, not from the material the operations before left\n"
     "  --manual-setup  passed to the post: a rotation the machine cannot index to becomes an M0\n"
     "                  set-up stop instead of an error\n"
-    "  --model CKPT    fine-tune a pretrained model (cncnet train) instead of starting from\n"
-    "                  scratch; its grid (and, with --tools, its tool set) must match; without\n"
-    "                  --tools the plan uses its normalised tool set and no G-code is written\n"
+    "  --model CKPT    fine-tune a pretrained model (cncnet train: float32, or --export-fp16's\n"
+    "                  weights-only float16) instead of starting from scratch; its grid\n"
+    "                  (and, with --tools, its tool set) must match; without --tools the plan\n"
+    "                  uses its normalised tool set and no G-code is written\n"
+    "  --pretrained    start from the shipped model, samples/pretrained.ckpt (or $CNCNET_MODEL;\n"
+    "                  setting it asks for it too, 'none' for no model) when its grid and tool\n"
+    "                  set fit the plan's (it was trained on --paper-tools' set, --grid 64),\n"
+    "                  else say why and start from scratch (default: from scratch)\n"
+    "  --no-model      from scratch, whatever $CNCNET_MODEL says\n"
     "  --seed N        seed of the initial weights and of Gumbel noise (default 1)\n"
     "  --units U       the part's units: mm (default), cm, m, in\n"
     "  --grid N        training grid and encoder input N^3, a multiple of 16 (default 64)\n"
@@ -196,6 +203,36 @@ static void on_event(void *ctx, const job_event_t *e)
     }
 }
 
+/* Whether plan starts from the shipped model when neither --pretrained nor --no-model is given:
+ * 0, because on the parts measured (docs/training.md, "Producing the pretrained model") it
+ * did not plan better than a fresh network with the same iterations. */
+#define PLAN_PRETRAINED_DEFAULT 0
+
+/* The shipped model plan starts from, or NULL: $CNCNET_MODEL (a path; "none": no model) asks
+ * for one as --pretrained does, whose default is samples/pretrained.ckpt of the source tree the
+ * binary was built in (BIN/../samples, as the post folders are BIN/../posts). choice: the
+ * command line's --pretrained (1), --no-model (0) or neither (-1). */
+static const char *pretrained_path(int choice, char *buf, size_t n)
+{
+    const char *env = getenv("CNCNET_MODEL");
+    if (choice == 0 || (env && !strcmp(env, "none")))
+        return NULL;
+    if (env && *env) {
+        snprintf(buf, n, "%s", env);
+        return buf;
+    }
+    char exe[2048] = "";
+    ssize_t L = readlink("/proc/self/exe", exe, sizeof exe - 1);
+    char *s = L > 0 ? (exe[L] = 0, strrchr(exe, '/')) : NULL;
+    if (!s)
+        return choice == 1 ? "samples/pretrained.ckpt" : NULL;
+    *s = 0;
+    snprintf(buf, n, "%s/../samples/pretrained.ckpt", exe);
+    if (choice == 1) /* asked for: a missing file is said, by the job */
+        return buf;
+    return PLAN_PRETRAINED_DEFAULT && access(buf, R_OK) == 0 ? buf : NULL;
+}
+
 int cmd_plan(int argc, char **argv)
 {
     plan_job_t job; /* the options go straight into the job, with its defaults */
@@ -203,6 +240,7 @@ int cmd_plan(int argc, char **argv)
     double w = -1, lr = -1;
     long seed = 1, grid = 64;
     int no_drill = 0, no_rot = 0, gumbel = 0;
+    int model_choice = -1; /* --pretrained 1, --no-model 0, neither -1 */
     const char *losses = NULL, *steps = NULL;
     char stream_host[256];
     for (int i = 1; i < argc; i++) {
@@ -338,6 +376,10 @@ int cmd_plan(int argc, char **argv)
         } else if (!strcmp(a, "--model")) {
             VAL();
             job.model_path = v;
+        } else if (!strcmp(a, "--pretrained")) {
+            model_choice = 1;
+        } else if (!strcmp(a, "--no-model")) {
+            model_choice = 0;
         } else if (!strcmp(a, "--no-drill")) {
             no_drill = 1;
         } else if (!strcmp(a, "--no-rotation")) {
@@ -389,6 +431,12 @@ int cmd_plan(int argc, char **argv)
     job.mc.use_drill = !no_drill;
     job.mc.use_rot = !no_rot;
     job.mc.gumbel = gumbel;
+
+    if (job.model_path && model_choice == 0)
+        return cli_usage("plan", "--model and --no-model contradict each other");
+    char model_buf[4200];
+    if (!job.model_path)
+        job.pretrained_path = pretrained_path(model_choice, model_buf, sizeof model_buf);
 
     job.seed = (uint64_t)seed;
     char dirs[8192]; /* the post folders, as `cncnet post` without --post-dir */

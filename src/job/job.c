@@ -398,6 +398,37 @@ static void plan_tools_from(plan_t *p, const model_config_t *mc)
     memcpy(p->drill_radii, mc->drill_radii, sizeof p->drill_radii);
 }
 
+/* The shipped model, on the plan's own grid and tool set (unlike --model, its normalised tool
+ * set is not imposed: a default plan keeps the library's tools and its G-code). 0: r->m is the
+ * model; otherwise a line says why not and the caller starts from scratch. */
+static int try_pretrained(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    model_t *m = NULL;
+    long iters = 0;
+    int rc = model_load(job->pretrained_path, &m);
+    if (rc == 0) {
+        iters = model_iterations(m);
+        rc = model_check_compatible(m, &r->mc);
+    }
+    if (rc == 0)
+        rc = model_set_options(m, &r->mc);
+    if (rc < 0) {
+        char msg[1024];
+        snprintf(msg, sizeof msg, "%s", cnc_last_error());
+        /* said even under --quiet: the plan is not the one asked for */
+        note(job, "plan", "pretrained model %s not used: %s; starting from scratch",
+             job->pretrained_path, msg);
+        model_free(m);
+        return rc;
+    }
+    if (!job->quiet)
+        note(job, "plan", "starting from the pretrained model %s (%ld iterations of cncnet train; "
+                          "--no-model: from scratch)", job->pretrained_path, iters);
+    r->m = m;
+    return 0;
+}
+
 /* The tool set, the normalised part and the model (new, or a checkpoint to fine-tune). */
 static int setup_model(run_t *r)
 {
@@ -439,6 +470,8 @@ static int setup_model(run_t *r)
             snprintf(msg, sizeof msg, "%s", cnc_last_error());
             return cnc_error_set(CNC_EINVAL, "%s: %s", job->model_path, msg);
         }
+    } else if (job->pretrained_path && try_pretrained(r) == 0) {
+        /* loaded, and it fits */
     } else if (!(r->m = model_new(&r->mc, job->seed))) {
         return CNC_ENOMEM;
     }

@@ -4,8 +4,6 @@
 #  - --iters N --seed S reproduces a run byte for byte;
 #  - SIGINT stops a run and still writes the best plan (exit 130);
 #  - train writes a checkpoint, --resume continues it, plan --model fine-tunes from it;
-#  - --export-fp16 writes the weights alone in half precision: plan --model reads it, --resume
-#    refuses it, a cut or garbled copy is refused;
 #  - truncated, foreign and incompatible checkpoints and bad options are refused (exit 2).
 . tests/cli/preamble.inc
 export OMP_NUM_THREADS=2
@@ -104,6 +102,24 @@ printf '\377\377\377\377' | dd of="$T/g16.ckpt" bs=1 seek=2000 conv=notrunc 2>/d
 "$C" plan "$T/step.stl" -o "$T/x" --model "$T/g16.ckpt" --grid 16 --iters 1 2> "$T/err"; rc=$?
 [ $rc -eq 2 ] && grep -q "g16.ckpt: checkpoint" "$T/err" || no "garbled float16: $rc $(cat "$T/err")"
 
+# the shipped model's switch (docs/training.md): $CNCNET_MODEL or --pretrained starts from it
+# when it fits, exactly as --model would; a tool set that does not fit is said and the plan
+# starts from scratch; --no-model and CNCNET_MODEL=none start from scratch
+"$C" plan "$T/step.stl" -o "$T/pm" --model "$T/m16.ckpt" --grid 16 --iters 1 --res 32 --no-pictures --quiet || no "plan --model (reference)"
+CNCNET_MODEL="$T/m16.ckpt" "$C" plan "$T/step.stl" -o "$T/pp" --paper-tools --grid 16 --iters 1 --res 32 --no-pictures 2> "$T/err" || no "plan with CNCNET_MODEL"
+grep -q "starting from the pretrained model .*m16.ckpt" "$T/err" || no "no pretrained line: $(cat "$T/err")"
+cmp -s "$T/pm/step.plan.json" "$T/pp/step.plan.json" || no "CNCNET_MODEL's plan differs from --model's"
+CNCNET_MODEL="$T/m16.ckpt" "$C" plan "$T/step.stl" -o "$T/pl" --grid 16 --iters 1 --res 32 --no-pictures --quiet 2> "$T/err" || no "plan with CNCNET_MODEL, library tools"
+grep -q "pretrained model .*m16.ckpt not used: the model's tool set has 4 milling and 4 drilling tools, not" "$T/err" || no "no refusal line: $(cat "$T/err")"
+"$C" plan "$T/step.stl" -o "$T/ps" --no-model --grid 16 --iters 1 --res 32 --no-pictures --quiet || no "plan --no-model"
+cmp -s "$T/pl/step.plan.json" "$T/ps/step.plan.json" || no "a model that does not fit changed the plan"
+CNCNET_MODEL="$T/m16.ckpt" "$C" plan "$T/step.stl" -o "$T/pn" --no-model --paper-tools --grid 16 --iters 1 --res 32 --no-pictures 2> "$T/err" || no "--no-model with CNCNET_MODEL"
+grep -q "pretrained" "$T/err" && no "--no-model still loaded: $(cat "$T/err")"
+CNCNET_MODEL=none "$C" plan "$T/step.stl" -o "$T/pn" --pretrained --paper-tools --grid 16 --iters 1 --res 32 --no-pictures 2> "$T/err" || no "CNCNET_MODEL=none"
+grep -q "pretrained" "$T/err" && no "CNCNET_MODEL=none still loaded: $(cat "$T/err")"
+CNCNET_MODEL="$T/m16.ckpt" "$C" plan "$T/step.stl" -o "$T/pp" --paper-tools --iters 1 --res 32 --rough-cells 48 --no-finish --no-pictures --quiet 2> "$T/err" || no "plan with CNCNET_MODEL, grid 64"
+grep -q "not used: the model was trained on a 16^3 grid, not 64^3; starting from scratch" "$T/err" || no "no grid refusal line: $(cat "$T/err")"
+"$C" plan "$T/step.stl" -o "$T/x" --model "$T/m16.ckpt" --no-model 2>/dev/null; [ $? -eq 2 ] || no "--model with --no-model"
 
 # plan --stream: the program goes to a controller (ours, on a free loopback port)
 "$C" controller --listen 127.0.0.1:0 --port-file "$T/port" --speed 1000 --dump "$T/got.nc" --quiet > /dev/null 2>&1 &
