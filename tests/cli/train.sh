@@ -4,6 +4,10 @@
 #  - --iters N --seed S reproduces a run byte for byte;
 #  - SIGINT stops a run and still writes the best plan (exit 130);
 #  - train writes a checkpoint, --resume continues it, plan --model fine-tunes from it;
+#  - --export-fp16 writes the weights alone in half precision: plan --model reads it, --resume
+#    refuses it, a cut or garbled copy is refused;
+#  - --pretrained / $CNCNET_MODEL start from a model that fits (as --model would), say why not
+#    and start from scratch otherwise; --no-model and CNCNET_MODEL=none start from scratch;
 #  - truncated, foreign and incompatible checkpoints and bad options are refused (exit 2).
 . tests/cli/preamble.inc
 export OMP_NUM_THREADS=2
