@@ -121,9 +121,13 @@ CNCNET_MODEL="$T/m16.ckpt" "$C" plan "$T/step.stl" -o "$T/pn" --no-model --paper
 grep -q "pretrained" "$T/err" && no "--no-model still loaded: $(cat "$T/err")"
 CNCNET_MODEL=none "$C" plan "$T/step.stl" -o "$T/pn" --pretrained --paper-tools --grid 16 --iters 1 --res 32 --no-pictures 2> "$T/err" || no "CNCNET_MODEL=none"
 grep -q "pretrained" "$T/err" && no "CNCNET_MODEL=none still loaded: $(cat "$T/err")"
-CNCNET_MODEL="$T/m16.ckpt" "$C" plan "$T/step.stl" -o "$T/pp" --paper-tools --iters 1 --res 32 --rough-cells 48 --no-finish --no-pictures --quiet 2> "$T/err" || no "plan with CNCNET_MODEL, grid 64"
+CNCNET_MODEL="$T/m16.ckpt" "$C" plan "$T/step.stl" -o "$T/pp" --paper-tools --iters 0 --res 32 --rough-cells 48 --no-finish --no-pictures --quiet 2> "$T/err" || no "plan with CNCNET_MODEL, grid 64"
 grep -q "not used: the model was trained on a 16^3 grid, not 64^3; starting from scratch" "$T/err" || no "no grid refusal line: $(cat "$T/err")"
 "$C" plan "$T/step.stl" -o "$T/x" --model "$T/m16.ckpt" --no-model 2>/dev/null; [ $? -eq 2 ] || no "--model with --no-model"
+# not the default (PLAN_PRETRAINED_DEFAULT 0): no flag, no $CNCNET_MODEL, no word of a model,
+# although samples/pretrained.ckpt is beside the binary's tree
+(unset CNCNET_MODEL; "$C" plan "$T/step.stl" -o "$T/pd" --paper-tools --grid 16 --iters 0 --res 32 --rough-cells 48 --no-finish --no-pictures 2> "$T/err") || no "plan without a model flag"
+grep -q "pretrained" "$T/err" && no "the default looked for the shipped model: $(cat "$T/err")"
 
 # plan --stream: the program goes to a controller (ours, on a free loopback port)
 "$C" controller --listen 127.0.0.1:0 --port-file "$T/port" --speed 1000 --dump "$T/got.nc" --quiet > /dev/null 2>&1 &
