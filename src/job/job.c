@@ -779,9 +779,14 @@ static int finish(run_t *r)
         fo.tool_numbers = nums;
     }
     fo.fixture = &r->fixture;
-    if (r->deadline > 0) /* its share, which training left (train) */
-        fo.deadline = fmin(cnc_now() + finish_reserve(r),
-                           r->deadline - tail_reserve(r, r->best.n_ops + 2)); /* never past --time */
+    /* Its share, which training left (train), and more where the final stages' estimate says
+     * there is room; never past --time. The share itself is kept even where that estimate says
+     * otherwise: it is pessimistic on large results (55 s for a tail that took 9 s on an MFCAD
+     * cube), and without its finishing a plan came out below its own warm start on 5 of 10
+     * real parts at 60 s (docs/bench-real.md). */
+    if (r->deadline > 0)
+        fo.deadline = fmax(fmin(cnc_now() + finish_reserve(r), r->deadline),
+                           r->deadline - tail_reserve(r, r->best.n_ops + 2));
     finish_report_t fr;
     int frc = finish_plan(&r->unit, &r->best, &fo, &fr);
     if (frc == CNC_EINVAL) { /* a part too small for the tolerance, a plan full: no finishing */
