@@ -794,6 +794,36 @@ static int rest_frame(const plan_t *plan, const machfile_t *mach, const canon_op
     return 0;
 }
 
+/* The rest stock's heights over the polyline xy (n work-frame points) of operation o, cut by
+ * tool t: within the cutter's radius of it, widened by the tolerances by which the emitted
+ * moves may stray from the points (rest_stock_heights; h has max(n - 1, 1) entries). */
+static int rest_heights(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
+                        const opinfo_t *o, const tool_t *t, const rest_stock_t *rest,
+                        const double *xy, int n, double *h)
+{
+    double M[9], c[3];
+    CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
+    return rest_stock_heights(rest, M, c, 1 / plan->norm.scale, xy, n,
+                              0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm, h);
+}
+
+/* Operation o's path points in the work frame (xy, mm) at its depth; the depth's work z. */
+static double op_work_path(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
+                           const opinfo_t *o, double *xy)
+{
+    const machine_op_t *op = &plan->ops[o->op];
+    const double mm = 1 / plan->norm.scale;
+    double w[3];
+    for (int i = 0; i < op->n_path; i++) {
+        const double q[3] = {op->path[2 * i] * mm, op->path[2 * i + 1] * mm, op->depth * mm};
+        canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q, w);
+        xy[2 * i] = w[0], xy[2 * i + 1] = w[1];
+    }
+    const double q0[3] = {0, 0, op->depth * mm};
+    canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q0, w);
+    return w[2];
+}
+
 /* The path of a milling operation cut into pieces (emit_op): xy (n points, n - 1 pieces; one
  * point and one "piece" for a path of no length), of[j] the emitted segment (seg[]) piece j
  * belongs to, h[j] the rest stock's height over it (NULL without one). A straight segment is
@@ -1056,28 +1086,17 @@ static int rest_has_material(const plan_t *plan, const machfile_t *mach, const c
                              const opinfo_t *o, const tool_t *t, const rest_stock_t *rest,
                              double *scratch)
 {
-    const machine_op_t *op = &plan->ops[o->op];
-    const double mm = 1 / plan->norm.scale;
-    const int n = op->n_path;
+    const int n = plan->ops[o->op].n_path;
     if (n < 1)
         return 1;
-    for (int i = 0; i < n; i++) {
-        double q[3] = {op->path[2 * i] * mm, op->path[2 * i + 1] * mm, op->depth * mm}, w[3];
-        canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q, w);
-        scratch[2 * i] = w[0], scratch[2 * i + 1] = w[1];
-    }
-    double q0[3] = {0, 0, op->depth * mm}, w0[3], M[9], c[3];
-    canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q0, w0);
+    const double zc = op_work_path(plan, mach, opt, o, scratch);
     double *hp = cnc_calloc((size_t)(n > 1 ? n - 1 : 1), sizeof *hp);
     if (!hp)
         return CNC_ENOMEM;
-    int rc = rest_frame(plan, mach, opt, o, M, c);
-    if (rc == 0)
-        rc = rest_stock_heights(rest, M, c, mm, scratch, n,
-                                0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm, hp);
+    int rc = rest_heights(plan, mach, opt, o, t, rest, scratch, n, hp);
     int left = 0;
     for (int j = 0; rc == 0 && j < (n > 1 ? n - 1 : 1); j++)
-        left |= hp[j] > w0[2] + 1e-6;
+        left |= hp[j] > zc + 1e-6;
     free(hp);
     return rc < 0 ? rc : left;
 }
@@ -1088,24 +1107,19 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
 {
     const machine_op_t *op = &plan->ops[o->op];
     const tool_t *t = &e->p->tools[o->tool];
-    const double mm = 1 / plan->norm.scale;
     double zr = canon_rapid_height(plan, mach, opt->work_zero, o->ab[0], o->ab[1]);
     double top = zr - mach->rapid_clear_mm; /* the turned stock's top */
     int n = op->n_path;
+    /* A milling op's tip depth; a drill's full-diameter depth (docs/tools.md "Drills"). */
+    double zc = op_work_path(plan, mach, opt, o, scratch);
     for (int i = 0; i < n; i++) {
-        double q[3] = {op->path[2 * i] * mm, op->path[2 * i + 1] * mm, op->depth * mm}, w[3];
-        canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q, w);
+        const double w[3] = {scratch[2 * i], scratch[2 * i + 1], zc};
         CNC_TRY(check_limits(mach, o->op, w));
-        scratch[2 * i] = w[0], scratch[2 * i + 1] = w[1];
         if (i == 0) {
-            double wz[3] = {w[0], w[1], zr};
+            const double wz[3] = {w[0], w[1], zr};
             CNC_TRY(check_limits(mach, o->op, wz));
         }
     }
-    double q0[3] = {0, 0, op->depth * mm}, w0[3];
-    canon_plan_to_work(plan, mach, opt->work_zero, o->ab[0], o->ab[1], o->phi, q0, w0);
-    /* A milling op's tip depth; a drill's full-diameter depth (docs/tools.md "Drills"). */
-    double zc = w0[2];
     canon_opinfo_t *po = &e->p->ops[o->op];
     po->tip_mm = 0;
     po->clamped = 0;
@@ -1156,20 +1170,14 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
     if (mill) {
         const double len = rest ? fmax(2 * rest_margin_mm, 0.5) : INFINITY;
         int rc = pieces_build(&pc, scratch, n, seg, ns, len);
+        if (rc == 0 && rest)
+            rc = rest_heights(plan, mach, opt, o, t, rest, pc.xy, pc.n, pc.h);
         if (rc == 0 && rest) {
-            double M[9], c[3];
-            rc = rest_frame(plan, mach, opt, o, M, c);
-            if (rc == 0)
-                rc = rest_stock_heights(rest, M, c, mm, pc.xy, pc.n,
-                                        0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm,
-                                        pc.h);
-            if (rc == 0) {
-                pieces_join_arcs(&pc, seg);
-                start = -INFINITY;
-                for (int j = 0; j < (pc.n > 1 ? pc.n - 1 : 1); j++)
-                    start = fmax(start, pc.h[j]);
-                start = fmax(zc, fmin(top, start));
-            }
+            pieces_join_arcs(&pc, seg);
+            start = -INFINITY;
+            for (int j = 0; j < (pc.n > 1 ? pc.n - 1 : 1); j++)
+                start = fmax(start, pc.h[j]);
+            start = fmax(zc, fmin(top, start));
         }
         if (rc < 0) {
             pieces_free(&pc);
