@@ -369,7 +369,15 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
         if ((mv->kind == CANON_FEED || mv->kind == CANON_ARC) && !isnan(z) &&
             fabs(mv->p[2] - z) < 1e-12 && mv->p[2] < level - 1e-9) {
             /* a horizontal cut below the level: a new pass */
-            if (level - mv->p[2] > p->tools[tool].max_doc + 1e-9)
+            const canon_opinfo_t *oi = mv->op >= 0 ? &p->ops[mv->op] : NULL;
+            const tool_t *tt = &p->tools[tool];
+            /* a light cut (docs/posts.md "Light cuts"): deeper, never past 0.9 of the flutes,
+             * and max_doc again in the floor slab */
+            const double lim = oi && oi->light_ap > 0 && mv->p[2] >= oi->light_zl - 1e-9
+                                   ? oi->light_ap
+                                   : tt->max_doc;
+            if (level - mv->p[2] > lim + 1e-9 ||
+                (oi && oi->light_ap > 0.9 * tt->flute_len + 1e-9))
                 bad_doc++;
             level = mv->p[2];
         }
@@ -714,6 +722,82 @@ static void test_rest_passes(void)
     CHECK(p.cycle_s < q.cycle_s, "cycle %.1f s, %.1f s without", p.cycle_s, q.cycle_s);
     printf("rest passes: B %.0f -> %.0f mm fed, D %.0f -> %.0f mm, cycle %.1f -> %.1f s, %d lifts\n",
            fbq, fb, fdq, fd, q.cycle_s, p.cycle_s, p.n_rest_runs);
+    canon_free(&p);
+    canon_free(&q);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
+/* Light cuts (docs/posts.md "Light cuts"): A, T5 (6 mm, max_doc 1.5, flutes 18), clears a
+ * 24 x 34 mm field 10 mm deep on rows 3 mm apart ending 0.3 mm short of x = 0; B, the same
+ * tool along x = -3, takes the skin and the lane ends' cusps (under a millimetre) off the wall
+ * that A left. A meets the full width and keeps its 7 passes of at most 1.5; B meets only a
+ * ring of its cutter: fewer, deeper passes (at most 0.9 x the flutes, max_doc again in the
+ * floor slab: check_safety), the same floor; --no-light (o.light = 0) gives it max_doc's 7. */
+static int op_levels(const canon_prog_t *p, int op)
+{
+    double lv[256];
+    int n = 0;
+    for (int i = 0; i < p->n; i++) {
+        const canon_move_t *m = &p->m[i];
+        if (m->op != op || m->kind != CANON_FEED || i == 0 || p->m[i - 1].op != op ||
+            fabs(p->m[i - 1].p[2] - m->p[2]) > 1e-9)
+            continue;
+        int seen = 0;
+        for (int k = 0; k < n; k++)
+            seen |= fabs(lv[k] - m->p[2]) < 1e-9;
+        if (!seen && n < 256)
+            lv[n++] = m->p[2];
+    }
+    return n;
+}
+
+static void test_light_cuts(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    const double s = plan.norm.scale;
+    double a[2 * 24];
+    int na = 0;
+    for (int r = 0; r < 12; r++) { /* rows y = -17 .. 16 */
+        const double y = -17 + r * 3.0;
+        a[2 * na] = r & 1 ? -3.3 : -27, a[2 * na + 1] = y, na++;
+        a[2 * na] = r & 1 ? -27 : -3.3, a[2 * na + 1] = y, na++;
+    }
+    const double b[4] = {-3, -17, -3, 16};
+    for (int i = 2; i < plan.n_ops; i++)
+        free(plan.ops[i].path), plan.ops[i].path = NULL;
+    plan.n_ops = 2;
+    set_op(&plan.ops[0], s, a, na, 10 - 10);
+    set_op(&plan.ops[1], s, b, 2, 10 - 10);
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    canon_prog_t p, q;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    check_safety(&plan, &m, &o, &p, &lib);
+    o.light = 0;
+    CHECK(canon_build(&plan, &lib, &m, &o, &q) == 0, "%s", cnc_last_error());
+    check_safety(&plan, &m, &o, &q, &lib);
+    const int la = op_levels(&p, 0), lb = op_levels(&p, 1), lbq = op_levels(&q, 1);
+    CHECK(p.ops[0].light_ap == 0 && la == 7, "A: light ap %.3f, %d levels (7)", p.ops[0].light_ap,
+          la);
+    CHECK(p.ops[1].light_ap > 1.5 && p.ops[1].light_ap <= 0.9 * 18 + 1e-9 && p.n_light == 1,
+          "B: light ap %.3f (max_doc 1.5, flutes 18), %d light", p.ops[1].light_ap, p.n_light);
+    CHECK(lb < lbq && lbq == 7, "B: %d levels, %d without light cuts", lb, lbq);
+    CHECK(q.ops[1].light_ap == 0 && q.n_light == 0, "no light cuts with light = 0");
+    double zb = 0;
+    for (int i = 0; i < p.n; i++)
+        if (p.m[i].op == 1 && p.m[i].kind == CANON_FEED)
+            zb = fmin(zb, p.m[i].p[2]);
+    CHECK(fabs(zb + 10) < 1e-9, "B's floor Z%.3f (Z-10)", zb);
+    CHECK(p.cycle_s < q.cycle_s, "cycle %.1f s, %.1f s without light cuts", p.cycle_s, q.cycle_s);
+    printf("light cuts: B %d -> %d levels (ap %.2f mm), cycle %.1f -> %.1f s\n", lbq, lb,
+           p.ops[1].light_ap, q.cycle_s, p.cycle_s);
     canon_free(&p);
     canon_free(&q);
     plan_free(&plan);
@@ -2078,6 +2162,7 @@ int main(void)
     test_canon();
     test_phase_order();
     test_rest_passes();
+    test_light_cuts();
     test_rest_skip_setup();
     test_index_above_travel();
     test_euler();

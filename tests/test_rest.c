@@ -139,9 +139,123 @@ static void test_conservative(void)
     printf("rest: %d queries, closest rest height above the exact top %.4f\n", tested, worst);
 }
 
+/* rest_stock_clearance: a known answer beside one slot, then the safety property the light
+ * cuts rely on: the clearance never exceeds the exact model's nearest material above z. */
+static void test_clearance(void)
+{
+    const double half[3] = {1, 1, 1}, zero[3] = {0, 0, 0};
+    rest_stock_t *rs = rest_stock_new(half, 0.05);
+    CHECK(rs != NULL, "%s", cnc_last_error());
+    if (!rs)
+        return;
+    double path[4] = {-2, 0, 2, 0};
+    machine_op_t op = {.type = MACHINE_OP_MILL, .radius = 0.5, .depth = 0, .n_path = 2,
+                       .path = path};
+    memcpy(op.R, I3, sizeof I3);
+    CHECK(rest_stock_carve(rs, &op) == 0, "%s", cnc_last_error());
+    const double slack = rest_stock_margin(rs) + 0.5 * 0.05 * 0.70710678118654752;
+    double d;
+    /* along y = 0.3 inside the slot, above z = 0.1: the slot's wall at y = 0.5, 0.2 away, less
+     * the cells the carve could not call cut (one) and the slack */
+    double in[4] = {-0.5, 0.3, 0.5, 0.3};
+    CHECK(rest_stock_clearance(rs, I3, zero, 1, in, 2, 0.6, 0.1, &d) == 0, "%s", cnc_last_error());
+    CHECK(d <= 0.2 + 1e-9 && d >= 0.2 - 0.05 - slack - 1e-9, "clearance in the slot %.4f (0.2)",
+          d);
+    /* the same, but only material above z = 1.5 counts: there is none */
+    CHECK(rest_stock_clearance(rs, I3, zero, 1, in, 2, 0.6, 1.5, &d) == 0 && d == INFINITY,
+          "nothing above the stock: %g", d);
+    /* within a reach of 0.1 of the slot's middle there is no material above z = 0.1 ... */
+    double mid[4] = {-0.5, 0, 0.5, 0};
+    CHECK(rest_stock_clearance(rs, I3, zero, 1, mid, 2, 0.1, 0.1, &d) == 0 && d == INFINITY,
+          "middle, short reach: %g", d);
+    /* ... but below z = 0 the floor is everywhere: clearance 0 */
+    CHECK(rest_stock_clearance(rs, I3, zero, 1, mid, 2, 0.1, -0.2, &d) == 0 && d == 0,
+          "on the floor: %g", d);
+    double bad[4] = {0, NAN, 1, 0};
+    CHECK(rest_stock_clearance(rs, I3, zero, 1, bad, 2, 0.1, 0, &d) == CNC_EINVAL, "NaN point");
+    rest_stock_free(rs);
+
+    /* the property, over random tilted ops and queries */
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 23);
+    const double h2[3] = {1.0, 0.7, 0.5};
+    int ok = 1, tested = 0, found = 0;
+    double worst = INFINITY;
+    for (int it = 0; it < 6; it++) {
+        rest_stock_t *r2 = rest_stock_new(h2, 0.04);
+        CHECK(r2 != NULL, "%s", cnc_last_error());
+        if (!r2)
+            return;
+        machine_op_t ops[4];
+        double paths[4][8];
+        const int nops = 1 + it % 4;
+        for (int k = 0; k < nops; k++) {
+            machine_op_t *o = &ops[k];
+            memset(o, 0, sizeof *o);
+            o->type = MACHINE_OP_MILL;
+            o->theta[0] = it & 1 ? cnc_rng_range(&rng, -0.8, 0.8) : 0;
+            o->theta[1] = it & 2 ? cnc_rng_range(&rng, -0.8, 0.8) : 0;
+            machine_rotation(o->theta[0], o->theta[1], o->R);
+            o->radius = cnc_rng_range(&rng, 0.2, 0.5);
+            o->depth = cnc_rng_range(&rng, -0.4, 0.3);
+            o->n_path = 4;
+            o->path = paths[k];
+            for (int j = 0; j < 8; j++)
+                paths[k][j] = cnc_rng_range(&rng, -1, 1);
+            CHECK(rest_stock_carve(r2, o) == 0, "%s", cnc_last_error());
+        }
+        const double *R = ops[nops - 1].R;
+        for (int qi = 0; qi < 10; qi++) {
+            double q[4];
+            for (int j = 0; j < 4; j++)
+                q[j] = cnc_rng_range(&rng, -0.9, 0.9);
+            const double reach = cnc_rng_range(&rng, 0.05, 0.4), z = cnc_rng_range(&rng, -0.5, 0.4);
+            CHECK(rest_stock_clearance(r2, R, zero, 1, q, 2, reach, z, &d) == 0, "%s",
+                  cnc_last_error());
+            /* the exact nearest material above z within reach of the segment (sampled) */
+            double near = INFINITY;
+            for (int a = 0; a <= 24; a++)
+                for (int b = -12; b <= 12; b++)
+                    for (int c = -12; c <= 12; c++) {
+                        if (b * b + c * c > 144)
+                            continue;
+                        const double u = a / 24.0, ox = reach * b / 12.0, oy = reach * c / 12.0;
+                        const double wx = q[0] + u * (q[2] - q[0]) + ox;
+                        const double wy = q[1] + u * (q[3] - q[1]) + oy;
+                        const double dist = hypot(ox, oy);
+                        if (!(dist < near))
+                            continue;
+                        for (double wz = z + 0.005; wz <= 1.3; wz += 0.02) {
+                            const double p[3] = {R[0] * wx + R[3] * wy + R[6] * wz,
+                                                 R[1] * wx + R[4] * wy + R[7] * wz,
+                                                 R[2] * wx + R[5] * wy + R[8] * wz};
+                            if (machine_eval_point(h2, ops, nops, p) < 0) {
+                                near = dist;
+                                break;
+                            }
+                        }
+                    }
+            tested++;
+            if (near < INFINITY) {
+                found++;
+                worst = fmin(worst, near - d);
+                /* the sampling step across (reach / 12) */
+                if (!(d <= near + reach / 12 + 1e-9))
+                    ok = 0;
+            }
+        }
+        rest_stock_free(r2);
+    }
+    CHECK(ok, "a clearance %.4f beyond the exact nearest material", -worst);
+    CHECK(tested == 60 && found > 20, "queries %d, %d with material", tested, found);
+    printf("rest clearance: %d queries (%d with material), least margin %.4f\n", tested, found,
+           worst);
+}
+
 int main(void)
 {
     test_slot();
     test_conservative();
+    test_clearance();
     return test_report("test_rest");
 }

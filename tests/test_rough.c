@@ -2,6 +2,7 @@
  * voxel of its own grid, it removes most of what can be removed on generated parts, its
  * operations are well formed, and a warm-started model's first inference is that plan. */
 #include "gen/gen.h"
+#include "mesh/mesh.h"
 #include "machine/machine.h"
 #include "train/model.h"
 #include "voxel/norm.h"
@@ -159,6 +160,67 @@ int main(void)
             CHECK(ops[i].theta[0] == 0 && ops[i].theta[1] == 0, "op %d rotates", i);
         rough_ops_free(ops, n);
         free(slots);
+        mesh_free(&part);
+    }
+
+    /* The walks along the lanes' ends (docs/training.md "Warm start"): one 25 mm mill on the
+     * bracket sample (a wall standing on a base) leaves the lane ends' cusps against the wall
+     * without them; with them it leaves less material more than two cells off the part, and
+     * still cuts nothing of it. */
+    {
+        mesh_t part = {0};
+        norm_t nm;
+        CHECK(mesh_read("samples/bracket.stl", NULL, &part, NULL) == 0, "%s", cnc_last_error());
+        norm_from_mesh(&part, &nm);
+        norm_mesh_to_unit(&nm, &part);
+        double r = 12.5 * nm.scale;
+        long left[2] = {0, 0}, cut[2] = {0, 0};
+        int nops[2] = {0, 0};
+        for (int w = 0; w < 2; w++) {
+            rough_opts_t o;
+            rough_opts_default(&o);
+            o.cells = 96;
+            o.max_ops = 40;
+            o.walks = w;
+            machine_op_t *ops = NULL;
+            int *slots = NULL, n = 0;
+            CHECK(rough_plan(&part, nm.half, &r, 1, &o, 50, &ops, &slots, &n) == 0, "%s",
+                  cnc_last_error());
+            grid_t g;
+            rough_grid(nm.half, o.cells, &g);
+            const size_t nv = grid_count(&g);
+            uint8_t *in = calloc(nv, 1);
+            float *field = calloc(nv, sizeof *field);
+            voxel_inside(&part, &g, in);
+            machine_carve_grid(nm.half, ops, n, &g, INFINITY, field);
+            /* material left more than 2 cells from the part: what a cusp leaves, not the
+             * skin of a wall */
+            const int nx = g.n[0], ny = g.n[1], nz = g.n[2];
+            for (int i = 0; i < nx; i++)
+                for (int j = 0; j < ny; j++)
+                    for (int k = 0; k < nz; k++) {
+                        const size_t c = ((size_t)i * ny + j) * nz + k;
+                        cut[w] += in[c] && !(field[c] < 0);
+                        if (in[c] || !(field[c] < 0))
+                            continue;
+                        int near = 0;
+                        for (int a = i - 2; a <= i + 2 && !near; a++)
+                            for (int b = j - 2; b <= j + 2 && !near; b++)
+                                for (int e = k - 2; e <= k + 2 && !near; e++)
+                                    near = a >= 0 && b >= 0 && e >= 0 && a < nx && b < ny &&
+                                           e < nz && in[((size_t)a * ny + b) * nz + e];
+                        left[w] += !near;
+                    }
+            nops[w] = n;
+            free(in);
+            free(field);
+            rough_ops_free(ops, n);
+            free(slots);
+        }
+        printf("walks: one 25 mm mill on samples/bracket.stl leaves %ld cells (2 cells off the part) without walks, %ld with "
+               "(%d -> %d operations)\n", left[0], left[1], nops[0], nops[1]);
+        CHECK(cut[0] == 0 && cut[1] == 0, "part cells cut: %ld / %ld", cut[0], cut[1]);
+        CHECK(left[1] < left[0], "walks leave %ld cells, %ld without", left[1], left[0]);
         mesh_free(&part);
     }
 

@@ -71,6 +71,7 @@ typedef struct {
     int manual_setup;        /* the post's --manual-setup */
     double ramp_deg;         /* the post's --ramp-angle (canon_opts_t.ramp_deg) */
     int no_rest;             /* the post's --no-rest (canon_opts_t.rest = 0) */
+    int no_light;            /* the post's --no-light (canon_opts_t.light = 0) */
     const char *material;    /* the post's --material (NULL: the tool file's feeds) */
     const char *materials_path; /* the post's --materials */
     double engagement;       /* the post's --engagement */

@@ -104,6 +104,8 @@ typedef struct {
     int max_ops;        /* cap on the operations (30) */
     int rotations;      /* 0: only the top direction (no workpiece rotation) */
     double min_volume;  /* skip a pass removing less than this fraction of the stock (2e-4) */
+    int walks;          /* 1 (default): walk each zig-zag chain's sides along its lanes' ends
+                           (docs/training.md "Warm start"); 0: the chains alone (for tests) */
     const rough_tool_t *tools;   /* n_mills assemblies, as mill_radii (NULL: bare cylinders) */
     const rough_fixture_t *fixture; /* NULL: floating part */
     double deadline;    /* cnc_now() time after which no pass, level or direction is begun

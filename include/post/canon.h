@@ -72,6 +72,8 @@ typedef struct {
                           * moves"; default CANON_RAMP_DEG; 0: plunge straight, as drills do) */
     int rest;            /* 1 (default): passes start at the material the operations before left
                           * (post/rest.h; docs/posts.md "Rest-aware passes"); 0: from the stock top */
+    int light;           /* 1 (default): with the rest stock, deeper passes where only a ring of
+                          * the cutter engages (docs/posts.md "Light cuts"); 0: max_doc always */
 } canon_opts_t;
 
 /* The default entry ramp angle, degrees, and the largest accepted: a ramp steeper than this is
@@ -116,6 +118,9 @@ typedef struct {
                           * `top`, or lower where the operations before it (in this order) left
                           * no material within its reach above (canon_opts_t.rest) */
     int skipped;         /* 1: nothing left within its reach, so not emitted (a comment only) */
+    double light_ap;     /* milling: a light cut's largest pass depth above light_zl, mm (0:
+                          * every pass at most max_doc; docs/posts.md "Light cuts") */
+    double light_zl;     /* the floor slab's top, work frame: passes below it are max_doc */
 } canon_opinfo_t;
 
 typedef struct {
@@ -137,6 +142,8 @@ typedef struct {
     int n_rest_skipped;     /* operations with nothing left within reach, not emitted */
     int n_passes_saved;     /* step-down passes the rest stock left out */
     int n_rest_runs;        /* passes lifted out over cleared space and entered again */
+    int n_light;            /* milling operations cut in deeper light passes (docs/posts.md
+                             * "Light cuts") */
     int n_ramps;            /* milling passes entered on a ramp along the path (docs/posts.md
                              * "Entry moves") */
     int n_plunges_open;     /* passes entered straight down: over open space (clear of the

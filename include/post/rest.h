@@ -37,6 +37,16 @@ double rest_stock_margin(const rest_stock_t *rs);
 int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
                        const double *xy, int n, double reach, double *hseg);
 
+/* The nearest, laterally, that material left above the output height z may lie to the polyline
+ * xy (same frame, units and segments as rest_stock_heights), looking no farther than `reach`:
+ * a lower bound (the grid's margin and the height map's bin taken off), 0 at the least;
+ * INFINITY when there is no such material within reach. A cutter of radius R on the path
+ * engages at most R - dmin of the material above z radially (docs/posts.md "Light cuts").
+ * 0, or CNC_ENOMEM / CNC_EINVAL. */
+int rest_stock_clearance(const rest_stock_t *rs, const double M[9], const double c[3],
+                         double unit, const double *xy, int n, double reach, double z,
+                         double *dmin);
+
 /* Remove what the operation cuts (only the cells its cut holds whole). 0, or CNC_ENOMEM. */
 int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op);
 

@@ -71,6 +71,7 @@ static const char *help =
     "                  speeds from a material's cutting data (default: the tool file's)\n"
     "  --no-rest       passed to the post: milling passes from the stock top along the whole\n"
     "                  path, not from the material the operations before left\n"
+    "  --no-light      passed to the post: no deeper light passes (docs/posts.md)\n"
     "  --manual-setup  passed to the post: a rotation the machine cannot index to becomes an M0\n"
     "                  set-up stop instead of an error\n"
     "  --model CKPT    fine-tune a pretrained model (cncnet train: float32, or --export-fp16's\n"
@@ -331,6 +332,8 @@ int cmd_plan(int argc, char **argv)
             job.manual_setup = 1;
         } else if (!strcmp(a, "--no-rest")) {
             job.no_rest = 1;
+        } else if (!strcmp(a, "--no-light")) {
+            job.no_light = 1;
         } else if (!strcmp(a, "--ramp-angle")) {
             VAL();
             rc = cnc_parse_double(v, "--ramp-angle", &job.ramp_deg);

@@ -60,6 +60,10 @@ static const char *help =
     "  --no-rest             every milling pass from the stock top along the whole path, as\n"
     "                        before the rest stock (default: passes start at, and only cut,\n"
     "                        the material the operations before left; docs/posts.md)\n"
+    "  --no-light            every milling pass at most the tool's max_doc deep (default: with\n"
+    "                        the rest stock, deeper passes where only a ring of the cutter,\n"
+    "                        at most half its diameter, meets material: ap x ae <= max_doc x D,\n"
+    "                        within the flute length; docs/posts.md \"Light cuts\")\n"
     "  --material NAME       feeds and speeds from NAME's cutting data (aluminium-6061,\n"
     "                        mild-steel, stainless-304, brass, pom, ...): rpm from the cutting\n"
     "                        speed within the machine's spindle_max_rpm, feed = chip load x\n"
@@ -196,6 +200,8 @@ int cmd_post(int argc, char **argv)
                 return cli_usage("post", "--arc-tolerance must be in 0..10 mm, not '%s'", v);
         } else if (!strcmp(a, "--no-rest")) {
             opt->rest = 0;
+        } else if (!strcmp(a, "--no-light")) {
+            opt->light = 0;
         } else if (!strcmp(a, "--ramp-angle")) {
             VAL();
             int rc = cnc_parse_double(v, "--ramp-angle", &opt->ramp_deg);
@@ -271,6 +277,9 @@ int cmd_post(int argc, char **argv)
                    "left), %d passes left out, %d lifts over cleared space",
                    prog->n_rest_lowered, prog->n_rest_skipped, prog->n_passes_saved,
                    prog->n_rest_runs);
+        if (prog->n_light)
+            printf("; light cuts %d (deeper passes where only a ring of the cutter engages)",
+                   prog->n_light);
         printf("; estimated cycle time %.2f min\n", prog->cycle_s / 60);
     }
     post_result_free(&r);

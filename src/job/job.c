@@ -19,6 +19,7 @@
 #include "workcell/workcell.h"
 
 #include <cjson/cJSON.h>
+#include <errno.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -340,6 +341,32 @@ static void run_free(run_t *r)
     mesh_free(&r->result);
 }
 
+/* The output directory and any missing parents (as mkdir -p): a path component that exists
+ * and is not a directory, or one that cannot be made, is an error naming it. */
+static int make_dirs(const char *dir)
+{
+    char buf[4096];
+    const size_t n = strlen(dir);
+    CNC_CHECK(n > 0 && n < sizeof buf, CNC_EINVAL, "output directory '%s': empty or too long",
+              dir);
+    memcpy(buf, dir, n + 1);
+    for (size_t i = 1; i <= n; i++) {
+        if (buf[i] != '/' && buf[i] != '\0')
+            continue;
+        const char c = buf[i];
+        buf[i] = '\0';
+        if (mkdir(buf, 0777) != 0) {
+            const int err = errno;
+            struct stat st;
+            CNC_CHECK(stat(buf, &st) == 0 && S_ISDIR(st.st_mode), CNC_EIO,
+                      "%s: cannot create the output directory (%s: %s)", dir, buf,
+                      strerror(err == EEXIST ? ENOTDIR : err));
+        }
+        buf[i] = c;
+    }
+    return 0;
+}
+
 /* The part read and checked, the machine file, the output folder and the file names. */
 static int load_part(run_t *r)
 {
@@ -371,11 +398,7 @@ static int load_part(run_t *r)
         CNC_TRY(machfile_read(mbuf, &r->mach));
     else
         machfile_default(&r->mach);
-    if (mkdir(job->dir, 0777) != 0) {
-        struct stat st;
-        CNC_CHECK(stat(job->dir, &st) == 0 && S_ISDIR(st.st_mode), CNC_EIO,
-                  "%s: cannot create the output directory", job->dir);
-    }
+    CNC_TRY(make_dirs(job->dir));
     cnc_path_stem(part_path, r->stem, sizeof r->stem);
     snprintf(r->p_plan, sizeof r->p_plan, "%s/%s.plan.json", job->dir, r->stem);
     snprintf(r->p_mesh, sizeof r->p_mesh, "%s/%s.result.stl", job->dir, r->stem);
@@ -881,6 +904,7 @@ static void post(run_t *r, int *failed)
     pj.opt.manual_setup = job->manual_setup;
     pj.opt.ramp_deg = job->ramp_deg;
     pj.opt.rest = !job->no_rest;
+    pj.opt.light = !job->no_light;
     pj.material = job->material;
     pj.materials_path = job->materials_path;
     pj.engagement = job->engagement;

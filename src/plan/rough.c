@@ -21,6 +21,7 @@ void rough_opts_default(rough_opts_t *o)
     o->max_ops = 30;
     o->rotations = 1;
     o->min_volume = 2e-4;
+    o->walks = 1;
     o->tools = NULL;
     o->fixture = NULL;
     o->deadline = 0;
@@ -472,10 +473,55 @@ static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt
     return removed;
 }
 
+static int cmp_int_asc(const void *a, const void *b)
+{
+    const int x = *(const int *)a, y = *(const int *)b;
+    return (x > y) - (x < y);
+}
+
+/* A chain's vertices (nv tool centres, one continuous cut) as milling operations of at most
+ * n_path vertices, consecutive ones sharing their end vertex; a piece that removes less than
+ * vmin_op (a sliver, or lanes over what earlier passes took) is not worth an operation. */
+static int emit_chain(vol_t *g, const dir_t *d, const double *verts, int nv, double r, int slot,
+                      double z, int n_path, double vmin_op, float *mt, oplist_t *out)
+{
+    for (int s0 = 0; s0 < nv;) {
+        int cnt = nv - s0 < n_path ? nv - s0 : n_path;
+        planned_t p;
+        memset(&p, 0, sizeof p);
+        p.op.type = MACHINE_OP_MILL;
+        p.op.theta[0] = d->theta[0];
+        p.op.theta[1] = d->theta[1];
+        machine_op_update_rotation(&p.op);
+        p.op.radius = r;
+        p.op.depth = z;
+        p.op.n_path = n_path;
+        p.op.path = pad_path(verts + 2 * s0, cnt, n_path);
+        p.slot = slot;
+        if (!p.op.path)
+            return CNC_ENOMEM;
+        if (carve_op(g, d, &p.op, mt, 1) < vmin_op) {
+            free(p.op.path);
+        } else {
+            p.value = carve_op(g, d, &p.op, mt, 0);
+            int rc = push_op(out, &p);
+            if (rc < 0) {
+                free(p.op.path);
+                return rc;
+            }
+        }
+        if (s0 + cnt >= nv)
+            break;
+        s0 += cnt - 1;
+    }
+    return 0;
+}
+
+
 /* Lanes over U, chained boustrophedon while the links stay in A; each chain becomes one or more
  * operations at depth z with tool `slot`. */
 static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *U, double r, int slot,
-                     double z, int n_path, double vmin_op, float *mt, oplist_t *out)
+                     double z, int n_path, double vmin_op, int walks, float *mt, oplist_t *out)
 {
     int NX = d->NX, NY = d->NY, rc = 0;
     int ls = (int)floor(1.5 * r / d->hy);
@@ -483,7 +529,8 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
     int cov = (int)floor(0.75 * r / d->hy);
     uint8_t *lane = cnc_calloc((size_t)NY, 1);
     lane_t *ln = NULL;
-    double *verts = NULL;
+    double *verts = NULL, *svert = NULL;
+    int *chain = NULL, *side_v = NULL, *side_n = NULL;
     int nln = 0, capln = 0;
     if (!lane)
         return CNC_ENOMEM;
@@ -546,18 +593,25 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
             ln[nln++] = (lane_t){Y, f, l, 0, run0, X - 1};
         }
     }
-    verts = cnc_calloc((size_t)(2 * nln + 2) * 2, sizeof *verts);
-    if (!verts) {
+    /* room for a chain (two points a lane) and a walk along its ends (an end and a corner a
+     * lane) appended */
+    verts = cnc_calloc((size_t)(4 * nln + 2) * 2, sizeof *verts);
+    svert = cnc_calloc((size_t)(2 * nln + 2) * 2, sizeof *svert);
+    chain = cnc_calloc((size_t)nln + 1, sizeof *chain);
+    side_v = cnc_calloc((size_t)(4 * nln + 4) * 2, sizeof *side_v); /* ends and corners */
+    side_n = cnc_calloc((size_t)(2 * nln + 2), sizeof *side_n);
+    if (!verts || !svert || !chain || !side_v || !side_n) {
         rc = CNC_ENOMEM;
         goto done;
     }
     for (int start = 0; start < nln; start++) {
         if (ln[start].used)
             continue;
-        int nv = 0, cur = start, fwd = 1;
+        int nv = 0, cur = start, fwd = 1, nch = 0;
         for (;;) {
             lane_t *c = &ln[cur];
             c->used = 1;
+            chain[nch++] = cur;
             int xa = fwd ? c->x0 : c->x1, xb = fwd ? c->x1 : c->x0;
             verts[2 * nv] = cell_x(d, xa);
             verts[2 * nv + 1] = cell_y(d, c->Y);
@@ -613,41 +667,97 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
             verts[2] = cell_x(d, l), verts[3] = cell_y(d, c->Y);
             nv = 2;
         }
-        /* one operation per n_path vertices (consecutive ones share their end vertex) */
-        for (int s0 = 0; s0 < nv;) {
-            int cnt = nv - s0 < n_path ? nv - s0 : n_path;
-            planned_t p;
-            memset(&p, 0, sizeof p);
-            p.op.type = MACHINE_OP_MILL;
-            p.op.theta[0] = d->theta[0];
-            p.op.theta[1] = d->theta[1];
-            machine_op_update_rotation(&p.op);
-            p.op.radius = r;
-            p.op.depth = z;
-            p.op.n_path = n_path;
-            p.op.path = pad_path(verts + 2 * s0, cnt, n_path);
-            p.slot = slot;
-            if (!p.op.path) {
-                rc = CNC_ENOMEM;
-                goto done;
-            }
-            if (carve_op(g, d, &p.op, mt, 1) < vmin_op) { /* a sliver, or lanes over what
-                                                            earlier passes took: not worth it */
-                free(p.op.path);
-            } else {
-                p.value = carve_op(g, d, &p.op, mt, 0);
-                if ((rc = push_op(out, &p)) < 0) {
-                    free(p.op.path);
-                    goto done;
+        /* Zig-zag links join each pair of neighbouring lanes at one end only, so at the other
+         * end the lanes' round ends leave cusps against a wall (a 25 mm cutter on lanes 1.5 r
+         * apart leaves 4 mm), which a smaller tool then had to clear at its own depth of cut.
+         * Walk each side of the chain along its lanes' ends (a contour of the lanes' region,
+         * where straight moves between the ends stay inside A): the side the chain ended on
+         * continues this operation; the other becomes one of its own. Stretches over space
+         * already cut cost little: the post cuts against the rest stock. */
+        int ns_tot = 0;
+        if (walks && nch >= 2) {
+            qsort(chain, (size_t)nch, sizeof *chain, cmp_int_asc); /* lanes are in Y order */
+            const double ex = verts[2 * (nv - 1)], ey = verts[2 * (nv - 1) + 1];
+            /* a walk is worth it where two neighbouring lanes' round ends leave a cusp
+             * r - sqrt(r^2 - (dy/2)^2) higher than a cell, on lanes at least a diameter long
+             * (a strip narrower than that is walked by its own chain) */
+            const double cusp_min = fmax(d->hx, d->hy);
+            int used = 0; /* points of side_v in the walks so far */
+            for (int side = 0; side < 2; side++) {
+                int m = 0, worth = 0;
+                for (int q = 0; q <= nch; q++) {
+                    int *sv = side_v + 2 * used;
+                    const lane_t *c = q < nch ? &ln[chain[q]] : NULL;
+                    const int X = c ? (side ? c->x1 : c->x0) : 0;
+                    int ok = c && m > 0 && c->Y - sv[2 * m - 1] <= 2 * ls;
+                    if (ok && !link_ok(d, A, sv[2 * m - 2], sv[2 * m - 1], X, c->Y)) {
+                        /* round a corner of A (a wall's end, where the lanes beyond the stock
+                         * come closer): along one lane's row to the other's end, then across */
+                        const int px = sv[2 * m - 2], py = sv[2 * m - 1];
+                        ok = 0;
+                        for (int e2 = 0; e2 < 2 && !ok; e2++) {
+                            const int cx = e2 ? px : X, cy = e2 ? c->Y : py;
+                            if (link_ok(d, A, px, py, cx, cy) && link_ok(d, A, cx, cy, X, c->Y)) {
+                                sv[2 * m] = cx, sv[2 * m + 1] = cy;
+                                m++;
+                                ok = 1;
+                            }
+                        }
+                    }
+                    if (m > 0 && !ok) {
+                        if (m >= 2 && worth)
+                            side_n[ns_tot++] = m, used += m;
+                        m = 0, worth = 0;
+                        sv = side_v + 2 * used;
+                    }
+                    if (!c)
+                        break;
+                    if (m > 0 && (c->x1 - c->x0) * d->hx >= 2 * r) {
+                        const double h2 = 0.5 * (c->Y - sv[2 * m - 1]) * d->hy;
+                        worth |= (h2 < r ? r - sqrt(r * r - h2 * h2) : r) > cusp_min;
+                    }
+                    sv[2 * m] = X, sv[2 * m + 1] = c->Y;
+                    m++;
                 }
             }
-            if (s0 + cnt >= nv)
+            /* a walk that starts or ends where the chain ended continues it */
+            int off = 0;
+            for (int w = 0; w < ns_tot; w++) {
+                int *sv = side_v + 2 * off, m = side_n[w];
+                off += m;
+                const int at0 = cell_x(d, sv[0]) == ex && cell_y(d, sv[1]) == ey;
+                const int at1 = cell_x(d, sv[2 * m - 2]) == ex && cell_y(d, sv[2 * m - 1]) == ey;
+                if (!at0 && !at1)
+                    continue;
+                for (int q = 1; q < m; q++) {
+                    const int k = at0 ? q : m - 1 - q;
+                    verts[2 * nv] = cell_x(d, sv[2 * k]), verts[2 * nv + 1] = cell_y(d, sv[2 * k + 1]);
+                    nv++;
+                }
+                side_n[w] = -m; /* emitted with the chain */
                 break;
-            s0 += cnt - 1;
+            }
+        }
+        if ((rc = emit_chain(g, d, verts, nv, r, slot, z, n_path, vmin_op, mt, out)) < 0)
+            goto done;
+        for (int w = 0, off = 0; w < ns_tot; off += abs(side_n[w]), w++) {
+            const int m = side_n[w];
+            if (m < 2)
+                continue;
+            for (int q = 0; q < m; q++) {
+                svert[2 * q] = cell_x(d, side_v[2 * (off + q)]);
+                svert[2 * q + 1] = cell_y(d, side_v[2 * (off + q) + 1]);
+            }
+            if ((rc = emit_chain(g, d, svert, m, r, slot, z, n_path, vmin_op, mt, out)) < 0)
+                goto done;
         }
     }
 done:
     free(verts);
+    free(svert);
+    free(chain);
+    free(side_v);
+    free(side_n);
     free(ln);
     free(lane);
     return rc;
@@ -663,7 +773,7 @@ static int cmp_desc(const void *a, const void *b)
 typedef struct {
     const rough_tool_t *tools; /* n_mills, as radii */
     const int *order;
-    int n_mills, n_path, kdir;
+    int n_mills, n_path, kdir, walks;
     double vmin, r_small, deadline;
     uint8_t *reach;            /* per part-grid cell: directions whose tools could not reach it */
     int timed_out;
@@ -940,7 +1050,7 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
                     vol += (mt[k] - z) / d->hz;
             if (vol < vmin)
                 continue;
-            if ((rc = plan_pass(g, d, A, U, r, slot, z, n_path, 0.25 * vmin, mt, out)) < 0)
+            if ((rc = plan_pass(g, d, A, U, r, slot, z, n_path, 0.25 * vmin, cx->walks, mt, out)) < 0)
                 goto done;
             for (size_t k = 0; k < nc; k++)
                 Aused[k] |= A[k];
@@ -1106,7 +1216,8 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
     int nd = o->rotations ? 6 : 1;
     double vmin = o->min_volume * (double)nv;
     pdctx_t cx = {.tools = tools, .order = order, .n_mills = n_mills, .n_path = n_path,
-                  .vmin = vmin, .r_small = rsmall, .deadline = o->deadline, .reach = reach};
+                  .vmin = vmin, .r_small = rsmall, .deadline = o->deadline, .reach = reach,
+                  .walks = o->walks};
     int dirs_done = 0;
     for (int k = 0; k < nd && n_mills > 0 && !past_deadline(&cx); k++) {
         dir_t d;

@@ -21,6 +21,7 @@ void canon_opts_default(canon_opts_t *o)
     o->angle_tol_deg = 0.5;
     o->ramp_deg = CANON_RAMP_DEG;
     o->rest = 1;
+    o->light = 1;
 }
 
 void canon_free(canon_prog_t *prog)
@@ -913,6 +914,55 @@ static void pieces_join_arcs(pieces_t *pc, const canon_seg_t *seg)
     }
 }
 
+/* Light cuts (docs/posts.md "Light cuts"). The tool file's max_doc is a full-width slot's
+ * depth of cut. Where the rest stock shows that a milling operation meets material only in an
+ * outer ring of its cutter, ae wide radially (ae <= LIGHT_MAX_AE x D, side milling), its passes
+ * may go deeper at the same chip section and cutting force, ap x ae <= max_doc x D (Sandvik
+ * Coromant, side milling: ap and ae trade against each other at a constant load), within
+ * LIGHT_FLUTE_SHARE of the flute length (the neck and shank must not cut) and LIGHT_MAX_AP_D
+ * diameters. ae is the rest stock's conservative figure (rest_stock_clearance: the grid's
+ * margin counts against the cut). The rest stock may hold material up to its margin above the
+ * floor under the whole path, so the light passes may stop at zl, i max_doc above the final
+ * depth (i < LIGHT_SLAB_PASSES, the least that makes the operation light), and the slab below
+ * is cut in passes of max_doc. ap = 0: not a light cut. */
+#define LIGHT_MAX_AE 0.5
+#define LIGHT_MIN_AE 0.05
+#define LIGHT_FLUTE_SHARE 0.9
+#define LIGHT_MAX_AP_D 2.0
+#define LIGHT_SLAB_PASSES 4
+typedef struct {
+    double ap; /* the light passes' largest step, mm (0: none) */
+    double zl; /* where they stop: zc, or a slab of max_doc passes above it */
+} light_t;
+
+static int light_cut(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
+                     const opinfo_t *o, const tool_t *t, const rest_stock_t *rest,
+                     const double *xy, int n, double zc, double start, light_t *lc)
+{
+    lc->ap = 0, lc->zl = zc;
+    const double D = t->diameter, R = 0.5 * D + opt->arc_tol_mm + opt->merge_tol_mm;
+    const double cap = fmin(LIGHT_FLUTE_SHARE * t->flute_len, LIGHT_MAX_AP_D * D);
+    if (!(t->type == TOOL_MILL && t->max_doc > 0 && cap > t->max_doc * (1 + 1e-9)))
+        return 0;
+    double M[9], c[3];
+    CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
+    for (int i = 0; i < LIGHT_SLAB_PASSES && start - (zc + i * t->max_doc) > t->max_doc + 1e-9;
+         i++) {
+        const double zi = zc + i * t->max_doc;
+        double dmin;
+        CNC_TRY(rest_stock_clearance(rest, M, c, 1 / plan->norm.scale, xy, n, R, zi + 1e-6,
+                                     &dmin));
+        const double ae = R - fmin(dmin, R);
+        if (ae <= LIGHT_MAX_AE * D) {
+            const double ap = fmin(cap, t->max_doc * D / fmax(ae, LIGHT_MIN_AE * D));
+            if (ap > t->max_doc * (1 + 1e-9))
+                lc->ap = ap, lc->zl = zi;
+            return 0;
+        }
+    }
+    return 0;
+}
+
 /* The milling passes of one operation (docs/posts.md "Entry moves", "Rest-aware passes").
  * Step-down passes no deeper than the tool's max depth of cut, from `start` (the turned stock
  * top, or the highest material the rest stock says is left in reach). Entry: an end mill does
@@ -930,11 +980,16 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                        const plan_t *plan, const opinfo_t *o, const tool_t *t, double top,
                        double start, double zc, double zr, const double *scratch, int n,
                        const canon_seg_t *seg, const pieces_t *pc, double rest_margin_mm,
-                       double *rpts, double *rdist)
+                       const light_t *lc, double *rpts, double *rdist)
 {
-    int passes = start > zc ? (int)ceil((start - zc) / t->max_doc - 1e-9) : 1;
-    if (passes < 1)
-        passes = 1;
+    /* Passes of at most max_doc from start to zc; a light cut's of at most ap down to zl,
+     * then the floor slab's of at most max_doc (light_t). */
+    const double zl = lc->ap > 0 ? lc->zl : zc;
+    const int slab = zl > zc + 1e-9 ? (int)ceil((zl - zc) / t->max_doc - 1e-9) : 0;
+    int nl = start > zl ? (int)ceil((start - zl) / (lc->ap > 0 ? lc->ap : t->max_doc) - 1e-9) : 0;
+    if (nl < 1 && !slab)
+        nl = 1;
+    const int passes = nl + slab;
     const int lowered = start < top - 1e-9;
     if (lowered) {
         const int full = top > zc ? (int)ceil((top - zc) / t->max_doc - 1e-9) : 1;
@@ -949,13 +1004,17 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
     const int closed = n > 2 && fabs(scratch[0] - scratch[2 * (n - 1)]) <= opt->merge_tol_mm &&
                        fabs(scratch[1] - scratch[2 * (n - 1) + 1]) <= opt->merge_tol_mm;
     /* a ramp runs at the full-width feed (tools.h entry_feed): it cuts the cutter's whole width */
-    const double f_ramp = t->entry_feed > 0 ? fmin(t->entry_feed, t->feed) : t->feed;
+    const double f_full = t->entry_feed > 0 ? fmin(t->entry_feed, t->feed) : t->feed;
     const int np_all = pc->n > 1 ? pc->n - 1 : 0; /* pieces; 0: a path of no length */
     const double *h = pc->h;
     double level = start; /* the material's level along the path before this pass */
     int prev_whole = 1;   /* the previous pass cut all of the path */
     for (int k = 1; k <= passes; k++) {
-        const double z = k == passes ? zc : start - k * (start - zc) / passes;
+        const double z = k == passes ? zc
+                         : k <= nl  ? start - k * (start - zl) / nl
+                                    : zl - (k - nl) * (zl - zc) / slab;
+        /* a light pass's ramp cuts no more than the ring: at the cutting feed */
+        const double f_ramp = lc->ap > 0 && k <= nl ? t->feed : f_full;
 #define MAT(j) (!h || h[j] > z + 1e-6)
         int j = 0, whole = 1, any = 0;
         for (;;) {
@@ -987,7 +1046,7 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                     /* feed through the gap, or lift out and enter again: the time of each */
                     const double t_feed = gap / t->feed;
                     const double t_lift = (2 * (zr - z) + gap) / mach->rapid_xyz +
-                                          (slope > 0 ? (level - z) / slope / f_ramp : 0) +
+                                          (slope > 0 ? (level - z) / slope / f_full : 0) +
                                           1.0 / 60;
                     if (t_feed <= t_lift) {
                         j1 = g; /* through the gap, on to the next run */
@@ -1166,6 +1225,7 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
      * within the cutter's reach of piece j, as a work z; the passes start at the highest of
      * them, and each pass cuts only the runs of pieces with material above its level. */
     pieces_t pc = {0};
+    light_t lc = {0, zc};
     double start = top;
     if (mill) {
         const double len = rest ? fmax(2 * rest_margin_mm, 0.5) : INFINITY;
@@ -1178,6 +1238,9 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
             for (int j = 0; j < (pc.n > 1 ? pc.n - 1 : 1); j++)
                 start = fmax(start, pc.h[j]);
             start = fmax(zc, fmin(top, start));
+            if (opt->light && (rc = light_cut(plan, mach, opt, o, t, rest, pc.xy, pc.n, zc, start,
+                                              &lc)) == 0 && lc.ap > 0)
+                e->p->n_light++;
         }
         if (rc < 0) {
             pieces_free(&pc);
@@ -1189,6 +1252,8 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         }
     }
     po->start = start;
+    po->light_ap = lc.ap;
+    po->light_zl = lc.zl;
     char buf[160];
     /* Drills: Z is the programmed tip; TIP says how far below the full diameter it is. */
     char tipbuf[48] = "";
@@ -1216,7 +1281,7 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
     }
     if (rc == 0)
         rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg, &pc,
-                         rest_margin_mm, rpts, rdist);
+                         rest_margin_mm, &lc, rpts, rdist);
     pieces_free(&pc);
     return rc;
 }

@@ -134,37 +134,39 @@ static double seg_dist2(double x, double y, const double *a, const double *b)
     return ex * ex + ey * ey;
 }
 
-int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
-                       const double *xy, int n, double reach, double *hseg)
+/* The rest stock's height map over a polyline's box grown by `reach`: the highest material cell
+ * centre over each bin (side b), in the output frame w = M p + c. A cell's material lies within
+ * `margin` of its centre, a bin's points within bin_r of the bin's centre: both widen the
+ * queries. H is NULL (and every answer "material at any height") when the map would have too
+ * many bins: a path far beyond the stock, a foil-thin stock. */
+typedef struct {
+    float *H;
+    int nx, ny;
+    double lo[2], b, margin, bin_r, grow;
+} hmap_t;
+
+static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                      const double *xy, int n, double reach, hmap_t *hm)
 {
-    const int ns = n > 1 ? n - 1 : 1;
-    for (int s = 0; s < ns; s++)
-        hseg[s] = -INFINITY;
-    if (n < 1)
-        return 0;
+    memset(hm, 0, sizeof *hm);
     if (!(unit > 0) || !(reach >= 0))
         return cnc_error_set(CNC_EINVAL, "rest stock: bad units %g or reach %g", unit, reach);
-    /* A height map over the polyline's box grown by the reach: the highest material cell
-     * centre over each bin, in the output frame. A cell's material lies within `margin` of its
-     * centre, a bin's points within bin_r of the bin's centre: both widen the query below. */
-    const double margin = rs->margin * unit, b = 0.5 * fmin(rs->h[0], fmin(rs->h[1], rs->h[2])) * unit;
-    const double bin_r = b * 0.70710678118654752, grow = reach + margin + bin_r;
+    hm->margin = rs->margin * unit;
+    hm->b = 0.5 * fmin(rs->h[0], fmin(rs->h[1], rs->h[2])) * unit;
+    hm->bin_r = hm->b * 0.70710678118654752;
+    hm->grow = reach + hm->margin + hm->bin_r;
+    const double b = hm->b;
     double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
     for (int i = 0; i < n; i++)
         for (int a = 0; a < 2; a++) {
             if (!isfinite(xy[2 * i + a]))
                 return cnc_error_set(CNC_EINVAL, "rest stock: path point %d is not finite", i);
-            lo[a] = fmin(lo[a], xy[2 * i + a] - grow);
-            hi[a] = fmax(hi[a], xy[2 * i + a] + grow);
+            lo[a] = fmin(lo[a], xy[2 * i + a] - hm->grow);
+            hi[a] = fmax(hi[a], xy[2 * i + a] + hm->grow);
         }
     const double bx = (hi[0] - lo[0]) / b, by = (hi[1] - lo[1]) / b;
-    if (!(bx * by < 64.0 * 1024 * 1024)) {
-        /* too many bins (a path far beyond the stock, a foil-thin stock): material everywhere,
-         * at any height, which gives every pass from the stock top as without a rest stock */
-        for (int s = 0; s < ns; s++)
-            hseg[s] = INFINITY;
+    if (!(bx * by < 64.0 * 1024 * 1024))
         return 0;
-    }
     const int nx = (int)ceil(bx) + 1, ny = (int)ceil(by) + 1;
     float *H = malloc((size_t)nx * ny * sizeof *H);
     if (!H)
@@ -191,26 +193,94 @@ int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c
                     *cell = (float)w2;
             }
         }
+    hm->H = H, hm->nx = nx, hm->ny = ny, hm->lo[0] = lo[0], hm->lo[1] = lo[1];
+    return 0;
+}
+
+/* The bins of the map within `r` of the segment A-B: [u0, u1] x [v0, v1], clamped. */
+static void hmap_box(const hmap_t *hm, const double *A, const double *B, double r, int *u0,
+                     int *u1, int *v0, int *v1)
+{
+    *u0 = (int)floor((fmin(A[0], B[0]) - r - hm->lo[0]) / hm->b);
+    *u1 = (int)floor((fmax(A[0], B[0]) + r - hm->lo[0]) / hm->b);
+    *v0 = (int)floor((fmin(A[1], B[1]) - r - hm->lo[1]) / hm->b);
+    *v1 = (int)floor((fmax(A[1], B[1]) + r - hm->lo[1]) / hm->b);
+    *u0 = *u0 < 0 ? 0 : *u0, *v0 = *v0 < 0 ? 0 : *v0;
+    *u1 = *u1 >= hm->nx ? hm->nx - 1 : *u1, *v1 = *v1 >= hm->ny ? hm->ny - 1 : *v1;
+}
+
+int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                       const double *xy, int n, double reach, double *hseg)
+{
+    const int ns = n > 1 ? n - 1 : 1;
+    for (int s = 0; s < ns; s++)
+        hseg[s] = -INFINITY;
+    if (n < 1)
+        return 0;
+    hmap_t hm;
+    CNC_TRY(hmap_build(rs, M, c, unit, xy, n, reach, &hm));
+    if (!hm.H) { /* material everywhere, at any height: every pass from the stock top */
+        for (int s = 0; s < ns; s++)
+            hseg[s] = INFINITY;
+        return 0;
+    }
     /* each segment: the bins whose centre is within reach + margin + bin_r of it */
-    const double r2 = (reach + margin + bin_r) * (reach + margin + bin_r);
+    const double r2 = hm.grow * hm.grow;
     for (int s = 0; s < ns; s++) {
         const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
-        const int u0 = (int)floor((fmin(A[0], B[0]) - grow - lo[0]) / b);
-        const int u1 = (int)floor((fmax(A[0], B[0]) + grow - lo[0]) / b);
-        const int v0 = (int)floor((fmin(A[1], B[1]) - grow - lo[1]) / b);
-        const int v1 = (int)floor((fmax(A[1], B[1]) + grow - lo[1]) / b);
+        int u0, u1, v0, v1;
+        hmap_box(&hm, A, B, hm.grow, &u0, &u1, &v0, &v1);
         double top = -INFINITY;
-        for (int u = u0 < 0 ? 0 : u0; u <= u1 && u < nx; u++)
-            for (int v = v0 < 0 ? 0 : v0; v <= v1 && v < ny; v++) {
-                const float hv = H[(size_t)u * ny + v];
+        for (int u = u0; u <= u1; u++)
+            for (int v = v0; v <= v1; v++) {
+                const float hv = hm.H[(size_t)u * hm.ny + v];
                 if (!(hv > top))
                     continue;
-                if (seg_dist2(lo[0] + (u + 0.5) * b, lo[1] + (v + 0.5) * b, A, B) <= r2)
+                if (seg_dist2(hm.lo[0] + (u + 0.5) * hm.b, hm.lo[1] + (v + 0.5) * hm.b, A, B) <= r2)
                     top = hv;
             }
-        hseg[s] = top > -INFINITY ? top + margin : top;
+        hseg[s] = top > -INFINITY ? top + hm.margin : top;
     }
-    free(H);
+    free(hm.H);
+    return 0;
+}
+
+int rest_stock_clearance(const rest_stock_t *rs, const double M[9], const double c[3],
+                         double unit, const double *xy, int n, double reach, double z,
+                         double *dmin)
+{
+    *dmin = INFINITY;
+    if (n < 1)
+        return 0;
+    hmap_t hm;
+    CNC_TRY(hmap_build(rs, M, c, unit, xy, n, reach, &hm));
+    if (!hm.H) { /* material everywhere */
+        *dmin = 0;
+        return 0;
+    }
+    /* a bin counts when its highest cell's material may reach above z (centre + margin); its
+     * material lies no nearer the path than the bin centre's distance less bin_r and margin */
+    const double slack = hm.margin + hm.bin_r, r2 = hm.grow * hm.grow;
+    double best2 = INFINITY;
+    const int ns = n > 1 ? n - 1 : 1;
+    for (int s = 0; s < ns; s++) {
+        const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
+        int u0, u1, v0, v1;
+        hmap_box(&hm, A, B, hm.grow, &u0, &u1, &v0, &v1);
+        for (int u = u0; u <= u1; u++)
+            for (int v = v0; v <= v1; v++) {
+                const float hv = hm.H[(size_t)u * hm.ny + v];
+                if (!(hv + hm.margin > z))
+                    continue;
+                const double d2 =
+                    seg_dist2(hm.lo[0] + (u + 0.5) * hm.b, hm.lo[1] + (v + 0.5) * hm.b, A, B);
+                if (d2 <= r2 && d2 < best2)
+                    best2 = d2;
+            }
+    }
+    free(hm.H);
+    if (best2 < INFINITY)
+        *dmin = fmax(0, sqrt(best2) - slack);
     return 0;
 }
 

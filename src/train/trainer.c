@@ -15,14 +15,17 @@ typedef struct {
     plan_t *plan; /* NULL: judge only */
 } keep_ctx_t;
 
-/* A written plan keeps a step only if it does not lower the training-grid IoU and cuts no part
- * material, exactly against the triangles (the grid cannot see a tool grazing a wall); a kept
- * step is appended to the plan with the library tool of its slot. */
+/* A written plan keeps a step only if it cuts no part material, exactly against the triangles
+ * (the grid cannot see a tool grazing a wall), and does not lower the training-grid IoU; a
+ * step of the network's own (not a warm-start pass) must raise it: an untrained drilling
+ * decoder's first guess, a hole where the part has none at a compound angle, cut nothing the
+ * grid could see and cost a tool change and a cycle (the hole stage drills the part's holes).
+ * A kept step is appended to the plan with the library tool of its slot. */
 static int keep_step(void *ctx, const model_step_t *s)
 {
     keep_ctx_t *k = ctx;
-    if (!(s->iou >= s->iou_kept)) /* a NaN IoU is no improvement either */
-        return 0;
+    if (!(s->iou >= s->iou_kept) || (!s->warm && !(s->iou > s->iou_kept)))
+        return 0; /* a NaN IoU is no improvement either */
     if (model_target_gouge_check_on(k->t) && model_target_op_gouges(k->t, s->op)) {
         model_target_count_gouge(k->t);
         return 0;

@@ -114,6 +114,14 @@ check_time "bracket" "$T/pb/bracket.report.json"
 python3 -c 'import json, sys; t = json.load(open(sys.argv[1]))["time"]
 assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 8, t' \
     "$T/pi/one.report.json" || no "--iters 1: the report's time"
+# -o makes missing parent folders (as mkdir -p); a file in the way is one clear error
+"$C" plan "$T/one.stl" -o "$T/new/a/b" --iters 0 --res 32 --no-post --no-pictures --quiet 2> "$T/err" ||
+    no "-o new/a/b: exit $? ($(cat "$T/err"))"
+[ -s "$T/new/a/b/one.plan.json" ] || no "-o new/a/b: no plan written"
+: > "$T/afile"
+"$C" plan "$T/one.stl" -o "$T/afile/b" --iters 0 --res 32 --no-post --no-pictures --quiet 2> "$T/err"; rc=$?
+[ $rc -eq 3 ] && grep -q "cannot create the output directory" "$T/err" ||
+    no "-o through a file: exit $rc ($(cat "$T/err"))"
 
 # tool identity from the planner to the G-code: a 30 x 20 x 36 mm block with a 14 x 4 mm pocket
 # 26 mm deep. In the default library T2 (3 mm, stick-out 22) and T12 (3 mm long-reach, neck to
@@ -153,5 +161,16 @@ awk '/^\(OP [0-9]+ MILL T12 D3.000 Z-/ { z = $6; sub(/^Z/, "", z); if (z + 0 < -
      END { exit !ok }' "$T/pd/deep.nc" || no "deep pocket: no T12 operation below 22 mm in deep.nc"
 grep -q "^T12 M6" "$T/pd/deep.nc" || no "deep pocket: deep.nc does not change to T12"
 grep -q "^T2 M6" "$T/pd/deep.nc" && no "deep pocket: deep.nc uses the short T2"
+# A step of the network's own must raise the IoU to be kept (trainer.c keep_step): on this
+# generated bracket (no holes asked for) the untrained drilling decoder's first guess was a
+# 6 mm hole at A-5.3 B10.3 that cut nothing the grid saw, kept for not lowering it.
+"$C" gen --kind bracket --seed 1 -o "$T/gb.stl" > /dev/null || no "gen bracket"
+"$C" plan "$T/gb.stl" -o "$T/pg" --iters 2 --no-holes --no-post --no-pictures --quiet 2> /dev/null ||
+    no "bracket --iters 2: exit $?"
+python3 -c 'import json, sys
+for o in json.load(open(sys.argv[1]))["operations"]:
+    r = o["rotation"]
+    assert o["type"] != "drill" or (r["theta_x_deg"] % 90 == 0 and r["theta_y_deg"] % 90 == 0), o
+' "$T/pg/gb.plan.json" || no "bracket --iters 2: a drill at a compound angle"
 [ $fail -eq 0 ] && echo "plan.sh: all passed"
 exit $fail
