@@ -1,4 +1,4 @@
-# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real demo deps clean (see README).
+# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real bench-cam demo deps clean (see README).
 CC      ?= gcc
 CXX     ?= g++
 OPT     ?= -O2
@@ -37,7 +37,7 @@ TESTS    = $(TESTS_C:tests/%.c=$(B)/tests/%)
 LIBA     = $(B)/libcncnet.a
 BIN      = $(B)/cncnet
 
-.PHONY: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real demo deps clean
+.PHONY: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real bench-cam demo deps clean
 all: $(BIN) $(TESTS)
 
 $(B)/obj/%.o: %.c
@@ -120,6 +120,14 @@ bench-long: deps
 bench-real: deps
 	@$(MAKE) --no-print-directory $(BIN)
 	@B=$(B) scripts/bench-real.sh
+
+# Opt-in (about 25 minutes at 60 s): cncnet against FreeCAD 0.20's Path workbench on real parts
+# (BENCH_CAM_PARTS), both simulated by cncnet sim; installs Debian's freecad (not in `make deps`);
+# the table is docs/bench-cam.md.
+bench-cam: deps
+	@scripts/install-deps.sh freecad
+	@$(MAKE) --no-print-directory $(BIN)
+	@B=$(B) scripts/bench-cam.sh
 
 # The main job on a bundled sample: generate, carve a hand-written plan, evaluate.
 demo: deps
