@@ -67,8 +67,11 @@ for f in $PARTS; do
             > "$d/$n.eval.json" 2> /dev/null || true
         printf '%s\t%s\t%s\n' "$n" freecad "$d" >> "$rows"
     else
-        why=$(grep 'freecad-path: .*: ' "$d/$n.log" | tail -1)
-        [ -n "$why" ] || why="exit status or time-out after $FT s, see $d/$n.log"
+        # the driver's own reason, else the last line of a Python traceback, else the time-out
+        # (progress bars share the log's lines: grep -o)
+        why=$(grep -o 'freecad-path: skipped: .*' "$d/$n.log" | tail -1 | sed 's/^freecad-path: skipped: [^ ]*: //')
+        [ -n "$why" ] || why=$(grep -o "<class '.*" "$d/$n.log" | tail -1)
+        [ -n "$why" ] || why="no program within $FT s, see $d/$n.log"
         echo "bench-cam: $n: FreeCAD skipped: $why" >&2
         printf '%s\t%s\t%s\t%s\n' "$n" freecad "$d" "$why" >> "$rows"
     fi

@@ -47,7 +47,7 @@ V = FreeCAD.Vector
 
 
 def fail(msg):
-    sys.stderr.write("freecad-path: %s: %s\n" % (PART, msg))
+    sys.stderr.write("freecad-path: skipped: %s: %s\n" % (PART, msg))
     os._exit(2)
 
 
@@ -103,7 +103,7 @@ if not solid.isValid():
 if not solid.isValid() or solid.Volume <= 0:
     fail("mesh to solid: not a valid solid (volume %.1f)" % solid.Volume)
 if time.time() - t0 > CONVERT_S:
-    fail("mesh to solid took %.0f s (over %.0f s): skipped" % (time.time() - t0, CONVERT_S))
+    fail("mesh to solid took %.0f s, over the %.0f s bound (FCP_CONVERT_S)" % (time.time() - t0, CONVERT_S))
 log("solid: %d faces, %.0f mm3" % (len(solid.Faces), solid.Volume))
 
 doc = FreeCAD.newDocument("cam")
