@@ -1,4 +1,4 @@
-# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real demo deps clean (see README).
+# cncnet — one Makefile. Targets: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real bench-learn demo deps clean (see README).
 CC      ?= gcc
 CXX     ?= g++
 OPT     ?= -O2
@@ -37,7 +37,7 @@ TESTS    = $(TESTS_C:tests/%.c=$(B)/tests/%)
 LIBA     = $(B)/libcncnet.a
 BIN      = $(B)/cncnet
 
-.PHONY: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real demo deps clean
+.PHONY: all test test-oracle asan bench bench-render bench-train bench-kinds bench-long bench-real bench-learn demo deps clean
 all: $(BIN) $(TESTS)
 
 $(B)/obj/%.o: %.c
@@ -120,6 +120,14 @@ bench-long: deps
 bench-real: deps
 	@$(MAKE) --no-print-directory $(BIN)
 	@B=$(B) scripts/bench-real.sh
+
+# Opt-in, very long (about 62 hours with the defaults; restrict it with BENCH_LEARN_ONLY,
+# BENCH_LEARN_TIMES, BENCH_LEARN_SEEDS): the gain of the learned variants (per-part training,
+# the pretrained model, the paper's configuration) over the warm start alone, 3 seeds each, on
+# ../shared/parts and generated parts; docs/training.md "The gain over the warm start".
+bench-learn: deps
+	@$(MAKE) --no-print-directory $(BIN)
+	@B=$(B) scripts/bench-learn.sh
 
 # The main job on a bundled sample: generate, carve a hand-written plan, evaluate.
 demo: deps
