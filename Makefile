@@ -121,7 +121,7 @@ bench-real: deps
 	@$(MAKE) --no-print-directory $(BIN)
 	@B=$(B) scripts/bench-real.sh
 
-# Opt-in, very long (about 62 hours with the defaults; restrict it with BENCH_LEARN_ONLY,
+# Opt-in, very long (about 63 hours with the defaults; restrict it with BENCH_LEARN_ONLY,
 # BENCH_LEARN_TIMES, BENCH_LEARN_SEEDS): the gain of the learned variants (per-part training,
 # the pretrained model, the paper's configuration) over the warm start alone, 3 seeds each, on
 # ../shared/parts and generated parts; docs/training.md "The gain over the warm start".

@@ -27,7 +27,7 @@
 # tables again from $BENCH_LEARN_OUT/rows.tsv. Time: about (number of parts) x (seeds x variants
 # x sum of the budgets + 2 minutes): with the defaults (30 real + 11 generated parts, 3 seeds,
 # 5 variants, 60 + 300 s) about 63 hours on 2 cores; restrict it with the variables below
-# (docs/training.md; the reduced run measured there took 42 minutes for 3 parts at 60 s).
+# (docs/training.md; the reduced run measured there took 32 minutes for 3 parts at 60 s).
 set -eu
 B=${B:-build}
 C="$B/cncnet"
