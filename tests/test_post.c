@@ -804,6 +804,39 @@ static void test_light_cuts(void)
     tools_free(&lib);
 }
 
+/* A light cut must count the material on both sides of its path: A, T2 (3 mm), slots along
+ * y = 0 10 mm deep; B, T7 (10 mm, max_doc 2.5), follows the same line. Each side's material is
+ * only 1.5 mm off the path (a ring 3.5 mm wide), but B meets it on both sides at once: 7 mm of
+ * its 10 mm width, a near-full slot, which must stay at max_doc. */
+static void test_light_two_sided(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    const double s = plan.norm.scale;
+    const double a[4] = {-27, 0, -6, 0};
+    for (int i = 2; i < plan.n_ops; i++)
+        free(plan.ops[i].path), plan.ops[i].path = NULL;
+    plan.n_ops = 2;
+    set_op(&plan.ops[0], s, a, 2, 0);
+    plan.ops[0].tool = 2, plan.ops[0].radius = 1.5 * s;
+    set_op(&plan.ops[1], s, a, 2, 0);
+    plan.ops[1].tool = 7, plan.ops[1].radius = 5 * s;
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    CHECK(p.ops[1].light_ap == 0, "B in A's slot: a light cut of ap %.3f (max_doc 2.5) with "
+          "material on both sides", p.ops[1].light_ap);
+    canon_free(&p);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
 /* A set-up 2 whose first operation the rest stock skips: the set-up change restarts the
  * spindle only for the tool that comes next, so it must be the next one emitted. A (set-up 1,
  * T5) cuts the left half through; B (set-up 2, from below, T3) lies inside it: skipped; C
@@ -2163,6 +2196,7 @@ int main(void)
     test_phase_order();
     test_rest_passes();
     test_light_cuts();
+    test_light_two_sided();
     test_rest_skip_setup();
     test_index_above_travel();
     test_euler();

@@ -171,6 +171,16 @@ static void test_clearance(void)
     /* ... but below z = 0 the floor is everywhere: clearance 0 */
     CHECK(rest_stock_clearance(rs, I3, zero, 1, mid, 2, 0.1, -0.2, &d) == 0 && d == 0,
           "on the floor: %g", d);
+    /* rest_stock_engagement: on the slot's middle line a cutter of radius 0.6 meets both walls
+     * (0.5 away) at once, 2 x 0.1 at least; the one-sided figure is half that */
+    double ae;
+    CHECK(rest_stock_engagement(rs, I3, zero, 1, mid, 2, 0.6, 0.1, &ae) == 0 &&
+              ae >= 2 * (0.6 - 0.5) - 1e-9 && ae <= 1.2,
+          "both walls: engagement %.4f (>= 0.2)", ae);
+    CHECK(rest_stock_clearance(rs, I3, zero, 1, mid, 2, 0.6, 0.1, &d) == 0 && ae > 0.6 - d,
+          "both walls: engagement %.4f, one side %.4f", ae, 0.6 - d);
+    CHECK(rest_stock_engagement(rs, I3, zero, 1, mid, 2, 0.6, 1.5, &ae) == 0 && ae == 0,
+          "nothing above the stock: engagement %g", ae);
     double bad[4] = {0, NAN, 1, 0};
     CHECK(rest_stock_clearance(rs, I3, zero, 1, bad, 2, 0.1, 0, &d) == CNC_EINVAL, "NaN point");
     rest_stock_free(rs);

@@ -47,6 +47,16 @@ int rest_stock_clearance(const rest_stock_t *rs, const double M[9], const double
                          double unit, const double *xy, int n, double reach, double z,
                          double *dmin);
 
+/* A conservative bound on the radial engagement of a cutter of radius `reach` on the polyline xy
+ * in the material left above z (same frame and units as rest_stock_clearance): the largest,
+ * over the segments, of the ring widths reach - d its material leaves on the segment's left
+ * and on its right, added (a cutter between two walls meets both at once; a bin that may hold
+ * material on either side counts on both); 0 with no such material within reach, 2 reach
+ * when the map has too many bins. 0, or CNC_ENOMEM / CNC_EINVAL. */
+int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const double c[3],
+                          double unit, const double *xy, int n, double reach, double z,
+                          double *ae);
+
 /* Remove what the operation cuts (only the cells its cut holds whole). 0, or CNC_ENOMEM. */
 int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op);
 

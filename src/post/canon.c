@@ -920,8 +920,8 @@ static void pieces_join_arcs(pieces_t *pc, const canon_seg_t *seg)
  * may go deeper at the same chip section and cutting force, ap x ae <= max_doc x D (Sandvik
  * Coromant, side milling: ap and ae trade against each other at a constant load), within
  * LIGHT_FLUTE_SHARE of the flute length (the neck and shank must not cut) and LIGHT_MAX_AP_D
- * diameters. ae is the rest stock's conservative figure (rest_stock_clearance: the grid's
- * margin counts against the cut). The rest stock may hold material up to its margin above the
+ * diameters. ae is the rest stock's conservative figure (rest_stock_engagement: the grid's
+ * margin counts against the cut; both sides of the path added). The rest stock may hold material up to its margin above the
  * floor under the whole path, so the light passes may stop at zl, i max_doc above the final
  * depth (i < LIGHT_SLAB_PASSES, the least that makes the operation light), and the slab below
  * is cut in passes of max_doc. ap = 0: not a light cut. */
@@ -949,10 +949,10 @@ static int light_cut(const plan_t *plan, const machfile_t *mach, const canon_opt
     for (int i = 0; i < LIGHT_SLAB_PASSES && start - (zc + i * t->max_doc) > t->max_doc + 1e-9;
          i++) {
         const double zi = zc + i * t->max_doc;
-        double dmin;
-        CNC_TRY(rest_stock_clearance(rest, M, c, 1 / plan->norm.scale, xy, n, R, zi + 1e-6,
-                                     &dmin));
-        const double ae = R - fmin(dmin, R);
+        /* both sides of the path at once: a cutter between two walls meets both */
+        double ae;
+        CNC_TRY(rest_stock_engagement(rest, M, c, 1 / plan->norm.scale, xy, n, R, zi + 1e-6,
+                                      &ae));
         if (ae <= LIGHT_MAX_AE * D) {
             const double ap = fmin(cap, t->max_doc * D / fmax(ae, LIGHT_MIN_AE * D));
             if (ap > t->max_doc * (1 + 1e-9))

@@ -292,3 +292,51 @@ int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op)
     s.depth = op->depth + rs->margin;
     return clear_cells(rs, &s);
 }
+
+int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const double c[3],
+                          double unit, const double *xy, int n, double reach, double z,
+                          double *ae)
+{
+    *ae = 0;
+    if (n < 1)
+        return 0;
+    hmap_t hm;
+    CNC_TRY(hmap_build(rs, M, c, unit, xy, n, reach, &hm));
+    if (!hm.H) { /* material everywhere */
+        *ae = 2 * reach;
+        return 0;
+    }
+    const double slack = hm.margin + hm.bin_r, r2 = hm.grow * hm.grow;
+    const int ns = n > 1 ? n - 1 : 1;
+    for (int s = 0; s < ns; s++) {
+        const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
+        const double ux = B[0] - A[0], uy = B[1] - A[1], len = hypot(ux, uy);
+        double best2[2] = {INFINITY, INFINITY}; /* left, right of A -> B */
+        int u0, u1, v0, v1;
+        hmap_box(&hm, A, B, hm.grow, &u0, &u1, &v0, &v1);
+        for (int u = u0; u <= u1; u++)
+            for (int v = v0; v <= v1; v++) {
+                const float hv = hm.H[(size_t)u * hm.ny + v];
+                if (!(hv + hm.margin > z))
+                    continue;
+                const double px = hm.lo[0] + (u + 0.5) * hm.b, py = hm.lo[1] + (v + 0.5) * hm.b;
+                const double d2 = seg_dist2(px, py, A, B);
+                if (!(d2 <= r2))
+                    continue;
+                /* the side: by the signed offset from the segment's line; a bin whose material
+                 * may lie on either side (within the slack of the line, or a segment of no
+                 * length) counts on both */
+                const double cr = len > 0 ? (ux * (py - A[1]) - uy * (px - A[0])) / len : 0;
+                for (int side = 0; side < 2; side++)
+                    if ((side ? cr : -cr) < slack && d2 < best2[side])
+                        best2[side] = d2;
+            }
+        double e = 0;
+        for (int side = 0; side < 2; side++)
+            if (best2[side] < INFINITY)
+                e += reach - fmin(reach, fmax(0, sqrt(best2[side]) - slack));
+        *ae = fmax(*ae, e);
+    }
+    free(hm.H);
+    return 0;
+}
