@@ -689,7 +689,8 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                     int *sv = side_v + 2 * used;
                     const lane_t *c = q < nch ? &ln[chain[q]] : NULL;
                     const int X = c ? (side ? c->x1 : c->x0) : 0;
-                    int ok = c && m > 0 && c->Y - sv[2 * m - 1] <= 2 * ls;
+                    const int py0 = m > 0 ? sv[2 * m - 1] : 0; /* the previous lane's row */
+                    int ok = c && m > 0 && c->Y - py0 <= 2 * ls;
                     if (ok && !link_ok(d, A, sv[2 * m - 2], sv[2 * m - 1], X, c->Y)) {
                         /* round a corner of A (a wall's end, where the lanes beyond the stock
                          * come closer): along one lane's row to the other's end, then across */
@@ -713,7 +714,8 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                     if (!c)
                         break;
                     if (m > 0 && (c->x1 - c->x0) * d->hx >= 2 * r) {
-                        const double h2 = 0.5 * (c->Y - sv[2 * m - 1]) * d->hy;
+                        /* from the previous lane's row, not a corner's just added */
+                        const double h2 = 0.5 * (c->Y - py0) * d->hy;
                         worth |= (h2 < r ? r - sqrt(r * r - h2 * h2) : r) > cusp_min;
                     }
                     sv[2 * m] = X, sv[2 * m + 1] = c->Y;
