@@ -768,7 +768,7 @@ static void test_light_cuts(void)
         a[2 * na] = r & 1 ? -3.3 : -27, a[2 * na + 1] = y, na++;
         a[2 * na] = r & 1 ? -27 : -3.3, a[2 * na + 1] = y, na++;
     }
-    const double b[4] = {-3, -17, -3, 16};
+    const double b[4] = {-3, -14, -3, 13}; /* ends inside what A cleared */
     for (int i = 2; i < plan.n_ops; i++)
         free(plan.ops[i].path), plan.ops[i].path = NULL;
     plan.n_ops = 2;

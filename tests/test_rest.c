@@ -185,6 +185,29 @@ static void test_clearance(void)
     CHECK(rest_stock_clearance(rs, I3, zero, 1, bad, 2, 0.1, 0, &d) == CNC_EINVAL, "NaN point");
     rest_stock_free(rs);
 
+    /* Head-on (rest.c ENGAGE_CORNER_DEG): a slot ending at x = 0 (its round end reaches
+     * x = 0.5); a cutter of radius 0.5 fed along it to x = 0.1 meets the end wall across its
+     * whole width, 0.1 ahead: engagement near the diameter, not twice 0.5 - 0.4 */
+    {
+        rest_stock_t *r3 = rest_stock_new(half, 0.05);
+        CHECK(r3 != NULL, "%s", cnc_last_error());
+        double sp[4] = {-2, 0, 0, 0};
+        machine_op_t so = {.type = MACHINE_OP_MILL, .radius = 0.5, .depth = 0, .n_path = 2,
+                           .path = sp};
+        memcpy(so.R, I3, sizeof I3);
+        CHECK(r3 && rest_stock_carve(r3, &so) == 0, "%s", cnc_last_error());
+        double to[4] = {-0.8, 0, 0.1, 0};
+        CHECK(r3 && rest_stock_engagement(r3, I3, zero, 1, to, 2, 0.5, 0.1, &ae) == 0 &&
+                  ae >= 0.8,
+              "head-on into the slot's end: engagement %.4f (>= 0.8)", ae);
+        /* the same cutter stopping well short of the end meets only the slot's walls */
+        double sh[4] = {-1.5, 0, -0.8, 0};
+        CHECK(r3 && rest_stock_engagement(r3, I3, zero, 1, sh, 2, 0.5, 0.1, &ae) == 0 &&
+                  ae < 0.5,
+              "short of the end: engagement %.4f (< 0.5)", ae);
+        rest_stock_free(r3);
+    }
+
     /* the property, over random tilted ops and queries */
     cnc_rng_t rng;
     cnc_rng_seed(&rng, 23);

@@ -293,6 +293,9 @@ int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op)
     return clear_cells(rs, &s);
 }
 
+#define ENGAGE_CORNER_DEG 30.0
+#define ENGAGE_LAT 64
+
 int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const double c[3],
                           double unit, const double *xy, int n, double reach, double z,
                           double *ae)
@@ -312,6 +315,28 @@ int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const doubl
         const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
         const double ux = B[0] - A[0], uy = B[1] - A[1], len = hypot(ux, uy);
         double best2[2] = {INFINITY, INFINITY}; /* left, right of A -> B */
+        /* Beyond the path's ends, and beyond a corner sharper than ENGAGE_CORNER_DEG, the
+         * cutter meets material ahead of it: the width it engages across its motion is the
+         * lateral extent that material occupies (a skin across the path: its chord across the
+         * cutter, up to 2 sqrt(R^2 - d^2), not R - d), each bin widened by the slack. (Along a straight
+         * run, material ahead of one piece is beside the next, which counts it.) */
+        int open[2] = {s == 0, s == ns - 1}; /* at A, at B */
+        const double ct = cos(ENGAGE_CORNER_DEG * M_PI / 180);
+        if (n > 2 && len > 0) {
+            for (int e2 = 0; e2 < 2 && !open[e2]; e2++) {
+                const double *P = e2 ? &xy[2 * s + 2] : &xy[2 * s - 2];
+                const double *Q = e2 ? &xy[2 * s + 4] : &xy[2 * s];
+                const double wx = Q[0] - P[0], wy = Q[1] - P[1], wl = hypot(wx, wy);
+                open[e2] = !(wl > 0) || (ux * wx + uy * wy) / (len * wl) < ct;
+            }
+        } else if (!(len > 0)) {
+            open[0] = open[1] = 1;
+        }
+        /* the lateral positions across the cutter ([-reach, reach], ENGAGE_LAT cells) that
+         * material ahead occupies */
+        unsigned char occ[ENGAGE_LAT];
+        memset(occ, 0, sizeof occ);
+        int any_ahead = 0;
         int u0, u1, v0, v1;
         hmap_box(&hm, A, B, hm.grow, &u0, &u1, &v0, &v1);
         for (int u = u0; u <= u1; u++)
@@ -330,12 +355,29 @@ int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const doubl
                 for (int side = 0; side < 2; side++)
                     if ((side ? cr : -cr) < slack && d2 < best2[side])
                         best2[side] = d2;
+                /* ahead of an open end: the along-path position beyond A or B (less slack) */
+                const double at = len > 0 ? (ux * (px - A[0]) + uy * (py - A[1])) / len : 0;
+                if (((open[0] && at < slack) || (open[1] && at > len - slack)) &&
+                    fmax(0, sqrt(d2) - slack) < reach) {
+                    const double w = 2 * reach / ENGAGE_LAT;
+                    int c0 = (int)floor((cr - slack + reach) / w);
+                    int c1 = (int)floor((cr + slack + reach) / w);
+                    c0 = c0 < 0 ? 0 : c0;
+                    c1 = c1 >= ENGAGE_LAT ? ENGAGE_LAT - 1 : c1;
+                    for (int cc = c0; cc <= c1; cc++)
+                        occ[cc] = 1;
+                    any_ahead = 1;
+                }
             }
         double e = 0;
         for (int side = 0; side < 2; side++)
             if (best2[side] < INFINITY)
                 e += reach - fmin(reach, fmax(0, sqrt(best2[side]) - slack));
-        *ae = fmax(*ae, e);
+        int n_occ = 0;
+        for (int cc = 0; any_ahead && cc < ENGAGE_LAT; cc++)
+            n_occ += occ[cc];
+        const double ahead = n_occ * 2 * reach / ENGAGE_LAT;
+        *ae = fmax(*ae, fmax(e, ahead));
     }
     free(hm.H);
     return 0;
