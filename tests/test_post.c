@@ -796,6 +796,28 @@ static void test_light_cuts(void)
             zb = fmin(zb, p.m[i].p[2]);
     CHECK(fabs(zb + 10) < 1e-9, "B's floor Z%.3f (Z-10)", zb);
     CHECK(p.cycle_s < q.cycle_s, "cycle %.1f s, %.1f s without light cuts", p.cycle_s, q.cycle_s);
+    /* the set-up sheet tells the machinist the blank must be squared to size */
+    for (int k = 0; k < 2; k++) {
+        char path[] = "/tmp/cncnet_light_XXXXXX";
+        int fd = mkstemp(path);
+        CHECK(fd >= 0, "mkstemp");
+        if (fd < 0)
+            break;
+        close(fd);
+        CHECK(post_write_setup_sheet(k ? &q : &p, &plan, &m, NULL, path) == 0, "%s",
+              cnc_last_error());
+        char buf[16384] = "";
+        FILE *f = fopen(path, "r");
+        size_t nr = f ? fread(buf, 1, sizeof buf - 1, f) : 0;
+        buf[nr] = '\0';
+        if (f)
+            fclose(f);
+        unlink(path);
+        const int says = strstr(buf, "squared to the stock size") != NULL &&
+                         strstr(buf, "--no-light") != NULL;
+        CHECK(says == !k, "set-up sheet %s: the blank row %s", k ? "without light cuts" : "with",
+              says ? "present" : "absent");
+    }
     printf("light cuts: B %d -> %d levels (ap %.2f mm), cycle %.1f -> %.1f s\n", lbq, lb,
            p.ops[1].light_ap, q.cycle_s, p.cycle_s);
     canon_free(&p);

@@ -886,6 +886,11 @@ int post_setup_sheet(const canon_prog_t *p, const plan_t *plan, const machfile_t
     if (plan)
         sh(&s, "| part in the stock | centred, %.3f mm allowance on every side |\n",
            plan->allowance_mm);
+    if (p->n_light)
+        sh(&s, "| blank | squared to the stock size: %d operations take deeper light passes "
+               "where only a ring of the cutter meets the modelled stock (docs/posts.md "
+               "\"Light cuts\"); for an oversize blank post with `--no-light` |\n",
+           p->n_light);
     sh(&s, "| set-ups | %d |\n", p->n_setups);
     sh(&s, "| operations | %d, %d orientations (snapped within %g deg: %d operations) |\n",
        p->n_ops, p->n_orientations, p->angle_tol_deg, p->n_snapped);
