@@ -473,6 +473,8 @@ static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt
     return removed;
 }
 
+#define WALK_MIN_SECTION 0.05
+
 static int cmp_int_asc(const void *a, const void *b)
 {
     const int x = *(const int *)a, y = *(const int *)b;
@@ -671,13 +673,12 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
          * end the lanes' round ends leave cusps against a wall (a 25 mm cutter on lanes 1.5 r
          * apart leaves 4 mm), which a smaller tool then had to clear at its own depth of cut.
          * Walk each side of the chain along its lanes' ends (a contour of the lanes' region,
-         * where straight moves between the ends stay inside A): the side the chain ended on
-         * continues this operation; the other becomes one of its own. Stretches over space
-         * already cut cost little: the post cuts against the rest stock. */
+         * where straight moves between the ends stay inside A), each side an operation of its
+         * own after the chain, kept where it removes enough for its length. Stretches over
+         * space already cut cost little: the post cuts against the rest stock. */
         int ns_tot = 0;
         if (walks && nch >= 2) {
             qsort(chain, (size_t)nch, sizeof *chain, cmp_int_asc); /* lanes are in Y order */
-            const double ex = verts[2 * (nv - 1)], ey = verts[2 * (nv - 1) + 1];
             /* a walk is worth it where two neighbouring lanes' round ends leave a cusp
              * r - sqrt(r^2 - (dy/2)^2) higher than a cell, on lanes at least a diameter long
              * (a strip narrower than that is walked by its own chain) */
@@ -722,23 +723,6 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                     m++;
                 }
             }
-            /* a walk that starts or ends where the chain ended continues it */
-            int off = 0;
-            for (int w = 0; w < ns_tot; w++) {
-                int *sv = side_v + 2 * off, m = side_n[w];
-                off += m;
-                const int at0 = cell_x(d, sv[0]) == ex && cell_y(d, sv[1]) == ey;
-                const int at1 = cell_x(d, sv[2 * m - 2]) == ex && cell_y(d, sv[2 * m - 1]) == ey;
-                if (!at0 && !at1)
-                    continue;
-                for (int q = 1; q < m; q++) {
-                    const int k = at0 ? q : m - 1 - q;
-                    verts[2 * nv] = cell_x(d, sv[2 * k]), verts[2 * nv + 1] = cell_y(d, sv[2 * k + 1]);
-                    nv++;
-                }
-                side_n[w] = -m; /* emitted with the chain */
-                break;
-            }
         }
         if ((rc = emit_chain(g, d, verts, nv, r, slot, z, n_path, vmin_op, mt, out)) < 0)
             goto done;
@@ -750,7 +734,15 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                 svert[2 * q] = cell_x(d, side_v[2 * (off + q)]);
                 svert[2 * q + 1] = cell_y(d, side_v[2 * (off + q) + 1]);
             }
-            if ((rc = emit_chain(g, d, svert, m, r, slot, z, n_path, vmin_op, mt, out)) < 0)
+            /* worth its passes only where it removes, on average, a cross-section of at
+             * least WALK_MIN_SECTION r^2 along its length (the cusps, not a cell's sliver
+             * along lane ends in open space or in what a smaller tool cuts anyway) */
+            double len = 0;
+            for (int q = 1; q < m; q++)
+                len += hypot(svert[2 * q] - svert[2 * q - 2], svert[2 * q + 1] - svert[2 * q - 1]);
+            const double vmin_walk =
+                fmax(vmin_op, WALK_MIN_SECTION * r * r * len / (d->hx * d->hy * d->hz));
+            if ((rc = emit_chain(g, d, svert, m, r, slot, z, n_path, vmin_walk, mt, out)) < 0)
                 goto done;
         }
     }
