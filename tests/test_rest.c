@@ -62,6 +62,29 @@ static void test_slot(void)
     CHECK(rest_stock_new(half, NAN) == NULL, "NaN cell");
 }
 
+/* nops random milling operations (tilted about x when bit 0 of `it` is set, about y when bit
+ * 1 is: both tests draw them in this order), radii in [r0, r1], depths in [d0, d1], four path
+ * points in [-1, 1]^2 each, carved into rs in turn. */
+static void random_ops(cnc_rng_t *rng, int it, int nops, double r0, double r1, double d0,
+                       double d1, machine_op_t *ops, double (*paths)[8], rest_stock_t *rs)
+{
+    for (int k = 0; k < nops; k++) {
+        machine_op_t *o = &ops[k];
+        memset(o, 0, sizeof *o);
+        o->type = MACHINE_OP_MILL;
+        o->theta[0] = it & 1 ? cnc_rng_range(rng, -0.8, 0.8) : 0;
+        o->theta[1] = it & 2 ? cnc_rng_range(rng, -0.8, 0.8) : 0;
+        machine_rotation(o->theta[0], o->theta[1], o->R);
+        o->radius = cnc_rng_range(rng, r0, r1);
+        o->depth = cnc_rng_range(rng, d0, d1);
+        o->n_path = 4;
+        o->path = paths[k];
+        for (int j = 0; j < 8; j++)
+            paths[k][j] = cnc_rng_range(rng, -1, 1);
+        CHECK(rest_stock_carve(rs, o) == 0, "%s", cnc_last_error());
+    }
+}
+
 /* The safety property: for random tilted ops carved in turn, the rest height over a random
  * query segment is at least the highest point the exact model still has material within the
  * reach, sampled finely. */
@@ -80,21 +103,7 @@ static void test_conservative(void)
         machine_op_t ops[4];
         double paths[4][8];
         const int nops = 1 + it % 4;
-        for (int k = 0; k < nops; k++) {
-            machine_op_t *o = &ops[k];
-            memset(o, 0, sizeof *o);
-            o->type = MACHINE_OP_MILL;
-            o->theta[0] = it & 1 ? cnc_rng_range(&rng, -0.8, 0.8) : 0;
-            o->theta[1] = it & 2 ? cnc_rng_range(&rng, -0.8, 0.8) : 0;
-            machine_rotation(o->theta[0], o->theta[1], o->R);
-            o->radius = cnc_rng_range(&rng, 0.1, 0.4);
-            o->depth = cnc_rng_range(&rng, -0.4, 0.4);
-            o->n_path = 4;
-            o->path = paths[k];
-            for (int j = 0; j < 8; j++)
-                paths[k][j] = cnc_rng_range(&rng, -1, 1);
-            CHECK(rest_stock_carve(rs, o) == 0, "%s", cnc_last_error());
-        }
+        random_ops(&rng, it, nops, 0.1, 0.4, -0.4, 0.4, ops, paths, rs);
         /* queries in the frame of the last op (as the post asks for the next one) */
         const double *R = ops[nops - 1].R, zero[3] = {0, 0, 0};
         for (int qi = 0; qi < 12; qi++) {
@@ -222,21 +231,7 @@ static void test_clearance(void)
         machine_op_t ops[4];
         double paths[4][8];
         const int nops = 1 + it % 4;
-        for (int k = 0; k < nops; k++) {
-            machine_op_t *o = &ops[k];
-            memset(o, 0, sizeof *o);
-            o->type = MACHINE_OP_MILL;
-            o->theta[0] = it & 1 ? cnc_rng_range(&rng, -0.8, 0.8) : 0;
-            o->theta[1] = it & 2 ? cnc_rng_range(&rng, -0.8, 0.8) : 0;
-            machine_rotation(o->theta[0], o->theta[1], o->R);
-            o->radius = cnc_rng_range(&rng, 0.2, 0.5);
-            o->depth = cnc_rng_range(&rng, -0.4, 0.3);
-            o->n_path = 4;
-            o->path = paths[k];
-            for (int j = 0; j < 8; j++)
-                paths[k][j] = cnc_rng_range(&rng, -1, 1);
-            CHECK(rest_stock_carve(r2, o) == 0, "%s", cnc_last_error());
-        }
+        random_ops(&rng, it, nops, 0.2, 0.5, -0.4, 0.3, ops, paths, r2);
         const double *R = ops[nops - 1].R;
         for (int qi = 0; qi < 10; qi++) {
             double q[4];

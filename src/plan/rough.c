@@ -595,9 +595,8 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
             ln[nln++] = (lane_t){Y, f, l, 0, run0, X - 1};
         }
     }
-    /* room for a chain (two points a lane) and a walk along its ends (an end and a corner a
-     * lane) appended */
-    verts = cnc_calloc((size_t)(4 * nln + 2) * 2, sizeof *verts);
+    /* room for a chain (two points a lane) */
+    verts = cnc_calloc((size_t)(2 * nln + 2) * 2, sizeof *verts);
     svert = cnc_calloc((size_t)(2 * nln + 2) * 2, sizeof *svert);
     chain = cnc_calloc((size_t)nln + 1, sizeof *chain);
     side_v = cnc_calloc((size_t)(4 * nln + 4) * 2, sizeof *side_v); /* ends and corners */
@@ -726,7 +725,7 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
         }
         if ((rc = emit_chain(g, d, verts, nv, r, slot, z, n_path, vmin_op, mt, out)) < 0)
             goto done;
-        for (int w = 0, off = 0; w < ns_tot; off += abs(side_n[w]), w++) {
+        for (int w = 0, off = 0; w < ns_tot; off += side_n[w], w++) {
             const int m = side_n[w];
             if (m < 2)
                 continue;
