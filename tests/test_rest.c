@@ -280,10 +280,160 @@ static void test_clearance(void)
            worst);
 }
 
+
+/* Column maps (rest.h): a slot cut along x (radius 0.5, tip at z = 0) in the frame I3. The next
+ * cutter on the same line, of radius 0.45, meets only the slot's floor: with the cut recorded in
+ * the frame's column map the height is the floor's, where the grid alone must answer the
+ * stock's top (the band of cells along the slot's walls lies within 0.45 plus its margins). The
+ * wall itself is still seen by a reach that crosses it. */
+static void test_columns(void)
+{
+    const double half[3] = {1, 1, 1}, zero[3] = {0, 0, 0};
+    double path[4] = {-2, 0, 2, 0};
+    machine_op_t op = {.type = MACHINE_OP_MILL, .radius = 0.5, .depth = 0, .n_path = 2,
+                       .path = path};
+    memcpy(op.R, I3, sizeof I3);
+    double h[2], ae;
+    double mid[4] = {-0.5, 0, 0.5, 0};
+    for (int cols = 0; cols < 2; cols++) {
+        rest_stock_t *rs = rest_stock_new(half, 0.05);
+        CHECK(rs != NULL, "%s", cnc_last_error());
+        if (!rs)
+            return;
+        CHECK(rest_stock_carve(rs, &op) == 0, "%s", cnc_last_error());
+        if (cols)
+            CHECK(rest_stock_carve_columns(rs, I3, zero, 1, path, 2, 0.5, 0) == 0, "%s",
+                  cnc_last_error());
+        CHECK(rest_stock_heights(rs, I3, zero, 1, mid, 2, 0.45, h) == 0, "%s", cnc_last_error());
+        if (cols)
+            CHECK(h[0] >= 0 && h[0] <= 3 * rest_stock_margin(rs), "with columns: height %.4f "
+                  "(the floor, 0)", h[0]);
+        else
+            CHECK(h[0] >= 1, "grid alone: height %.4f (the band along the walls: 1)", h[0]);
+        /* above the floor's margin nothing is engaged with columns; the grid sees the band */
+        CHECK(rest_stock_engagement(rs, I3, zero, 1, mid, 2, 0.45, 0.2, &ae) == 0, "%s",
+              cnc_last_error());
+        if (cols)
+            CHECK(ae < 0.05, "with columns: engagement %.4f (none)", ae);
+        else
+            CHECK(ae > 0.05, "grid alone: engagement %.4f (the band)", ae);
+        /* a reach of 0.6 crosses the walls at 0.5: the stock's top, columns or not */
+        CHECK(rest_stock_heights(rs, I3, zero, 1, mid, 2, 0.6, h) == 0 && h[0] >= 1,
+              "across the walls: height %.4f (1)", h[0]);
+        /* another frame (shifted) has no column map: the grid's answer */
+        const double c1[3] = {0, 0, 0.25};
+        double mid1[4] = {-0.5, 0, 0.5, 0};
+        CHECK(rest_stock_heights(rs, I3, c1, 1, mid1, 2, 0.45, h) == 0 && h[0] >= 1.25,
+              "other frame: height %.4f (1.25)", h[0]);
+        rest_stock_free(rs);
+    }
+    rest_stock_t *rs = rest_stock_new(half, 0.05);
+    if (rs) {
+        double bad[4] = {0, NAN, 1, 0};
+        CHECK(rest_stock_carve_columns(rs, I3, zero, 1, bad, 2, 0.5, 0) == CNC_EINVAL,
+              "NaN point");
+        CHECK(rest_stock_carve_columns(rs, I3, zero, 1, path, 2, NAN, 0) == CNC_EINVAL, "NaN r");
+        CHECK(rest_stock_carve_columns(rs, I3, zero, 0, path, 2, 0.5, 0) == CNC_EINVAL, "unit 0");
+        rest_stock_free(rs);
+    }
+}
+
+/* The safety property with column maps: random ops in one frame, carved into the grid and the
+ * frame's column map, random queries in that frame: the height is never below the exact
+ * model's material top within reach, and never above the grid's own answer. */
+static void test_columns_conservative(void)
+{
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 29);
+    const double half[3] = {1.0, 0.7, 0.5}, zero[3] = {0, 0, 0};
+    int ok = 1, lower = 0, tested = 0, not_above = 1;
+    double worst = INFINITY;
+    for (int it = 0; it < 6; it++) {
+        rest_stock_t *rs = rest_stock_new(half, 0.04), *grid = rest_stock_new(half, 0.04);
+        CHECK(rs && grid, "%s", cnc_last_error());
+        if (!rs || !grid)
+            return;
+        machine_op_t ops[4];
+        double paths[4][8];
+        const int nops = 1 + it % 4;
+        /* one frame for all: tilted as the first op draws it */
+        random_ops(&rng, it, nops, 0.1, 0.4, -0.4, 0.4, ops, paths, rs);
+        for (int k = 0; k < nops; k++) {
+            memcpy(ops[k].R, ops[0].R, sizeof ops[0].R);
+            memcpy(ops[k].theta, ops[0].theta, sizeof ops[0].theta);
+        }
+        rest_stock_free(rs);
+        rs = rest_stock_new(half, 0.04);
+        if (!rs)
+            return;
+        const double *R = ops[0].R;
+        for (int k = 0; k < nops; k++) {
+            CHECK(rest_stock_carve(rs, &ops[k]) == 0 && rest_stock_carve(grid, &ops[k]) == 0,
+                  "%s", cnc_last_error());
+            /* the machine frame is the output frame w = R p: the path and depth as they are */
+            CHECK(rest_stock_carve_columns(rs, R, zero, 1, ops[k].path, 4, ops[k].radius,
+                                           ops[k].depth) == 0,
+                  "%s", cnc_last_error());
+        }
+        for (int qi = 0; qi < 12; qi++) {
+            double q[4], h, hg;
+            /* half the queries along an op's own path segment, where the band matters */
+            if (qi & 1) {
+                const double *pp = ops[qi % nops].path;
+                memcpy(q, pp + 2 * (qi / 2 % 3), 4 * sizeof *q);
+            } else
+                for (int j = 0; j < 4; j++)
+                    q[j] = cnc_rng_range(&rng, -1, 1);
+            const double reach = cnc_rng_range(&rng, 0.05, 0.3);
+            CHECK(rest_stock_heights(rs, R, zero, 1, q, 2, reach, &h) == 0 &&
+                      rest_stock_heights(grid, R, zero, 1, q, 2, reach, &hg) == 0,
+                  "%s", cnc_last_error());
+            if (!(h <= hg))
+                not_above = 0;
+            lower += h < hg - 0.05;
+            double top = -INFINITY;
+            for (int a = 0; a <= 24; a++)
+                for (int b = -6; b <= 6; b++)
+                    for (int cdx = -6; cdx <= 6; cdx++) {
+                        if (b * b + cdx * cdx > 36)
+                            continue;
+                        const double u = a / 24.0;
+                        const double wx = q[0] + u * (q[2] - q[0]) + reach * b / 6.0;
+                        const double wy = q[1] + u * (q[3] - q[1]) + reach * cdx / 6.0;
+                        for (double wz = 1.3; wz > top && wz >= -1.3; wz -= 0.01) {
+                            const double p[3] = {R[0] * wx + R[3] * wy + R[6] * wz,
+                                                 R[1] * wx + R[4] * wy + R[7] * wz,
+                                                 R[2] * wx + R[5] * wy + R[8] * wz};
+                            if (machine_eval_point(half, ops, nops, p) < 0) {
+                                top = wz;
+                                break;
+                            }
+                        }
+                    }
+            tested++;
+            if (top > -INFINITY) {
+                worst = fmin(worst, h - top);
+                if (!(h >= top - 0.01))
+                    ok = 0;
+            }
+        }
+        rest_stock_free(rs);
+        rest_stock_free(grid);
+    }
+    CHECK(ok, "a height with columns %.4f below the exact material top", worst);
+    CHECK(not_above, "a height with columns above the grid's own");
+    CHECK(lower > 0, "the column maps never lowered a height (%d queries)", tested);
+    CHECK(tested == 72, "queries %d", tested);
+    printf("rest columns: %d queries, %d lower than the grid's, closest above the exact top "
+           "%.4f\n", tested, lower, worst);
+}
+
 int main(void)
 {
     test_slot();
     test_conservative();
     test_clearance();
+    test_columns();
+    test_columns_conservative();
     return test_report("test_rest");
 }

@@ -144,6 +144,8 @@ typedef struct {
     int n_rest_runs;        /* passes lifted out over cleared space and entered again */
     int n_light;            /* milling operations cut in deeper light passes (docs/posts.md
                              * "Light cuts") */
+    int n_light_mixed;      /* of them, light piece by piece beside full-depth pieces (docs/posts.md
+                             * "Light cuts") */
     int n_ramps;            /* milling passes entered on a ramp along the path (docs/posts.md
                              * "Entry moves") */
     int n_plunges_open;     /* passes entered straight down: over open space (clear of the

@@ -18,6 +18,8 @@
 
 #include "machine/machine.h"
 
+#include <stdint.h>
+
 typedef struct rest_stock rest_stock_t;
 
 /* A rest stock for a box stock of half-extents half[] (normalised), the full stock, in cells of
@@ -36,6 +38,18 @@ double rest_stock_margin(const rest_stock_t *rs);
  * is none. hseg has max(n - 1, 1) entries. 0, or CNC_ENOMEM / CNC_EINVAL. */
 int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
                        const double *xy, int n, double reach, double *hseg);
+
+/* rest_stock_heights, and per segment a mask of the 64 slices of [zlo, zhi] (output z, each
+ * (zhi - zlo) / 64 high, the last also holding all above) in which material may lie within
+ * reach (bit s: slice s; a superset). A milling operation's passes from the stock's top to its
+ * depth need not touch a segment over the bands where the mask has no material, such as the
+ * space that a cut from the other side cleared below a floor it left (docs/posts.md "Rest-aware
+ * passes"). Every bit set when zhi <= zlo. mseg has max(n - 1, 1) entries. */
+int rest_stock_heights_sliced(const rest_stock_t *rs, const double M[9], const double c[3],
+                              double unit, const double *xy, int n, double reach, double zlo,
+                              double zhi, double *hseg, uint64_t *mseg);
+/* The slices of [zlo, zhi] (as rest_stock_heights_sliced's) that the band [z0, z1] meets. */
+uint64_t rest_stock_slices(double zlo, double zhi, double z0, double z1);
 
 /* The nearest, laterally, that material left above the output height z may lie to the polyline
  * xy (same frame, units and segments as rest_stock_heights), looking no farther than `reach`:
@@ -57,8 +71,32 @@ int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const doubl
                           double unit, const double *xy, int n, double reach, double z,
                           double *ae);
 
+/* rest_stock_engagement segment by segment: eseg[s] bounds the radial engagement of the cutter
+ * on segment s alone (eseg has max(n - 1, 1) entries). */
+int rest_stock_engagement_seg(const rest_stock_t *rs, const double M[9], const double c[3],
+                              double unit, const double *xy, int n, double reach, double z,
+                              double *eseg);
+
 /* Remove what the operation cuts (only the cells its cut holds whole). 0, or CNC_ENOMEM. */
 int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op);
+
+/* Column maps (docs/posts.md "Rest-aware passes"). The grid's cells are coarse (1/128 of the
+ * stock), and a cell counts as removed only when a cut holds it whole, so along every wall a
+ * cut leaves a band of cells, up to a cell deep, that may hold material at any height. The next
+ * tool that follows the same wall (a smaller one cleaning its corners) finds that band within
+ * its reach all the way up, and feeds every pass along the whole wall in air. An output frame's
+ * column map keeps, per bin of 1/REST_COLUMN_SPLIT of a cell, an upper bound on the material's
+ * top that the cuts made in that frame set exactly: a flat end mill whose tip is at z, swept
+ * along a path, leaves nothing above z over every bin whose whole square it covers.
+ * rest_stock_heights answers the lower of the map's and the grid's bounds, both of which hold.
+ * Up to REST_MAX_FRAMES frames (one per set-up and orientation); beyond, the grid alone.
+ *
+ * Record such a cut: the polyline xy (n points, output frame w = M p + c as above), a cutter of
+ * radius r (output units) whose tip is at w_z = z. 0, or CNC_EINVAL (a bad number; out of
+ * memory for a new map only leaves the frame without one). */
+#define REST_MAX_FRAMES 16
+int rest_stock_carve_columns(rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                             const double *xy, int n, double r, double z);
 
 /* The material cells left (for tests). */
 long rest_stock_count(const rest_stock_t *rs);

@@ -278,8 +278,9 @@ int cmd_post(int argc, char **argv)
                    prog->n_rest_lowered, prog->n_rest_skipped, prog->n_passes_saved,
                    prog->n_rest_runs);
         if (prog->n_light)
-            printf("; light cuts %d (deeper passes where only a ring of the cutter engages)",
-                   prog->n_light);
+            printf("; light cuts %d (deeper passes where only a ring of the cutter engages; "
+                   "%d piece by piece)",
+                   prog->n_light, prog->n_light_mixed);
         printf("; estimated cycle time %.2f min\n", prog->cycle_s / 60);
     }
     post_result_free(&r);

@@ -738,6 +738,17 @@ static int start_in_air(const plan_t *plan, const machfile_t *mach, const double
  * lies on the path, so the ramp, between the two levels over the path, cuts nothing the pass
  * at the lower level would not (machining-model.md eq. 2: a flat end mill removes everything
  * above its tip within its radius of the path). */
+/* The longest walk ramp_walk makes on the polyline xy (n points). */
+static double ramp_reach(const double *xy, int n)
+{
+    double L = 0;
+    for (int i = 1; i < n; i++)
+        L += hypot(xy[2 * i] - xy[2 * i - 2], xy[2 * i + 1] - xy[2 * i - 1]);
+    int legs_max = RAMP_MAX_MOVES / (n > 1 ? n - 1 : 1);
+    legs_max = legs_max < 1 ? 1 : legs_max > RAMP_MAX_LEGS ? RAMP_MAX_LEGS : legs_max;
+    return legs_max * L;
+}
+
 static int ramp_walk(const double *xy, int n, int closed, double need, double *pts, double *dist)
 {
     double L = 0;
@@ -800,12 +811,14 @@ static int rest_frame(const plan_t *plan, const machfile_t *mach, const canon_op
  * moves may stray from the points (rest_stock_heights; h has max(n - 1, 1) entries). */
 static int rest_heights(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
                         const opinfo_t *o, const tool_t *t, const rest_stock_t *rest,
-                        const double *xy, int n, double *h)
+                        const double *xy, int n, double zlo, double zhi, double *h,
+                        uint64_t *mask)
 {
     double M[9], c[3];
     CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
-    return rest_stock_heights(rest, M, c, 1 / plan->norm.scale, xy, n,
-                              0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm, h);
+    return rest_stock_heights_sliced(rest, M, c, 1 / plan->norm.scale, xy, n,
+                                     0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm, zlo,
+                                     zhi, h, mask);
 }
 
 /* Operation o's path points in the work frame (xy, mm) at its depth; the depth's work z. */
@@ -833,6 +846,12 @@ static double op_work_path(const plan_t *plan, const machfile_t *mach, const can
 typedef struct {
     int n;
     double *xy, *h;
+    uint64_t *mask; /* the slices of [zlo, zhi] that may hold material (rest_stock_heights_sliced) */
+    double zlo, zhi;
+    double *ap, *zl; /* light cuts: piece j's deepest pass above zl[j], mm (0: max_doc) */
+    double *ap0, *zl0; /* light_cut's own figures, before light_classes groups them */
+    double *lev;     /* emit_passes: the level piece j's material is cut down to */
+    unsigned char *st; /* emit_passes: piece j's state at the pass (PIECE_*) */
     int *of;
     double *ramp; /* room for a run's vertices (n points) */
 } pieces_t;
@@ -841,6 +860,13 @@ static void pieces_free(pieces_t *pc)
 {
     free(pc->xy);
     free(pc->h);
+    free(pc->mask);
+    free(pc->ap);
+    free(pc->zl);
+    free(pc->ap0);
+    free(pc->zl0);
+    free(pc->lev);
+    free(pc->st);
     free(pc->of);
     free(pc->ramp);
     memset(pc, 0, sizeof *pc);
@@ -865,9 +891,17 @@ static int pieces_build(pieces_t *pc, const double *xy, int n, const canon_seg_t
     }
     pc->xy = cnc_calloc(cap, 2 * sizeof *pc->xy);
     pc->h = cnc_calloc(cap, sizeof *pc->h);
+    pc->mask = cnc_calloc(cap, sizeof *pc->mask);
+    pc->ap = cnc_calloc(cap, sizeof *pc->ap);
+    pc->zl = cnc_calloc(cap, sizeof *pc->zl);
+    pc->ap0 = cnc_calloc(cap, sizeof *pc->ap0);
+    pc->zl0 = cnc_calloc(cap, sizeof *pc->zl0);
+    pc->lev = cnc_calloc(cap, sizeof *pc->lev);
+    pc->st = cnc_calloc(cap, sizeof *pc->st);
     pc->of = cnc_calloc(cap, sizeof *pc->of);
     pc->ramp = cnc_calloc(cap, 2 * sizeof *pc->ramp);
-    if (!pc->xy || !pc->h || !pc->of || !pc->ramp) {
+    if (!pc->xy || !pc->h || !pc->mask || !pc->ap || !pc->zl || !pc->ap0 || !pc->zl0 || !pc->lev ||
+        !pc->st || !pc->of || !pc->ramp) {
         pieces_free(pc);
         return CNC_ENOMEM;
     }
@@ -905,96 +939,194 @@ static void pieces_join_arcs(pieces_t *pc, const canon_seg_t *seg)
     for (int j = 0; j + 1 < pc->n;) {
         int k = j;
         double h = -INFINITY;
-        while (k + 1 < pc->n && pc->of[k] == pc->of[j])
+        uint64_t m = 0;
+        while (k + 1 < pc->n && pc->of[k] == pc->of[j]) {
+            m |= pc->mask[k];
             h = fmax(h, pc->h[k++]);
+        }
         if (seg[pc->of[j]].dir)
             for (int i = j; i < k; i++)
-                pc->h[i] = h;
+                pc->h[i] = h, pc->mask[i] = m;
         j = k;
     }
 }
 
 /* Light cuts (docs/posts.md "Light cuts"). The tool file's max_doc is a full-width slot's
- * depth of cut. Where the rest stock shows that a milling operation meets material only in an
- * outer ring of its cutter, ae wide radially (ae <= LIGHT_MAX_AE x D, side milling), its passes
- * may go deeper at the same chip section and cutting force, ap x ae <= max_doc x D (Sandvik
- * Coromant, side milling: ap and ae trade against each other at a constant load), within
- * LIGHT_FLUTE_SHARE of the flute length (the neck and shank must not cut) and LIGHT_MAX_AP_D
- * diameters. ae is the rest stock's conservative figure (rest_stock_engagement: the grid's
- * margin counts against the cut; both sides of the path added). The rest stock may hold material up to its margin above the
- * floor under the whole path, so the light passes may stop at zl, i max_doc above the final
- * depth (i < LIGHT_SLAB_PASSES, the least that makes the operation light), and the slab below
- * is cut in passes of max_doc. ap = 0: not a light cut. */
+ * depth of cut. Where the rest stock shows that the cutter meets material only in an outer ring,
+ * ae wide radially (ae <= LIGHT_MAX_AE x D, side milling), it may go deeper at the same chip
+ * section and cutting force, ap x ae <= max_doc x D (Sandvik Coromant, side milling: ap and ae
+ * trade against each other at a constant load), within LIGHT_FLUTE_SHARE of the flute length
+ * (the neck and shank must not cut) and LIGHT_MAX_AP_D diameters. ae is the rest stock's
+ * conservative figure (rest_stock_engagement_seg: the grid's margin counts against the cut;
+ * both sides of the path added), piece by piece: a path that slots into a corner's material at
+ * its ends and skims a wall between them is light along the wall only. The rest stock may hold
+ * material up to its margin above the floor under the whole path, so a piece's light passes
+ * stop at zl[j], i max_doc above the final depth (i < LIGHT_SLAB_PASSES, the least that makes
+ * the piece light), and the slab below is cut in passes of max_doc. pc->ap[j] = 0: not light. */
 #define LIGHT_MAX_AE 0.5
 #define LIGHT_MIN_AE 0.05
 #define LIGHT_FLUTE_SHARE 0.9
 #define LIGHT_MAX_AP_D 2.0
 #define LIGHT_SLAB_PASSES 4
+/* the steepest ramp into a ring (emit_passes) */
+#define LIGHT_RAMP_MAX_DEG 20.0
+/* sub-steps of a max_doc pass at which light pieces may be cut (emit_passes) */
+#define LIGHT_SUBSTEPS 8
 typedef struct {
-    double ap; /* the light passes' largest step, mm (0: none) */
-    double zl; /* where they stop: zc, or a slab of max_doc passes above it */
+    double ap;    /* the whole operation light: its passes' largest step, mm (0: not light) */
+    double zl;    /* where they stop: zc, or a slab of max_doc passes above it */
+    double ap_mx; /* the light pieces' largest ap (pc->ap0), mm (0: none) */
 } light_t;
 
 static int light_cut(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
-                     const opinfo_t *o, const tool_t *t, const rest_stock_t *rest,
-                     const double *xy, int n, double zc, double start, light_t *lc)
+                     const opinfo_t *o, const tool_t *t, const rest_stock_t *rest, pieces_t *pc,
+                     const canon_seg_t *seg, double zc, double start, light_t *lc)
 {
-    lc->ap = 0, lc->zl = zc;
+    lc->ap = 0, lc->zl = zc, lc->ap_mx = 0;
+    const int np = pc->n > 1 ? pc->n - 1 : 1;
+    for (int j = 0; j < np; j++)
+        pc->ap[j] = 0, pc->zl[j] = zc;
     const double D = t->diameter, R = 0.5 * D + opt->arc_tol_mm + opt->merge_tol_mm;
     const double cap = fmin(LIGHT_FLUTE_SHARE * t->flute_len, LIGHT_MAX_AP_D * D);
     if (!(t->type == TOOL_MILL && t->max_doc > 0 && cap > t->max_doc * (1 + 1e-9)))
         return 0;
     double M[9], c[3];
     CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
-    for (int i = 0; i < LIGHT_SLAB_PASSES && start - (zc + i * t->max_doc) > t->max_doc + 1e-9;
+    double *ae = cnc_calloc((size_t)np, sizeof *ae);
+    unsigned char *done = cnc_calloc((size_t)np, 1);
+    if (!ae || !done) {
+        free(ae);
+        free(done);
+        return CNC_ENOMEM;
+    }
+    int rc = 0, left = np;
+    for (int i = 0; i < LIGHT_SLAB_PASSES && (left > 0 || lc->ap == 0) &&
+                    start - (zc + i * t->max_doc) > t->max_doc + 1e-9;
          i++) {
         const double zi = zc + i * t->max_doc;
         /* both sides of the path at once: a cutter between two walls meets both */
-        double ae;
-        CNC_TRY(rest_stock_engagement(rest, M, c, 1 / plan->norm.scale, xy, n, R, zi + 1e-6,
-                                      &ae));
-        if (ae <= LIGHT_MAX_AE * D) {
-            const double ap = fmin(cap, t->max_doc * D / fmax(ae, LIGHT_MIN_AE * D));
+        if ((rc = rest_stock_engagement_seg(rest, M, c, 1 / plan->norm.scale, pc->xy, pc->n, R,
+                                            zi + 1e-6, ae)) < 0)
+            break;
+        /* the whole operation: light at the first level where all of it is */
+        double amax = 0;
+        for (int j = 0; j < np; j++)
+            amax = fmax(amax, ae[j]);
+        if (lc->ap == 0 && amax <= LIGHT_MAX_AE * D) {
+            const double ap = fmin(cap, t->max_doc * D / fmax(amax, LIGHT_MIN_AE * D));
             if (ap > t->max_doc * (1 + 1e-9))
                 lc->ap = ap, lc->zl = zi;
-            return 0;
         }
+        for (int j = 0; j < np; j++) {
+            if (done[j] || !(ae[j] <= LIGHT_MAX_AE * D))
+                continue;
+            done[j] = 1, left--;
+            const double ap = fmin(cap, t->max_doc * D / fmax(ae[j], LIGHT_MIN_AE * D));
+            if (ap > t->max_doc * (1 + 1e-9))
+                pc->ap[j] = ap, pc->zl[j] = zi;
+        }
+    }
+    free(ae);
+    free(done);
+    if (rc < 0)
+        return rc;
+    /* an arc is cut whole or not at all: its pieces take the least ap and highest slab */
+    for (int j = 0; j + 1 < pc->n;) {
+        int k = j;
+        double ap = INFINITY, zl = -INFINITY;
+        while (k + 1 < pc->n && pc->of[k] == pc->of[j]) {
+            ap = fmin(ap, pc->ap[k]);
+            zl = fmax(zl, pc->zl[k]);
+            k++;
+        }
+        if (seg[pc->of[j]].dir)
+            for (int i = j; i < k; i++)
+                pc->ap[i] = ap, pc->zl[i] = zl;
+        j = k;
+    }
+    for (int j = 0; j < np; j++) {
+        pc->ap0[j] = pc->ap[j], pc->zl0[j] = pc->zl[j];
+        if (pc->ap[j] > 0)
+            lc->ap_mx = fmax(lc->ap_mx, pc->ap[j]);
     }
     return 0;
 }
 
+/* Light pieces in at most two classes (emit_op tries several `cut`s): those whose own ap is at
+ * least cut take cut, the others the least ap among them; each class the highest slab of its
+ * pieces. Pieces of one class are then due at the same passes, and a run is not broken at
+ * every piece whose ap differs from its neighbour's. The largest ap given, or 0. */
+static double light_classes(pieces_t *pc, double cut)
+{
+    const int np = pc->n > 1 ? pc->n - 1 : 1;
+    double lo = INFINITY, zlo = -INFINITY, zhi = -INFINITY, mx = 0;
+    for (int j = 0; j < np; j++) {
+        if (!(pc->ap0[j] > 0))
+            continue;
+        if (pc->ap0[j] >= cut)
+            zhi = fmax(zhi, pc->zl0[j]);
+        else
+            lo = fmin(lo, pc->ap0[j]), zlo = fmax(zlo, pc->zl0[j]);
+    }
+    for (int j = 0; j < np; j++) {
+        pc->ap[j] = !(pc->ap0[j] > 0) ? 0 : pc->ap0[j] >= cut ? cut : lo;
+        pc->zl[j] = !(pc->ap0[j] > 0) ? pc->zl0[j] : pc->ap0[j] >= cut ? zhi : zlo;
+        mx = fmax(mx, pc->ap[j]);
+    }
+    return mx;
+}
+
+/* Piece states at a pass (emit_passes). */
+enum { PIECE_AIR, PIECE_DEFER, PIECE_CUT };
+
 /* The milling passes of one operation (docs/posts.md "Entry moves", "Rest-aware passes").
  * Step-down passes no deeper than the tool's max depth of cut, from `start` (the turned stock
  * top, or the highest material the rest stock says is left in reach). Entry: an end mill does
- * not plunge into material. Pass k starts where pass k-1 left the material: at its depth along
- * the whole path (start for the first), so the tool goes down to that level over the run's
- * start (air or cleared) and ramps from there to the pass's depth along the path itself; a
- * closed path cut whole needs no retract between passes. A start over open space (the column
- * clear of the stock box) plunges straight.
+ * not plunge into material. A run of pieces is entered where the passes before left its
+ * material: the tool goes down to that level over the run's start (air or cleared) and ramps
+ * from there to the pass's depth along the path itself; a closed path cut whole needs no
+ * retract between passes. A start over open space (the column clear of the stock box) plunges
+ * straight.
  *
- * With a rest stock (pc->h), a pass cuts only the runs of pieces with material above its level;
- * an air gap between two runs is fed through at the pass's depth when that is quicker than
- * lifting out, crossing at rapid and entering again on a ramp. A pass with no material left
- * anywhere along the path is left out. */
+ * With a rest stock (pc->h), a pass cuts only the runs of pieces with material between its
+ * depth and the piece's level; an air gap between two runs is fed through at the pass's depth
+ * when that is quicker than lifting out, crossing at rapid and entering again on a ramp. A
+ * pass with nothing to cut anywhere along the path is left out. Light pieces (pc->ap) wait
+ * until their next step would be deeper than their ap: the passes then run at LIGHT_SUBSTEPS
+ * sub-steps of the max_doc schedule, the other pieces cut at every LIGHT_SUBSTEPS-th. */
+static double move_time(const canon_move_t *mv, double pos[5], const machfile_t *m);
+
 static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                        const plan_t *plan, const opinfo_t *o, const tool_t *t, double top,
                        double start, double zc, double zr, const double *scratch, int n,
-                       const canon_seg_t *seg, const pieces_t *pc, double rest_margin_mm,
-                       const light_t *lc, double *rpts, double *rdist)
+                       const canon_seg_t *seg, pieces_t *pc, double rest_margin_mm,
+                       const light_t *lc, int mixed, double *rpts, double *rdist)
 {
-    /* Passes of at most max_doc from start to zc; a light cut's of at most ap down to zl,
-     * then the floor slab's of at most max_doc (light_t). */
-    const double zl = lc->ap > 0 ? lc->zl : zc;
-    const int slab = zl > zc + 1e-9 ? (int)ceil((zl - zc) / t->max_doc - 1e-9) : 0;
-    int nl = start > zl ? (int)ceil((start - zl) / (lc->ap > 0 ? lc->ap : t->max_doc) - 1e-9) : 0;
+    const int np_all = pc->n > 1 ? pc->n - 1 : 0; /* pieces; 0: a path of no length */
+    const int np = np_all > 0 ? np_all : 1;       /* entries of the per-piece arrays */
+    /* The passes' depths. The whole operation at once: passes of at most max_doc from start
+     * to zc; a light cut's of at most lc->ap down to lc->zl, then the floor slab's of at most
+     * max_doc (light_t). Mixed (light pieces, pc->ap, beside others): every max_doc pass in q
+     * sub-steps, at which the light pieces that may wait do. */
+    const double zl = !mixed && lc->ap > 0 ? lc->zl : zc;
+    int levels = start > zc ? (int)ceil((start - zc) / t->max_doc - 1e-9) : 0;
+    if (levels < 1)
+        levels = 1;
+    const int q = mixed ? LIGHT_SUBSTEPS : 1;
+    const int slab = !mixed && zl > zc + 1e-9 ? (int)ceil((zl - zc) / t->max_doc - 1e-9) : 0;
+    int nl = mixed ? levels * q
+             : start > zl ? (int)ceil((start - zl) / (lc->ap > 0 ? lc->ap : t->max_doc) - 1e-9)
+                          : 0;
     if (nl < 1 && !slab)
         nl = 1;
     const int passes = nl + slab;
+#define PASS_Z(k)                                                                                 \
+    ((k) >= passes ? zc : (k) <= nl ? start - (k) * (start - zl) / nl : zl - ((k) - nl) * (zl - zc) / slab)
     const int lowered = start < top - 1e-9;
     if (lowered) {
         const int full = top > zc ? (int)ceil((top - zc) / t->max_doc - 1e-9) : 1;
         e->p->n_rest_lowered++;
-        e->p->n_passes_saved += (full > 1 ? full : 1) - passes;
+        e->p->n_passes_saved += (full > 1 ? full : 1) - (mixed ? levels : passes);
     }
     /* Above the rest start nothing is left over the whole cutter along the path, to within the
      * rest grid's margin (which holds the arc tolerance of the cuts before): a rapid may come
@@ -1005,48 +1137,66 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                        fabs(scratch[1] - scratch[2 * (n - 1) + 1]) <= opt->merge_tol_mm;
     /* a ramp runs at the full-width feed (tools.h entry_feed): it cuts the cutter's whole width */
     const double f_full = t->entry_feed > 0 ? fmin(t->entry_feed, t->feed) : t->feed;
-    const int np_all = pc->n > 1 ? pc->n - 1 : 0; /* pieces; 0: a path of no length */
     const double *h = pc->h;
-    double level = start; /* the material's level along the path before this pass */
-    int prev_whole = 1;   /* the previous pass cut all of the path */
+    for (int j = 0; j < np; j++)
+        pc->lev[j] = start;
+    int prev_whole = 1; /* the previous pass cut all of the path */
     for (int k = 1; k <= passes; k++) {
-        const double z = k == passes ? zc
-                         : k <= nl  ? start - k * (start - zl) / nl
-                                    : zl - (k - nl) * (zl - zc) / slab;
-        /* a light pass's ramp cuts no more than the ring: at the cutting feed */
-        const double f_ramp = lc->ap > 0 && k <= nl ? t->feed : f_full;
-#define MAT(j) (!h || h[j] > z + 1e-6)
+        const double z = PASS_Z(k), zn = k == passes ? -INFINITY : PASS_Z(k + 1);
+        /* Piece j: material may lie between z and its level (nothing is left above that: the
+         * passes before cut the pieces with material above their depths, and the others had
+         * none there), by the rest stock's heights and slices, so that below a floor cut from
+         * this side a space cleared from another is not fed through at every level. It is cut
+         * now unless it is light and may wait for a deeper pass within its ap. */
+        int n_cut = 0;
+        for (int j = 0; j < np; j++) {
+            const double lv = pc->lev[j];
+            const int has =
+                !h || (h[j] > z + 1e-6 &&
+                       (!pc->mask || (pc->mask[j] & rest_stock_slices(pc->zlo, pc->zhi, z, lv))));
+            if (!has) {
+                pc->st[j] = PIECE_AIR;
+                continue;
+            }
+            const int light = mixed && pc->ap[j] > 0 && z >= pc->zl[j] - 1e-9;
+            const double allow = light ? pc->ap[j] : t->max_doc;
+            const int force = !mixed || k == passes || lv - zn > allow + 1e-9 ||
+                              (light && zn < pc->zl[j] - 1e-9);
+            pc->st[j] = force ? PIECE_CUT : PIECE_DEFER;
+            n_cut += force;
+        }
         int j = 0, whole = 1, any = 0;
-        for (;;) {
+        while (n_cut > 0) {
             /* the next run of pieces [j0, j1] */
             int j0 = j, j1;
             if (np_all == 0) {
-                if (j > 0 || !MAT(0))
+                if (j > 0 || pc->st[0] != PIECE_CUT)
                     break;
                 j1 = -1;
             } else {
-                while (j0 < np_all && !MAT(j0))
+                while (j0 < np_all && pc->st[j0] != PIECE_CUT)
                     j0++;
                 if (j0 >= np_all)
                     break;
                 j1 = j0;
                 for (;;) {
                     int g = j1 + 1;
-                    while (g < np_all && MAT(g))
+                    while (g < np_all && pc->st[g] == PIECE_CUT)
                         g++;
-                    j1 = g - 1; /* the run's last piece with material */
+                    j1 = g - 1; /* the run's last piece to cut */
                     double gap = 0;
-                    while (g < np_all && !MAT(g)) {
+                    while (g < np_all && pc->st[g] != PIECE_CUT) {
                         gap += hypot(pc->xy[2 * g + 2] - pc->xy[2 * g],
                                      pc->xy[2 * g + 3] - pc->xy[2 * g + 1]);
                         g++;
                     }
                     if (g >= np_all)
                         break; /* trailing air: the run ends */
-                    /* feed through the gap, or lift out and enter again: the time of each */
+                    /* feed through the gap (a waiting light piece in it is cut within its ap),
+                     * or lift out and enter again: the time of each */
                     const double t_feed = gap / t->feed;
                     const double t_lift = (2 * (zr - z) + gap) / mach->rapid_xyz +
-                                          (slope > 0 ? (level - z) / slope / f_full : 0) +
+                                          (slope > 0 ? (pc->lev[g] - z) / slope / f_full : 0) +
                                           1.0 / 60;
                     if (t_feed <= t_lift) {
                         j1 = g; /* through the gap, on to the next run */
@@ -1056,6 +1206,27 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                 }
                 if (j0 > 0 || j1 < np_all - 1)
                     whole = 0;
+            }
+            /* the run's level: the highest its pieces' material may reach; a ramp at the
+             * cutting feed where all of them are light (it cuts no more than the ring) */
+            double run_level = -INFINITY;
+            int all_light = mixed;
+            for (int i = j0; i <= (np_all ? j1 : 0); i++) {
+                run_level = fmax(run_level, pc->lev[i]);
+                all_light &= pc->ap[i] > 0 && z >= pc->zl[i] - 1e-9;
+            }
+            const int ring = all_light || (!mixed && lc->ap > 0 && k <= nl);
+            const double f_ramp = ring ? t->feed : f_full;
+            /* A ramp into a ring ae wide removes ae / D of a full-width ramp's section: it may
+             * be that much steeper for the same section, within LIGHT_RAMP_MAX_DEG. ae is
+             * bounded by max_doc D / ap (light_cut: ap = max_doc D / ae, or less). */
+            double rslope = slope;
+            if (ring && slope > 0) {
+                double ae = 0;
+                for (int i = j0; i <= (np_all ? j1 : 0); i++)
+                    ae = fmax(ae, t->max_doc * t->diameter / (mixed ? pc->ap[i] : lc->ap));
+                rslope = fmin(tan(LIGHT_RAMP_MAX_DEG / DEG),
+                              fmax(slope, slope * t->diameter / fmax(ae, LIGHT_MIN_AE * t->diameter)));
             }
             if (any)
                 e->p->n_rest_runs++; /* lifted out over cleared space, entering again */
@@ -1074,67 +1245,92 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
             const int open_start =
                 slope > 0 && start_in_air(plan, mach, opt->work_zero, o->ab, o->manual, sub[0],
                                           sub[1], fmin(zc, top), zr, 0.5 * t->diameter);
-            int nr = 1;
-            if (slope > 0 && !open_start && z < level - 1e-9)
-                nr = ramp_walk(sub, nsub, run_closed, (level - z) / slope, rpts, rdist);
-            /* Q: where the ramp starts (the run's first point when there is none) */
-            const double qx = nr > 1 ? rpts[2 * (nr - 1)] : sub[0];
-            const double qy = nr > 1 ? rpts[2 * (nr - 1) + 1] : sub[1];
-            CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, e->st[2], 0));
-            CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zr, 0));
-            if (nr > 1) {
-                /* Down to the level over Q: at the plunge feed through the air above the stock
-                 * (it may be larger than modelled); into what pass k-1 cleared over the whole
-                 * cutter (it swept all of the path at that level), a rapid down to the rapid
-                 * clearance above the level, then the cutting feed; the same over the first
-                 * pass's start where the rest stock has nothing left above it. Then the ramp,
-                 * back along the walk. */
-                const double zfast = level + mach->rapid_clear_mm;
-                /* Fitted arcs stray up to arc_tol from the path, so Q, on the path, is cleared
-                 * only to within that: the feed all the way down there. */
-                const int fast = (k > 1 && prev_whole && !(opt->arc_tol_mm > 0)) ||
-                                 (k == 1 && rest_rapid);
-                if (fast && e->st[2] > zfast + 1e-9)
-                    CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zfast, 0));
-                if (e->st[2] > level + 1e-9)
-                    CNC_TRY(move_to(e, CANON_FEED, o->op, qx, qy, level,
-                                    k == 1 && !lowered ? t->plunge : t->feed));
-                for (int i = nr - 2; i >= 0; i--)
-                    CNC_TRY(move_to(e, CANON_FEED, o->op, rpts[2 * i], rpts[2 * i + 1],
-                                    z + (level - z) * rdist[i] / rdist[nr - 1], f_ramp));
-                e->p->n_ramps++;
-            } else {
-                CNC_TRY(move_to(e, CANON_FEED, o->op, sub[0], sub[1], z, t->plunge));
-                if (slope > 0 && z < level - 1e-9)
-                    e->p->n_plunges_open++; /* over open space, or a path of no length */
+            /* A run too short for its ramp within ramp_walk's traversals (which would make
+             * the ramp steeper) is cut in as many shallower passes as it needs, each ramped
+             * from the one before: at most RAMP_MAX_LEGS of them, past which the ramp is
+             * steeper (the simulator judges it). */
+            int nmini = 1;
+            if (slope > 0 && !open_start && z < run_level - 1e-9) {
+                const double cap = ramp_reach(sub, nsub), need = (run_level - z) / rslope;
+                if (cap > 1e-6 && need > cap * (1 + 1e-9))
+                    nmini = (int)fmin(RAMP_MAX_LEGS, ceil(need / cap - 1e-9));
             }
-            /* the run's moves: a line to where its segment leaves the run, an arc whole */
-            for (int i = j0; i <= j1; i++) {
-                const int s = pc->of[i];
-                if (i < j1 && pc->of[i + 1] == s)
-                    continue;
-                CNC_TRY(move_to(e, seg[s].dir ? CANON_ARC : CANON_FEED, o->op,
-                                pc->xy[2 * i + 2], pc->xy[2 * i + 3], z, t->feed));
-                if (seg[s].dir) {
-                    canon_move_t *m = &e->p->m[e->p->n - 1];
-                    m->c[0] = seg[s].c[0], m->c[1] = seg[s].c[1];
-                    m->dir = seg[s].dir;
-                    e->p->n_arcs++;
+            for (int mi = 1; mi <= nmini; mi++) {
+                const double zt = run_level - (mi - 1) * (run_level - z) / nmini;
+                const double zi = mi == nmini ? z : run_level - mi * (run_level - z) / nmini;
+                int nr = 1;
+                if (slope > 0 && !open_start && zi < zt - 1e-9)
+                    nr = ramp_walk(sub, nsub, run_closed, (zt - zi) / rslope, rpts, rdist);
+                /* Q: where the ramp starts (the run's first point when there is none) */
+                const double qx = nr > 1 ? rpts[2 * (nr - 1)] : sub[0];
+                const double qy = nr > 1 ? rpts[2 * (nr - 1) + 1] : sub[1];
+                CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, e->st[2], 0));
+                CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zr, 0));
+                if (nr > 1) {
+                    /* Down to the level over Q: at the plunge feed through the air above the stock
+                     * (it may be larger than modelled); into what pass k-1 cleared over the whole
+                     * cutter (it swept all of the path at that level), a rapid down to the rapid
+                     * clearance above the level, then the cutting feed; the same over the first
+                     * pass's start where the rest stock has nothing left above it. Then the ramp,
+                     * back along the walk. */
+                    const double zfast = zt + mach->rapid_clear_mm;
+                    /* Fitted arcs stray up to arc_tol from the path, so Q, on the path, is cleared
+                     * only to within that: the feed all the way down there. With the rest stock's
+                     * heights, nothing is left above a piece's level: the passes before cut the
+                     * pieces with material above their depths, and the others had none. */
+                    const int first = mi == 1 && run_level >= start - 1e-9;
+                    const int fast = first ? rest_rapid
+                                           : (mi > 1 || prev_whole || h) && !(opt->arc_tol_mm > 0);
+                    if (fast && e->st[2] > zfast + 1e-9)
+                        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, qx, qy, zfast, 0));
+                    if (e->st[2] > zt + 1e-9)
+                        CNC_TRY(move_to(e, CANON_FEED, o->op, qx, qy, zt,
+                                        first && !lowered ? t->plunge : t->feed));
+                    for (int i = nr - 2; i >= 0; i--)
+                        CNC_TRY(move_to(e, CANON_FEED, o->op, rpts[2 * i], rpts[2 * i + 1],
+                                        zi + (zt - zi) * rdist[i] / rdist[nr - 1], f_ramp));
+                    e->p->n_ramps++;
+                } else {
+                    CNC_TRY(move_to(e, CANON_FEED, o->op, sub[0], sub[1], zi, t->plunge));
+                    if (slope > 0 && zi < zt - 1e-9)
+                        e->p->n_plunges_open++; /* over open space, or a path of no length */
                 }
+                /* the run's moves: a line to where its segment leaves the run, an arc whole */
+                for (int i = j0; i <= j1; i++) {
+                    const int s = pc->of[i];
+                    if (i < j1 && pc->of[i + 1] == s)
+                        continue;
+                    CNC_TRY(move_to(e, seg[s].dir ? CANON_ARC : CANON_FEED, o->op,
+                                    pc->xy[2 * i + 2], pc->xy[2 * i + 3], zi, t->feed));
+                    if (seg[s].dir) {
+                        canon_move_t *m = &e->p->m[e->p->n - 1];
+                        m->c[0] = seg[s].c[0], m->c[1] = seg[s].c[1];
+                        m->dir = seg[s].dir;
+                        e->p->n_arcs++;
+                    }
+                }
+                CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, e->st[0], e->st[1], zr, 0));
             }
-            CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, e->st[0], e->st[1], zr, 0));
+            /* cut down to z; a waiting light piece fed through keeps its level (it is then
+             * due with the others, its material seen as higher than it is: the safe side) */
+            for (int i = j0; i <= (np_all ? j1 : 0); i++)
+                if (pc->st[i] != PIECE_DEFER)
+                    pc->st[i] = PIECE_AIR;
             j = j1 + 1;
             if (np_all == 0)
                 break;
         }
-#undef MAT
+        for (int i = 0; i < np; i++)
+            if (pc->st[i] == PIECE_AIR)
+                pc->lev[i] = fmin(pc->lev[i], z);
         if (!any) {
-            e->p->n_passes_saved++;
+            if (k % q == 0)
+                e->p->n_passes_saved++;
             whole = 0;
         }
         prev_whole = whole;
-        level = fmin(level, z);
     }
+#undef PASS_Z
     return 0;
 }
 
@@ -1152,12 +1348,35 @@ static int rest_has_material(const plan_t *plan, const machfile_t *mach, const c
     double *hp = cnc_calloc((size_t)(n > 1 ? n - 1 : 1), sizeof *hp);
     if (!hp)
         return CNC_ENOMEM;
-    int rc = rest_heights(plan, mach, opt, o, t, rest, scratch, n, hp);
+    int rc = rest_heights(plan, mach, opt, o, t, rest, scratch, n, NAN, NAN, hp, NULL);
     int left = 0;
     for (int j = 0; rc == 0 && j < (n > 1 ? n - 1 : 1); j++)
         left |= hp[j] > zc + 1e-6;
     free(hp);
     return rc < 0 ? rc : left;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+    const double x = *(const double *)a, y = *(const double *)b;
+    return (x > y) - (x < y);
+}
+
+/* Light pieces cut piece by piece must save this share of the operation's time. */
+#define LIGHT_MIXED_GAIN 0.02
+
+/* Undo the passes emitted since e0, c0 (the moves and the counters emit_passes keeps). */
+static void passes_rollback(em_t *e, const em_t *e0, const canon_prog_t *c0)
+{
+    canon_prog_t *p = e->p;
+    p->n = c0->n;
+    p->n_arcs = c0->n_arcs;
+    p->n_rest_lowered = c0->n_rest_lowered;
+    p->n_passes_saved = c0->n_passes_saved;
+    p->n_rest_runs = c0->n_rest_runs;
+    p->n_ramps = c0->n_ramps;
+    p->n_plunges_open = c0->n_plunges_open;
+    *e = *e0;
 }
 
 static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
@@ -1225,22 +1444,22 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
      * within the cutter's reach of piece j, as a work z; the passes start at the highest of
      * them, and each pass cuts only the runs of pieces with material above its level. */
     pieces_t pc = {0};
-    light_t lc = {0, zc};
+    light_t lc = {0, zc, 0};
     double start = top;
     if (mill) {
         const double len = rest ? fmax(2 * rest_margin_mm, 0.5) : INFINITY;
         int rc = pieces_build(&pc, scratch, n, seg, ns, len);
+        pc.zlo = zc, pc.zhi = top;
         if (rc == 0 && rest)
-            rc = rest_heights(plan, mach, opt, o, t, rest, pc.xy, pc.n, pc.h);
+            rc = rest_heights(plan, mach, opt, o, t, rest, pc.xy, pc.n, zc, top, pc.h, pc.mask);
         if (rc == 0 && rest) {
             pieces_join_arcs(&pc, seg);
             start = -INFINITY;
             for (int j = 0; j < (pc.n > 1 ? pc.n - 1 : 1); j++)
                 start = fmax(start, pc.h[j]);
             start = fmax(zc, fmin(top, start));
-            if (opt->light && (rc = light_cut(plan, mach, opt, o, t, rest, pc.xy, pc.n, zc, start,
-                                              &lc)) == 0 && lc.ap > 0)
-                e->p->n_light++;
+            if (opt->light)
+                rc = light_cut(plan, mach, opt, o, t, rest, &pc, seg, zc, start, &lc);
         }
         if (rc < 0) {
             pieces_free(&pc);
@@ -1248,12 +1467,13 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         }
         if (!rest) { /* every piece material: no heights */
             free(pc.h);
+            free(pc.mask);
             pc.h = NULL;
+            pc.mask = NULL;
         }
     }
     po->start = start;
-    po->light_ap = lc.ap;
-    po->light_zl = lc.zl;
+
     char buf[160];
     /* Drills: Z is the programmed tip; TIP says how far below the full diameter it is. */
     char tipbuf[48] = "";
@@ -1279,20 +1499,87 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         m->q = (top - zc) > 3 * t->diameter ? fmin(t->max_doc, t->diameter) : 0;
         return 0; /* G98 with the initial level at zr: the drill ends at zr */
     }
-    if (rc == 0)
+    /* The whole operation's passes; where light pieces lie beside others, also theirs piece
+     * by piece (emit_passes, mixed), light_classes cut at the least, the quartiles and the
+     * largest of the pieces' ap: the quickest by the estimate is kept, the whole operation's
+     * unless another saves LIGHT_MIXED_GAIN of its time (all are safe). */
+    const int try_mixed = lc.ap_mx > lc.ap * (1 + LIGHT_MIXED_GAIN) + 1e-9;
+    int mixed = 0;
+    double mixed_ap = 0;
+    if (rc == 0) {
+        const em_t e0 = *e;
+        const canon_prog_t c0 = *e->p;
         rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg, &pc,
-                         rest_margin_mm, &lc, rpts, rdist);
+                         rest_margin_mm, &lc, 0, rpts, rdist);
+        if (rc == 0 && try_mixed) {
+            /* from where the tool is (z NAN: the machine's Z top, as estimate_time has it) */
+            const double z0 = isnan(e0.st[2]) ? mach->lim[MF_Z][1] : e0.st[2];
+            double best = 0, best_cut = -1, pos0[5] = {e0.st[0], e0.st[1], z0, e0.st[3], e0.st[4]};
+            for (int m = c0.n; m < e->p->n; m++)
+                best += move_time(&e->p->m[m], pos0, mach);
+            best *= 1 - LIGHT_MIXED_GAIN;
+            /* the cuts: the least ap, its quartiles and the largest (sorted copies) */
+            const int npc = pc.n > 1 ? pc.n - 1 : 1;
+            double *v = cnc_calloc((size_t)npc, sizeof *v);
+            int nv = 0;
+            for (int j = 0; v && j < npc; j++)
+                if (pc.ap0[j] > 0)
+                    v[nv++] = pc.ap0[j];
+            if (!v)
+                rc = CNC_ENOMEM;
+            qsort(v, (size_t)nv, sizeof *v, cmp_double);
+            double cuts[5];
+            int nc = 0;
+            for (int qi = 0; qi < 5 && nv > 0; qi++) {
+                const double cv = v[qi == 4 ? nv - 1 : (nv - 1) * qi / 4];
+                if (nc == 0 || cv > cuts[nc - 1] * (1 + 1e-9))
+                    cuts[nc++] = cv;
+            }
+            free(v);
+            for (int ci = 0; rc == 0 && ci < nc; ci++) {
+                passes_rollback(e, &e0, &c0);
+                light_classes(&pc, cuts[ci]);
+                rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg,
+                                 &pc, rest_margin_mm, &lc, 1, rpts, rdist);
+                double tm = 0, pos[5] = {e0.st[0], e0.st[1], z0, e0.st[3], e0.st[4]};
+                for (int m = c0.n; rc == 0 && m < e->p->n; m++)
+                    tm += move_time(&e->p->m[m], pos, mach);
+                if (rc == 0 && tm < best)
+                    best = tm, best_cut = cuts[ci];
+            }
+            if (rc == 0 && (best_cut < 0 || best_cut != cuts[nc - 1])) {
+                /* not the last one emitted: again, the best */
+                passes_rollback(e, &e0, &c0);
+                if (best_cut >= 0)
+                    mixed_ap = light_classes(&pc, best_cut);
+                rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg,
+                                 &pc, rest_margin_mm, &lc, best_cut >= 0, rpts, rdist);
+            } else if (rc == 0)
+                mixed_ap = light_classes(&pc, best_cut);
+            mixed = rc == 0 && best_cut >= 0;
+        }
+    }
+    po->light_ap = mixed ? mixed_ap : lc.ap;
+    if (mixed) { /* the lowest slab among the light pieces */
+        po->light_zl = INFINITY;
+        for (int j = 0; j < (pc.n > 1 ? pc.n - 1 : 1); j++)
+            if (pc.ap[j] > 0)
+                po->light_zl = fmin(po->light_zl, pc.zl[j]);
+    } else
+        po->light_zl = lc.zl;
+    if (po->light_ap > 0) {
+        e->p->n_light++;
+        e->p->n_light_mixed += mixed;
+    }
     pieces_free(&pc);
     return rc;
 }
 
-static double estimate_time(canon_prog_t *p, const machfile_t *m)
+/* The time of one move from pos (x y z a b, updated to its end), s. */
+static double move_time(const canon_move_t *mv, double pos[5], const machfile_t *m)
 {
-    double t = 0, pos[5] = {0, 0, m->lim[MF_Z][1], 0, 0};
-    p->setup_cycle_s[0] = p->setup_cycle_s[1] = 0;
-    for (int i = 0; i < p->n; i++) {
-        const canon_move_t *mv = &p->m[i];
-        const double t_before = t;
+    double t = 0;
+    {
         double z = isnan(mv->p[2]) ? m->lim[MF_Z][1] : mv->p[2];
         double d = sqrt((mv->p[0] - pos[0]) * (mv->p[0] - pos[0]) +
                         (mv->p[1] - pos[1]) * (mv->p[1] - pos[1]) + (z - pos[2]) * (z - pos[2]));
@@ -1325,7 +1612,18 @@ static double estimate_time(canon_prog_t *p, const machfile_t *m)
         default: break;
         }
         pos[0] = mv->p[0], pos[1] = mv->p[1], pos[2] = z, pos[3] = mv->p[3], pos[4] = mv->p[4];
-        p->setup_cycle_s[mv->setup == 2 ? 1 : 0] += t - t_before;
+    }
+    return t;
+}
+
+static double estimate_time(canon_prog_t *p, const machfile_t *m)
+{
+    double t = 0, pos[5] = {0, 0, m->lim[MF_Z][1], 0, 0};
+    p->setup_cycle_s[0] = p->setup_cycle_s[1] = 0;
+    for (int i = 0; i < p->n; i++) {
+        const double dt = move_time(&p->m[i], pos, m);
+        t += dt;
+        p->setup_cycle_s[p->m[i].setup == 2 ? 1 : 0] += dt;
     }
     return t;
 }
@@ -1728,6 +2026,15 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
             else
                 cut.depth += fmax(0, tools_tip_len(t) - po->tip_mm) / mm;
             rc = rest_stock_carve(rest, &cut);
+            /* the same cut in this frame's column map, from the plan's own path (the emitted
+             * moves stray from it by no more than the radius taken off above) */
+            if (rc == 0 && mop->type == MACHINE_OP_MILL && !po->skipped) {
+                double M[9], c[3];
+                const double zc = op_work_path(plan, mach, opt, o, scratch);
+                if ((rc = rest_frame(plan, mach, opt, o, M, c)) == 0)
+                    rc = rest_stock_carve_columns(rest, M, c, 1 / plan->norm.scale, scratch,
+                                                  mop->n_path, cut.radius * mm, zc);
+            }
         }
     }
     if (rc < 0)

@@ -5,14 +5,27 @@
 #include "util/cnc_util.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+
+/* A column map of one output frame (rest.h "column maps"): top[i * ny + j], an upper bound on
+ * the top of the material over the whole square of bin (i, j) (side b, from lo), +INFINITY
+ * where nothing has been said about it. */
+typedef struct {
+    double M[9], c[3];
+    double lo[2], b;
+    int nx, ny;
+    float *top;
+} colmap_t;
 
 struct rest_stock {
     grid_t g;
     double h[3];   /* cell sizes */
     double margin; /* half a cell diagonal */
     unsigned char *m;
+    colmap_t cm[REST_MAX_FRAMES];
+    int n_cm;
 };
 
 rest_stock_t *rest_stock_new(const double half[3], double cell)
@@ -64,6 +77,8 @@ void rest_stock_free(rest_stock_t *rs)
 {
     if (!rs)
         return;
+    for (int f = 0; f < rs->n_cm; f++)
+        free(rs->cm[f].top);
     free(rs->m);
     free(rs);
 }
@@ -134,6 +149,109 @@ static double seg_dist2(double x, double y, const double *a, const double *b)
     return ex * ex + ey * ey;
 }
 
+/* The column map of the output frame (M, c), or NULL; with `make`, a new one when there is none
+ * and room for it (NULL: no room, or too many bins; the grid alone answers then). The map covers
+ * the stock box's outline in that frame, one bin beyond, in bins of 1/REST_COLUMN_SPLIT of the
+ * grid's smallest cell. */
+#define REST_COLUMN_SPLIT 6
+#define REST_COLUMN_MAX_BINS (4L * 1024 * 1024)
+static colmap_t *colmap_of(rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                           int make)
+{
+    for (int f = 0; f < rs->n_cm; f++) {
+        colmap_t *cm = &rs->cm[f];
+        int same = 1;
+        for (int i = 0; i < 9 && same; i++)
+            same = fabs(cm->M[i] - M[i]) <= 1e-9 * unit;
+        for (int i = 0; i < 3 && same; i++)
+            same = fabs(cm->c[i] - c[i]) <= 1e-9 * (unit + fabs(c[i]));
+        if (same)
+            return cm;
+    }
+    if (!make || rs->n_cm >= REST_MAX_FRAMES)
+        return NULL;
+    double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+    for (int k = 0; k < 8; k++) {
+        const double p[3] = {k & 1 ? rs->g.hi[0] : rs->g.lo[0], k & 2 ? rs->g.hi[1] : rs->g.lo[1],
+                             k & 4 ? rs->g.hi[2] : rs->g.lo[2]};
+        for (int a = 0; a < 2; a++) {
+            const double w = M[3 * a] * p[0] + M[3 * a + 1] * p[1] + M[3 * a + 2] * p[2] + c[a];
+            lo[a] = fmin(lo[a], w), hi[a] = fmax(hi[a], w);
+        }
+    }
+    double b = fmin(rs->h[0], fmin(rs->h[1], rs->h[2])) * unit / REST_COLUMN_SPLIT;
+    if (!(b > 0) || !isfinite(lo[0] + lo[1] + hi[0] + hi[1]))
+        return NULL;
+    double bx = (hi[0] - lo[0]) / b + 3, by = (hi[1] - lo[1]) / b + 3;
+    if (bx * by > REST_COLUMN_MAX_BINS) { /* coarser bins, still a fine map */
+        const double k = sqrt(bx * by / REST_COLUMN_MAX_BINS);
+        b *= k, bx = (hi[0] - lo[0]) / b + 3, by = (hi[1] - lo[1]) / b + 3;
+    }
+    colmap_t *cm = &rs->cm[rs->n_cm];
+    cm->nx = (int)ceil(bx), cm->ny = (int)ceil(by);
+    cm->top = malloc((size_t)cm->nx * cm->ny * sizeof *cm->top);
+    if (!cm->top)
+        return NULL; /* out of memory: the grid alone, which is still right */
+    for (size_t i = 0; i < (size_t)cm->nx * cm->ny; i++)
+        cm->top[i] = INFINITY;
+    memcpy(cm->M, M, sizeof cm->M);
+    memcpy(cm->c, c, sizeof cm->c);
+    cm->b = b, cm->lo[0] = lo[0] - b, cm->lo[1] = lo[1] - b;
+    rs->n_cm++;
+    return cm;
+}
+
+/* The map's bin range [i0, i1] x [j0, j1] within r of the segment A-B's box (unclamped when
+ * `clamp` is 0). */
+static void colmap_box(const colmap_t *cm, const double *A, const double *B, double r, int clamp,
+                       int *i0, int *i1, int *j0, int *j1)
+{
+    *i0 = (int)floor((fmin(A[0], B[0]) - r - cm->lo[0]) / cm->b);
+    *i1 = (int)floor((fmax(A[0], B[0]) + r - cm->lo[0]) / cm->b);
+    *j0 = (int)floor((fmin(A[1], B[1]) - r - cm->lo[1]) / cm->b);
+    *j1 = (int)floor((fmax(A[1], B[1]) + r - cm->lo[1]) / cm->b);
+    if (clamp) {
+        *i0 = *i0 < 0 ? 0 : *i0, *j0 = *j0 < 0 ? 0 : *j0;
+        *i1 = *i1 >= cm->nx ? cm->nx - 1 : *i1, *j1 = *j1 >= cm->ny ? cm->ny - 1 : *j1;
+    }
+}
+
+int rest_stock_carve_columns(rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                             const double *xy, int n, double r, double z)
+{
+    if (!(unit > 0) || !isfinite(z) || !(r >= 0) || !isfinite(r))
+        return cnc_error_set(CNC_EINVAL, "rest stock: bad column cut (unit %g, r %g, z %g)", unit,
+                             r, z);
+    for (int i = 0; i < 2 * n; i++)
+        if (!isfinite(xy[i]))
+            return cnc_error_set(CNC_EINVAL, "rest stock: path point %d is not finite", i / 2);
+    colmap_t *cm = n > 0 ? colmap_of(rs, M, c, unit, 1) : NULL;
+    if (!cm)
+        return 0;
+    /* a bin whose whole square lies in the cutter's sweep: its centre within r less the
+     * square's half-diagonal of the path */
+    const double br = cm->b * 0.70710678118654752, rin = r - br;
+    if (!(rin > 0))
+        return 0;
+    const float zf = (float)z;
+    const int ns = n > 1 ? n - 1 : 1;
+    for (int s = 0; s < ns; s++) {
+        const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
+        int i0, i1, j0, j1;
+        colmap_box(cm, A, B, rin, 1, &i0, &i1, &j0, &j1);
+        for (int i = i0; i <= i1; i++)
+            for (int j = j0; j <= j1; j++) {
+                float *t = &cm->top[(size_t)i * cm->ny + j];
+                if (*t <= zf)
+                    continue;
+                const double px = cm->lo[0] + (i + 0.5) * cm->b, py = cm->lo[1] + (j + 0.5) * cm->b;
+                if (seg_dist2(px, py, A, B) <= rin * rin)
+                    *t = zf;
+            }
+    }
+    return 0;
+}
+
 /* The rest stock's height map over a polyline's box grown by `reach`: the highest material cell
  * centre over each bin (side b), in the output frame w = M p + c. A cell's material lies within
  * `margin` of its centre, a bin's points within bin_r of the bin's centre: both widen the
@@ -141,14 +259,145 @@ static double seg_dist2(double x, double y, const double *a, const double *b)
  * many bins: a path far beyond the stock, a foil-thin stock. */
 typedef struct {
     float *H;
+    uint64_t *S; /* with slices (zlo, sh > 0): bit s, material may lie in slice s (rest.h) */
     int nx, ny;
     double lo[2], b, margin, bin_r, grow;
+    double zlo, sh;
 } hmap_t;
 
+/* The slices [zlo + s sh, zlo + (s + 1) sh] that [z0, z1] meets (the last holds all above). */
+static uint64_t slice_bits(double zlo, double sh, double z0, double z1)
+{
+    const double f0 = floor((z0 - zlo) / sh), f1 = floor((z1 - zlo) / sh);
+    if (!(f1 >= 0) || !(f0 <= f1))
+        return 0;
+    const int s0 = f0 < 0 ? 0 : f0 > 63 ? 63 : (int)f0, s1 = f1 > 63 ? 63 : (int)f1;
+    const uint64_t hi = s1 >= 63 ? ~(uint64_t)0 : ((uint64_t)1 << (s1 + 1)) - 1;
+    return hi & ~(((uint64_t)1 << s0) - 1);
+}
+
+/* The grid's bound on the material's top over each map bin, as a map of the height map's bins:
+ * D[u * ny + v] = the highest H + margin among the bins whose cells' material may reach a point
+ * within `extra` of bin (u, v)'s square (its centre within margin + 2 bin_r + extra). */
+static float *hmap_dilate(const hmap_t *hm, double extra, uint64_t **Sd)
+{
+    float *D = malloc((size_t)hm->nx * hm->ny * sizeof *D);
+    float *T = malloc((size_t)hm->nx * hm->ny * sizeof *T);
+    uint64_t *S = hm->S ? malloc((size_t)hm->nx * hm->ny * sizeof *S) : NULL;
+    uint64_t *ST = hm->S ? malloc((size_t)hm->nx * hm->ny * sizeof *ST) : NULL;
+    *Sd = NULL;
+    if (!D || !T || (hm->S && (!S || !ST))) {
+        free(D);
+        free(T);
+        free(S);
+        free(ST);
+        return NULL;
+    }
+    const int k = (int)ceil((hm->margin + 2 * hm->bin_r + extra) / hm->b);
+    /* a square window: a superset of the disc */
+    for (int u = 0; u < hm->nx; u++)
+        for (int v = 0; v < hm->ny; v++) {
+            float m = -INFINITY;
+            uint64_t b = 0;
+            for (int w = v - k; w <= v + k; w++)
+                if (w >= 0 && w < hm->ny) {
+                    m = fmaxf(m, hm->H[(size_t)u * hm->ny + w]);
+                    if (S)
+                        b |= hm->S[(size_t)u * hm->ny + w];
+                }
+            T[(size_t)u * hm->ny + v] = m;
+            if (S)
+                ST[(size_t)u * hm->ny + v] = b;
+        }
+    for (int u = 0; u < hm->nx; u++)
+        for (int v = 0; v < hm->ny; v++) {
+            float m = -INFINITY;
+            uint64_t b = 0;
+            for (int w = u - k; w <= u + k; w++)
+                if (w >= 0 && w < hm->nx) {
+                    m = fmaxf(m, T[(size_t)w * hm->ny + v]);
+                    if (S)
+                        b |= ST[(size_t)w * hm->ny + v];
+                }
+            D[(size_t)u * hm->ny + v] = m > -INFINITY ? m + (float)hm->margin : m;
+            if (S)
+                S[(size_t)u * hm->ny + v] = b;
+        }
+    free(T);
+    free(ST);
+    *Sd = S;
+    return D;
+}
+
+
+/* The height map at the column map's resolution (rest.h "Column maps"): over each of its bins
+ * within reach of the polyline, the lower of the map's bound and the grid's (the coarse map
+ * dilated by the margins and the bin), as a map whose bins carry no margin of their own but
+ * their half-diagonal. Where the column map says nothing, the dilation makes it a little
+ * coarser than the grid's own map, so the queries take the lower of the two answers, segment by
+ * segment. fm->H is NULL when the fine map would be too large. */
+#define REST_FINE_MAX_BINS (16L * 1024 * 1024)
+static int hmap_fine(const colmap_t *cm, const double *xy, int n, double reach, const hmap_t *hm,
+                     hmap_t *fm)
+{
+    memset(fm, 0, sizeof *fm);
+    const double br = cm->b * 0.70710678118654752, grow = reach + br;
+    double lo[2] = {INFINITY, INFINITY}, hi[2] = {-INFINITY, -INFINITY};
+    for (int i = 0; i < n; i++)
+        for (int a = 0; a < 2; a++) {
+            lo[a] = fmin(lo[a], xy[2 * i + a] - grow);
+            hi[a] = fmax(hi[a], xy[2 * i + a] + grow);
+        }
+    /* the fine map's bins are the column map's own (i0, j0: its first) */
+    const double fi0 = floor((lo[0] - cm->lo[0]) / cm->b), fj0 = floor((lo[1] - cm->lo[1]) / cm->b);
+    const double fnx = floor((hi[0] - cm->lo[0]) / cm->b) - fi0 + 1;
+    const double fny = floor((hi[1] - cm->lo[1]) / cm->b) - fj0 + 1;
+    if (!(fnx * fny <= REST_FINE_MAX_BINS))
+        return 0;
+    const int i0 = (int)fi0, j0 = (int)fj0, nx = (int)fnx, ny = (int)fny;
+    uint64_t *SD = NULL;
+    float *D = hmap_dilate(hm, br, &SD);
+    float *F = malloc((size_t)nx * ny * sizeof *F);
+    uint64_t *FS = hm->S ? malloc((size_t)nx * ny * sizeof *FS) : NULL;
+    if (!D || !F || (hm->S && (!SD || !FS))) {
+        free(D);
+        free(F);
+        free(SD);
+        free(FS);
+        return cnc_error_set(CNC_ENOMEM, "out of memory for a rest height map");
+    }
+    for (int i = 0; i < nx; i++)
+        for (int j = 0; j < ny; j++) {
+            const int ci = i0 + i, cj = j0 + j;
+            const double px = cm->lo[0] + (ci + 0.5) * cm->b, py = cm->lo[1] + (cj + 0.5) * cm->b;
+            const int u = (int)floor((px - hm->lo[0]) / hm->b);
+            const int v = (int)floor((py - hm->lo[1]) / hm->b);
+            /* beyond the coarse map (no nearer the path than its growth): no material */
+            const int in = !(u < 0 || v < 0 || u >= hm->nx || v >= hm->ny);
+            float t = in ? D[(size_t)u * hm->ny + v] : -INFINITY;
+            if (ci >= 0 && cj >= 0 && ci < cm->nx && cj < cm->ny)
+                t = fminf(t, cm->top[(size_t)ci * cm->ny + cj]);
+            F[(size_t)i * ny + j] = t;
+            /* the slices the grid allows, none above the column's top */
+            if (FS)
+                FS[(size_t)i * ny + j] =
+                    in && t > -INFINITY
+                        ? SD[(size_t)u * hm->ny + v] & slice_bits(hm->zlo, hm->sh, -INFINITY, t)
+                        : 0;
+        }
+    free(D);
+    free(SD);
+    fm->H = F, fm->S = FS, fm->zlo = hm->zlo, fm->sh = hm->sh, fm->nx = nx, fm->ny = ny;
+    fm->lo[0] = cm->lo[0] + i0 * cm->b, fm->lo[1] = cm->lo[1] + j0 * cm->b;
+    fm->b = cm->b, fm->margin = 0, fm->bin_r = br, fm->grow = grow;
+    return 0;
+}
+
 static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
-                      const double *xy, int n, double reach, hmap_t *hm)
+                      const double *xy, int n, double reach, double zlo, double sh, hmap_t *hm)
 {
     memset(hm, 0, sizeof *hm);
+    hm->zlo = zlo, hm->sh = sh;
     if (!(unit > 0) || !(reach >= 0))
         return cnc_error_set(CNC_EINVAL, "rest stock: bad units %g or reach %g", unit, reach);
     hm->margin = rs->margin * unit;
@@ -169,8 +418,12 @@ static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[
         return 0;
     const int nx = (int)ceil(bx) + 1, ny = (int)ceil(by) + 1;
     float *H = malloc((size_t)nx * ny * sizeof *H);
-    if (!H)
+    uint64_t *S = sh > 0 ? calloc((size_t)nx * ny, sizeof *S) : NULL;
+    if (!H || (sh > 0 && !S)) {
+        free(H);
+        free(S);
         return cnc_error_set(CNC_ENOMEM, "out of memory for a rest height map");
+    }
     for (size_t i = 0; i < (size_t)nx * ny; i++)
         H[i] = -INFINITY;
     const int gy = rs->g.n[1], gz = rs->g.n[2];
@@ -188,13 +441,44 @@ static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[
                 const double u = (w0 - lo[0]) / b, v = (w1 - lo[1]) / b;
                 if (!(u >= 0 && v >= 0 && u < nx && v < ny))
                     continue;
-                float *cell = &H[(size_t)(int)u * ny + (int)v];
-                if (w2 > *cell)
-                    *cell = (float)w2;
+                const size_t bi = (size_t)(int)u * ny + (int)v;
+                if (w2 > H[bi])
+                    H[bi] = (float)w2;
+                /* the cell's material lies within the margin of its centre */
+                if (S)
+                    S[bi] |= slice_bits(zlo, sh, w2 - hm->margin, w2 + hm->margin);
             }
         }
-    hm->H = H, hm->nx = nx, hm->ny = ny, hm->lo[0] = lo[0], hm->lo[1] = lo[1];
+    hm->H = H, hm->S = S, hm->nx = nx, hm->ny = ny, hm->lo[0] = lo[0], hm->lo[1] = lo[1];
     return 0;
+}
+
+/* The grid's height map and, where the frame has a column map, the fine one (fm->H NULL when
+ * there is none). Both freed by maps_free. */
+static int maps_build(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                      const double *xy, int n, double reach, double zlo, double sh, hmap_t *hm,
+                      hmap_t *fm)
+{
+    memset(fm, 0, sizeof *fm);
+    CNC_TRY(hmap_build(rs, M, c, unit, xy, n, reach, zlo, sh, hm));
+    colmap_t *cm = hm->H ? colmap_of((rest_stock_t *)rs, M, c, unit, 0) : NULL;
+    int rc = cm ? hmap_fine(cm, xy, n, reach, hm, fm) : 0;
+    if (rc < 0) {
+        free(hm->H);
+        free(hm->S);
+        hm->H = NULL, hm->S = NULL;
+    }
+    return rc;
+}
+
+static void maps_free(hmap_t *hm, hmap_t *fm)
+{
+    free(hm->H);
+    free(hm->S);
+    free(fm->H);
+    free(fm->S);
+    hm->H = fm->H = NULL;
+    hm->S = fm->S = NULL;
 }
 
 /* The bins of the map within `r` of the segment A-B: [u0, u1] x [v0, v1], clamped. */
@@ -209,40 +493,97 @@ static void hmap_box(const hmap_t *hm, const double *A, const double *B, double 
     *u1 = *u1 >= hm->nx ? hm->nx - 1 : *u1, *v1 = *v1 >= hm->ny ? hm->ny - 1 : *v1;
 }
 
-int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
-                       const double *xy, int n, double reach, double *hseg)
+/* Per segment, the highest material over the map's bins within reach (hm->grow) of it. */
+static void hm_heights(const hmap_t *hm, const double *xy, int n, double *hseg, uint64_t *mseg)
 {
     const int ns = n > 1 ? n - 1 : 1;
-    for (int s = 0; s < ns; s++)
-        hseg[s] = -INFINITY;
-    if (n < 1)
-        return 0;
-    hmap_t hm;
-    CNC_TRY(hmap_build(rs, M, c, unit, xy, n, reach, &hm));
-    if (!hm.H) { /* material everywhere, at any height: every pass from the stock top */
-        for (int s = 0; s < ns; s++)
-            hseg[s] = INFINITY;
-        return 0;
-    }
     /* each segment: the bins whose centre is within reach + margin + bin_r of it */
-    const double r2 = hm.grow * hm.grow;
+    const double r2 = hm->grow * hm->grow;
     for (int s = 0; s < ns; s++) {
         const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
         int u0, u1, v0, v1;
-        hmap_box(&hm, A, B, hm.grow, &u0, &u1, &v0, &v1);
+        hmap_box(hm, A, B, hm->grow, &u0, &u1, &v0, &v1);
         double top = -INFINITY;
+        uint64_t mask = 0;
         for (int u = u0; u <= u1; u++)
             for (int v = v0; v <= v1; v++) {
-                const float hv = hm.H[(size_t)u * hm.ny + v];
-                if (!(hv > top))
+                const size_t bi = (size_t)u * hm->ny + v;
+                const float hv = hm->H[bi];
+                if (!(hv > top) && !(mseg && hv > -INFINITY && (hm->S[bi] & ~mask)))
                     continue;
-                if (seg_dist2(hm.lo[0] + (u + 0.5) * hm.b, hm.lo[1] + (v + 0.5) * hm.b, A, B) <= r2)
-                    top = hv;
+                if (seg_dist2(hm->lo[0] + (u + 0.5) * hm->b, hm->lo[1] + (v + 0.5) * hm->b, A,
+                              B) <= r2) {
+                    top = fmax(top, hv);
+                    if (mseg)
+                        mask |= hm->S[bi];
+                }
             }
-        hseg[s] = top > -INFINITY ? top + hm.margin : top;
+        hseg[s] = top > -INFINITY ? top + hm->margin : top;
+        if (mseg)
+            mseg[s] = mask;
     }
-    free(hm.H);
+}
+
+int rest_stock_heights_sliced(const rest_stock_t *rs, const double M[9], const double c[3],
+                              double unit, const double *xy, int n, double reach, double zlo,
+                              double zhi, double *hseg, uint64_t *mseg)
+{
+    const int ns = n > 1 ? n - 1 : 1;
+    for (int s = 0; s < ns; s++) {
+        hseg[s] = -INFINITY;
+        if (mseg)
+            mseg[s] = 0;
+    }
+    if (n < 1)
+        return 0;
+    const double sh = mseg && isfinite(zlo) && isfinite(zhi) && zhi > zlo ? (zhi - zlo) / 64 : 0;
+    hmap_t hm, fm;
+    CNC_TRY(maps_build(rs, M, c, unit, xy, n, reach, zlo, sh, &hm, &fm));
+    if (!hm.H) { /* material everywhere, at any height: every pass from the stock top */
+        for (int s = 0; s < ns; s++) {
+            hseg[s] = INFINITY;
+            if (mseg)
+                mseg[s] = ~(uint64_t)0;
+        }
+        return 0;
+    }
+    hm_heights(&hm, xy, n, hseg, sh > 0 ? mseg : NULL);
+    if (mseg && !(sh > 0)) /* no slices asked for, or a range of no height: every slice */
+        for (int s = 0; s < ns; s++)
+            mseg[s] = ~(uint64_t)0;
+    if (fm.H) {
+        double *f = malloc((size_t)ns * sizeof *f);
+        uint64_t *fmk = sh > 0 ? malloc((size_t)ns * sizeof *fmk) : NULL;
+        if (!f || (sh > 0 && !fmk)) {
+            free(f);
+            free(fmk);
+            maps_free(&hm, &fm);
+            return cnc_error_set(CNC_ENOMEM, "out of memory for rest heights");
+        }
+        hm_heights(&fm, xy, n, f, fmk);
+        /* both maps' bounds hold: the lower height, the slices both allow */
+        for (int s = 0; s < ns; s++) {
+            hseg[s] = fmin(hseg[s], f[s]);
+            if (fmk)
+                mseg[s] &= fmk[s];
+        }
+        free(f);
+        free(fmk);
+    }
+    maps_free(&hm, &fm);
     return 0;
+}
+
+int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                       const double *xy, int n, double reach, double *hseg)
+{
+    return rest_stock_heights_sliced(rs, M, c, unit, xy, n, reach, NAN, NAN, hseg, NULL);
+}
+
+uint64_t rest_stock_slices(double zlo, double zhi, double z0, double z1)
+{
+    const double sh = isfinite(zlo) && isfinite(zhi) && zhi > zlo ? (zhi - zlo) / 64 : 0;
+    return sh > 0 ? slice_bits(zlo, sh, z0, z1) : ~(uint64_t)0;
 }
 
 int rest_stock_clearance(const rest_stock_t *rs, const double M[9], const double c[3],
@@ -253,7 +594,7 @@ int rest_stock_clearance(const rest_stock_t *rs, const double M[9], const double
     if (n < 1)
         return 0;
     hmap_t hm;
-    CNC_TRY(hmap_build(rs, M, c, unit, xy, n, reach, &hm));
+    CNC_TRY(hmap_build(rs, M, c, unit, xy, n, reach, 0, 0, &hm));
     if (!hm.H) { /* material everywhere */
         *dmin = 0;
         return 0;
@@ -296,19 +637,11 @@ int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op)
 #define ENGAGE_CORNER_DEG 30.0
 #define ENGAGE_LAT 64
 
-int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const double c[3],
-                          double unit, const double *xy, int n, double reach, double z,
-                          double *ae)
+/* Per segment, the engagement bound of rest_stock_engagement over one map. */
+static void hm_engage(const hmap_t *hm_, const double *xy, int n, double reach, double z,
+                      double *eseg)
 {
-    *ae = 0;
-    if (n < 1)
-        return 0;
-    hmap_t hm;
-    CNC_TRY(hmap_build(rs, M, c, unit, xy, n, reach, &hm));
-    if (!hm.H) { /* material everywhere */
-        *ae = 2 * reach;
-        return 0;
-    }
+    const hmap_t hm = *hm_;
     const double slack = hm.margin + hm.bin_r, r2 = hm.grow * hm.grow;
     const int ns = n > 1 ? n - 1 : 1;
     for (int s = 0; s < ns; s++) {
@@ -377,8 +710,55 @@ int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const doubl
         for (int cc = 0; any_ahead && cc < ENGAGE_LAT; cc++)
             n_occ += occ[cc];
         const double ahead = n_occ * 2 * reach / ENGAGE_LAT;
-        *ae = fmax(*ae, fmax(e, ahead));
+        eseg[s] = fmax(e, ahead);
     }
-    free(hm.H);
+}
+
+int rest_stock_engagement_seg(const rest_stock_t *rs, const double M[9], const double c[3],
+                              double unit, const double *xy, int n, double reach, double z,
+                              double *eseg)
+{
+    const int ns = n > 1 ? n - 1 : 1;
+    for (int s = 0; s < ns; s++)
+        eseg[s] = 0;
+    if (n < 1)
+        return 0;
+    hmap_t hm, fm;
+    CNC_TRY(maps_build(rs, M, c, unit, xy, n, reach, 0, 0, &hm, &fm));
+    if (!hm.H) { /* material everywhere */
+        for (int s = 0; s < ns; s++)
+            eseg[s] = 2 * reach;
+        return 0;
+    }
+    hm_engage(&hm, xy, n, reach, z, eseg);
+    if (fm.H) {
+        double *e = malloc((size_t)ns * sizeof *e);
+        if (!e) {
+            maps_free(&hm, &fm);
+            return cnc_error_set(CNC_ENOMEM, "out of memory for a rest engagement");
+        }
+        hm_engage(&fm, xy, n, reach, z, e);
+        /* both maps' bounds hold: the lower of them, segment by segment */
+        for (int s = 0; s < ns; s++)
+            eseg[s] = fmin(eseg[s], e[s]);
+        free(e);
+    }
+    maps_free(&hm, &fm);
     return 0;
+}
+
+int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const double c[3],
+                          double unit, const double *xy, int n, double reach, double z,
+                          double *ae)
+{
+    *ae = 0;
+    const int ns = n > 1 ? n - 1 : 1;
+    double *e = malloc((size_t)ns * sizeof *e);
+    if (!e)
+        return cnc_error_set(CNC_ENOMEM, "out of memory for a rest engagement");
+    int rc = rest_stock_engagement_seg(rs, M, c, unit, xy, n, reach, z, e);
+    for (int s = 0; rc == 0 && n > 0 && s < ns; s++)
+        *ae = fmax(*ae, e[s]);
+    free(e);
+    return rc;
 }
