@@ -155,6 +155,7 @@ static double seg_dist2(double x, double y, const double *a, const double *b)
  * grid's smallest cell. */
 #define REST_COLUMN_SPLIT 6
 #define REST_COLUMN_MAX_BINS (4L * 1024 * 1024)
+#define REST_COLUMN_TOTAL_BINS (16L * 1024 * 1024) /* all frames' maps: 64 MiB */
 static colmap_t *colmap_of(rest_stock_t *rs, const double M[9], const double c[3], double unit,
                            int make)
 {
@@ -187,6 +188,11 @@ static colmap_t *colmap_of(rest_stock_t *rs, const double M[9], const double c[3
         const double k = sqrt(bx * by / REST_COLUMN_MAX_BINS);
         b *= k, bx = (hi[0] - lo[0]) / b + 3, by = (hi[1] - lo[1]) / b + 3;
     }
+    long used = 0;
+    for (int f = 0; f < rs->n_cm; f++)
+        used += (long)rs->cm[f].nx * rs->cm[f].ny;
+    if (used + (long)ceil(bx) * (long)ceil(by) > REST_COLUMN_TOTAL_BINS)
+        return NULL; /* no room: the grid alone for this frame */
     colmap_t *cm = &rs->cm[rs->n_cm];
     cm->nx = (int)ceil(bx), cm->ny = (int)ceil(by);
     cm->top = malloc((size_t)cm->nx * cm->ny * sizeof *cm->top);
@@ -336,7 +342,7 @@ static float *hmap_dilate(const hmap_t *hm, double extra, uint64_t **Sd)
  * their half-diagonal. Where the column map says nothing, the dilation makes it a little
  * coarser than the grid's own map, so the queries take the lower of the two answers, segment by
  * segment. fm->H is NULL when the fine map would be too large. */
-#define REST_FINE_MAX_BINS (16L * 1024 * 1024)
+#define REST_FINE_MAX_BINS (4L * 1024 * 1024) /* 48 MiB with the slices */
 static int hmap_fine(const colmap_t *cm, const double *xy, int n, double reach, const hmap_t *hm,
                      hmap_t *fm)
 {
