@@ -712,6 +712,88 @@ static void test_plunge_air(const tool_lib_t *lib)
     sim_free(&r);
 }
 
+/* sim_check_program, the dry run `cncnet plan` makes of the program it writes: a generated
+ * plate with a mill from the top (clean on the default machine and vise) and then with a side
+ * mill added, whose A-90 orientation stands the vise's 40 mm jaws above the 20 mm part (see
+ * chain above): the jaws are in the tool's way, an error the dry run must name. */
+static void test_check_program(void)
+{
+    tool_lib_t lib;
+    if (tools_read("posts/default.tools", &lib) < 0) {
+        CHECK(0, "%s", cnc_last_error());
+        return;
+    }
+    machfile_t mach;
+    machfile_default(&mach);
+    post_dialect_t d;
+    mesh_t part = {0};
+    if (post_dialect_find("linuxcnc", "posts", &d) < 0 || gen_part("plate", 7, &part) < 0) {
+        CHECK(0, "%s", cnc_last_error());
+        tools_free(&lib);
+        return;
+    }
+    int errs[2] = {-1, -1}, warns[2];
+    char first[2][320];
+    for (int k = 0; k < 2; k++) {
+        plan_t p;
+        if (plan_init_for_mesh(&p, &part, "gen", 1, 2) < 0) {
+            CHECK(0, "%s", cnc_last_error());
+            break;
+        }
+        p.n_mill_tools = 2, p.n_drill_tools = 1;
+        p.mill_radii[0] = 3 * p.norm.scale, p.mill_radii[1] = 5 * p.norm.scale;
+        p.drill_radii[0] = 2 * p.norm.scale;
+        const double *H = p.stock_half;
+        double path[8] = {-0.6 * H[0], -0.3 * H[1], 0.5 * H[0], -0.3 * H[1], 0.5 * H[0], 0.4 * H[1],
+                          -0.2 * H[0], 0.1 * H[1]};
+        plan_add_op(&p, MACHINE_OP_MILL, 0, 0, p.mill_radii[1], 0.6 * H[2], path, 4);
+        double side[4] = {-0.5 * H[0], 0, 0.5 * H[0], 0.2 * H[2]};
+        if (k == 1)
+            plan_add_op(&p, MACHINE_OP_MILL, M_PI / 2, 0, p.mill_radii[0], 0.8 * H[1], side, 2);
+        canon_opts_t co;
+        canon_opts_default(&co);
+        co.rotary = d.rotary;
+        canon_prog_t cp;
+        char path_nc[] = "/tmp/cncnet_check_XXXXXX";
+        int fd = mkstemp(path_nc);
+        FILE *f = fd >= 0 ? fdopen(fd, "w") : NULL;
+        CHECK(f != NULL, "temp file");
+        if (f && canon_build(&p, &lib, &mach, &co, &cp) == 0) {
+            post_writer_t w = {post_file_write, f};
+            post_info_t info = {"plan", "default", "tools", 0};
+            CHECK(post_emit(&d, &cp, &p, &info, &w) == 0, "%s", cnc_last_error());
+            fclose(f);
+            f = NULL;
+            CHECK(sim_check_program(path_nc, &mach, &p, &errs[k], &warns[k], first[k],
+                                    sizeof first[k]) == 0,
+                  "%s", cnc_last_error());
+            canon_free(&cp);
+        } else
+            CHECK(0, "%s", cnc_last_error());
+        if (f)
+            fclose(f);
+        remove(path_nc);
+        plan_free(&p);
+    }
+    CHECK(errs[0] == 0, "top mill only: %d errors (%s)", errs[0], first[0]);
+    CHECK(errs[0] != 0 || first[0][0] == 0, "no error, but a first one named: %s", first[0]);
+    CHECK(errs[1] > 0 && !strncmp(first[1], "line ", 5) && strstr(first[1], "collision"),
+          "side mill under the jaws: %d errors, first '%s'", errs[1], first[1]);
+    /* bad input: no such program */
+    plan_t p;
+    int e, w;
+    char fe[64];
+    if (plan_init_for_mesh(&p, &part, "gen", 1, 2) == 0) {
+        CHECK(sim_check_program("/nonexistent/x.nc", &mach, &p, &e, &w, fe, sizeof fe) < 0,
+              "a missing program is an error");
+        plan_free(&p);
+    }
+    printf("dry run: top mill %d errors; with the side mill %d errors, first: %s\n", errs[0],
+           errs[1], first[1]);
+    mesh_free(&part);
+    tools_free(&lib);
+}
+
 int main(void)
 {
     tool_lib_t lib;
@@ -725,6 +807,7 @@ int main(void)
     test_plunge_air(&lib);
     test_plan_hash();
     test_chain();
+    test_check_program();
     test_fuzz(&lib);
     tools_free(&lib);
     return test_report("test_sim");

@@ -72,6 +72,7 @@ typedef struct {
     double ramp_deg;         /* the post's --ramp-angle (canon_opts_t.ramp_deg) */
     int no_rest;             /* the post's --no-rest (canon_opts_t.rest = 0) */
     int no_light;            /* the post's --no-light (canon_opts_t.light = 0) */
+    int no_check;            /* no dry run of the program written (sim_check_program) */
     const char *material;    /* the post's --material (NULL: the tool file's feeds) */
     const char *materials_path; /* the post's --materials */
     double engagement;       /* the post's --engagement */
@@ -98,6 +99,10 @@ typedef struct {
     metrics_t mt;            /* the result mesh against the part */
     int interrupted;         /* training was stopped by plan_job_t.stop: all is written */
     int post_failed;         /* the post refused the plan: all but the G-code is written */
+    int checked;             /* the program written had its dry run: */
+    int program_errors;      /* the simulator's errors on it (a crash, a limit, ...): do not run */
+    int program_warnings;
+    char program_first[320]; /* the first error, "line N: kind: text" */
     int pictures_failed;     /* a picture could not be made (noted): the rest is written */
     int streamed;            /* an upload was tried: stream_rc, stream */
     int stream_rc;

@@ -59,6 +59,9 @@ static const char *help =
     "  --post NAME     also write NAME.nc and NAME.tbl with this dialect (default linuxcnc;\n"
     "                  see cncnet post --help)\n"
     "  --no-post       do not write G-code\n"
+    "  --no-check      no dry run of the G-code written (by default the simulator checks it,\n"
+    "                  as `cncnet sim NAME.nc --plan NAME.plan.json` does: program_check in\n"
+    "                  the report; errors make the exit status 1)\n"
     "  --no-pictures   do not draw the pictures and the HTML report\n"
     "  --stream HOST:PORT  upload NAME.nc to a Modbus controller and start it (cncnet stream;\n"
     "                  [::1]:1502 for IPv6); its exit status becomes plan's\n"
@@ -114,7 +117,8 @@ static const char *help =
     "When no operation improves on the stock (every feature is smaller than the tools), the\n"
     "plan has no operations and no G-code is written (a line on stderr says so; exit 0).\n"
     "exit status: 0 done, 1 everything written but the G-code (the post refused the plan,\n"
-    "e.g. a rotation the machine cannot reach), 2 bad part or option, 3 I/O failure,\n"
+    "e.g. a rotation the machine cannot reach) or a program the dry run finds errors in,\n"
+    "2 bad part or option, 3 I/O failure,\n"
     "130 interrupted.\n"
     "The plan respects the machine (docs/training.md): the roughing warm start uses only depths\n"
     "and tools the tool assembly (flutes, neck, shank, holder) can reach without meeting the\n"
@@ -310,6 +314,8 @@ int cmd_plan(int argc, char **argv)
             job.post_name = v;
         } else if (!strcmp(a, "--no-post")) {
             job.no_post = 1;
+        } else if (!strcmp(a, "--no-check")) {
+            job.no_check = 1;
         } else if (!strcmp(a, "--no-pictures")) {
             job.no_pictures = 1;
         } else if (!strcmp(a, "--stream")) {
@@ -467,5 +473,7 @@ int cmd_plan(int argc, char **argv)
     }
     if (r.post_failed)
         return 1; /* everything written but the G-code */
+    if (r.program_errors > 0)
+        return 1; /* a program the dry run finds errors in (told on stderr) */
     return r.streamed ? ui.stream_status : 0;
 }

@@ -1092,12 +1092,55 @@ static void report_html(run_t *r)
     }
 }
 
+/* The dry run of the program just written (docs/training.md "The program's dry run"): the
+ * simulator's own checks (holder, shank, flutes, vise, limits, rapids through material) on
+ * it, as `cncnet sim NAME.nc --plan NAME.plan.json` makes them. The plan's stages keep to the
+ * machine by construction; this is the independent check that they did. Its figures go into
+ * the report; errors are told on stderr and make `cncnet plan` exit 1. */
+static void check_program(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    plan_job_result_t *res = r->res;
+    cJSON *o = cJSON_CreateObject();
+    if (r->no_post || res->post_failed || job->no_check) {
+        if (o) {
+            cJSON_AddBoolToObject(o, "run", 0);
+            cJSON_AddItemToObject(r->extra, "program_check", o);
+        }
+        return;
+    }
+    int rc = sim_check_program(r->p_nc, &r->mach, &r->best, &res->program_errors,
+                               &res->program_warnings, res->program_first,
+                               sizeof res->program_first);
+    if (rc < 0) {
+        note(job, "plan", "%s: no dry run: %s", r->p_nc, cnc_last_error());
+        res->program_errors = res->program_warnings = 0;
+        cJSON_Delete(o);
+        return;
+    }
+    res->checked = 1;
+    if (o) {
+        cJSON_AddBoolToObject(o, "run", 1);
+        cJSON_AddNumberToObject(o, "errors", res->program_errors);
+        cJSON_AddNumberToObject(o, "warnings", res->program_warnings);
+        if (res->program_first[0])
+            cJSON_AddStringToObject(o, "first_error", res->program_first);
+        cJSON_AddItemToObject(r->extra, "program_check", o);
+    }
+    if (res->program_errors > 0)
+        note(job, "plan", "%s: the dry run finds %d error%s, first %s: do not run this program "
+                          "(cncnet sim %s --plan %s lists them)",
+             r->p_nc, res->program_errors, res->program_errors == 1 ? "" : "s",
+             res->program_first, r->p_nc, r->p_plan);
+}
+
 /* The G-code and the pictures, then the report last, so that it has the time of every stage
  * (the upload after it is not counted), and the HTML page around it. */
 static int post_and_report(run_t *r)
 {
     const plan_job_t *job = r->job;
     post(r, &r->res->post_failed);
+    check_program(r);
     stage_mark(&r->stg, "post");
     pictures(r);
     if (!job->no_pictures)

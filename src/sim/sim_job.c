@@ -308,3 +308,36 @@ void sim_report_print(FILE *f, const sim_job_t *job, const sim_report_t *rep)
     fprintf(f, "%d errors, %d warnings (simulated in %.2f s)\n", r->n_errors, r->n_warnings,
             r->seconds);
 }
+
+int sim_check_program(const char *program, const machfile_t *mach, const plan_t *plan,
+                      int *errors, int *warnings, char *first, size_t n)
+{
+    *errors = *warnings = 0;
+    if (n)
+        first[0] = 0;
+    CNC_CHECK(program && mach && plan, CNC_EINVAL, "dry run: no program, machine or plan");
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.mach = *mach;
+    so.plan = plan;
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    gc_prog_t prog;
+    sim_result_t r;
+    memset(&r, 0, sizeof r);
+    int rc = gcode_read(program, &go, &prog);
+    if (rc == 0)
+        rc = sim_run(&prog, &so, &r);
+    if (rc == 0) {
+        *errors = r.n_errors, *warnings = r.n_warnings;
+        for (int i = 0; i < r.n_notes && n; i++)
+            if (r.notes[i].level == GC_NOTE_ERROR) {
+                snprintf(first, n, "line %d: %s: %s", r.notes[i].line, r.notes[i].kind,
+                         r.notes[i].text);
+                break;
+            }
+    }
+    sim_free(&r);
+    gcode_free(&prog);
+    return rc;
+}

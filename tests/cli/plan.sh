@@ -109,11 +109,17 @@ check_time "1 mm cube" "$T/p1/one.report.json"
 timed_plan "bracket" samples/bracket.stl "$T/pb"
 [ $rc -eq 0 ] || no "bracket: exit $rc ($(cat "$T/err"))"
 check_time "bracket" "$T/pb/bracket.report.json"
+# the dry run of the program written (docs/training.md "The program's dry run"): run, clean
+python3 -c 'import json, sys; c = json.load(open(sys.argv[1]))["program_check"]
+assert c["run"] and c["errors"] == 0 and "first_error" not in c, c' "$T/pb/bracket.report.json" ||
+    no "bracket: the program's dry run"
 # with --iters nothing is cut, and the report still has the stages' times
 "$C" plan "$T/one.stl" -o "$T/pi" --iters 1 --res 32 --no-post --no-pictures --quiet 2> /dev/null || no "--iters 1: exit $?"
 python3 -c 'import json, sys; t = json.load(open(sys.argv[1]))["time"]
 assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 8, t' \
     "$T/pi/one.report.json" || no "--iters 1: the report's time"
+python3 -c 'import json, sys; assert json.load(open(sys.argv[1]))["program_check"] == {"run": False}' \
+    "$T/pi/one.report.json" || no "--no-post: a dry run reported"
 # -o makes missing parent folders (as mkdir -p); a file in the way is one clear error
 "$C" plan "$T/one.stl" -o "$T/new/a/b" --iters 0 --res 32 --no-post --no-pictures --quiet 2> "$T/err" ||
     no "-o new/a/b: exit $? ($(cat "$T/err"))"
