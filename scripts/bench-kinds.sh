@@ -36,7 +36,11 @@ for p in $parts; do
     case "$p" in samples/*) label="samples/$n" ;; esac
     d="$O/$(echo "$label" | tr / -)"
     # shellcheck disable=SC2086 # the option lists are word lists
-    if ! "$C" plan "$p" -o "$d" $PLAN_OPTS --quiet > "$d.plan.log" 2>&1; then
+    # Exit 1 with a program written: the plan's own dry run found errors in it (a finding, told
+    # in the log); the simulator below reports them in full.
+    "$C" plan "$p" -o "$d" $PLAN_OPTS --quiet > "$d.plan.log" 2>&1
+    prc=$?
+    if [ $prc -ne 0 ] && ! { [ $prc -eq 1 ] && grep -q "the dry run finds" "$d.plan.log"; }; then
         printf '%-16s plan failed: %s\n' "$label" "$(tail -n 1 "$d.plan.log")"; bad=1; continue
     fi
     # No program: the planner found no operation that improves on the bare stock. A failure of
