@@ -166,8 +166,19 @@ static int checkpoint(pt_t *p)
     if (!all)
         return CNC_ENOMEM;
     int rc = check_same_weights(p, all);
-    if (rc == 0 && dist_rank(p->d) == 0)
-        rc = model_save(p->m, p->o->out, 1);
+    if (rc == 0) {
+        int32_t saved = dist_rank(p->d) == 0 ? model_save(p->m, p->o->out, 1) : 0;
+        /* every rank learns whether rank 0 wrote it: one that failed leaves, and the others
+         * must not wait for it in the next all-reduce */
+        int brc = dist_bcast(p->d, &saved, sizeof saved, 0);
+        if (brc < 0)
+            rc = brc;
+        else if (saved < 0)
+            rc = dist_rank(p->d) == 0 ? saved
+                                      : cnc_error_set(CNC_EIO, "rank 0 could not write the "
+                                                               "checkpoint %s (see its message)",
+                                                      p->o->out);
+    }
     if (rc == 0 && dist_rank(p->d) == 0 && p->o->note) {
         char line[1024];
         int k = snprintf(line, sizeof line, "checkpoint %s at iteration %ld; parameter CRC-32 "

@@ -70,5 +70,10 @@ grep -q "7 iterations (2 in this run)" "$T/resume.out" || no "resume under np 1:
 $MPI -np 3 "$C" train "$T/corpus" -o "$T/np3.ckpt" --iters 1 $SMALL 2> "$T/err"; rc=$?
 [ $rc -eq 2 ] && grep -q "only 2 parts" "$T/err" || no "np 3 on 2 parts: exit $rc $(cat "$T/err")"
 [ -e "$T/np3.ckpt" ] && no "np 3 on 2 parts wrote a checkpoint"
+# rank 0 cannot write the checkpoint: every rank learns it and stops with it (exit 3), none waits
+# for rank 0 in the next all-reduce
+timeout 120 $MPI -np 2 "$C" train "$T/corpus" -o "$T/nodir/x.ckpt" --iters 2 --every 1 $SMALL 2> "$T/err"; rc=$?
+[ $rc -eq 3 ] && grep -q "x.ckpt: cannot create" "$T/err" && grep -q "rank 0 could not write the checkpoint" "$T/err" ||
+    no "np 2, rank 0 cannot save: exit $rc $(cat "$T/err")"
 [ $fail -eq 0 ] && echo "mpi.sh: all passed"
 exit $fail
