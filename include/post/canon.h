@@ -74,6 +74,9 @@ typedef struct {
                           * (post/rest.h; docs/posts.md "Rest-aware passes"); 0: from the stock top */
     int light;           /* 1 (default): with the rest stock, deeper passes where only a ring of
                           * the cutter engages (docs/posts.md "Light cuts"); 0: max_doc always */
+    int light_pieces;    /* 0 (default): light pieces beside full-depth ones cut piece by piece
+                          * where the estimate says it is quicker; 1: wherever an operation has
+                          * any (the tests' way to exercise it); -1: never */
 } canon_opts_t;
 
 /* The default entry ramp angle, degrees, and the largest accepted: a ramp steeper than this is

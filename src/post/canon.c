@@ -992,14 +992,29 @@ static int light_cut(const plan_t *plan, const machfile_t *mach, const canon_opt
         return 0;
     double M[9], c[3];
     CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
-    double *ae = cnc_calloc((size_t)np, sizeof *ae);
+    double *ae = cnc_calloc((size_t)np, sizeof *ae), *aw = cnc_calloc((size_t)np, sizeof *aw);
+    double *s = cnc_calloc((size_t)np, sizeof *s);
     unsigned char *done = cnc_calloc((size_t)np, 1);
-    if (!ae || !done) {
+    if (!ae || !aw || !s || !done) {
         free(ae);
+        free(aw);
+        free(s);
         free(done);
         return CNC_ENOMEM;
     }
+    /* the pieces' midpoints along the path; pieces with nothing above the final depth within
+     * reach are no light cut (they are air at every pass) */
     int rc = 0, left = np;
+    double prev = 0;
+    for (int j = 0; j < np; j++) {
+        const double L = pc->n > 1 ? hypot(pc->xy[2 * j + 2] - pc->xy[2 * j],
+                                           pc->xy[2 * j + 3] - pc->xy[2 * j + 1])
+                                   : 0;
+        s[j] = (j > 0 ? s[j - 1] + 0.5 * (prev + L) : 0.5 * L);
+        prev = L;
+        if (!(pc->h[j] > zc + 1e-6))
+            done[j] = 1, left--;
+    }
     for (int i = 0; i < LIGHT_SLAB_PASSES && (left > 0 || lc->ap == 0) &&
                     start - (zc + i * t->max_doc) > t->max_doc + 1e-9;
          i++) {
@@ -1017,16 +1032,31 @@ static int light_cut(const plan_t *plan, const machfile_t *mach, const canon_opt
             if (ap > t->max_doc * (1 + 1e-9))
                 lc->ap = ap, lc->zl = zi;
         }
+        /* A piece's engagement counts material ahead of it only at the path's ends and sharp
+         * corners: along a straight run what lies ahead of one piece is beside the next, whose
+         * engagement the whole operation's maximum then holds. Piece by piece, each takes the
+         * largest engagement of the pieces within a diameter along the path. */
+        for (int j = 0, a = 0, b = 0; j < np; j++) {
+            while (s[a] < s[j] - D)
+                a++;
+            while (b + 1 < np && s[b + 1] <= s[j] + D)
+                b++;
+            aw[j] = 0;
+            for (int k = a; k <= b; k++)
+                aw[j] = fmax(aw[j], ae[k]);
+        }
         for (int j = 0; j < np; j++) {
-            if (done[j] || !(ae[j] <= LIGHT_MAX_AE * D))
+            if (done[j] || !(aw[j] <= LIGHT_MAX_AE * D))
                 continue;
             done[j] = 1, left--;
-            const double ap = fmin(cap, t->max_doc * D / fmax(ae[j], LIGHT_MIN_AE * D));
+            const double ap = fmin(cap, t->max_doc * D / fmax(aw[j], LIGHT_MIN_AE * D));
             if (ap > t->max_doc * (1 + 1e-9))
                 pc->ap[j] = ap, pc->zl[j] = zi;
         }
     }
     free(ae);
+    free(aw);
+    free(s);
     free(done);
     if (rc < 0)
         return rc;
@@ -1100,7 +1130,8 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                        const plan_t *plan, const opinfo_t *o, const tool_t *t, double top,
                        double start, double zc, double zr, const double *scratch, int n,
                        const canon_seg_t *seg, pieces_t *pc, double rest_margin_mm,
-                       const light_t *lc, int mixed, double *rpts, double *rdist)
+                       const light_t *lc, int mixed, int *short_ramps, double *rpts,
+                       double *rdist)
 {
     const int np_all = pc->n > 1 ? pc->n - 1 : 0; /* pieces; 0: a path of no length */
     const int np = np_all > 0 ? np_all : 1;       /* entries of the per-piece arrays */
@@ -1252,6 +1283,10 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
             int nmini = 1;
             if (slope > 0 && !open_start && z < run_level - 1e-9) {
                 const double cap = ramp_reach(sub, nsub), need = (run_level - z) / rslope;
+                /* a run shorter than the cutter into more than a ring: its ramp walks inside
+                 * its own footprint, the centre in material (a ring leaves the centre clear) */
+                if (cap / RAMP_MAX_LEGS < t->diameter && !ring)
+                    (*short_ramps)++;
                 if (cap > 1e-6 && need > cap * (1 + 1e-9))
                     nmini = (int)fmin(RAMP_MAX_LEGS, ceil(need / cap - 1e-9));
             }
@@ -1503,21 +1538,23 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
      * by piece (emit_passes, mixed), light_classes cut at the least, the quartiles and the
      * largest of the pieces' ap: the quickest by the estimate is kept, the whole operation's
      * unless another saves LIGHT_MIXED_GAIN of its time (all are safe). */
-    const int try_mixed = lc.ap_mx > lc.ap * (1 + LIGHT_MIXED_GAIN) + 1e-9;
-    int mixed = 0;
+    const int force = opt->light_pieces > 0;
+    const int try_mixed = opt->light_pieces >= 0 &&
+                          lc.ap_mx > (force ? 0 : lc.ap * (1 + LIGHT_MIXED_GAIN) + 1e-9);
+    int mixed = 0, sh_whole = 0, sh = 0;
     double mixed_ap = 0;
     if (rc == 0) {
         const em_t e0 = *e;
         const canon_prog_t c0 = *e->p;
         rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg, &pc,
-                         rest_margin_mm, &lc, 0, rpts, rdist);
+                         rest_margin_mm, &lc, 0, &sh_whole, rpts, rdist);
         if (rc == 0 && try_mixed) {
             /* from where the tool is (z NAN: the machine's Z top, as estimate_time has it) */
             const double z0 = isnan(e0.st[2]) ? mach->lim[MF_Z][1] : e0.st[2];
             double best = 0, best_cut = -1, pos0[5] = {e0.st[0], e0.st[1], z0, e0.st[3], e0.st[4]};
             for (int m = c0.n; m < e->p->n; m++)
                 best += move_time(&e->p->m[m], pos0, mach);
-            best *= 1 - LIGHT_MIXED_GAIN;
+            best = force ? INFINITY : best * (1 - LIGHT_MIXED_GAIN);
             /* the cuts: the least ap, its quartiles and the largest (sorted copies) */
             const int npc = pc.n > 1 ? pc.n - 1 : 1;
             double *v = cnc_calloc((size_t)npc, sizeof *v);
@@ -1527,7 +1564,8 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                     v[nv++] = pc.ap0[j];
             if (!v)
                 rc = CNC_ENOMEM;
-            qsort(v, (size_t)nv, sizeof *v, cmp_double);
+            if (nv > 1)
+                qsort(v, (size_t)nv, sizeof *v, cmp_double);
             double cuts[5];
             int nc = 0;
             for (int qi = 0; qi < 5 && nv > 0; qi++) {
@@ -1539,12 +1577,16 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
             for (int ci = 0; rc == 0 && ci < nc; ci++) {
                 passes_rollback(e, &e0, &c0);
                 light_classes(&pc, cuts[ci]);
+                sh = 0;
                 rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg,
-                                 &pc, rest_margin_mm, &lc, 1, rpts, rdist);
+                                 &pc, rest_margin_mm, &lc, 1, &sh, rpts, rdist);
                 double tm = 0, pos[5] = {e0.st[0], e0.st[1], z0, e0.st[3], e0.st[4]};
                 for (int m = c0.n; rc == 0 && m < e->p->n; m++)
                     tm += move_time(&e->p->m[m], pos, mach);
-                if (rc == 0 && tm < best)
+                /* no more ramps on runs shorter than the cutter, into more than a ring, than the
+                 * whole operation's: such a ramp walks inside its own footprint with the
+                 * cutter's centre in material, little better than a plunge */
+                if (rc == 0 && tm < best && (force || sh <= sh_whole))
                     best = tm, best_cut = cuts[ci];
             }
             if (rc == 0 && (best_cut < 0 || best_cut != cuts[nc - 1])) {
@@ -1553,7 +1595,7 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                 if (best_cut >= 0)
                     mixed_ap = light_classes(&pc, best_cut);
                 rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg,
-                                 &pc, rest_margin_mm, &lc, best_cut >= 0, rpts, rdist);
+                                 &pc, rest_margin_mm, &lc, best_cut >= 0, &sh, rpts, rdist);
             } else if (rc == 0)
                 mixed_ap = light_classes(&pc, best_cut);
             mixed = rc == 0 && best_cut >= 0;
