@@ -402,8 +402,8 @@ static void test_notes(void)
 }
 
 /* The header's tool list with assembly lines (post.c writes them; workcell.h columns): the reader
- * gives the listed tool its flutes, neck, shank and holder stack; a bad column or an assembly of
- * an unlisted tool is a bad line. */
+ * gives the listed tool its flutes, neck, shank and holder stack, and a mill its max_doc (doc=);
+ * a bad column or an assembly of an unlisted tool is a bad line. */
 static void test_header_assembly(void)
 {
     gc_prog_t p;
@@ -428,6 +428,26 @@ static void test_header_assembly(void)
            "unknown tool column", NULL);
     refuse("(T12 mill D3.000 L108.000)\n(T7 ASSEMBLY flute=6)\nM30\n", 2,
            "before the tool list entry of T7", NULL);
+    /* the post's doc= (a mill's max_doc, for the overload check): read in either case, absent
+     * in older programs (0: no check); a depth that is no number, not positive or past 1 m is a
+     * bad line */
+    rc = parse("(T12 mill D3.000 L108.000)\n(T12 ASSEMBLY flute=6 doc=0.5)\n"
+               "(T3 MILL D4.000 L95.000)\n(T3 ASSEMBLY FLUTE=12 DOC=1)\n"
+               "(T5 mill D6.000 L100.000)\n(T5 ASSEMBLY flute=18)\nM30\n",
+               &p);
+    CHECK(rc == 0 && p.n_tools == 3, "doc=: %s", cnc_last_error());
+    if (rc == 0 && p.n_tools == 3)
+        CHECK(p.tools[0].max_doc == 0.5 && p.tools[1].max_doc == 1 && p.tools[2].max_doc == 0,
+              "doc= read: %g %g %g", p.tools[0].max_doc, p.tools[1].max_doc, p.tools[2].max_doc);
+    gcode_free(&p);
+    static const char *bad_doc[] = {"doc=0", "doc=-1", "doc=nan", "doc=inf", "doc=1e300",
+                                    "doc=1001", "doc=", "doc=2mm", "DOC=0.0001"};
+    for (size_t i = 0; i < sizeof bad_doc / sizeof *bad_doc; i++) {
+        char prog[160];
+        snprintf(prog, sizeof prog, "(T12 mill D3.000 L108.000)\n(T12 ASSEMBLY flute=6 %s)\nM30\n",
+                 bad_doc[i]);
+        refuse(prog, 2, "max depth of cut: expected mm in 0.001..1000", NULL);
+    }
 }
 
 /* A work offset after a set-up comment is that set-up's own touch-off: no assumption to warn

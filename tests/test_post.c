@@ -14,6 +14,7 @@
 #include <unistd.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <unistd.h>
 
 #define DEG (M_PI / 180)
@@ -1845,7 +1846,7 @@ static void test_setup_sheet(void)
 
 /* The header's tool list: the first line as before, then "T<n> ASSEMBLY key=value..." lines
  * that tools_parse_assembly_token reads back into the same assembly, within the line limit, in
- * upper case too. */
+ * upper case too; a mill's max_doc as one doc= token among them. */
 static void test_header_assembly(void)
 {
     plan_t plan;
@@ -1882,7 +1883,8 @@ static void test_header_assembly(void)
             char tag[32], first[32];
             snprintf(tag, sizeof tag, "T%d ASSEMBLY ", t->number);
             snprintf(first, sizeof first, "T%d %s D", t->number, k == 1 ? "MILL" : "mill");
-            int n_lines = 0, bad = 0, longest = 0;
+            int n_lines = 0, bad = 0, longest = 0, n_doc = 0;
+            double doc = 0;
             for (const char *l = b.data; l && *l; l = strchr(l, '\n') ? strchr(l, '\n') + 1 : NULL) {
                 size_t L = strcspn(l, "\n");
                 longest = (int)L > longest ? (int)L : longest;
@@ -1897,11 +1899,24 @@ static void test_header_assembly(void)
                     *e = 0;
                 char *save = NULL;
                 for (char *tok = strtok_r(c + strlen(tag), " ", &save); tok;
-                     tok = strtok_r(NULL, " ", &save))
+                     tok = strtok_r(NULL, " ", &save)) {
+                    /* the pass depth the simulator's overload check takes (gcode.c) */
+                    if (!strncasecmp(tok, "doc=", 4)) {
+                        n_doc++;
+                        doc = strtod(tok + 4, NULL);
+                        continue;
+                    }
                     bad += tools_parse_assembly_token(&back, tok, "header") != 1;
+                }
             }
             CHECK(n_lines >= 1 && bad == 0, "post %d T%d: %d assembly lines, %d bad tokens: %s", k,
                   t->number, n_lines, bad, cnc_last_error());
+            /* a mill's max_doc once (0.9 for T1), none for the drill */
+            CHECK(t->type == TOOL_MILL ? n_doc == 1 && fabs(doc - t->max_doc) < 1e-9 &&
+                                             (t->number != 1 || fabs(doc - 0.9) < 1e-12)
+                                       : n_doc == 0,
+                  "post %d T%d: %d doc= tokens, doc %g (max_doc %g)", k, t->number, n_doc, doc,
+                  t->max_doc);
             CHECK(longest <= d.max_line, "post %d: line of %d > %d", k, longest, d.max_line);
             CHECK(tools_default_assembly(&back) == 0, "%s", cnc_last_error());
             CHECK(fabs(back.flute_len - t->flute_len) < 1e-9 && fabs(back.shank_d - t->shank_d) < 1e-9 &&

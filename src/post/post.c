@@ -565,11 +565,16 @@ static char axis_letter(const canon_prog_t *p, int slot)
 
 /* The tool's assembly (tools_format_assembly's key=value tokens) as "T<n> ASSEMBLY ..." comment
  * lines after its tool-list line, as many as the dialect's line length needs (whole tokens per
- * line). */
+ * line). A mill's max_doc (the one the passes were planned with, after --material) follows as
+ * doc=<mm>: the simulator checks the chip section against max_doc x D ("overload",
+ * docs/sim.md); it is the program's, not the assembly's, so tools_format_assembly leaves it out
+ * (a tool file gives it as its max_doc column). */
 static void tool_assembly_lines(out_t *o, const tool_t *t)
 {
     char a[512], line[600];
-    tools_format_assembly(t, a, sizeof a);
+    int na = tools_format_assembly(t, a, sizeof a);
+    if (t->type == TOOL_MILL && t->max_doc > 0 && na >= 0 && (size_t)na < sizeof a)
+        snprintf(a + na, sizeof a - (size_t)na, " doc=%g", t->max_doc);
     const int room = o->d->max_line - 2 - n_width(o->d); /* as emit_comment */
     int n = snprintf(line, sizeof line, "T%d ASSEMBLY", t->number);
     const int head = n;

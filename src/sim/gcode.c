@@ -7,6 +7,7 @@
 #include "sim/gcode.h"
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"
+#include "util/cnc_text.h"
 
 #include <ctype.h>
 #include <math.h>
@@ -410,6 +411,23 @@ static int setup_comment(interp_t *s, block_t *b, const char *t)
     return 0;
 }
 
+/* The post's "doc=<mm>" among a tool's ASSEMBLY tokens: the max_doc its passes were planned
+ * with, which the simulator's overload check compares the chip section with (docs/sim.md
+ * "Overloads"). 1: it was one, 0: another token, CNC_EFORMAT: a bad value. The range is the tool
+ * file's max_doc column's: a depth of cut under a micron or over a metre is no tool's (one deeper
+ * than the flutes are long is found with the assembly, sim.c). */
+static int header_doc(tool_t *tl, const char *tok, const char *what)
+{
+    if (strncasecmp(tok, "doc=", 4) != 0)
+        return 0;
+    double v;
+    if (cnc_text_num(tok + 4, &v) < 0 || !(v >= 1e-3 && v <= 1000))
+        return cnc_error_set(CNC_EFORMAT,
+                             "%s: '%.32s': max depth of cut: expected mm in 0.001..1000", what, tok);
+    tl->max_doc = v;
+    return 1;
+}
+
 /* A comment's meaning: (MSG,...), (CNCNET SETUP ...), or a tool-list entry
  * "(T5 mill D6.000 L55.000 ...)" that the post writes in its header. */
 static int comment(interp_t *s, block_t *b, const char *c, size_t n)
@@ -472,7 +490,9 @@ static int comment(interp_t *s, block_t *b, const char *c, size_t n)
         snprintf(what, sizeof what, "T%d assembly", tnum);
         char *save = NULL;
         for (char *tok = strtok_r(rest, " \t", &save); tok; tok = strtok_r(NULL, " \t", &save)) {
-            int r = tools_parse_assembly_token(tl, tok, what);
+            int r = header_doc(tl, tok, what);
+            if (r == 0)
+                r = tools_parse_assembly_token(tl, tok, what);
             if (r <= 0)
                 return fail(s, "%s", r < 0 ? cnc_last_error()
                                            : "expected key=value assembly columns");

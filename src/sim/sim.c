@@ -610,6 +610,10 @@ static void build_assembly(const tool_t *t, const machfile_t *m, assembly_t *as)
 {
     memset(as, 0, sizeof *as);
     tool_t tt = *t;
+    /* the pass depth is not the assembly's: a header's doc= deeper than the flutes (which
+     * tools_default_assembly refuses) must not cost the holder and shank checks; the overload
+     * check judges it on its own (tool_doc) */
+    tt.max_doc = 0;
     as->R = 0.5 * tt.diameter;
     as->ok = tt.stickout > 0 && tt.flute_len > 0;
     if (!as->ok) {

@@ -46,7 +46,7 @@ echo "arcs.json: $(wc -l < "$T/lines.nc") lines without arcs, $(wc -l < "$T/arcs
 
 # --- the header's tool list: the line the simulator reads, then the assembly (workcell.h) ---
 grep -q "^(T5 mill D6.000 L[0-9.]* F800 S12000 " tests/golden/linuxcnc/asym.nc || no "golden: T5 tool line"
-grep -q "^(T5 ASSEMBLY flute=[0-9.]* shank=[0-9.]* holder=[0-9x.,-]*)$" tests/golden/linuxcnc/asym.nc || no "golden: T5 assembly line"
+grep -q "^(T5 ASSEMBLY flute=[0-9.]* shank=[0-9.]* holder=[0-9x.,-]* doc=1.5)$" tests/golden/linuxcnc/asym.nc || no "golden: T5 assembly line (with its max_doc)"
 awk 'length($0) > 80 { bad = 1 } END { exit bad }' "$T/linuxcnc.nc" || no "linuxcnc: a line over max_line 80"
 
 # --- the set-up sheet beside the program ---
