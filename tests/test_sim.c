@@ -700,8 +700,19 @@ static void test_plunge_air(const tool_lib_t *lib)
     CHECK_NEAR(r.air_s, 4.0 / 200 * 60 + 10.0 / 800 * 60 + 1.0 / 300 * 60, 1e-9, "air time");
     const double feed1 = 4 + 10 + 4 + 10 + hypot(10, 1) + hypot(2, 3);
     CHECK_NEAR(r.feed_mm, feed1 + 6 + 1, 1e-9, "feed length");
+    /* the tool table's max_doc (T1: 2 mm, D6) is the overload check's: line 15 ramps from the
+     * slot's floor 2 mm deep to 3 mm into the full stock, a section from 6·2 + π·3²·tan 5.71°
+     * = 14.8 to 6·3 + 2.8 = 20.8 mm² against 12 (limit 1.25·12 plus the grid's 2 rows of 0.156 mm
+     * 3 mm deep, 15.9): an overload; the 2 mm slot (12 mm²) and the plunges (the plunge check's)
+     * are none */
+    CHECK(r.n_overloads == 1 && has_finding(&r, "overload", 15), "overloads %d (line 15)",
+          r.n_overloads);
     CHECK(r.n_tools == 3, "tools %d", r.n_tools);
     if (r.n_tools == 3) {
+        CHECK(r.tool[0].n_overloads == 1 && r.tool[0].max_doc == 2 && r.tool[1].max_doc == 0 &&
+                  r.tool[2].max_doc == 3,
+              "T1 overloads %d, max_doc %g %g %g", r.tool[0].n_overloads, r.tool[0].max_doc,
+              r.tool[1].max_doc, r.tool[2].max_doc);
         CHECK(r.tool[0].number == 1 && r.tool[0].n_plunges == 2, "T1 plunges %d", r.tool[0].n_plunges);
         CHECK_NEAR(r.tool[0].air_mm, 14, 1e-9, "T1 air");
         CHECK_NEAR(r.tool[1].air_mm, 0, 1e-12, "T2 air");
@@ -709,6 +720,136 @@ static void test_plunge_air(const tool_lib_t *lib)
         CHECK_NEAR(r.tool[2].tool_change_s, 6, 1e-12, "T3 tool change time");
         CHECK(r.tool[1].n_plunges == 0, "T2 plunges %d", r.tool[1].n_plunges);
     }
+    sim_free(&r);
+}
+
+/* Overloads (docs/sim.md "Overloads"): a 10 mm end mill with max_doc 2 (the post's header: the
+ * tool list and its ASSEMBLY line with doc=) in a 60 x 40 x 20 stock, top at Z0, its sides at
+ * X±30 and Y±20, each cut entering from outside the stock at its depth. Allowed: 2·10 = 20 mm².
+ * The expected sections are the cut's width as the grid holds it (the rows of cell centres in the
+ * engaged band, the lattice the simulator's map uses for a 3-axis program) times its depth. */
+static int run_header(const char *prog, sim_result_t *r)
+{
+    gc_prog_t p;
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.mach.fix.kind = MF_FIX_NONE;
+    so.stock_mm[0] = 60, so.stock_mm[1] = 40, so.stock_mm[2] = 20;
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    int rc = gcode_parse(prog, strlen(prog), "ov.nc", &go, &p);
+    if (rc == 0)
+        rc = sim_run(&p, &so, r);
+    gcode_free(&p);
+    return rc;
+}
+
+/* The width (mm) of the rows of cell centres at y in (y0, y1), part frame = work frame in y. */
+static double grid_width(const sim_result_t *r, double y0, double y1)
+{
+    int n = 0;
+    for (int j = 0; j < r->g.n[1]; j++) {
+        const double y = r->g.lo[1] + (j + 0.5) * r->h;
+        n += y > y0 && y < y1;
+    }
+    return n * r->h;
+}
+
+#define OV_HEAD "%%\n(T1 mill D10.000 L80.000 F800 S9000 ten)\n(T1 ASSEMBLY flute=25%s)\n" \
+                "G21 G90 G17 G94\nG53 G0 Z0\nT1 M6\nG43 H1\nS9000 M3\n"
+/* lines 1-8; then 9-10: over the start outside the stock, 11: down there (air), 12: the cut */
+#define OV_CUT(y, z) "G0 X-50 Y" #y "\nZ5\nG1 Z" #z " F300\nG1 X50 F800\nG0 Z5\nM5\nG53 G0 Z0\nM30\n%%\n"
+
+static void test_overload(void)
+{
+    sim_result_t r;
+    char prog[1024];
+    /* (a) a full-width slot 2 mm deep: 20 mm² = max_doc x D, no overload */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(0, -2), " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    double want = grid_width(&r, -5, 5) * 2 / 20;
+    CHECK(r.n_overloads == 0 && count_kind(&r, "overload") == 0 && r.n_errors == 0,
+          "slot 2 mm: %d overloads, %d errors (%s)", r.n_overloads, r.n_errors,
+          r.n_notes ? r.notes[0].text : "");
+    CHECK(fabs(r.max_load - want) < 0.02 * want && fabs(want - 1) < 0.03,
+          "slot 2 mm: load %.4f, by hand %.4f", r.max_load, want);
+    CHECK(r.n_tools == 1 && r.tool[0].max_doc == 2, "slot 2 mm: max_doc %g",
+          r.n_tools ? r.tool[0].max_doc : -1);
+    sim_free(&r);
+
+    /* (b) the same slot 4 mm deep in one pass: 40 mm² against 20, one finding on line 12 */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(0, -4), " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    want = grid_width(&r, -5, 5) * 4 / 20;
+    CHECK(r.n_overloads == 1 && count_kind(&r, "overload") == 1 && has_finding(&r, "overload", 12),
+          "slot 4 mm: %d overloads (line 12)", r.n_overloads);
+    CHECK(fabs(r.max_load - want) < 0.02 * want && fabs(want - 2) < 0.06 && r.max_load_line == 12,
+          "slot 4 mm: load %.4f (line %d), by hand %.4f", r.max_load, r.max_load_line, want);
+    for (int i = 0; i < r.n_notes; i++)
+        if (!strcmp(r.notes[i].kind, "overload")) {
+            const gc_note_t *n = &r.notes[i];
+            double sec = 0;
+            const char *q = strstr(n->text, "a section of ");
+            CHECK(q && sscanf(q, "a section of %lf", &sec) == 1 && fabs(sec - 20 * want) < 0.02 * 20 * want,
+                  "slot 4 mm: '%s'", n->text);
+            CHECK(n->level == GC_NOTE_WARNING && strstr(n->text, "T1 ") &&
+                      strstr(n->text, "max_doc x D = 20.00 mm"),
+                  "slot 4 mm: '%s'", n->text);
+            CHECK_NEAR(n->depth, 4, 1e-6, "slot 4 mm: depth (ap)");
+            /* at least a diameter's window of the slot: 10 mm x 40 mm² */
+            CHECK(n->volume > 0.98 * 10 * 20 * want, "slot 4 mm: volume %.1f", n->volume);
+        }
+    CHECK(r.n_tools == 1 && r.tool[0].n_overloads == 1, "slot 4 mm: per tool");
+    sim_free(&r);
+
+    /* (c) a wall skim: the cutter's edge 1 mm into the +Y side (path at Y24, the side at Y20),
+     * 15 mm deep: ae 1 x ap 15 = 15 mm² < 20, none (a light cut, docs/posts.md) */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(24, -15), " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    want = grid_width(&r, 19, 20) * 15 / 20;
+    CHECK(r.n_overloads == 0 && r.n_errors == 0, "skim: %d overloads, %d errors (%s)",
+          r.n_overloads, r.n_errors, r.n_notes ? r.notes[0].text : "");
+    CHECK(fabs(r.max_load - want) < 0.03 * want && fabs(want - 0.75) < 0.2,
+          "skim: load %.4f, by hand %.4f", r.max_load, want);
+    sim_free(&r);
+
+    /* (d) a ramp at 3° into a 2 mm slot: from the top at X-25 down to Z-2 over 2 / tan 3° =
+     * 38.162 mm, then along at Z-2. Its section grows to D·2 + π·5²·tan 3° = 24.12 mm² at its end
+     * (the bottom's share: the mill descends over its whole footprint), 1.206 x 20 at most, then
+     * the slot's 20: none */
+    snprintf(prog, sizeof prog,
+             OV_HEAD "G0 X-25 Y0\nZ5\nG1 Z0 F300\nG1 X13.162 Z-2 F800\nX50\nG0 Z5\nM5\n"
+                     "G53 G0 Z0\nM30\n%%\n",
+             " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    const double ramp_end = (10 * 2 + M_PI * 25 * tan(3 * M_PI / 180)) / 20;
+    want = grid_width(&r, -5, 5) * 2 / 20;
+    CHECK(r.n_overloads == 0 && r.n_plunges == 0 && r.n_errors == 0,
+          "ramp: %d overloads, %d plunges, %d errors", r.n_overloads, r.n_plunges, r.n_errors);
+    CHECK(r.max_load > 0.98 * want && r.max_load < ramp_end * grid_width(&r, -5, 5) / 10 + 0.01,
+          "ramp: load %.4f (slot %.4f, ramp's end %.4f)", r.max_load, want, ramp_end);
+    sim_free(&r);
+
+    /* (e) the 4 mm slot of a program without doc= (an older post, a hand-written list): no
+     * max_doc, no check */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(0, -4), "");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    CHECK(r.n_overloads == 0 && count_kind(&r, "overload") == 0 && r.max_load == 0 &&
+              r.n_tools == 1 && r.tool[0].max_doc == 0 && r.n_warnings == 0,
+          "no doc=: %d overloads, load %g, %d warnings", r.n_overloads, r.max_load, r.n_warnings);
+    sim_free(&r);
+
+    /* a doc= deeper than the flutes (no tool's): a warning at the tool change, no check, and the
+     * assembly is still checked (the 4 mm slot has no other finding) */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(0, -4), " doc=30");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    CHECK(r.n_overloads == 0 && count_kind(&r, "tool-assembly") == 1 && has_finding(&r, "tool-assembly", 6) &&
+              r.n_warnings == 1 && r.tool[0].max_doc == 0,
+          "doc=30: %d overloads, %d tool-assembly, %d warnings", r.n_overloads,
+          count_kind(&r, "tool-assembly"), r.n_warnings);
+    for (int i = 0; i < r.n_notes; i++)
+        CHECK(strcmp(r.notes[i].kind, "tool-assembly") || strstr(r.notes[i].text, "deeper than its flute"),
+              "doc=30: '%s'", r.notes[i].text);
     sim_free(&r);
 }
 
@@ -723,6 +864,7 @@ int main(void)
     test_known_answers(&lib);
     test_findings(&lib);
     test_plunge_air(&lib);
+    test_overload();
     test_plan_hash();
     test_chain();
     test_fuzz(&lib);

@@ -62,12 +62,28 @@ typedef struct {
     double rapid_s;        /* rapids with this tool in the spindle */
     double tool_change_s;  /* the changes that loaded it */
     int n_plunges;         /* straight plunges into material (an end mill's) */
+    double max_doc;        /* the max_doc its overload check used, mm (0: none: a drill, or a
+                              program's tool list without doc=) */
+    int n_overloads;       /* "overload" findings */
+    double max_load;       /* the largest section / (max_doc x D) of its judged windows (0: none) */
 } sim_tool_use_t;
 
 /* A feed move of an end mill steeper than this below the horizontal that meets material is a
  * straight plunge ("plunge" warning); PLUNGE_TOL_MM of material is below the G-code's rounding. */
 #define SIM_PLUNGE_DEG 45.0
 #define SIM_PLUNGE_TOL_MM 0.01
+
+/* Overloads (docs/sim.md "Overloads"): an end mill whose max_doc is known (a tool table's column,
+ * or a program's doc=) that removes, over a window of a diameter of feed, a cross-section (volume
+ * per length) above max_doc x D x (1 + SIM_OVERLOAD_TOL) + SIM_OVERLOAD_SLACK_ROWS x (map column
+ * spacing) x (deepest engagement) ("overload" warning). The tolerance: the side-milling rule
+ * ap x ae = const is a rule of thumb on the catalogue's figure, not a breaking load, and a
+ * full-width ramp at the post's 3° adds its bottom's share, π D tan 3° / (4 max_doc) of the
+ * allowed section at its deepest, 16–27 % for the default library (8–14 % over a diameter), which
+ * must pass; a pass 1.3 x max_doc deep, or a light cut whose ae was misjudged by a third, does
+ * not. The slack is the grid's (sim.c load_limit). */
+#define SIM_OVERLOAD_TOL 0.25
+#define SIM_OVERLOAD_SLACK_ROWS 2.0
 
 typedef struct sim_state sim_state_t;
 
@@ -79,6 +95,9 @@ typedef struct {
     double feed_mm, rapid_mm;
     double air_mm, air_s;  /* feed moves (parts of moves, for arcs' chords) that removed nothing */
     int n_plunges;         /* "plunge" findings: an end mill fed straight down into material */
+    int n_overloads;       /* "overload" findings: an end mill's section over max_doc x D */
+    double max_load;       /* the largest window section / (max_doc x D) (0: no window judged) */
+    int max_load_line;     /* the line that closed that window */
     double stock_mm3, machined_mm3, removed_mm3;
     int n_moves, n_tool_changes, n_index, n_orient;
     int n_tools;

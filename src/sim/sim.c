@@ -492,14 +492,26 @@ static double cone_low(double az, double pu, double pv, double dx, double dy, do
     return az + t * dz + k * sqrt(ex * ex + ey * ey);
 }
 
+/* The removed volume of a feed chord cut into ld->np equal pieces along it (the overload check,
+ * "Overloads" below): a column's material goes to the piece in which the cutter first covers it
+ * (t = tlo), where a flat end mill moving across meets it; its length there is the engagement's
+ * depth, and the piece keeps the deepest. */
+#define LOAD_MAX_PIECES 256
+typedef struct {
+    int np;
+    double vol[LOAD_MAX_PIECES], deep[LOAD_MAX_PIECES];
+} load_t;
+
 /* The sweep of a flat end mill of radius r (or, with c->cone > 0, a pointed drill: cone_low)
- * whose tip moves from a to b (work frame) over the columns of orientation oi. mode 0: carve (lower the map); 1: report whether it would cut
- * material; 2: the volume of material it passes through (rapids). For a column centre p the tip
+ * whose tip moves from a to b (work frame) over the columns of orientation oi. mode 0: carve
+ * (lower the map; with ld, also the volume it removes, per piece into ld: the overload check);
+ * 1: report whether it would cut material; 2: the volume of material it passes through
+ * (rapids). For a column centre p the tip
  * covers it while |p − a − t (b − a)|xy < r: a t-interval from a quadratic, and since the tip
  * height is linear in t the lowest covering tip is at an end of that interval (exact for lines;
  * arcs arrive as chords). */
 static double sweep(ctx_t *c, int oi, const double a[3], const double b[3], double r, int line,
-                    int mode, double first[3])
+                    int mode, double first[3], load_t *ld)
 {
     sim_state_t *st = c->st;
     orient_t *o = &st->o[oi];
@@ -538,20 +550,13 @@ static double sweep(ctx_t *c, int oi, const double a[3], const double b[3], doub
                                  ? cone_low(a[2], pu, pv, dx, dy, dz, A, c->cone, tlo, thi)
                                  : a[2] + (dz >= 0 ? tlo : thi) * dz;
             const long k = i * o->n[1] + j;
-            if (mode == 0) {
-                if (z < o->H[k]) {
-                    o->H[k] = (float)z;
-                    o->ln[k] = line;
-                    o->used = 1;
-                }
+            if (mode == 0 && !(z < o->H[k]))
                 continue;
-            }
             /* EPS: the map holds floats, and a retract out of a slot starts exactly at its floor */
-            double hi = fmin((double)o->H[k], o->top);
-            if (!(z < hi - SIM_EPS))
-                continue;
+            const double hi = fmin((double)o->H[k], o->top);
             double len = 0;
-            if (material_in_column(st, oi, o->u0[0] + i * o->s[0], o->u0[1] + j * o->s[1], z, hi,
+            if ((mode != 0 || ld) && z < hi - SIM_EPS &&
+                material_in_column(st, oi, o->u0[0] + i * o->s[0], o->u0[1] + j * o->s[1], z, hi,
                                    c->h, 4096, &len)) {
                 if (!have_first && first) {
                     first[0] = o->u0[0] + i * o->s[0], first[1] = o->u0[1] + j * o->s[1];
@@ -561,6 +566,19 @@ static double sweep(ctx_t *c, int oi, const double a[3], const double b[3], doub
                 if (mode == 1)
                     return 1;
                 total += len * o->s[0] * o->s[1];
+                if (ld) {
+                    int q = (int)(tlo * ld->np);
+                    q = q < 0 ? 0 : q >= ld->np ? ld->np - 1 : q;
+                    ld->vol[q] += len * o->s[0] * o->s[1];
+                    ld->deep[q] = fmax(ld->deep[q], len);
+                }
+            }
+            if (mode == 0) {
+                /* a column's material is read before it is carved, and a sweep reads no other
+                 * column of this map: measuring while carving (ld) is measuring before */
+                o->H[k] = (float)z;
+                o->ln[k] = line;
+                o->used = 1;
             }
         }
     }
@@ -1077,6 +1095,120 @@ static int report_hits(ctx_t *c, int line, int tool, const assembly_t *as, const
     return 0;
 }
 
+/* ---- overloads: the chip section against max_doc x D ---------------------------------------- */
+
+/* A tool file's max_doc is the depth of a full-width slot; a pass of width ae may go to
+ * ap = max_doc x D / ae at the same chip section and cutting force (Sandvik's side-milling rule,
+ * the post's light cuts, docs/posts.md). So an end mill is overloaded where the cross-section it
+ * removes, volume per length fed, exceeds max_doc x D, whatever wrote the program. The volume is
+ * the material each feed chord's sweep meets before it carves (sweep mode 2), a column to the
+ * piece where the cutter first covers it; a steady cut then gives exactly ap x ae per mm (the
+ * cutter's disc at a chord's start is always clear: the move that brought it there cut it), a
+ * descent at angle α adds its bottom's share, (engaged footprint) x tan α, as the mill does.
+ * Pieces (at most half a diameter long) are summed in a window of consecutive cutting pieces of
+ * the same tool until it holds a diameter of feed: one column row more or less along a cut, or
+ * the lattice along a short chord's ends, then weighs at most a few per cent. Pieces that meet no
+ * material (air) add neither volume nor length: a window that crossed a gap would otherwise
+ * average an overload away. Rapids, index moves, set-ups and tool changes close the window (what
+ * is left, under a diameter of feed, is not judged). */
+typedef struct {
+    double doc, D;        /* the loaded mill's max_doc and diameter, mm (doc 0: no check) */
+    int tu;               /* its sim_tool_use_t */
+    double v, l, deep;    /* the open window: volume, feed length, deepest engagement (ap) */
+    int line0;            /* the window's first line */
+    /* the worst overloaded window closed during the current move: one finding per move */
+    int hit, hline0;
+    double hsec, hlen, hvol, hdeep, hlim, hpos[3];
+} load_win_t;
+
+static void load_close(load_win_t *w)
+{
+    w->v = w->l = w->deep = 0;
+    w->line0 = 0;
+}
+
+/* The limit on a window's section (mm²): max_doc x D x (1 + SIM_OVERLOAD_TOL), plus
+ * SIM_OVERLOAD_SLACK_ROWS rows of map columns (spacing s) across the deepest engagement: the
+ * lattice quantizes the width of a section (the columns within a cutter's radius, or between a
+ * wall and the cutter's edge, are a whole number of rows: less than one row off) and the window's
+ * two ends (the columns along the cutter's front arc, here or in the next window), each by up to
+ * one row of columns ap deep. */
+static double load_limit(const load_win_t *w, double s)
+{
+    return w->doc * w->D * (1 + SIM_OVERLOAD_TOL) + SIM_OVERLOAD_SLACK_ROWS * s * w->deep;
+}
+
+/* One feed chord a -> b of the loaded mill, carved: the volume it removed (returned: > 0 exactly
+ * when sweep mode 1 would have said it cuts), measured piece by piece into the window, which is
+ * judged each time it holds a diameter of feed. */
+static double load_chord(ctx_t *c, int oi, const double a[3], const double b[3], double radius,
+                         int line, load_win_t *w, load_t *ld)
+{
+    const double L = dist3(a, b);
+    int np = (int)ceil(L / (0.5 * w->D));
+    np = np < 1 ? 1 : np > LOAD_MAX_PIECES ? LOAD_MAX_PIECES : np;
+    ld->np = np;
+    memset(ld->vol, 0, (size_t)np * sizeof *ld->vol);
+    memset(ld->deep, 0, (size_t)np * sizeof *ld->deep);
+    const double vol = sweep(c, oi, a, b, radius, line, 0, NULL, ld);
+    if (!(vol > 0))
+        return vol;
+    const orient_t *o = &c->st->o[oi];
+    const double s = fmax(o->s[0], o->s[1]), allowed = w->doc * w->D;
+    sim_result_t *r = c->r;
+    for (int k = 0; k < np; k++) {
+        if (!(ld->vol[k] > 0))
+            continue;
+        if (w->l == 0)
+            w->line0 = line;
+        w->v += ld->vol[k];
+        w->l += L / np;
+        w->deep = fmax(w->deep, ld->deep[k]);
+        if (w->l < w->D * (1 - 1e-9))
+            continue;
+        const double sec = w->v / w->l, lim = load_limit(w, s);
+        if (sec / allowed > r->max_load) {
+            r->max_load = sec / allowed;
+            r->max_load_line = line;
+        }
+        if (w->tu >= 0 && sec / allowed > r->tool[w->tu].max_load)
+            r->tool[w->tu].max_load = sec / allowed;
+        if (sec > lim && (!w->hit || sec > w->hsec)) {
+            w->hit = 1;
+            w->hline0 = w->line0;
+            w->hsec = sec, w->hlen = w->l, w->hvol = w->v, w->hdeep = w->deep, w->hlim = lim;
+            const double f = (double)(k + 1) / np;
+            for (int q = 0; q < 3; q++)
+                w->hpos[q] = a[q] + f * (b[q] - a[q]);
+        }
+        load_close(w);
+    }
+    return vol;
+}
+
+/* The move's worst overloaded window as its one "overload" finding. */
+static int load_report(ctx_t *c, int line, int tool, load_win_t *w)
+{
+    if (!w->hit)
+        return 0;
+    w->hit = 0;
+    sim_result_t *r = c->r;
+    r->n_overloads++;
+    if (w->tu >= 0)
+        r->tool[w->tu].n_overloads++;
+    char lines[32];
+    if (w->hline0 > 0 && w->hline0 != line)
+        snprintf(lines, sizeof lines, "lines %d-%d", w->hline0, line);
+    else
+        snprintf(lines, sizeof lines, "this line");
+    return note(r, c->o->max_per_kind, line, GC_NOTE_WARNING, "overload", w->hpos, w->hvol,
+                w->hdeep,
+                "T%d (D%.3f, max_doc %.3f) removes a section of %.2f mm² (ap up to %.3f mm) over "
+                "%.1f mm fed (%s): over max_doc x D = %.2f mm² (limit %.2f with the tolerance "
+                "and the grid)",
+                tool, w->D, w->doc, w->hsec, w->hdeep, w->hlen, lines, w->doc * w->D, w->hlim);
+}
+
 /* ---- the run -------------------------------------------------------------------------------- */
 
 static const tool_t *find_tool(const tool_t *t, int n, int num)
@@ -1247,6 +1379,10 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
     memset(&as, 0, sizeof as);
     hit_t hits[HIT_N];
     memset(hits, 0, sizeof hits);
+    load_win_t lw;
+    memset(&lw, 0, sizeof lw);
+    lw.tu = -1;
+    load_t ld;
     const double zero4[4] = {0, 0, 0, 0};
     int su = setup_find(&c, 0, zero4);
     if (su < 0)
@@ -1285,6 +1421,8 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
             const int lim_noted = rc > 0;
             const int rot = fabs(m->p[3] - pos[3]) > 1e-9 || fabs(m->p[4] - pos[4]) > 1e-9;
             const double L = dist3(pos, m->p);
+            if (rot || m->kind == GC_TRAVERSE)
+                load_close(&lw);
             if (rot) {
                 TRY(check_retract(&c, pos, at_top, idx_h, m->line, "index move"));
                 r->n_index++;
@@ -1317,7 +1455,7 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                     L > 0) {
                     double first[3] = {0, 0, 0};
                     double rr = have_tool ? radius : 0;
-                    double vol = sweep(&c, cur, pos, m->p, rr, m->line, 2, first);
+                    double vol = sweep(&c, cur, pos, m->p, rr, m->line, 2, first, NULL);
                     if (vol > 0)
                         TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "rapid-in-material", first, vol,
                                  0, "rapid move through material (about %.3g mm³) at X%.3f "
@@ -1386,7 +1524,7 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                                                                             m->p[1] - pos[1])) {
                 const double qt[3] = {m->p[0], m->p[1], m->p[2] + SIM_PLUNGE_TOL_MM};
                 double first[3] = {0, 0, 0};
-                if (sweep(&c, cur, pos, qt, radius, m->line, 1, first) > 0) {
+                if (sweep(&c, cur, pos, qt, radius, m->line, 1, first, NULL) > 0) {
                     r->n_plunges++;
                     if (tu >= 0)
                         r->tool[tu].n_plunges++;
@@ -1416,8 +1554,22 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                              "feed move with no tool loaded (no M6 yet): not simulated"));
                 }
                 if (have_tool && radius > 0) {
-                    /* air: the chord removes nothing (read before it carves) */
-                    const int cuts = sweep(&c, cur, prev, q, radius, m->line, 1, NULL) > 0;
+                    /* With a known max_doc the carve measures the volume the chord removes, for
+                     * the overload check (which leaves descents steeper than SIM_PLUNGE_DEG to
+                     * the plunge check); else whether it cuts is asked before (mode 1). The
+                     * assembly checks read the maps before either carves. */
+                    const int measured = lw.doc > 0 && prev[2] - q[2] <= tan(SIM_PLUNGE_DEG / 180 * M_PI) *
+                                                                             hypot(q[0] - prev[0], q[1] - prev[1]);
+                    int cuts = !measured && sweep(&c, cur, prev, q, radius, m->line, 1, NULL, NULL) > 0;
+                    if (fmin(prev[2], q[2]) < st->o[cur].top)
+                        TRY(material_checks(&c, cur, prev, q, &as, 1, mi + 1, hits));
+                    fixture_check(&c, cur, prev, q, &as, hits);
+                    below_check(&c, cur, prev, q, radius, hits);
+                    if (measured)
+                        cuts = load_chord(&c, cur, prev, q, radius, m->line, &lw, &ld) > 0;
+                    else
+                        sweep(&c, cur, prev, q, radius, m->line, 0, NULL, NULL);
+                    /* air: the chord removed nothing */
                     if (!cuts) {
                         const double la = len / nseg, ta = t / nseg;
                         r->air_mm += la, r->air_s += ta;
@@ -1429,14 +1581,10 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                         TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "spindle-off", q, 0, 0,
                                  "cutting with the spindle off"));
                     }
-                    if (fmin(prev[2], q[2]) < st->o[cur].top)
-                        TRY(material_checks(&c, cur, prev, q, &as, 1, mi + 1, hits));
-                    fixture_check(&c, cur, prev, q, &as, hits);
-                    below_check(&c, cur, prev, q, radius, hits);
-                    sweep(&c, cur, prev, q, radius, m->line, 0, NULL);
                 }
                 memcpy(prev, q, sizeof prev);
             }
+            TRY(load_report(&c, m->line, tool, &lw));
             TRY(report_hits(&c, m->line, tool, &as, fz, hits));
             break;
         }
@@ -1467,10 +1615,27 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                 TRY(note(r, mpk, m->line, GC_NOTE_WARNING, "tool-assembly", NULL, 0, 0,
                          "T%d (D%.3f L%.3f) has no usable assembly: its holder, shank and flute "
                          "length are not checked", tool, tl->diameter, tl->length));
+            /* the overload check's data: an end mill's max_doc (a tool file's column, a
+             * header's doc=); one deeper than the flutes are long is no tool's (a tool file
+             * refuses it: tools_default_assembly) */
+            load_close(&lw);
+            lw.doc = mill && tl->max_doc > 0 && tl->diameter > 0 ? tl->max_doc : 0;
+            lw.D = tl ? tl->diameter : 0;
+            lw.tu = tu;
+            if (lw.doc > 0 && as.ok && lw.doc > as.flute + 1e-9) {
+                TRY(note(r, mpk, m->line, GC_NOTE_WARNING, "tool-assembly", NULL, 0, 0,
+                         "T%d: its max depth of cut %.4g mm is deeper than its flute length "
+                         "%.4g mm: its cuts are not checked for overloads", tool, lw.doc,
+                         as.flute));
+                lw.doc = 0;
+            }
+            if (tu >= 0)
+                r->tool[tu].max_doc = lw.doc;
             break;
         }
         case GC_SPINDLE: spindle = m->dir != 0 && m->s > 0; break;
         case GC_SETUP: {
+            load_close(&lw);
             TRY(check_retract(&c, pos, at_top, idx_h, m->line, "manual set-up"));
             if (spindle)
                 TRY(note(r, mpk, m->line, GC_NOTE_ERROR, "setup-spindle", NULL, 0, 0,

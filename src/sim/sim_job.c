@@ -225,6 +225,10 @@ char *sim_report_json(const sim_job_t *job, const sim_report_t *rep)
     /* the share of the feed length that removed nothing */
     cJSON_AddNumberToObject(j, "air_fraction", r->feed_mm > 0 ? r->air_mm / r->feed_mm : 0);
     cJSON_AddNumberToObject(j, "plunges", r->n_plunges);
+    cJSON_AddNumberToObject(j, "overloads", r->n_overloads);
+    /* the heaviest window against its tool's max_doc x D (null: no end mill with a max_doc cut) */
+    add_num(j, "max_load_ratio", r->max_load > 0, r->max_load);
+    add_num(j, "max_load_line", r->max_load > 0, r->max_load_line);
     cJSON_AddNumberToObject(j, "rapid_mm", r->rapid_mm);
     cJSON_AddNumberToObject(j, "tool_changes", r->n_tool_changes);
     cJSON_AddNumberToObject(j, "index_moves", r->n_index);
@@ -242,6 +246,9 @@ char *sim_report_json(const sim_job_t *job, const sim_report_t *rep)
         cJSON_AddNumberToObject(t, "rapid_time_s", r->tool[i].rapid_s);
         cJSON_AddNumberToObject(t, "tool_change_time_s", r->tool[i].tool_change_s);
         cJSON_AddNumberToObject(t, "plunges", r->tool[i].n_plunges);
+        add_num(t, "max_doc_mm", r->tool[i].max_doc > 0, r->tool[i].max_doc);
+        cJSON_AddNumberToObject(t, "overloads", r->tool[i].n_overloads);
+        add_num(t, "max_load_ratio", r->tool[i].max_load > 0, r->tool[i].max_load);
         cJSON_AddItemToArray(ta, t);
     }
     cJSON_AddNumberToObject(j, "errors", r->n_errors);
@@ -280,12 +287,15 @@ void sim_report_print(FILE *f, const sim_job_t *job, const sim_report_t *rep)
                "%.1f %%); %d straight plunges of an end mill into material\n",
             r->feed_s, r->feed_s - r->air_s, r->air_s, r->air_mm, r->feed_mm,
             r->feed_mm > 0 ? 100 * r->air_mm / r->feed_mm : 0.0, r->n_plunges);
+    if (r->max_load > 0)
+        fprintf(f, "%d overloads; heaviest section %.2f x max_doc x D (line %d)\n",
+                r->n_overloads, r->max_load, r->max_load_line);
     for (int i = 0; i < r->n_tools; i++)
         fprintf(f, "  T%d (D%.3f): cut length %.1f mm, %.1f s at feed (cutting %.1f s, air %.1f s), "
-                   "rapids %.1f s, tool changes %.1f s, %d plunges\n",
+                   "rapids %.1f s, tool changes %.1f s, %d plunges, %d overloads\n",
                 r->tool[i].number, r->tool[i].diameter, r->tool[i].cut_mm, r->tool[i].feed_s,
                 r->tool[i].feed_s - r->tool[i].air_s, r->tool[i].air_s, r->tool[i].rapid_s,
-                r->tool[i].tool_change_s, r->tool[i].n_plunges);
+                r->tool[i].tool_change_s, r->tool[i].n_plunges, r->tool[i].n_overloads);
     fprintf(f, "removed %.1f mm³ of %.1f mm³ stock (grid %d x %d x %d, cell %.4f mm)\n",
             r->removed_mm3, r->stock_mm3, r->g.n[0], r->g.n[1], r->g.n[2], r->h);
     if (rep->have_grid)
