@@ -51,6 +51,21 @@ grep -q '"air_fraction":' "$T/j3" && grep -q '"air_time_s":' "$T/j3" && grep -q 
 grep -q "r0.nc:[0-9]*: warning: T5, an end mill, plunges straight into material" "$T/t0" || no "plunge text: $(grep plunge "$T/t0" | head -n 2)"
 grep -q "air fraction [0-9.]* %); 9 straight plunges" "$T/t0" || no "summary: $(grep 'air fraction' "$T/t0")"
 
+# --- overloads (docs/sim.md "Overloads"): the posted passes stay within max_doc x D (asym: T5's
+# 5 mm in 4 passes of 1.25 mm, 0.83 x 1.5 x 6 mm², plus the grid), with --tools (its max_doc
+# column) and with the header's doc= alone; with doc=0.5 written in, T5's passes are 2.5 times
+# too deep (warnings: exit 0); without doc=, no check ---
+grep -q '"overloads":[[:space:]]*0,' "$T/j3" && grep -q '"max_load_ratio":[[:space:]]*0\.8[0-9]*,' "$T/j3" || no "--tools: $(grep '"overloads"\|"max_load_ratio"' "$T/j3" | head -n 2)"
+"$C" sim "$T/r3.nc" --plan tests/data/post/asym.json --fixture none --json > "$T/jh" || no "sim header: exit $?"
+grep -q '"overloads":[[:space:]]*0,' "$T/jh" && grep -q '"max_load_ratio":[[:space:]]*0\.8[0-9]*,' "$T/jh" && grep -q '"max_doc_mm":[[:space:]]*1.5,' "$T/jh" || no "doc=: $(grep '"overloads"\|"max_load_ratio"' "$T/jh" | head -n 2)"
+sed 's/doc=[0-9.]*/doc=0.5/' "$T/r3.nc" > "$T/half.nc"
+"$C" sim "$T/half.nc" --plan tests/data/post/asym.json --fixture none > "$T/th" || no "doc=0.5: exit $?"
+grep -q "half.nc:[0-9]*: warning: T5 (D6.000, max_doc 0.500) removes a section of [0-9.]* mm² .*\[overload\]$" "$T/th" || no "overload text: $(grep overload "$T/th" | head -n 2)"
+grep -q "^[1-9][0-9]* overloads; heaviest section [0-9.]* x max_doc x D" "$T/th" || no "overload summary: $(grep 'overloads;' "$T/th")"
+sed 's/ doc=[0-9.]*//' "$T/r3.nc" > "$T/nodoc.nc"
+"$C" sim "$T/nodoc.nc" --plan tests/data/post/asym.json --fixture none --json > "$T/jn" || no "sim no doc=: exit $?"
+grep -q '"overloads":[[:space:]]*0,' "$T/jn" && grep -q '"max_load_ratio":[[:space:]]*null,' "$T/jn" || no "no doc=: $(grep '"overloads"\|"max_load_ratio"' "$T/jn" | head -n 2)"
+
 # --- findings, exit 1, the machined mesh, the target ---
 printf '%%\nG21 G90\nG53 G0 Z0\nT5 M6\nG43 H5\nS1000 M3\nG0 X-30 Y0 Z-1\nX30\nG53 G0 Z0\nM30\n%%\n' > "$T/crash.nc"
 "$C" sim "$T/crash.nc" --stock 40,20,10 --tools posts/default.tools -o "$T/m.stl" > "$T/out"; rc=$?
