@@ -814,20 +814,32 @@ static void test_overload(void)
     sim_free(&r);
 
     /* (d) a ramp at 3° into a 2 mm slot: from the top at X-25 down to Z-2 over 2 / tan 3° =
-     * 38.162 mm, then along at Z-2. Its section grows to D·2 + π·5²·tan 3° = 24.12 mm² at its end
-     * (the bottom's share: the mill descends over its whole footprint), 1.206 x 20 at most, then
-     * the slot's 20: none */
+     * 38.162 mm (line 12), then along at Z-2 (line 13). The mill sinks as it goes, so it takes
+     * more per mm than its periphery meets (D·depth + π·5²·tan 3° = 24.1 mm² just before the
+     * end, as it moves), but a column loses at most its depth below the final tip, 2 mm, and the
+     * front is D wide: counted where the cutter first meets each column, no window exceeds the
+     * slot's 20 mm²; none */
     snprintf(prog, sizeof prog,
              OV_HEAD "G0 X-25 Y0\nZ5\nG1 Z0 F300\nG1 X13.162 Z-2 F800\nX50\nG0 Z5\nM5\n"
                      "G53 G0 Z0\nM30\n%%\n",
              " doc=2");
     CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
-    const double ramp_end = (10 * 2 + M_PI * 25 * tan(3 * M_PI / 180)) / 20;
     want = grid_width(&r, -5, 5) * 2 / 20;
     CHECK(r.n_overloads == 0 && r.n_plunges == 0 && r.n_errors == 0,
           "ramp: %d overloads, %d plunges, %d errors", r.n_overloads, r.n_plunges, r.n_errors);
-    CHECK(r.max_load > 0.98 * want && r.max_load < ramp_end * grid_width(&r, -5, 5) / 10 + 0.01,
-          "ramp: load %.4f (slot %.4f, ramp's end %.4f)", r.max_load, want, ramp_end);
+    CHECK(fabs(r.max_load - want) < 0.02 * want, "ramp: load %.4f (line %d), the slot's %.4f",
+          r.max_load, r.max_load_line, want);
+    sim_free(&r);
+
+    /* a ramp at 6° down to 4 mm (4 / tan 6° = 38.058 mm): its last diameter takes 10 x (4 −
+     * 10 tan 6° / 2) = 34.7 mm² or more, the slot after it 40: an overload on each line */
+    snprintf(prog, sizeof prog,
+             OV_HEAD "G0 X-25 Y0\nZ5\nG1 Z0 F300\nG1 X13.058 Z-4 F800\nX50\nG0 Z5\nM5\n"
+                     "G53 G0 Z0\nM30\n%%\n",
+             " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    CHECK(r.n_overloads == 2 && has_finding(&r, "overload", 12) && has_finding(&r, "overload", 13),
+          "ramp to 4 mm: %d overloads (lines 12, 13)", r.n_overloads);
     sim_free(&r);
 
     /* (e) the 4 mm slot of a program without doc= (an older post, a hand-written list): no

@@ -76,12 +76,13 @@ typedef struct {
 /* Overloads (docs/sim.md "Overloads"): an end mill whose max_doc is known (a tool table's column,
  * or a program's doc=) that removes, over a window of a diameter of feed, a cross-section (volume
  * per length) above max_doc x D x (1 + SIM_OVERLOAD_TOL) + SIM_OVERLOAD_SLACK_ROWS x (map column
- * spacing) x (deepest engagement) ("overload" warning). The tolerance: the side-milling rule
- * ap x ae = const is a rule of thumb on the catalogue's figure, not a breaking load, and a
- * full-width ramp at the post's 3° adds its bottom's share, π D tan 3° / (4 max_doc) of the
- * allowed section at its deepest, 16–27 % for the default library (8–14 % over a diameter), which
- * must pass; a pass 1.3 x max_doc deep, or a light cut whose ae was misjudged by a third, does
- * not. The slack is the grid's (sim.c load_limit). */
+ * spacing) x (deepest engagement) ("overload" warning). The tolerance: max_doc is the tool
+ * file's rule-of-thumb depth for a full-width slot, not a breaking load, and a section within a
+ * quarter of it is the programmer's call (about one step of the usual series of depths, 2 to
+ * 2.5 mm); a pass 1.3 times too deep, a doubled pass or a light cut whose ae was misjudged by a
+ * third is found. The post's own passes measure at most max_doc x D plus the grid (equal steps
+ * of at most max_doc; light cuts planned with an ae at least the true one), and so does a
+ * full-width ramp down to max_doc, at its end. The slack is the grid's (sim.c load_limit). */
 #define SIM_OVERLOAD_TOL 0.25
 #define SIM_OVERLOAD_SLACK_ROWS 2.0
 

@@ -1101,16 +1101,18 @@ static int report_hits(ctx_t *c, int line, int tool, const assembly_t *as, const
  * ap = max_doc x D / ae at the same chip section and cutting force (Sandvik's side-milling rule,
  * the post's light cuts, docs/posts.md). So an end mill is overloaded where the cross-section it
  * removes, volume per length fed, exceeds max_doc x D, whatever wrote the program. The volume is
- * the material each feed chord's sweep meets before it carves (sweep mode 2), a column to the
- * piece where the cutter first covers it; a steady cut then gives exactly ap x ae per mm (the
- * cutter's disc at a chord's start is always clear: the move that brought it there cut it), a
- * descent at angle α adds its bottom's share, (engaged footprint) x tan α, as the mill does.
- * Pieces (at most half a diameter long) are summed in a window of consecutive cutting pieces of
- * the same tool until it holds a diameter of feed: one column row more or less along a cut, or
- * the lattice along a short chord's ends, then weighs at most a few per cent. Pieces that meet no
+ * what each feed chord's carve removes, a column's material counted where the cutter first
+ * covers it, as a mill moving across meets it: a steady cut gives exactly ap x ae per mm (the
+ * cutter's disc at a chord's start is always clear: the move that brought it there cut it), and
+ * since a column loses at most its depth below the final tip, a ramp down to ap measures at
+ * most D x ap, at its end (the bottom's share, what the mill's end takes off a column while it
+ * sinks over it, is in the column's depth). Pieces of a chord (at most half a diameter long) are
+ * summed in a window of consecutive cutting pieces of the same tool until it holds a diameter of
+ * feed, so that the lattice along a short chord's ends weighs little. Pieces that meet no
  * material (air) add neither volume nor length: a window that crossed a gap would otherwise
  * average an overload away. Rapids, index moves, set-ups and tool changes close the window (what
- * is left, under a diameter of feed, is not judged). */
+ * is left, under a diameter of feed, is not judged). A window averages: an inside corner's
+ * momentary engagement, which rises for a fraction of a diameter, is not what it measures. */
 typedef struct {
     double doc, D;        /* the loaded mill's max_doc and diameter, mm (doc 0: no check) */
     int tu;               /* its sim_tool_use_t */
