@@ -422,8 +422,8 @@ static int header_doc(tool_t *tl, const char *tok, const char *what)
         return 0;
     double v;
     if (cnc_text_num(tok + 4, &v) < 0 || !(v >= 1e-3 && v <= 1000))
-        return cnc_error_set(CNC_EFORMAT,
-                             "%s: '%.32s': max depth of cut: expected mm in 0.001..1000", what, tok);
+        return cnc_error_set(CNC_EFORMAT, "%s: '%.32s': max depth of cut: expected mm in "
+                                          "0.001..1000", what, tok);
     tl->max_doc = v;
     return 1;
 }

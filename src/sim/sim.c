@@ -630,7 +630,7 @@ static void build_assembly(const tool_t *t, const machfile_t *m, assembly_t *as)
     tool_t tt = *t;
     /* the pass depth is not the assembly's: a header's doc= deeper than the flutes (which
      * tools_default_assembly refuses) must not cost the holder and shank checks; the overload
-     * check judges it on its own (tool_doc) */
+     * check judges it on its own, at the tool change */
     tt.max_doc = 0;
     as->R = 0.5 * tt.diameter;
     as->ok = tt.stickout > 0 && tt.flute_len > 0;
@@ -1153,8 +1153,8 @@ static double load_chord(ctx_t *c, int oi, const double a[3], const double b[3],
     memset(ld->vol, 0, (size_t)np * sizeof *ld->vol);
     memset(ld->deep, 0, (size_t)np * sizeof *ld->deep);
     const double vol = sweep(c, oi, a, b, radius, line, 0, NULL, ld);
-    if (!(vol > 0))
-        return vol;
+    if (!(vol > 0) || !(L > 0))
+        return vol; /* air, or a move of no length: nothing for the window */
     const orient_t *o = &c->st->o[oi];
     const double s = fmax(o->s[0], o->s[1]), allowed = w->doc * w->D;
     sim_result_t *r = c->r;
@@ -1560,9 +1560,11 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                      * the overload check (which leaves descents steeper than SIM_PLUNGE_DEG to
                      * the plunge check); else whether it cuts is asked before (mode 1). The
                      * assembly checks read the maps before either carves. */
-                    const int measured = lw.doc > 0 && prev[2] - q[2] <= tan(SIM_PLUNGE_DEG / 180 * M_PI) *
-                                                                             hypot(q[0] - prev[0], q[1] - prev[1]);
-                    int cuts = !measured && sweep(&c, cur, prev, q, radius, m->line, 1, NULL, NULL) > 0;
+                    const double across = hypot(q[0] - prev[0], q[1] - prev[1]);
+                    const int measured =
+                        lw.doc > 0 && prev[2] - q[2] <= tan(SIM_PLUNGE_DEG / 180 * M_PI) * across;
+                    int cuts =
+                        !measured && sweep(&c, cur, prev, q, radius, m->line, 1, NULL, NULL) > 0;
                     if (fmin(prev[2], q[2]) < st->o[cur].top)
                         TRY(material_checks(&c, cur, prev, q, &as, 1, mi + 1, hits));
                     fixture_check(&c, cur, prev, q, &as, hits);
