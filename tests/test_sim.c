@@ -701,10 +701,13 @@ static void test_plunge_air(const tool_lib_t *lib)
     const double feed1 = 4 + 10 + 4 + 10 + hypot(10, 1) + hypot(2, 3);
     CHECK_NEAR(r.feed_mm, feed1 + 6 + 1, 1e-9, "feed length");
     /* the tool table's max_doc (T1: 2 mm, D6) is the overload check's: line 15 ramps from the
-     * slot's floor 2 mm deep to 3 mm into the full stock, a section from 6·2 + π·3²·tan 5.71°
-     * = 14.8 to 6·3 + 2.8 = 20.8 mm² against 12 (limit 1.25·12 plus the grid's 2 rows of 0.156 mm
-     * 3 mm deep, 15.9): an overload; the 2 mm slot (12 mm²) and the plunges (the plunge check's)
-     * are none */
+     * slot's floor, 2 mm deep, to 3 mm in the full stock; a column ahead loses 2 mm plus
+     * tan 5.71° = 0.1 mm per mm of descent while the cutter passes over it, (2 + 0.1 (p + 2c))
+     * across the front, 12 + 0.1 (6 p + π·3²) per mm at p: over its first 7.5 mm (the window; the
+     * rest, under a diameter, is closed by the G0) 12 + 0.1 (22.5 + 28.3) = 17.1 mm² and more
+     * (the start disc), against 12, limit 1.25·12 plus the grid's two rows of 0.156 mm 3 mm deep
+     * = 15.9: an overload; the 2 mm slot (12 mm²) and the plunges (the plunge check's) are
+     * none */
     CHECK(r.n_overloads == 1 && has_finding(&r, "overload", 15), "overloads %d (line 15)",
           r.n_overloads);
     CHECK(r.n_tools == 3, "tools %d", r.n_tools);
