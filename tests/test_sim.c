@@ -700,8 +700,22 @@ static void test_plunge_air(const tool_lib_t *lib)
     CHECK_NEAR(r.air_s, 4.0 / 200 * 60 + 10.0 / 800 * 60 + 1.0 / 300 * 60, 1e-9, "air time");
     const double feed1 = 4 + 10 + 4 + 10 + hypot(10, 1) + hypot(2, 3);
     CHECK_NEAR(r.feed_mm, feed1 + 6 + 1, 1e-9, "feed length");
+    /* the tool table's max_doc (T1: 2 mm, D6) is the overload check's: line 15 ramps from the
+     * slot's floor, 2 mm deep, to 3 mm in the full stock; a column ahead loses 2 mm plus
+     * tan 5.71° = 0.1 mm per mm of descent while the cutter passes over it, (2 + 0.1 (p + 2c))
+     * across the front, 12 + 0.1 (6 p + π·3²) per mm at p: over its first 7.5 mm (the window; the
+     * rest, under a diameter, is closed by the G0) 12 + 0.1 (22.5 + 28.3) = 17.1 mm² and more
+     * (the start disc), against 12, limit 1.25·12 plus the grid's two rows of 0.156 mm 3 mm deep
+     * = 15.9: an overload; the 2 mm slot (12 mm²) and the plunges (the plunge check's) are
+     * none */
+    CHECK(r.n_overloads == 1 && has_finding(&r, "overload", 15), "overloads %d (line 15)",
+          r.n_overloads);
     CHECK(r.n_tools == 3, "tools %d", r.n_tools);
     if (r.n_tools == 3) {
+        CHECK(r.tool[0].n_overloads == 1 && r.tool[0].max_doc == 2 && r.tool[1].max_doc == 0 &&
+                  r.tool[2].max_doc == 3,
+              "T1 overloads %d, max_doc %g %g %g", r.tool[0].n_overloads, r.tool[0].max_doc,
+              r.tool[1].max_doc, r.tool[2].max_doc);
         CHECK(r.tool[0].number == 1 && r.tool[0].n_plunges == 2, "T1 plunges %d", r.tool[0].n_plunges);
         CHECK_NEAR(r.tool[0].air_mm, 14, 1e-9, "T1 air");
         CHECK_NEAR(r.tool[1].air_mm, 0, 1e-12, "T2 air");
@@ -794,6 +808,148 @@ static void test_check_program(void)
     tools_free(&lib);
 }
 
+/* Overloads (docs/sim.md "Overloads"): a 10 mm end mill with max_doc 2 (the post's header: the
+ * tool list and its ASSEMBLY line with doc=) in a 60 x 40 x 20 stock, top at Z0, its sides at
+ * X±30 and Y±20, each cut entering from outside the stock at its depth. Allowed: 2·10 = 20 mm².
+ * The expected sections are the cut's width as the grid holds it (the rows of cell centres in the
+ * engaged band, the lattice the simulator's map uses for a 3-axis program) times its depth. */
+static int run_header(const char *prog, sim_result_t *r)
+{
+    gc_prog_t p;
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.mach.fix.kind = MF_FIX_NONE;
+    so.stock_mm[0] = 60, so.stock_mm[1] = 40, so.stock_mm[2] = 20;
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    int rc = gcode_parse(prog, strlen(prog), "ov.nc", &go, &p);
+    if (rc == 0)
+        rc = sim_run(&p, &so, r);
+    gcode_free(&p);
+    return rc;
+}
+
+/* The width (mm) of the rows of cell centres at y in (y0, y1), part frame = work frame in y. */
+static double grid_width(const sim_result_t *r, double y0, double y1)
+{
+    int n = 0;
+    for (int j = 0; j < r->g.n[1]; j++) {
+        const double y = r->g.lo[1] + (j + 0.5) * r->h;
+        n += y > y0 && y < y1;
+    }
+    return n * r->h;
+}
+
+#define OV_HEAD "%%\n(T1 mill D10.000 L80.000 F800 S9000 ten)\n(T1 ASSEMBLY flute=25%s)\n" \
+                "G21 G90 G17 G94\nG53 G0 Z0\nT1 M6\nG43 H1\nS9000 M3\n"
+/* lines 1-8; then 9-10: over the start outside the stock, 11: down there (air), 12: the cut */
+#define OV_CUT(y, z) "G0 X-50 Y" #y "\nZ5\nG1 Z" #z " F300\nG1 X50 F800\nG0 Z5\nM5\nG53 G0 Z0\nM30\n%%\n"
+
+static void test_overload(void)
+{
+    sim_result_t r;
+    char prog[1024];
+    /* (a) a full-width slot 2 mm deep: 20 mm² = max_doc x D, no overload */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(0, -2), " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    double want = grid_width(&r, -5, 5) * 2 / 20;
+    CHECK(r.n_overloads == 0 && count_kind(&r, "overload") == 0 && r.n_errors == 0,
+          "slot 2 mm: %d overloads, %d errors (%s)", r.n_overloads, r.n_errors,
+          r.n_notes ? r.notes[0].text : "");
+    CHECK(fabs(r.max_load - want) < 0.02 * want && fabs(want - 1) < 0.03,
+          "slot 2 mm: load %.4f, by hand %.4f", r.max_load, want);
+    CHECK(r.n_tools == 1 && r.tool[0].max_doc == 2, "slot 2 mm: max_doc %g",
+          r.n_tools ? r.tool[0].max_doc : -1);
+    sim_free(&r);
+
+    /* (b) the same slot 4 mm deep in one pass: 40 mm² against 20, one finding on line 12 */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(0, -4), " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    want = grid_width(&r, -5, 5) * 4 / 20;
+    CHECK(r.n_overloads == 1 && count_kind(&r, "overload") == 1 && has_finding(&r, "overload", 12),
+          "slot 4 mm: %d overloads (line 12)", r.n_overloads);
+    CHECK(fabs(r.max_load - want) < 0.02 * want && fabs(want - 2) < 0.06 && r.max_load_line == 12,
+          "slot 4 mm: load %.4f (line %d), by hand %.4f", r.max_load, r.max_load_line, want);
+    for (int i = 0; i < r.n_notes; i++)
+        if (!strcmp(r.notes[i].kind, "overload")) {
+            const gc_note_t *n = &r.notes[i];
+            double sec = 0;
+            const char *q = strstr(n->text, "a section of ");
+            CHECK(q && sscanf(q, "a section of %lf", &sec) == 1 && fabs(sec - 20 * want) < 0.02 * 20 * want,
+                  "slot 4 mm: '%s'", n->text);
+            CHECK(n->level == GC_NOTE_WARNING && strstr(n->text, "T1 ") &&
+                      strstr(n->text, "max_doc x D = 20.00 mm"),
+                  "slot 4 mm: '%s'", n->text);
+            CHECK_NEAR(n->depth, 4, 1e-6, "slot 4 mm: depth (ap)");
+            /* at least a diameter's window of the slot: 10 mm x 40 mm² */
+            CHECK(n->volume > 0.98 * 10 * 20 * want, "slot 4 mm: volume %.1f", n->volume);
+        }
+    CHECK(r.n_tools == 1 && r.tool[0].n_overloads == 1, "slot 4 mm: per tool");
+    sim_free(&r);
+
+    /* (c) a wall skim: the cutter's edge 1 mm into the +Y side (path at Y24, the side at Y20),
+     * 15 mm deep: ae 1 x ap 15 = 15 mm² < 20, none (a light cut, docs/posts.md) */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(24, -15), " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    want = grid_width(&r, 19, 20) * 15 / 20;
+    CHECK(r.n_overloads == 0 && r.n_errors == 0, "skim: %d overloads, %d errors (%s)",
+          r.n_overloads, r.n_errors, r.n_notes ? r.notes[0].text : "");
+    CHECK(fabs(r.max_load - want) < 0.03 * want && fabs(want - 0.75) < 0.2,
+          "skim: load %.4f, by hand %.4f", r.max_load, want);
+    sim_free(&r);
+
+    /* (d) a ramp at 3° into a 2 mm slot: from the top at X-25 down to Z-2 over 2 / tan 3° =
+     * 38.162 mm (line 12), then along at Z-2 (line 13). The mill sinks as it goes, so it takes
+     * more per mm than its periphery meets (D·depth + π·5²·tan 3° = 24.1 mm² just before the
+     * end, as it moves), but a column loses at most its depth below the final tip, 2 mm, and the
+     * front is D wide: counted where the cutter first meets each column, no window exceeds the
+     * slot's 20 mm²; none */
+    snprintf(prog, sizeof prog,
+             OV_HEAD "G0 X-25 Y0\nZ5\nG1 Z0 F300\nG1 X13.162 Z-2 F800\nX50\nG0 Z5\nM5\n"
+                     "G53 G0 Z0\nM30\n%%\n",
+             " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    want = grid_width(&r, -5, 5) * 2 / 20;
+    CHECK(r.n_overloads == 0 && r.n_plunges == 0 && r.n_errors == 0,
+          "ramp: %d overloads, %d plunges, %d errors", r.n_overloads, r.n_plunges, r.n_errors);
+    CHECK(fabs(r.max_load - want) < 0.02 * want, "ramp: load %.4f (line %d), the slot's %.4f",
+          r.max_load, r.max_load_line, want);
+    sim_free(&r);
+
+    /* a ramp at 6° down to 4 mm (4 / tan 6° = 38.058 mm): its last diameter takes 10 x (4 −
+     * 10 tan 6° / 2) = 34.7 mm² or more, the slot after it 40: an overload on each line */
+    snprintf(prog, sizeof prog,
+             OV_HEAD "G0 X-25 Y0\nZ5\nG1 Z0 F300\nG1 X13.058 Z-4 F800\nX50\nG0 Z5\nM5\n"
+                     "G53 G0 Z0\nM30\n%%\n",
+             " doc=2");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    CHECK(r.n_overloads == 2 && has_finding(&r, "overload", 12) && has_finding(&r, "overload", 13),
+          "ramp to 4 mm: %d overloads (lines 12, 13)", r.n_overloads);
+    sim_free(&r);
+
+    /* (e) the 4 mm slot of a program without doc= (an older post, a hand-written list): no
+     * max_doc, no check */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(0, -4), "");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    CHECK(r.n_overloads == 0 && count_kind(&r, "overload") == 0 && r.max_load == 0 &&
+              r.n_tools == 1 && r.tool[0].max_doc == 0 && r.n_warnings == 0,
+          "no doc=: %d overloads, load %g, %d warnings", r.n_overloads, r.max_load, r.n_warnings);
+    sim_free(&r);
+
+    /* a doc= deeper than the flutes (no tool's): a warning at the tool change, no check, and the
+     * assembly is still checked (the 4 mm slot has no other finding) */
+    snprintf(prog, sizeof prog, OV_HEAD OV_CUT(0, -4), " doc=30");
+    CHECK(run_header(prog, &r) == 0, "%s", cnc_last_error());
+    CHECK(r.n_overloads == 0 && count_kind(&r, "tool-assembly") == 1 && has_finding(&r, "tool-assembly", 6) &&
+              r.n_warnings == 1 && r.tool[0].max_doc == 0,
+          "doc=30: %d overloads, %d tool-assembly, %d warnings", r.n_overloads,
+          count_kind(&r, "tool-assembly"), r.n_warnings);
+    for (int i = 0; i < r.n_notes; i++)
+        CHECK(strcmp(r.notes[i].kind, "tool-assembly") || strstr(r.notes[i].text, "deeper than its flute"),
+              "doc=30: '%s'", r.notes[i].text);
+    sim_free(&r);
+}
+
 int main(void)
 {
     tool_lib_t lib;
@@ -805,6 +961,7 @@ int main(void)
     test_known_answers(&lib);
     test_findings(&lib);
     test_plunge_air(&lib);
+    test_overload();
     test_plan_hash();
     test_chain();
     test_check_program();

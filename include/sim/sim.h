@@ -62,12 +62,29 @@ typedef struct {
     double rapid_s;        /* rapids with this tool in the spindle */
     double tool_change_s;  /* the changes that loaded it */
     int n_plunges;         /* straight plunges into material (an end mill's) */
+    double max_doc;        /* the max_doc its overload check used, mm (0: none: a drill, or a
+                              program's tool list without doc=) */
+    int n_overloads;       /* "overload" findings */
+    double max_load;       /* the largest section / (max_doc x D) of its judged windows (0: none) */
 } sim_tool_use_t;
 
 /* A feed move of an end mill steeper than this below the horizontal that meets material is a
  * straight plunge ("plunge" warning); PLUNGE_TOL_MM of material is below the G-code's rounding. */
 #define SIM_PLUNGE_DEG 45.0
 #define SIM_PLUNGE_TOL_MM 0.01
+
+/* Overloads (docs/sim.md "Overloads"): an end mill whose max_doc is known (a tool table's column,
+ * or a program's doc=) that removes, over a window of a diameter of feed, a cross-section (volume
+ * per length) above max_doc x D x (1 + SIM_OVERLOAD_TOL) + SIM_OVERLOAD_SLACK_ROWS x (map column
+ * spacing) x (deepest engagement) ("overload" warning). The tolerance: max_doc is the tool
+ * file's rule-of-thumb depth for a full-width slot, not a breaking load, and a section within a
+ * quarter of it is the programmer's call (about one step of the usual series of depths, 2 to
+ * 2.5 mm); a pass 1.3 times too deep, a doubled pass or a light cut whose ae was misjudged by a
+ * third is found. The post's own passes measure at most max_doc x D plus the grid (equal steps
+ * of at most max_doc; light cuts planned with an ae at least the true one), and so does a
+ * full-width ramp down to max_doc, at its end. The slack is the grid's (sim.c load_limit). */
+#define SIM_OVERLOAD_TOL 0.25
+#define SIM_OVERLOAD_SLACK_ROWS 2.0
 
 typedef struct sim_state sim_state_t;
 
@@ -79,6 +96,9 @@ typedef struct {
     double feed_mm, rapid_mm;
     double air_mm, air_s;  /* feed moves (parts of moves, for arcs' chords) that removed nothing */
     int n_plunges;         /* "plunge" findings: an end mill fed straight down into material */
+    int n_overloads;       /* "overload" findings: an end mill's section over max_doc x D */
+    double max_load;       /* the largest window section / (max_doc x D) (0: no window judged) */
+    int max_load_line;     /* the line that closed that window */
     double stock_mm3, machined_mm3, removed_mm3;
     int n_moves, n_tool_changes, n_index, n_orient;
     int n_tools;
