@@ -950,6 +950,110 @@ static void test_overload(void)
     sim_free(&r);
 }
 
+/* Light cuts piece by piece (docs/posts.md "Light cuts"), forced (canon_opts_t.light_pieces = 1)
+ * so that the variant is exercised whatever the estimate says, judged by the simulator, which
+ * knows nothing of how the post chose its passes: a 10 mm mill slots along x (half the stock's
+ * height), then a 6 mm mill follows the slot's +y wall 0.5 mm inside it (a ring of 2.5 mm)
+ * from beyond the slot's end (fresh stock there: full width) and, for a second plan, back round
+ * the slot's other end. No overload (section over max_doc x D by a quarter), no error, no
+ * plunge, the plan's shape; the same with piece by piece off. */
+static void test_light_pieces(void)
+{
+    tool_lib_t lib;
+    mesh_t part = {0};
+    post_dialect_t d;
+    if (tools_read("posts/default.tools", &lib) < 0) {
+        CHECK(0, "%s", cnc_last_error());
+        return;
+    }
+    if (post_dialect_find("linuxcnc", "posts", &d) < 0 || gen_part("plate", 7, &part) < 0) {
+        CHECK(0, "%s", cnc_last_error());
+        tools_free(&lib);
+        return;
+    }
+    machfile_t mach;
+    machfile_default(&mach);
+    int mixed_seen = 0;
+    for (int variant = 0; variant < 2; variant++)
+        for (int mode = 1; mode >= -1; mode -= 2) {
+            plan_t p;
+            if (plan_init_for_mesh(&p, &part, "gen", 1, 2) < 0) {
+                CHECK(0, "%s", cnc_last_error());
+                continue;
+            }
+            const double k = p.norm.scale, *H = p.stock_half;
+            p.n_mill_tools = 2, p.n_drill_tools = 1;
+            p.mill_radii[0] = 3 * k, p.mill_radii[1] = 5 * k;
+            p.drill_radii[0] = 2 * k;
+            const double depth = H[2] - H[2]; /* half the stock's height */
+            double slot[4] = {-0.5 * H[0], 0, 0.5 * H[0], 0};
+            plan_add_op(&p, MACHINE_OP_MILL, 0, 0, p.mill_radii[1], depth, slot, 2);
+            const double y = 4.5 * k;
+            double wall[6] = {-0.5 * H[0] - 8 * k, y, 0.5 * H[0], y, 0.5 * H[0] + 8 * k, -y};
+            plan_add_op(&p, MACHINE_OP_MILL, 0, 0, p.mill_radii[0], depth, wall, variant ? 3 : 2);
+            canon_opts_t co;
+            canon_opts_default(&co);
+            co.rotary = d.rotary;
+            co.light_pieces = mode;
+            canon_prog_t cp;
+            post_buf_t buf = {0};
+            if (canon_build(&p, &lib, &mach, &co, &cp) < 0) {
+                CHECK(0, "%s", cnc_last_error());
+                plan_free(&p);
+                continue;
+            }
+            if (mode == 1)
+                mixed_seen += cp.n_light_mixed;
+            CHECK(mode == 1 || cp.n_light_mixed == 0, "light_pieces -1: %d piece by piece",
+                  cp.n_light_mixed);
+            post_writer_t w = {post_buf_write, &buf};
+            post_info_t info = {"plan", "default", "tools", 0};
+            CHECK(post_emit(&d, &cp, &p, &info, &w) == 0, "%s", cnc_last_error());
+            sim_opts_t so;
+            sim_opts_default(&so);
+            so.mach.fix.kind = MF_FIX_NONE; /* the cuts, not the vise (test_check_program) */
+            so.plan = &p;
+            so.tools = lib.t;
+            so.n_tools = lib.n;
+            gcode_opts_t go;
+            sim_gcode_opts(&so, &go);
+            gc_prog_t gp;
+            sim_result_t r;
+            memset(&r, 0, sizeof r);
+            if (gcode_parse(buf.data, buf.n, "light pieces", &go, &gp) == 0 &&
+                sim_run(&gp, &so, &r) == 0) {
+                double iou = 0;
+                CHECK(sim_iou_vs_plan(&r, &p, &iou) == 0 && iou >= 0.99,
+                      "variant %d light_pieces %d: IoU vs the plan %.4f", variant, mode, iou);
+                CHECK(r.n_overloads == 0 && r.n_errors == 0 && r.n_plunges == 0,
+                      "variant %d light_pieces %d: %d overloads (load %.2f on line %d), %d "
+                      "errors, %d plunges",
+                      variant, mode, r.n_overloads, r.max_load, r.max_load_line, r.n_errors,
+                      r.n_plunges);
+                CHECK(r.max_load > 0.3, "variant %d: the check judged nothing (load %.2f)",
+                      variant, r.max_load);
+                /* and within the tolerance alone: the grid's slack grows with the depth of cut,
+                 * and these passes are deep (light pieces' ap twice as deep measure 1.8) */
+                CHECK(r.max_load <= 1 + SIM_OVERLOAD_TOL,
+                      "variant %d light_pieces %d: section %.2f x max_doc x D on line %d",
+                      variant, mode, r.max_load, r.max_load_line);
+                printf("light pieces: variant %d light_pieces %+d: %d piece by piece, cycle "
+                       "%.1f s, load %.2f (line %d)\n",
+                       variant, mode, cp.n_light_mixed, r.cycle_s, r.max_load, r.max_load_line);
+
+            } else
+                CHECK(0, "%s", cnc_last_error());
+            sim_free(&r);
+            gcode_free(&gp);
+            free(buf.data);
+            canon_free(&cp);
+            plan_free(&p);
+        }
+    CHECK(mixed_seen > 0, "light_pieces 1 never cut piece by piece: the test exercises nothing");
+    mesh_free(&part);
+    tools_free(&lib);
+}
+
 int main(void)
 {
     tool_lib_t lib;
@@ -965,6 +1069,7 @@ int main(void)
     test_plan_hash();
     test_chain();
     test_check_program();
+    test_light_pieces();
     test_fuzz(&lib);
     tools_free(&lib);
     return test_report("test_sim");
