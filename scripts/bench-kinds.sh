@@ -36,9 +36,10 @@ for p in $parts; do
     case "$p" in samples/*) label="samples/$n" ;; esac
     d="$O/$(echo "$label" | tr / -)"
     # shellcheck disable=SC2086 # the option lists are word lists
-    # Exit 1 with a program written: the plan's own dry run found errors in it (a finding, told
-    # in the log); the simulator below reports them in full.
-    "$C" plan "$p" -o "$d" $PLAN_OPTS --quiet > "$d.plan.log" 2>&1
+    # --no-check: the simulator below runs the program in full (the plan's own dry run would do
+    # the same work once more). Exit 1 with a program written (a dry run asked for in PLAN_OPTS
+    # found errors) goes on to it as well.
+    "$C" plan "$p" -o "$d" --no-check $PLAN_OPTS --quiet > "$d.plan.log" 2>&1
     prc=$?
     if [ $prc -ne 0 ] && ! { [ $prc -eq 1 ] && grep -q "the dry run finds" "$d.plan.log"; }; then
         printf '%-16s plan failed: %s\n' "$label" "$(tail -n 1 "$d.plan.log")"; bad=1; continue
