@@ -13,7 +13,8 @@ done
 chained=0
 for p in $parts; do
     n=$(basename "$p" .stl)
-    "$C" plan "$p" -o "$T/out" --grid 32 --iters 2 --res 32 --manual-setup --no-pictures > /dev/null 2> "$T/err" ||
+    # --no-check: cncnet sim below machines the program in full (the plan's dry run would too)
+    "$C" plan "$p" -o "$T/out" --grid 32 --iters 2 --res 32 --manual-setup --no-pictures --no-check > /dev/null 2> "$T/err" ||
         { no "$n: plan failed: $(cat "$T/err")"; continue; }
     if grep -q "no operation improves on the stock" "$T/err"; then
         # every feature smaller than this grid's tools: a plan of no operations and no program
