@@ -778,7 +778,7 @@ static void test_check_program(void)
             CHECK(post_emit(&d, &cp, &p, &info, &w) == 0, "%s", cnc_last_error());
             fclose(f);
             f = NULL;
-            CHECK(sim_check_program(path_nc, &mach, &p, &errs[k], &warns[k], first[k],
+            CHECK(sim_check_program(path_nc, &mach, &p, 0, &errs[k], &warns[k], first[k],
                                     sizeof first[k]) == 0,
                   "%s", cnc_last_error());
             canon_free(&cp);
@@ -798,7 +798,7 @@ static void test_check_program(void)
     int e, w;
     char fe[64];
     if (plan_init_for_mesh(&p, &part, "gen", 1, 2) == 0) {
-        CHECK(sim_check_program("/nonexistent/x.nc", &mach, &p, &e, &w, fe, sizeof fe) < 0,
+        CHECK(sim_check_program("/nonexistent/x.nc", &mach, &p, 0, &e, &w, fe, sizeof fe) < 0,
               "a missing program is an error");
         plan_free(&p);
     }

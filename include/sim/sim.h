@@ -211,10 +211,11 @@ void sim_report_free(sim_report_t *rep);
 
 /* The dry run `cncnet plan` makes of the program it has just written (docs/training.md "The
  * program's dry run"): the program read and simulated on the plan's stock, in the post's frame,
- * on the machine and workholding given, with the program's own tool list; no target. Its
+ * on the machine and workholding given, with the program's own tool list, at res cells along
+ * the stock's longest side (0: sim_opts_default's); no target. Its
  * errors and warnings counted; the first error as "line N: kind: text" in first (n bytes; ""
  * when none). 0, or CNC_E* for an unreadable program or resources. */
-int sim_check_program(const char *program, const machfile_t *mach, const plan_t *plan,
+int sim_check_program(const char *program, const machfile_t *mach, const plan_t *plan, int res,
                       int *errors, int *warnings, char *first, size_t n);
 /* ---- end of the simulation job ---------------------------------------------------------- */
 

@@ -1109,7 +1109,9 @@ static void check_program(run_t *r)
         }
         return;
     }
-    int rc = sim_check_program(r->p_nc, &r->mach, &r->best, &res->program_errors,
+    /* at the plan's own --res (the result mesh's: the fidelity asked for), at least 64 */
+    const int sres = job->res > 256 ? 256 : job->res < 64 ? 64 : (int)job->res;
+    int rc = sim_check_program(r->p_nc, &r->mach, &r->best, sres, &res->program_errors,
                                &res->program_warnings, res->program_first,
                                sizeof res->program_first);
     if (rc < 0) {

@@ -319,7 +319,7 @@ void sim_report_print(FILE *f, const sim_job_t *job, const sim_report_t *rep)
             r->seconds);
 }
 
-int sim_check_program(const char *program, const machfile_t *mach, const plan_t *plan,
+int sim_check_program(const char *program, const machfile_t *mach, const plan_t *plan, int res,
                       int *errors, int *warnings, char *first, size_t n)
 {
     *errors = *warnings = 0;
@@ -330,6 +330,8 @@ int sim_check_program(const char *program, const machfile_t *mach, const plan_t 
     sim_opts_default(&so);
     so.mach = *mach;
     so.plan = plan;
+    if (res > 0)
+        so.res = res;
     gcode_opts_t go;
     sim_gcode_opts(&so, &go);
     gc_prog_t prog;
