@@ -282,6 +282,30 @@ static uint64_t slice_bits(double zlo, double sh, double z0, double z1)
     return hi & ~(((uint64_t)1 << s0) - 1);
 }
 
+/* out = the max of in (and sout the union of sin, when given) over the 2k + 1 bins about each
+ * bin of an nx x ny map, along v (along_u 0) or along u. */
+static void window_max(const float *in, const uint64_t *sin, float *out, uint64_t *sout, int nx,
+                       int ny, int k, int along_u)
+{
+    const int n = along_u ? nx : ny;
+    for (int u = 0; u < nx; u++)
+        for (int v = 0; v < ny; v++) {
+            float m = -INFINITY;
+            uint64_t bits = 0;
+            const int at = along_u ? u : v;
+            for (int w = at - k; w <= at + k; w++)
+                if (w >= 0 && w < n) {
+                    const size_t i = along_u ? (size_t)w * ny + v : (size_t)u * ny + w;
+                    m = fmaxf(m, in[i]);
+                    if (sout)
+                        bits |= sin[i];
+                }
+            out[(size_t)u * ny + v] = m;
+            if (sout)
+                sout[(size_t)u * ny + v] = bits;
+        }
+}
+
 /* The grid's bound on the material's top over each map bin, as a map of the height map's bins:
  * D[u * ny + v] = the highest H + margin among the bins whose cells' material may reach a point
  * within `extra` of bin (u, v)'s square (its centre within margin + 2 bin_r + extra). */
@@ -300,35 +324,12 @@ static float *hmap_dilate(const hmap_t *hm, double extra, uint64_t **Sd)
         return NULL;
     }
     const int k = (int)ceil((hm->margin + 2 * hm->bin_r + extra) / hm->b);
-    /* a square window: a superset of the disc */
-    for (int u = 0; u < hm->nx; u++)
-        for (int v = 0; v < hm->ny; v++) {
-            float m = -INFINITY;
-            uint64_t b = 0;
-            for (int w = v - k; w <= v + k; w++)
-                if (w >= 0 && w < hm->ny) {
-                    m = fmaxf(m, hm->H[(size_t)u * hm->ny + w]);
-                    if (S)
-                        b |= hm->S[(size_t)u * hm->ny + w];
-                }
-            T[(size_t)u * hm->ny + v] = m;
-            if (S)
-                ST[(size_t)u * hm->ny + v] = b;
-        }
-    for (int u = 0; u < hm->nx; u++)
-        for (int v = 0; v < hm->ny; v++) {
-            float m = -INFINITY;
-            uint64_t b = 0;
-            for (int w = u - k; w <= u + k; w++)
-                if (w >= 0 && w < hm->nx) {
-                    m = fmaxf(m, T[(size_t)w * hm->ny + v]);
-                    if (S)
-                        b |= ST[(size_t)w * hm->ny + v];
-                }
-            D[(size_t)u * hm->ny + v] = m > -INFINITY ? m + (float)hm->margin : m;
-            if (S)
-                S[(size_t)u * hm->ny + v] = b;
-        }
+    /* a square window, a superset of the disc: the max along v, then along u */
+    window_max(hm->H, hm->S, T, ST, hm->nx, hm->ny, k, 0);
+    window_max(T, ST, D, S, hm->nx, hm->ny, k, 1);
+    for (size_t i = 0; i < (size_t)hm->nx * hm->ny; i++)
+        if (D[i] > -INFINITY)
+            D[i] += (float)hm->margin;
     free(T);
     free(ST);
     *Sd = S;
