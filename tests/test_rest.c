@@ -85,6 +85,34 @@ static void random_ops(cnc_rng_t *rng, int it, int nops, double r0, double r1, d
     }
 }
 
+/* The exact model's highest material within `reach` of the segment q (frame w = R p, turned
+ * back to the part frame p = R^T w), sampled: 25 points along it, a disc of 13 x 13 offsets,
+ * z in steps of 0.01 from 1.3 down; -INFINITY where there is none. */
+static double exact_top(const double half[3], const machine_op_t *ops, int nops,
+                        const double *R, const double q[4], double reach)
+{
+    double top = -INFINITY;
+    for (int a = 0; a <= 24; a++)
+        for (int b = -6; b <= 6; b++)
+            for (int cdx = -6; cdx <= 6; cdx++) {
+                if (b * b + cdx * cdx > 36)
+                    continue;
+                const double u = a / 24.0;
+                const double wx = q[0] + u * (q[2] - q[0]) + reach * b / 6.0;
+                const double wy = q[1] + u * (q[3] - q[1]) + reach * cdx / 6.0;
+                for (double wz = 1.3; wz > top && wz >= -1.3; wz -= 0.01) {
+                    const double p[3] = {R[0] * wx + R[3] * wy + R[6] * wz,
+                                         R[1] * wx + R[4] * wy + R[7] * wz,
+                                         R[2] * wx + R[5] * wy + R[8] * wz};
+                    if (machine_eval_point(half, ops, nops, p) < 0) {
+                        top = wz;
+                        break;
+                    }
+                }
+            }
+    return top;
+}
+
 /* The safety property: for random tilted ops carved in turn, the rest height over a random
  * query segment is at least the highest point the exact model still has material within the
  * reach, sampled finely. */
@@ -113,27 +141,8 @@ static void test_conservative(void)
             const double reach = cnc_rng_range(&rng, 0.05, 0.3);
             CHECK(rest_stock_heights(rs, R, zero, 1, q, 2, reach, &h) == 0, "%s",
                   cnc_last_error());
-            /* the exact top: points w within reach of the segment, every z, turned back to the
-             * part frame p = R^T w */
-            double top = -INFINITY;
-            for (int a = 0; a <= 24; a++)
-                for (int b = -6; b <= 6; b++)
-                    for (int cdx = -6; cdx <= 6; cdx++) {
-                        if (b * b + cdx * cdx > 36)
-                            continue;
-                        const double u = a / 24.0;
-                        const double wx = q[0] + u * (q[2] - q[0]) + reach * b / 6.0;
-                        const double wy = q[1] + u * (q[3] - q[1]) + reach * cdx / 6.0;
-                        for (double wz = 1.3; wz > top && wz >= -1.3; wz -= 0.01) {
-                            const double p[3] = {R[0] * wx + R[3] * wy + R[6] * wz,
-                                                 R[1] * wx + R[4] * wy + R[7] * wz,
-                                                 R[2] * wx + R[5] * wy + R[8] * wz};
-                            if (machine_eval_point(half, ops, nops, p) < 0) {
-                                top = wz;
-                                break;
-                            }
-                        }
-                    }
+            /* the exact top: points w within reach of the segment, every z */
+            const double top = exact_top(half, ops, nops, R, q, reach);
             tested++;
             if (top > -INFINITY) {
                 worst = fmin(worst, h - top);
@@ -391,25 +400,7 @@ static void test_columns_conservative(void)
             if (!(h <= hg))
                 not_above = 0;
             lower += h < hg - 0.05;
-            double top = -INFINITY;
-            for (int a = 0; a <= 24; a++)
-                for (int b = -6; b <= 6; b++)
-                    for (int cdx = -6; cdx <= 6; cdx++) {
-                        if (b * b + cdx * cdx > 36)
-                            continue;
-                        const double u = a / 24.0;
-                        const double wx = q[0] + u * (q[2] - q[0]) + reach * b / 6.0;
-                        const double wy = q[1] + u * (q[3] - q[1]) + reach * cdx / 6.0;
-                        for (double wz = 1.3; wz > top && wz >= -1.3; wz -= 0.01) {
-                            const double p[3] = {R[0] * wx + R[3] * wy + R[6] * wz,
-                                                 R[1] * wx + R[4] * wy + R[7] * wz,
-                                                 R[2] * wx + R[5] * wy + R[8] * wz};
-                            if (machine_eval_point(half, ops, nops, p) < 0) {
-                                top = wz;
-                                break;
-                            }
-                        }
-                    }
+            const double top = exact_top(half, ops, nops, R, q, reach);
             tested++;
             if (top > -INFINITY) {
                 worst = fmin(worst, h - top);
