@@ -31,6 +31,11 @@ static void rough_grid(const double half[3], int cells, grid_t *g)
     grid_init(g, lo, hi, n);
 }
 
+/* Only the field's sign matters here (material where < 0): the clamped, banded carving has the
+ * exact field's sign (machine.h; test_machine compares the two) and touches only the points
+ * within reach of each path, where the exact one evaluates every operation everywhere. */
+#define SIGN_TAU 1e-3
+
 static void norm_part(const char *kind, uint64_t seed, mesh_t *part, norm_t *nm)
 {
     gen_part(kind, seed, part);
@@ -108,7 +113,7 @@ int main(void)
         uint8_t *in = calloc(nv, 1);
         float *field = calloc(nv, sizeof *field);
         voxel_inside(&part, &g, in);
-        machine_carve_grid(nm.half, ops, n, &g, INFINITY, field);
+        machine_carve_grid(nm.half, ops, n, &g, SIGN_TAU, field);
         long gouge = 0, inter = 0, uni = 0, n_in = 0;
         for (size_t i = 0; i < nv; i++) {
             int mat = field[i] < 0;
@@ -140,7 +145,7 @@ int main(void)
             uint8_t *fin = calloc(nff, 1);
             float *ff = calloc(nff, sizeof *ff);
             voxel_inside(&part, &gf, fin);
-            machine_carve_grid(nm.half, ops, n, &gf, INFINITY, ff);
+            machine_carve_grid(nm.half, ops, n, &gf, SIGN_TAU, ff);
             long fg = 0, fn = 0;
             for (size_t i = 0; i < nff; i++) {
                 fg += fin[i] && ff[i] >= 0;
@@ -192,7 +197,7 @@ int main(void)
             uint8_t *in = calloc(nv, 1);
             float *field = calloc(nv, sizeof *field);
             voxel_inside(&part, &g, in);
-            machine_carve_grid(nm.half, ops, n, &g, INFINITY, field);
+            machine_carve_grid(nm.half, ops, n, &g, SIGN_TAU, field);
             /* material left more than 2 cells from the part: what a cusp leaves, not the
              * skin of a wall */
             const int nx = g.n[0], ny = g.n[1], nz = g.n[2];

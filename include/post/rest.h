@@ -77,6 +77,21 @@ int rest_stock_engagement_seg(const rest_stock_t *rs, const double M[9], const d
                               double unit, const double *xy, int n, double reach, double z,
                               double *eseg);
 
+/* A view of the rest stock over one polyline: the height maps that rest_stock_heights_sliced
+ * and rest_stock_engagement_seg build, built once (same arguments as theirs; zlo, zhi NAN for
+ * no slices) and asked many times while the stock is not carved: an operation's heights and
+ * then its engagement at several levels. Answers equal to the one-off calls'. The view copies
+ * xy. 0, or CNC_ENOMEM / CNC_EINVAL. */
+typedef struct rest_view rest_view_t;
+int rest_view_new(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                  const double *xy, int n, double reach, double zlo, double zhi,
+                  rest_view_t **out);
+void rest_view_free(rest_view_t *v);
+/* rest_stock_heights_sliced's answer (mseg may be NULL; every bit set without slices). */
+int rest_view_heights(const rest_view_t *v, double *hseg, uint64_t *mseg);
+/* rest_stock_engagement_seg's answer at level z. */
+int rest_view_engagement(const rest_view_t *v, double z, double *eseg);
+
 /* Remove what the operation cuts (only the cells its cut holds whole). 0, or CNC_ENOMEM. */
 int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op);
 

@@ -821,6 +821,17 @@ static int rest_heights(const plan_t *plan, const machfile_t *mach, const canon_
                                      zhi, h, mask);
 }
 
+/* rest_heights' view of the rest stock (rest_view_new), with the slices of [zlo, zhi]. */
+static int rest_op_view(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
+                        const opinfo_t *o, const tool_t *t, const rest_stock_t *rest,
+                        const double *xy, int n, double zlo, double zhi, rest_view_t **view)
+{
+    double M[9], c[3];
+    CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
+    return rest_view_new(rest, M, c, 1 / plan->norm.scale, xy, n,
+                         0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm, zlo, zhi, view);
+}
+
 /* Operation o's path points in the work frame (xy, mm) at its depth; the depth's work z. */
 static double op_work_path(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
                            const opinfo_t *o, double *xy)
@@ -978,20 +989,17 @@ typedef struct {
     double ap_mx; /* the light pieces' largest ap (pc->ap0), mm (0: none) */
 } light_t;
 
-static int light_cut(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
-                     const opinfo_t *o, const tool_t *t, const rest_stock_t *rest, pieces_t *pc,
-                     const canon_seg_t *seg, double zc, double start, light_t *lc)
+static int light_cut(const tool_t *t, const rest_view_t *view,
+                     pieces_t *pc, const canon_seg_t *seg, double zc, double start, light_t *lc)
 {
     lc->ap = 0, lc->zl = zc, lc->ap_mx = 0;
     const int np = pc->n > 1 ? pc->n - 1 : 1;
     for (int j = 0; j < np; j++)
         pc->ap[j] = 0, pc->zl[j] = zc;
-    const double D = t->diameter, R = 0.5 * D + opt->arc_tol_mm + opt->merge_tol_mm;
+    const double D = t->diameter;
     const double cap = fmin(LIGHT_FLUTE_SHARE * t->flute_len, LIGHT_MAX_AP_D * D);
     if (!(t->type == TOOL_MILL && t->max_doc > 0 && cap > t->max_doc * (1 + 1e-9)))
         return 0;
-    double M[9], c[3];
-    CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
     double *ae = cnc_calloc((size_t)np, sizeof *ae), *aw = cnc_calloc((size_t)np, sizeof *aw);
     double *s = cnc_calloc((size_t)np, sizeof *s);
     unsigned char *done = cnc_calloc((size_t)np, 1);
@@ -1020,8 +1028,7 @@ static int light_cut(const plan_t *plan, const machfile_t *mach, const canon_opt
          i++) {
         const double zi = zc + i * t->max_doc;
         /* both sides of the path at once: a cutter between two walls meets both */
-        if ((rc = rest_stock_engagement_seg(rest, M, c, 1 / plan->norm.scale, pc->xy, pc->n, R,
-                                            zi + 1e-6, ae)) < 0)
+        if ((rc = rest_view_engagement(view, zi + 1e-6, ae)) < 0)
             break;
         /* the whole operation: light at the first level where all of it is */
         double amax = 0;
@@ -1485,8 +1492,12 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         const double len = rest ? fmax(2 * rest_margin_mm, 0.5) : INFINITY;
         int rc = pieces_build(&pc, scratch, n, seg, ns, len);
         pc.zlo = zc, pc.zhi = top;
+        /* one view of the rest stock over the pieces for the heights and every light-cut level */
+        rest_view_t *view = NULL;
         if (rc == 0 && rest)
-            rc = rest_heights(plan, mach, opt, o, t, rest, pc.xy, pc.n, zc, top, pc.h, pc.mask);
+            rc = rest_op_view(plan, mach, opt, o, t, rest, pc.xy, pc.n, zc, top, &view);
+        if (rc == 0 && rest)
+            rc = rest_view_heights(view, pc.h, pc.mask);
         if (rc == 0 && rest) {
             pieces_join_arcs(&pc, seg);
             start = -INFINITY;
@@ -1494,8 +1505,9 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                 start = fmax(start, pc.h[j]);
             start = fmax(zc, fmin(top, start));
             if (opt->light)
-                rc = light_cut(plan, mach, opt, o, t, rest, &pc, seg, zc, start, &lc);
+                rc = light_cut(t, view, &pc, seg, zc, start, &lc);
         }
+        rest_view_free(view);
         if (rc < 0) {
             pieces_free(&pc);
             return rc;

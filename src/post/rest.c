@@ -531,11 +531,53 @@ static void hm_heights(const hmap_t *hm, const double *xy, int n, double *hseg, 
     }
 }
 
-int rest_stock_heights_sliced(const rest_stock_t *rs, const double M[9], const double c[3],
-                              double unit, const double *xy, int n, double reach, double zlo,
-                              double zhi, double *hseg, uint64_t *mseg)
+struct rest_view {
+    hmap_t hm, fm; /* hm.H NULL: material everywhere, at any height */
+    double *xy;    /* the polyline (a copy) */
+    int n;
+    double reach;
+};
+
+int rest_view_new(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                  const double *xy, int n, double reach, double zlo, double zhi,
+                  rest_view_t **out)
 {
-    const int ns = n > 1 ? n - 1 : 1;
+    *out = NULL;
+    rest_view_t *v = cnc_calloc(1, sizeof *v);
+    if (!v)
+        return CNC_ENOMEM;
+    v->n = n > 0 ? n : 0, v->reach = reach;
+    if (n > 0) {
+        v->xy = malloc((size_t)2 * n * sizeof *v->xy);
+        if (!v->xy) {
+            free(v);
+            return cnc_error_set(CNC_ENOMEM, "out of memory for a rest view");
+        }
+        memcpy(v->xy, xy, (size_t)2 * n * sizeof *v->xy);
+        const double sh = isfinite(zlo) && isfinite(zhi) && zhi > zlo ? (zhi - zlo) / 64 : 0;
+        const int rc = maps_build(rs, M, c, unit, v->xy, n, reach, zlo, sh, &v->hm, &v->fm);
+        if (rc < 0) {
+            free(v->xy);
+            free(v);
+            return rc;
+        }
+    }
+    *out = v;
+    return 0;
+}
+
+void rest_view_free(rest_view_t *v)
+{
+    if (!v)
+        return;
+    maps_free(&v->hm, &v->fm);
+    free(v->xy);
+    free(v);
+}
+
+int rest_view_heights(const rest_view_t *v, double *hseg, uint64_t *mseg)
+{
+    const int n = v->n, ns = n > 1 ? n - 1 : 1;
     for (int s = 0; s < ns; s++) {
         hseg[s] = -INFINITY;
         if (mseg)
@@ -543,10 +585,9 @@ int rest_stock_heights_sliced(const rest_stock_t *rs, const double M[9], const d
     }
     if (n < 1)
         return 0;
-    const double sh = mseg && isfinite(zlo) && isfinite(zhi) && zhi > zlo ? (zhi - zlo) / 64 : 0;
-    hmap_t hm, fm;
-    CNC_TRY(maps_build(rs, M, c, unit, xy, n, reach, zlo, sh, &hm, &fm));
-    if (!hm.H) { /* material everywhere, at any height: every pass from the stock top */
+    const hmap_t *hm = &v->hm, *fm = &v->fm;
+    const int sliced = hm->sh > 0 && mseg;
+    if (!hm->H) { /* material everywhere, at any height: every pass from the stock top */
         for (int s = 0; s < ns; s++) {
             hseg[s] = INFINITY;
             if (mseg)
@@ -554,20 +595,19 @@ int rest_stock_heights_sliced(const rest_stock_t *rs, const double M[9], const d
         }
         return 0;
     }
-    hm_heights(&hm, xy, n, hseg, sh > 0 ? mseg : NULL);
-    if (mseg && !(sh > 0)) /* no slices asked for, or a range of no height: every slice */
+    hm_heights(hm, v->xy, n, hseg, sliced ? mseg : NULL);
+    if (mseg && !sliced) /* no slices asked for, or a range of no height: every slice */
         for (int s = 0; s < ns; s++)
             mseg[s] = ~(uint64_t)0;
-    if (fm.H) {
+    if (fm->H) {
         double *f = malloc((size_t)ns * sizeof *f);
-        uint64_t *fmk = sh > 0 ? malloc((size_t)ns * sizeof *fmk) : NULL;
-        if (!f || (sh > 0 && !fmk)) {
+        uint64_t *fmk = sliced ? malloc((size_t)ns * sizeof *fmk) : NULL;
+        if (!f || (sliced && !fmk)) {
             free(f);
             free(fmk);
-            maps_free(&hm, &fm);
             return cnc_error_set(CNC_ENOMEM, "out of memory for rest heights");
         }
-        hm_heights(&fm, xy, n, f, fmk);
+        hm_heights(fm, v->xy, n, f, fmk);
         /* both maps' bounds hold: the lower height, the slices both allow */
         for (int s = 0; s < ns; s++) {
             hseg[s] = fmin(hseg[s], f[s]);
@@ -577,8 +617,19 @@ int rest_stock_heights_sliced(const rest_stock_t *rs, const double M[9], const d
         free(f);
         free(fmk);
     }
-    maps_free(&hm, &fm);
     return 0;
+}
+
+int rest_stock_heights_sliced(const rest_stock_t *rs, const double M[9], const double c[3],
+                              double unit, const double *xy, int n, double reach, double zlo,
+                              double zhi, double *hseg, uint64_t *mseg)
+{
+    rest_view_t *v;
+    /* without a mask asked for, no slices to build */
+    CNC_TRY(rest_view_new(rs, M, c, unit, xy, n, reach, mseg ? zlo : NAN, mseg ? zhi : NAN, &v));
+    const int rc = rest_view_heights(v, hseg, mseg);
+    rest_view_free(v);
+    return rc;
 }
 
 int rest_stock_heights(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
@@ -721,37 +772,41 @@ static void hm_engage(const hmap_t *hm_, const double *xy, int n, double reach, 
     }
 }
 
-int rest_stock_engagement_seg(const rest_stock_t *rs, const double M[9], const double c[3],
-                              double unit, const double *xy, int n, double reach, double z,
-                              double *eseg)
+int rest_view_engagement(const rest_view_t *v, double z, double *eseg)
 {
-    const int ns = n > 1 ? n - 1 : 1;
+    const int n = v->n, ns = n > 1 ? n - 1 : 1;
     for (int s = 0; s < ns; s++)
         eseg[s] = 0;
     if (n < 1)
         return 0;
-    hmap_t hm, fm;
-    CNC_TRY(maps_build(rs, M, c, unit, xy, n, reach, 0, 0, &hm, &fm));
-    if (!hm.H) { /* material everywhere */
+    if (!v->hm.H) { /* material everywhere */
         for (int s = 0; s < ns; s++)
-            eseg[s] = 2 * reach;
+            eseg[s] = 2 * v->reach;
         return 0;
     }
-    hm_engage(&hm, xy, n, reach, z, eseg);
-    if (fm.H) {
+    hm_engage(&v->hm, v->xy, n, v->reach, z, eseg);
+    if (v->fm.H) {
         double *e = malloc((size_t)ns * sizeof *e);
-        if (!e) {
-            maps_free(&hm, &fm);
+        if (!e)
             return cnc_error_set(CNC_ENOMEM, "out of memory for a rest engagement");
-        }
-        hm_engage(&fm, xy, n, reach, z, e);
+        hm_engage(&v->fm, v->xy, n, v->reach, z, e);
         /* both maps' bounds hold: the lower of them, segment by segment */
         for (int s = 0; s < ns; s++)
             eseg[s] = fmin(eseg[s], e[s]);
         free(e);
     }
-    maps_free(&hm, &fm);
     return 0;
+}
+
+int rest_stock_engagement_seg(const rest_stock_t *rs, const double M[9], const double c[3],
+                              double unit, const double *xy, int n, double reach, double z,
+                              double *eseg)
+{
+    rest_view_t *v;
+    CNC_TRY(rest_view_new(rs, M, c, unit, xy, n, reach, NAN, NAN, &v));
+    const int rc = rest_view_engagement(v, z, eseg);
+    rest_view_free(v);
+    return rc;
 }
 
 int rest_stock_engagement(const rest_stock_t *rs, const double M[9], const double c[3],
