@@ -67,9 +67,11 @@ $(B)/bench: tests/bench/bench.c $(LIBA)
 deps:
 	@scripts/install-deps.sh
 
-# The test suite: unit tests (each binary exits non-zero on failure), then CLI tests.
+# The test suite: unit tests (each binary exits non-zero on failure) and CLI tests, built and
+# run on every CPU (tests/run-tests.sh: JOBS at once; JOBS=1 runs them one by one).
+NPROC := $(shell getconf _NPROCESSORS_ONLN 2>/dev/null || echo 1)
 test: deps
-	@$(MAKE) --no-print-directory all
+	@$(MAKE) --no-print-directory -j$(NPROC) all
 	@B=$(B) tests/run-tests.sh
 
 # Opt-in: the PyTorch oracle (Debian python3-torch, about 130 packages, so not in `make test`,
@@ -82,7 +84,7 @@ test-oracle: deps
 # The same suite under AddressSanitizer and UndefinedBehaviorSanitizer (tests/lsan.supp: a
 # leak inside Mesa's OSMesa, not ours).
 asan: deps
-	@$(MAKE) --no-print-directory B=build-asan OPT=-O1 \
+	@$(MAKE) --no-print-directory -j$(NPROC) B=build-asan OPT=-O1 \
 	    SAN="-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined" all
 	@ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/tests/lsan.supp \
 	    B=build-asan tests/run-tests.sh
