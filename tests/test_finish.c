@@ -247,6 +247,145 @@ static void test_pocket_block(int naive)
     mesh_free(&unit);
 }
 
+/* A closed height field of columns (unwelded triangles): x edges ex[0..nx], y edges ey[0..ny]
+ * (mm), column (i, j) of height hz[i * ny + j] > 0 standing on z = 0; its top, the walls
+ * between columns of different heights and around the outside, and its bottom. */
+static void hf_quad(mesh_t *m, const double q[4][3], double nx, double ny, double nz)
+{
+    const int v0 = m->nv;
+    for (int k = 0; k < 4; k++)
+        memcpy(m->v + 3 * (size_t)(v0 + k), q[k], 3 * sizeof *m->v);
+    m->nv += 4;
+    const int tri[2][3] = {{0, 1, 2}, {0, 2, 3}};
+    for (int k = 0; k < 2; k++) {
+        const double *p0 = q[tri[k][0]], *p1 = q[tri[k][1]], *p2 = q[tri[k][2]];
+        double u[3], w[3];
+        for (int i = 0; i < 3; i++)
+            u[i] = p1[i] - p0[i], w[i] = p2[i] - p0[i];
+        const double c = (u[1] * w[2] - u[2] * w[1]) * nx + (u[2] * w[0] - u[0] * w[2]) * ny +
+                         (u[0] * w[1] - u[1] * w[0]) * nz;
+        int *t = m->t + 3 * (size_t)m->nt++;
+        t[0] = v0 + tri[k][0];
+        t[1] = v0 + tri[k][c < 0 ? 2 : 1];
+        t[2] = v0 + tri[k][c < 0 ? 1 : 2];
+    }
+}
+
+static int height_field(mesh_t *m, const double *ex, int nx, const double *ey, int ny,
+                        const double *hz)
+{
+    const int nq = 2 * nx * ny + 2 * (nx + 1) * ny + 2 * nx * (ny + 1);
+    if (mesh_alloc(m, 4 * nq, 2 * nq) < 0)
+        return -1;
+    m->nv = m->nt = 0;
+    for (int i = 0; i < nx; i++)
+        for (int j = 0; j < ny; j++) {
+            const double x0 = ex[i], x1 = ex[i + 1], y0 = ey[j], y1 = ey[j + 1];
+            const double h = hz[i * ny + j];
+            const double top[4][3] = {{x0, y0, h}, {x1, y0, h}, {x1, y1, h}, {x0, y1, h}};
+            const double bot[4][3] = {{x0, y0, 0}, {x1, y0, 0}, {x1, y1, 0}, {x0, y1, 0}};
+            hf_quad(m, top, 0, 0, 1);
+            hf_quad(m, bot, 0, 0, -1);
+            /* the wall on the column's +x side (against the next column or the outside), and on
+             * its -x side at the outside; the same along y */
+            const double hxn = i + 1 < nx ? hz[(i + 1) * ny + j] : 0;
+            if (hxn != h) {
+                const double lo = fmin(h, hxn), hi = fmax(h, hxn);
+                const double w[4][3] = {{x1, y0, lo}, {x1, y1, lo}, {x1, y1, hi}, {x1, y0, hi}};
+                hf_quad(m, w, h > hxn ? 1 : -1, 0, 0);
+            }
+            if (i == 0) {
+                const double w[4][3] = {{x0, y0, 0}, {x0, y1, 0}, {x0, y1, h}, {x0, y0, h}};
+                hf_quad(m, w, -1, 0, 0);
+            }
+            const double hyn = j + 1 < ny ? hz[i * ny + j + 1] : 0;
+            if (hyn != h) {
+                const double lo = fmin(h, hyn), hi = fmax(h, hyn);
+                const double w[4][3] = {{x0, y1, lo}, {x1, y1, lo}, {x1, y1, hi}, {x0, y1, hi}};
+                hf_quad(m, w, 0, h > hyn ? 1 : -1, 0);
+            }
+            if (j == 0) {
+                const double w[4][3] = {{x0, y0, 0}, {x1, y0, 0}, {x1, y0, h}, {x0, y0, h}};
+                hf_quad(m, w, 0, -1, 0);
+            }
+        }
+    return 0;
+}
+
+/* A wall that runs down past a level (docs/finishing.md "Levels"): a 20 x 20 mm boss 20 mm
+ * tall on a 10 mm base, and, 15 mm clear of it, a step 6 mm higher than the base, whose top
+ * is a level that the boss's wall runs past. Its contour is the same at the step's level and
+ * at the base's, so one pass at the base takes the whole wall: the 8 mm mill's operations along
+ * the boss add up to one ring, not one per level (from the top down they made two), and the
+ * wall is finished over its whole height. */
+static void test_wall_past_levels(void)
+{
+    static const double ex[] = {0, 20, 40, 55, 70}, ey[] = {0, 15, 35, 50};
+    static const double hz[4 * 3] = {10, 10, 10, 10, 30, 10, 10, 10, 10, 16, 16, 16};
+    mesh_t part = {0}, unit = {0};
+    CHECK(height_field(&part, ex, 4, ey, 3, hz) == 0, "height field");
+    plan_t p;
+    memset(&p, 0, sizeof p);
+    CHECK(plan_init_for_mesh(&p, &part, "", 1, 0) == 0, "%s", cnc_last_error());
+    const double sc = p.norm.scale;
+    p.n_mill_tools = 2;
+    p.mill_radii[0] = 4 * sc;
+    p.mill_radii[1] = 1.5 * sc;
+    mesh_alloc(&unit, part.nv, part.nt);
+    memcpy(unit.v, part.v, (size_t)part.nv * 3 * sizeof *unit.v);
+    memcpy(unit.t, part.t, (size_t)part.nt * 3 * sizeof *unit.t);
+    norm_mesh_to_unit(&p.norm, &unit);
+    CHECK(rough_into(&p, &unit, 96) == 0, "%s", cnc_last_error());
+    const int n_rough = p.n_ops;
+    /* probes 0.05 mm outside the boss's four walls, 3 mm clear of its corners, from 0.5 mm
+     * over the base to 0.5 mm under its top */
+    static double probes[3 * 400];
+    int np = 0;
+    for (int side = 0; side < 4; side++)
+        for (int i = 0; i <= 6; i++)
+            for (int k = 0; k <= 8; k++) {
+                const double u = 23 + 14.0 * i / 6, z = 10.5 + 19.0 * k / 8;
+                double *q = probes + 3 * np++;
+                q[0] = side == 0 ? 20 - 0.05 : side == 1 ? 40 + 0.05 : u;
+                q[1] = side == 2 ? 15 - 0.05 : side == 3 ? 35 + 0.05 : u - 5;
+                q[2] = z;
+            }
+    const int before = count_material(&p, probes, np);
+    CHECK(before > 20, "before finishing %d of %d boss probes are in material", before, np);
+    finish_opts_t fo;
+    finish_opts_default(&fo, &p, 96);
+    finish_report_t fr;
+    CHECK(finish_plan(&unit, &p, &fo, &fr) == 0, "%s", cnc_last_error());
+    const int after = count_material(&p, probes, np);
+    /* the 8 mm mill's path length within 6 mm of the boss's box (its ring is 4.02 mm out) */
+    double ring = 0;
+    for (int i = n_rough; i < p.n_ops; i++) {
+        const machine_op_t *op = &p.ops[i];
+        if (op->radius != p.mill_radii[0] || op->theta[0] != 0 || op->theta[1] != 0)
+            continue; /* the top direction's */
+        for (int k = 0; k + 1 < op->n_path; k++) {
+            double a[3] = {op->path[2 * k], op->path[2 * k + 1], 0}, b[3], am[3], bm[3];
+            b[0] = op->path[2 * k + 2], b[1] = op->path[2 * k + 3], b[2] = 0;
+            norm_to_mm(&p.norm, a, am);
+            norm_to_mm(&p.norm, b, bm);
+            const double mx = 0.5 * (am[0] + bm[0]), my = 0.5 * (am[1] + bm[1]);
+            if (mx > 14 && mx < 46 && my > 9 && my < 41)
+                ring += hypot(bm[0] - am[0], bm[1] - am[1]);
+        }
+    }
+    const double one = 4 * 20 + 2 * M_PI * 4.02;
+    printf("wall past a level: %d finishing ops (%d levels), %.0f mm of the 8 mm mill along the "
+           "boss (one ring %.0f mm); boss probes in material %d -> %d of %d\n",
+           fr.ops, fr.levels, ring, one, before, after, np);
+    CHECK(fr.levels >= 2, "%d levels: the step's and the base's", fr.levels);
+    CHECK(ring > 0.8 * one && ring < 1.15 * one, "%.0f mm along the boss: not one ring (%.0f)",
+          ring, one);
+    CHECK(after == 0, "after finishing %d of %d boss probes are in material", after, np);
+    plan_free(&p);
+    mesh_free(&part);
+    mesh_free(&unit);
+}
+
 /* Generated parts: every finishing operation clear of every triangle; bad options refused. */
 static void test_generated(void)
 {
@@ -354,5 +493,6 @@ int main(void)
     test_pocket_block(0);
     test_pocket_block(1);
     test_generated();
+    test_wall_past_levels();
     return test_report("test_finish");
 }

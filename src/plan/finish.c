@@ -972,7 +972,28 @@ static int past(const finish_opts_t *o, finish_report_t *rep)
     return rep->timed_out;
 }
 
-/* Every level of one direction, from the top down. */
+/* dst = a copy of src (dst empty before). */
+static int paths_copy(const clip_paths_t *src, clip_paths_t *dst)
+{
+    memset(dst, 0, sizeof *dst);
+    if (!src->n)
+        return 0;
+    const size_t np = ring_edges(src);
+    dst->len = malloc((size_t)src->n * sizeof *dst->len);
+    dst->xy = malloc(np * 2 * sizeof *dst->xy);
+    if (!dst->len || !dst->xy) {
+        free(dst->len);
+        free(dst->xy);
+        memset(dst, 0, sizeof *dst);
+        return CNC_ENOMEM;
+    }
+    memcpy(dst->len, src->len, (size_t)src->n * sizeof *dst->len);
+    memcpy(dst->xy, src->xy, np * 2 * sizeof *dst->xy);
+    dst->n = src->n;
+    return 0;
+}
+
+/* Every level of one direction: the shadows from the top down, the passes from the bottom up. */
 static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int *order, int nm)
 {
     const finish_opts_t *o = F->o;
@@ -986,7 +1007,8 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
     double lv[FINISH_MAX_LEVELS + 2];
     float *top = cnc_calloc(nc, sizeof *top);
     uint8_t *inS = cnc_calloc(nc, 1), *inSw = cnc_calloc(nc, 1);
-    clip_paths_t shadow = {0}, sw = {0}, C = {0};
+    clip_paths_t shadow = {0}, sw = {0}, C = {0}, lvS[FINISH_MAX_LEVELS + 2];
+    memset(lvS, 0, sizeof lvS);
     samples_t S = {0};
     pass_t P = {0};
     double *xs = NULL, *buf = NULL;
@@ -1006,26 +1028,37 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
                  .naive = o->naive};
     if ((rc = pass_alloc(&P, nc)) < 0)
         goto done;
-    for (int li = 0; li < nl && !past(o, F->rep); li++) {
+    /* The shadows, from the top down (each adds the slab below the level above); then the
+     * passes from the bottom up: a wall that runs down past several levels keeps the same
+     * contour at each, and the pass at the lowest of them takes it whole, up to the top in
+     * step-downs, so that the levels above find no material along it and leave it (from the
+     * top down, each level re-ran the whole contour to take one more strip of the wall). */
+    for (int li = 0; li < nl; li++) {
         double zL = lv[li];
         if ((rc = shadow_add(&d, zL + Z_EPS, zprev < INFINITY ? zprev + Z_EPS : INFINITY,
                              &shadow)) < 0)
             goto done;
         zprev = zL;
-        if (!shadow.n)
+        if ((rc = paths_copy(&shadow, &lvS[li])) < 0)
+            goto done;
+    }
+    for (int li = nl - 1; li >= 0 && !past(o, F->rep); li--) {
+        double zL = lv[li];
+        const clip_paths_t *sh = &lvS[li];
+        if (!sh->n)
             continue;
         F->rep->levels++;
         clip_paths_free(&sw);
-        if ((rc = clip_offset(&shadow, o->band, o->arc_tol, &sw)) < 0)
+        if ((rc = clip_offset(sh, o->band, o->arc_tol, &sw)) < 0)
             goto done;
-        size_t ne = ring_edges(&sw) + ring_edges(&shadow) + 16;
+        size_t ne = ring_edges(&sw) + ring_edges(sh) + 16;
         double *nxs = realloc(xs, ne * sizeof *xs);
         if (!nxs) {
             rc = CNC_ENOMEM;
             goto done;
         }
         xs = nxs;
-        raster(&shadow, &d, inS, xs);
+        raster(sh, &d, inS, xs);
         raster(&sw, &d, inSw, xs);
         int used = 0;
         for (int oi = 0; oi < nm && used < FINISH_MAX_TOOLS && !past(o, F->rep); oi++) {
@@ -1035,7 +1068,7 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
             if (r > ROUGH_MAX_TOOL_RATIO * side)
                 continue;
             clip_paths_free(&C);
-            if ((rc = clip_offset(&shadow, r + o->tol + o->arc_tol, o->arc_tol, &C)) < 0)
+            if ((rc = clip_offset(sh, r + o->tol + o->arc_tol, o->arc_tol, &C)) < 0)
                 goto done;
             reverse_rings(&C);
             P.t = t;
@@ -1087,6 +1120,8 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
     }
 done:
     pass_release(&P);
+    for (int li = 0; li < FINISH_MAX_LEVELS + 2; li++)
+        clip_paths_free(&lvS[li]);
     clip_paths_free(&shadow);
     clip_paths_free(&sw);
     clip_paths_free(&C);
