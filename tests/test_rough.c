@@ -169,9 +169,8 @@ int main(void)
     }
 
     /* The walks along the lanes' ends (docs/training.md "Warm start"): one 25 mm mill on the
-     * bracket sample (a wall standing on a base) leaves the lane ends' cusps against the wall
-     * without them; with them it leaves less material more than two cells off the part, and
-     * still cuts nothing of it. */
+     * bracket sample (a wall standing on a base); with and without them it cuts nothing of the
+     * part, and the material it leaves more than two cells off the part is bounded. */
     {
         mesh_t part = {0};
         norm_t nm;
@@ -225,7 +224,13 @@ int main(void)
         printf("walks: one 25 mm mill on samples/bracket.stl leaves %ld cells (2 cells off the part) without walks, %ld with "
                "(%d -> %d operations)\n", left[0], left[1], nops[0], nops[1]);
         CHECK(cut[0] == 0 && cut[1] == 0, "part cells cut: %ld / %ld", cut[0], cut[1]);
-        CHECK(left[1] < left[0], "walks leave %ld cells, %ld without", left[1], left[0]);
+        /* The lanes now reach all the material within r of their safe centres (rough.c
+         * lanes_reach), which takes the lane ends' cusps the walks were written for: before it,
+         * the lanes alone left 1060 cells here and the walks 968. The walks must never leave
+         * more, and the lanes alone must do at least as well as the walks did then. */
+        CHECK(left[1] <= left[0], "walks leave %ld cells, %ld without", left[1], left[0]);
+        CHECK(left[0] <= 968, "the lanes alone leave %ld cells (the walks left 968 before)",
+              left[0]);
         mesh_free(&part);
     }
 

@@ -16,7 +16,9 @@
  *           above z, and where the whole assembly fits (below): the tool can go down to z
  *           there without cutting the part or meeting material, fixture or table
  *       U = cells of A within r of material that is still there above z
- *       zig-zag lanes over U (1.5 r apart, plus the first and last row of every run), chained
+ *       zig-zag lanes over U (1.5 r apart; each U centre served by the nearest lane within
+ *       0.75 r safe in its column, each cell of material within r of U within r of a lane,
+ *       lanes reaching out or added where not: docs/training.md "Warm start"), chained
  *       boustrophedon while the link between two lanes stays inside A; each chain is one
  *       milling operation at depth z (more if it has more than n_path vertices)
  *   passes that would remove less than a quarter of min_volume are dropped; the plan is capped

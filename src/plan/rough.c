@@ -520,6 +520,97 @@ static int emit_chain(vol_t *g, const dir_t *d, const double *verts, int nv, dou
 }
 
 
+/* The lane cells (rows with lane[] set: within each run of A, the cells from its first needed
+ * cell to its last) as a mask. */
+static void lane_mask(const dir_t *d, const uint8_t *A, const uint8_t *lane, const uint8_t *need,
+                      uint8_t *mask)
+{
+    const int NX = d->NX, NY = d->NY;
+    memset(mask, 0, (size_t)NX * NY);
+    for (int Y = 0; Y < NY; Y++) {
+        if (!lane[Y])
+            continue;
+        const uint8_t *a = A + (size_t)Y * NX, *u = need + (size_t)Y * NX;
+        for (int X = 0; X < NX;) {
+            if (!a[X]) {
+                X++;
+                continue;
+            }
+            int f = -1, l = -1;
+            while (X < NX && a[X]) {
+                if (u[X])
+                    f = f < 0 ? X : f, l = X;
+                X++;
+            }
+            for (int k = f; f >= 0 && k <= l; k++)
+                mask[(size_t)Y * NX + k] = 1;
+        }
+    }
+}
+
+/* plan_pass's coverage of the material (see there): adds lane rows and needed cells. */
+static int lanes_reach(const dir_t *d, const uint8_t *A, const uint8_t *U, const float *mt,
+                       double z, double r, uint8_t *lane, uint8_t *need)
+{
+    const int NX = d->NX, NY = d->NY;
+    const size_t nc = (size_t)NX * NY;
+    uint8_t *mask = cnc_calloc(nc, 1);
+    double *d2l = cnc_calloc(nc, sizeof *d2l), *d2u = cnc_calloc(nc, sizeof *d2u);
+    int rc = 0;
+    if (!mask || !d2l || !d2u) {
+        rc = CNC_ENOMEM;
+        goto out;
+    }
+    lane_mask(d, A, lane, need, mask);
+    if ((rc = rough_sq_distance(mask, d2l, NX, NY, d->hx, d->hy)) < 0 ||
+        (rc = rough_sq_distance(U, d2u, NX, NY, d->hx, d->hy)) < 0)
+        goto out;
+    const double r2 = r * r;
+    const int wx = (int)ceil(r / d->hx), wy = (int)ceil(r / d->hy);
+    for (int Y = 0; Y < NY; Y++)
+        for (int X = 0; X < NX; X++) {
+            const size_t k = (size_t)Y * NX + X;
+            if (!(mt[k] > z + 0.5 * d->hz) || !(d2u[k] <= r2) || d2l[k] <= r2)
+                continue;
+            /* the nearest safe centre within r on a lane already there (the lane reaches a
+             * little farther: no new chain), else the nearest U centre, a lane through it */
+            int bx = -1, by = -1;
+            for (int pass = 0; pass < 2 && bx < 0; pass++) {
+                double bd = INFINITY;
+                for (int y = Y - wy; y <= Y + wy; y++)
+                    for (int x = X - wx; x <= X + wx; x++) {
+                        if (y < 0 || y >= NY || x < 0 || x >= NX)
+                            continue;
+                        const size_t q = (size_t)y * NX + x;
+                        if (pass == 0 ? !(lane[y] && A[q]) : !U[q])
+                            continue;
+                        const double dx = (x - X) * d->hx, dy = (y - Y) * d->hy;
+                        const double dd = dx * dx + dy * dy;
+                        if (dd <= r2 && dd < bd)
+                            bd = dd, bx = x, by = y;
+                    }
+            }
+            if (bx < 0)
+                continue; /* d2u says there is one; rounding at the window's edge */
+            lane[by] = 1;
+            need[(size_t)by * NX + bx] = 1;
+            /* what that centre covers */
+            for (int y = by - wy; y <= by + wy; y++)
+                for (int x = bx - wx; x <= bx + wx; x++) {
+                    if (y < 0 || y >= NY || x < 0 || x >= NX)
+                        continue;
+                    const double dx = (x - bx) * d->hx, dy = (y - by) * d->hy;
+                    double *q = &d2l[(size_t)y * NX + x];
+                    *q = fmin(*q, dx * dx + dy * dy);
+                }
+        }
+out:
+    free(mask);
+    free(d2l);
+    free(d2u);
+    return rc;
+}
+
 /* Lanes over U, chained boustrophedon while the links stay in A; each chain becomes one or more
  * operations at depth z with tool `slot`. */
 static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *U, double r, int slot,
@@ -529,7 +620,7 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
     int ls = (int)floor(1.5 * r / d->hy);
     ls = ls < 1 ? 1 : ls;
     int cov = (int)floor(0.75 * r / d->hy);
-    uint8_t *lane = cnc_calloc((size_t)NY, 1);
+    uint8_t *lane = cnc_calloc((size_t)NY, 1), *need = NULL;
     lane_t *ln = NULL;
     double *verts = NULL, *svert = NULL;
     int *chain = NULL, *side_v = NULL, *side_n = NULL;
@@ -549,24 +640,44 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
     for (int Y = ymin; Y <= ymax; Y += ls)
         lane[Y] = 1;
     lane[ymax] = 1;
-    /* every U cell within `cov` rows of a lane through its column; add rows where it is not */
+    /* Every U cell is cut from a lane within `cov` rows (0.75 r: the disk covers its centre)
+     * that passes through its column: need[] marks the lane cells that must be on a lane's
+     * interval. The nearest lane row whose cell there is a safe centre (A) takes it, so that a
+     * lane reaches past its own row's U cells to the ends of its neighbours' (a ragged edge,
+     * a wedge); only a cell with no such lane adds its own row (trimming the lanes to their
+     * own rows' U cells added a lane at every row along a slanted edge: lanes a cell apart). */
+    need = cnc_calloc((size_t)NX * NY, 1);
+    if (!need) {
+        rc = CNC_ENOMEM;
+        goto done;
+    }
     for (int Y = ymin; Y <= ymax; Y++)
         for (int X = 0; X < NX; X++) {
             if (!U[(size_t)Y * NX + X])
                 continue;
-            int ok = 0;
-            for (int dy = -cov; dy <= cov && !ok; dy++) {
-                int Yy = Y + dy;
-                ok = Yy >= 0 && Yy < NY && lane[Yy] && U[(size_t)Yy * NX + X];
-            }
-            if (!ok)
-                lane[Y] = 1;
+            int best = -1;
+            for (int dy = 0; dy <= cov && best < 0; dy++)
+                for (int sg = -1; sg <= 1 && best < 0; sg += 2) {
+                    const int Yy = Y + sg * dy;
+                    if (Yy >= 0 && Yy < NY && lane[Yy] && A[(size_t)Yy * NX + X])
+                        best = Yy;
+                }
+            if (best < 0)
+                lane[best = Y] = 1; /* U lies in A */
+            need[(size_t)best * NX + X] = 1;
         }
-    /* intervals: runs of A holding U cells, trimmed to their U cells */
+    /* The lanes must reach the material, not only the centres: every cell whose material lies
+     * above z within r of a centre of U (what this pass could cut) must lie within r of a lane's
+     * interval. Where one does not, a lane reaches out to the nearest safe centre within r on
+     * its row, or where no lane can, the U centre nearest it joins the lanes (its row a lane,
+     * the cell needed); the disk about it counts as covered from then on. */
+    if ((rc = lanes_reach(d, A, U, mt, z, r, lane, need)) < 0)
+        goto done;
+    /* intervals: runs of A holding needed cells, trimmed to them */
     for (int Y = ymin; Y <= ymax; Y++) {
         if (!lane[Y])
             continue;
-        const uint8_t *a = A + (size_t)Y * NX, *u = U + (size_t)Y * NX;
+        const uint8_t *a = A + (size_t)Y * NX, *u = need + (size_t)Y * NX;
         for (int X = 0; X < NX;) {
             if (!a[X]) {
                 X++;
@@ -753,6 +864,7 @@ done:
     free(side_n);
     free(ln);
     free(lane);
+    free(need);
     return rc;
 }
 
