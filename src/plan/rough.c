@@ -520,10 +520,48 @@ static int emit_chain(vol_t *g, const dir_t *d, const double *verts, int nv, dou
 }
 
 
+#define LANE_GAP_R 4.0
+/* The next lane interval of row a (safe centres) / u (needed cells) from *X on: within a run of A,
+ * from a needed cell to the last one before a stretch of more than `gap` cells that need none
+ * (a lane across what earlier passes cleared would feed through air: two intervals, chained
+ * apart). *f, *l: the interval; *r0, *r1: the run of A it lies in. 0 when there is none. */
+static int next_interval(const uint8_t *a, const uint8_t *u, int NX, int gap, int *X, int *f,
+                         int *l, int *r0, int *r1)
+{
+    while (*X < NX) {
+        if (!a[*X]) {
+            (*X)++;
+            continue;
+        }
+        int x = *X, run0 = x;
+        while (run0 > 0 && a[run0 - 1])
+            run0--;
+        int ff = -1, ll = -1;
+        while (x < NX && a[x]) {
+            if (u[x]) {
+                if (ff >= 0 && x - ll > gap + 1)
+                    break; /* a long stretch without need: the interval ends at ll */
+                ff = ff < 0 ? x : ff;
+                ll = x;
+            }
+            x++;
+        }
+        int run1 = x;
+        while (run1 < NX && a[run1])
+            run1++;
+        *X = x;
+        if (ff < 0)
+            continue;
+        *f = ff, *l = ll, *r0 = run0, *r1 = run1 - 1;
+        return 1;
+    }
+    return 0;
+}
+
 /* The lane cells (rows with lane[] set: within each run of A, the cells from its first needed
  * cell to its last) as a mask. */
 static void lane_mask(const dir_t *d, const uint8_t *A, const uint8_t *lane, const uint8_t *need,
-                      uint8_t *mask)
+                      int gap, uint8_t *mask)
 {
     const int NX = d->NX, NY = d->NY;
     memset(mask, 0, (size_t)NX * NY);
@@ -531,26 +569,16 @@ static void lane_mask(const dir_t *d, const uint8_t *A, const uint8_t *lane, con
         if (!lane[Y])
             continue;
         const uint8_t *a = A + (size_t)Y * NX, *u = need + (size_t)Y * NX;
-        for (int X = 0; X < NX;) {
-            if (!a[X]) {
-                X++;
-                continue;
-            }
-            int f = -1, l = -1;
-            while (X < NX && a[X]) {
-                if (u[X])
-                    f = f < 0 ? X : f, l = X;
-                X++;
-            }
-            for (int k = f; f >= 0 && k <= l; k++)
+        int X = 0, f, l, r0, r1;
+        while (next_interval(a, u, NX, gap, &X, &f, &l, &r0, &r1))
+            for (int k = f; k <= l; k++)
                 mask[(size_t)Y * NX + k] = 1;
-        }
     }
 }
 
 /* plan_pass's coverage of the material (see there): adds lane rows and needed cells. */
 static int lanes_reach(const dir_t *d, const uint8_t *A, const uint8_t *U, const float *mt,
-                       double z, double r, uint8_t *lane, uint8_t *need)
+                       double z, double r, int gap, uint8_t *lane, uint8_t *need)
 {
     const int NX = d->NX, NY = d->NY;
     const size_t nc = (size_t)NX * NY;
@@ -561,7 +589,7 @@ static int lanes_reach(const dir_t *d, const uint8_t *A, const uint8_t *U, const
         rc = CNC_ENOMEM;
         goto out;
     }
-    lane_mask(d, A, lane, need, mask);
+    lane_mask(d, A, lane, need, gap, mask);
     if ((rc = rough_sq_distance(mask, d2l, NX, NY, d->hx, d->hy)) < 0 ||
         (rc = rough_sq_distance(U, d2u, NX, NY, d->hx, d->hy)) < 0)
         goto out;
@@ -620,6 +648,8 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
     int ls = (int)floor(1.5 * r / d->hy);
     ls = ls < 1 ? 1 : ls;
     int cov = (int)floor(0.75 * r / d->hy);
+    /* a lane is split where LANE_GAP_R radii of it would need nothing */
+    const int gap = (int)ceil(LANE_GAP_R * r / d->hx);
     uint8_t *lane = cnc_calloc((size_t)NY, 1), *need = NULL;
     lane_t *ln = NULL;
     double *verts = NULL, *svert = NULL;
@@ -671,29 +701,15 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
      * interval. Where one does not, a lane reaches out to the nearest safe centre within r on
      * its row, or where no lane can, the U centre nearest it joins the lanes (its row a lane,
      * the cell needed); the disk about it counts as covered from then on. */
-    if ((rc = lanes_reach(d, A, U, mt, z, r, lane, need)) < 0)
+    if ((rc = lanes_reach(d, A, U, mt, z, r, gap, lane, need)) < 0)
         goto done;
     /* intervals: runs of A holding needed cells, trimmed to them */
     for (int Y = ymin; Y <= ymax; Y++) {
         if (!lane[Y])
             continue;
         const uint8_t *a = A + (size_t)Y * NX, *u = need + (size_t)Y * NX;
-        for (int X = 0; X < NX;) {
-            if (!a[X]) {
-                X++;
-                continue;
-            }
-            int f = -1, l = -1;
-            const int run0 = X;
-            while (X < NX && a[X]) {
-                if (u[X]) {
-                    f = f < 0 ? X : f;
-                    l = X;
-                }
-                X++;
-            }
-            if (f < 0)
-                continue;
+        int X = 0, f, l, run0, run1;
+        while (next_interval(a, u, NX, gap, &X, &f, &l, &run0, &run1)) {
             if (nln == capln) {
                 capln = capln ? 2 * capln : 64;
                 lane_t *nl = realloc(ln, (size_t)capln * sizeof *nl);
@@ -703,7 +719,7 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                 }
                 ln = nl;
             }
-            ln[nln++] = (lane_t){Y, f, l, 0, run0, X - 1};
+            ln[nln++] = (lane_t){Y, f, l, 0, run0, run1};
         }
     }
     /* room for a chain (two points a lane) */
