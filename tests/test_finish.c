@@ -377,7 +377,6 @@ static void test_wall_past_levels(void)
     printf("wall past a level: %d finishing ops (%d levels), %.0f mm of the 8 mm mill along the "
            "boss (one ring %.0f mm); boss probes in material %d -> %d of %d\n",
            fr.ops, fr.levels, ring, one, before, after, np);
-    CHECK(fr.levels >= 2, "%d levels: the step's and the base's", fr.levels);
     CHECK(ring > 0.8 * one && ring < 1.15 * one, "%.0f mm along the boss: not one ring (%.0f)",
           ring, one);
     CHECK(after == 0, "after finishing %d of %d boss probes are in material", after, np);

@@ -9,6 +9,7 @@
 #include "testlib.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -419,6 +420,66 @@ static void test_columns_conservative(void)
            "%.4f\n", tested, lower, worst);
 }
 
+/* One view (rest_view_new), asked for heights, then engagements at several levels, then heights
+ * again, answers exactly as the one-off calls do, each of which builds its own maps (the
+ * engagement's without slices, the view's with them): asking does not change the view. */
+static void test_view(void)
+{
+    const double half[3] = {1, 1, 1}, zero[3] = {0, 0, 0};
+    rest_stock_t *rs = rest_stock_new(half, 0.05);
+    CHECK(rs != NULL, "%s", cnc_last_error());
+    if (!rs)
+        return;
+    double path[4] = {-2, 0, 2, 0};
+    machine_op_t op = {.type = MACHINE_OP_MILL, .radius = 0.5, .depth = 0, .n_path = 2,
+                       .path = path};
+    memcpy(op.R, I3, sizeof I3);
+    CHECK(rest_stock_carve(rs, &op) == 0, "%s", cnc_last_error());
+    CHECK(rest_stock_carve_columns(rs, I3, zero, 1, path, 2, 0.5, 0) == 0, "%s",
+          cnc_last_error());
+    /* a zig-zag across the slot's wall */
+    enum { N = 9 };
+    double xy[2 * N];
+    for (int i = 0; i < N; i++)
+        xy[2 * i] = -0.8 + 0.2 * i, xy[2 * i + 1] = i % 2 ? 0.55 : 0.2;
+    const double reach = 0.3, zlo = 0, zhi = 1;
+    rest_view_t *v = NULL;
+    CHECK(rest_view_new(rs, I3, zero, 1, xy, N, reach, zlo, zhi, &v) == 0 && v, "%s",
+          cnc_last_error());
+    if (!v) {
+        rest_stock_free(rs);
+        return;
+    }
+    double h1[N - 1], h2[N - 1], h0[N - 1], e[N - 1], e0[N - 1];
+    uint64_t m1[N - 1], m2[N - 1], m0[N - 1];
+    CHECK(rest_view_heights(v, h1, m1) == 0, "heights");
+    CHECK(rest_stock_heights_sliced(rs, I3, zero, 1, xy, N, reach, zlo, zhi, h0, m0) == 0,
+          "one-off heights");
+    int same = 1, met = 0;
+    for (int s = 0; s < N - 1; s++)
+        same &= h1[s] == h0[s] && m1[s] == m0[s];
+    CHECK(same, "the view's heights and slices are the one-off call's");
+    const double levels[3] = {0.6, 0.1, -0.2};
+    for (int l = 0; l < 3; l++) {
+        CHECK(rest_view_engagement(v, levels[l], e) == 0, "engagement");
+        CHECK(rest_stock_engagement_seg(rs, I3, zero, 1, xy, N, reach, levels[l], e0) == 0,
+              "one-off engagement");
+        int eq = 1;
+        for (int s = 0; s < N - 1; s++)
+            eq &= e[s] == e0[s], met += e[s] > 0;
+        CHECK(eq, "engagement at z = %g: the view's is the one-off call's", levels[l]);
+    }
+    CHECK(met > 0, "the path meets the wall somewhere (the comparison is not of zeros)");
+    CHECK(rest_view_heights(v, h2, m2) == 0, "heights again");
+    same = 1;
+    for (int s = 0; s < N - 1; s++)
+        same &= h2[s] == h1[s] && m2[s] == m1[s];
+    CHECK(same, "the heights asked again are the same");
+    rest_view_free(v);
+    rest_view_free(NULL);
+    rest_stock_free(rs);
+}
+
 int main(void)
 {
     test_slot();
@@ -426,5 +487,6 @@ int main(void)
     test_clearance();
     test_columns();
     test_columns_conservative();
+    test_view();
     return test_report("test_rest");
 }

@@ -5,7 +5,8 @@
  * tolerance of the surface, not of a voxel, with contours computed from the mesh itself:
  *
  *   for each axis direction the plan already mills from (no new set-up), and each level of the
- *   part seen along the tool axis (its flat faces, clustered, and the stock's bottom clamped to *   the fixture's floor), the shadows from the top down and the passes from the bottom up (a
+ *   part seen along the tool axis (its flat faces, clustered, and the stock's bottom clamped to
+ *   the fixture's floor), the shadows from the top down and the passes from the bottom up (a
  *   wall that runs past several levels is taken whole at the lowest, docs/finishing.md):
  *     S = the exact shadow of the part above the level: every triangle clipped to the half-space
  *         above it, projected along the tool axis, unioned (Clipper)

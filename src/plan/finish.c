@@ -979,8 +979,8 @@ static int paths_copy(const clip_paths_t *src, clip_paths_t *dst)
     if (!src->n)
         return 0;
     const size_t np = ring_edges(src);
-    dst->len = malloc((size_t)src->n * sizeof *dst->len);
-    dst->xy = malloc(np * 2 * sizeof *dst->xy);
+    dst->len = cnc_calloc((size_t)src->n, sizeof *dst->len);
+    dst->xy = cnc_calloc(np * 2 + 1, sizeof *dst->xy); /* + 1: rings of no points */
     if (!dst->len || !dst->xy) {
         free(dst->len);
         free(dst->xy);
@@ -1033,7 +1033,8 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
      * contour at each, and the pass at the lowest of them takes it whole, up to the top in
      * step-downs, so that the levels above find no material along it and leave it (from the
      * top down, each level re-ran the whole contour to take one more strip of the wall). */
-    for (int li = 0; li < nl; li++) {
+    int nbuilt = 0; /* the time budget may stop the shadows: the passes take the levels built */
+    for (int li = 0; li < nl && !past(o, F->rep); li++, nbuilt++) {
         double zL = lv[li];
         if ((rc = shadow_add(&d, zL + Z_EPS, zprev < INFINITY ? zprev + Z_EPS : INFINITY,
                              &shadow)) < 0)
@@ -1042,7 +1043,7 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
         if ((rc = paths_copy(&shadow, &lvS[li])) < 0)
             goto done;
     }
-    for (int li = nl - 1; li >= 0 && !past(o, F->rep); li--) {
+    for (int li = nbuilt - 1; li >= 0 && !past(o, F->rep); li--) {
         double zL = lv[li];
         const clip_paths_t *sh = &lvS[li];
         if (!sh->n)

@@ -600,8 +600,9 @@ static int lanes_reach(const dir_t *d, const uint8_t *A, const uint8_t *U, const
             const size_t k = (size_t)Y * NX + X;
             if (!(mt[k] > z + 0.5 * d->hz) || !(d2u[k] <= r2) || d2l[k] <= r2)
                 continue;
-            /* the nearest safe centre within r on a lane already there (the lane reaches a
-             * little farther: no new chain), else the nearest U centre, a lane through it */
+            /* the nearest safe centre within r on a lane already there (usually its interval
+             * reaches a little farther; beyond `gap` of it, or in another run of A, it is an
+             * interval of its own), else the nearest U centre, a lane through it */
             int bx = -1, by = -1;
             for (int pass = 0; pass < 2 && bx < 0; pass++) {
                 double bd = INFINITY;

@@ -806,6 +806,13 @@ static int rest_frame(const plan_t *plan, const machfile_t *mach, const canon_op
     return 0;
 }
 
+/* How far from its path the rest stock is asked about a cutter: its radius, widened by the
+ * tolerances by which the emitted moves may stray from the points. */
+static double rest_reach(const canon_opts_t *opt, const tool_t *t)
+{
+    return 0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm;
+}
+
 /* The rest stock's heights over the polyline xy (n work-frame points) of operation o, cut by
  * tool t: within the cutter's radius of it, widened by the tolerances by which the emitted
  * moves may stray from the points (rest_stock_heights; h has max(n - 1, 1) entries). */
@@ -817,8 +824,7 @@ static int rest_heights(const plan_t *plan, const machfile_t *mach, const canon_
     double M[9], c[3];
     CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
     return rest_stock_heights_sliced(rest, M, c, 1 / plan->norm.scale, xy, n,
-                                     0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm, zlo,
-                                     zhi, h, mask);
+                                     rest_reach(opt, t), zlo, zhi, h, mask);
 }
 
 /* rest_heights' view of the rest stock (rest_view_new), with the slices of [zlo, zhi]. */
@@ -828,8 +834,8 @@ static int rest_op_view(const plan_t *plan, const machfile_t *mach, const canon_
 {
     double M[9], c[3];
     CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
-    return rest_view_new(rest, M, c, 1 / plan->norm.scale, xy, n,
-                         0.5 * t->diameter + opt->arc_tol_mm + opt->merge_tol_mm, zlo, zhi, view);
+    return rest_view_new(rest, M, c, 1 / plan->norm.scale, xy, n, rest_reach(opt, t), zlo, zhi,
+                         view);
 }
 
 /* Operation o's path points in the work frame (xy, mm) at its depth; the depth's work z. */
