@@ -271,10 +271,9 @@ static void test_errors(void)
  * tessellation whose flats lie 5.4 (1 - cos 15 deg) = 0.184 mm inside the fitted circle. The
  * hole must be found and made without cutting into the flats by more than
  * ROUGH_HOLE_FACET_CUT_MM (milled to its circle it cut 0.18 mm into them). */
-static void polygon_hole_plate(mesh_t *m)
+static void polygon_hole_plate(mesh_t *m, int n, double R)
 {
-    const int n = 12;
-    const double S = 20, R = 5.4, H = 3;
+    const double S = 20, H = 3;
     mesh_alloc(m, 2 * (4 + n), 2 * (4 + n) + 2 * 4 + 2 * n);
     for (int z = 0; z < 2; z++) {
         for (int c = 0; c < 4; c++) {
@@ -344,7 +343,7 @@ static void test_coarse_hole(void)
     machfile_default(&mach);
     mesh_t m;
     memset(&m, 0, sizeof m);
-    polygon_hole_plate(&m);
+    polygon_hole_plate(&m, 12, 5.4);
     plan_t p;
     memset(&p, 0, sizeof p);
     CHECK(plan_init_for_mesh(&p, &m, "", 1, 0) == 0, "plan init: %s", cnc_last_error());
@@ -371,6 +370,42 @@ static void test_coarse_hole(void)
           nh ? hr[0].hole.sag : -1);
     CHECK(p.n_ops > 0 && gouge == 0, "%d of %d operations cut into its flats", gouge, p.n_ops);
     free(tri);
+    free(hr);
+    plan_free(&p);
+    mesh_free(&m);
+    tools_free(&lib);
+}
+
+/* A Ø4.2 mm hole through a 3 mm plate, fine facets (48 sides; no drill of its size in the
+ * library): the 4 mm mill would fit with 0.05 mm to spare, on a spiral of hundredths of a
+ * millimetre (a plunge); the 3 mm one reaches as deep and orbits, so it is the one chosen. */
+static void test_orbit(void)
+{
+    tool_lib_t lib;
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "default.tools: %s", cnc_last_error());
+    machfile_t mach;
+    machfile_default(&mach);
+    mesh_t m;
+    memset(&m, 0, sizeof m);
+    polygon_hole_plate(&m, 48, 2.1 / cos(M_PI / 48));
+    plan_t p;
+    memset(&p, 0, sizeof p);
+    CHECK(plan_init_for_mesh(&p, &m, "", 1, 0) == 0, "plan init: %s", cnc_last_error());
+    rough_fixture_t fx;
+    rough_fixture_from(&mach, p.stock_half, p.norm.scale, &fx);
+    rough_holes_opts_t ho = {.lib = &lib, .mach = &mach, .fixture = &fx, .use_drill = 1,
+                             .use_mill = 1};
+    rough_hole_t *hr = NULL;
+    int nh = 0;
+    CHECK(rough_plan_holes(&m, &ho, &p, &hr, &nh) == 0, "%s", cnc_last_error());
+    CHECK(nh == 1, "%d holes found", nh);
+    if (nh == 1) {
+        printf("orbit: a %.2f mm hole %s with T%d (%.0f mm)\n", hr[0].hole.diameter,
+               rough_hole_action_name(hr[0].action), hr[0].tool, hr[0].tool_d);
+        CHECK(hr[0].action == ROUGH_HOLE_MILLED && hr[0].tool_d == 3,
+              "the %.2f mm hole: %s with a %.1f mm tool (the 3 mm mill orbits)",
+              hr[0].hole.diameter, rough_hole_action_name(hr[0].action), hr[0].tool_d);
+    }
     free(hr);
     plan_free(&p);
     mesh_free(&m);
@@ -508,5 +543,6 @@ int main(void)
     test_errors();
     test_plan_holes();
     test_coarse_hole();
+    test_orbit();
     return test_report("test_holes");
 }

@@ -160,7 +160,8 @@ void rough_ops_free(machine_op_t *ops, int n);
  *    deepest full-diameter depth whose point cuts nothing of the part (a drilled cone: the wall's
  *    end; a flat floor: the point touching it);
  *  - otherwise (no drill of that size, or a flat floor the drill's point would leave a ring on)
- *    milled: the largest end mill at most the hole's diameter less 2 ROUGH_HOLE_MILL_GAP_MM, on
+ *    milled: the end mill at most the hole's diameter less 2 ROUGH_HOLE_MILL_GAP_MM that makes
+ *    the most of its length, one that orbits first (ROUGH_HOLE_MIN_ORBIT), then the largest, on
  *    a spiral from the axis out to the wall at the hole's depth (the plan's milling operation is
  *    at one depth: the post steps it down by the mill's max_doc; there is no helix in the plan
  *    format);
@@ -178,6 +179,9 @@ void rough_ops_free(machine_op_t *ops, int n);
 #define ROUGH_HOLE_DRILL_OVER_MM 0.01  /* ... or 0.01 mm over it matches */
 #define ROUGH_HOLE_BREAK_MM 0.5        /* a through drill's full diameter past the exit */
 #define ROUGH_HOLE_MILL_GAP_MM 0.05    /* a hole-milling end mill at least this off the wall */
+#define ROUGH_HOLE_MIN_ORBIT 0.1       /* a mill that orbits: spiral radius / its diameter (a
+                                        * hole of at least 1.2 D + 2 gaps); preferred at equal
+                                        * reach */
 #define ROUGH_HOLE_FACET_CUT_MM 0.05   /* the deepest a hole's cut goes into the mesh's own wall
                                         * facets (their chord error, as a CAD export's STL
                                         * tolerance): a coarser hole is cut to within this of

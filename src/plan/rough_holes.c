@@ -300,6 +300,14 @@ static int emit(hctx_t *c, const probe_t *pr, double t)
     return 0;
 }
 
+/* Does end mill tl orbit in hole h: its spiral out to at least ROUGH_HOLE_MIN_ORBIT of its
+ * diameter (make_with's spiral radius, without the facet allowance)? */
+static int hole_orbits(const hole_t *h, const tool_t *tl)
+{
+    const double cr = 0.5 * (h->diameter - tl->diameter) - ROUGH_HOLE_MILL_GAP_MM;
+    return cr >= ROUGH_HOLE_MIN_ORBIT * tl->diameter;
+}
+
 /* Make hole h (mm) with tool tl from its entries: the deepest the tool goes from the first
  * entry, then (through) the rest from the other. Sets *covered (share of the length made) and
  * appends the ops when emit_ops; returns the ops (or would-be ops) count, or CNC_E*. */
@@ -492,7 +500,10 @@ int rough_plan_holes(const mesh_t *part_mm, const rough_holes_opts_t *o, plan_t 
                 continue;
             }
         }
-        /* milled: the widest end mill that moves in it and makes the most of its length */
+        /* milled: the end mill that makes the most of its length, then one that orbits (a
+         * spiral out to at least ROUGH_HOLE_MIN_ORBIT of its diameter: a mill that barely fits
+         * would enter on a spiral of hundredths of a millimetre, a plunge in all but name, that
+         * the post's ramp crawls down), then the widest */
         int best_m = -1;
         double best_cov = 0;
         char best_why[160] = "";
@@ -501,7 +512,8 @@ int rough_plan_holes(const mesh_t *part_mm, const rough_holes_opts_t *o, plan_t 
                 const tool_t *t = &o->lib->t[k];
                 if (t->type != TOOL_MILL || t->diameter > D - 2 * ROUGH_HOLE_MILL_GAP_MM)
                     continue;
-                if (best_m >= 0 && t->diameter < o->lib->t[best_m].diameter && best_cov >= 0.999)
+                if (best_m >= 0 && t->diameter < o->lib->t[best_m].diameter && best_cov >= 0.999 &&
+                    hole_orbits(H, &o->lib->t[best_m]))
                     continue;
                 double cv = 0;
                 int st = 0;
@@ -515,10 +527,13 @@ int rough_plan_holes(const mesh_t *part_mm, const rough_holes_opts_t *o, plan_t 
                 const tool_t *b = best_m >= 0 ? &o->lib->t[best_m] : NULL;
                 if (g == 0 && best_m < 0)
                     snprintf(best_why, sizeof best_why, "%s", w2); /* why no mill does */
+                const int orb = hole_orbits(H, t), orb_b = b && hole_orbits(H, b);
                 if (g > 0 && (!b || cv > best_cov + 1e-9 ||
                               (cv > best_cov - 1e-9 &&
-                               (t->diameter > b->diameter ||
-                                (t->diameter == b->diameter && t->stickout < b->stickout))))) {
+                               (orb > orb_b ||
+                                (orb == orb_b &&
+                                 (t->diameter > b->diameter ||
+                                  (t->diameter == b->diameter && t->stickout < b->stickout))))))) {
                     best_cov = cv;
                     best_m = k;
                     snprintf(best_why, sizeof best_why, "%s", w2);
