@@ -613,7 +613,8 @@ int render_picture_paths(const char *path, const gc_prog_t *prog, const machfile
                 int cycle = (m->flags & GC_F_CYCLE) != 0;
                 /* drill points: the deepest feed of a canned cycle at its XY (a peck cycle's
                  * earlier pecks are not marked: the search ends at the first deeper one);
-                 * plunges: any other straight-down feed */
+                 * any other straight-down feed (into material or not: the picture knows no
+                 * stock; cncnet sim counts the plunges into material) */
                 int bottom = 1;
                 for (int j = i + 1; cycle && j < prog->n; j++) {
                     const gc_move_t *q = &prog->m[j];
@@ -653,7 +654,7 @@ int render_picture_paths(const char *path, const gc_prog_t *prog, const machfile
         goto done;
     char sub[256];
     snprintf(sub, sizeof sub, "%d moves; %d set-up/orientation panel%s%s; work frame, tool along "
-             "-Z; rapids dashed, plunges and drill points marked", prog->n, np, np == 1 ? "" : "s",
+             "-Z; rapids dashed, straight-down feeds and drill points marked", prog->n, np, np == 1 ? "" : "s",
              dropped ? " (more orientations than panels: the rest left out)" : "");
     if ((rc = title_bar(&im, title, sub, fs)) < 0)
         goto done;
@@ -703,7 +704,7 @@ int render_picture_paths(const char *path, const gc_prog_t *prog, const machfile
         uint8_t c8[3];
         rgb8(plunge_rgba, c8);
         render_fill_rect(&im, x, y - (int)(0.7 * fs), (int)(0.6 * fs), (int)(0.6 * fs), c8);
-        if ((rc = render_text(&im, x + (int)fs, y, 0.8 * fs, 0, INK, "plunge")) < 0)
+        if ((rc = render_text(&im, x + (int)fs, y, 0.8 * fs, 0, INK, "feed straight down")) < 0)
             goto done;
         x += rc + (int)(2.5 * fs);
         render_fill_rect(&im, x, y - (int)(0.7 * fs), (int)(0.6 * fs), (int)(0.6 * fs), INK);
