@@ -40,16 +40,12 @@ list_tests() {
         [ "$s" = "$1" ] && echo "$t"
     done
 }
-# run_list pool|alone JOBS: in the background, so that a signal stops it at once (the shell
-# runs its traps only between commands: a foreground pool would first run to its end)
+# run_list pool|alone JOBS THREADS (THREADS empty: OMP_NUM_THREADS unset, every core), in the
+# background, so that a signal stops it at once (the shell runs its traps only between
+# commands: a foreground pool would first run to its end)
 run_list() {
-    if [ "$1" = pool ] && [ "$JOBS" -gt 1 ]; then
-        list_tests "$1" | OMP_NUM_THREADS=${OMP_CALLER:-1} xargs -P "$2" -n 1 sh tests/run-one.sh >> "$out" &
-    elif [ -n "$OMP_CALLER" ]; then
-        list_tests "$1" | OMP_NUM_THREADS=$OMP_CALLER xargs -P "$2" -n 1 sh tests/run-one.sh >> "$out" &
-    else
-        list_tests "$1" | (unset OMP_NUM_THREADS; xargs -P "$2" -n 1 sh tests/run-one.sh) >> "$out" &
-    fi
+    list_tests "$1" | (if [ -n "$3" ]; then export OMP_NUM_THREADS="$3"; else unset OMP_NUM_THREADS; fi
+                       exec xargs -P "$2" -n 1 sh tests/run-one.sh) >> "$out" &
     pool=$!
     wait $pool
     pool=""
@@ -57,8 +53,10 @@ run_list() {
 : > "$out"
 tail -f "$out" 2> /dev/null &
 tailer=$!
-run_list pool "$JOBS"
-run_list alone 1
+pool_threads=$OMP_CALLER
+[ "$JOBS" -gt 1 ] && pool_threads=${OMP_CALLER:-1}
+run_list pool "$JOBS" "$pool_threads"
+run_list alone 1 "$OMP_CALLER"
 sleep 1 # let tail print the last verdicts
 kill $tailer 2> /dev/null
 tailer=""

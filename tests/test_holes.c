@@ -335,25 +335,34 @@ static void polygon_hole_plate(mesh_t *m, int n, double R)
     m->nt = nt;
 }
 
+/* polygon_hole_plate(n, R)'s holes planned with the default tools and machine (the vise). */
+static void plan_plate(int n, double R, tool_lib_t *lib, mesh_t *m, plan_t *p, rough_hole_t **hr,
+                       int *nh)
+{
+    CHECK(tools_read("posts/default.tools", lib) == 0, "default.tools: %s", cnc_last_error());
+    machfile_t mach;
+    machfile_default(&mach);
+    memset(m, 0, sizeof *m);
+    polygon_hole_plate(m, n, R);
+    memset(p, 0, sizeof *p);
+    CHECK(plan_init_for_mesh(p, m, "", 1, 0) == 0, "plan init: %s", cnc_last_error());
+    rough_fixture_t fx;
+    rough_fixture_from(&mach, p->stock_half, p->norm.scale, &fx);
+    rough_holes_opts_t ho = {.lib = lib, .mach = &mach, .fixture = &fx, .use_drill = 1,
+                             .use_mill = 1};
+    *hr = NULL;
+    *nh = 0;
+    CHECK(rough_plan_holes(m, &ho, p, hr, nh) == 0, "%s", cnc_last_error());
+}
+
 static void test_coarse_hole(void)
 {
     tool_lib_t lib;
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "default.tools: %s", cnc_last_error());
-    machfile_t mach;
-    machfile_default(&mach);
     mesh_t m;
-    memset(&m, 0, sizeof m);
-    polygon_hole_plate(&m, 12, 5.4);
     plan_t p;
-    memset(&p, 0, sizeof p);
-    CHECK(plan_init_for_mesh(&p, &m, "", 1, 0) == 0, "plan init: %s", cnc_last_error());
-    rough_fixture_t fx;
-    rough_fixture_from(&mach, p.stock_half, p.norm.scale, &fx);
-    rough_holes_opts_t ho = {.lib = &lib, .mach = &mach, .fixture = &fx, .use_drill = 1,
-                             .use_mill = 1};
-    rough_hole_t *hr = NULL;
-    int nh = 0;
-    CHECK(rough_plan_holes(&m, &ho, &p, &hr, &nh) == 0, "%s", cnc_last_error());
+    rough_hole_t *hr;
+    int nh;
+    plan_plate(12, 5.4, &lib, &m, &p, &hr, &nh);
     double *tri = calloc((size_t)m.nt * 9, sizeof *tri);
     for (int t = 0; t < m.nt; t++)
         for (int k = 0; k < 3; k++)
@@ -382,22 +391,11 @@ static void test_coarse_hole(void)
 static void test_orbit(void)
 {
     tool_lib_t lib;
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "default.tools: %s", cnc_last_error());
-    machfile_t mach;
-    machfile_default(&mach);
     mesh_t m;
-    memset(&m, 0, sizeof m);
-    polygon_hole_plate(&m, 48, 2.1 / cos(M_PI / 48));
     plan_t p;
-    memset(&p, 0, sizeof p);
-    CHECK(plan_init_for_mesh(&p, &m, "", 1, 0) == 0, "plan init: %s", cnc_last_error());
-    rough_fixture_t fx;
-    rough_fixture_from(&mach, p.stock_half, p.norm.scale, &fx);
-    rough_holes_opts_t ho = {.lib = &lib, .mach = &mach, .fixture = &fx, .use_drill = 1,
-                             .use_mill = 1};
-    rough_hole_t *hr = NULL;
-    int nh = 0;
-    CHECK(rough_plan_holes(&m, &ho, &p, &hr, &nh) == 0, "%s", cnc_last_error());
+    rough_hole_t *hr;
+    int nh;
+    plan_plate(48, 2.1 / cos(M_PI / 48), &lib, &m, &p, &hr, &nh);
     CHECK(nh == 1, "%d holes found", nh);
     if (nh == 1) {
         printf("orbit: a %.2f mm hole %s with T%d (%.0f mm)\n", hr[0].hole.diameter,

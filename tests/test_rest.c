@@ -15,6 +15,27 @@
 
 static const double I3[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
 
+/* The slot of test_slot cut in a fresh 2 x 2 x 2 stock of 0.05 cells (radius 0.5, tip at z = 0,
+ * along x), recorded in the identity frame's column map too when `columns`; NULL (checked) on
+ * failure. */
+static rest_stock_t *slot_stock(int columns)
+{
+    const double half[3] = {1, 1, 1}, zero[3] = {0, 0, 0};
+    rest_stock_t *rs = rest_stock_new(half, 0.05);
+    CHECK(rs != NULL, "%s", cnc_last_error());
+    if (!rs)
+        return NULL;
+    double path[4] = {-2, 0, 2, 0};
+    machine_op_t op = {.type = MACHINE_OP_MILL, .radius = 0.5, .depth = 0, .n_path = 2,
+                       .path = path};
+    memcpy(op.R, I3, sizeof I3);
+    CHECK(rest_stock_carve(rs, &op) == 0, "%s", cnc_last_error());
+    if (columns)
+        CHECK(rest_stock_carve_columns(rs, I3, zero, 1, path, 2, 0.5, 0) == 0, "%s",
+              cnc_last_error());
+    return rs;
+}
+
 /* A slot along x through the top half of a 2 x 2 x 2 stock: radius 0.5, tip at z = 0. */
 static void test_slot(void)
 {
@@ -163,15 +184,9 @@ static void test_conservative(void)
 static void test_clearance(void)
 {
     const double half[3] = {1, 1, 1}, zero[3] = {0, 0, 0};
-    rest_stock_t *rs = rest_stock_new(half, 0.05);
-    CHECK(rs != NULL, "%s", cnc_last_error());
+    rest_stock_t *rs = slot_stock(0);
     if (!rs)
         return;
-    double path[4] = {-2, 0, 2, 0};
-    machine_op_t op = {.type = MACHINE_OP_MILL, .radius = 0.5, .depth = 0, .n_path = 2,
-                       .path = path};
-    memcpy(op.R, I3, sizeof I3);
-    CHECK(rest_stock_carve(rs, &op) == 0, "%s", cnc_last_error());
     const double slack = rest_stock_margin(rs) + 0.5 * 0.05 * 0.70710678118654752;
     double d;
     /* along y = 0.3 inside the slot, above z = 0.1: the slot's wall at y = 0.5, 0.2 away, less
@@ -300,20 +315,12 @@ static void test_columns(void)
 {
     const double half[3] = {1, 1, 1}, zero[3] = {0, 0, 0};
     double path[4] = {-2, 0, 2, 0};
-    machine_op_t op = {.type = MACHINE_OP_MILL, .radius = 0.5, .depth = 0, .n_path = 2,
-                       .path = path};
-    memcpy(op.R, I3, sizeof I3);
     double h[2], ae;
     double mid[4] = {-0.5, 0, 0.5, 0};
     for (int cols = 0; cols < 2; cols++) {
-        rest_stock_t *rs = rest_stock_new(half, 0.05);
-        CHECK(rs != NULL, "%s", cnc_last_error());
+        rest_stock_t *rs = slot_stock(cols);
         if (!rs)
             return;
-        CHECK(rest_stock_carve(rs, &op) == 0, "%s", cnc_last_error());
-        if (cols)
-            CHECK(rest_stock_carve_columns(rs, I3, zero, 1, path, 2, 0.5, 0) == 0, "%s",
-                  cnc_last_error());
         CHECK(rest_stock_heights(rs, I3, zero, 1, mid, 2, 0.45, h) == 0, "%s", cnc_last_error());
         if (cols)
             CHECK(h[0] >= 0 && h[0] <= 3 * rest_stock_margin(rs), "with columns: height %.4f "
@@ -425,18 +432,10 @@ static void test_columns_conservative(void)
  * engagement's without slices, the view's with them): asking does not change the view. */
 static void test_view(void)
 {
-    const double half[3] = {1, 1, 1}, zero[3] = {0, 0, 0};
-    rest_stock_t *rs = rest_stock_new(half, 0.05);
-    CHECK(rs != NULL, "%s", cnc_last_error());
+    const double zero[3] = {0, 0, 0};
+    rest_stock_t *rs = slot_stock(1);
     if (!rs)
         return;
-    double path[4] = {-2, 0, 2, 0};
-    machine_op_t op = {.type = MACHINE_OP_MILL, .radius = 0.5, .depth = 0, .n_path = 2,
-                       .path = path};
-    memcpy(op.R, I3, sizeof I3);
-    CHECK(rest_stock_carve(rs, &op) == 0, "%s", cnc_last_error());
-    CHECK(rest_stock_carve_columns(rs, I3, zero, 1, path, 2, 0.5, 0) == 0, "%s",
-          cnc_last_error());
     /* a zig-zag across the slot's wall */
     enum { N = 9 };
     double xy[2 * N];

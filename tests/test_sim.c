@@ -151,7 +151,8 @@ static void test_interpreter(const tool_lib_t *lib)
 /* ---- the simulator ------------------------------------------------------------------------- */
 
 /* fix: the machine's workholding (MF_FIX_VISE is the default; MF_FIX_NONE where a test is about
- * something else and its cut would legitimately reach the vise) */
+ * something else and its cut would legitimately reach the vise); lib NULL: the program's own
+ * tool list */
 static int run_fix(const char *prog, const tool_lib_t *lib, double sx, double sy, double sz,
                    int fix, sim_result_t *r)
 {
@@ -160,8 +161,10 @@ static int run_fix(const char *prog, const tool_lib_t *lib, double sx, double sy
     sim_opts_default(&so);
     so.mach.fix.kind = (mf_fixture_kind_t)fix;
     so.stock_mm[0] = sx, so.stock_mm[1] = sy, so.stock_mm[2] = sz;
-    so.tools = lib->t;
-    so.n_tools = lib->n;
+    if (lib) { /* else the tool list in the program's comments, as the post writes it */
+        so.tools = lib->t;
+        so.n_tools = lib->n;
+    }
     gcode_opts_t go;
     sim_gcode_opts(&so, &go);
     int rc = gcode_parse(prog, strlen(prog), "k.nc", &go, &p);
@@ -815,18 +818,7 @@ static void test_check_program(void)
  * engaged band, the lattice the simulator's map uses for a 3-axis program) times its depth. */
 static int run_header(const char *prog, sim_result_t *r)
 {
-    gc_prog_t p;
-    sim_opts_t so;
-    sim_opts_default(&so);
-    so.mach.fix.kind = MF_FIX_NONE;
-    so.stock_mm[0] = 60, so.stock_mm[1] = 40, so.stock_mm[2] = 20;
-    gcode_opts_t go;
-    sim_gcode_opts(&so, &go);
-    int rc = gcode_parse(prog, strlen(prog), "ov.nc", &go, &p);
-    if (rc == 0)
-        rc = sim_run(&p, &so, r);
-    gcode_free(&p);
-    return rc;
+    return run_fix(prog, NULL, 60, 40, 20, MF_FIX_NONE, r); /* the tools: the program's header */
 }
 
 /* The width (mm) of the rows of cell centres at y in (y0, y1), part frame = work frame in y. */
