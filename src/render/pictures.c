@@ -678,12 +678,18 @@ int render_picture_paths(const char *path, const gc_prog_t *prog, const machfile
                                     proj_slot(o, k))) < 0)
             goto done;
     }
-    { /* the tools' colours */
+    { /* the tools' colours, as many as fit beside the marks' legend (measured: im NULL) */
         int x = gap, y = o->h - (int)(0.8 * fs);
-        for (int i = 0; i < n_order && x < o->w - 10 * fs; i++) {
-            uint8_t c8[3];
-            rgb8(TOOL_RGB[i % 10], c8);
-            render_fill_rect(&im, x, y - (int)(0.8 * fs), (int)(1.6 * fs), (int)(0.8 * fs), c8);
+        const int w_feed = render_text(NULL, 0, 0, 0.8 * fs, 0, INK, "feed straight down");
+        const int w_drill = render_text(NULL, 0, 0, 0.8 * fs, 0, INK, "drill point");
+        const int w_rapid = render_text(NULL, 0, 0, 0.8 * fs, 0, GREY, "- - - rapid");
+        if (w_feed < 0 || w_drill < 0 || w_rapid < 0) {
+            rc = w_feed < 0 ? w_feed : w_drill < 0 ? w_drill : w_rapid;
+            goto done;
+        }
+        const int x_marks = o->w - gap - (int)(7 * fs) - w_feed - w_drill - w_rapid;
+        const int w_more = render_text(NULL, 0, 0, 0.8 * fs, 0, GREY, "+99 more");
+        for (int i = 0; i < n_order; i++) {
             char t[96] = "";
             const tool_t *tt = NULL;
             for (int j = 0; j < prog->n_tools; j++)
@@ -694,6 +700,24 @@ int render_picture_paths(const char *path, const gc_prog_t *prog, const machfile
                          tt->type == TOOL_DRILL ? "drill" : "mill", tt->diameter);
             else
                 snprintf(t, sizeof t, "T%d", order[i]);
+            const int wt = render_text(NULL, 0, 0, 0.8 * fs, 0, INK, t);
+            if (wt < 0) {
+                rc = wt;
+                goto done;
+            }
+            /* room for this one, and for saying how many are left out after it */
+            if (x + (int)(2 * fs) + wt + (i + 1 < n_order ? (int)(3.5 * fs) + w_more : 0) >
+                x_marks) {
+                char more[32];
+                snprintf(more, sizeof more, "+%d more", n_order - i);
+                if ((rc = render_text(&im, x, y, 0.8 * fs, 0, GREY, more)) < 0)
+                    goto done;
+                x += rc + (int)(2.5 * fs);
+                break;
+            }
+            uint8_t c8[3];
+            rgb8(TOOL_RGB[i % 10], c8);
+            render_fill_rect(&im, x, y - (int)(0.8 * fs), (int)(1.6 * fs), (int)(0.8 * fs), c8);
             int adv = render_text(&im, x + (int)(2 * fs), y, 0.8 * fs, 0, INK, t);
             if (adv < 0) {
                 rc = adv;
