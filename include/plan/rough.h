@@ -99,6 +99,9 @@ typedef struct {
     int levels_done, levels_total; /* floor levels finished, and found in the directions
                                       started (the directions not started are not counted) */
     int skipped_tools;      /* mills left out for being larger than the part */
+    int dropped_unsafe;     /* passes left out because, without passes the cap left out, their
+                               assembly would meet the material those passes would have taken */
+    int candidates;         /* passes planned before the cap (max_ops) chose among them */
 } rough_report_t;
 
 typedef struct {

@@ -652,14 +652,22 @@ static int warm_start(run_t *r)
     model_zero_mill_outputs(r->m);
     r->n_rough = nr;
     r->warm_done = 1;
-    if (!job->quiet)
-        note(job, "plan", "warm start: %d roughing operations of at most %d (%.1f s)%s", nr,
-             rop.max_ops, cnc_now() - t0, r->rrep.timed_out ? ", stopped by the time budget" : "");
+    if (!job->quiet) {
+        char why[96] = "";
+        if (r->rrep.dropped_unsafe)
+            snprintf(why, sizeof why, "; %d left out: their holder needs passes the cap leaves out",
+                     r->rrep.dropped_unsafe);
+        note(job, "plan", "warm start: %d roughing operations of at most %d (%d planned%s; %.1f s)%s",
+             nr, rop.max_ops, r->rrep.candidates, why, cnc_now() - t0,
+             r->rrep.timed_out ? ", stopped by the time budget" : "");
+    }
     if (r->rrep.left_cells > 0)
         report_left(r);
     cJSON_AddBoolToObject(r->extra, "rough_timed_out", r->rrep.timed_out);
     cJSON_AddNumberToObject(r->extra, "rough_ops_cap", rop.max_ops);
     cJSON_AddNumberToObject(r->extra, "rough_skipped_tools", r->rrep.skipped_tools);
+    cJSON_AddNumberToObject(r->extra, "rough_candidates", r->rrep.candidates);
+    cJSON_AddNumberToObject(r->extra, "rough_dropped_unsafe", r->rrep.dropped_unsafe);
     stage_mark(&r->stg, "warm_start");
     return 0;
 }

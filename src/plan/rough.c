@@ -66,6 +66,7 @@ typedef struct {
 typedef struct {
     machine_op_t op;
     int slot;
+    int dir;    /* its direction (k of rough_plan's dirs) */
     long value; /* part-grid cells it removed when it was planned */
 } planned_t;
 
@@ -1246,9 +1247,125 @@ static int cmp_value(const void *a, const void *b)
     double x = g_val_key[i], y = g_val_key[j];
     return x < y ? 1 : (x > y ? -1 : (i - j));
 }
-static int cmp_int(const void *a, const void *b)
+
+/* 1 if the assembly of tool t (its segments above the flutes) clears the material mt (column
+ * tops of direction d) all along op's path, at op's depth, once op has taken what is within its
+ * radius of the path: the test plan_direction makes against the centres it may use, made here
+ * against the path itself and the material the kept passes before it leave. */
+static int pass_clear(const dir_t *d, const rough_tool_t *t, const machine_op_t *op, const float *mt)
 {
-    return *(const int *)a - *(const int *)b;
+    if (!t->n_seg)
+        return 1;
+    double rs = 0, z0min = INFINITY, z = op->depth, r2 = op->radius * op->radius;
+    for (int s = 0; s < t->n_seg; s++) {
+        rs = fmax(rs, t->seg_r[s]);
+        z0min = fmin(z0min, t->seg_z0[s]);
+    }
+    double lo[2], hi[2];
+    machine_op_path_box(op, rs, lo, hi);
+    int ux0 = (int)floor((lo[0] + d->Hx) / d->hx) - 1, ux1 = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
+    int uy0 = (int)floor((lo[1] + d->Hy) / d->hy) - 1, uy1 = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
+    ux0 = ux0 < 0 ? 0 : ux0;
+    uy0 = uy0 < 0 ? 0 : uy0;
+    ux1 = ux1 > d->nx ? d->nx : ux1;
+    uy1 = uy1 > d->ny ? d->ny : uy1;
+    for (int uy = uy0; uy < uy1; uy++)
+        for (int ux = ux0; ux < ux1; ux++) {
+            float top = mt[(size_t)(uy + d->E) * d->NX + ux + d->E];
+            if (top <= z + z0min)
+                continue;
+            double d2 = machine_path_dist2(op, -d->Hx + (ux + 0.5) * d->hx, -d->Hy + (uy + 0.5) * d->hy);
+            if (d2 <= r2 * (1 + 1e-9))
+                continue; /* the pass itself takes it */
+            for (int s = 0; s < t->n_seg; s++)
+                if (top > z + t->seg_z0[s] && d2 <= t->seg_r[s] * t->seg_r[s] * (1 + 1e-9))
+                    return 0;
+        }
+    return 1;
+}
+
+/* Replay the passes marked in[] in planning order on the part grid (from the full stock) and
+ * unmark each one whose assembly would meet what the kept passes before it leave (pass_clear);
+ * *dropped counts them. What stays marked is safe as a sequence: each pass was checked against
+ * exactly the passes kept before it. */
+static int replay_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, const oplist_t *L,
+                       uint8_t *in, int *dropped)
+{
+    *dropped = 0;
+    memset(g->gone, 0, (size_t)g->n[0] * g->n[1] * g->n[2]);
+    float *mt = NULL;
+    int cur = -1;
+    for (int i = 0; i < L->n; i++) {
+        if (!in[i])
+            continue;
+        const planned_t *p = &L->v[i];
+        const dir_t *d = &D[p->dir];
+        if (p->dir != cur) {
+            free(mt);
+            if (!(mt = cnc_calloc((size_t)d->NX * d->NY, sizeof *mt)))
+                return CNC_ENOMEM;
+            dir_tops(g, d, 1, mt);
+            cur = p->dir;
+        }
+        if (!pass_clear(d, &tools[p->slot], &p->op, mt)) {
+            in[i] = 0;
+            (*dropped)++;
+            continue;
+        }
+        carve_op(g, d, &p->op, mt, 0);
+    }
+    free(mt);
+    return 0;
+}
+
+/* Which passes to keep (in[]): the max_ops that removed the most when they were planned, then
+ * checked as a sequence (replay_safe). A pass may rely on an earlier one to clear room for its
+ * holder: leaving that one out under the cap would put the holder into the material (a crash
+ * `cncnet sim` reports as holder-collision). Such a pass is left out too, and its place goes to
+ * the next by value, for a few rounds; the last round's replay only drops. */
+#define ROUGH_SELECT_ROUNDS 4
+static int select_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, const oplist_t *L,
+                       int max_ops, uint8_t *in, int *dropped)
+{
+    uint8_t *bad = cnc_calloc((size_t)L->n + 1, 1), *sel = cnc_calloc((size_t)L->n + 1, 1);
+    double *val = cnc_calloc((size_t)L->n + 1, sizeof *val);
+    int *idx = cnc_calloc((size_t)L->n + 1, sizeof *idx);
+    int rc = 0;
+    if (!bad || !sel || !val || !idx) {
+        rc = CNC_ENOMEM;
+        goto done;
+    }
+    for (int i = 0; i < L->n; i++) {
+        val[i] = (double)L->v[i].value;
+        idx[i] = i;
+    }
+    g_val_key = val;
+    qsort(idx, (size_t)L->n, sizeof *idx, cmp_value);
+    for (int round = 0; round < ROUGH_SELECT_ROUNDS; round++) {
+        memset(sel, 0, (size_t)L->n);
+        for (int j = 0, k = 0; j < L->n && k < max_ops; j++)
+            if (!bad[idx[j]]) {
+                sel[idx[j]] = 1;
+                k++;
+            }
+        memcpy(in, sel, (size_t)L->n);
+        int nd = 0;
+        if ((rc = replay_safe(g, D, tools, L, in, &nd)) < 0)
+            goto done;
+        for (int i = 0; i < L->n; i++)
+            bad[i] |= (uint8_t)(sel[i] && !in[i]);
+        if (!nd)
+            break;
+    }
+    *dropped = 0;
+    for (int i = 0; i < L->n; i++)
+        *dropped += bad[i];
+done:
+    free(bad);
+    free(sel);
+    free(val);
+    free(idx);
+    return rc;
 }
 
 int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill_radii,
@@ -1290,8 +1407,6 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
     rough_tool_t bare[64];
     uint8_t *reach = o->report ? cnc_calloc(nv, 1) : NULL;
     oplist_t L = {0};
-    double *val = NULL;
-    int *idx = NULL;
     if (!g.part || !g.gone || (o->report && !reach)) {
         rc = CNC_ENOMEM;
         goto done;
@@ -1341,15 +1456,20 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
                   .vmin = vmin, .r_small = rsmall, .deadline = o->deadline, .reach = reach,
                   .walks = o->walks};
     int dirs_done = 0;
+    dir_t D[6];
     for (int k = 0; k < nd && n_mills > 0 && !past_deadline(&cx); k++) {
-        dir_t d;
+        dir_t *dp = &D[k], d;
         /* the bottom is set-up 2 (the part flipped by hand), the others set-up 1 */
         if ((rc = dir_init(&d, &g, dirs[k][0], dirs[k][1], rmax + 2 * hh, o->fixture,
                            k == 5 ? 1 : 0)) < 0)
             goto done;
         cx.kdir = k;
+        int n0 = L.n;
         if ((rc = plan_direction(&g, &d, &cx, &L)) < 0)
             goto done;
+        for (int i = n0; i < L.n; i++)
+            L.v[i].dir = k;
+        *dp = d;
         dirs_done += !cx.timed_out;
     }
     if (o->report) { /* what no assembly could reach and is still there */
@@ -1384,30 +1504,41 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
             for (int a = 0; a < 3; a++)
                 rp->left_lo[a] = rp->left_hi[a] = 0;
     }
-    /* keep the max_ops that removed the most, in the order they were planned */
-    int keep = L.n < o->max_ops ? L.n : o->max_ops;
-    val = cnc_calloc((size_t)L.n + 1, sizeof *val);
-    idx = cnc_calloc((size_t)L.n + 1, sizeof *idx);
-    machine_op_t *ops = cnc_calloc((size_t)keep + 1, sizeof *ops);
-    int *slots = cnc_calloc((size_t)keep + 1, sizeof *slots);
-    if (!val || !idx || !ops || !slots) {
-        free(ops);
-        free(slots);
+    /* keep the max_ops that removed the most, in the order they were planned, as a sequence
+     * whose every pass is safe without the ones left out (select_safe) */
+    uint8_t *in = cnc_calloc((size_t)L.n + 1, 1);
+    int dropped = 0;
+    if (!in) {
         rc = CNC_ENOMEM;
         goto done;
     }
-    for (int i = 0; i < L.n; i++) {
-        val[i] = (double)L.v[i].value;
-        idx[i] = i;
+    if ((rc = select_safe(&g, D, tools, &L, o->max_ops, in, &dropped)) < 0) {
+        free(in);
+        goto done;
     }
-    g_val_key = val;
-    qsort(idx, (size_t)L.n, sizeof *idx, cmp_value);
-    qsort(idx, (size_t)keep, sizeof *idx, cmp_int);
-    for (int i = 0; i < keep; i++) {
-        ops[i] = L.v[idx[i]].op;
-        slots[i] = L.v[idx[i]].slot;
-        L.v[idx[i]].op.path = NULL;
+    int keep = 0;
+    for (int i = 0; i < L.n; i++)
+        keep += in[i];
+    if (o->report) {
+        o->report->dropped_unsafe = dropped;
+        o->report->candidates = L.n;
     }
+    machine_op_t *ops = cnc_calloc((size_t)keep + 1, sizeof *ops);
+    int *slots = cnc_calloc((size_t)keep + 1, sizeof *slots);
+    if (!ops || !slots) {
+        free(ops);
+        free(slots);
+        free(in);
+        rc = CNC_ENOMEM;
+        goto done;
+    }
+    for (int i = 0, j = 0; i < L.n; i++)
+        if (in[i]) {
+            ops[j] = L.v[i].op;
+            slots[j++] = L.v[i].slot;
+            L.v[i].op.path = NULL;
+        }
+    free(in);
     *ops_out = ops;
     *slots_out = slots;
     *n_out = keep;
@@ -1415,8 +1546,6 @@ done:
     for (int i = 0; i < L.n; i++)
         free(L.v[i].op.path);
     free(L.v);
-    free(val);
-    free(idx);
     free(g.part);
     free(g.gone);
     free(reach);
