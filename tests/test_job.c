@@ -11,6 +11,7 @@
 #include "workcell/workcell.h"
 #include "sim/sim.h"
 #include "testlib.h"
+#include <cjson/cJSON.h>
 #include "util/cnc_error.h"
 #include "util/cnc_util.h"
 
@@ -271,6 +272,71 @@ static void test_job_plan_iters0(void)
     mesh_free(&unit);
 }
 
+/* The program's gate (job.c gate_program): with the roughing cap's sequence check turned off
+ * (rough_value_only, a fault injected for this test), the mixed sample at 6 roughing passes
+ * keeps deep passes whose holders need the shallower ones left out: its first program has
+ * holder collisions (214 when this was written). The gate must leave those operations out
+ * and end with a program the dry run, run here on its own, finds clean, and with some
+ * operations still in the plan. */
+static void test_job_gate(void)
+{
+    char out[512], f[700], nc[700];
+    snprintf(out, sizeof out, "%s/gate", dir);
+    plan_job_t job;
+    job_plan_default(&job);
+    job.part_path = "samples/mixed.stl";
+    job.dir = out;
+    job.iters = 0;
+    job.no_train = 1;
+    job.holes = 0;
+    job.finish = 0;
+    job.res = 64;
+    job.rough_ops = 6;
+    job.rough_value_only = 1;
+    job.no_pictures = 1;
+    job.quiet = 1;
+    job.post_dirs = "posts";
+    plan_job_result_t r;
+    CHECK(job_plan_run(&job, &r) == 0, "job_plan_run: %s", cnc_last_error());
+    CHECK(r.checked && r.program_errors == 0, "after the gate: checked %d, %d errors (%s)",
+          r.checked, r.program_errors, r.program_first);
+    CHECK(r.n_ops > 0 && r.n_ops < 6, "%d operations kept of 6", r.n_ops);
+    snprintf(f, sizeof f, "%s/mixed.report.json", out);
+    FILE *fp = fopen(f, "rb");
+    CHECK(fp, "%s not written", f);
+    char *txt = calloc(1, 1 << 20);
+    size_t n = fp && txt ? fread(txt, 1, (1 << 20) - 1, fp) : 0;
+    if (fp)
+        fclose(fp);
+    cJSON *rep = n ? cJSON_Parse(txt) : NULL;
+    free(txt);
+    const cJSON *g = cJSON_GetObjectItem(rep, "program_gate");
+    const cJSON *e0 = cJSON_GetObjectItem(g, "errors_first"), *lo = cJSON_GetObjectItem(g, "ops_left_out");
+    CHECK(cJSON_IsNumber(e0) && e0->valuedouble > 0, "the injected fault gave no error: the test "
+          "tests nothing (program_gate %s)", g ? "present" : "missing");
+    printf("gate: %g errors in the first program, %g operations left out in %g rounds, %d kept\n",
+           cJSON_IsNumber(e0) ? e0->valuedouble : -1, cJSON_IsNumber(lo) ? lo->valuedouble : -1,
+           cJSON_GetObjectItem(g, "rounds") ? cJSON_GetObjectItem(g, "rounds")->valuedouble : -1,
+           r.n_ops);
+    CHECK(cJSON_IsNumber(lo) && lo->valuedouble >= 1 && (int)lo->valuedouble + r.n_ops <= 6,
+          "ops_left_out %g with %d kept", cJSON_IsNumber(lo) ? lo->valuedouble : -1, r.n_ops);
+    cJSON_Delete(rep);
+    /* the program and plan as written, judged by the simulator alone */
+    plan_t plan;
+    snprintf(f, sizeof f, "%s/mixed.plan.json", out);
+    snprintf(nc, sizeof nc, "%s/mixed.nc", out);
+    CHECK(plan_read(f, &plan) == 0, "%s", cnc_last_error());
+    CHECK(plan.n_ops == r.n_ops, "the plan file has %d operations, the run %d", plan.n_ops, r.n_ops);
+    machfile_t mach;
+    CHECK(machfile_read("posts/default.machine", &mach) == 0, "%s", cnc_last_error());
+    int err = -1, warn = -1;
+    char first[300];
+    CHECK(sim_check_program(nc, &mach, &plan, 64, &err, &warn, first, sizeof first) == 0, "%s",
+          cnc_last_error());
+    CHECK(err == 0, "the gated program has %d errors: %s", err, first);
+    plan_free(&plan);
+}
+
 int main(void)
 {
     /* a scratch folder of this run's own (removed at the end) */
@@ -284,6 +350,7 @@ int main(void)
     test_sim_job();
     test_job_plan();
     test_job_plan_iters0();
+    test_job_gate();
     char cmd[300];
     snprintf(cmd, sizeof cmd, "rm -rf '%s'", dir);
     CHECK(system(cmd) == 0, "could not remove %s", dir);

@@ -116,6 +116,9 @@ typedef struct {
     double deadline;    /* cnc_now() time after which no pass, level or direction is begun
                            (0: none); checked before every mill at every level */
     rough_report_t *report;      /* filled when not NULL */
+    int value_only;     /* fault injection for the tests of the program's gate (job.h): keep
+                           the max_ops that removed the most without replaying them as a
+                           sequence, as before select_safe (0: always, outside tests) */
 } rough_opts_t;
 
 void rough_opts_default(rough_opts_t *o);

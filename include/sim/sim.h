@@ -217,6 +217,13 @@ void sim_report_free(sim_report_t *rep);
  * when none). 0, or CNC_E* for an unreadable program or resources. */
 int sim_check_program(const char *program, const machfile_t *mach, const plan_t *plan, int res,
                       int *errors, int *warnings, char *first, size_t n);
+/* The same dry run, and where its errors are: bad[i] = 1 (plan->n_ops entries) for each plan
+ * operation whose block (from the post's "OP i" comment to the next) holds an error, *n_bad of
+ * them; *n_unplaced errors lie before the first operation. Every finding is counted and placed
+ * (no max_per_kind). bad, n_bad and n_unplaced may be NULL (then as sim_check_program). */
+int sim_check_program_ops(const char *program, const machfile_t *mach, const plan_t *plan,
+                          int res, int *errors, int *warnings, char *first, size_t n,
+                          uint8_t *bad, int *n_bad, int *n_unplaced);
 /* ---- end of the simulation job ---------------------------------------------------------- */
 
 #endif

@@ -324,6 +324,8 @@ typedef struct {
     rough_report_t rrep;
     int n_rough;
     int warm_done;           /* the warm start ran (its passes are the milling steps) */
+    int regating;            /* write_result again after the gate left operations out: its
+                                time goes to the "gate" stage */
     trainer_progress_t pr;
     int interrupted;
     metrics_t mt;
@@ -624,6 +626,7 @@ static int warm_start(run_t *r)
     rop.tools = r->have_tools ? r->rtools : NULL;
     rop.fixture = &r->fixture;
     rop.report = &r->rrep;
+    rop.value_only = job->rough_value_only;
     if (r->deadline > 0) {
         double left = r->deadline - r->reserve - cnc_now();
         rop.deadline = cnc_now() + fmax(0.5 * left, 0.2 * job->seconds);
@@ -872,11 +875,14 @@ static int write_result(run_t *r)
      * `cncnet eval PART NAME.result.stl` and `cncnet carve` + `eval` see */
     mesh_free(&r->result);
     CNC_TRY(mesh_read(r->p_mesh, NULL, &r->result, NULL));
-    stage_mark(&r->stg, "result_mesh");
+    if (!r->regating)
+        stage_mark(&r->stg, "result_mesh");
     metrics_opts_t mo;
     metrics_opts_default(&mo);
     CNC_TRY(metrics_eval(&r->part, &r->result, &mo, &r->mt));
-    stage_mark(&r->stg, "metrics");
+    if (!r->regating)
+        stage_mark(&r->stg, "metrics");
+    cJSON_DeleteItemFromObject(r->extra, "gouges_refused");
     cJSON_AddNumberToObject(r->extra, "gouges_refused",
                             (double)model_target_gouges_refused(r->t));
     return 0;
@@ -1105,10 +1111,15 @@ static void report_html(run_t *r)
  * it, as `cncnet sim NAME.nc --plan NAME.plan.json` makes them. The plan's stages keep to the
  * machine by construction; this is the independent check that they did. Its figures go into
  * the report; errors are told on stderr and make `cncnet plan` exit 1. */
-static void check_program(run_t *r)
+static void check_program(run_t *r, uint8_t *bad, int *n_bad, int *n_unplaced)
 {
     const plan_job_t *job = r->job;
     plan_job_result_t *res = r->res;
+    *n_bad = *n_unplaced = 0;
+    res->checked = 0;
+    res->program_errors = res->program_warnings = 0;
+    res->program_first[0] = 0;
+    cJSON_DeleteItemFromObject(r->extra, "program_check");
     cJSON *o = cJSON_CreateObject();
     if (r->no_post || res->post_failed || job->no_check) {
         if (o) {
@@ -1119,12 +1130,13 @@ static void check_program(run_t *r)
     }
     /* at the plan's own --res (the result mesh's: the fidelity asked for), at least 64 */
     const int sres = job->res > 256 ? 256 : job->res < 64 ? 64 : (int)job->res;
-    int rc = sim_check_program(r->p_nc, &r->mach, &r->best, sres, &res->program_errors,
-                               &res->program_warnings, res->program_first,
-                               sizeof res->program_first);
+    int rc = sim_check_program_ops(r->p_nc, &r->mach, &r->best, sres, &res->program_errors,
+                                   &res->program_warnings, res->program_first,
+                                   sizeof res->program_first, bad, n_bad, n_unplaced);
     if (rc < 0) {
         note(job, "plan", "%s: no dry run: %s", r->p_nc, cnc_last_error());
         res->program_errors = res->program_warnings = 0;
+        *n_bad = *n_unplaced = 0;
         cJSON_Delete(o);
         return;
     }
@@ -1137,11 +1149,84 @@ static void check_program(run_t *r)
             cJSON_AddStringToObject(o, "first_error", res->program_first);
         cJSON_AddItemToObject(r->extra, "program_check", o);
     }
+}
+
+/* Leave out of p the operations marked in bad[] (p->n_ops entries), keeping the others' order. */
+static void drop_ops(plan_t *p, const uint8_t *bad)
+{
+    int k = 0;
+    for (int i = 0; i < p->n_ops; i++) {
+        if (bad[i]) {
+            free(p->ops[i].path);
+            continue;
+        }
+        p->ops[k++] = p->ops[i];
+    }
+    p->n_ops = k;
+}
+
+/* The gate (docs/training.md "The program's dry run"): the plan's stages keep to the machine
+ * by construction, but a trained step, or a pass whose holder relied on one training dropped,
+ * can still meet the stock. Every operation whose block of the program holds a dry-run error
+ * is left out of the plan, the plan, result and metrics are written again and the program
+ * posted and checked again, for up to JOB_GATE_ROUNDS rounds (leaving one out can leave
+ * material a later one's holder then meets). What is left with errors is told on stderr and
+ * makes `cncnet plan` exit 1. */
+#define JOB_GATE_ROUNDS 4
+static int gate_program(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    plan_job_result_t *res = r->res;
+    int left_out = 0, rounds = 0, n_bad = 0, n_unplaced = 0, errors0 = -1;
+    uint8_t *bad = NULL;
+    int rc = 0;
+    for (;;) {
+        free(bad);
+        bad = cnc_calloc((size_t)r->best.n_ops + 1, 1);
+        if (!bad)
+            return CNC_ENOMEM;
+        check_program(r, bad, &n_bad, &n_unplaced);
+        if (errors0 < 0)
+            errors0 = res->checked ? res->program_errors : 0;
+        if (!res->checked || res->program_errors == 0 || n_bad == 0 || rounds == JOB_GATE_ROUNDS)
+            break;
+        if (!job->quiet)
+            note(job, "plan", "%s: the dry run finds %d error%s in %d operation%s: leaving them "
+                              "out and posting again (first %s)",
+                 r->p_nc, res->program_errors, res->program_errors == 1 ? "" : "s", n_bad,
+                 n_bad == 1 ? "" : "s", res->program_first);
+        drop_ops(&r->best, bad);
+        left_out += n_bad;
+        rounds++;
+        mesh_free(&r->result);
+        r->regating = 1;
+        rc = write_result(r);
+        r->regating = 0;
+        if (rc < 0)
+            break;
+        post(r, &res->post_failed);
+    }
+    free(bad);
+    cJSON *g = cJSON_CreateObject();
+    if (g) {
+        cJSON_AddNumberToObject(g, "errors_first", errors0);
+        cJSON_AddNumberToObject(g, "rounds", rounds);
+        cJSON_AddNumberToObject(g, "ops_left_out", left_out);
+        cJSON_AddItemToObject(r->extra, "program_gate", g);
+    }
+    if (rc < 0)
+        return rc;
+    if (left_out && !job->quiet)
+        note(job, "plan", "the dry run's gate left out %d operation%s in %d round%s (%d errors "
+                          "first); the plan, result and report are of what is left",
+             left_out, left_out == 1 ? "" : "s", rounds, rounds == 1 ? "" : "s", errors0);
     if (res->program_errors > 0)
         note(job, "plan", "%s: the dry run finds %d error%s, first %s: do not run this program "
                           "(cncnet sim %s --plan %s lists them)",
              r->p_nc, res->program_errors, res->program_errors == 1 ? "" : "s",
              res->program_first, r->p_nc, r->p_plan);
+    (void)n_unplaced;
+    return 0;
 }
 
 /* The G-code and the pictures, then the report last, so that it has the time of every stage
@@ -1150,8 +1235,9 @@ static int post_and_report(run_t *r)
 {
     const plan_job_t *job = r->job;
     post(r, &r->res->post_failed);
-    check_program(r);
     stage_mark(&r->stg, "post");
+    CNC_TRY(gate_program(r));
+    stage_mark(&r->stg, "check");
     pictures(r);
     if (!job->no_pictures)
         stage_mark(&r->stg, "pictures");

@@ -1325,7 +1325,7 @@ static int replay_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, cons
  * the next by value, for a few rounds; the last round's replay only drops. */
 #define ROUGH_SELECT_ROUNDS 4
 static int select_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, const oplist_t *L,
-                       int max_ops, uint8_t *in, int *dropped)
+                       int max_ops, int value_only, uint8_t *in, int *dropped)
 {
     uint8_t *bad = cnc_calloc((size_t)L->n + 1, 1), *sel = cnc_calloc((size_t)L->n + 1, 1);
     double *val = cnc_calloc((size_t)L->n + 1, sizeof *val);
@@ -1341,7 +1341,7 @@ static int select_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, cons
     }
     g_val_key = val;
     qsort(idx, (size_t)L->n, sizeof *idx, cmp_value);
-    for (int round = 0; round < ROUGH_SELECT_ROUNDS; round++) {
+    for (int round = 0; round < (value_only ? 1 : ROUGH_SELECT_ROUNDS); round++) {
         memset(sel, 0, (size_t)L->n);
         for (int j = 0, k = 0; j < L->n && k < max_ops; j++)
             if (!bad[idx[j]]) {
@@ -1349,6 +1349,8 @@ static int select_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, cons
                 k++;
             }
         memcpy(in, sel, (size_t)L->n);
+        if (value_only)
+            break;
         int nd = 0;
         if ((rc = replay_safe(g, D, tools, L, in, &nd)) < 0)
             goto done;
@@ -1512,7 +1514,7 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
         rc = CNC_ENOMEM;
         goto done;
     }
-    if ((rc = select_safe(&g, D, tools, &L, o->max_ops, in, &dropped)) < 0) {
+    if ((rc = select_safe(&g, D, tools, &L, o->max_ops, o->value_only, in, &dropped)) < 0) {
         free(in);
         goto done;
     }

@@ -319,12 +319,66 @@ void sim_report_print(FILE *f, const sim_job_t *job, const sim_report_t *rep)
             r->seconds);
 }
 
-int sim_check_program(const char *program, const machfile_t *mach, const plan_t *plan, int res,
-                      int *errors, int *warnings, char *first, size_t n)
+/* line_op[l] for l = 1..n_lines: the plan operation whose block holds program line l (the
+ * post's "OP i MILL|DRILL" comment opens operation i's block), -1 before the first. */
+static int program_line_ops(const char *program, int n_ops, int **out, int *n_lines)
+{
+    *out = NULL;
+    FILE *f = fopen(program, "r");
+    CNC_CHECK(f, CNC_EIO, "%s: cannot read", program);
+    int cap = 1024, n = 0, cur = -1, c, at = 0;
+    int *lo = cnc_calloc((size_t)cap + 1, sizeof *lo);
+    char buf[64];
+    if (!lo) {
+        fclose(f);
+        return CNC_ENOMEM;
+    }
+    lo[0] = -1;
+    for (;;) { /* a line's first 63 characters are enough to find the comment's opening */
+        c = fgetc(f);
+        if (c == EOF || c == '\n') {
+            buf[at] = 0;
+            const char *q = strstr(buf, "OP ");
+            int i;
+            char kind[8];
+            if (q && sscanf(q, "OP %d %7s", &i, kind) == 2 &&
+                (!strcmp(kind, "MILL") || !strcmp(kind, "DRILL")) && i >= 0 && i < n_ops)
+                cur = i;
+            if (n + 1 >= cap) {
+                int *t = cnc_realloc(lo, (size_t)2 * cap + 1, sizeof *lo);
+                if (!t) {
+                    free(lo);
+                    fclose(f);
+                    return CNC_ENOMEM;
+                }
+                lo = t;
+                cap *= 2;
+            }
+            lo[++n] = cur;
+            at = 0;
+            if (c == EOF)
+                break;
+        } else if (at < (int)sizeof buf - 1) {
+            buf[at++] = (char)c;
+        }
+    }
+    fclose(f);
+    *n_lines = n;
+    *out = lo;
+    return 0;
+}
+
+int sim_check_program_ops(const char *program, const machfile_t *mach, const plan_t *plan,
+                          int res, int *errors, int *warnings, char *first, size_t n,
+                          uint8_t *bad, int *n_bad, int *n_unplaced)
 {
     *errors = *warnings = 0;
     if (n)
         first[0] = 0;
+    if (n_bad)
+        *n_bad = 0;
+    if (n_unplaced)
+        *n_unplaced = 0;
     CNC_CHECK(program && mach && plan, CNC_EINVAL, "dry run: no program, machine or plan");
     sim_opts_t so;
     sim_opts_default(&so);
@@ -332,6 +386,8 @@ int sim_check_program(const char *program, const machfile_t *mach, const plan_t 
     so.plan = plan;
     if (res > 0)
         so.res = res;
+    if (bad)
+        so.max_per_kind = 0; /* every finding listed, so that each one has its operation */
     gcode_opts_t go;
     sim_gcode_opts(&so, &go);
     gc_prog_t prog;
@@ -349,7 +405,34 @@ int sim_check_program(const char *program, const machfile_t *mach, const plan_t 
                 break;
             }
     }
+    if (rc == 0 && bad && r.n_errors > 0) {
+        int nl = 0, *lo = NULL;
+        if ((rc = program_line_ops(program, plan->n_ops, &lo, &nl)) == 0) {
+            memset(bad, 0, (size_t)plan->n_ops);
+            for (int i = 0; i < r.n_notes; i++) {
+                if (r.notes[i].level != GC_NOTE_ERROR)
+                    continue;
+                int l = r.notes[i].line, op = l >= 1 && l <= nl ? lo[l] : -1;
+                if (op < 0) {
+                    if (n_unplaced)
+                        (*n_unplaced)++;
+                } else if (!bad[op]) {
+                    bad[op] = 1;
+                    if (n_bad)
+                        (*n_bad)++;
+                }
+            }
+            free(lo);
+        }
+    }
     sim_free(&r);
     gcode_free(&prog);
     return rc;
+}
+
+int sim_check_program(const char *program, const machfile_t *mach, const plan_t *plan, int res,
+                      int *errors, int *warnings, char *first, size_t n)
+{
+    return sim_check_program_ops(program, mach, plan, res, errors, warnings, first, n, NULL, NULL,
+                                 NULL);
 }
