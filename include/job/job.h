@@ -73,6 +73,7 @@ typedef struct {
     int no_rest;             /* the post's --no-rest (canon_opts_t.rest = 0) */
     int no_light;            /* the post's --no-light (canon_opts_t.light = 0) */
     int no_check;            /* no dry run of the program written (sim_check_program) */
+    int no_tail;             /* --no-tail: the passes beyond the roughing cap are not machined */
     int rough_value_only;    /* tests only: rough_opts_t.value_only (a fault for the gate) */
     const char *material;    /* the post's --material (NULL: the tool file's feeds) */
     const char *materials_path; /* the post's --materials */

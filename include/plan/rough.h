@@ -104,6 +104,23 @@ typedef struct {
     int candidates;         /* passes planned before the cap (max_ops) chose among them */
 } rough_report_t;
 
+/* The passes the cap left out (rough_opts_t.tail), as a sequence safe after the kept ones: in
+ * planning order, each replayed after all the kept passes and the tail before it (an earlier
+ * pass only ever removes material, so each holder meets at most what it met when planned),
+ * one that would meet material left out, and one that would mostly sweep air left out too
+ * (ROUGH_TAIL_MIN_FILL); the pieces of one chain (n_path vertices each) joined
+ * again into one operation, straight runs' padding removed. ops[i].n_path varies (1..
+ * PLAN_MAX_PATH); free with rough_ops_free(ops, n) and free(slots). */
+typedef struct {
+    machine_op_t *ops;
+    int *slots;         /* the mill index of each */
+    int n;
+    int dropped;        /* left out: unsafe after the kept passes and the tail before them */
+    int thin;           /* left out: less than ROUGH_TAIL_MIN_FILL of what it sweeps is material
+                           (or under the planner's smallest piece) once the others have run */
+} rough_tail_t;
+#define ROUGH_TAIL_MIN_FILL 0.1
+
 typedef struct {
     int cells;          /* grid cells along the stock's longest side (256) */
     int max_ops;        /* cap on the operations (30) */
@@ -116,6 +133,7 @@ typedef struct {
     double deadline;    /* cnc_now() time after which no pass, level or direction is begun
                            (0: none); checked before every mill at every level */
     rough_report_t *report;      /* filled when not NULL */
+    rough_tail_t *tail; /* when not NULL: filled with the passes the cap left out */
     int value_only;     /* fault injection for the tests of the program's gate (job.h): keep
                            the max_ops that removed the most without replaying them as a
                            sequence, as before select_safe (0: always, outside tests) */

@@ -21,7 +21,7 @@ static const char *help =
     "                   [--model CKPT | --pretrained | --no-model]\n"
     "                   [--quiet] [--grid N] [--steps M,D] [--no-drill] [--no-rotation] [--gumbel]\n"
     "                   [--losses MDSC] [--w W] [--lr LR] [--res N] [--tools F] [--post NAME]\n"
-    "                   [--warm-start rough|none] [--no-holes] [--no-finish] [--paper]\n\n"
+    "                   [--warm-start rough|none] [--no-holes] [--no-finish] [--no-tail] [--paper]\n\n"
     "Learns, for this one part, the sequence of operations (workpiece rotations, tool radii,\n"
     "milling paths and depths, drill points) that carves it out of its bounding-box stock\n"
     "(CNC-Net, self-supervised). By default the milling steps start from a classical roughing\n"
@@ -99,8 +99,10 @@ static const char *help =
     "                  (six axis directions, floor levels, zig-zag passes; docs/training.md)\n"
     "                  and learn corrections to it; none: from the network alone (the paper)\n"
     "  --rough-cells N grid of the roughing plan along the longest side (default 256)\n"
-    "  --rough-ops N   at most N roughing operations (default: as many as the time budget\n"
-    "                  affords, 30 to 108; 30 with --iters)\n"
+    "  --rough-ops N   at most N roughing operations (default: the network trains on as\n"
+    "                  many as the time budget affords, 30 to 108, 30 with --iters, and\n"
+    "                  the warm start's other passes follow them, untrained)\n"
+    "  --no-tail       without --rough-ops: machine only the passes the network trains on\n"
     "  --no-holes      do not drill or mill the part's cylindrical holes on their own axes\n"
     "                  (by default each hole found in the mesh is drilled with the library\n"
     "                  drill of its diameter, or milled; docs/drilling.md)\n"
@@ -374,6 +376,8 @@ int cmd_plan(int argc, char **argv)
             job.finish = 0;
         } else if (!strcmp(a, "--no-finish")) {
             job.finish = 0;
+        } else if (!strcmp(a, "--no-tail")) {
+            job.no_tail = 1;
         } else if (!strcmp(a, "--rough-cells")) {
             VAL();
             rc = cnc_parse_int(v, "--rough-cells", 16, 512, &job.rough_cells);

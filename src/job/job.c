@@ -323,6 +323,8 @@ typedef struct {
     double t_start, deadline, reserve;
     rough_report_t rrep;
     int n_rough;
+    rough_tail_t tail;       /* the warm start's passes the cap left out (appended after
+                                training: rough_tail_t), unless --rough-ops or --no-tail */
     int warm_done;           /* the warm start ran (its passes are the milling steps) */
     int regating;            /* write_result again after the gate left operations out: its
                                 time goes to the "gate" stage */
@@ -341,6 +343,8 @@ static void run_free(run_t *r)
     mesh_free(&r->part);
     mesh_free(&r->unit);
     mesh_free(&r->result);
+    rough_ops_free(r->tail.ops, r->tail.n);
+    free(r->tail.slots);
 }
 
 /* The output directory and any missing parents (as mkdir -p): a path component that exists
@@ -627,6 +631,9 @@ static int warm_start(run_t *r)
     rop.fixture = &r->fixture;
     rop.report = &r->rrep;
     rop.value_only = job->rough_value_only;
+    /* without --rough-ops, what the cap leaves out is machined after training all the same */
+    if (job->rough_ops <= 0 && !job->no_tail)
+        rop.tail = &r->tail;
     if (r->deadline > 0) {
         double left = r->deadline - r->reserve - cnc_now();
         rop.deadline = cnc_now() + fmax(0.5 * left, 0.2 * job->seconds);
@@ -692,7 +699,7 @@ static int train(run_t *r)
     cnc_tmp_path(p_tmp, sizeof p_tmp, r->p_curve);
     FILE *curve = fopen(p_tmp, "w");
     CNC_CHECK(curve, CNC_EIO, "%s: cannot create", r->p_curve);
-    r->reserve = tail_reserve(r, r->n_rough + 2) + finish_reserve(r);
+    r->reserve = tail_reserve(r, r->n_rough + r->tail.n + 2) + finish_reserve(r);
     trainer_opts_t to = {.iters = job->iters,
                          .deadline = r->deadline > 0 ? r->deadline - r->reserve : 0,
                          .seed = job->seed, .eval_every = 1, .stop = job->stop,
@@ -729,6 +736,36 @@ static int train(run_t *r)
     r->interrupted = trc == CNC_EINTR;
     CNC_TRY(cnc_rename_commit(p_tmp, r->p_curve));
     stage_mark(&r->stg, "train");
+    return 0;
+}
+
+/* The warm start's passes the cap left out (rough_tail_t), appended after the trained plan as
+ * they were planned, each with its slot's library tool: the network learns on the passes that
+ * remove the most; the rest of the part is machined all the same. */
+static int append_tail(run_t *r)
+{
+    const plan_job_t *job = r->job;
+    int n0 = r->best.n_ops;
+    for (int i = 0; i < r->tail.n; i++) {
+        const machine_op_t *op = &r->tail.ops[i];
+        CNC_TRY(plan_add_op(&r->best, op->type, op->theta[0], op->theta[1], op->radius,
+                            op->depth, op->path, op->n_path));
+        r->best.ops[r->best.n_ops - 1].tool =
+            r->have_tools ? r->slot_tools.mill[r->tail.slots[i]].number : op->tool;
+    }
+    cJSON *o = r->tail.n || r->tail.dropped || r->tail.thin ? cJSON_CreateObject() : NULL;
+    if (o) {
+        cJSON_AddNumberToObject(o, "ops", r->best.n_ops - n0);
+        cJSON_AddNumberToObject(o, "left_out_unsafe", r->tail.dropped);
+        cJSON_AddNumberToObject(o, "left_out_thin", r->tail.thin);
+        cJSON_AddItemToObject(r->extra, "rough_tail", o);
+    }
+    if (!job->quiet && r->tail.n)
+        note(job, "plan", "the warm start's passes beyond the cap of %d: %d operations after the "
+                          "trained ones%s",
+             r->n_rough, r->tail.n,
+             r->tail.dropped ? " (some left out: unsafe after the others)" : "");
+    stage_mark(&r->stg, "tail");
     return 0;
 }
 
@@ -1263,7 +1300,8 @@ int job_plan_run(const plan_job_t *job, plan_job_result_t *res)
     /* in order; the first failure ends the run (what is written stays: each file is atomic) */
     static int (*const stages[])(run_t *) = {load_part,    setup_model,     set_limits,
                                              budget,       warm_start,      train,
-                                             plan_holes,   finish,          write_result,
+                                             append_tail,  plan_holes,      finish,
+                                             write_result,
                                              post_and_report, upload};
     memset(res, 0, sizeof *res);
     CNC_CHECK(job && job->part_path && job->dir, CNC_EINVAL,

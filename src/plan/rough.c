@@ -17,6 +17,7 @@
 
 void rough_opts_default(rough_opts_t *o)
 {
+    memset(o, 0, sizeof *o); /* every field not set here is off */
     o->cells = 256;
     o->max_ops = 30;
     o->rotations = 1;
@@ -1289,13 +1290,14 @@ static int pass_clear(const dir_t *d, const rough_tool_t *t, const machine_op_t 
  * *dropped counts them. What stays marked is safe as a sequence: each pass was checked against
  * exactly the passes kept before it. */
 static int replay_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, const oplist_t *L,
-                       uint8_t *in, int *dropped)
+                       const int *seq, int n_seq, uint8_t *in, int *dropped)
 {
     *dropped = 0;
     memset(g->gone, 0, (size_t)g->n[0] * g->n[1] * g->n[2]);
     float *mt = NULL;
     int cur = -1;
-    for (int i = 0; i < L->n; i++) {
+    for (int s = 0; s < n_seq; s++) {
+        int i = seq ? seq[s] : s;
         if (!in[i])
             continue;
         const planned_t *p = &L->v[i];
@@ -1352,7 +1354,7 @@ static int select_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, cons
         if (value_only)
             break;
         int nd = 0;
-        if ((rc = replay_safe(g, D, tools, L, in, &nd)) < 0)
+        if ((rc = replay_safe(g, D, tools, L, NULL, L->n, in, &nd)) < 0)
             goto done;
         for (int i = 0; i < L->n; i++)
             bad[i] |= (uint8_t)(sel[i] && !in[i]);
@@ -1367,6 +1369,172 @@ done:
     free(sel);
     free(val);
     free(idx);
+    return rc;
+}
+
+/* 1 if b lies on the segment a-c (within eps): a padding midpoint or a straight run's vertex. */
+static int on_segment(const double *a, const double *b, const double *c, double eps)
+{
+    double ux = c[0] - a[0], uy = c[1] - a[1], vx = b[0] - a[0], vy = b[1] - a[1];
+    double l2 = ux * ux + uy * uy;
+    if (l2 < 1e-30)
+        return fabs(vx) < eps && fabs(vy) < eps;
+    double t = (ux * vx + uy * vy) / l2, cr = ux * vy - uy * vx;
+    return t >= -1e-12 && t <= 1 + 1e-12 && cr * cr <= eps * eps * l2;
+}
+
+/* The tail (rough_tail_t): the passes not kept, replayed after the kept ones, then joined where
+ * consecutive pieces of one chain meet. */
+/* What a tail pass would do now (before carving it): *removed cells of material it takes, and
+ * the share of its swept volume (the columns within its radius, from its depth up to the
+ * highest material among them: what the post's step-downs feed through) that is material. */
+static double pass_fill(const vol_t *g, const dir_t *d, const machine_op_t *op, const float *mt,
+                        long *removed)
+{
+    *removed = 0;
+    double r2 = op->radius * op->radius, lo[2], hi[2];
+    machine_op_path_box(op, op->radius, lo, hi);
+    int ux0 = (int)floor((lo[0] + d->Hx) / d->hx) - 1, ux1 = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
+    int uy0 = (int)floor((lo[1] + d->Hy) / d->hy) - 1, uy1 = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
+    ux0 = ux0 < 0 ? 0 : ux0;
+    uy0 = uy0 < 0 ? 0 : uy0;
+    ux1 = ux1 > d->nx ? d->nx : ux1;
+    uy1 = uy1 > d->ny ? d->ny : uy1;
+    long cols = 0;
+    float top = NEG;
+    for (int uy = uy0; uy < uy1; uy++)
+        for (int ux = ux0; ux < ux1; ux++) {
+            if (machine_path_dist2(op, -d->Hx + (ux + 0.5) * d->hx, -d->Hy + (uy + 0.5) * d->hy) > r2)
+                continue;
+            cols++;
+            float t = mt[(size_t)(uy + d->E) * d->NX + ux + d->E];
+            top = FMAX(top, t);
+            for (int uz = d->nz - 1; uz >= 0; uz--) {
+                if (-d->Hz + (uz + 0.5) * d->hz <= op->depth)
+                    break;
+                size_t vi = dir_vidx(g, d, ux, uy, uz);
+                if (!g->gone[vi] && !g->part[vi])
+                    (*removed)++;
+            }
+        }
+    double h = (double)top - op->depth;
+    if (!cols || !(h > 0))
+        return 0;
+    return (double)*removed * d->hz / ((double)cols * h);
+}
+
+/* The tail (rough_tail_t): the passes not kept, replayed after the kept ones; a pass is kept in
+ * the tail only if it is safe there, still removes at least vmin_op cells, and at least
+ * ROUGH_TAIL_MIN_FILL of what it sweeps is material (else its step-downs mostly feed through
+ * air the kept passes already cleared: time for little); then joined where consecutive pieces
+ * of one chain meet. */
+static int build_tail(vol_t *g, const dir_t *D, const rough_tool_t *tools, oplist_t *L,
+                      const uint8_t *kept, double vmin_op, rough_tail_t *T)
+{
+    memset(T, 0, sizeof *T);
+    int *seq = cnc_calloc((size_t)L->n + 1, sizeof *seq);
+    uint8_t *in = cnc_calloc((size_t)L->n + 1, 1);
+    float *mt = NULL;
+    int rc = 0, ns = 0, nt = 0, cur = -1;
+    if (!seq || !in) {
+        rc = CNC_ENOMEM;
+        goto done;
+    }
+    for (int i = 0; i < L->n; i++)
+        if (kept[i])
+            seq[ns++] = i;
+    for (int i = 0; i < L->n; i++)
+        if (!kept[i])
+            seq[ns++] = i;
+    memset(g->gone, 0, (size_t)g->n[0] * g->n[1] * g->n[2]);
+    for (int k = 0; k < ns; k++) {
+        int i = seq[k];
+        const planned_t *p = &L->v[i];
+        const dir_t *d = &D[p->dir];
+        if (p->dir != cur) {
+            free(mt);
+            if (!(mt = cnc_calloc((size_t)d->NX * d->NY, sizeof *mt))) {
+                rc = CNC_ENOMEM;
+                goto done;
+            }
+            dir_tops(g, d, 1, mt);
+            cur = p->dir;
+        }
+        if (!pass_clear(d, &tools[p->slot], &p->op, mt)) {
+            /* a kept pass cannot fail here: the kept ones come first, as select_safe replayed
+             * them; a tail pass can */
+            T->dropped += !kept[i];
+            continue;
+        }
+        if (!kept[i]) {
+            long removed = 0;
+            double fill = pass_fill(g, d, &p->op, mt, &removed);
+            if (removed < vmin_op || fill < ROUGH_TAIL_MIN_FILL) {
+                T->thin++;
+                continue;
+            }
+            in[i] = 1;
+            nt++;
+        }
+        carve_op(g, d, &p->op, mt, 0);
+    }
+    if (!nt)
+        goto done;
+    T->ops = cnc_calloc((size_t)nt, sizeof *T->ops);
+    T->slots = cnc_calloc((size_t)nt, sizeof *T->slots);
+    if (!T->ops || !T->slots) {
+        rc = CNC_ENOMEM;
+        goto done;
+    }
+    double eps = 1e-9;
+    for (int i = 0; i < L->n; i++) {
+        if (!in[i])
+            continue;
+        planned_t *p = &L->v[i];
+        machine_op_t *last = T->n ? &T->ops[T->n - 1] : NULL;
+        int join = last && T->slots[T->n - 1] == p->slot && last->depth == p->op.depth &&
+                   last->theta[0] == p->op.theta[0] && last->theta[1] == p->op.theta[1] &&
+                   last->n_path + p->op.n_path <= PLAN_MAX_PATH &&
+                   fabs(last->path[2 * last->n_path - 2] - p->op.path[0]) < eps &&
+                   fabs(last->path[2 * last->n_path - 1] - p->op.path[1]) < eps;
+        if (join) {
+            double *np = realloc(last->path, (size_t)(last->n_path + p->op.n_path) * 2 * sizeof *np);
+            if (!np) {
+                rc = CNC_ENOMEM;
+                goto done;
+            }
+            memcpy(np + 2 * last->n_path, p->op.path + 2, (size_t)(p->op.n_path - 1) * 2 * sizeof *np);
+            last->path = np;
+            last->n_path += p->op.n_path - 1;
+            free(p->op.path);
+        } else {
+            T->ops[T->n] = p->op;
+            T->slots[T->n++] = p->slot;
+        }
+        p->op.path = NULL;
+    }
+    for (int k = 0; k < T->n; k++) { /* the padding and straight runs' inner vertices out */
+        machine_op_t *op = &T->ops[k];
+        int m = 1;
+        for (int j = 1; j < op->n_path; j++) {
+            const double *b = op->path + 2 * j;
+            if (j + 1 < op->n_path && on_segment(op->path + 2 * (m - 1), b, b + 2, eps))
+                continue;
+            op->path[2 * m] = b[0];
+            op->path[2 * m + 1] = b[1];
+            m++;
+        }
+        op->n_path = op->n_path > 1 ? m : 1;
+    }
+done:
+    if (rc < 0) {
+        rough_ops_free(T->ops, T->n);
+        free(T->slots);
+        memset(T, 0, sizeof *T);
+    }
+    free(seq);
+    free(in);
+    free(mt);
     return rc;
 }
 
@@ -1538,8 +1706,16 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
         if (in[i]) {
             ops[j] = L.v[i].op;
             slots[j++] = L.v[i].slot;
-            L.v[i].op.path = NULL;
         }
+    if (o->tail && (rc = build_tail(&g, D, tools, &L, in, 0.25 * vmin, o->tail)) < 0) {
+        free(ops);
+        free(slots);
+        free(in);
+        goto done;
+    }
+    for (int i = 0; i < L.n; i++)
+        if (in[i])
+            L.v[i].op.path = NULL;
     free(in);
     *ops_out = ops;
     *slots_out = slots;

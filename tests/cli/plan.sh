@@ -88,7 +88,7 @@ import json, sys
 t = json.load(open(sys.argv[1]))["time"]
 err = open(sys.argv[2]).read()
 names = [s["stage"] for s in t["stages"]]
-assert names == ["setup", "warm_start", "train", "holes", "finish", "result_mesh", "metrics", "post", "check", "pictures"], names
+assert names == ["setup", "warm_start", "train", "tail", "holes", "finish", "result_mesh", "metrics", "post", "check", "pictures"], names
 assert t["budget_s"] == 5 and t["reserve_s"] > 0 and t["over_s"] >= 0, t
 assert abs(sum(s["wall_s"] for s in t["stages"]) - t["wall_s"]) < 0.5, t
 # with a budget, training always ends on it, so something is always cut, and said so
@@ -116,7 +116,7 @@ assert c["run"] and c["errors"] == 0 and "first_error" not in c, c' "$T/pb/brack
 # with --iters nothing is cut, and the report still has the stages' times
 "$C" plan "$T/one.stl" -o "$T/pi" --iters 1 --res 32 --no-post --no-pictures --quiet 2> /dev/null || no "--iters 1: exit $?"
 python3 -c 'import json, sys; t = json.load(open(sys.argv[1]))["time"]
-assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 9, t' \
+assert t["budget_s"] is None and not t["deadline_cut"] and not t["cut"] and len(t["stages"]) == 10, t' \
     "$T/pi/one.report.json" || no "--iters 1: the report's time"
 python3 -c 'import json, sys; assert json.load(open(sys.argv[1]))["program_check"] == {"run": False}' \
     "$T/pi/one.report.json" || no "--no-post: a dry run reported"

@@ -38,4 +38,32 @@ if not dropped:
 sys.exit(bad)
 PY
 [ $fail -eq 0 ] || head -5 "$T/sim.err"
+
+# Without --rough-ops the passes beyond the cap of 30 follow, untrained (rough_tail_t): more
+# operations than the cap, a clean program, and at least as much removed as with --no-tail.
+for v in tail no-tail; do
+    x=; [ $v = no-tail ] && x=--no-tail
+    "$C" plan "$P" -o "$T/$v" --iters 0 --rough-cells 64 --res 64 --no-holes --no-finish \
+        --no-pictures --quiet $x > "$T/$v.out" 2>&1 || no "$v: plan failed: $(cat "$T/$v.out")"
+    "$C" sim "$T/$v/mixed.nc" --plan "$T/$v/mixed.plan.json" --res 128 --json > "$T/$v.json" \
+        2> /dev/null || no "$v: sim exit $?"
+done
+python3 - "$T" <<'PY' || fail=1
+import json, sys
+t = sys.argv[1]
+n = {v: len(json.load(open("%s/%s/mixed.plan.json" % (t, v)))["operations"]) for v in ("tail", "no-tail")}
+s = {v: json.load(open("%s/%s.json" % (t, v))) for v in ("tail", "no-tail")}
+r = json.load(open(t + "/tail/mixed.report.json"))
+print("tail: %d ops (%s), removed %.0f mm3, %d errors; --no-tail: %d ops, removed %.0f mm3"
+      % (n["tail"], r.get("rough_tail"), s["tail"]["removed_mm3"], s["tail"]["errors"],
+         n["no-tail"], s["no-tail"]["removed_mm3"]))
+bad = 0
+if n["no-tail"] != 30 or n["tail"] <= 30 or not r.get("rough_tail", {}).get("ops"):
+    print("FAIL: expected 30 operations with --no-tail and more with the tail"); bad = 1
+if s["tail"]["errors"] or s["no-tail"]["errors"]:
+    print("FAIL: simulator errors"); bad = 1
+if s["tail"]["removed_mm3"] < s["no-tail"]["removed_mm3"]:
+    print("FAIL: the tail removed less"); bad = 1
+sys.exit(bad)
+PY
 exit $fail
