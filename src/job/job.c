@@ -327,7 +327,7 @@ typedef struct {
                                 training: rough_tail_t), unless --rough-ops or --no-tail */
     int warm_done;           /* the warm start ran (its passes are the milling steps) */
     int regating;            /* write_result again after the gate left operations out: its
-                                time goes to the "gate" stage */
+                                time goes to the "check" stage */
     trainer_progress_t pr;
     int interrupted;
     metrics_t mt;
@@ -632,7 +632,9 @@ static int warm_start(run_t *r)
     rop.report = &r->rrep;
     rop.value_only = job->rough_value_only;
     /* without --rough-ops, what the cap leaves out is machined after training all the same */
-    if (job->rough_ops <= 0 && !job->no_tail)
+    /* (the tail's passes are checked on the planner's grid in planning order; the post groups
+     * by orientation and tool, so the dry run's gate is what keeps them safe: none without it) */
+    if (job->rough_ops <= 0 && !job->no_tail && !job->no_check && !r->no_post)
         rop.tail = &r->tail;
     if (r->deadline > 0) {
         double left = r->deadline - r->reserve - cnc_now();
@@ -1225,7 +1227,8 @@ static int gate_program(run_t *r)
         check_program(r, bad, &n_bad, &n_unplaced);
         if (errors0 < 0)
             errors0 = res->checked ? res->program_errors : 0;
-        if (!res->checked || res->program_errors == 0 || n_bad == 0 || rounds == JOB_GATE_ROUNDS)
+        if (!res->checked || res->program_errors == 0 || n_bad == 0 || rounds == JOB_GATE_ROUNDS ||
+            n_bad >= r->best.n_ops) /* never the whole plan: its errors are then told */
             break;
         if (!job->quiet)
             note(job, "plan", "%s: the dry run finds %d error%s in %d operation%s: leaving them "
@@ -1235,6 +1238,13 @@ static int gate_program(run_t *r)
         drop_ops(&r->best, bad);
         left_out += n_bad;
         rounds++;
+        { /* the program with errors is not this plan's any more: gone before the rewrite, so
+           * that a failure below leaves no program beside a plan it does not match */
+            char stale[4200];
+            remove(r->p_nc);
+            snprintf(stale, sizeof stale, "%s/%s.tbl", job->dir, r->stem);
+            remove(stale);
+        }
         mesh_free(&r->result);
         r->regating = 1;
         rc = write_result(r);
@@ -1244,9 +1254,10 @@ static int gate_program(run_t *r)
         post(r, &res->post_failed);
     }
     free(bad);
-    cJSON *g = cJSON_CreateObject();
+    cJSON *g = errors0 >= 0 && !job->no_check && !r->no_post ? cJSON_CreateObject() : NULL;
     if (g) {
         cJSON_AddNumberToObject(g, "errors_first", errors0);
+        cJSON_AddNumberToObject(g, "errors_unplaced", n_unplaced);
         cJSON_AddNumberToObject(g, "rounds", rounds);
         cJSON_AddNumberToObject(g, "ops_left_out", left_out);
         cJSON_AddItemToObject(r->extra, "program_gate", g);
@@ -1262,7 +1273,6 @@ static int gate_program(run_t *r)
                           "(cncnet sim %s --plan %s lists them)",
              r->p_nc, res->program_errors, res->program_errors == 1 ? "" : "s",
              res->program_first, r->p_nc, r->p_plan);
-    (void)n_unplaced;
     return 0;
 }
 

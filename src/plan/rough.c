@@ -1383,8 +1383,6 @@ static int on_segment(const double *a, const double *b, const double *c, double 
     return t >= -1e-12 && t <= 1 + 1e-12 && cr * cr <= eps * eps * l2;
 }
 
-/* The tail (rough_tail_t): the passes not kept, replayed after the kept ones, then joined where
- * consecutive pieces of one chain meet. */
 /* What a tail pass would do now (before carving it): *removed cells of material it takes, and
  * the share of its swept volume (the columns within its radius, from its depth up to the
  * highest material among them: what the post's step-downs feed through) that is material. */

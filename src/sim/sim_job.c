@@ -342,7 +342,8 @@ static int program_line_ops(const char *program, int n_ops, int **out, int *n_li
             int i;
             char kind[8];
             if (q && sscanf(q, "OP %d %7s", &i, kind) == 2 &&
-                (!strcmp(kind, "MILL") || !strcmp(kind, "DRILL")) && i >= 0 && i < n_ops)
+                (!strcmp(kind, "MILL") || !strcmp(kind, "DRILL")) && i >= 0 && i < n_ops &&
+                !strstr(buf, "SKIPPED")) /* a skipped operation emits nothing after it */
                 cur = i;
             if (n + 1 >= cap) {
                 int *t = cnc_realloc(lo, (size_t)2 * cap + 1, sizeof *lo);
@@ -365,6 +366,19 @@ static int program_line_ops(const char *program, int n_ops, int **out, int *n_li
     fclose(f);
     *n_lines = n;
     *out = lo;
+    return 0;
+}
+
+/* The errors an operation's own motion makes (crashes, gouges, limits), which leaving the
+ * operation out removes; not the program's structure (no end, a tool missing, the spindle). */
+static int sim_error_is_motion(const char *kind)
+{
+    static const char *const k[] = {"holder-collision", "shank-collision", "fixture-collision",
+                                    "flute-length",     "rapid-in-material", "gouge",
+                                    "below-fixture",    "limit",             "no-retract"};
+    for (size_t i = 0; i < sizeof k / sizeof k[0]; i++)
+        if (!strcmp(kind, k[i]))
+            return 1;
     return 0;
 }
 
@@ -405,15 +419,38 @@ int sim_check_program_ops(const char *program, const machfile_t *mach, const pla
                 break;
             }
     }
+    if (bad)
+        memset(bad, 0, (size_t)plan->n_ops);
     if (rc == 0 && bad && r.n_errors > 0) {
         int nl = 0, *lo = NULL;
-        if ((rc = program_line_ops(program, plan->n_ops, &lo, &nl)) == 0) {
-            memset(bad, 0, (size_t)plan->n_ops);
-            for (int i = 0; i < r.n_notes; i++) {
-                if (r.notes[i].level != GC_NOTE_ERROR)
+        int *last_cut = cnc_calloc((size_t)plan->n_ops + 1, sizeof *last_cut);
+        if (last_cut && program_line_ops(program, plan->n_ops, &lo, &nl) == 0) {
+            /* the post writes an operation's lead-in (the retract, a tool change, the index,
+             * a set-up stop) before its "OP i" comment: a line after the last cutting move of
+             * a block belongs to the next operation's way in */
+            for (int k = 0; k < prog.n; k++) {
+                const gc_move_t *m = &prog.m[k];
+                if ((m->kind == GC_FEED || m->kind == GC_ARC) && m->line >= 1 && m->line <= nl &&
+                    lo[m->line] >= 0)
+                    last_cut[lo[m->line]] = m->line;
+            }
+            int next = -1;
+            for (int l = nl; l >= 1; l--) {
+                int op = lo[l];
+                if (l > 1 && lo[l - 1] != op && op >= 0) { /* the first line of op's block */
+                    lo[l] = op;
+                    next = op;
                     continue;
-                int l = r.notes[i].line, op = l >= 1 && l <= nl ? lo[l] : -1;
-                if (op < 0) {
+                }
+                if (op >= 0 && l > last_cut[op] && next >= 0)
+                    lo[l] = next; /* the header (op < 0) stays unplaced */
+            }
+            for (int i = 0; i < r.n_notes; i++) {
+                const gc_note_t *e = &r.notes[i];
+                if (e->level != GC_NOTE_ERROR)
+                    continue;
+                int l = e->line, op = l >= 1 && l <= nl ? lo[l] : -1;
+                if (op < 0 || !sim_error_is_motion(e->kind)) {
                     if (n_unplaced)
                         (*n_unplaced)++;
                 } else if (!bad[op]) {
@@ -422,8 +459,11 @@ int sim_check_program_ops(const char *program, const machfile_t *mach, const pla
                         (*n_bad)++;
                 }
             }
-            free(lo);
+        } else if (n_unplaced) { /* the errors stand, unplaced: nothing is left out for them */
+            *n_unplaced = r.n_errors;
         }
+        free(lo);
+        free(last_cut);
     }
     sim_free(&r);
     gcode_free(&prog);
