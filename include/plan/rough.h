@@ -118,6 +118,7 @@ typedef struct {
     int dropped;        /* left out: unsafe after the kept passes and the tail before them */
     int thin;           /* left out: less than ROUGH_TAIL_MIN_FILL of what it sweeps is material
                            (or under the planner's smallest piece) once the others have run */
+    int cut;            /* the deadline stopped the tail's replay: the passes after are left out */
 } rough_tail_t;
 #define ROUGH_TAIL_MIN_FILL 0.1
 
@@ -134,6 +135,8 @@ typedef struct {
                            (0: none); checked before every mill at every level */
     rough_report_t *report;      /* filled when not NULL */
     rough_tail_t *tail; /* when not NULL: filled with the passes the cap left out */
+    double tail_deadline; /* cnc_now() time after which the tail's replay stops (0: none); later
+                             than deadline, so that passes planned in time are not lost */
     int value_only;     /* fault injection for the tests of the program's gate (job.h): keep
                            the max_ops that removed the most without replaying them as a
                            sequence, as before select_safe (0: always, outside tests) */

@@ -639,6 +639,7 @@ static int warm_start(run_t *r)
     if (r->deadline > 0) {
         double left = r->deadline - r->reserve - cnc_now();
         rop.deadline = cnc_now() + fmax(0.5 * left, 0.2 * job->seconds);
+        rop.tail_deadline = cnc_now() + fmax(0.75 * left, 0.3 * job->seconds);
     }
     machine_op_t *rops = NULL;
     int *slots = NULL, nr = 0;
@@ -755,18 +756,21 @@ static int append_tail(run_t *r)
         r->best.ops[r->best.n_ops - 1].tool =
             r->have_tools ? r->slot_tools.mill[r->tail.slots[i]].number : op->tool;
     }
-    cJSON *o = r->tail.n || r->tail.dropped || r->tail.thin ? cJSON_CreateObject() : NULL;
+    cJSON *o = r->tail.n || r->tail.dropped || r->tail.thin || r->tail.cut ? cJSON_CreateObject()
+                                                                          : NULL;
     if (o) {
         cJSON_AddNumberToObject(o, "ops", r->best.n_ops - n0);
         cJSON_AddNumberToObject(o, "left_out_unsafe", r->tail.dropped);
         cJSON_AddNumberToObject(o, "left_out_thin", r->tail.thin);
+        cJSON_AddBoolToObject(o, "cut", r->tail.cut);
         cJSON_AddItemToObject(r->extra, "rough_tail", o);
     }
     if (!job->quiet && r->tail.n)
         note(job, "plan", "the warm start's passes beyond the cap of %d: %d operations after the "
                           "trained ones%s",
              r->n_rough, r->tail.n,
-             r->tail.dropped ? " (some left out: unsafe after the others)" : "");
+             r->tail.cut ? " (the time budget stopped it: the rest left out)"
+             : r->tail.dropped ? " (some left out: unsafe after the others)" : "");
     stage_mark(&r->stg, "tail");
     return 0;
 }

@@ -1327,7 +1327,7 @@ static int replay_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, cons
  * the next by value, for a few rounds; the last round's replay only drops. */
 #define ROUGH_SELECT_ROUNDS 4
 static int select_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, const oplist_t *L,
-                       int max_ops, int value_only, uint8_t *in, int *dropped)
+                       int max_ops, int value_only, double deadline, uint8_t *in, int *dropped)
 {
     uint8_t *bad = cnc_calloc((size_t)L->n + 1, 1), *sel = cnc_calloc((size_t)L->n + 1, 1);
     double *val = cnc_calloc((size_t)L->n + 1, sizeof *val);
@@ -1358,8 +1358,8 @@ static int select_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, cons
             goto done;
         for (int i = 0; i < L->n; i++)
             bad[i] |= (uint8_t)(sel[i] && !in[i]);
-        if (!nd)
-            break;
+        if (!nd || (deadline > 0 && cnc_now() > deadline))
+            break; /* past the deadline: the places left free stay free (this replay is safe) */
     }
     *dropped = 0;
     for (int i = 0; i < L->n; i++)
@@ -1427,7 +1427,7 @@ static double pass_fill(const vol_t *g, const dir_t *d, const machine_op_t *op, 
  * air the kept passes already cleared: time for little); then joined where consecutive pieces
  * of one chain meet. */
 static int build_tail(vol_t *g, const dir_t *D, const rough_tool_t *tools, oplist_t *L,
-                      const uint8_t *kept, double vmin_op, rough_tail_t *T)
+                      const uint8_t *kept, double vmin_op, double deadline, rough_tail_t *T)
 {
     memset(T, 0, sizeof *T);
     int *seq = cnc_calloc((size_t)L->n + 1, sizeof *seq);
@@ -1463,6 +1463,10 @@ static int build_tail(vol_t *g, const dir_t *D, const rough_tool_t *tools, oplis
              * them; a tail pass can */
             T->dropped += !kept[i];
             continue;
+        }
+        if (!kept[i] && deadline > 0 && cnc_now() > deadline) {
+            T->cut = 1; /* the rest of the tail is not judged, so not machined */
+            break;
         }
         if (!kept[i]) {
             long removed = 0;
@@ -1680,7 +1684,7 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
         rc = CNC_ENOMEM;
         goto done;
     }
-    if ((rc = select_safe(&g, D, tools, &L, o->max_ops, o->value_only, in, &dropped)) < 0) {
+    if ((rc = select_safe(&g, D, tools, &L, o->max_ops, o->value_only, o->deadline, in, &dropped)) < 0) {
         free(in);
         goto done;
     }
@@ -1705,7 +1709,7 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
             ops[j] = L.v[i].op;
             slots[j++] = L.v[i].slot;
         }
-    if (o->tail && (rc = build_tail(&g, D, tools, &L, in, 0.25 * vmin, o->tail)) < 0) {
+    if (o->tail && (rc = build_tail(&g, D, tools, &L, in, 0.25 * vmin, o->tail_deadline, o->tail)) < 0) {
         free(ops);
         free(slots);
         free(in);
