@@ -860,6 +860,68 @@ static void test_light_two_sided(void)
     tools_free(&lib);
 }
 
+/* An engagement the planner proved (machine_op_t.ae_max, a finishing contour's band) bounds the
+ * rest stock's: B of test_light_two_sided, which the rest stock sees as a near-full slot (7 of
+ * 10 mm) and keeps at max_doc, is cut light when its plan says it meets at most 1 mm of
+ * material (ap up to max_doc x D / ae = 25 mm, within 0.9 of its flutes and 2 D); the field
+ * round-trips through the plan file (asym.json's own operations), and an engagement wider than the tool is refused. */
+static void test_light_proved(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    const double s = plan.norm.scale;
+    const double a[4] = {-27, 0, -6, 0};
+    for (int i = 2; i < plan.n_ops; i++)
+        free(plan.ops[i].path), plan.ops[i].path = NULL;
+    plan.n_ops = 2;
+    set_op(&plan.ops[0], s, a, 2, 0);
+    plan.ops[0].tool = 2, plan.ops[0].radius = 1.5 * s;
+    set_op(&plan.ops[1], s, a, 2, 0);
+    plan.ops[1].tool = 7, plan.ops[1].radius = 5 * s;
+    plan.ops[1].ae_max = 1.0 * s;
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    check_safety(&plan, &m, &o, &p, &lib);
+    CHECK(p.ops[1].light_ap > 2.5 && p.ops[1].light_ap <= fmin(0.9 * 25, 2 * 10) + 1e-9,
+          "B with ae_max 1 mm: light ap %.3f (max_doc 2.5)", p.ops[1].light_ap);
+    printf("light cut with a proved engagement of 1 mm: ap %.2f mm (max_doc 2.5)\n",
+           p.ops[1].light_ap);
+    canon_free(&p);
+    plan_free(&plan);
+    /* the plan file keeps it; one wider than the tool is refused with its field named */
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    char path[] = "/tmp/cncnet_ae_XXXXXX";
+    int fd = mkstemp(path);
+    CHECK(fd >= 0, "mkstemp");
+    if (fd >= 0 && plan.n_ops >= 2) {
+        close(fd);
+        const double ae = 0.5 * plan.ops[1].radius;
+        plan.ops[1].ae_max = ae;
+        CHECK(plan_write(path, &plan) == 0, "%s", cnc_last_error());
+        plan_t back;
+        CHECK(plan_read(path, &back) == 0, "%s", cnc_last_error());
+        CHECK(back.n_ops == plan.n_ops && fabs(back.ops[1].ae_max - ae) < 1e-12 &&
+                  back.ops[0].ae_max == 0,
+              "ae_max read back %g (wrote %g), op 0 %g", back.n_ops > 1 ? back.ops[1].ae_max : -1,
+              ae, back.n_ops > 1 ? back.ops[0].ae_max : -1);
+        plan_free(&back);
+        plan.ops[1].ae_max = 2.2 * plan.ops[1].radius;
+        CHECK(plan_write(path, &plan) == 0, "%s", cnc_last_error());
+        CHECK(plan_read(path, &back) < 0 && strstr(cnc_last_error(), "ae_max"),
+              "an ae_max wider than the tool: %s", cnc_last_error());
+        unlink(path);
+    }
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
 /* A set-up 2 whose first operation the rest stock skips: the set-up change restarts the
  * spindle only for the tool that comes next, so it must be the next one emitted. A (set-up 1,
  * T5) cuts the left half through; B (set-up 2, from below, T3) lies inside it: skipped; C
@@ -2234,6 +2296,7 @@ int main(void)
     test_rest_passes();
     test_light_cuts();
     test_light_two_sided();
+    test_light_proved();
     test_rest_skip_setup();
     test_index_above_travel();
     test_euler();

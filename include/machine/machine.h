@@ -45,6 +45,11 @@ typedef struct {
     int phase;       /* the planning stage that made it: MACHINE_PHASE_*. The stages after
                       * training judge their passes on the stock the earlier phases leave, so
                       * the post keeps the phases in order within each set-up. */
+    double ae_max;   /* the largest radial engagement the planner proved for this operation
+                      * (normalised; 0: none proved): a finishing contour meets only the
+                      * band of material its stage checked (docs/finishing.md), which the
+                      * post's light cuts may trust over its own coarser rest stock. The
+                      * carver ignores it. */
 } machine_op_t;
 #define MACHINE_PHASE_MAIN 0   /* the warm start and the trained operations */
 #define MACHINE_PHASE_HOLES 1  /* holes drilled or milled on their own axes (rough_holes.c) */

@@ -691,6 +691,9 @@ static int emit_one(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const
                         path, m));
     F->plan->ops[F->plan->n_ops - 1].tool = F->o->tool_numbers ? F->o->tool_numbers[slot] : 0;
     F->plan->ops[F->plan->n_ops - 1].phase = MACHINE_PHASE_FINISH;
+    /* all the material its disk meets lies within the band of the shadow (item 4): that is
+     * its radial engagement, which the post's light cuts may use (canon.c light_cut) */
+    F->plan->ops[F->plan->n_ops - 1].ae_max = fmin(F->o->band, 2 * op.radius);
     F->rep->ops++;
     for (int i = 0; i + 1 < m; i++)
         F->rep->length += hypot(path[2 * i + 2] - path[2 * i], path[2 * i + 3] - path[2 * i + 1]);

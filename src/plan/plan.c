@@ -243,6 +243,8 @@ int plan_write(const char *path, const plan_t *p)
             cJSON_AddNumberToObject(o, "tool", op->tool);
         if (op->phase > 0) /* a stage after training (machine.h): the post keeps this order */
             cJSON_AddNumberToObject(o, "phase", op->phase);
+        if (op->ae_max > 0) /* the radial engagement its planner proved (machine.h) */
+            cJSON_AddNumberToObject(o, "ae_max", op->ae_max);
         cJSON_AddNumberToObject(o, "radius", op->radius);
         cJSON_AddNumberToObject(o, "radius_mm", op->radius * mm);
         cJSON_AddNumberToObject(o, "depth", op->depth);
@@ -620,6 +622,18 @@ static int rd_op(const rd_t *r, const cJSON *o, int i, plan_t *p)
         if (!(v == floor(v)) || v < 0 || v > MACHINE_PHASE_MAX)
             return rd_failf(r, g, "%g is not a phase (0 main, 1 holes, 2 finishing)", v);
         p->ops[p->n_ops - 1].phase = (int)v;
+    }
+    /* optional: the radial engagement proved (normalised, as radius): at most the diameter */
+    const cJSON *ae = cJSON_GetObjectItemCaseSensitive(o, "ae_max");
+    if (ae) {
+        double v;
+        snprintf(g, sizeof g, "%s.ae_max", f);
+        CNC_TRY(rd_num_item(r, ae, g, &v));
+        const double r_op = p->ops[p->n_ops - 1].radius;
+        if (!(v > 0 && v <= 2 * r_op * (1 + 1e-9)))
+            return rd_failf(r, g, "%g is not a radial engagement of this tool (0 < ae_max <= "
+                                  "its diameter %g)", v, 2 * r_op);
+        p->ops[p->n_ops - 1].ae_max = v;
     }
     /* a stored matrix must agree with the angles: it is derived data, and a mismatch means the
      * file was edited inconsistently */

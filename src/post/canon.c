@@ -995,7 +995,7 @@ typedef struct {
     double ap_mx; /* the light pieces' largest ap (pc->ap0), mm (0: none) */
 } light_t;
 
-static int light_cut(const tool_t *t, const rest_view_t *view,
+static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
                      pieces_t *pc, const canon_seg_t *seg, double zc, double start, light_t *lc)
 {
     lc->ap = 0, lc->zl = zc, lc->ap_mx = 0;
@@ -1036,6 +1036,12 @@ static int light_cut(const tool_t *t, const rest_view_t *view,
         /* both sides of the path at once: a cutter between two walls meets both */
         if ((rc = rest_view_engagement(view, zi + 1e-6, ae)) < 0)
             break;
+        /* an engagement the planner proved (machine_op_t.ae_max: a finishing contour's band)
+         * bounds the rest stock's, which counts the grid's margin and phantom cells that
+         * partial cuts leave beside a wall against the cut */
+        if (ae_cap > 0)
+            for (int j = 0; j < np; j++)
+                ae[j] = fmin(ae[j], ae_cap);
         /* the whole operation: light at the first level where all of it is */
         double amax = 0;
         for (int j = 0; j < np; j++)
@@ -1511,7 +1517,8 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                 start = fmax(start, pc.h[j]);
             start = fmax(zc, fmin(top, start));
             if (opt->light)
-                rc = light_cut(t, view, &pc, seg, zc, start, &lc);
+                rc = light_cut(t, view, op->ae_max > 0 ? op->ae_max / plan->norm.scale : 0, &pc,
+                               seg, zc, start, &lc);
         }
         rest_view_free(view);
         if (rc < 0) {
