@@ -451,6 +451,10 @@ typedef struct {
     int phase;      /* MACHINE_PHASE_*: kept in order within a set-up */
     int setup;      /* 1 or 2 (the hand flip) */
     int manual;     /* a manual set-up stop turns the part (--manual-setup) */
+    int ae_ok;      /* the engagement its planner proved (machine_op_t.ae_max, judged on the
+                       stock the plan's operations before it leave) holds in the program: each
+                       of those the program runs after it cuts apart from it (op_box), and
+                       more removed before only lowers an engagement */
     double ab[2], phi;
 } opinfo_t;
 
@@ -1036,9 +1040,10 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
         /* both sides of the path at once: a cutter between two walls meets both */
         if ((rc = rest_view_engagement(view, zi + 1e-6, ae)) < 0)
             break;
-        /* an engagement the planner proved (machine_op_t.ae_max: a finishing contour's band)
-         * bounds the rest stock's, which counts the grid's margin and phantom cells that
-         * partial cuts leave beside a wall against the cut */
+        /* an engagement the planner proved (machine_op_t.ae_max: a finishing contour's band,
+         * trusted only in an order that keeps it: opinfo_t.ae_ok) bounds the rest stock's,
+         * which counts the grid's margin and the cells partial cuts leave whole beside a wall
+         * against the cut */
         if (ae_cap > 0)
             for (int j = 0; j < np; j++)
                 ae[j] = fmin(ae[j], ae_cap);
@@ -1433,6 +1438,38 @@ static void passes_rollback(em_t *e, const em_t *e0, const canon_prog_t *c0)
     *e = *e0;
 }
 
+/* The box, in the part frame (normalised), that holds all an operation can cut: its path grown
+ * by its radius, from its depth up to ztop along its tool axis (a drill: its point's length
+ * deeper), turned back by R^T (machine.h: q = R p). */
+static void op_box(const machine_op_t *op, double ztop, double lo[3], double hi[3])
+{
+    double x0 = INFINITY, x1 = -INFINITY, y0 = INFINITY, y1 = -INFINITY;
+    for (int k = 0; k < op->n_path; k++) {
+        x0 = fmin(x0, op->path[2 * k]), x1 = fmax(x1, op->path[2 * k]);
+        y0 = fmin(y0, op->path[2 * k + 1]), y1 = fmax(y1, op->path[2 * k + 1]);
+    }
+    const double r = op->radius * 1.001 + 1e-9;
+    const double z0 = op->depth - (op->type == MACHINE_OP_DRILL ? op->radius * MACHINE_DRILL_TIP_RATIO : 0);
+    const double q[2][3] = {{x0 - r, y0 - r, z0 - 1e-9}, {x1 + r, y1 + r, fmax(ztop, z0)}};
+    for (int a = 0; a < 3; a++)
+        lo[a] = INFINITY, hi[a] = -INFINITY;
+    for (int c = 0; c < 8; c++) {
+        const double m[3] = {q[c & 1][0], q[(c >> 1) & 1][1], q[(c >> 2) & 1][2]};
+        for (int a = 0; a < 3; a++) {
+            const double v = op->R[a] * m[0] + op->R[3 + a] * m[1] + op->R[6 + a] * m[2];
+            lo[a] = fmin(lo[a], v), hi[a] = fmax(hi[a], v);
+        }
+    }
+}
+
+static int boxes_meet(const double *alo, const double *ahi, const double *blo, const double *bhi)
+{
+    for (int a = 0; a < 3; a++)
+        if (ahi[a] < blo[a] || bhi[a] < alo[a])
+            return 0;
+    return 1;
+}
+
 static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
                    const opinfo_t *o, const rest_stock_t *rest, double rest_margin_mm,
                    double *scratch, canon_seg_t *seg, double *rpts, double *rdist)
@@ -1517,8 +1554,9 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                 start = fmax(start, pc.h[j]);
             start = fmax(zc, fmin(top, start));
             if (opt->light)
-                rc = light_cut(t, view, op->ae_max > 0 ? op->ae_max / plan->norm.scale : 0, &pc,
-                               seg, zc, start, &lc);
+                rc = light_cut(t, view,
+                               op->ae_max > 0 && o->ae_ok ? op->ae_max / plan->norm.scale : 0,
+                               &pc, seg, zc, start, &lc);
         }
         rest_view_free(view);
         if (rc < 0) {
@@ -1989,6 +2027,32 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
         }
     }
     const double rest_margin_mm = rest ? rest_stock_margin(rest) * mm : 0;
+    { /* ae_ok: no operation before it in the plan that the program runs after it can have
+       * changed what it meets (op_box: their swept boxes are apart) */
+        int *pos = cnc_calloc((size_t)n + 1, sizeof *pos);
+        double *bx = cnc_calloc((size_t)n * 6 + 1, sizeof *bx);
+        if (!pos || !bx) {
+            free(pos);
+            free(bx);
+            rc = CNC_ENOMEM;
+            goto done;
+        }
+        const double ztop = sqrt(plan->stock_half[0] * plan->stock_half[0] +
+                                 plan->stock_half[1] * plan->stock_half[1] +
+                                 plan->stock_half[2] * plan->stock_half[2]);
+        for (int k = 0; k < n; k++)
+            pos[oi[ord[k]].op] = k;
+        for (int i = 0; i < n; i++)
+            op_box(&plan->ops[i], ztop, bx + 6 * i, bx + 6 * i + 3);
+        for (int i = 0; i < n; i++) { /* oi[i].op == i */
+            oi[i].ae_ok = plan->ops[i].ae_max > 0;
+            for (int j = 0; j < i && oi[i].ae_ok; j++)
+                if (pos[j] > pos[i] && boxes_meet(bx + 6 * i, bx + 6 * i + 3, bx + 6 * j, bx + 6 * j + 3))
+                    oi[i].ae_ok = 0;
+        }
+        free(pos);
+        free(bx);
+    }
     for (int k = 0; k < n && rc == 0; k++) {
         const opinfo_t *o = &oi[ord[k]];
         canon_opinfo_t *po = &prog->ops[o->op];
