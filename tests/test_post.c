@@ -864,7 +864,8 @@ static void test_light_two_sided(void)
  * rest stock's: B of test_light_two_sided, which the rest stock sees as a near-full slot (7 of
  * 10 mm) and keeps at max_doc, is cut light when its plan says it meets at most 1 mm of
  * material (ap up to max_doc x D / ae = 25 mm, within 0.9 of its flutes and 2 D); the field
- * round-trips through the plan file (asym.json's own operations), and an engagement wider than the tool is refused. */
+ * holds only where the program keeps the plan's order before it (B run before A: not light);
+ * it round-trips through the plan file (asym.json's own operations), and an engagement wider than the tool is refused. */
 static void test_light_proved(void)
 {
     plan_t plan;
@@ -893,6 +894,22 @@ static void test_light_proved(void)
           "B with ae_max 1 mm: light ap %.3f (max_doc 2.5)", p.ops[1].light_ap);
     printf("light cut with a proved engagement of 1 mm: ap %.2f mm (max_doc 2.5)\n",
            p.ops[1].light_ap);
+    canon_free(&p);
+    /* the proof holds only in the plan's order: with A a finishing pass (phase 2) and B a main
+     * one, the program runs B first, into the full stock, where its 1 mm proof is void (it
+     * was made after A): B must stay at max_doc */
+    plan.ops[0].phase = MACHINE_PHASE_FINISH;
+    o.keep_order = 0;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    int b_first = 0;
+    for (int i = 0; i < p.n; i++)
+        if (p.m[i].op == 0 || p.m[i].op == 1) {
+            b_first = p.m[i].op == 1;
+            break;
+        }
+    CHECK(b_first && p.ops[1].light_ap == 0,
+          "B run %s A: light ap %.3f with a proof made after A", b_first ? "before" : "after",
+          p.ops[1].light_ap);
     canon_free(&p);
     plan_free(&plan);
     /* the plan file keeps it; one wider than the tool is refused with its field named */
