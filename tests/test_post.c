@@ -861,9 +861,9 @@ static void test_light_two_sided(void)
 }
 
 /* An engagement the planner proved (machine_op_t.ae_max, a finishing contour's band) bounds the
- * rest stock's: B of test_light_two_sided, which the rest stock sees as a near-full slot (7 of
- * 10 mm) and keeps at max_doc, is cut light when its plan says it meets at most 1 mm of
- * material (ap up to max_doc x D / ae = 25 mm, within 0.9 of its flutes and 2 D); the field
+ * rest stock's: B (T3, 4 mm) along A's slot (T1, 2 mm), 26 mm long, which the rest stock sees
+ * as 3 of its 4 mm and keeps at max_doc, is cut light (piece by piece) when its plan says it
+ * meets at most 0.5 mm, away from its ends (where the cutter meets what lies ahead head-on); the field
  * holds only where the program keeps the plan's order before it (B run before A: not light);
  * it round-trips through the plan file (asym.json's own operations), and an engagement wider than the tool is refused. */
 static void test_light_proved(void)
@@ -875,25 +875,30 @@ static void test_light_proved(void)
     CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
     machfile_default(&m);
     const double s = plan.norm.scale;
-    const double a[4] = {-27, 0, -6, 0};
+    const double a[4] = {-27, 0, -1, 0};
     for (int i = 2; i < plan.n_ops; i++)
         free(plan.ops[i].path), plan.ops[i].path = NULL;
     plan.n_ops = 2;
     set_op(&plan.ops[0], s, a, 2, 0);
-    plan.ops[0].tool = 2, plan.ops[0].radius = 1.5 * s;
+    plan.ops[0].tool = 1, plan.ops[0].radius = 1.0 * s;
     set_op(&plan.ops[1], s, a, 2, 0);
-    plan.ops[1].tool = 7, plan.ops[1].radius = 5 * s;
-    plan.ops[1].ae_max = 1.0 * s;
+    plan.ops[1].tool = 3, plan.ops[1].radius = 2 * s;
     canon_opts_t o;
     canon_opts_default(&o);
     o.keep_order = 1;
-    canon_prog_t p;
+    o.light_pieces = 1; /* piece by piece always: the ends are not light */
+    canon_prog_t p, q;
+    CHECK(canon_build(&plan, &lib, &m, &o, &q) == 0, "%s", cnc_last_error());
+    plan.ops[1].ae_max = 0.5 * s;
     CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
     check_safety(&plan, &m, &o, &p, &lib);
-    CHECK(p.ops[1].light_ap > 2.5 && p.ops[1].light_ap <= fmin(0.9 * 25, 2 * 10) + 1e-9,
-          "B with ae_max 1 mm: light ap %.3f (max_doc 2.5)", p.ops[1].light_ap);
-    printf("light cut with a proved engagement of 1 mm: ap %.2f mm (max_doc 2.5)\n",
-           p.ops[1].light_ap);
+    const int lq = op_levels(&q, 1), lp = op_levels(&p, 1);
+    CHECK(p.n_light == 1 && q.n_light == 0,
+          "B with ae_max 0.5 mm: light cuts %d (%d without), cycle %.1f s (%.1f without; %d and "
+          "%d levels)", p.n_light, q.n_light, p.cycle_s, q.cycle_s, lp, lq);
+    printf("light cut with a proved engagement of 0.5 mm: B light in its middle (%d light cuts, "
+           "%d without)\n", p.n_light, q.n_light);
+    canon_free(&q);
     canon_free(&p);
     /* the proof holds only in the plan's order: with A a finishing pass (phase 2) and B a main
      * one, the program runs B first, into the full stock, where its 1 mm proof is void (it

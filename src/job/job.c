@@ -1197,12 +1197,17 @@ static void check_program(run_t *r, uint8_t *bad, int *n_bad, int *n_unplaced)
 /* Leave out of p the operations marked in bad[] (p->n_ops entries), keeping the others' order. */
 static void drop_ops(plan_t *p, const uint8_t *bad)
 {
-    int k = 0;
+    int k = 0, dropped = 0;
     for (int i = 0; i < p->n_ops; i++) {
         if (bad[i]) {
             free(p->ops[i].path);
+            dropped = 1;
             continue;
         }
+        /* an engagement proved on the stock the operations before it left (machine_op_t.
+         * ae_max) no longer holds once one of those is gone */
+        if (dropped)
+            p->ops[i].ae_max = 0;
         p->ops[k++] = p->ops[i];
     }
     p->n_ops = k;

@@ -1012,12 +1012,13 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
         return 0;
     double *ae = cnc_calloc((size_t)np, sizeof *ae), *aw = cnc_calloc((size_t)np, sizeof *aw);
     double *s = cnc_calloc((size_t)np, sizeof *s);
-    unsigned char *done = cnc_calloc((size_t)np, 1);
-    if (!ae || !aw || !s || !done) {
+    unsigned char *done = cnc_calloc((size_t)np, 1), *head_on = cnc_calloc((size_t)np, 1);
+    if (!ae || !aw || !s || !done || !head_on) {
         free(ae);
         free(aw);
         free(s);
         free(done);
+        free(head_on);
         return CNC_ENOMEM;
     }
     /* the pieces' midpoints along the path; pieces with nothing above the final depth within
@@ -1033,6 +1034,27 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
         if (!(pc->h[j] > zc + 1e-6))
             done[j] = 1, left--;
     }
+    /* head_on[j]: within a diameter of the path's ends or of a turn sharper than 30 degrees,
+     * where the cutter meets what lies ahead of it across its width (rest_stock_engagement's
+     * chord): a band proved beside the path (ae_cap) does not bound that */
+    if (ae_cap > 0 && np > 1) {
+        const double total = s[np - 1] + 0.5 * prev;
+        for (int j = 0; j < np; j++)
+            head_on[j] = s[j] < D || s[j] > total - D;
+        for (int k = 1; k + 1 < pc->n; k++) {
+            const double ux = pc->xy[2 * k] - pc->xy[2 * k - 2], uy = pc->xy[2 * k + 1] - pc->xy[2 * k - 1];
+            const double vx = pc->xy[2 * k + 2] - pc->xy[2 * k], vy = pc->xy[2 * k + 3] - pc->xy[2 * k + 1];
+            const double lu = hypot(ux, uy), lv = hypot(vx, vy);
+            if (!(lu > 1e-12 && lv > 1e-12) || (ux * vx + uy * vy) / (lu * lv) >= cos(M_PI / 6))
+                continue;
+            const double sk = s[k - 1] + 0.5 * lu; /* the joint between pieces k - 1 and k */
+            for (int j = 0; j < np; j++)
+                if (fabs(s[j] - sk) < D)
+                    head_on[j] = 1;
+        }
+    } else if (ae_cap > 0) {
+        head_on[0] = 1;
+    }
     for (int i = 0; i < LIGHT_SLAB_PASSES && (left > 0 || lc->ap == 0) &&
                     start - (zc + i * t->max_doc) > t->max_doc + 1e-9;
          i++) {
@@ -1046,7 +1068,8 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
          * against the cut */
         if (ae_cap > 0)
             for (int j = 0; j < np; j++)
-                ae[j] = fmin(ae[j], ae_cap);
+                if (!head_on[j])
+                    ae[j] = fmin(ae[j], ae_cap);
         /* the whole operation: light at the first level where all of it is */
         double amax = 0;
         for (int j = 0; j < np; j++)
@@ -1082,6 +1105,7 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
     free(aw);
     free(s);
     free(done);
+    free(head_on);
     if (rc < 0)
         return rc;
     /* an arc is cut whole or not at all: its pieces take the least ap and highest slab */
@@ -1448,7 +1472,7 @@ static void op_box(const machine_op_t *op, double ztop, double lo[3], double hi[
         x0 = fmin(x0, op->path[2 * k]), x1 = fmax(x1, op->path[2 * k]);
         y0 = fmin(y0, op->path[2 * k + 1]), y1 = fmax(y1, op->path[2 * k + 1]);
     }
-    const double r = op->radius * 1.001 + 1e-9;
+    const double r = op->radius * 1.05 + 1e-3; /* the matched tool and the path's tolerances */
     const double z0 = op->depth - (op->type == MACHINE_OP_DRILL ? op->radius * MACHINE_DRILL_TIP_RATIO : 0);
     const double q[2][3] = {{x0 - r, y0 - r, z0 - 1e-9}, {x1 + r, y1 + r, fmax(ztop, z0)}};
     for (int a = 0; a < 3; a++)
