@@ -299,6 +299,8 @@ int canon_snap_plan(plan_t *p, double tol_deg)
         }
         double Ro[9], M[9];
         memcpy(Ro, op->R, sizeof Ro);
+        if (dir_angle(dn, d0) > 1e-6) /* turned: an engagement proved on the old axis is void */
+            op->ae_max = 0;
         op->theta[0] = bx / DEG;
         op->theta[1] = by / DEG;
         machine_op_update_rotation(op);
