@@ -931,6 +931,16 @@ static int write_result(run_t *r)
     return 0;
 }
 
+/* NAME.nc and NAME.tbl removed: a program that is not (or no longer) this plan's. */
+static void remove_program(const run_t *r)
+{
+    char p[4200];
+    snprintf(p, sizeof p, "%s/%s.nc", r->job->dir, r->stem);
+    remove(p);
+    snprintf(p, sizeof p, "%s/%s.tbl", r->job->dir, r->stem);
+    remove(p);
+}
+
 /* NAME.nc, NAME.tbl and NAME.setup.md through the post job, with the plan's options. A refusal
  * is a finding about the plan (e.g. a rotation the machine cannot index to), not a failure of
  * the run: everything else is written, and *failed says so. */
@@ -943,11 +953,7 @@ static void post(run_t *r, int *failed)
         note(job, "plan", "%s: no operation improves on the stock with these tools (IoU %.4f): "
                           "no G-code written", job->part_path, r->mt.iou);
         r->no_post = 1;
-        char stale[4200]; /* a program from an earlier run would not be this plan's */
-        snprintf(stale, sizeof stale, "%s/%s.nc", job->dir, r->stem);
-        remove(stale);
-        snprintf(stale, sizeof stale, "%s/%s.tbl", job->dir, r->stem);
-        remove(stale);
+        remove_program(r); /* a program from an earlier run would not be this plan's */
         return;
     }
     post_job_t pj;
@@ -1247,13 +1253,9 @@ static int gate_program(run_t *r)
         drop_ops(&r->best, bad);
         left_out += n_bad;
         rounds++;
-        { /* the program with errors is not this plan's any more: gone before the rewrite, so
-           * that a failure below leaves no program beside a plan it does not match */
-            char stale[4200];
-            remove(r->p_nc);
-            snprintf(stale, sizeof stale, "%s/%s.tbl", job->dir, r->stem);
-            remove(stale);
-        }
+        /* the program with errors is not this plan's any more: gone before the rewrite, so
+         * that a failure below leaves no program beside a plan it does not match */
+        remove_program(r);
         mesh_free(&r->result);
         r->regating = 1;
         rc = write_result(r);

@@ -425,6 +425,22 @@ static double *pad_path(const double *v, int nv, int n_path)
     return p;
 }
 
+/* The columns [c[0], c[1]) x [c[2], c[3]) of direction d that may lie within `margin` of op's
+ * path (its box, a cell wider on each side, clipped to the stock). */
+static void path_cols(const dir_t *d, const machine_op_t *op, double margin, int c[4])
+{
+    double lo[2], hi[2];
+    machine_op_path_box(op, margin, lo, hi);
+    c[0] = (int)floor((lo[0] + d->Hx) / d->hx) - 1;
+    c[1] = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
+    c[2] = (int)floor((lo[1] + d->Hy) / d->hy) - 1;
+    c[3] = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
+    c[0] = c[0] < 0 ? 0 : c[0];
+    c[2] = c[2] < 0 ? 0 : c[2];
+    c[1] = c[1] > d->nx ? d->nx : c[1];
+    c[3] = c[3] > d->ny ? d->ny : c[3];
+}
+
 /* Remove what op takes from the part grid (cell centres above its depth within r of its path in
  * this direction's frame); returns the cells newly removed (dry: only counts them). */
 static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt, int dry)
@@ -432,16 +448,9 @@ static long carve_op(vol_t *g, const dir_t *d, const machine_op_t *op, float *mt
     long removed = 0;
     double r2 = op->radius * op->radius;
     /* only the columns within r of the path's box */
-    double lo[2], hi[2];
-    machine_op_path_box(op, op->radius, lo, hi);
-    int ux0 = (int)floor((lo[0] + d->Hx) / d->hx) - 1;
-    int ux1 = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
-    int uy0 = (int)floor((lo[1] + d->Hy) / d->hy) - 1;
-    int uy1 = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
-    ux0 = ux0 < 0 ? 0 : ux0;
-    uy0 = uy0 < 0 ? 0 : uy0;
-    ux1 = ux1 > d->nx ? d->nx : ux1;
-    uy1 = uy1 > d->ny ? d->ny : uy1;
+    int cb[4];
+    path_cols(d, op, op->radius, cb);
+    const int ux0 = cb[0], ux1 = cb[1], uy0 = cb[2], uy1 = cb[3];
     for (int uy = uy0; uy < uy1; uy++) {
         double y = -d->Hy + (uy + 0.5) * d->hy;
         for (int ux = ux0; ux < ux1; ux++) {
@@ -1262,14 +1271,9 @@ static int pass_clear(const dir_t *d, const rough_tool_t *t, const machine_op_t 
         rs = fmax(rs, t->seg_r[s]);
         z0min = fmin(z0min, t->seg_z0[s]);
     }
-    double lo[2], hi[2];
-    machine_op_path_box(op, rs, lo, hi);
-    int ux0 = (int)floor((lo[0] + d->Hx) / d->hx) - 1, ux1 = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
-    int uy0 = (int)floor((lo[1] + d->Hy) / d->hy) - 1, uy1 = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
-    ux0 = ux0 < 0 ? 0 : ux0;
-    uy0 = uy0 < 0 ? 0 : uy0;
-    ux1 = ux1 > d->nx ? d->nx : ux1;
-    uy1 = uy1 > d->ny ? d->ny : uy1;
+    int cb[4];
+    path_cols(d, op, rs, cb);
+    const int ux0 = cb[0], ux1 = cb[1], uy0 = cb[2], uy1 = cb[3];
     for (int uy = uy0; uy < uy1; uy++)
         for (int ux = ux0; ux < ux1; ux++) {
             float top = mt[(size_t)(uy + d->E) * d->NX + ux + d->E];
@@ -1390,14 +1394,10 @@ static double pass_fill(const vol_t *g, const dir_t *d, const machine_op_t *op, 
                         long *removed)
 {
     *removed = 0;
-    double r2 = op->radius * op->radius, lo[2], hi[2];
-    machine_op_path_box(op, op->radius, lo, hi);
-    int ux0 = (int)floor((lo[0] + d->Hx) / d->hx) - 1, ux1 = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
-    int uy0 = (int)floor((lo[1] + d->Hy) / d->hy) - 1, uy1 = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
-    ux0 = ux0 < 0 ? 0 : ux0;
-    uy0 = uy0 < 0 ? 0 : uy0;
-    ux1 = ux1 > d->nx ? d->nx : ux1;
-    uy1 = uy1 > d->ny ? d->ny : uy1;
+    double r2 = op->radius * op->radius;
+    int cb[4];
+    path_cols(d, op, op->radius, cb);
+    const int ux0 = cb[0], ux1 = cb[1], uy0 = cb[2], uy1 = cb[3];
     long cols = 0;
     float top = NEG;
     for (int uy = uy0; uy < uy1; uy++)
