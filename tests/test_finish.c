@@ -486,6 +486,62 @@ static void test_rough_helpers(void)
     CHECK(rough_tip_floor(&fx, 0, -M_PI / 2, 0) == -INFINITY, "side: it does not");
 }
 
+/* The finishing tools' order (finish.c, finish_direction): the largest mill first, then the
+ * smallest that the roughing used from that side, which reached every corner it could to its
+ * radius and margin, so the corners' rest lies within the band and it takes it in one pass;
+ * the mills in between, tried after it, find nothing there. With five mills (8, 6, 5, 4 and
+ * 3 mm) on the pocket block: the finishing passes are the 8 mm's and the roughing's smallest
+ * (before: every size in turn, each an operation in every corner), and the walls are still
+ * finished. */
+static void test_finish_sequence(void)
+{
+    mesh_t part = {0}, unit = {0};
+    CHECK(pocket_block(&part) == 0, "pocket block");
+    plan_t p;
+    memset(&p, 0, sizeof p);
+    CHECK(plan_init_for_mesh(&p, &part, "", 1, 0) == 0, "%s", cnc_last_error());
+    double sc = p.norm.scale;
+    const double d_mm[5] = {8, 6, 5, 4, 3};
+    p.n_mill_tools = 5;
+    for (int i = 0; i < 5; i++)
+        p.mill_radii[i] = 0.5 * d_mm[i] * sc;
+    mesh_alloc(&unit, part.nv, part.nt);
+    memcpy(unit.v, part.v, (size_t)part.nv * 3 * sizeof *unit.v);
+    memcpy(unit.t, part.t, (size_t)part.nt * 3 * sizeof *unit.t);
+    norm_mesh_to_unit(&p.norm, &unit);
+    CHECK(rough_into(&p, &unit, 96) == 0, "%s", cnc_last_error());
+    int n_rough = p.n_ops;
+    double rmin = INFINITY;
+    for (int i = 0; i < n_rough; i++)
+        rmin = fmin(rmin, p.ops[i].radius);
+    static double probes[3 * 4000], inner[3 * 4000];
+    int np = wall_probes(probes, inner);
+    finish_opts_t fo;
+    finish_opts_default(&fo, &p, 96);
+    finish_report_t fr;
+    CHECK(finish_plan(&unit, &p, &fo, &fr) == 0, "%s", cnc_last_error());
+    int after = count_material(&p, probes, np), between = 0, smallest = 0;
+    double first = n_rough < p.n_ops ? p.ops[n_rough].radius : 0;
+    for (int i = n_rough; i < p.n_ops; i++) {
+        between += p.ops[i].radius < first - 1e-12 && p.ops[i].radius > rmin + 1e-12;
+        smallest += fabs(p.ops[i].radius - rmin) < 1e-12;
+    }
+    printf("finishing order: %d roughing ops (smallest D%.1f), %d finishing ops: D%.1f first, "
+           "%d of the roughing's smallest, %d of the sizes between; wall probes in material %d "
+           "of %d\n", n_rough, 2 * rmin / sc, p.n_ops - n_rough, 2 * first / sc, smallest,
+           between, after, np);
+    CHECK(first > 0 && fabs(first - p.mill_radii[0]) < 1e-12, "the first finishing mill D%.1f",
+          2 * first / sc);
+    CHECK(smallest > 0 && between == 0,
+          "%d finishing ops of the roughing's smallest D%.1f, %d of the sizes between", smallest,
+          2 * rmin / sc, between);
+    CHECK(after == 0, "after finishing %d of %d wall probes 0.05 mm out are in material", after,
+          np);
+    plan_free(&p);
+    mesh_free(&part);
+    mesh_free(&unit);
+}
+
 int main(void)
 {
     test_rough_helpers();
@@ -493,5 +549,6 @@ int main(void)
     test_pocket_block(1);
     test_generated();
     test_wall_past_levels();
+    test_finish_sequence();
     return test_report("test_finish");
 }

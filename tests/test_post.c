@@ -898,6 +898,28 @@ static void test_light_proved(void)
           "%d levels)", p.n_light, q.n_light, p.cycle_s, q.cycle_s, lp, lq);
     printf("light cut with a proved engagement of 0.5 mm: B light in its middle (%d light cuts, "
            "%d without)\n", p.n_light, q.n_light);
+    /* within 4 bands of its start and 3 of its end (head-on: the cutter may meet the band
+     * ahead across its width) a pass deeper than max_doc is fed at feed x max_doc / ap, and
+     * at the tool's feed between (canon.c corner_feed) */
+    {
+        const tool_t *t3 = NULL;
+        for (int i = 0; i < p.n_tools; i++) /* the program's: its feeds are the ones cut */
+            if (p.tools[i].number == 3)
+                t3 = &p.tools[i];
+        double fmin_ = INFINITY, fmax_ = 0, ratio = INFINITY;
+        for (int i = 1; i < p.n && t3; i++) {
+            const canon_move_t *mv = &p.m[i], *pv = &p.m[i - 1];
+            if (mv->op != 1 || mv->kind != CANON_FEED || fabs(mv->p[2] - pv->p[2]) > 1e-9 ||
+                hypot(mv->p[0] - pv->p[0], mv->p[1] - pv->p[1]) < 1e-6)
+                continue; /* level moves only: the cuts along the path */
+            fmin_ = fmin(fmin_, mv->f), fmax_ = fmax(fmax_, mv->f);
+            ratio = fmin(ratio, mv->f / t3->feed);
+        }
+        const double want = t3 ? t3->max_doc / p.ops[1].light_ap : 0;
+        CHECK(t3 && fmax_ == t3->feed && fmin_ < t3->feed && ratio >= want * (1 - 1e-6),
+              "B's feeds %.1f .. %.1f mm/min (the tool's %.0f; head-on at least x %.3f = "
+              "max_doc / ap %.2f)", fmin_, fmax_, t3 ? t3->feed : 0, want, p.ops[1].light_ap);
+    }
     canon_free(&q);
     canon_free(&p);
     /* the proof holds only in the plan's order: with A a finishing pass (phase 2) and B a main
@@ -2307,6 +2329,46 @@ static void test_ramp(void)
     plan_free(&plan);
 }
 
+/* Inside a set-up the finishing passes keep their tools' order (canon.c group_order): a main
+ * operation with the 6 mm mill (T5), then finishing with the 12 mm (T8) and then the 6 mm.
+ * The tool-change saving would run the 6 mm's finishing first (T5 is in the spindle), where
+ * it takes the whole margin and leaves the 12 mm to cut air (cgal_cross at 100 mm, top side
+ * only: 4 finishing passes of T8 with nothing to cut). */
+static void test_finish_order(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
+    machfile_default(&m);
+    const double s = plan.norm.scale;
+    const double a[4] = {-20, 0, 0, 0}, b[4] = {-20, 5, 0, 5}, c[4] = {-20, 10, 0, 10};
+    for (int i = 3; i < plan.n_ops; i++)
+        free(plan.ops[i].path), plan.ops[i].path = NULL;
+    plan.n_ops = 3;
+    set_op(&plan.ops[0], s, a, 2, 8);
+    set_op(&plan.ops[1], s, b, 2, 8);
+    plan.ops[1].tool = 8, plan.ops[1].radius = 6 * s, plan.ops[1].phase = MACHINE_PHASE_FINISH;
+    set_op(&plan.ops[2], s, c, 2, 8);
+    plan.ops[2].phase = MACHINE_PHASE_FINISH;
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 0;
+    canon_prog_t p;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    int seq[3], ns = 0;
+    for (int i = 0; i < p.n && ns < 3; i++)
+        if (p.m[i].op >= 0 && (ns == 0 || seq[ns - 1] != p.m[i].op))
+            seq[ns++] = p.m[i].op;
+    CHECK(ns == 3 && seq[0] == 0 && seq[1] == 1 && seq[2] == 2,
+          "the program runs the operations %d %d %d (the plan's 0 1 2)", ns > 0 ? seq[0] : -1,
+          ns > 1 ? seq[1] : -1, ns > 2 ? seq[2] : -1);
+    canon_free(&p);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
 int main(void)
 {
     test_line_numbers();
@@ -2319,6 +2381,7 @@ int main(void)
     test_light_cuts();
     test_light_two_sided();
     test_light_proved();
+    test_finish_order();
     test_rest_skip_setup();
     test_index_above_travel();
     test_euler();

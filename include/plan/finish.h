@@ -37,10 +37,14 @@
 
 #define FINISH_TOL_MM 0.02       /* clearance to the part beyond the tool radius */
 #define FINISH_ARC_TOL_MM 0.005  /* chord error of the contours' round joins */
+#define FINISH_MAT_MM 0.05       /* material this far inside the cutter counts as taken */
 #define FINISH_MAX_PATH 4000     /* points per finishing operation */
 #define FINISH_MAX_LEVELS 16     /* levels per direction (the largest flat faces) */
 #define FINISH_MAX_STEPS 8       /* step-downs per level */
 #define FINISH_MAX_TOOLS 4       /* mills that cut at one level */
+#define FINISH_MIN_SECTION_MM2 0.25 /* least material per mm of path worth a pass */
+#define FINISH_GAP_D 2.0         /* a run is split at air longer than this many diameters */
+#define FINISH_GAP_MM 20.0       /* and than this */
 
 typedef struct {
     int cells;                      /* in-process stock grid along the stock's longest side */
@@ -62,6 +66,7 @@ typedef struct {
     int dirs, levels;   /* directions and (direction, level) pairs visited */
     int passes;         /* (level, tool, step) contour passes examined */
     int refused;        /* operations dropped by the exact gouge checks */
+    int thin;           /* left out: less than FINISH_MIN_SECTION_MM2 of section on average */
     int timed_out;      /* the deadline stopped the planner (what was done is kept) */
     double length;      /* total path length, normalised */
 } finish_report_t;

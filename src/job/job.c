@@ -880,6 +880,7 @@ static int finish(run_t *r)
     cJSON_AddNumberToObject(o, "levels", fr.levels);
     cJSON_AddNumberToObject(o, "passes", fr.passes);
     cJSON_AddNumberToObject(o, "refused", fr.refused);
+    cJSON_AddNumberToObject(o, "thin", fr.thin);
     cJSON_AddNumberToObject(o, "length_mm", fr.length / r->best.norm.scale);
     cJSON_AddBoolToObject(o, "cut", fr.timed_out);
     cJSON_AddItemToObject(r->extra, "finish", o);

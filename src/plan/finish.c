@@ -342,6 +342,28 @@ static void top_map(const vol_t *v, const fdir_t *d, double z, float *top, int u
 
 /* Remove what op cuts from the grid (cell centres inside the tool: above its tip, within r of
  * its path) and refresh the top map there. */
+/* The in-process stock's cells carve_op would remove (count only: nothing changes). */
+static size_t carve_count(const vol_t *v, const fdir_t *d, const machine_op_t *op)
+{
+    double lo[2], hi[2], r2 = op->radius * op->radius;
+    machine_op_path_box(op, op->radius, lo, hi);
+    int ux0 = (int)floor((lo[0] + d->Hx) / d->hx) - 1, ux1 = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
+    int uy0 = (int)floor((lo[1] + d->Hy) / d->hy) - 1, uy1 = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
+    ux0 = ux0 < 0 ? 0 : ux0;
+    uy0 = uy0 < 0 ? 0 : uy0;
+    ux1 = ux1 > d->nx ? d->nx : ux1;
+    uy1 = uy1 > d->ny ? d->ny : uy1;
+    size_t n = 0;
+    for (int uy = uy0; uy < uy1; uy++)
+        for (int ux = ux0; ux < ux1; ux++) {
+            if (machine_path_dist2(op, col_x(d, ux), col_y(d, uy)) > r2)
+                continue;
+            for (int uz = d->nz - 1; uz >= 0 && cell_z(d, uz) > op->depth; uz--)
+                n += v->occ[dvidx(v, d, ux, uy, uz)] != 0;
+        }
+    return n;
+}
+
 static void carve_op(vol_t *v, const fdir_t *d, const machine_op_t *op, double ztop, float *top)
 {
     double lo[2], hi[2], r2 = op->radius * op->radius;
@@ -417,6 +439,7 @@ typedef struct {
     const rough_tool_t *t;
     const rough_fixture_t *fx;
     double zp, r, flute, slack, hmin;
+    double mat_in;            /* material counts as taken this far inside the cutter's edge */
     int naive;                /* the brute-force disk scans (the maps' twin) */
     /* the maps (pass_maps): squared distances from each column centre to the nearest column
      * whose material the cutter may not meet (bad), may take (mat), or a wider assembly
@@ -482,11 +505,39 @@ static size_t col_of(const fdir_t *d, double x, double y, double *e)
     return (size_t)uy * d->nx + ux;
 }
 
+/* Material the cutter at (x, y) takes: a column outside the part's shadow, with material above
+ * the pass, whose centre lies within rin of (x, y). The roughing leaves its margin (1.5 of its
+ * cells, rough.h) along every wall, and the in-process grid holds it in columns whose centres
+ * are 0 to one cell from the wall; a bound widened by the column's half-diagonal missed most of
+ * them (cgal_P's stem wall, 0.4-0.9 mm thick, was never finished), so the ambiguous cases are
+ * scanned exactly. */
+static int mat_scan(const pass_t *P, double x, double y, double rin)
+{
+    const fdir_t *d = P->d;
+    int ux0 = (int)floor((x - rin + d->Hx) / d->hx), ux1 = (int)ceil((x + rin + d->Hx) / d->hx);
+    int uy0 = (int)floor((y - rin + d->Hy) / d->hy), uy1 = (int)ceil((y + rin + d->Hy) / d->hy);
+    ux0 = ux0 < 0 ? 0 : ux0;
+    uy0 = uy0 < 0 ? 0 : uy0;
+    ux1 = ux1 > d->nx ? d->nx : ux1;
+    uy1 = uy1 > d->ny ? d->ny : uy1;
+    double rin2 = rin * rin;
+    for (int uy = uy0; uy < uy1; uy++) {
+        double dy = col_y(d, uy) - y;
+        for (int ux = ux0; ux < ux1; ux++) {
+            size_t k = (size_t)uy * d->nx + ux;
+            double dx = col_x(d, ux) - x;
+            if (P->top[k] > P->zp && !P->inS[k] && dx * dx + dy * dy <= rin2)
+                return 1;
+        }
+    }
+    return 0;
+}
+
 /* The brute-force twin of sample_ok: every column within reach scanned. */
 static int sample_ok_naive(const pass_t *P, double x, double y, int *mat)
 {
     const fdir_t *d = P->d;
-    double rho = P->r + P->slack, rin = P->r - 0.5 * P->hmin;
+    double rho = P->r + P->slack, rin = P->r - P->mat_in;
     for (int s = 0; s < P->t->n_seg; s++)
         rho = P->t->seg_r[s] > P->r ? fmax(rho, P->t->seg_r[s] + P->slack) : rho;
     int ux0 = (int)floor((x - rho + d->Hx) / d->hx), ux1 = (int)ceil((x + rho + d->Hx) / d->hx);
@@ -542,9 +593,12 @@ static int sample_ok(const pass_t *P, double x, double y, int *mat)
         if (P->t->seg_r[s] > P->r && P->d2seg[s][k] <= rs * rs)
             return 0;
     }
-    double rin = P->r - 0.5 * P->hmin - e;
-    if (rin > 0 && P->d2mat[k] <= rin * rin)
-        *mat = 1;
+    double rin = P->r - P->mat_in;
+    if (rin > 0 && !*mat) {
+        double dm = sqrt(P->d2mat[k]);
+        if (dm + e <= rin || (dm - e <= rin && mat_scan(P, x, y, rin)))
+            *mat = 1;
+    }
     return 1;
 }
 
@@ -687,6 +741,19 @@ static int emit_one(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const
         F->rep->refused++;
         return 0;
     }
+    /* Worth its time? A smaller mill after the larger ones may find only the few cells they
+     * left in a corner's arc along a long run (cgal_P at 100 mm, top side only: eight such
+     * passes of 2-4 mm mills, 1-2 mm3 each, 80 s of the 860): a pass taking less than
+     * FINISH_MIN_SECTION_MM2 per mm of its path on the in-process grid is left out. */
+    const double sc = F->plan->norm.scale;
+    double len = 0;
+    for (int i = 0; i + 1 < m; i++)
+        len += hypot(path[2 * i + 2] - path[2 * i], path[2 * i + 3] - path[2 * i + 1]);
+    const double vol = (double)carve_count(P->v, d, &op) * d->hx * d->hy * d->hz;
+    if (vol / (sc * sc * sc) < FINISH_MIN_SECTION_MM2 * len / sc) {
+        F->rep->thin++;
+        return 0;
+    }
     CNC_TRY(plan_add_op(F->plan, MACHINE_OP_MILL, d->th[0], d->th[1], op.radius, op.depth,
                         path, m));
     F->plan->ops[F->plan->n_ops - 1].tool = F->o->tool_numbers ? F->o->tool_numbers[slot] : 0;
@@ -780,6 +847,42 @@ static int entry_at(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const
 
 /* One ring of one pass: its usable runs that take material, as operations. dry: only *hmax
  * (the highest material the usable samples take). */
+/* One run's piece, samples s..e of the ring from a (cyclic, N samples): its entry, then its
+ * operations. */
+static int run_piece(fctx_t *F, const fdir_t *d, pass_t *P, int slot, const samples_t *S, int a,
+                     int N, int s, int e, double **buf, int *bufcap, int *emitted)
+{
+    /* the entry: the first of up to 32 samples from s on where the plunge or a lead-in
+     * is in air */
+    int step = (e - s) / 32 > 1 ? (e - s) / 32 : 1, lead = 0, found = -1;
+    double p0[2] = {0, 0};
+    for (int k = s; k < e && found < 0; k += step)
+        if (entry_at(F, d, P, slot, S, (a + k) % N, &lead, p0))
+            found = k;
+    if (found < 0)
+        return 0;
+    int np = 0;
+    double *pts = *buf;
+    if (lead) {
+        pts[0] = p0[0];
+        pts[1] = p0[1];
+        np = 1;
+    }
+    for (int k = found; k <= e && np < *bufcap; k++) {
+        int j = (a + k) % N;
+        pts[2 * np] = S->xy[2 * j];
+        pts[2 * np + 1] = S->xy[2 * j + 1];
+        np++;
+    }
+    int rc = emit(F, d, P, slot, pts, np);
+    if (rc < 0)
+        return rc;
+    *emitted += rc;
+    if (rc > 0 && !P->naive) /* the stock changed */
+        CNC_TRY(pass_maps(P));
+    return 0;
+}
+
 static int run_ring(fctx_t *F, const fdir_t *d, pass_t *P, int slot, const double *ring, int n,
                     samples_t *S, double **buf, int *bufcap, int dry, float *hmax, int *emitted)
 {
@@ -863,34 +966,34 @@ static int run_ring(fctx_t *F, const fdir_t *d, pass_t *P, int slot, const doubl
             s = s - 2 < 0 ? 0 : s - 2;
             e = e + 2 >= len ? len - 1 : e + 2;
         }
-        /* the entry: the first of up to 32 samples from s on where the plunge or a lead-in
-         * is in air */
-        int step = (e - s) / 32 > 1 ? (e - s) / 32 : 1, lead = 0, found = -1;
-        double p0[2] = {0, 0};
-        for (int k = s; k < e && found < 0; k += step)
-            if (entry_at(F, d, P, slot, S, (a + k) % N, &lead, p0))
-                found = k;
-        if (found < 0)
-            continue;
-        int np = 0;
-        double *pts = *buf;
-        if (lead) {
-            pts[0] = p0[0];
-            pts[1] = p0[1];
-            np = 1;
+        /* Split at stretches of air longer than FINISH_GAP_D diameters (and FINISH_GAP_MM): a
+         * smaller mill after the larger ones finds material in the corners they left, and one
+         * run from corner to corner feeds the walls between them, cut already, at every pass
+         * (cgal_P, a 8 mm mill: 255 of its 257 mm). Each piece has its own entry in air. */
+        const double gap = fmax(FINISH_GAP_D * 2 * P->r, FINISH_GAP_MM * F->plan->norm.scale);
+        const int gs = (int)ceil(gap / (0.5 * P->hmin));
+        for (int k0 = s; k0 <= e;) {
+            int k = k0, last = k0, split = 0;
+            while (k < e) {
+                k++;
+                if (S->mat[(a + k) % N])
+                    last = k;
+                else if (k - last > gs) {
+                    split = 1;
+                    break;
+                }
+            }
+            const int pe = split ? (last + 2 < e ? last + 2 : e) : e;
+            CNC_TRY(run_piece(F, d, P, slot, S, a, N, k0, pe, buf, bufcap, emitted));
+            if (!split)
+                break;
+            /* the next piece: from two samples before its first material */
+            while (k <= e && !S->mat[(a + k) % N])
+                k++;
+            if (k > e)
+                break;
+            k0 = k - 2 > pe ? k - 2 : pe + 1;
         }
-        for (int k = found; k <= e && np < *bufcap; k++) {
-            int j = (a + k) % N;
-            pts[2 * np] = S->xy[2 * j];
-            pts[2 * np + 1] = S->xy[2 * j + 1];
-            np++;
-        }
-        int rc = emit(F, d, P, slot, pts, np);
-        if (rc < 0)
-            return rc;
-        *emitted += rc;
-        if (rc > 0 && !P->naive) /* the stock changed */
-            CNC_TRY(pass_maps(P));
         if (closed)
             break;
     }
@@ -1016,6 +1119,21 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
     pass_t P = {0};
     double *xs = NULL, *buf = NULL;
     int bufcap = 0, nl = 0;
+    /* the smallest radius the plan's main operations mill with from this side, and of the
+     * mills of that radius the first in `order` (the shortest reach: a long-reach mill that
+     * roughed a deep corner is slower, and comes later in the order where the other cannot
+     * reach); -1: none */
+    double rmin_r = INFINITY;
+    for (int i = 0; i < F->plan->n_ops; i++) {
+        const machine_op_t *op = &F->plan->ops[i];
+        if (op->type == MACHINE_OP_MILL && op->phase == MACHINE_PHASE_MAIN &&
+            fabs(op->theta[0] - tx) <= 1e-9 && fabs(op->theta[1] - ty) <= 1e-9)
+            rmin_r = fmin(rmin_r, op->radius);
+    }
+    int rmin = -1;
+    for (int k = 0; k < nm && rmin < 0 && isfinite(rmin_r); k++)
+        if (fabs(F->plan->mill_radii[order[k]] - rmin_r) <= 1e-9 * fmax(1, rmin_r))
+            rmin = order[k];
     if (!top || !inS || !inSw) {
         rc = CNC_ENOMEM;
         goto done;
@@ -1028,6 +1146,7 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
     double side = 2 * fmax(v->half[0], fmax(v->half[1], v->half[2]));
     P = (pass_t){.d = &d, .v = v, .top = top, .inS = inS, .inSw = inSw, .fx = o->fixture,
                  .slack = 0.25 * hmin + 0.71 * fmax(d.hx, d.hy), .hmin = hmin,
+                 .mat_in = FINISH_MAT_MM * F->plan->norm.scale,
                  .naive = o->naive};
     if ((rc = pass_alloc(&P, nc)) < 0)
         goto done;
@@ -1064,9 +1183,30 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
         xs = nxs;
         raster(sh, &d, inS, xs);
         raster(&sw, &d, inSw, xs);
+        /* The largest mill that fits first (the longest walls in the fewest passes), then the
+         * smallest the roughing used from this side: it reached every corner it could to its
+         * own radius and margin, so what the largest left there lies within the band and one
+         * pass of it takes it all, where the mills in between would each take a strip of it
+         * in an operation of its own (cgal_P at 100 mm: six mills in every inside corner).
+         * Then the others largest first, and the roughing's smallest once more for what they
+         * freed. */
+        int seq[2 * PLAN_MAX_TOOLS + 2], ns = 0, first = -1;
+        for (int oi = 0; oi < nm && first < 0; oi++)
+            if (!(F->plan->mill_radii[order[oi]] > ROUGH_MAX_TOOL_RATIO * side))
+                first = order[oi];
+        if (first >= 0) {
+            seq[ns++] = first;
+            if (rmin >= 0 && rmin != first)
+                seq[ns++] = rmin;
+            for (int oi = 0; oi < nm; oi++)
+                if (order[oi] != first && order[oi] != rmin)
+                    seq[ns++] = order[oi];
+            if (rmin >= 0 && rmin != first)
+                seq[ns++] = rmin;
+        }
         int used = 0;
-        for (int oi = 0; oi < nm && used < FINISH_MAX_TOOLS && !past(o, F->rep); oi++) {
-            int slot = order[oi];
+        for (int oi = 0; oi < ns && used < FINISH_MAX_TOOLS && !past(o, F->rep); oi++) {
+            int slot = seq[oi];
             const rough_tool_t *t = &o->tools[slot];
             double r = F->plan->mill_radii[slot];
             if (r > ROUGH_MAX_TOOL_RATIO * side)

@@ -538,8 +538,8 @@ static int tool_slot(canon_prog_t *p, const tool_t *t)
 /* Order ops so that each orientation is visited once per block (fewest index moves), choosing
  * greedily the next orientation and the tool order inside it to save tool changes: the next
  * group is the first (in order of first appearance) that uses the current tool, else the first
- * left; inside a group the current tool goes first, the others follow in order of first
- * appearance. The blocks are set-up 1 then set-up 2 (one flip), and within a set-up the planning
+ * left; inside a group the current tool goes first (not among the finishing passes, whose
+ * order is their tools' order), the others follow in order of first appearance. The blocks are set-up 1 then set-up 2 (one flip), and within a set-up the planning
  * phases in order (machine.h): the holes and the finishing passes were judged on the stock the
  * earlier phases leave, so none of them may run before those. The carved part does not depend
  * on the order (eq. 9 takes a max); the load on the tool does. */
@@ -574,7 +574,10 @@ static int group_order(const opinfo_t *oi, int n, int *ord)
                     break;
                 done[g] = 1;
                 int nr = 0;
-                for (int i = 0; i < n; i++)
+                /* the finishing passes keep their tools' order: a smaller mill takes only what
+                 * the larger ones before it left (finish.c), so run first it would take the
+                 * whole margin and leave them to cut air */
+                for (int i = 0; i < n && ph != MACHINE_PHASE_FINISH; i++)
                     if (IN_BLOCK(i) && oi[i].group == g && oi[i].tool == cur) {
                         tl[nr++] = cur;
                         break;
@@ -871,10 +874,15 @@ typedef struct {
     double *xy, *h;
     uint64_t *mask; /* the slices of [zlo, zhi] that may hold material (rest_stock_heights_sliced) */
     double zlo, zhi;
+    double h0;       /* the rest stock's height within the cutter's reach of the path's first
+                      * point (NAN: no rest stock) */
     double *ap, *zl; /* light cuts: piece j's deepest pass above zl[j], mm (0: max_doc) */
     double *ap0, *zl0; /* light_cut's own figures, before light_classes groups them */
     double *lev;     /* emit_passes: the level piece j's material is cut down to */
     unsigned char *st; /* emit_passes: piece j's state at the pass (PIECE_*) */
+    unsigned char *slow; /* light_cut: piece j is light by a proved band where the cutter may
+                          * meet material ahead across its width (head-on): its feed scales
+                          * down with the pass's depth (emit_passes, corner_feed) */
     int *of;
     double *ramp; /* room for a run's vertices (n points) */
 } pieces_t;
@@ -890,6 +898,7 @@ static void pieces_free(pieces_t *pc)
     free(pc->zl0);
     free(pc->lev);
     free(pc->st);
+    free(pc->slow);
     free(pc->of);
     free(pc->ramp);
     memset(pc, 0, sizeof *pc);
@@ -921,10 +930,11 @@ static int pieces_build(pieces_t *pc, const double *xy, int n, const canon_seg_t
     pc->zl0 = cnc_calloc(cap, sizeof *pc->zl0);
     pc->lev = cnc_calloc(cap, sizeof *pc->lev);
     pc->st = cnc_calloc(cap, sizeof *pc->st);
+    pc->slow = cnc_calloc(cap, sizeof *pc->slow);
     pc->of = cnc_calloc(cap, sizeof *pc->of);
     pc->ramp = cnc_calloc(cap, 2 * sizeof *pc->ramp);
     if (!pc->xy || !pc->h || !pc->mask || !pc->ap || !pc->zl || !pc->ap0 || !pc->zl0 || !pc->lev ||
-        !pc->st || !pc->of || !pc->ramp) {
+        !pc->st || !pc->slow || !pc->of || !pc->ramp) {
         pieces_free(pc);
         return CNC_ENOMEM;
     }
@@ -1007,7 +1017,7 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
     lc->ap = 0, lc->zl = zc, lc->ap_mx = 0;
     const int np = pc->n > 1 ? pc->n - 1 : 1;
     for (int j = 0; j < np; j++)
-        pc->ap[j] = 0, pc->zl[j] = zc;
+        pc->ap[j] = 0, pc->zl[j] = zc, pc->slow[j] = 0;
     const double D = t->diameter;
     const double cap = fmin(LIGHT_FLUTE_SHARE * t->flute_len, LIGHT_MAX_AP_D * D);
     if (!(t->type == TOOL_MILL && t->max_doc > 0 && cap > t->max_doc * (1 + 1e-9)))
@@ -1038,11 +1048,19 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
     }
     /* head_on[j]: within a diameter of the path's ends or of a turn sharper than 30 degrees,
      * where the cutter meets what lies ahead of it across its width (rest_stock_engagement's
-     * chord): a band proved beside the path (ae_cap) does not bound that */
+     * chord): a band proved beside the path (ae_cap) does not bound that. At an inside corner
+     * the band of the wall ahead meets the cutter's front: up to its whole width for a
+     * fraction of a diameter, a slot as deep as the pass. Such a piece is light by the band
+     * only at a feed that keeps a slot's chip section, max_doc x D at the tool's feed
+     * (corner_feed: feed x max_doc / ap, the corner slow-down of CAM finishing passes). */
+    /* With a proved band b the material ahead lies within b of the wall ahead: the cutter's
+     * front crosses it in the last b / sin(turn) of the travel, within 3 b of a turn of 30
+     * degrees or more, within the lead-in (at most 3 b long, finish.c) of the start */
+    const double zt = ae_cap > 0 ? fmin(D, 3 * ae_cap) : D, zs = ae_cap > 0 ? 4 * ae_cap : D;
     if (ae_cap > 0 && np > 1) {
         const double total = s[np - 1] + 0.5 * prev;
         for (int j = 0; j < np; j++)
-            head_on[j] = s[j] < D || s[j] > total - D;
+            head_on[j] = s[j] < zs || s[j] > total - zt;
         for (int k = 1; k + 1 < pc->n; k++) {
             const double ux = pc->xy[2 * k] - pc->xy[2 * k - 2], uy = pc->xy[2 * k + 1] - pc->xy[2 * k - 1];
             const double vx = pc->xy[2 * k + 2] - pc->xy[2 * k], vy = pc->xy[2 * k + 3] - pc->xy[2 * k + 1];
@@ -1051,7 +1069,7 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
                 continue;
             const double sk = s[k - 1] + 0.5 * lu; /* the joint between pieces k - 1 and k */
             for (int j = 0; j < np; j++)
-                if (fabs(s[j] - sk) < D)
+                if (fabs(s[j] - sk) < zt)
                     head_on[j] = 1;
         }
     } else if (ae_cap > 0) {
@@ -1070,8 +1088,10 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
          * against the cut */
         if (ae_cap > 0)
             for (int j = 0; j < np; j++)
-                if (!head_on[j])
-                    ae[j] = fmin(ae[j], ae_cap);
+                if (ae_cap < ae[j]) {
+                    ae[j] = ae_cap;
+                    pc->slow[j] |= head_on[j];
+                }
         /* the whole operation: light at the first level where all of it is */
         double amax = 0;
         for (int j = 0; j < np; j++)
@@ -1175,6 +1195,18 @@ enum { PIECE_AIR, PIECE_DEFER, PIECE_CUT };
  * until their next step would be deeper than their ap: the passes then run at LIGHT_SUBSTEPS
  * sub-steps of the max_doc schedule, the other pieces cut at every LIGHT_SUBSTEPS-th. */
 static double move_time(const canon_move_t *mv, double pos[5], const machfile_t *m);
+
+/* The feed of piece i cut from `top` down to z: the tool's, or for a head-on piece that is
+ * light only by a proved band (pc->slow, light_cut) and cut deeper than max_doc, scaled by
+ * max_doc / ap so that a slot's depth of material at the front keeps a max_doc slot's chip
+ * section per tooth (ap x fz <= max_doc x fz at the full width). */
+static double corner_feed(const tool_t *t, const pieces_t *pc, int i, double top, double z)
+{
+    const double ap = top - z;
+    if (!pc->slow[i] || !(ap > t->max_doc * (1 + 1e-9)))
+        return t->feed;
+    return t->feed * t->max_doc / ap;
+}
 
 static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                        const plan_t *plan, const opinfo_t *o, const tool_t *t, double top,
@@ -1297,7 +1329,10 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                 all_light &= pc->ap[i] > 0 && z >= pc->zl[i] - 1e-9;
             }
             const int ring = all_light || (!mixed && lc->ap > 0 && k <= nl);
-            const double f_ramp = ring ? t->feed : f_full;
+            /* a ramp into a ring that crosses a head-on piece at most at that piece's feed */
+            double f_ramp = ring ? t->feed : f_full;
+            for (int i = j0; i <= (np_all ? j1 : 0); i++)
+                f_ramp = fmin(f_ramp, corner_feed(t, pc, i, pc->lev[i], z));
             /* A ramp into a ring ae wide removes ae / D of a full-width ramp's section: it may
              * be that much steeper for the same section, within LIGHT_RAMP_MAX_DEG. ae is
              * bounded by max_doc D / ap (light_cut: ap = max_doc D / ae, or less). */
@@ -1323,9 +1358,14 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                     nsub++;
                 }
             const int run_closed = closed && j0 == 0 && j1 == np_all - 1;
+            /* the start in air down to the final depth: outside the stock, or (the path's
+             * first point: a finishing contour's lead-in, finish.c) where the rest stock has
+             * nothing left within the cutter's reach above it */
+            const int rest_open = j0 == 0 && !isnan(pc->h0) && !(pc->h0 > zc + 1e-6);
             const int open_start =
-                slope > 0 && start_in_air(plan, mach, opt->work_zero, o->ab, o->manual, sub[0],
-                                          sub[1], fmin(zc, top), zr, 0.5 * t->diameter);
+                slope > 0 && (rest_open || start_in_air(plan, mach, opt->work_zero, o->ab,
+                                                        o->manual, sub[0], sub[1],
+                                                        fmin(zc, top), zr, 0.5 * t->diameter));
             /* A run too short for its ramp within ramp_walk's traversals (which would make
              * the ramp steeper) is cut in as many shallower passes as it needs, each ramped
              * from the one before: at most RAMP_MAX_LEGS of them, past which the ramp is
@@ -1376,17 +1416,28 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                                         zi + (zt - zi) * rdist[i] / rdist[nr - 1], f_ramp));
                     e->p->n_ramps++;
                 } else {
+                    /* over cleared space, a rapid down to the clearance above the level */
+                    const double zfast = zi + mach->rapid_clear_mm;
+                    if (rest_open && e->st[2] > zfast + 1e-9)
+                        CNC_TRY(move_to(e, CANON_TRAVERSE, o->op, sub[0], sub[1], zfast, 0));
                     CNC_TRY(move_to(e, CANON_FEED, o->op, sub[0], sub[1], zi, t->plunge));
                     if (slope > 0 && zi < zt - 1e-9)
                         e->p->n_plunges_open++; /* over open space, or a path of no length */
                 }
-                /* the run's moves: a line to where its segment leaves the run, an arc whole */
+                /* the run's moves: a line to where its segment leaves the run or its feed
+                 * changes (corner_feed), an arc whole at its slowest piece's feed */
+                double f_move = INFINITY;
                 for (int i = j0; i <= j1; i++) {
                     const int s = pc->of[i];
-                    if (i < j1 && pc->of[i + 1] == s)
+                    f_move = fmin(f_move, corner_feed(t, pc, i, fmin(pc->lev[i], zt), zi));
+                    if (i < j1 && pc->of[i + 1] == s &&
+                        (seg[s].dir ||
+                         corner_feed(t, pc, i + 1, fmin(pc->lev[i + 1], zt), zi) == f_move))
                         continue;
+                    const double f_cut = f_move;
+                    f_move = INFINITY;
                     CNC_TRY(move_to(e, seg[s].dir ? CANON_ARC : CANON_FEED, o->op,
-                                    pc->xy[2 * i + 2], pc->xy[2 * i + 3], zi, t->feed));
+                                    pc->xy[2 * i + 2], pc->xy[2 * i + 3], zi, f_cut));
                     if (seg[s].dir) {
                         canon_move_t *m = &e->p->m[e->p->n - 1];
                         m->c[0] = seg[s].c[0], m->c[1] = seg[s].c[1];
@@ -1573,6 +1624,14 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
             rc = rest_op_view(plan, mach, opt, o, t, rest, pc.xy, pc.n, zc, top, &view);
         if (rc == 0 && rest)
             rc = rest_view_heights(view, pc.h, pc.mask);
+        pc.h0 = NAN;
+        if (rc == 0 && rest) {
+            double M[9], c[3];
+            rc = rest_frame(plan, mach, opt, o, M, c);
+            if (rc == 0)
+                rc = rest_stock_heights(rest, M, c, 1 / plan->norm.scale, pc.xy, 1,
+                                        rest_reach(opt, t), &pc.h0);
+        }
         if (rc == 0 && rest) {
             pieces_join_arcs(&pc, seg);
             start = -INFINITY;
