@@ -2329,11 +2329,13 @@ static void test_ramp(void)
     plan_free(&plan);
 }
 
-/* Inside a set-up the finishing passes keep their tools' order (canon.c group_order): a main
- * operation with the 6 mm mill (T5), then finishing with the 12 mm (T8) and then the 6 mm.
- * The tool-change saving would run the 6 mm's finishing first (T5 is in the spindle), where
- * it takes the whole margin and leaves the 12 mm to cut air (cgal_cross at 100 mm, top side
- * only: 4 finishing passes of T8 with nothing to cut). */
+/* Inside a set-up the finishing passes keep the plan's order (canon.c group_order): a main
+ * operation with the 6 mm mill (T5), then finishing at one level with the 12 mm (T8) and the
+ * 6 mm, then at the next level the 12 mm again. The tool-change saving would run the 6 mm's
+ * finishing first (T5 is in the spindle), or group the two 12 mm passes before it, so that a
+ * smaller mill takes the whole margin and the larger one cuts air (cgal_cross at 100 mm, top
+ * side only: 4 finishing passes of T8 with nothing to cut), and the proofs of engagement made
+ * in the plan's order no longer hold. */
 static void test_finish_order(void)
 {
     plan_t plan;
@@ -2343,27 +2345,30 @@ static void test_finish_order(void)
     CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
     machfile_default(&m);
     const double s = plan.norm.scale;
-    const double a[4] = {-20, 0, 0, 0}, b[4] = {-20, 5, 0, 5}, c[4] = {-20, 10, 0, 10};
-    for (int i = 3; i < plan.n_ops; i++)
+    const double a[4] = {-20, 0, 0, 0}, b[4] = {-20, 5, 0, 5}, c[4] = {-20, 10, 0, 10},
+                 d[4] = {-20, 15, 0, 15};
+    for (int i = 4; i < plan.n_ops; i++)
         free(plan.ops[i].path), plan.ops[i].path = NULL;
-    plan.n_ops = 3;
+    plan.n_ops = 4;
     set_op(&plan.ops[0], s, a, 2, 8);
     set_op(&plan.ops[1], s, b, 2, 8);
     plan.ops[1].tool = 8, plan.ops[1].radius = 6 * s, plan.ops[1].phase = MACHINE_PHASE_FINISH;
     set_op(&plan.ops[2], s, c, 2, 8);
     plan.ops[2].phase = MACHINE_PHASE_FINISH;
+    set_op(&plan.ops[3], s, d, 2, 6);
+    plan.ops[3].tool = 8, plan.ops[3].radius = 6 * s, plan.ops[3].phase = MACHINE_PHASE_FINISH;
     canon_opts_t o;
     canon_opts_default(&o);
     o.keep_order = 0;
     canon_prog_t p;
     CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
-    int seq[3], ns = 0;
-    for (int i = 0; i < p.n && ns < 3; i++)
+    int seq[4], ns = 0;
+    for (int i = 0; i < p.n && ns < 4; i++)
         if (p.m[i].op >= 0 && (ns == 0 || seq[ns - 1] != p.m[i].op))
             seq[ns++] = p.m[i].op;
-    CHECK(ns == 3 && seq[0] == 0 && seq[1] == 1 && seq[2] == 2,
-          "the program runs the operations %d %d %d (the plan's 0 1 2)", ns > 0 ? seq[0] : -1,
-          ns > 1 ? seq[1] : -1, ns > 2 ? seq[2] : -1);
+    CHECK(ns == 4 && seq[0] == 0 && seq[1] == 1 && seq[2] == 2 && seq[3] == 3,
+          "the program runs the operations %d %d %d %d (the plan's 0 1 2 3)",
+          ns > 0 ? seq[0] : -1, ns > 1 ? seq[1] : -1, ns > 2 ? seq[2] : -1, ns > 3 ? seq[3] : -1);
     canon_free(&p);
     plan_free(&plan);
     tools_free(&lib);

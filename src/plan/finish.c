@@ -340,8 +340,6 @@ static void top_map(const vol_t *v, const fdir_t *d, double z, float *top, int u
         }
 }
 
-/* Remove what op cuts from the grid (cell centres inside the tool: above its tip, within r of
- * its path) and refresh the top map there. */
 /* The in-process stock's cells carve_op would remove (count only: nothing changes). */
 static size_t carve_count(const vol_t *v, const fdir_t *d, const machine_op_t *op)
 {
@@ -364,6 +362,8 @@ static size_t carve_count(const vol_t *v, const fdir_t *d, const machine_op_t *o
     return n;
 }
 
+/* Remove what op cuts from the grid (cell centres inside the tool: above its tip, within r of
+ * its path) and refresh the top map there. */
 static void carve_op(vol_t *v, const fdir_t *d, const machine_op_t *op, double ztop, float *top)
 {
     double lo[2], hi[2], r2 = op->radius * op->radius;
@@ -971,14 +971,15 @@ static int run_ring(fctx_t *F, const fdir_t *d, pass_t *P, int slot, const doubl
          * run from corner to corner feeds the walls between them, cut already, at every pass
          * (cgal_P, a 8 mm mill: 255 of its 257 mm). Each piece has its own entry in air. */
         const double gap = fmax(FINISH_GAP_D * 2 * P->r, FINISH_GAP_MM * F->plan->norm.scale);
-        const int gs = (int)ceil(gap / (0.5 * P->hmin));
         for (int k0 = s; k0 <= e;) {
             int k = k0, last = k0, split = 0;
+            double air = 0; /* the length since the last sample that takes material */
             while (k < e) {
+                const double *p0 = S->xy + 2 * ((a + k) % N), *p1 = S->xy + 2 * ((a + k + 1) % N);
                 k++;
-                if (S->mat[(a + k) % N])
-                    last = k;
-                else if (k - last > gs) {
+                if (S->mat[(a + k) % N]) {
+                    last = k, air = 0;
+                } else if ((air += hypot(p1[0] - p0[0], p1[1] - p0[1])) > gap) {
                     split = 1;
                     break;
                 }

@@ -538,9 +538,10 @@ static int tool_slot(canon_prog_t *p, const tool_t *t)
 /* Order ops so that each orientation is visited once per block (fewest index moves), choosing
  * greedily the next orientation and the tool order inside it to save tool changes: the next
  * group is the first (in order of first appearance) that uses the current tool, else the first
- * left; inside a group the current tool goes first (not among the finishing passes, whose
- * order is their tools' order), the others follow in order of first appearance. The blocks are set-up 1 then set-up 2 (one flip), and within a set-up the planning
- * phases in order (machine.h): the holes and the finishing passes were judged on the stock the
+ * left; inside a group the current tool goes first, the others follow in order of first
+ * appearance; the finishing passes keep the plan's order inside a group. The blocks are
+ * set-up 1 then set-up 2 (one flip), and within a set-up the planning phases in order
+ * (machine.h): the holes and the finishing passes were judged on the stock the
  * earlier phases leave, so none of them may run before those. The carved part does not depend
  * on the order (eq. 9 takes a max); the load on the tool does. */
 static int group_order(const opinfo_t *oi, int n, int *ord)
@@ -573,11 +574,18 @@ static int group_order(const opinfo_t *oi, int n, int *ord)
                 if (g < 0)
                     break;
                 done[g] = 1;
+                if (ph == MACHINE_PHASE_FINISH) {
+                    /* the finishing passes in the plan's order: a pass takes what the passes
+                     * before it left, level by level and mill by mill (finish.c), so a smaller
+                     * mill run before a larger one would take the whole margin and leave the
+                     * larger cutting air; the proofs (ae_max) also hold only in that order */
+                    for (int i = 0; i < n; i++)
+                        if (IN_BLOCK(i) && oi[i].group == g)
+                            ord[k++] = i, cur = oi[i].tool;
+                    continue;
+                }
                 int nr = 0;
-                /* the finishing passes keep their tools' order: a smaller mill takes only what
-                 * the larger ones before it left (finish.c), so run first it would take the
-                 * whole margin and leave them to cut air */
-                for (int i = 0; i < n && ph != MACHINE_PHASE_FINISH; i++)
+                for (int i = 0; i < n; i++)
                     if (IN_BLOCK(i) && oi[i].group == g && oi[i].tool == cur) {
                         tl[nr++] = cur;
                         break;
@@ -1054,9 +1062,10 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
      * only at a feed that keeps a slot's chip section, max_doc x D at the tool's feed
      * (corner_feed: feed x max_doc / ap, the corner slow-down of CAM finishing passes). */
     /* With a proved band b the material ahead lies within b of the wall ahead: the cutter's
-     * front crosses it in the last b / sin(turn) of the travel, within 3 b of a turn of 30
-     * degrees or more, within the lead-in (at most 3 b long, finish.c) of the start */
-    const double zt = ae_cap > 0 ? fmin(D, 3 * ae_cap) : D, zs = ae_cap > 0 ? 4 * ae_cap : D;
+     * front crosses it in the last b / sin(turn) of the travel (and b after the turn), within
+     * the lead-in of the start (1 to 3 times b and a grid cell long, finish.c: 5 b), within
+     * 3 b of the end; never more than a diameter */
+    const double zt = ae_cap > 0 ? fmin(D, 3 * ae_cap) : D, zs = ae_cap > 0 ? 5 * ae_cap : D;
     if (ae_cap > 0 && np > 1) {
         const double total = s[np - 1] + 0.5 * prev;
         for (int j = 0; j < np; j++)
@@ -1068,8 +1077,12 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
             if (!(lu > 1e-12 && lv > 1e-12) || (ux * vx + uy * vy) / (lu * lv) >= cos(M_PI / 6))
                 continue;
             const double sk = s[k - 1] + 0.5 * lu; /* the joint between pieces k - 1 and k */
+            /* b / sin(turn) of travel before the turn, and b after it; a turn past 90 degrees
+             * meets the band sooner again, a hairpin within a diameter */
+            const double st = sqrt(fmax(0, 1 - pow((ux * vx + uy * vy) / (lu * lv), 2)));
+            const double zk = ae_cap > 0 ? fmin(D, ae_cap + ae_cap / fmax(st, 1e-3)) : D;
             for (int j = 0; j < np; j++)
-                if (fabs(s[j] - sk) < zt)
+                if (fabs(s[j] - sk) < zk)
                     head_on[j] = 1;
         }
     } else if (ae_cap > 0) {
@@ -1361,11 +1374,12 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
             /* the start in air down to the final depth: outside the stock, or (the path's
              * first point: a finishing contour's lead-in, finish.c) where the rest stock has
              * nothing left within the cutter's reach above it */
-            const int rest_open = j0 == 0 && !isnan(pc->h0) && !(pc->h0 > zc + 1e-6);
-            const int open_start =
-                slope > 0 && (rest_open || start_in_air(plan, mach, opt->work_zero, o->ab,
-                                                        o->manual, sub[0], sub[1],
-                                                        fmin(zc, top), zr, 0.5 * t->diameter));
+            const int out_of_stock = start_in_air(plan, mach, opt->work_zero, o->ab, o->manual,
+                                                  sub[0], sub[1], fmin(zc, top), zr,
+                                                  0.5 * t->diameter);
+            const int rest_open = j0 == 0 && !o->manual && !out_of_stock && !isnan(pc->h0) &&
+                                  !(pc->h0 > zc + 1e-6);
+            const int open_start = slope > 0 && (rest_open || out_of_stock);
             /* A run too short for its ramp within ramp_walk's traversals (which would make
              * the ramp steeper) is cut in as many shallower passes as it needs, each ramped
              * from the one before: at most RAMP_MAX_LEGS of them, past which the ramp is
