@@ -521,11 +521,42 @@ static void test_finish_sequence(void)
     finish_report_t fr;
     CHECK(finish_plan(&unit, &p, &fo, &fr) == 0, "%s", cnc_last_error());
     int after = count_material(&p, probes, np), between = 0, smallest = 0;
-    double first = n_rough < p.n_ops ? p.ops[n_rough].radius : 0;
+    double first = n_rough < p.n_ops ? p.ops[n_rough].radius : 0, len_small = 0;
     for (int i = n_rough; i < p.n_ops; i++) {
         between += p.ops[i].radius < first - 1e-12 && p.ops[i].radius > rmin + 1e-12;
-        smallest += fabs(p.ops[i].radius - rmin) < 1e-12;
+        if (fabs(p.ops[i].radius - rmin) < 1e-12) {
+            smallest++;
+            for (int k = 0; k + 1 < p.ops[i].n_path; k++)
+                len_small += hypot(p.ops[i].path[2 * k + 2] - p.ops[i].path[2 * k],
+                                   p.ops[i].path[2 * k + 3] - p.ops[i].path[2 * k + 1]) / sc;
+        }
     }
+    /* and its runs split at air (FINISH_GAP_MM, 20 mm): no point of its paths 12 mm or more
+     * from a corner of the pocket (the part frame's centre is the block's, 30 20 10; the
+     * pocket's corners at +-15, +-10). A run from corner to corner along the 30 mm wall passes
+     * 15 mm from both (measured without the split: 15.1); along the 20 mm wall, whose air is
+     * shorter than the limit and is not split, 10 mm */
+    double far = 0;
+    for (int i = n_rough; i < p.n_ops; i++) {
+        const machine_op_t *op = &p.ops[i];
+        if (!(fabs(op->radius - rmin) < 1e-12) || op->theta[0] != 0 || op->theta[1] != 0)
+            continue;
+        for (int k = 0; k + 1 < op->n_path; k++)
+            for (int q = 0; q <= 40; q++) { /* along each segment */
+                const double *a = op->path + 2 * k, *b = a + 2, u = q / 40.0;
+                const double x = a[0] + u * (b[0] - a[0]), y = a[1] + u * (b[1] - a[1]);
+                double dmin = INFINITY;
+                for (int c = 0; c < 4; c++) {
+                    const double cx = (c & 1 ? 15 : -15) * sc, cy = (c & 2 ? 10 : -10) * sc;
+                    dmin = fmin(dmin, hypot(x - cx, y - cy));
+                }
+                far = fmax(far, dmin / sc);
+            }
+    }
+    printf("finishing order: the roughing's smallest mill's paths %.1f mm, at most %.1f mm from "
+           "a pocket corner\n", len_small, far);
+    CHECK(far < 12, "the roughing's smallest mill feeds %.1f mm from every corner of the pocket",
+          far);
     printf("finishing order: %d roughing ops (smallest D%.1f), %d finishing ops: D%.1f first, "
            "%d of the roughing's smallest, %d of the sizes between; wall probes in material %d "
            "of %d\n", n_rough, 2 * rmin / sc, p.n_ops - n_rough, 2 * first / sc, smallest,
