@@ -565,7 +565,9 @@ static int group_order(const opinfo_t *oi, int n, int *ord)
 #define IN_BLOCK(i) (oi[i].setup == su && oi[i].phase == ph)
             for (;;) {
                 int g = -1;
-                for (int i = 0; i < n && g < 0; i++)
+                /* the finishing passes' orientations in the plan's order too: they share the
+                 * in-process stock the finishing stage carved (finish.c) */
+                for (int i = 0; i < n && g < 0 && ph != MACHINE_PHASE_FINISH; i++)
                     if (IN_BLOCK(i) && !done[oi[i].group] && oi[i].tool == cur)
                         g = oi[i].group;
                 for (int i = 0; i < n && g < 0; i++)
@@ -1077,13 +1079,17 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
             if (!(lu > 1e-12 && lv > 1e-12) || (ux * vx + uy * vy) / (lu * lv) >= cos(M_PI / 6))
                 continue;
             const double sk = s[k - 1] + 0.5 * lu; /* the joint between pieces k - 1 and k */
-            /* b / sin(turn) of travel before the turn, and b after it; a turn past 90 degrees
-             * meets the band sooner again, a hairpin within a diameter */
+            /* b / sin(turn) of travel before the turn (and as much after it, the safe side); a
+             * turn past 90 degrees meets the band sooner again, a hairpin within a diameter. A
+             * piece is in the zone when any of it is (its midpoint within half its length) */
             const double st = sqrt(fmax(0, 1 - pow((ux * vx + uy * vy) / (lu * lv), 2)));
             const double zk = ae_cap > 0 ? fmin(D, ae_cap + ae_cap / fmax(st, 1e-3)) : D;
-            for (int j = 0; j < np; j++)
-                if (fabs(s[j] - sk) < zk)
+            for (int j = 0; j < np; j++) {
+                const double lj = hypot(pc->xy[2 * j + 2] - pc->xy[2 * j],
+                                        pc->xy[2 * j + 3] - pc->xy[2 * j + 1]);
+                if (fabs(s[j] - sk) < zk + 0.5 * lj)
                     head_on[j] = 1;
+            }
         }
     } else if (ae_cap > 0) {
         head_on[0] = 1;
