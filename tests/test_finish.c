@@ -70,6 +70,22 @@ static int pocket_block(mesh_t *m)
     return 0;
 }
 
+/* The pocket block, its plan with mills of the n diameters d_mm (mm), and the block in the
+ * plan's unit frame. */
+static void pocket_plan(mesh_t *part, mesh_t *unit, plan_t *p, const double *d_mm, int n)
+{
+    CHECK(pocket_block(part) == 0, "pocket block");
+    memset(p, 0, sizeof *p);
+    CHECK(plan_init_for_mesh(p, part, "", 1, 0) == 0, "%s", cnc_last_error());
+    p->n_mill_tools = n;
+    for (int i = 0; i < n; i++)
+        p->mill_radii[i] = 0.5 * d_mm[i] * p->norm.scale;
+    mesh_alloc(unit, part->nv, part->nt);
+    memcpy(unit->v, part->v, (size_t)part->nv * 3 * sizeof *unit->v);
+    memcpy(unit->t, part->t, (size_t)part->nt * 3 * sizeof *unit->t);
+    norm_mesh_to_unit(&p->norm, unit);
+}
+
 static double *tri_array(const mesh_t *m)
 {
     double *tri = cnc_calloc((size_t)m->nt * 9, sizeof *tri);
@@ -188,18 +204,10 @@ static void test_contours(const mesh_t *unit, const norm_t *nm)
 static void test_pocket_block(int naive)
 {
     mesh_t part = {0}, unit = {0};
-    CHECK(pocket_block(&part) == 0, "pocket block");
     plan_t p;
-    memset(&p, 0, sizeof p);
-    CHECK(plan_init_for_mesh(&p, &part, "", 1, 0) == 0, "%s", cnc_last_error());
+    const double d_mm[2] = {8, 3};
+    pocket_plan(&part, &unit, &p, d_mm, 2);
     double sc = p.norm.scale;
-    p.n_mill_tools = 2;
-    p.mill_radii[0] = 4 * sc;   /* 8 mm */
-    p.mill_radii[1] = 1.5 * sc; /* 3 mm */
-    mesh_alloc(&unit, part.nv, part.nt);
-    memcpy(unit.v, part.v, (size_t)part.nv * 3 * sizeof *unit.v);
-    memcpy(unit.t, part.t, (size_t)part.nt * 3 * sizeof *unit.t);
-    norm_mesh_to_unit(&p.norm, &unit);
     if (!naive)
         test_contours(&unit, &p.norm);
     CHECK(rough_into(&p, &unit, 96) == 0, "%s", cnc_last_error());
@@ -496,19 +504,10 @@ static void test_rough_helpers(void)
 static void test_finish_sequence(void)
 {
     mesh_t part = {0}, unit = {0};
-    CHECK(pocket_block(&part) == 0, "pocket block");
     plan_t p;
-    memset(&p, 0, sizeof p);
-    CHECK(plan_init_for_mesh(&p, &part, "", 1, 0) == 0, "%s", cnc_last_error());
-    double sc = p.norm.scale;
     const double d_mm[5] = {8, 6, 5, 4, 3};
-    p.n_mill_tools = 5;
-    for (int i = 0; i < 5; i++)
-        p.mill_radii[i] = 0.5 * d_mm[i] * sc;
-    mesh_alloc(&unit, part.nv, part.nt);
-    memcpy(unit.v, part.v, (size_t)part.nv * 3 * sizeof *unit.v);
-    memcpy(unit.t, part.t, (size_t)part.nt * 3 * sizeof *unit.t);
-    norm_mesh_to_unit(&p.norm, &unit);
+    pocket_plan(&part, &unit, &p, d_mm, 5);
+    double sc = p.norm.scale;
     CHECK(rough_into(&p, &unit, 96) == 0, "%s", cnc_last_error());
     int n_rough = p.n_ops;
     double rmin = INFINITY;

@@ -411,6 +411,22 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
     CHECK(bad_same == 0, "%d index moves to the orientation the table is at", bad_same);
 }
 
+/* The test plan tests/data/post/asym.json, the default tool library and machine. */
+static void asym_load(plan_t *plan, tool_lib_t *lib, machfile_t *m)
+{
+    CHECK(plan_read("tests/data/post/asym.json", plan) == 0, "%s", cnc_last_error());
+    CHECK(tools_read("posts/default.tools", lib) == 0, "%s", cnc_last_error());
+    machfile_default(m);
+}
+
+/* Only the plan's first n operations (the tests then set them). */
+static void asym_keep(plan_t *plan, int n)
+{
+    for (int i = n; i < plan->n_ops; i++)
+        free(plan->ops[i].path), plan->ops[i].path = NULL;
+    plan->n_ops = n;
+}
+
 static void test_canon(void)
 {
     plan_t plan;
@@ -418,9 +434,7 @@ static void test_canon(void)
     machfile_t m;
     canon_opts_t o;
     canon_prog_t p;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     canon_opts_default(&o);
     CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
     /* Counted by hand from the plan (tests/data/post/asym.json): orientations in order 0, X90,
@@ -571,9 +585,7 @@ static void test_phase_order(void)
     machfile_t m;
     canon_opts_t o;
     canon_prog_t p;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     canon_opts_default(&o);
     plan.ops[0].phase = MACHINE_PHASE_FINISH;
     plan.ops[5].phase = MACHINE_PHASE_HOLES;
@@ -652,9 +664,7 @@ static void test_rest_passes(void)
     plan_t plan;
     tool_lib_t lib;
     machfile_t m;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     const double s = plan.norm.scale, half[3] = {30 * s, 20 * s, 10 * s};
     /* the part centre is 10 mm below the stock's top: c_z = 10 - depth below the top */
     double a[2 * 20];
@@ -667,9 +677,7 @@ static void test_rest_passes(void)
     const double b[10] = {-20, -8, -12, -8, -12, 8, -20, 8, -20, -8};
     const double c[4] = {-22, 0, -10, 0};
     const double d[4] = {-28, 0, 28, 0};
-    for (int i = 4; i < plan.n_ops; i++)
-        free(plan.ops[i].path), plan.ops[i].path = NULL;
-    plan.n_ops = 4;
+    asym_keep(&plan, 4);
     set_op(&plan.ops[0], s, a, na, 10 - 8);
     set_op(&plan.ops[1], s, b, 5, 10 - 12);
     set_op(&plan.ops[2], s, c, 2, 10 - 6);
@@ -758,9 +766,7 @@ static void test_light_cuts(void)
     plan_t plan;
     tool_lib_t lib;
     machfile_t m;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     const double s = plan.norm.scale;
     double a[2 * 24];
     int na = 0;
@@ -770,9 +776,7 @@ static void test_light_cuts(void)
         a[2 * na] = r & 1 ? -27 : -3.3, a[2 * na + 1] = y, na++;
     }
     const double b[4] = {-3, -14, -3, 13}; /* ends inside what A cleared */
-    for (int i = 2; i < plan.n_ops; i++)
-        free(plan.ops[i].path), plan.ops[i].path = NULL;
-    plan.n_ops = 2;
+    asym_keep(&plan, 2);
     set_op(&plan.ops[0], s, a, na, 10 - 10);
     set_op(&plan.ops[1], s, b, 2, 10 - 10);
     canon_opts_t o;
@@ -836,14 +840,10 @@ static void test_light_two_sided(void)
     plan_t plan;
     tool_lib_t lib;
     machfile_t m;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     const double s = plan.norm.scale;
     const double a[4] = {-27, 0, -6, 0};
-    for (int i = 2; i < plan.n_ops; i++)
-        free(plan.ops[i].path), plan.ops[i].path = NULL;
-    plan.n_ops = 2;
+    asym_keep(&plan, 2);
     set_op(&plan.ops[0], s, a, 2, 0);
     plan.ops[0].tool = 2, plan.ops[0].radius = 1.5 * s;
     set_op(&plan.ops[1], s, a, 2, 0);
@@ -871,14 +871,10 @@ static void test_light_proved(void)
     plan_t plan;
     tool_lib_t lib;
     machfile_t m;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     const double s = plan.norm.scale;
     const double a[4] = {-27, 0, -1, 0};
-    for (int i = 2; i < plan.n_ops; i++)
-        free(plan.ops[i].path), plan.ops[i].path = NULL;
-    plan.n_ops = 2;
+    asym_keep(&plan, 2);
     set_op(&plan.ops[0], s, a, 2, 0);
     plan.ops[0].tool = 1, plan.ops[0].radius = 1.0 * s;
     set_op(&plan.ops[1], s, a, 2, 0);
@@ -976,9 +972,7 @@ static void test_rest_skip_setup(void)
     plan_t plan;
     tool_lib_t lib;
     machfile_t m;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     const double s = plan.norm.scale;
     double a[2 * 20];
     int na = 0;
@@ -988,9 +982,7 @@ static void test_rest_skip_setup(void)
         a[2 * na] = r & 1 ? -30 : -3, a[2 * na + 1] = y, na++;
     }
     const double b[4] = {-20, 0, -12, 0}, c[4] = {10, 0, 20, 0};
-    for (int i = 3; i < plan.n_ops; i++)
-        free(plan.ops[i].path), plan.ops[i].path = NULL;
-    plan.n_ops = 3;
+    asym_keep(&plan, 3);
     set_op(&plan.ops[0], s, a, na, -10.5);
     set_op(&plan.ops[1], s, b, 2, 8);
     set_op(&plan.ops[2], s, c, 2, 8);
@@ -1039,9 +1031,7 @@ static void test_index_above_travel(void)
     plan_t plan;
     tool_lib_t lib;
     machfile_t m;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     m.lim[MF_Z][1] = 100;
     canon_opts_t o;
     canon_opts_default(&o);
@@ -1873,9 +1863,7 @@ static void test_setup_sheet(void)
     plan_t plan;
     tool_lib_t lib;
     machfile_t m;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     canon_opts_t o;
     canon_opts_default(&o);
     canon_prog_t p;
@@ -2341,15 +2329,11 @@ static void test_finish_order(void)
     plan_t plan;
     tool_lib_t lib;
     machfile_t m;
-    CHECK(plan_read("tests/data/post/asym.json", &plan) == 0, "%s", cnc_last_error());
-    CHECK(tools_read("posts/default.tools", &lib) == 0, "%s", cnc_last_error());
-    machfile_default(&m);
+    asym_load(&plan, &lib, &m);
     const double s = plan.norm.scale;
     const double a[4] = {-20, 0, 0, 0}, b[4] = {-20, 5, 0, 5}, c[4] = {-20, 10, 0, 10},
                  d[4] = {-20, 15, 0, 15};
-    for (int i = 4; i < plan.n_ops; i++)
-        free(plan.ops[i].path), plan.ops[i].path = NULL;
-    plan.n_ops = 4;
+    asym_keep(&plan, 4);
     set_op(&plan.ops[0], s, a, 2, 8);
     set_op(&plan.ops[1], s, b, 2, 8);
     plan.ops[1].tool = 8, plan.ops[1].radius = 6 * s, plan.ops[1].phase = MACHINE_PHASE_FINISH;

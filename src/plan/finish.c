@@ -340,48 +340,48 @@ static void top_map(const vol_t *v, const fdir_t *d, double z, float *top, int u
         }
 }
 
-/* The in-process stock's cells carve_op would remove (count only: nothing changes). */
-static size_t carve_count(const vol_t *v, const fdir_t *d, const machine_op_t *op)
+/* The columns whose cells may meet the box [x0, x1] x [y0, y1], pad columns more on each
+ * side, clamped to the grid: ux in [w[0], w[1]), uy in [w[2], w[3]). */
+static void col_window(const fdir_t *d, double x0, double y0, double x1, double y1, int pad,
+                       int w[4])
+{
+    w[0] = (int)floor((x0 + d->Hx) / d->hx) - pad, w[1] = (int)ceil((x1 + d->Hx) / d->hx) + pad;
+    w[2] = (int)floor((y0 + d->Hy) / d->hy) - pad, w[3] = (int)ceil((y1 + d->Hy) / d->hy) + pad;
+    w[0] = w[0] < 0 ? 0 : w[0];
+    w[2] = w[2] < 0 ? 0 : w[2];
+    w[1] = w[1] > d->nx ? d->nx : w[1];
+    w[3] = w[3] > d->ny ? d->ny : w[3];
+}
+
+/* The cells of material op cuts (cell centres inside the tool: above its tip, within r of its
+ * path), removed when `remove`; their count. w: the columns looked at (col_window). */
+static size_t carve_cells(vol_t *v, const fdir_t *d, const machine_op_t *op, int remove,
+                          int w[4])
 {
     double lo[2], hi[2], r2 = op->radius * op->radius;
     machine_op_path_box(op, op->radius, lo, hi);
-    int ux0 = (int)floor((lo[0] + d->Hx) / d->hx) - 1, ux1 = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
-    int uy0 = (int)floor((lo[1] + d->Hy) / d->hy) - 1, uy1 = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
-    ux0 = ux0 < 0 ? 0 : ux0;
-    uy0 = uy0 < 0 ? 0 : uy0;
-    ux1 = ux1 > d->nx ? d->nx : ux1;
-    uy1 = uy1 > d->ny ? d->ny : uy1;
+    col_window(d, lo[0], lo[1], hi[0], hi[1], 1, w);
     size_t n = 0;
-    for (int uy = uy0; uy < uy1; uy++)
-        for (int ux = ux0; ux < ux1; ux++) {
+    for (int uy = w[2]; uy < w[3]; uy++)
+        for (int ux = w[0]; ux < w[1]; ux++) {
             if (machine_path_dist2(op, col_x(d, ux), col_y(d, uy)) > r2)
                 continue;
-            for (int uz = d->nz - 1; uz >= 0 && cell_z(d, uz) > op->depth; uz--)
-                n += v->occ[dvidx(v, d, ux, uy, uz)] != 0;
+            for (int uz = d->nz - 1; uz >= 0 && cell_z(d, uz) > op->depth; uz--) {
+                uint8_t *c = &v->occ[dvidx(v, d, ux, uy, uz)];
+                n += *c != 0;
+                if (remove)
+                    *c = 0;
+            }
         }
     return n;
 }
 
-/* Remove what op cuts from the grid (cell centres inside the tool: above its tip, within r of
- * its path) and refresh the top map there. */
+/* Remove what op cuts from the grid and refresh the top map there. */
 static void carve_op(vol_t *v, const fdir_t *d, const machine_op_t *op, double ztop, float *top)
 {
-    double lo[2], hi[2], r2 = op->radius * op->radius;
-    machine_op_path_box(op, op->radius, lo, hi);
-    int ux0 = (int)floor((lo[0] + d->Hx) / d->hx) - 1, ux1 = (int)ceil((hi[0] + d->Hx) / d->hx) + 1;
-    int uy0 = (int)floor((lo[1] + d->Hy) / d->hy) - 1, uy1 = (int)ceil((hi[1] + d->Hy) / d->hy) + 1;
-    ux0 = ux0 < 0 ? 0 : ux0;
-    uy0 = uy0 < 0 ? 0 : uy0;
-    ux1 = ux1 > d->nx ? d->nx : ux1;
-    uy1 = uy1 > d->ny ? d->ny : uy1;
-    for (int uy = uy0; uy < uy1; uy++)
-        for (int ux = ux0; ux < ux1; ux++) {
-            if (machine_path_dist2(op, col_x(d, ux), col_y(d, uy)) > r2)
-                continue;
-            for (int uz = d->nz - 1; uz >= 0 && cell_z(d, uz) > op->depth; uz--)
-                v->occ[dvidx(v, d, ux, uy, uz)] = 0;
-        }
-    top_map(v, d, ztop, top, ux0, ux1, uy0, uy1);
+    int w[4];
+    carve_cells(v, d, op, 1, w);
+    top_map(v, d, ztop, top, w[0], w[1], w[2], w[3]);
 }
 
 /* mask[k] = 1 where column k's centre is inside the rings (even-odd; the rings of a Clipper
@@ -514,12 +514,9 @@ static size_t col_of(const fdir_t *d, double x, double y, double *e)
 static int mat_scan(const pass_t *P, double x, double y, double rin)
 {
     const fdir_t *d = P->d;
-    int ux0 = (int)floor((x - rin + d->Hx) / d->hx), ux1 = (int)ceil((x + rin + d->Hx) / d->hx);
-    int uy0 = (int)floor((y - rin + d->Hy) / d->hy), uy1 = (int)ceil((y + rin + d->Hy) / d->hy);
-    ux0 = ux0 < 0 ? 0 : ux0;
-    uy0 = uy0 < 0 ? 0 : uy0;
-    ux1 = ux1 > d->nx ? d->nx : ux1;
-    uy1 = uy1 > d->ny ? d->ny : uy1;
+    int w[4];
+    col_window(d, x - rin, y - rin, x + rin, y + rin, 0, w);
+    const int ux0 = w[0], ux1 = w[1], uy0 = w[2], uy1 = w[3];
     double rin2 = rin * rin;
     for (int uy = uy0; uy < uy1; uy++) {
         double dy = col_y(d, uy) - y;
@@ -540,12 +537,9 @@ static int sample_ok_naive(const pass_t *P, double x, double y, int *mat)
     double rho = P->r + P->slack, rin = P->r - P->mat_in;
     for (int s = 0; s < P->t->n_seg; s++)
         rho = P->t->seg_r[s] > P->r ? fmax(rho, P->t->seg_r[s] + P->slack) : rho;
-    int ux0 = (int)floor((x - rho + d->Hx) / d->hx), ux1 = (int)ceil((x + rho + d->Hx) / d->hx);
-    int uy0 = (int)floor((y - rho + d->Hy) / d->hy), uy1 = (int)ceil((y + rho + d->Hy) / d->hy);
-    ux0 = ux0 < 0 ? 0 : ux0;
-    uy0 = uy0 < 0 ? 0 : uy0;
-    ux1 = ux1 > d->nx ? d->nx : ux1;
-    uy1 = uy1 > d->ny ? d->ny : uy1;
+    int w[4];
+    col_window(d, x - rho, y - rho, x + rho, y + rho, 0, w);
+    const int ux0 = w[0], ux1 = w[1], uy0 = w[2], uy1 = w[3];
     double rc2 = (P->r + P->slack) * (P->r + P->slack), rin2 = rin > 0 ? rin * rin : 0;
     for (int uy = uy0; uy < uy1; uy++) {
         double dy = col_y(d, uy) - y;
@@ -612,12 +606,9 @@ static int air_at(const pass_t *P, double x, double y)
         size_t k = col_of(d, x, y, &e);
         return P->d2mat[k] > (rho + e) * (rho + e);
     }
-    int ux0 = (int)floor((x - rho + d->Hx) / d->hx), ux1 = (int)ceil((x + rho + d->Hx) / d->hx);
-    int uy0 = (int)floor((y - rho + d->Hy) / d->hy), uy1 = (int)ceil((y + rho + d->Hy) / d->hy);
-    ux0 = ux0 < 0 ? 0 : ux0;
-    uy0 = uy0 < 0 ? 0 : uy0;
-    ux1 = ux1 > d->nx ? d->nx : ux1;
-    uy1 = uy1 > d->ny ? d->ny : uy1;
+    int w[4];
+    col_window(d, x - rho, y - rho, x + rho, y + rho, 0, w);
+    const int ux0 = w[0], ux1 = w[1], uy0 = w[2], uy1 = w[3];
     for (int uy = uy0; uy < uy1; uy++)
         for (int ux = ux0; ux < ux1; ux++) {
             size_t k = (size_t)uy * d->nx + ux;
@@ -749,7 +740,8 @@ static int emit_one(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const
     double len = 0;
     for (int i = 0; i + 1 < m; i++)
         len += hypot(path[2 * i + 2] - path[2 * i], path[2 * i + 3] - path[2 * i + 1]);
-    const double vol = (double)carve_count(P->v, d, &op) * d->hx * d->hy * d->hz;
+    int w[4];
+    const double vol = (double)carve_cells(P->v, d, &op, 0, w) * d->hx * d->hy * d->hz;
     if (vol / (sc * sc * sc) < FINISH_MIN_SECTION_MM2 * len / sc) {
         F->rep->thin++;
         return 0;

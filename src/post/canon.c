@@ -1380,11 +1380,13 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
             /* the start in air down to the final depth: outside the stock, or (the path's
              * first point: a finishing contour's lead-in, finish.c) where the rest stock has
              * nothing left within the cutter's reach above it */
-            const int out_of_stock = start_in_air(plan, mach, opt->work_zero, o->ab, o->manual,
+            const int rest_clear =
+                j0 == 0 && !o->manual && !isnan(pc->h0) && !(pc->h0 > zc + 1e-6);
+            const int out_of_stock = (slope > 0 || rest_clear) &&
+                                     start_in_air(plan, mach, opt->work_zero, o->ab, o->manual,
                                                   sub[0], sub[1], fmin(zc, top), zr,
                                                   0.5 * t->diameter);
-            const int rest_open = j0 == 0 && !o->manual && !out_of_stock && !isnan(pc->h0) &&
-                                  !(pc->h0 > zc + 1e-6);
+            const int rest_open = rest_clear && !out_of_stock;
             const int open_start = slope > 0 && (rest_open || out_of_stock);
             /* A run too short for its ramp within ramp_walk's traversals (which would make
              * the ramp steeper) is cut in as many shallower passes as it needs, each ramped
@@ -1645,13 +1647,8 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         if (rc == 0 && rest)
             rc = rest_view_heights(view, pc.h, pc.mask);
         pc.h0 = NAN;
-        if (rc == 0 && rest) {
-            double M[9], c[3];
-            rc = rest_frame(plan, mach, opt, o, M, c);
-            if (rc == 0)
-                rc = rest_stock_heights(rest, M, c, 1 / plan->norm.scale, pc.xy, 1,
-                                        rest_reach(opt, t), &pc.h0);
-        }
+        if (rc == 0 && rest)
+            rc = rest_heights(plan, mach, opt, o, t, rest, pc.xy, 1, NAN, NAN, &pc.h0, NULL);
         if (rc == 0 && rest) {
             pieces_join_arcs(&pc, seg);
             start = -INFINITY;
