@@ -202,6 +202,36 @@ int main(void)
               cnc_last_error());
         CHECK(st.n_mill == 2 && st.n_drill == 1, "warm-start steps");
         fd_check(m, t, &rng, "warm start");
+        /* and a drilling warm start (rough_drill_priors): the drill's rotation, position and
+         * depth are the prior's plus the drilling heads' outputs, its tool favoured */
+        if (c.use_drill) {
+            double xy[2] = {0.08, -0.05};
+            machine_op_t dp;
+            memset(&dp, 0, sizeof dp);
+            dp.type = MACHINE_OP_DRILL;
+            dp.theta[1] = 0.3;
+            dp.radius = c.drill_radii[2];
+            dp.depth = 0.02;
+            dp.n_path = 1;
+            dp.path = xy;
+            machine_op_update_rotation(&dp);
+            int ds = 2;
+            CHECK(model_target_set_drill_prior(t, m, &dp, &ds, 1) == 0, "drill prior: %s",
+                  cnc_last_error());
+            CHECK(model_forward_backward(m, t, NULL, 0, &st) == 0, "forward/backward: %s",
+                  cnc_last_error());
+            CHECK(st.n_mill == 2 && st.n_drill == 1 && st.ld > 0, "drilling warm-start steps");
+            fd_check(m, t, &rng, "drilling warm start");
+            /* a part without holes: no drilling step at all */
+            CHECK(model_target_set_drill_prior(t, m, NULL, NULL, 0) == 0, "no drill prior");
+            CHECK(model_forward_backward(m, t, NULL, 0, &st) == 0 && st.n_drill == 0,
+                  "no drilling step without a hole (%d)", st.n_drill);
+            /* more drills than drilling steps is refused */
+            machine_op_t two[2] = {dp, dp};
+            int ds2[2] = {2, 2};
+            CHECK(model_target_set_drill_prior(t, m, two, ds2, 2) == CNC_EINVAL,
+                  "two drills for one drilling step refused");
+        }
     }
     model_target_free(t);
     model_free(m);

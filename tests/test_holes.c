@@ -534,6 +534,126 @@ static void test_plan_holes(void)
     tools_free(&lib);
 }
 
+/* The drilling warm start (rough_drill_priors) against the generator's own features: each
+ * drill on a round feature's axis (within 1e-3 deg and 0.05 mm), with the widest drill that
+ * fits it, at the full diameter's depth the docs give (a flat floor: the point touching it; a
+ * through hole: 0.5 mm past its exit); one per round feature a drill fits, largest first up to
+ * the cap; none where no drill fits. */
+static void test_drill_priors(void)
+{
+    static const char *kinds[] = {"holes", "plate", "side", "angled", "pocket"};
+    const double radii[4] = {0.01, 0.02, 0.03, 0.04}; /* the paper's drills (normalised) */
+    int n_ops = 0, n_kinds_with = 0;
+    double worst_ang = 0, worst_off = 0, wd = 0;
+    for (size_t kk = 0; kk < sizeof kinds / sizeof *kinds; kk++)
+        for (unsigned long long seed = 1; seed <= 3; seed++) {
+            mesh_t m = {0};
+            gen_info_t info;
+            if (gen_part_info(kinds[kk], seed, &m, &info) < 0)
+                continue;
+            norm_t nm;
+            norm_from_mesh(&m, &nm);
+            machine_op_t *ops = NULL;
+            int *slots = NULL, n = 0;
+            int rc = rough_drill_priors(&m, &nm, radii, 4, 20, &ops, &slots, &n);
+            CHECK(rc == 0, "%s %llu: rough_drill_priors: %s", kinds[kk], seed, cnc_last_error());
+            /* the round features a drill fits (the finder's "holes": round holes, counterbores
+             * and round pockets) */
+            int fits = 0;
+            for (int k = 0; k < info.n_features; k++) {
+                const gen_feature_t *f = &info.feat[k];
+                if (!f->additive && !strcmp(f->shape, "circle") &&
+                    0.5 * f->size[0] * nm.scale >= radii[0] - 1e-9)
+                    fits++;
+            }
+            CHECK(n == (fits < 20 ? fits : 20), "%s %llu: %d drills for %d round features", kinds[kk],
+                  seed, n, fits);
+            n_kinds_with += n > 0;
+            for (int i = 0; i < n; i++) {
+                const machine_op_t *op = &ops[i];
+                const double *R = op->R, a[3] = {R[6], R[7], R[8]};
+                CHECK(op->type == MACHINE_OP_DRILL && op->n_path == 1, "a drill at one point");
+                if (i > 0)
+                    CHECK(op->radius <= ops[i - 1].radius + 1e-12, "largest first");
+                /* the full diameter's point of the drill's axis, in mm */
+                const double q[3] = {op->path[0], op->path[1], op->depth};
+                double pu[3], p[3];
+                for (int j = 0; j < 3; j++)
+                    pu[j] = R[j] * q[0] + R[3 + j] * q[1] + R[6 + j] * q[2];
+                norm_to_mm(&nm, pu, p);
+                /* the coaxial round feature whose depth the drill's point matches (a hole and
+                 * its counterbore share the axis) */
+                int hit = -1;
+                double best = INFINITY, err = INFINITY;
+                for (int k = 0; k < info.n_features; k++) {
+                    const gen_feature_t *f = &info.feat[k];
+                    if (f->additive || strcmp(f->shape, "circle"))
+                        continue;
+                    const double *nr = f->normal;
+                    double c = fabs(a[0] * nr[0] + a[1] * nr[1] + a[2] * nr[2]);
+                    double d[3] = {p[0] - f->center[0], p[1] - f->center[1], p[2] - f->center[2]};
+                    double al = d[0] * nr[0] + d[1] * nr[1] + d[2] * nr[2];
+                    double off = sqrt(fmax(0, d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - al * al));
+                    if (acos(fmin(1, c)) * 180 / M_PI > 1e-3 || off > 0.05)
+                        continue;
+                    /* depth along the cut (-normal) from the feature's start */
+                    double into = -al, tip = op->radius / nm.scale * MACHINE_DRILL_TIP_RATIO, e;
+                    if (f->through) /* 0.5 mm past the far end, whichever end it entered */
+                        e = fmin(fabs(into - (f->depth + ROUGH_HOLE_BREAK_MM)),
+                                 fabs(into + ROUGH_HOLE_BREAK_MM));
+                    else
+                        e = fabs(into + tip - f->depth); /* the point touches the floor */
+                    if (e < err) {
+                        err = e;
+                        best = off;
+                        hit = k;
+                    }
+                }
+                CHECK(hit >= 0, "%s %llu: drill %d off every round feature", kinds[kk], seed, i);
+                if (hit < 0)
+                    continue;
+                const gen_feature_t *f = &info.feat[hit];
+                worst_off = fmax(worst_off, best);
+                worst_ang = fmax(worst_ang, acos(fmin(1, fabs(a[0] * f->normal[0] +
+                                                             a[1] * f->normal[1] +
+                                                             a[2] * f->normal[2]))) * 180 / M_PI);
+                /* the widest of the drills that fits */
+                double want = 0;
+                for (int j = 0; j < 4; j++)
+                    if (radii[j] <= 0.5 * f->size[0] * nm.scale + 1e-9)
+                        want = fmax(want, radii[j]);
+                CHECK_NEAR(op->radius, want, 1e-12, "the widest drill that fits");
+                wd = fmax(wd, err);
+                CHECK(err < 0.05, "%s %llu: drill %d depth off by %.3f mm", kinds[kk], seed, i, err);
+                n_ops++;
+            }
+            rough_ops_free(ops, n);
+            free(slots);
+            mesh_free(&m);
+        }
+    printf("drill priors: %d drills; worst axis %.2e deg, offset %.2e mm, depth %.2e mm\n", n_ops,
+           worst_ang, worst_off, wd);
+    CHECK(n_ops > 30 && n_kinds_with >= 8, "only %d drills on %d parts", n_ops, n_kinds_with);
+    /* no drill fits: none; a cap of 2: the two largest */
+    mesh_t m = {0};
+    gen_info_t info;
+    CHECK(gen_part_info("holes", 2, &m, &info) == 0, "gen");
+    norm_t nm;
+    norm_from_mesh(&m, &nm);
+    machine_op_t *ops = NULL;
+    int *slots = NULL, n = -1;
+    const double huge[1] = {0.4};
+    CHECK(rough_drill_priors(&m, &nm, huge, 1, 20, &ops, &slots, &n) == 0 && n == 0,
+          "no drill fits: %d drills", n);
+    rough_ops_free(ops, n > 0 ? n : 0);
+    free(slots);
+    CHECK(rough_drill_priors(&m, &nm, radii, 4, 2, &ops, &slots, &n) == 0 && n == 2,
+          "a cap of 2: %d", n);
+    rough_ops_free(ops, n);
+    free(slots);
+    mesh_free(&m);
+}
+
 int main(void)
 {
     test_generated();
@@ -542,5 +662,6 @@ int main(void)
     test_plan_holes();
     test_coarse_hole();
     test_orbit();
+    test_drill_priors();
     return test_report("test_holes");
 }

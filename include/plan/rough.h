@@ -247,4 +247,15 @@ int rough_plan_holes(const mesh_t *part_mm, const rough_holes_opts_t *o, plan_t 
                      rough_hole_t **out, int *n);
 const char *rough_hole_action_name(rough_hole_action_t a);
 
+/* The training stage's drilling warm start (docs/training.md, "Drilling warm start"): one
+ * drilling operation per hole holes_find sees in part_mm (mm, the part as read; nm its
+ * normalisation), largest first, at most max: on the hole's axis through its entry (a through
+ * hole from its end facing +Z when it has one), with the widest of the n_radii drill radii
+ * (normalised) that fits it, at the full diameter's depth (a through hole's exit plus
+ * ROUGH_HOLE_BREAK_MM, a drilled bottom's wall end, a flat floor less the drill's point).
+ * Holes narrower than every drill are skipped. *ops (rough_ops_free; each path one point, in
+ * the operation's frame), *slots (free(): the radius index of each) and *n; n may be 0. */
+int rough_drill_priors(const mesh_t *part_mm, const norm_t *nm, const double *radii, int n_radii,
+                       int max, machine_op_t **ops, int **slots, int *n);
+
 #endif

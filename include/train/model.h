@@ -98,6 +98,13 @@ int model_forward_backward(model_t *m, model_target_t *t, cnc_rng_t *rng, int no
  * phase follows as usual. The ops are copied. */
 int model_target_set_prior(model_target_t *t, const model_t *m, const machine_op_t *ops,
                            const int *slots, int n);
+/* Drilling warm start (rough_drill_priors: one drill per hole of the part's mesh): the drilling
+ * phase becomes exactly n steps (n <= max_drill; 0: no drilling step at all), drilling step d
+ * outputting ops[d] (rotation, full-diameter depth, position (x, y) in its frame; tool slot
+ * slots[d], favoured by MODEL_PRIOR_LOGIT) plus the drilling heads' outputs. Without it the
+ * drilling phase is the paper's (up to max_drill steps of the network's own). Copied. */
+int model_target_set_drill_prior(model_target_t *t, const model_t *m, const machine_op_t *ops,
+                                 const int *slots, int n);
 /* What the machine can do, for the training stage (docs/training.md, "What the learned plan may
  * do"): every step's depth is clamped, in training and in inference alike (the clamped depth
  * gets no gradient), to
@@ -136,6 +143,8 @@ int model_target_op_gouges(const model_target_t *t, const machine_op_t *op);
 /* Zero the last layer of the milling heads, so that a warm-started model starts exactly on the
  * rough plan (every gradient still reaches those layers). */
 void model_zero_mill_outputs(model_t *m);
+/* The same for the drilling heads (rotation, tool, position), for the drilling warm start. */
+void model_zero_drill_outputs(model_t *m);
 /* Set σ's w for this target's next iterations (the trainer's w schedule). */
 void model_target_set_w(model_target_t *t, double w);
 /* One Adam step over the whole slab (with the lr schedule). */

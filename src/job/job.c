@@ -323,6 +323,7 @@ typedef struct {
     double t_start, deadline, reserve;
     rough_report_t rrep;
     int n_rough;
+    int n_drill_prior; /* drilling warm-start steps (drill_warm_start) */
     rough_tail_t tail;       /* the warm start's passes the cap left out (appended after
                                 training: rough_tail_t), unless --rough-ops or --no-tail */
     int warm_done;           /* the warm start ran (its passes are the milling steps) */
@@ -612,6 +613,34 @@ static int auto_rough_ops(const run_t *r)
     return n;
 }
 
+/* The drilling warm start (rough_drill_priors): one drilling step per hole of the part's mesh,
+ * on its axis with the widest drill of the model's set that fits, which the drilling heads
+ * learn corrections to; a part without holes gets no drilling step (the untrained heads' first
+ * guesses were drills at compound angles where the part has no hole). --iters 0 writes none
+ * (its plan is the roughing plan; the hole stage makes the holes). */
+static int drill_warm_start(run_t *r)
+{
+    const model_config_t *kc = model_config(r->m);
+    if (!kc->use_drill)
+        return 0;
+    machine_op_t *dops = NULL;
+    int *dslots = NULL, nd = 0;
+    int rc = rough_drill_priors(&r->part, &r->best.norm, kc->drill_radii, kc->n_drill_tools,
+                                kc->max_drill, &dops, &dslots, &nd);
+    if (rc == 0)
+        rc = model_target_set_drill_prior(r->t, r->m, dops, dslots, nd);
+    rough_ops_free(dops, nd);
+    free(dslots);
+    CNC_TRY(rc);
+    model_zero_drill_outputs(r->m);
+    r->n_drill_prior = nd;
+    cJSON_AddNumberToObject(r->extra, "drill_warm_start", nd);
+    if (!r->job->quiet && !r->job->no_train)
+        note(r->job, "plan", "drilling warm start: %d drilling step%s on the part's holes", nd,
+             nd == 1 ? "" : "s");
+    return 0;
+}
+
 /* The classical roughing plan the network learns corrections to. */
 static int warm_start(run_t *r)
 {
@@ -674,6 +703,7 @@ static int warm_start(run_t *r)
              nr, rop.max_ops, r->rrep.candidates, why, cnc_now() - t0,
              r->rrep.timed_out ? ", stopped by the time budget" : "");
     }
+    CNC_TRY(drill_warm_start(r));
     if (r->rrep.left_cells > 0)
         report_left(r);
     cJSON_AddBoolToObject(r->extra, "rough_timed_out", r->rrep.timed_out);
@@ -702,7 +732,8 @@ static int train(run_t *r)
     cnc_tmp_path(p_tmp, sizeof p_tmp, r->p_curve);
     FILE *curve = fopen(p_tmp, "w");
     CNC_CHECK(curve, CNC_EIO, "%s: cannot create", r->p_curve);
-    r->reserve = tail_reserve(r, r->n_rough + r->tail.n + 2) + finish_reserve(r);
+    r->reserve = tail_reserve(r, r->n_rough + r->tail.n + (r->n_drill_prior > 2 ? r->n_drill_prior : 2)) +
+                 finish_reserve(r);
     trainer_opts_t to = {.iters = job->iters,
                          .deadline = r->deadline > 0 ? r->deadline - r->reserve : 0,
                          .seed = job->seed, .eval_every = 1, .stop = job->stop,
@@ -775,9 +806,57 @@ static int append_tail(run_t *r)
     return 0;
 }
 
+/* Does drilling operation op lie on hole h (mm, part frame): its tool axis within
+ * PLAN_DRILL_ON_HOLE_DEG of the hole's (either way) and its axis line through the hole's
+ * circle? */
+#define PLAN_DRILL_ON_HOLE_DEG 2.0
+static int drill_on_hole(const plan_t *p, const machine_op_t *op, const hole_t *h)
+{
+    const double *R = op->R;
+    const double c = R[6] * h->axis[0] + R[7] * h->axis[1] + R[8] * h->axis[2];
+    if (fabs(c) < cos(PLAN_DRILL_ON_HOLE_DEG * M_PI / 180))
+        return 0;
+    /* a point of the drill's axis in the part frame: R^T (x, y, depth) */
+    const double q[3] = {op->path[0], op->path[1], op->depth};
+    double pu[3], e[3], d[3];
+    for (int i = 0; i < 3; i++)
+        pu[i] = R[i] * q[0] + R[3 + i] * q[1] + R[6 + i] * q[2];
+    norm_to_unit(&p->norm, h->entry, e);
+    for (int i = 0; i < 3; i++)
+        d[i] = pu[i] - e[i];
+    const double along = d[0] * h->axis[0] + d[1] * h->axis[1] + d[2] * h->axis[2];
+    const double off2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - along * along;
+    const double rad = 0.5 * h->diameter * p->norm.scale;
+    return off2 <= rad * rad;
+}
+
+/* Leave out of the plan the trained drilling operations (the first n0) that lie on a hole the
+ * hole stage made or began: its operations make that hole exactly, with the drill of its
+ * diameter or a mill, and the trained step would repeat it with a tool change. Returns how
+ * many were left out. */
+static int drop_trained_drills(plan_t *p, int n0, const rough_hole_t *hr, int nh)
+{
+    int w = 0, dropped = 0;
+    for (int i = 0; i < p->n_ops; i++) {
+        machine_op_t *op = &p->ops[i];
+        int on = 0;
+        for (int k = 0; i < n0 && op->type == MACHINE_OP_DRILL && k < nh && !on; k++)
+            on = hr[k].action != ROUGH_HOLE_LEFT && drill_on_hole(p, op, &hr[k].hole);
+        if (on) {
+            free(op->path);
+            dropped++;
+            continue;
+        }
+        p->ops[w++] = *op;
+    }
+    p->n_ops = w;
+    return dropped;
+}
+
 /* Holes as holes (rough_plan_holes): every cylindrical hole of the part drilled or milled on its
  * own axis, appended after the trained plan (the training stage never sees or drops them),
- * into the report as "holes" and one line on stderr. */
+ * into the report as "holes" and one line on stderr. The trained drilling steps on the holes it
+ * makes are left out (drop_trained_drills). */
 static int plan_holes(run_t *r)
 {
     const plan_job_t *job = r->job;
@@ -793,6 +872,8 @@ static int plan_holes(run_t *r)
     tools_free(&lib);
     if (rc < 0)
         return rc;
+    const int replaced = drop_trained_drills(&r->best, n0, hr, nh);
+    n0 -= replaced;
     int cnt[4] = {0};
     cJSON *o = cJSON_CreateObject(), *list = cJSON_CreateArray();
     for (int i = 0; i < nh; i++) {
@@ -824,6 +905,7 @@ static int plan_holes(run_t *r)
     cJSON_AddNumberToObject(o, "partial", cnt[ROUGH_HOLE_PARTIAL]);
     cJSON_AddNumberToObject(o, "left", cnt[ROUGH_HOLE_LEFT]);
     cJSON_AddNumberToObject(o, "ops", r->best.n_ops - n0);
+    cJSON_AddNumberToObject(o, "trained_drills_replaced", replaced);
     cJSON_AddItemToObject(o, "holes", list);
     cJSON_AddItemToObject(r->extra, "holes", o);
     if (!job->quiet && nh > 0)

@@ -579,3 +579,78 @@ done:
     *n_out = nh;
     return 0;
 }
+
+/* ---- the training stage's drilling warm start -------------------------------------------------- */
+
+/* One drilling step per hole, on the hole's own axis (docs/training.md, "Drilling warm start"):
+ * what the milling phase's roughing plan is to the milling steps. A through hole is entered
+ * from its end facing the part's +Z (the first set-up) when it has one; the depth is the
+ * full diameter's: a through hole's exit plus ROUGH_HOLE_BREAK_MM, a drilled (cone) bottom's
+ * wall end, a flat floor less the point (which then only touches it). */
+int rough_drill_priors(const mesh_t *part_mm, const norm_t *nm, const double *radii, int n_radii,
+                       int max, machine_op_t **ops, int **slots, int *n)
+{
+    *ops = NULL;
+    *slots = NULL;
+    *n = 0;
+    CNC_CHECK(n_radii >= 0 && max >= 0, CNC_EINVAL, "holes: %d drills, at most %d steps", n_radii,
+              max);
+    if (n_radii == 0 || max == 0)
+        return 0;
+    hole_t *h = NULL;
+    int nh = 0;
+    CNC_TRY(holes_find(part_mm, NULL, &h, &nh));
+    machine_op_t *o = cnc_calloc((size_t)(nh ? nh : 1), sizeof *o);
+    int *sl = cnc_calloc((size_t)(nh ? nh : 1), sizeof *sl);
+    if (!o || !sl) {
+        free(h);
+        free(o);
+        free(sl);
+        return CNC_ENOMEM;
+    }
+    const double sc = nm->scale;
+    int k = 0;
+    for (int i = 0; i < nh && k < max; i++) { /* largest first (holes_find's order) */
+        const hole_t *H = &h[i];
+        const double R = 0.5 * H->diameter * sc;
+        /* the widest drill that fits (the hole stage's tolerance over the diameter) */
+        int best = -1;
+        for (int j = 0; j < n_radii; j++)
+            if (radii[j] <= R + 0.5 * ROUGH_HOLE_DRILL_OVER_MM * sc &&
+                (best < 0 || radii[j] > radii[best]))
+                best = j;
+        if (best < 0)
+            continue; /* narrower than every drill */
+        double a[3], e_mm[3];
+        memcpy(a, H->axis, sizeof a);
+        memcpy(e_mm, H->entry, sizeof e_mm);
+        if (H->through && a[2] < -1e-9) { /* enter from the other, upper end */
+            for (int q = 0; q < 3; q++) {
+                e_mm[q] -= H->depth * a[q];
+                a[q] = -a[q];
+            }
+        }
+        const double r = radii[best], tip = r * MACHINE_DRILL_TIP_RATIO;
+        double t = H->depth * sc;
+        if (H->through)
+            t += ROUGH_HOLE_BREAK_MM * sc;
+        else if (H->flat_bottom)
+            t = fmax(0, t - tip);
+        double p0[3];
+        norm_to_unit(nm, e_mm, p0);
+        double *buf = cnc_calloc(2, sizeof *buf);
+        if (!buf) {
+            free(h);
+            rough_ops_free(o, k);
+            free(sl);
+            return CNC_ENOMEM;
+        }
+        make_op(&o[k], buf, MACHINE_OP_DRILL, a, p0, t, r, NULL, 0);
+        sl[k++] = best;
+    }
+    free(h);
+    *ops = o;
+    *slots = sl;
+    *n = k;
+    return 0;
+}

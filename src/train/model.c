@@ -107,6 +107,12 @@ struct model_target {
     machine_op_t prior[MODEL_MAX_STEPS];
     int prior_slot[MODEL_MAX_STEPS];
     int n_prior;
+    /* drilling warm start: drilling step d < n_dprior outputs dprior[d] + the heads' outputs;
+     * once set (dprior_set), the drilling phase is exactly n_dprior steps */
+    machine_op_t dprior[MODEL_MAX_STEPS];
+    double dprior_xy[MODEL_MAX_STEPS][2];
+    int dprior_slot[MODEL_MAX_STEPS];
+    int n_dprior, dprior_set;
     /* the machine's limits (model_limits_t) and the exact gouge check */
     model_limits_t lim;
     double *tri;   /* (nt, 9) the part's triangles, normalised */
@@ -587,15 +593,52 @@ int model_target_set_prior(model_target_t *t, const model_t *m, const machine_op
     return 0;
 }
 
-void model_zero_mill_outputs(model_t *m)
+int model_target_set_drill_prior(model_target_t *t, const model_t *m, const machine_op_t *ops,
+                                 const int *slots, int n)
 {
-    static const int hs[] = {H_MROT, H_MRAD, H_MXY, H_MZ};
+    const model_config_t *c = &m->c;
+    CNC_CHECK(n >= 0 && n <= c->max_drill, CNC_EINVAL,
+              "model: %d drilling warm-start operations, at most %d drilling steps", n,
+              c->max_drill);
+    for (int i = 0; i < n; i++) {
+        CNC_CHECK(ops[i].type == MACHINE_OP_DRILL && ops[i].n_path == 1, CNC_EINVAL,
+                  "model: drilling warm-start operation %d must be a drill at one point", i);
+        CNC_CHECK(slots[i] >= 0 && slots[i] < c->n_drill_tools, CNC_EINVAL,
+                  "model: drilling warm-start operation %d has tool slot %d of %d", i, slots[i],
+                  c->n_drill_tools);
+    }
+    for (int i = 0; i < n; i++) {
+        t->dprior[i] = ops[i];
+        t->dprior_xy[i][0] = ops[i].path[0];
+        t->dprior_xy[i][1] = ops[i].path[1];
+        t->dprior[i].path = t->dprior_xy[i];
+        t->dprior_slot[i] = slots[i];
+    }
+    t->n_dprior = n;
+    t->dprior_set = 1;
+    return 0;
+}
+
+static void zero_outputs(model_t *m, const int *hs, int n)
+{
     int W = m->c.head_width;
-    for (int k = 0; k < 4; k++) {
+    for (int k = 0; k < n; k++) {
         head_t *h = &m->P.head[hs[k]];
         memset(h->w_out, 0, (size_t)h->out * W * sizeof(nn_real));
         memset(h->b_out, 0, (size_t)h->out * sizeof(nn_real));
     }
+}
+
+void model_zero_mill_outputs(model_t *m)
+{
+    static const int hs[] = {H_MROT, H_MRAD, H_MXY, H_MZ};
+    zero_outputs(m, hs, 4);
+}
+
+void model_zero_drill_outputs(model_t *m)
+{
+    static const int hs[] = {H_DROT, H_DRAD, H_DXYZ};
+    zero_outputs(m, hs, 3);
 }
 
 void model_target_free(model_target_t *t)
@@ -695,8 +738,8 @@ static double depth_limit(const model_target_t *t, const machine_op_t *op, int s
 }
 
 /* Forward one step: encoder, LSTM, heads, carve. prev: the previous step (NULL at the start). */
-static int step_forward(model_t *m, model_target_t *t, int s, int type, const step_t *prev, int mode,
-                        cnc_rng_t *rng, csg_step_t *cs)
+static int step_forward(model_t *m, model_target_t *t, int s, int k_phase, int type,
+                        const step_t *prev, int mode, cnc_rng_t *rng, csg_step_t *cs)
 {
     const model_config_t *c = &m->c;
     step_t *st = &m->steps[s];
@@ -725,8 +768,11 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
     int hr = drill ? H_DROT : H_MROT, hk = drill ? H_DRAD : H_MRAD;
     int ntools = drill ? c->n_drill_tools : c->n_mill_tools;
     const double *radii = drill ? c->drill_radii : c->mill_radii;
-    /* a warm-start step: the heads' outputs are corrections to the rough operation */
-    const machine_op_t *pr = !drill && s < t->n_prior ? &t->prior[s] : NULL;
+    /* a warm-start step: the heads' outputs are corrections to the rough operation (milling)
+     * or to the hole's drill (drilling) */
+    const machine_op_t *pr = !drill ? (s < t->n_prior ? &t->prior[s] : NULL)
+                                    : (k_phase < t->n_dprior ? &t->dprior[k_phase] : NULL);
+    const int pr_slot = !pr ? -1 : drill ? t->dprior_slot[k_phase] : t->prior_slot[s];
     if (c->use_rot) {
         head_forward(&hd[hr], c, st->hc[hr], st->h2, st->o_rot, 1);
         nn_scaled_tanh_forward(st->theta, st->o_rot, 2, (nn_real)M_PI);
@@ -734,8 +780,8 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
         st->theta[0] = st->theta[1] = 0;
     }
     head_forward(&hd[hk], c, st->hc[hk], st->h2, st->logits, 1);
-    if (pr) /* the rough pass's tool, unless the head learns otherwise */
-        st->logits[t->prior_slot[s]] += (nn_real)MODEL_PRIOR_LOGIT;
+    if (pr) /* the warm-start operation's tool, unless the head learns otherwise */
+        st->logits[pr_slot] += (nn_real)MODEL_PRIOR_LOGIT;
     double radius = 0;
     int tool_no = 0; /* the library tool of the chosen slot (inference: argmax) */
     if (mode == RUN_INFER) {
@@ -755,9 +801,9 @@ static int step_forward(model_t *m, model_target_t *t, int s, int type, const st
     int n_path;
     if (drill) {
         head_forward(&hd[H_DXYZ], c, st->hc[H_DXYZ], st->h2, st->o_pos, 1);
-        st->path[0] = st->o_pos[0];
-        st->path[1] = st->o_pos[1];
-        depth = st->o_pos[2];
+        st->path[0] = st->o_pos[0] + (pr ? pr->path[0] : 0);
+        st->path[1] = st->o_pos[1] + (pr ? pr->path[1] : 0);
+        depth = st->o_pos[2] + (pr ? pr->depth : 0);
         n_path = 1;
     } else {
         nn_real zc;
@@ -911,14 +957,18 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
     machine_op_t ops[MODEL_MAX_STEPS];
     for (int phase = 0; phase < 2; phase++) {
         int type = phase ? MACHINE_OP_DRILL : MACHINE_OP_MILL;
-        int cap = phase ? (c->use_drill ? c->max_drill : 0) : (c->use_mill ? n_mill_steps : 0);
+        int cap = phase ? (c->use_drill ? (t->dprior_set ? t->n_dprior : c->max_drill) : 0)
+                        : (c->use_mill ? n_mill_steps : 0);
         for (int k = 0; k < cap; k++, s++) {
             csg_step_t cs;
             if (mode == RUN_INFER) /* so that a dropped step can be undone */
                 CNC_TRY(csg_save(t->csg));
-            CNC_TRY(step_forward(m, t, s, type, s ? &m->steps[s - 1] : NULL, mode, rng, &cs));
+            CNC_TRY(step_forward(m, t, s, k, type, s ? &m->steps[s - 1] : NULL, mode, rng, &cs));
             ops[s] = m->steps[s].op;
+            /* warm: a warm-start milling pass (the judge keeps it unless it lowers the IoU);
+             * a drilling warm-start step is judged as the network's own (it must raise it) */
             int warm = !phase && s < t->n_prior, keep = 1;
+            int prior = warm || (phase && k < t->n_dprior);
             if (mode == RUN_INFER) {
                 double iou = csg_iou(t->csg);
                 model_step_t ms = {&m->steps[s].op, s, warm, iou_kept, iou};
@@ -939,7 +989,7 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
                 nd++;
             else
                 nm++;
-            if (!warm && !c->fixed_steps && cs.changed < c->stop_voxels)
+            if (!prior && !c->fixed_steps && cs.changed < c->stop_voxels)
                 break; /* this phase has stopped improving the occupancy */
         }
         if (phase == 0 && c->loss_m && nm > 0) {

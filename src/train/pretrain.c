@@ -16,6 +16,8 @@ typedef struct {
     int rough_done;
     machine_op_t *ops;
     int *slots, n_ops;
+    machine_op_t *dops; /* the drilling warm start: one drill per hole (rough_drill_priors) */
+    int *dslots, n_dops, drill_done;
 } part_t;
 
 /* The step's numbers summed over the parts and then over the ranks (one small all-reduce). */
@@ -109,6 +111,12 @@ static int load_part(pt_t *p, part_t *pt, model_target_t **out)
     int rc = mesh_read(pt->path, &ro, &part, NULL);
     if (rc == 0)
         rc = norm_from_mesh(&part, &nm);
+    /* the holes are found in mm (the finder's tolerances are lengths), on the first visit */
+    if (rc == 0 && o->warm && c->use_drill && !pt->drill_done) {
+        rc = rough_drill_priors(&part, &nm, c->drill_radii, c->n_drill_tools, c->max_drill,
+                                &pt->dops, &pt->dslots, &pt->n_dops);
+        pt->drill_done = rc == 0;
+    }
     if (rc < 0) {
         mesh_free(&part);
         return rc;
@@ -135,6 +143,8 @@ static int load_part(pt_t *p, part_t *pt, model_target_t **out)
     }
     if (rc == 0 && pt->rough_done)
         rc = model_target_set_prior(t, p->m, pt->ops, pt->slots, pt->n_ops);
+    if (rc == 0 && pt->drill_done)
+        rc = model_target_set_drill_prior(t, p->m, pt->dops, pt->dslots, pt->n_dops);
     mesh_free(&part);
     if (rc < 0) {
         model_target_free(t);
@@ -353,8 +363,10 @@ int pretrain_run(model_t *m, dist_t *d, const pretrain_opts_t *o, pretrain_progr
     if ((rc = setup_groups(&p)) < 0)
         goto done;
     /* a new model starts exactly on the warm start's passes, as `plan` does */
-    if (o->warm && model_iterations(m) == 0)
+    if (o->warm && model_iterations(m) == 0) {
         model_zero_mill_outputs(m);
+        model_zero_drill_outputs(m);
+    }
     { /* the same weights on every rank from the start (same seed, or the same checkpoint) */
         uint32_t *all = cnc_calloc((size_t)size, sizeof *all);
         rc = all ? check_same_weights(&p, all) : CNC_ENOMEM;
@@ -395,6 +407,8 @@ done:
         *last = p.pr;
     for (int i = 0; p.parts && i < p.n_parts; i++) {
         rough_ops_free(p.parts[i].ops, p.parts[i].n_ops);
+        rough_ops_free(p.parts[i].dops, p.parts[i].n_dops);
+        free(p.parts[i].dslots);
         free(p.parts[i].slots);
     }
     free(p.parts);

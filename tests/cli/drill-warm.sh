@@ -1,0 +1,71 @@
+#!/bin/sh
+# The drilling warm start (docs/training.md "Drilling warm start"): after training, the plan's
+# drills lie on the generated part's holes (axis within 1 degree, axis line within 0.5 mm of
+# the hole's centre: the generator's own features, not the finder's) with a drill no wider
+# than the hole, and L^D is below the 4 of a drill that removes nothing; a part without
+# holes gets no drilling step (the untrained heads' guesses were drills at compound angles);
+# with the library, the hole stage replaces the trained drills on the holes it makes, so no
+# hole is drilled twice.
+. tests/cli/preamble.inc
+
+"$C" gen --kind holes --seed 3 -o "$T/h.stl" --json > "$T/h.json" || no "gen holes"
+"$C" gen --kind slot --seed 2 -o "$T/s.stl" > /dev/null || no "gen slot"
+"$C" plan "$T/h.stl" -o "$T/pt" --iters 3 --paper-tools --res 64 --no-pictures --quiet ||
+    no "plan --paper-tools: exit $?"
+python3 - "$T/h.json" "$T/pt/h.plan.json" "$T/pt/h.curve.csv" <<'PY' || no "trained drills off the holes"
+import json, math, sys
+info = json.load(open(sys.argv[1]))
+plan = json.load(open(sys.argv[2]))
+feats = [f for f in info["features"] if f["shape"] == "circle" and not f.get("additive")]
+drills = [o for o in plan["operations"] if o["type"] == "drill"]
+assert drills, "no drill in the plan"
+for o in drills:
+    R = o["rotation"]["matrix"]
+    a = R[6:9]
+    x, y = o["point_mm"]
+    z = o["depth_mm"]
+    # the drill's axis point in the part frame (mm, about the normalisation's centre)
+    p = [R[i] * x + R[3 + i] * y + R[6 + i] * z for i in range(3)]
+    c0 = plan["normalization"]["center_mm"]
+    p = [p[i] + c0[i] for i in range(3)]
+    best = None
+    for f in feats:
+        n = f["normal"]
+        ang = math.degrees(math.acos(min(1, abs(sum(a[i] * n[i] for i in range(3))))))
+        d = [p[i] - f["center_mm"][i] for i in range(3)]
+        al = sum(d[i] * n[i] for i in range(3))
+        off = math.sqrt(max(0, sum(v * v for v in d) - al * al))
+        if ang < 1 and off < 0.5 and o["radius_mm"] <= f["size_mm"][0] / 2 + 1e-6:
+            best = f
+    assert best is not None, "drill %d (r %.2f mm) on no hole" % (o["index"], o["radius_mm"])
+rows = [l.split(",") for l in open(sys.argv[3]).read().split("\n")[1:] if l]
+ld = [float(r[4]) for r in rows]
+assert all(v < 3.99 for v in ld), "L^D %s" % ld
+print("%d drills on the holes; L^D %s" % (len(drills), " ".join("%.4f" % v for v in ld)))
+PY
+
+"$C" plan "$T/s.stl" -o "$T/ps" --iters 1 --paper-tools --res 64 --no-pictures --quiet ||
+    no "plan a part without holes: exit $?"
+python3 - "$T/ps/s.plan.json" "$T/ps/s.curve.csv" <<'PY' || no "drills on a part without holes"
+import json, sys
+plan = json.load(open(sys.argv[1]))
+assert not [o for o in plan["operations"] if o["type"] == "drill"], "a drill in the plan"
+rows = [l.split(",") for l in open(sys.argv[2]).read().split("\n")[1:] if l]
+assert all(int(r[9]) == 0 for r in rows), "drilling steps: %s" % [r[9] for r in rows]
+PY
+
+"$C" plan "$T/h.stl" -o "$T/lib" --iters 1 --res 64 --no-pictures --no-check --quiet ||
+    no "plan with the library: exit $?"
+python3 - "$T/lib/h.report.json" "$T/lib/h.plan.json" <<'PY' || no "a hole made twice"
+import json, sys
+rep = json.load(open(sys.argv[1]))
+plan = json.load(open(sys.argv[2]))
+h = rep["holes"]
+assert rep["drill_warm_start"] > 0, "no drilling warm start"
+assert h["trained_drills_replaced"] >= 1, "no trained drill replaced: %s" % h
+ops = len(plan["operations"])
+drills = [o["index"] for o in plan["operations"] if o["type"] == "drill"]
+print("holes: %d found, %d ops, %d trained drills replaced, drills at %s" %
+      (h["found"], h["ops"], h["trained_drills_replaced"], drills))
+PY
+exit $fail
