@@ -563,7 +563,7 @@ static void test_drill_priors(void)
             for (int k = 0; k < info.n_features; k++) {
                 const gen_feature_t *f = &info.feat[k];
                 if (!f->additive && !strcmp(f->shape, "circle") &&
-                    0.5 * f->size[0] * nm.scale >= radii[0] - 1e-9)
+                    0.5 * f->size[0] * cos(M_PI / f->segments) * nm.scale >= radii[0] - 1e-9)
                     fits++;
             }
             CHECK(n == (fits < 20 ? fits : 20), "%s %llu: %d drills for %d round features", kinds[kk],
@@ -617,10 +617,11 @@ static void test_drill_priors(void)
                 worst_ang = fmax(worst_ang, acos(fmin(1, fabs(a[0] * f->normal[0] +
                                                              a[1] * f->normal[1] +
                                                              a[2] * f->normal[2]))) * 180 / M_PI);
-                /* the widest of the drills that fits */
+                /* the widest of the drills that fits inside the feature's polygon (the
+                 * generator's circle of `segments` vertices: its inscribed radius) */
                 double want = 0;
                 for (int j = 0; j < 4; j++)
-                    if (radii[j] <= 0.5 * f->size[0] * nm.scale + 1e-9)
+                    if (radii[j] <= 0.5 * f->size[0] * cos(M_PI / f->segments) * nm.scale + 1e-9)
                         want = fmax(want, radii[j]);
                 CHECK_NEAR(op->radius, want, 1e-12, "the widest drill that fits");
                 wd = fmax(wd, err);

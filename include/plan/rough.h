@@ -251,7 +251,8 @@ const char *rough_hole_action_name(rough_hole_action_t a);
  * drilling operation per hole holes_find sees in part_mm (mm, the part as read; nm its
  * normalisation), largest first, at most max: on the hole's axis through its entry (a through
  * hole from its end facing +Z when it has one), with the widest of the n_radii drill radii
- * (normalised) that fits it, at the full diameter's depth (a through hole's exit plus
+ * (normalised) that fits inside its facets (the fitted radius less hole_t.sag), at the full
+ * diameter's depth (a through hole's exit plus
  * ROUGH_HOLE_BREAK_MM, a drilled bottom's wall end, a flat floor less the drill's point).
  * Holes narrower than every drill are skipped. *ops (rough_ops_free; each path one point, in
  * the operation's frame), *slots (free(): the radius index of each) and *n; n may be 0. */

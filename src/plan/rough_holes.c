@@ -612,12 +612,13 @@ int rough_drill_priors(const mesh_t *part_mm, const norm_t *nm, const double *ra
     int k = 0;
     for (int i = 0; i < nh && k < max; i++) { /* largest first (holes_find's order) */
         const hole_t *H = &h[i];
-        const double R = 0.5 * H->diameter * sc;
-        /* the widest drill that fits (the hole stage's tolerance over the diameter) */
+        /* the widest drill that fits inside the hole's facets: one of the fitted circle's
+         * diameter would cut their chords by the sag, which the training stage's exact gouge
+         * check refuses (the hole stage, allowed ROUGH_HOLE_FACET_CUT_MM, uses it) */
+        const double R = (0.5 * H->diameter - H->sag) * sc;
         int best = -1;
         for (int j = 0; j < n_radii; j++)
-            if (radii[j] <= R + 0.5 * ROUGH_HOLE_DRILL_OVER_MM * sc &&
-                (best < 0 || radii[j] > radii[best]))
+            if (radii[j] <= R && (best < 0 || radii[j] > radii[best]))
                 best = j;
         if (best < 0)
             continue; /* narrower than every drill */
