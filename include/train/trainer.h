@@ -16,6 +16,7 @@ typedef struct {
     model_stats_t train;/* the last training iteration */
     double infer_iou;   /* training-grid IoU of the last inference (argmax tools, no noise) */
     double best_iou;    /* best inference IoU so far */
+    double first_iou;   /* the first inference's (the warm start's plan, as judged) */
     int best_ops;
     /* the time budget (docs/training.md, "The time budget") */
     int cut;            /* 1: training stopped because the next iteration would end past the
@@ -48,6 +49,9 @@ typedef struct {
     FILE *curve;        /* CSV of the curve, one line per iteration (may be NULL) */
     double w_start;     /* > 0: anneal σ's w geometrically from w_start to the model's w over
                            the budget (coarse-to-fine; 0 = the model's w throughout) */
+    plan_t *first;      /* non-NULL (initialised as best, no operations): receives the first
+                           inference's plan (the warm start's, as judged), so that the caller
+                           can weigh the best one against it on a finer grid */
 } trainer_opts_t;
 
 /* The curve file's header line (the columns trainer_fit writes, one line per iteration). */

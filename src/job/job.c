@@ -723,6 +723,79 @@ static void on_train_progress(void *ctx, const trainer_progress_t *p)
     emit(job, &e);
 }
 
+/* The IoU of plan p's carved part against the part on grid g (part_in: the part's cells;
+ * buf: scratch of as many). */
+static double grid_iou(const plan_t *p, const grid_t *g, const uint8_t *part_in, uint8_t *buf,
+                       int *rc)
+{
+    size_t n = grid_count(g), both = 0, any = 0;
+    if ((*rc = plan_occupancy(p, g, buf)) < 0)
+        return 0;
+    for (size_t i = 0; i < n; i++) {
+        both += buf[i] && part_in[i];
+        any += buf[i] || part_in[i];
+    }
+    return any ? (double)both / (double)any : 1;
+}
+
+/* The best trained plan is judged on the training grid (64 cells), which cannot see a pass
+ * that removes a little less along every wall; before it replaces the warm start's plan it
+ * must also be at least as good on a grid of --res cells along the stock's longest side, the
+ * result's own (the plan carved exactly at the cell centres, against the part's cells: on a
+ * generated mixed part the trained plan read +0.0001 at 128 cells and -0.0010 at 256).
+ * Otherwise the warm start's plan (the first inference) is written. Into the report as
+ * fine_judge. */
+static int fine_judge(run_t *r, plan_t *first)
+{
+    const double *hf = r->best.stock_half;
+    const int cells_n = (int)r->job->res;
+    double hmax = fmax(hf[0], fmax(hf[1], hf[2])), h = 2 * hmax / cells_n;
+    int n[3];
+    double lo[3], hi[3];
+    for (int a = 0; a < 3; a++) {
+        n[a] = (int)ceil(2 * hf[a] / h);
+        lo[a] = -0.5 * n[a] * h;
+        hi[a] = 0.5 * n[a] * h;
+    }
+    grid_t g;
+    CNC_TRY(grid_init(&g, lo, hi, n));
+    size_t cells = grid_count(&g);
+    double t0 = cnc_now(), iou_first = 0, iou_best = 0;
+    uint8_t *part_in = cnc_calloc(cells, 1), *buf = cnc_calloc(cells, 1);
+    int rc = part_in && buf ? voxel_inside(&r->unit, &g, part_in) : CNC_ENOMEM;
+    if (rc == 0)
+        iou_first = grid_iou(first, &g, part_in, buf, &rc);
+    if (rc == 0)
+        iou_best = grid_iou(&r->best, &g, part_in, buf, &rc);
+    free(part_in);
+    free(buf);
+    CNC_TRY(rc);
+    const int keep_first = iou_best < iou_first;
+    cJSON *o = cJSON_CreateObject();
+    cJSON_AddNumberToObject(o, "cells", cells_n);
+    cJSON_AddNumberToObject(o, "warm_start_iou", iou_first);
+    cJSON_AddNumberToObject(o, "trained_iou", iou_best);
+    cJSON_AddStringToObject(o, "written", keep_first ? "warm_start" : "trained");
+    cJSON_AddNumberToObject(o, "seconds", cnc_now() - t0);
+    cJSON_AddItemToObject(r->extra, "fine_judge", o);
+    if (!r->job->quiet)
+        note(r->job, "plan", "the trained plan at %d cells: IoU %.4f against the warm start's "
+                             "%.4f: %s written",
+             cells_n, iou_best, iou_first, keep_first ? "the warm start's" : "it is");
+    if (keep_first) {
+        for (int i = 0; i < r->best.n_ops; i++)
+            free(r->best.ops[i].path);
+        free(r->best.ops);
+        r->best.ops = first->ops;
+        r->best.n_ops = first->n_ops;
+        first->ops = NULL;
+        first->n_ops = 0;
+        r->pr.best_iou = r->pr.first_iou; /* the report's train_iou is the plan written's */
+        r->pr.best_ops = r->best.n_ops;
+    }
+    return 0;
+}
+
 /* Training up to the deadline less the reserve (now for the warm start's passes and a few
  * drilling steps), the curve written beside. */
 static int train(run_t *r)
@@ -732,8 +805,11 @@ static int train(run_t *r)
     cnc_tmp_path(p_tmp, sizeof p_tmp, r->p_curve);
     FILE *curve = fopen(p_tmp, "w");
     CNC_CHECK(curve, CNC_EIO, "%s: cannot create", r->p_curve);
+    /* + the fine judge after training (fine_judge: two carves and the part's cells at --res,
+     * measured 0.7-1.1 CPU s at 256) */
+    const double res3 = (double)job->res * (double)job->res * (double)job->res;
     r->reserve = tail_reserve(r, r->n_rough + r->tail.n + (r->n_drill_prior > 2 ? r->n_drill_prior : 2)) +
-                 finish_reserve(r);
+                 finish_reserve(r) + (r->warm_done ? 1e-7 * res3 : 0);
     trainer_opts_t to = {.iters = job->iters,
                          .deadline = r->deadline > 0 ? r->deadline - r->reserve : 0,
                          .seed = job->seed, .eval_every = 1, .stop = job->stop,
@@ -759,13 +835,28 @@ static int train(run_t *r)
         note(job, "plan", "%s, %zu parameters, grid %d^3, %s", job->part_path,
              model_num_params(r->m), r->mc.enc.res,
              job->iters || job->no_train ? "fixed iterations" : "time budget");
+    plan_t first = r->best; /* the first inference's plan (trainer_opts_t.first) */
+    first.ops = NULL;
+    first.n_ops = 0;
+    if (r->warm_done)
+        to.first = &first;
     int trc = trainer_fit(r->m, r->t, &r->best, &to, &r->pr);
     e.kind = JOB_EV_TRAIN_END;
     emit(job, &e);
     fclose(curve);
     if (trc < 0 && trc != CNC_EINTR) {
+        plan_free(&first);
         remove(p_tmp);
         return trc;
+    }
+    /* a trained plan unlike the warm start's: weighed against it on a finer grid */
+    int frc = 0;
+    if (to.first && r->pr.best_iou > r->pr.first_iou)
+        frc = fine_judge(r, &first);
+    plan_free(&first);
+    if (frc < 0) {
+        remove(p_tmp);
+        return frc;
     }
     r->interrupted = trc == CNC_EINTR;
     CNC_TRY(cnc_rename_commit(p_tmp, r->p_curve));

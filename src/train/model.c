@@ -933,6 +933,83 @@ static void step_backward(model_t *m, int s, const double sc[4], nn_real *dh2, n
     memcpy(dc1, dc1p, (size_t)H * sizeof *dc1);
 }
 
+/* Is the decoded operation exactly the warm-start one (every correction zero)? */
+static int same_op(const machine_op_t *a, const machine_op_t *b)
+{
+    if (a->type != b->type || a->n_path != b->n_path || a->radius != b->radius ||
+        a->depth != b->depth || a->theta[0] != b->theta[0] || a->theta[1] != b->theta[1])
+        return 0;
+    for (int i = 0; i < 2 * a->n_path; i++)
+        if (a->path[i] != b->path[i])
+            return 0;
+    return 1;
+}
+
+/* Inference of a warm-start step (a roughing pass, or a hole's drill). On entry the carving
+ * holds the decoded step (csg_save: the state before it) and cs its numbers. The operation it
+ * corrects is carved too, and the one with the higher training-grid IoU is judged first (on a
+ * tie the decoded one), then the other: a correction the judge refuses, one that moves a pass
+ * that rested on a floor 1e-4 into it, falls back on the warm start's own operation instead of
+ * losing the pass. (Without this one Adam step at any learning rate refused most of a plan's
+ * passes: bracket's training-grid IoU 0.976 → 0.30–0.66 after one step at 3e-6 to 1e-4.)
+ * alt receives the warm-start operation with its slot's radius and tool number; *chosen the
+ * operation kept (NULL: none, the carving restored). Returns the verdict (1, 0, or CNC_E*). */
+static int judge_prior(model_t *m, model_target_t *t, int s, int k, int drill, int warm,
+                       double *iou_kept, csg_step_t *cs, machine_op_t *alt,
+                       model_judge_fn judge, void *ctx, const machine_op_t **chosen)
+{
+    const model_config_t *c = &m->c;
+    const machine_op_t *dec = &m->steps[s].op;
+    const machine_op_t *pr = drill ? &t->dprior[k] : &t->prior[s];
+    const int slot = drill ? t->dprior_slot[k] : t->prior_slot[s];
+    *alt = *pr;
+    alt->radius = (drill ? c->drill_radii : c->mill_radii)[slot];
+    alt->tool = (drill ? t->drill_tool : t->mill_tool)[slot];
+    machine_op_update_rotation(alt);
+    if (t->lim.use) /* the machine's limits, as the decoded step's (step_forward) */
+        alt->depth = fmax(alt->depth, depth_limit(t, alt, slot, drill, pr));
+    const machine_op_t *cand[2] = {dec, NULL};
+    double iou[2] = {csg_iou(t->csg), -1};
+    csg_step_t cst[2] = {*cs, *cs};
+    int n = 1, carved = 0; /* carved: the candidate the carving holds */
+    if (!same_op(dec, alt)) {
+        csg_restore(t->csg);
+        CNC_TRY(csg_apply(t->csg, s, alt, &cst[1], NULL, NULL, NULL));
+        cand[1] = alt;
+        iou[1] = csg_iou(t->csg);
+        n = 2;
+        carved = 1;
+        if (iou[1] > iou[0]) { /* the better first */
+            const machine_op_t *o = cand[0];
+            double v = iou[0];
+            csg_step_t w = cst[0];
+            cand[0] = cand[1], iou[0] = iou[1], cst[0] = cst[1];
+            cand[1] = o, iou[1] = v, cst[1] = w;
+            carved = 0;
+        }
+    }
+    for (int i = 0; i < n; i++) {
+        if (carved != i) {
+            csg_restore(t->csg);
+            CNC_TRY(csg_apply(t->csg, s, cand[i], &cst[i], NULL, NULL, NULL));
+            carved = i;
+        }
+        model_step_t ms = {cand[i], s, warm, *iou_kept, iou[i]};
+        int v = judge ? judge(ctx, &ms) : 1;
+        if (v < 0)
+            return v;
+        if (v) {
+            *iou_kept = iou[i];
+            *cs = cst[i];
+            *chosen = cand[i];
+            return 1;
+        }
+    }
+    csg_restore(t->csg);
+    *chosen = NULL;
+    return 0;
+}
+
 /* One pass over the steps. In inference (RUN_INFER) judge gives each carved step its verdict
  * (model_infer_judged): a dropped step's carving is undone, so L^M (eq. 10, on the carved state)
  * no longer sees it, and its S, D and C terms are left out of the sums. */
@@ -954,7 +1031,7 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
     double iou_kept = mode == RUN_INFER ? csg_iou(t->csg) : 0; /* of the operations kept so far */
     int s = 0, nm = 0, nd = 0;
     double ls = 0, ld = 0, lc = 0, lm = 0;
-    machine_op_t ops[MODEL_MAX_STEPS];
+    machine_op_t ops[MODEL_MAX_STEPS], alts[MODEL_MAX_STEPS];
     for (int phase = 0; phase < 2; phase++) {
         int type = phase ? MACHINE_OP_DRILL : MACHINE_OP_MILL;
         int cap = phase ? (c->use_drill ? (t->dprior_set ? t->n_dprior : c->max_drill) : 0)
@@ -969,7 +1046,15 @@ static int run(model_t *m, model_target_t *t, cnc_rng_t *rng, int mode, model_st
              * a drilling warm-start step is judged as the network's own (it must raise it) */
             int warm = !phase && s < t->n_prior, keep = 1;
             int prior = warm || (phase && k < t->n_dprior);
-            if (mode == RUN_INFER) {
+            if (mode == RUN_INFER && prior) {
+                const machine_op_t *ch = NULL;
+                keep = judge_prior(m, t, s, k, phase, warm, &iou_kept, &cs, &alts[s], judge, ctx,
+                                   &ch);
+                if (keep < 0)
+                    return keep;
+                if (keep)
+                    ops[s] = *ch;
+            } else if (mode == RUN_INFER) {
                 double iou = csg_iou(t->csg);
                 model_step_t ms = {&m->steps[s].op, s, warm, iou_kept, iou};
                 keep = judge ? judge(ctx, &ms) : 1;

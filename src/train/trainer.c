@@ -131,6 +131,18 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
             if ((rc = judge(m, t, best, pr)) < 0)
                 break;
             judged = 1;
+            if (it == 0)
+                pr->first_iou = pr->infer_iou;
+            if (it == 0 && o->first)
+                for (int i = 0; i < best->n_ops && rc == 0; i++) {
+                    const machine_op_t *op = &best->ops[i];
+                    rc = plan_add_op(o->first, op->type, op->theta[0], op->theta[1], op->radius,
+                                     op->depth, op->path, op->n_path);
+                    if (rc == 0)
+                        o->first->ops[o->first->n_ops - 1].tool = op->tool;
+                }
+            if (rc < 0)
+                break;
         }
         /* the budget: no step starts that (as long as the slowest so far, or before the first,
          * its estimate) would end, with the inference after it, past the deadline */
