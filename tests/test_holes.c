@@ -555,7 +555,7 @@ static void test_drill_priors(void)
             norm_from_mesh(&m, &nm);
             machine_op_t *ops = NULL;
             int *slots = NULL, n = 0;
-            int rc = rough_drill_priors(&m, &nm, radii, 4, 20, &ops, &slots, &n);
+            int rc = rough_drill_priors(&m, &nm, radii, 4, 20, 1, NULL, &ops, &slots, &n);
             CHECK(rc == 0, "%s %llu: rough_drill_priors: %s", kinds[kk], seed, cnc_last_error());
             /* the round features a drill fits (the finder's "holes": round holes, counterbores
              * and round pockets) */
@@ -644,14 +644,38 @@ static void test_drill_priors(void)
     machine_op_t *ops = NULL;
     int *slots = NULL, n = -1;
     const double huge[1] = {0.4};
-    CHECK(rough_drill_priors(&m, &nm, huge, 1, 20, &ops, &slots, &n) == 0 && n == 0,
+    CHECK(rough_drill_priors(&m, &nm, huge, 1, 20, 1, NULL, &ops, &slots, &n) == 0 && n == 0,
           "no drill fits: %d drills", n);
     rough_ops_free(ops, n > 0 ? n : 0);
     free(slots);
-    CHECK(rough_drill_priors(&m, &nm, radii, 4, 2, &ops, &slots, &n) == 0 && n == 2,
+    CHECK(rough_drill_priors(&m, &nm, radii, 4, 2, 1, NULL, &ops, &slots, &n) == 0 && n == 2,
           "a cap of 2: %d", n);
     rough_ops_free(ops, n);
     free(slots);
+    /* without rotations only +Z: the side holes of a `side` part are left, its top ones kept */
+    mesh_t sd = {0};
+    gen_info_t si;
+    CHECK(gen_part_info("side", 1, &sd, &si) == 0, "gen side");
+    norm_t sn;
+    norm_from_mesh(&sd, &sn);
+    int n_all = 0, n_top = 0, top_feat = 0;
+    CHECK(rough_drill_priors(&sd, &sn, radii, 4, 20, 1, NULL, &ops, &slots, &n_all) == 0, "all");
+    rough_ops_free(ops, n_all);
+    free(slots);
+    CHECK(rough_drill_priors(&sd, &sn, radii, 4, 20, 0, NULL, &ops, &slots, &n_top) == 0, "top");
+    for (int i = 0; i < n_top; i++)
+        CHECK(ops[i].R[8] > 1 - 1e-9, "no rotation: drill %d axis z %.3f", i, ops[i].R[8]);
+    rough_ops_free(ops, n_top);
+    free(slots);
+    for (int k = 0; k < si.n_features; k++) {
+        const gen_feature_t *f = &si.feat[k];
+        top_feat += !f->additive && !strcmp(f->shape, "circle") &&
+                    (f->normal[2] > 0.5 || (f->through && f->normal[2] < -0.5)) &&
+                    0.5 * f->size[0] * cos(M_PI / f->segments) * sn.scale >= radii[0] - 1e-9;
+    }
+    CHECK(n_top < n_all && n_top == top_feat, "no rotation: %d drills of %d (%d top features)",
+          n_top, n_all, top_feat);
+    mesh_free(&sd);
     mesh_free(&m);
 }
 

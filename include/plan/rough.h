@@ -254,9 +254,13 @@ const char *rough_hole_action_name(rough_hole_action_t a);
  * (normalised) that fits inside its facets (the fitted radius less hole_t.sag), at the full
  * diameter's depth (a through hole's exit plus
  * ROUGH_HOLE_BREAK_MM, a drilled bottom's wall end, a flat floor less the drill's point).
- * Holes narrower than every drill are skipped. *ops (rough_ops_free; each path one point, in
+ * Holes narrower than every drill are skipped, and so are holes whose axis the plan may not
+ * use: rotations 0 allows +Z only (as the roughing plan's); else mach (NULL: any direction)
+ * must reach it in a set-up (machfile_setup_for), a through hole from either end. No reach of
+ * the drill is checked: the training stage's depth limits bound it (model.h). *ops (rough_ops_free; each path one point, in
  * the operation's frame), *slots (free(): the radius index of each) and *n; n may be 0. */
 int rough_drill_priors(const mesh_t *part_mm, const norm_t *nm, const double *radii, int n_radii,
-                       int max, machine_op_t **ops, int **slots, int *n);
+                       int max, int rotations, const machfile_t *mach, machine_op_t **ops,
+                       int **slots, int *n);
 
 #endif

@@ -550,15 +550,19 @@ static int set_limits(run_t *r)
     return model_target_set_tool_numbers(r->t, mill_no, st->n_mill, drill_no, st->n_drill);
 }
 
+/* This run's wall/CPU ratio so far (0.5 to 4: a loaded machine gets a larger reserve). */
+static double wall_per_cpu(const run_t *r)
+{
+    return fmin(4, fmax(0.5, (cnc_now() - r->t_start) / fmax(1e-3, cpu_now() - r->stg.c0)));
+}
+
 /* The reserve of the final stages for n_ops operations: their CPU estimate made wall seconds by
  * this run's wall/CPU ratio so far. */
 static double tail_reserve(const run_t *r, int n_ops)
 {
     double tail_cpu = tail_cpu_estimate(&r->best, r->mst.area, (int)r->job->res, n_ops,
                                         !r->job->no_pictures);
-    double wall_per_cpu = fmin(4, fmax(0.5, (cnc_now() - r->t_start) /
-                                                fmax(1e-3, cpu_now() - r->stg.c0)));
-    return tail_cpu * wall_per_cpu;
+    return tail_cpu * wall_per_cpu(r);
 }
 
 /* The finishing stage's share of --time (docs/finishing.md): a tenth of the budget, at
@@ -626,15 +630,18 @@ static int drill_warm_start(run_t *r)
     machine_op_t *dops = NULL;
     int *dslots = NULL, nd = 0;
     int rc = rough_drill_priors(&r->part, &r->best.norm, kc->drill_radii, kc->n_drill_tools,
-                                kc->max_drill, &dops, &dslots, &nd);
+                                kc->max_drill, kc->use_rot, &r->mach, &dops, &dslots, &nd);
     if (rc == 0)
         rc = model_target_set_drill_prior(r->t, r->m, dops, dslots, nd);
     rough_ops_free(dops, nd);
     free(dslots);
     CNC_TRY(rc);
+    /* as the milling heads' (warm_start): a checkpoint's drilling heads learnt absolute
+     * drills, or corrections to other parts' holes; these start on this part's */
     model_zero_drill_outputs(r->m);
     r->n_drill_prior = nd;
-    cJSON_AddNumberToObject(r->extra, "drill_warm_start", nd);
+    if (!r->job->no_train)
+        cJSON_AddNumberToObject(r->extra, "drill_warm_start", nd);
     if (!r->job->quiet && !r->job->no_train)
         note(r->job, "plan", "drilling warm start: %d drilling step%s on the part's holes", nd,
              nd == 1 ? "" : "s");
@@ -806,10 +813,11 @@ static int train(run_t *r)
     FILE *curve = fopen(p_tmp, "w");
     CNC_CHECK(curve, CNC_EIO, "%s: cannot create", r->p_curve);
     /* + the fine judge after training (fine_judge: two carves and the part's cells at --res,
-     * measured 0.7-1.1 CPU s at 256) */
+     * measured 0.7-1.1 CPU s at 256), in wall seconds as the tail's */
     const double res3 = (double)job->res * (double)job->res * (double)job->res;
-    r->reserve = tail_reserve(r, r->n_rough + r->tail.n + (r->n_drill_prior > 2 ? r->n_drill_prior : 2)) +
-                 finish_reserve(r) + (r->warm_done ? 1e-7 * res3 : 0);
+    const int n_fin = r->n_rough + r->tail.n + (r->n_drill_prior > 2 ? r->n_drill_prior : 2);
+    r->reserve = tail_reserve(r, n_fin) + finish_reserve(r) +
+                 (r->warm_done ? 1e-7 * res3 * wall_per_cpu(r) : 0);
     trainer_opts_t to = {.iters = job->iters,
                          .deadline = r->deadline > 0 ? r->deadline - r->reserve : 0,
                          .seed = job->seed, .eval_every = 1, .stop = job->stop,
@@ -851,7 +859,7 @@ static int train(run_t *r)
     }
     /* a trained plan unlike the warm start's: weighed against it on a finer grid */
     int frc = 0;
-    if (to.first && r->pr.best_iou > r->pr.first_iou)
+    if (to.first && first.n_ops > 0 && r->pr.best_iou > r->pr.first_iou)
         frc = fine_judge(r, &first);
     plan_free(&first);
     if (frc < 0) {
@@ -897,9 +905,11 @@ static int append_tail(run_t *r)
     return 0;
 }
 
-/* Does drilling operation op lie on hole h (mm, part frame): its tool axis within
- * PLAN_DRILL_ON_HOLE_DEG of the hole's (either way) and its axis line through the hole's
- * circle? */
+/* Does drilling operation op make hole h (mm, part frame): its tool axis within
+ * PLAN_DRILL_ON_HOLE_DEG of the hole's (either way), its axis line through the hole's circle,
+ * and its full diameter's point within the hole's wall (a through hole: or up to the break
+ * beyond either end), so that a hole's drill is not taken for its counterbore's, nor one
+ * flange's bore for the next one's on the same axis? */
 #define PLAN_DRILL_ON_HOLE_DEG 2.0
 static int drill_on_hole(const plan_t *p, const machine_op_t *op, const hole_t *h)
 {
@@ -917,8 +927,9 @@ static int drill_on_hole(const plan_t *p, const machine_op_t *op, const hole_t *
         d[i] = pu[i] - e[i];
     const double along = d[0] * h->axis[0] + d[1] * h->axis[1] + d[2] * h->axis[2];
     const double off2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - along * along;
-    const double rad = 0.5 * h->diameter * p->norm.scale;
-    return off2 <= rad * rad;
+    const double sc = p->norm.scale, rad = 0.5 * h->diameter * sc;
+    const double into = -along, tol = 0.05 * sc, brk = h->through ? ROUGH_HOLE_BREAK_MM * sc : 0;
+    return off2 <= rad * rad && into >= -brk - tol && into <= h->depth * sc + brk + tol;
 }
 
 /* Leave out of the plan the trained drilling operations (the first n0) that lie on a hole the

@@ -588,7 +588,8 @@ done:
  * full diameter's: a through hole's exit plus ROUGH_HOLE_BREAK_MM, a drilled (cone) bottom's
  * wall end, a flat floor less the point (which then only touches it). */
 int rough_drill_priors(const mesh_t *part_mm, const norm_t *nm, const double *radii, int n_radii,
-                       int max, machine_op_t **ops, int **slots, int *n)
+                       int max, int rotations, const machfile_t *mach, machine_op_t **ops,
+                       int **slots, int *n)
 {
     *ops = NULL;
     *slots = NULL;
@@ -631,6 +632,21 @@ int rough_drill_priors(const mesh_t *part_mm, const norm_t *nm, const double *ra
                 a[q] = -a[q];
             }
         }
+        /* a direction the plan may use: +Z only without rotations (as the roughing plan's),
+         * else one the machine reaches in a set-up; a through hole may take its other end */
+        int ok = rotations ? (!mach || machfile_setup_for(mach, a) > 0) : a[2] > 1 - 1e-9;
+        if (!ok && H->through) {
+            double b[3] = {-a[0], -a[1], -a[2]};
+            if (rotations ? (!mach || machfile_setup_for(mach, b) > 0) : b[2] > 1 - 1e-9) {
+                for (int q = 0; q < 3; q++) {
+                    e_mm[q] -= H->depth * a[q];
+                    a[q] = b[q];
+                }
+                ok = 1;
+            }
+        }
+        if (!ok)
+            continue;
         const double r = radii[best], tip = r * MACHINE_DRILL_TIP_RATIO;
         double t = H->depth * sc;
         if (H->through)

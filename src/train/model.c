@@ -717,7 +717,8 @@ static double depth_limit(const model_target_t *t, const machine_op_t *op, int s
      * MACHINE_DRILL_TIP_RATIO), and the reach and the floor bound the point */
     const double tip = drill ? op->radius * MACHINE_DRILL_TIP_RATIO : 0;
     double zmin = reach > 0 ? top - reach + tip : -INFINITY;
-    if (pr)
+    if (pr && !drill) /* a roughing pass, whose whole assembly the planner checked (a drilling
+                       * prior's reach is not: rough_drill_priors) */
         zmin = fmin(zmin, pr->depth);
     /* the tool axis in the part frame is R's third row; its set-up: 2 when it points up -Z */
     double az = R[8];

@@ -114,7 +114,7 @@ static int load_part(pt_t *p, part_t *pt, model_target_t **out)
     /* the holes are found in mm (the finder's tolerances are lengths), on the first visit */
     if (rc == 0 && o->warm && c->use_drill && !pt->drill_done) {
         rc = rough_drill_priors(&part, &nm, c->drill_radii, c->n_drill_tools, c->max_drill,
-                                &pt->dops, &pt->dslots, &pt->n_dops);
+                                c->use_rot, NULL, &pt->dops, &pt->dslots, &pt->n_dops);
         pt->drill_done = rc == 0;
     }
     if (rc < 0) {

@@ -109,6 +109,10 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
     if (o->curve)
         trainer_curve_header(o->curve);
     int rc = 0, judged = 0; /* judged: the current weights have had their inference */
+    /* The first inference carves each warm-start step once (its corrections are zero); one
+     * after a training step carves it twice (judge_prior): until one is measured, the
+     * deadline checks take twice the first. */
+    int infer_measured = 0;
     for (long it = 0;; it++) {
         if (o->iters > 0 && it >= o->iters)
             break;
@@ -116,9 +120,10 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
             break; /* no budget: the initial inference only */
         /* no time left for even this iteration's inference: the one after the loop judges the
          * weights (the previous step was only started if both fitted) */
-        if (deadline > 0 && it > 0 && cnc_now() + pr->infer_seconds > deadline) {
+        const double infer_est = pr->infer_seconds * (infer_measured ? 1 : 2);
+        if (deadline > 0 && it > 0 && cnc_now() + infer_est > deadline) {
             pr->cut = 1;
-            pr->next_estimate = pr->infer_seconds + pr->step_seconds;
+            pr->next_estimate = infer_est + pr->step_seconds;
             break;
         }
         if (o->stop && *o->stop) {
@@ -131,6 +136,7 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
             if ((rc = judge(m, t, best, pr)) < 0)
                 break;
             judged = 1;
+            infer_measured = it > 0;
             if (it == 0)
                 pr->first_iou = pr->infer_iou;
             if (it == 0 && o->first)
@@ -151,9 +157,10 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
                              ? pr->step_seconds
                              : (o->step_estimate > 0 ? o->step_estimate
                                                      : TRAINER_STEP_PER_INFER * pr->infer_seconds);
-            if (cnc_now() + est + pr->infer_seconds > deadline) {
+            const double ie = pr->infer_seconds * (infer_measured ? 1 : 2);
+            if (cnc_now() + est + ie > deadline) {
                 pr->cut = 1;
-                pr->next_estimate = est + pr->infer_seconds;
+                pr->next_estimate = est + ie;
                 break;
             }
         }

@@ -56,16 +56,25 @@ PY
 
 "$C" plan "$T/h.stl" -o "$T/lib" --iters 1 --res 64 --no-pictures --no-check --quiet ||
     no "plan with the library: exit $?"
-python3 - "$T/lib/h.report.json" "$T/lib/h.plan.json" <<'PY' || no "a hole made twice"
+python3 - "$T/lib/h.report.json" "$T/lib/h.plan.json" posts/default.tools <<'PY' || no "a hole made twice"
 import json, sys
 rep = json.load(open(sys.argv[1]))
 plan = json.load(open(sys.argv[2]))
+drill_tools = set()
+for line in open(sys.argv[3]):
+    f = line.split()
+    if len(f) > 2 and not line.lstrip().startswith("#") and f[1] == "drill":
+        drill_tools.add(int(f[0]))
 h = rep["holes"]
 assert rep["drill_warm_start"] > 0, "no drilling warm start"
 assert h["trained_drills_replaced"] >= 1, "no trained drill replaced: %s" % h
-ops = len(plan["operations"])
+assert all(e["action"] != "left" for e in h["holes"]), "a hole left: the count below needs all made"
+# every hole is made by the hole stage, so the plan's drilling operations are exactly the hole
+# stage's drilled holes' operations: none of the training's is left beside them
+stage = sum(e["ops"] for e in h["holes"] if e.get("tool") in drill_tools)
 drills = [o["index"] for o in plan["operations"] if o["type"] == "drill"]
-print("holes: %d found, %d ops, %d trained drills replaced, drills at %s" %
-      (h["found"], h["ops"], h["trained_drills_replaced"], drills))
+assert len(drills) == stage, "%d drilling operations, the hole stage's %d" % (len(drills), stage)
+print("holes: %d found, %d ops, %d trained drills replaced, %d drilling operations" %
+      (h["found"], h["ops"], h["trained_drills_replaced"], len(drills)))
 PY
 exit $fail
