@@ -397,7 +397,9 @@ int main(void)
         memset(&wp, 0, sizeof wp);
         memcpy(wp.stock_half, nm.half, sizeof wp.stock_half);
         model_stats_t st;
+        t0 = cnc_now();
         model_infer(m, t, &wp, &st);
+        double t_inf0 = cnc_now() - t0;
         char lbl[64];
         snprintf(lbl, sizeof lbl, "warm start: roughing plan (%d cells)", ro.cells);
         printf("%-44s %8.3f s  (%d passes, training-grid IoU %.3f)\n", lbl, tr, nr, st.iou);
@@ -412,6 +414,15 @@ int main(void)
         ti = (cnc_now() - t0) / iters;
         printf("%-44s %8.3f s  (%.1f steps/iter, %.3f s/step)\n", "training iteration, warm start", ti,
                (double)steps / iters, ti * iters / (steps ? steps : 1));
+        /* after training the corrections are not zero: each warm-start step is carved twice,
+         * corrected and as it was (model.c judge_prior) */
+        memset(&wp, 0, sizeof wp);
+        memcpy(wp.stock_half, nm.half, sizeof wp.stock_half);
+        t0 = cnc_now();
+        model_infer(m, t, &wp, &st);
+        printf("%-44s %8.3f s  (first: %.3f s; %d operations kept)\n",
+               "inference, warm start, after training", cnc_now() - t0, t_inf0, wp.n_ops);
+        plan_free(&wp);
         rough_ops_free(rops, nr);
         free(slots);
         model_target_free(t);
