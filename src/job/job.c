@@ -933,9 +933,13 @@ static int drill_on_hole(const plan_t *p, const machine_op_t *op, const hole_t *
 }
 
 /* Leave out of the plan the trained drilling operations (the first n0) that lie on a hole the
- * hole stage made or began: its operations make that hole exactly, with the drill of its
- * diameter or a mill, and the trained step would repeat it with a tool change. Returns how
- * many were left out. */
+ * hole stage saw: where it made or began the hole, its operations make it exactly, with the
+ * drill of its diameter or a mill, and the trained step would repeat it with a tool change;
+ * where it left the hole, it did so because no assembly reaches it clear of the part and the
+ * vise, or no tool of its size can make it, and the trained drill (a drill narrower than the
+ * hole, its assembly unchecked) would either crash or make a wrong hole (on a NIST plate at
+ * 60 s: 3 such drills, 43 vise and holder errors for the dry run's gate). Returns how many
+ * were left out. */
 static int drop_trained_drills(plan_t *p, int n0, const rough_hole_t *hr, int nh)
 {
     int w = 0, dropped = 0;
@@ -943,7 +947,7 @@ static int drop_trained_drills(plan_t *p, int n0, const rough_hole_t *hr, int nh
         machine_op_t *op = &p->ops[i];
         int on = 0;
         for (int k = 0; i < n0 && op->type == MACHINE_OP_DRILL && k < nh && !on; k++)
-            on = hr[k].action != ROUGH_HOLE_LEFT && drill_on_hole(p, op, &hr[k].hole);
+            on = drill_on_hole(p, op, &hr[k].hole);
         if (on) {
             free(op->path);
             dropped++;
