@@ -77,4 +77,27 @@ assert len(drills) == stage, "%d drilling operations, the hole stage's %d" % (le
 print("holes: %d found, %d ops, %d trained drills replaced, %d drilling operations" %
       (h["found"], h["ops"], h["trained_drills_replaced"], len(drills)))
 PY
+
+# a part whose hole stage leaves some holes (the vise's faces, assemblies that would touch the
+# part): the trained drills on those are left out too, so the plan's drilling operations are
+# still exactly the hole stage's
+"$C" gen --kind mixed --seed 4 -o "$T/m.stl" > /dev/null || no "gen mixed"
+"$C" plan "$T/m.stl" -o "$T/m" --iters 1 --res 64 --no-pictures --no-check --quiet 2> /dev/null ||
+    no "plan mixed: exit $?"
+python3 - "$T/m/m.report.json" "$T/m/m.plan.json" posts/default.tools <<'PY' || no "a trained drill on a hole left"
+import json, sys
+rep = json.load(open(sys.argv[1]))
+plan = json.load(open(sys.argv[2]))
+drill_tools = set()
+for line in open(sys.argv[3]):
+    f = line.split()
+    if len(f) > 2 and not line.lstrip().startswith("#") and f[1] == "drill":
+        drill_tools.add(int(f[0]))
+h = rep["holes"]
+assert any(e["action"] == "left" for e in h["holes"]), "no hole left: the part tests nothing"
+assert h["trained_drills_replaced"] >= 1, "no trained drill replaced: %s" % h
+stage = sum(e.get("ops", 0) for e in h["holes"] if e.get("tool") in drill_tools)
+drills = sum(o["type"] == "drill" for o in plan["operations"])
+assert drills == stage, "%d drilling operations, the hole stage's %d" % (drills, stage)
+PY
 exit $fail
