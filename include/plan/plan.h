@@ -76,6 +76,12 @@ double plan_reach(const plan_t *p);
 int plan_read(const char *path, plan_t *p);
 int plan_write(const char *path, const plan_t *p);
 void plan_free(plan_t *p);
+/* A deep copy of src into dst (its operations and their paths; dst's own are not freed). 0 or
+ * CNC_ENOMEM (dst then empty). */
+int plan_copy(const plan_t *src, plan_t *dst);
+/* Replace dst's operations by src's (both share normalisation, stock and tools); src is left
+ * with none. */
+void plan_take_ops(plan_t *dst, plan_t *src);
 
 /* Stock size in mm (full extents). */
 void plan_stock_size_mm(const plan_t *p, double size_mm[3]);

@@ -49,9 +49,9 @@ typedef struct {
     FILE *curve;        /* CSV of the curve, one line per iteration (may be NULL) */
     double w_start;     /* > 0: anneal σ's w geometrically from w_start to the model's w over
                            the budget (coarse-to-fine; 0 = the model's w throughout) */
-    plan_t *first;      /* non-NULL (initialised as best, no operations): receives the first
-                           inference's plan (the warm start's, as judged), so that the caller
-                           can weigh the best one against it on a finer grid */
+    plan_t *first;      /* non-NULL: receives a deep copy (plan_copy; plan_free it) of the
+                           first inference's plan (the warm start's, as judged), so that the
+                           caller can weigh the best one against it on a finer grid */
 } trainer_opts_t;
 
 /* The curve file's header line (the columns trainer_fit writes, one line per iteration). */

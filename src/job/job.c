@@ -790,13 +790,7 @@ static int fine_judge(run_t *r, plan_t *first)
                              "%.4f: %s written",
              cells_n, iou_best, iou_first, keep_first ? "the warm start's" : "it is");
     if (keep_first) {
-        for (int i = 0; i < r->best.n_ops; i++)
-            free(r->best.ops[i].path);
-        free(r->best.ops);
-        r->best.ops = first->ops;
-        r->best.n_ops = first->n_ops;
-        first->ops = NULL;
-        first->n_ops = 0;
+        plan_take_ops(&r->best, first);
         r->pr.best_iou = r->pr.first_iou; /* the report's train_iou is the plan written's */
         r->pr.best_ops = r->best.n_ops;
     }
@@ -843,9 +837,7 @@ static int train(run_t *r)
         note(job, "plan", "%s, %zu parameters, grid %d^3, %s", job->part_path,
              model_num_params(r->m), r->mc.enc.res,
              job->iters || job->no_train ? "fixed iterations" : "time budget");
-    plan_t first = r->best; /* the first inference's plan (trainer_opts_t.first) */
-    first.ops = NULL;
-    first.n_ops = 0;
+    plan_t first = {0}; /* the first inference's plan (trainer_opts_t.first) */
     if (r->warm_done)
         to.first = &first;
     int trc = trainer_fit(r->m, r->t, &r->best, &to, &r->pr);
@@ -932,6 +924,25 @@ static int drill_on_hole(const plan_t *p, const machine_op_t *op, const hole_t *
     return off2 <= rad * rad && into >= -brk - tol && into <= h->depth * sc + brk + tol;
 }
 
+/* Leave out of p the operations marked in bad[] (p->n_ops entries), keeping the others' order. */
+static void drop_ops(plan_t *p, const uint8_t *bad)
+{
+    int k = 0, dropped = 0;
+    for (int i = 0; i < p->n_ops; i++) {
+        if (bad[i]) {
+            free(p->ops[i].path);
+            dropped = 1;
+            continue;
+        }
+        /* an engagement proved on the stock the operations before it left (machine_op_t.
+         * ae_max) no longer holds once one of those is gone */
+        if (dropped)
+            p->ops[i].ae_max = 0;
+        p->ops[k++] = p->ops[i];
+    }
+    p->n_ops = k;
+}
+
 /* Leave out of the plan the trained drilling operations (the first n0) that lie on a hole the
  * hole stage saw: where it made or began the hole, its operations make it exactly, with the
  * drill of its diameter or a mill, and the trained step would repeat it with a tool change;
@@ -942,20 +953,17 @@ static int drill_on_hole(const plan_t *p, const machine_op_t *op, const hole_t *
  * were left out. */
 static int drop_trained_drills(plan_t *p, int n0, const rough_hole_t *hr, int nh)
 {
-    int w = 0, dropped = 0;
-    for (int i = 0; i < p->n_ops; i++) {
-        machine_op_t *op = &p->ops[i];
-        int on = 0;
-        for (int k = 0; i < n0 && op->type == MACHINE_OP_DRILL && k < nh && !on; k++)
-            on = drill_on_hole(p, op, &hr[k].hole);
-        if (on) {
-            free(op->path);
-            dropped++;
-            continue;
-        }
-        p->ops[w++] = *op;
+    uint8_t *bad = cnc_calloc((size_t)(p->n_ops > 0 ? p->n_ops : 1), 1);
+    if (!bad)
+        return CNC_ENOMEM;
+    int dropped = 0;
+    for (int i = 0; i < n0; i++) {
+        for (int k = 0; p->ops[i].type == MACHINE_OP_DRILL && k < nh && !bad[i]; k++)
+            bad[i] = (uint8_t)drill_on_hole(p, &p->ops[i], &hr[k].hole);
+        dropped += bad[i];
     }
-    p->n_ops = w;
+    drop_ops(p, bad);
+    free(bad);
     return dropped;
 }
 
@@ -979,6 +987,10 @@ static int plan_holes(run_t *r)
     if (rc < 0)
         return rc;
     const int replaced = drop_trained_drills(&r->best, n0, hr, nh);
+    if (replaced < 0) {
+        free(hr);
+        return replaced;
+    }
     n0 -= replaced;
     int cnt[4] = {0};
     cJSON *o = cJSON_CreateObject(), *list = cJSON_CreateArray();
@@ -1389,24 +1401,6 @@ static void check_program(run_t *r, uint8_t *bad, int *n_bad, int *n_unplaced)
     }
 }
 
-/* Leave out of p the operations marked in bad[] (p->n_ops entries), keeping the others' order. */
-static void drop_ops(plan_t *p, const uint8_t *bad)
-{
-    int k = 0, dropped = 0;
-    for (int i = 0; i < p->n_ops; i++) {
-        if (bad[i]) {
-            free(p->ops[i].path);
-            dropped = 1;
-            continue;
-        }
-        /* an engagement proved on the stock the operations before it left (machine_op_t.
-         * ae_max) no longer holds once one of those is gone */
-        if (dropped)
-            p->ops[i].ae_max = 0;
-        p->ops[k++] = p->ops[i];
-    }
-    p->n_ops = k;
-}
 
 /* The gate (docs/training.md "The program's dry run"): the plan's stages keep to the machine
  * by construction, but a trained step, or a pass whose holder relied on one training dropped,

@@ -78,6 +78,43 @@ void plan_free(plan_t *p)
     memset(p, 0, sizeof *p);
 }
 
+int plan_copy(const plan_t *src, plan_t *dst)
+{
+    *dst = *src;
+    dst->ops = NULL;
+    dst->n_ops = 0;
+    if (src->n_ops == 0)
+        return 0;
+    dst->ops = cnc_calloc((size_t)src->n_ops, sizeof *dst->ops);
+    if (!dst->ops)
+        return CNC_ENOMEM;
+    for (int i = 0; i < src->n_ops; i++) {
+        dst->ops[i] = src->ops[i];
+        dst->ops[i].path = cnc_calloc((size_t)(src->ops[i].n_path > 0 ? src->ops[i].n_path : 1),
+                                      2 * sizeof(double));
+        if (!dst->ops[i].path) {
+            dst->n_ops = i;
+            plan_free(dst);
+            return CNC_ENOMEM;
+        }
+        memcpy(dst->ops[i].path, src->ops[i].path,
+               (size_t)src->ops[i].n_path * 2 * sizeof(double));
+        dst->n_ops = i + 1;
+    }
+    return 0;
+}
+
+void plan_take_ops(plan_t *dst, plan_t *src)
+{
+    for (int i = 0; i < dst->n_ops; i++)
+        free(dst->ops[i].path);
+    free(dst->ops);
+    dst->ops = src->ops;
+    dst->n_ops = src->n_ops;
+    src->ops = NULL;
+    src->n_ops = 0;
+}
+
 void plan_stock_size_mm(const plan_t *p, double size_mm[3])
 {
     for (int a = 0; a < 3; a++)

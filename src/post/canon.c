@@ -1835,33 +1835,6 @@ static double estimate_time(canon_prog_t *p, const machfile_t *m)
     return t;
 }
 
-/* A deep copy of a plan (the operations and their paths). */
-static int plan_copy(const plan_t *src, plan_t *dst)
-{
-    *dst = *src;
-    dst->ops = NULL;
-    dst->n_ops = 0;
-    if (src->n_ops == 0)
-        return 0;
-    dst->ops = cnc_calloc((size_t)src->n_ops, sizeof *dst->ops);
-    if (!dst->ops)
-        return CNC_ENOMEM;
-    for (int i = 0; i < src->n_ops; i++) {
-        dst->ops[i] = src->ops[i];
-        dst->ops[i].path = cnc_calloc((size_t)(src->ops[i].n_path > 0 ? src->ops[i].n_path : 1),
-                                      2 * sizeof(double));
-        if (!dst->ops[i].path) {
-            dst->n_ops = i;
-            plan_free(dst);
-            return CNC_ENOMEM;
-        }
-        memcpy(dst->ops[i].path, src->ops[i].path,
-               (size_t)src->ops[i].n_path * 2 * sizeof(double));
-        dst->n_ops = i + 1;
-    }
-    return 0;
-}
-
 /* Can the machine cut along rotation R (q = R p) in a set-up: the index solves within the
  * limits and, on a controller without rotary axes, needs no tilt. 0 or CNC_EINVAL (message). */
 static int reach(const machfile_t *m, const canon_opts_t *opt, const double R[9], double ab[2],

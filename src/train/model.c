@@ -980,16 +980,10 @@ static int judge_prior(model_t *m, model_target_t *t, int s, int k, int drill, i
         iou[1] = csg_iou(t->csg);
         n = 2;
         carved = 1;
-        if (iou[1] > iou[0]) { /* the better first */
-            const machine_op_t *o = cand[0];
-            double v = iou[0];
-            csg_step_t w = cst[0];
-            cand[0] = cand[1], iou[0] = iou[1], cst[0] = cst[1];
-            cand[1] = o, iou[1] = v, cst[1] = w;
-            carved = 0;
-        }
     }
-    for (int i = 0; i < n; i++) {
+    const int first = n == 2 && iou[1] > iou[0]; /* the better first */
+    for (int j = 0; j < n; j++) {
+        const int i = j ? 1 - first : first;
         if (carved != i) {
             csg_restore(t->csg);
             CNC_TRY(csg_apply(t->csg, s, cand[i], &cst[i], NULL, NULL, NULL));

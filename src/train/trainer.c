@@ -47,18 +47,6 @@ int model_infer(model_t *m, model_target_t *t, plan_t *plan, model_stats_t *st)
 
 /* ---- the training loop -------------------------------------------------------------------------- */
 
-/* Replace best's operations by those of src (both share normalisation, stock and tools). */
-static void plan_take_ops(plan_t *best, plan_t *src)
-{
-    for (int i = 0; i < best->n_ops; i++)
-        free(best->ops[i].path);
-    free(best->ops);
-    best->ops = src->ops;
-    best->n_ops = src->n_ops;
-    src->ops = NULL;
-    src->n_ops = 0;
-}
-
 /* One inference of the current weights: keep its plan in best if it beats the best IoU. */
 static int judge(model_t *m, model_target_t *t, plan_t *best, trainer_progress_t *pr)
 {
@@ -139,15 +127,7 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
             infer_measured = it > 0;
             if (it == 0)
                 pr->first_iou = pr->infer_iou;
-            if (it == 0 && o->first)
-                for (int i = 0; i < best->n_ops && rc == 0; i++) {
-                    const machine_op_t *op = &best->ops[i];
-                    rc = plan_add_op(o->first, op->type, op->theta[0], op->theta[1], op->radius,
-                                     op->depth, op->path, op->n_path);
-                    if (rc == 0)
-                        o->first->ops[o->first->n_ops - 1].tool = op->tool;
-                }
-            if (rc < 0)
+            if (it == 0 && o->first && (rc = plan_copy(best, o->first)) < 0)
                 break;
         }
         /* the budget: no step starts that (as long as the slowest so far, or before the first,

@@ -54,12 +54,15 @@ rows = [l.split(",") for l in open(sys.argv[2]).read().split("\n")[1:] if l]
 assert all(int(r[9]) == 0 for r in rows), "drilling steps: %s" % [r[9] for r in rows]
 PY
 
-"$C" plan "$T/h.stl" -o "$T/lib" --iters 1 --res 64 --no-pictures --no-check --quiet ||
-    no "plan with the library: exit $?"
-python3 - "$T/lib/h.report.json" "$T/lib/h.plan.json" posts/default.tools <<'PY' || no "a hole made twice"
+# stage_drills DIR NAME all-made|some-left: the plan's drilling operations are exactly the hole
+# stage's drilled holes' operations, none of the training's beside them; all-made: the stage
+# made every hole; some-left: it left at least one (whose trained drill is left out too)
+stage_drills() {
+    python3 - "$1/$2.report.json" "$1/$2.plan.json" posts/default.tools "$3" <<'PY'
 import json, sys
 rep = json.load(open(sys.argv[1]))
 plan = json.load(open(sys.argv[2]))
+mode = sys.argv[4]
 drill_tools = set()
 for line in open(sys.argv[3]):
     f = line.split()
@@ -68,36 +71,27 @@ for line in open(sys.argv[3]):
 h = rep["holes"]
 assert rep["drill_warm_start"] > 0, "no drilling warm start"
 assert h["trained_drills_replaced"] >= 1, "no trained drill replaced: %s" % h
-assert all(e["action"] != "left" for e in h["holes"]), "a hole left: the count below needs all made"
-# every hole is made by the hole stage, so the plan's drilling operations are exactly the hole
-# stage's drilled holes' operations: none of the training's is left beside them
-stage = sum(e["ops"] for e in h["holes"] if e.get("tool") in drill_tools)
-drills = [o["index"] for o in plan["operations"] if o["type"] == "drill"]
-assert len(drills) == stage, "%d drilling operations, the hole stage's %d" % (len(drills), stage)
-print("holes: %d found, %d ops, %d trained drills replaced, %d drilling operations" %
-      (h["found"], h["ops"], h["trained_drills_replaced"], len(drills)))
-PY
-
-# a part whose hole stage leaves some holes (the vise's faces, assemblies that would touch the
-# part): the trained drills on those are left out too, so the plan's drilling operations are
-# still exactly the hole stage's
-"$C" gen --kind mixed --seed 4 -o "$T/m.stl" > /dev/null || no "gen mixed"
-"$C" plan "$T/m.stl" -o "$T/m" --iters 1 --res 64 --no-pictures --no-check --quiet 2> /dev/null ||
-    no "plan mixed: exit $?"
-python3 - "$T/m/m.report.json" "$T/m/m.plan.json" posts/default.tools <<'PY' || no "a trained drill on a hole left"
-import json, sys
-rep = json.load(open(sys.argv[1]))
-plan = json.load(open(sys.argv[2]))
-drill_tools = set()
-for line in open(sys.argv[3]):
-    f = line.split()
-    if len(f) > 2 and not line.lstrip().startswith("#") and f[1] == "drill":
-        drill_tools.add(int(f[0]))
-h = rep["holes"]
-assert any(e["action"] == "left" for e in h["holes"]), "no hole left: the part tests nothing"
-assert h["trained_drills_replaced"] >= 1, "no trained drill replaced: %s" % h
+left = any(e["action"] == "left" for e in h["holes"])
+if mode == "all-made":
+    assert not left, "a hole left: the count below needs all made"
+else:
+    assert left, "no hole left: the part tests nothing"
 stage = sum(e.get("ops", 0) for e in h["holes"] if e.get("tool") in drill_tools)
 drills = sum(o["type"] == "drill" for o in plan["operations"])
 assert drills == stage, "%d drilling operations, the hole stage's %d" % (drills, stage)
+print("holes: %d found, %d ops, %d trained drills replaced, %d drilling operations" %
+      (h["found"], h["ops"], h["trained_drills_replaced"], drills))
 PY
+}
+
+"$C" plan "$T/h.stl" -o "$T/lib" --iters 1 --res 64 --no-pictures --no-check --quiet ||
+    no "plan with the library: exit $?"
+stage_drills "$T/lib" h all-made || no "a hole made twice"
+
+# a part whose hole stage leaves some holes (the vise's faces, assemblies that would touch the
+# part): the trained drills on those are left out too
+"$C" gen --kind mixed --seed 4 -o "$T/m.stl" > /dev/null || no "gen mixed"
+"$C" plan "$T/m.stl" -o "$T/m" --iters 1 --res 64 --no-pictures --no-check --quiet 2> /dev/null ||
+    no "plan mixed: exit $?"
+stage_drills "$T/m" m some-left || no "a trained drill on a hole left"
 exit $fail
