@@ -1,7 +1,8 @@
 /* test_reach.c — planning respects the machine: on a deep narrow pocket
  * (narrower than any holder, deeper than the short tools' stick-out) the warm start never puts
  * a short tool's holder below the stock top inside it, uses a long-reach tool there or leaves
- * the material and reports it, and never goes below the vise's floor; the inference's exact
+ * the material and reports it, and never goes below the vise's floor; a pocket deeper than
+ * every tool's reach is cut as deep as the tools reach (reach levels); the inference's exact
  * gouge check refuses a cut into a wall that the training grid cannot see; the planner's cost
  * does not grow with the tool radius in cells. */
 #include "util/cnc_error.h"
@@ -56,11 +57,10 @@ static void face(mesh_t *m, int a, double v, const double lo[2], const double hi
     quad(m, q, n);
 }
 
-/* A 40 x 40 x 60 mm block with an 8 x 8 mm pocket 50 mm deep in its top (mm). */
-static void pocket_part(mesh_t *m)
+/* A W x W x H mm block with a square pocket [p0, p1]^2 in its top, its floor at z = fl (mm). */
+static void pocket_block(mesh_t *m, double W, double H, double p0, double p1, double fl)
 {
     memset(m, 0, sizeof *m);
-    const double W = 40, H = 60, p0 = 16, p1 = 24, fl = 10;
     /* faces (a, value, u-range, w-range, sign); u = a+1, w = a+2 (mod 3) */
     double full[2][2] = {{0, 0}, {W, H}};
     face(m, 0, 0, (double[]){0, 0}, (double[]){W, H}, -1); /* x = 0: u = y, w = z */
@@ -82,6 +82,12 @@ static void pocket_part(mesh_t *m)
     face(m, 2, fl, (double[]){p0, p0}, (double[]){p1, p1}, 1);
 }
 
+/* A 40 x 40 x 60 mm block with an 8 x 8 mm pocket 50 mm deep in its top (mm). */
+static void pocket_part(mesh_t *m)
+{
+    pocket_block(m, 40, 60, 16, 24, 10);
+}
+
 /* The planner's assembly ends with the machine's spindle nose above the gauge line, as the
  * simulator models it: a short tool in a deep pocket is refused by the planner, not crashed. */
 static void check_spindle_nose(const tool_lib_t *lib, const machfile_t *mach, double sc)
@@ -97,6 +103,83 @@ static void check_spindle_nose(const tool_lib_t *lib, const machfile_t *mach, do
     CHECK_NEAR(full.seg_z1[k], (t->length + mach->spindle_nose_len) * sc, 1e-12, "nose top");
     CHECK_NEAR(full.seg_r[k], (0.5 * mach->spindle_nose_d + ROUGH_ASSEMBLY_CLEAR_MM) * sc, 1e-12,
                "nose radius");
+}
+
+/* Reach levels: a 16 x 16 mm pocket 110 mm deep in a 40 x 40 x 120 mm block, deeper than every
+ * mill's stick-out and narrower than every holder. Its floor is the top direction's only level
+ * below the top, and no assembly reaches it: before the reach levels the planner cut nothing in
+ * the pocket from the top. Now each mill that fits cuts it down to its stick-out (less the
+ * assembly's clearance and a few cells), and never puts its holder below the stock's top. */
+static void check_reach_levels(const tool_lib_t *lib, const machfile_t *mach)
+{
+    mesh_t part, unit = {0};
+    pocket_block(&part, 40, 120, 12, 28, 10);
+    mesh_weld(&part, 1e-9);
+    norm_t nm;
+    CHECK(norm_from_mesh(&part, &nm) == 0, "norm");
+    mesh_alloc(&unit, part.nv, part.nt);
+    memcpy(unit.v, part.v, (size_t)part.nv * 3 * sizeof *unit.v);
+    memcpy(unit.t, part.t, (size_t)part.nt * 3 * sizeof *unit.t);
+    norm_mesh_to_unit(&nm, &unit);
+    double sc = nm.scale, radii[64], fit = 0;
+    rough_tool_t rt[64];
+    const tool_t *tl[64];
+    int n_m = 0;
+    for (int i = 0; i < lib->n && n_m < 64; i++)
+        if (lib->t[i].type == TOOL_MILL) {
+            tl[n_m] = &lib->t[i];
+            rough_tool_from(&lib->t[i], mach, sc, &rt[n_m]);
+            radii[n_m] = rt[n_m].radius;
+            /* the deepest a mill narrower than the pocket (with the planner's margins) could
+             * go: its stick-out, from the tool file */
+            if (lib->t[i].diameter <= 12)
+                fit = fmax(fit, lib->t[i].stickout);
+            n_m++;
+        }
+    CHECK(fit > 0 && fit < 110, "the pocket (110 mm) is deeper than every stick-out (%g)", fit);
+    rough_fixture_t fx;
+    rough_fixture_from(mach, nm.half, sc, &fx);
+    rough_opts_t o;
+    rough_opts_default(&o);
+    o.cells = 128;
+    o.max_ops = 60;
+    o.tools = rt;
+    o.fixture = &fx;
+    machine_op_t *ops = NULL;
+    int *slots = NULL, n = 0;
+    CHECK(rough_plan(&unit, nm.half, radii, n_m, &o, 50, &ops, &slots, &n) == 0, "rough: %s",
+          cnc_last_error());
+    double p0[2] = {(12 - nm.center[0]) * sc, (12 - nm.center[1]) * sc};
+    double p1[2] = {(28 - nm.center[0]) * sc, (28 - nm.center[1]) * sc};
+    int in_pocket = 0, holder_in = 0;
+    double deepest = INFINITY;
+    for (int i = 0; i < n; i++) {
+        const machine_op_t *op = &ops[i];
+        if (op->theta[0] != 0 || op->theta[1] != 0)
+            continue;
+        const tool_t *t = tl[slots[i]];
+        for (int k = 0; k < op->n_path; k++) {
+            double x = op->path[2 * k], y = op->path[2 * k + 1];
+            if (x < p0[0] || x > p1[0] || y < p0[1] || y > p1[1] || op->depth > nm.half[2] - 1e-9)
+                continue;
+            in_pocket++;
+            deepest = fmin(deepest, op->depth);
+            if (op->depth + t->stickout * sc < nm.half[2] - 1e-9)
+                holder_in++;
+        }
+    }
+    double below = in_pocket ? (nm.half[2] - deepest) / sc : 0;
+    printf("reach levels: %d ops, %d path points in the 110 mm pocket, deepest %.1f mm below the "
+           "top (longest fitting stick-out %.0f mm), %d with the holder inside\n",
+           n, in_pocket, below, fit, holder_in);
+    CHECK(in_pocket > 0, "nothing cut in the pocket from the top");
+    CHECK(below > fit - ROUGH_ASSEMBLY_CLEAR_MM - 4 * (2 * nm.half[0] / o.cells) / sc,
+          "cut %.1f mm deep, the longest fitting tool reaches %.0f", below, fit);
+    CHECK(holder_in == 0, "%d path points put the holder below the stock top", holder_in);
+    rough_ops_free(ops, n);
+    free(slots);
+    mesh_free(&unit);
+    mesh_free(&part);
 }
 
 int main(void)
@@ -119,6 +202,7 @@ int main(void)
     machfile_default(&mach);
     CHECK(mach.spindle_nose_d > 0 && mach.spindle_nose_len > 0, "the default machine has a nose");
     check_spindle_nose(&lib, &mach, sc);
+    check_reach_levels(&lib, &mach);
     double radii[64];
     rough_tool_t rt[64];
     const tool_t *tl[64];

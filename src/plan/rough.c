@@ -14,6 +14,7 @@
 /* no NaN here: a plain max, which the compiler keeps inline (fmaxf is a libm call) */
 #define FMAX(a, b) ((a) > (b) ? (a) : (b))
 #define MAX_LEVELS 16 /* floor levels per direction */
+#define ROUGH_REACH_LEVELS 8 /* levels at the tools' depth limits per direction (add_reach_levels) */
 
 void rough_opts_default(rough_opts_t *o)
 {
@@ -972,6 +973,53 @@ static void fixture_mask(const dir_t *d, const rough_tool_t *t, double z, double
 
 /* Every pass of one direction: levels from the top down, mills largest first (rest machining),
  * then longer tools where the assemblies of the ones used could not reach. */
+/* How deep below the material's top the tool can cut: the bottom of its lowest segment wider
+ * than the cutter (neck, shank or holder, already seen ROUGH_ASSEMBLY_CLEAR_MM low); INFINITY
+ * for a tool no wider than its cutter anywhere (bare cylinders, or a shank of the cutter's
+ * diameter all the way up). */
+static double tool_depth_limit(const rough_tool_t *t)
+{
+    double s = INFINITY;
+    for (int i = 0; i < t->n_seg; i++)
+        if (t->seg_r[i] > t->radius * (1 + 1e-6))
+            s = fmin(s, t->seg_z0[i]);
+    return s;
+}
+
+/* Reach levels (docs/training.md, "Warm start: what the machine can reach"). The levels are the
+ * part's floors; a floor deeper below the material than a tool's depth limit got nothing from
+ * that tool, since its holder would meet the stock around the pass: a deep slot, window or
+ * through profile that no tool reaches to its floor was left whole (an MFCAD block at 100 mm:
+ * its 100 mm deep notch and side window uncut from every side). One more level at each tool's
+ * limit below the stock's top (and below the part's highest floor, where the part's top lies
+ * lower) lets it clear the depth it reaches; the deeper floors' levels follow, and the opposite
+ * direction takes the other end. Only between the part's top and its deepest floor, at least a
+ * cell from the others, at most ROUGH_REACH_LEVELS. */
+static int add_reach_levels(const dir_t *d, const pdctx_t *cx, float maxht, double *levels, int nl)
+{
+    double deepest = INFINITY;
+    for (int k = 0; k < nl; k++)
+        deepest = fmin(deepest, levels[k]);
+    if (!(deepest < INFINITY))
+        return nl;
+    double tops[2] = {d->Hz, maxht > NEG ? (double)maxht : d->Hz};
+    int n0 = nl;
+    for (int oi = 0; oi < cx->n_mills && nl < n0 + ROUGH_REACH_LEVELS; oi++) {
+        double s = tool_depth_limit(&cx->tools[cx->order[oi]]);
+        for (int ti = 0; ti < 2 && isfinite(s); ti++) {
+            if (ti == 1 && tops[1] > tops[0] - d->hz)
+                break; /* the part's top is the stock's */
+            double z = tops[ti] - s + 0.5 * d->hz; /* the segment's bottom half a cell above */
+            int near = !(z > deepest + d->hz && z < tops[ti] - d->hz);
+            for (int k = 0; k < nl && !near; k++)
+                near = fabs(levels[k] - z) < d->hz;
+            if (!near && nl < n0 + ROUGH_REACH_LEVELS)
+                levels[nl++] = z;
+        }
+    }
+    return nl;
+}
+
 static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
 {
     const rough_tool_t *tools = cx->tools;
@@ -987,8 +1035,8 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
     float *dm_tool[64] = {0};
     uint8_t *A = cnc_calloc(nc, 1), *U = cnc_calloc(nc, 1), *ob = cnc_calloc(nc, 1);
     uint8_t *Aused = cnc_calloc(nc, 1), *Aall = cnc_calloc(nc, 1), *Abare = cnc_calloc(nc, 1);
-    double *levels = cnc_calloc((size_t)d->nz + 2, sizeof *levels);
-    long *lcount = cnc_calloc((size_t)d->nz + 2, sizeof *lcount);
+    double *levels = cnc_calloc((size_t)d->nz + 2 + ROUGH_REACH_LEVELS, sizeof *levels);
+    long *lcount = cnc_calloc((size_t)d->nz + 2 + ROUGH_REACH_LEVELS, sizeof *lcount);
     float *fl = cnc_calloc((size_t)d->nx * d->ny + 1, sizeof *fl);
     edt_ws_t ws = {0};
     if (!ht || !mt || !dm || !du || !fm || !d2L || !d2 || !A || !U || !ob || !Aused || !Aall ||
@@ -1037,6 +1085,7 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
     }
     if (empty)
         levels[nl++] = -d->Hz - 0.5 * d->hz;
+    nl = add_reach_levels(d, cx, maxht, levels, nl);
     if (d->fix && d->floor_axis == 2) /* the tip never below the fixture's top */
         for (int k = 0; k < nl; k++)
             levels[k] = fmax(levels[k], d->floor);
