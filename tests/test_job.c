@@ -273,32 +273,25 @@ static void test_job_plan_iters0(void)
 }
 
 /* The program's gate (job.c gate_program): with the roughing cap's sequence check turned off
- * (rough_value_only, a fault injected for this test), a part under a small cap keeps deep
- * passes whose holders need the shallower ones left out, and its first program has holder
- * collisions (the mixed sample at 6 passes: 214 when this was written; since the reach levels
- * its deep passes no longer need a smaller one, generated bracket 3 at 8 passes does). The
- * gate must leave those operations out and end with a program the dry run, run here on its
- * own, finds clean, and with some operations still in the plan. */
-#define GATE_OPS 8
+ * (rough_value_only, a fault injected for this test), the mixed sample at 6 roughing passes
+ * keeps deep passes whose holders need the shallower ones left out: its first program has
+ * holder collisions (214 when this was written). The gate must leave those operations out
+ * and end with a program the dry run, run here on its own, finds clean, and with some
+ * operations still in the plan. */
 static void test_job_gate(void)
 {
-    char part[512], out[512], f[700], nc[700];
-    snprintf(part, sizeof part, "%s/gb3.stl", dir);
+    char out[512], f[700], nc[700];
     snprintf(out, sizeof out, "%s/gate", dir);
-    mesh_t m = {0};
-    CHECK(gen_part("bracket", 3, &m) == 0, "%s", cnc_last_error());
-    CHECK(mesh_write(part, &m, 0) == 0, "%s", cnc_last_error());
-    mesh_free(&m);
     plan_job_t job;
     job_plan_default(&job);
-    job.part_path = part;
+    job.part_path = "samples/mixed.stl";
     job.dir = out;
     job.iters = 0;
     job.no_train = 1;
     job.holes = 0;
     job.finish = 0;
     job.res = 64;
-    job.rough_ops = GATE_OPS;
+    job.rough_ops = 6;
     job.rough_value_only = 1;
     job.no_pictures = 1;
     job.quiet = 1;
@@ -307,8 +300,8 @@ static void test_job_gate(void)
     CHECK(job_plan_run(&job, &r) == 0, "job_plan_run: %s", cnc_last_error());
     CHECK(r.checked && r.program_errors == 0, "after the gate: checked %d, %d errors (%s)",
           r.checked, r.program_errors, r.program_first);
-    CHECK(r.n_ops > 0 && r.n_ops < GATE_OPS, "%d operations kept of %d", r.n_ops, GATE_OPS);
-    snprintf(f, sizeof f, "%s/gb3.report.json", out);
+    CHECK(r.n_ops > 0 && r.n_ops < 6, "%d operations kept of 6", r.n_ops);
+    snprintf(f, sizeof f, "%s/mixed.report.json", out);
     FILE *fp = fopen(f, "rb");
     CHECK(fp, "%s not written", f);
     char *txt = calloc(1, 1 << 20);
@@ -325,13 +318,13 @@ static void test_job_gate(void)
            cJSON_IsNumber(e0) ? e0->valuedouble : -1, cJSON_IsNumber(lo) ? lo->valuedouble : -1,
            cJSON_GetObjectItem(g, "rounds") ? cJSON_GetObjectItem(g, "rounds")->valuedouble : -1,
            r.n_ops);
-    CHECK(cJSON_IsNumber(lo) && lo->valuedouble >= 1 && (int)lo->valuedouble + r.n_ops <= GATE_OPS,
+    CHECK(cJSON_IsNumber(lo) && lo->valuedouble >= 1 && (int)lo->valuedouble + r.n_ops <= 6,
           "ops_left_out %g with %d kept", cJSON_IsNumber(lo) ? lo->valuedouble : -1, r.n_ops);
     cJSON_Delete(rep);
     /* the program and plan as written, judged by the simulator alone */
     plan_t plan;
-    snprintf(f, sizeof f, "%s/gb3.plan.json", out);
-    snprintf(nc, sizeof nc, "%s/gb3.nc", out);
+    snprintf(f, sizeof f, "%s/mixed.plan.json", out);
+    snprintf(nc, sizeof nc, "%s/mixed.nc", out);
     CHECK(plan_read(f, &plan) == 0, "%s", cnc_last_error());
     CHECK(plan.n_ops == r.n_ops, "the plan file has %d operations, the run %d", plan.n_ops, r.n_ops);
     machfile_t mach;

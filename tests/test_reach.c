@@ -108,8 +108,9 @@ static void check_spindle_nose(const tool_lib_t *lib, const machfile_t *mach, do
 /* Reach levels: a 16 x 16 mm pocket 110 mm deep in a 40 x 40 x 120 mm block, deeper than every
  * mill's stick-out and narrower than every holder. Its floor is the top direction's only level
  * below the top, and no assembly reaches it: before the reach levels the planner cut nothing in
- * the pocket from the top. Now each mill that fits cuts it down to its stick-out (less the
- * assembly's clearance and a few cells), and never puts its holder below the stock's top. */
+ * the pocket from the top. Now the mills that fit cut it down to the longest stick-out among
+ * them (less the assembly's clearance and 4 cells), and never put a holder below the stock's
+ * top. */
 static void check_reach_levels(const tool_lib_t *lib, const machfile_t *mach)
 {
     mesh_t part, unit = {0};
@@ -130,9 +131,10 @@ static void check_reach_levels(const tool_lib_t *lib, const machfile_t *mach)
             tl[n_m] = &lib->t[i];
             rough_tool_from(&lib->t[i], mach, sc, &rt[n_m]);
             radii[n_m] = rt[n_m].radius;
-            /* the deepest a mill narrower than the pocket (with the planner's margins) could
-             * go: its stick-out, from the tool file */
-            if (lib->t[i].diameter <= 12)
+            /* the deepest a mill narrower than the pocket (with the planner's margins) and
+             * fast enough for a reach level could go: its stick-out, from the tool file */
+            if (lib->t[i].diameter <= 12 &&
+                lib->t[i].diameter * lib->t[i].max_doc * lib->t[i].feed >= ROUGH_REACH_MIN_MRR)
                 fit = fmax(fit, lib->t[i].stickout);
             n_m++;
         }
@@ -173,7 +175,9 @@ static void check_reach_levels(const tool_lib_t *lib, const machfile_t *mach)
            "top (longest fitting stick-out %.0f mm), %d with the holder inside\n",
            n, in_pocket, below, fit, holder_in);
     CHECK(in_pocket > 0, "nothing cut in the pocket from the top");
-    CHECK(below > fit - ROUGH_ASSEMBLY_CLEAR_MM - 4 * (2 * nm.half[0] / o.cells) / sc,
+    /* less the assembly's clearance and 4 cells of the planner's grid (its longest side) */
+    double cell_mm = 2 * fmax(nm.half[0], fmax(nm.half[1], nm.half[2])) / o.cells / sc;
+    CHECK(below > fit - ROUGH_ASSEMBLY_CLEAR_MM - 4 * cell_mm,
           "cut %.1f mm deep, the longest fitting tool reaches %.0f", below, fit);
     CHECK(holder_in == 0, "%d path points put the holder below the stock top", holder_in);
     rough_ops_free(ops, n);

@@ -52,7 +52,9 @@
  *     the cutting radius from every centre the tool may use at L: a fixed point, since
  *     dropping centres leaves more material; not converged in ROUGH_REACH_ITERS rounds: the
  *     tool is not used at L). With a neck or shank no wider than the cutter this never binds,
- *     otherwise it bounds the depth below the material to the flute length or the reach;
+ *     otherwise it bounds the depth below the material to the flute length or the reach
+ *     (the reach levels, taken after the floors, let it clear that depth over a floor it
+ *     cannot reach: rough.c add_reach_levels);
  *   - no segment (flutes included) enters a keep-out box of its set-up (vise jaws, body,
  *     table), and in the set-up frame nothing of the cutter is below floor_z (the jaws' top);
  *     the bottom direction is set-up 2 (the part flipped 180 degrees about X).
@@ -77,7 +79,14 @@ typedef struct {
                                        (tools_reach_within(radius)): ties on the radius are
                                        broken by it, and a longer tool may rest-machine where a
                                        shorter one of the same radius could not reach */
+    double mrr;                     /* slotting removal rate from the library, mm^3/min: diameter
+                                       x max_doc x feed (0: not known); the reach levels are cut
+                                       only by tools of at least ROUGH_REACH_MIN_MRR */
 } rough_tool_t;
+/* The slowest tool that may cut at a reach level (rough.c add_reach_levels), mm^3/min: a 3 mm
+ * mill at 0.5 mm a pass and 400 mm/min removes 600; on the bracket sample such tools took the
+ * rest of a deep pocket that nothing else reached in 16 more minutes, for IoU +0.009. */
+#define ROUGH_REACH_MIN_MRR 2000.0
 
 typedef struct {
     int use;                        /* 0: no fixture (floating part) */
@@ -93,11 +102,12 @@ typedef struct {
     double left_volume;     /* their volume (normalised units cubed) */
     double left_lo[3], left_hi[3]; /* their bounding box (part frame, normalised) */
     int left_dirs;          /* bit k: direction k (rough_dir_name) blocked some of them */
-    double left_depth;      /* deepest blocked level below its direction's stock top */
+    double left_depth;      /* deepest blocked floor level below its direction's stock top
+                               (the reach levels may since have cleared some of it) */
     int timed_out;          /* the deadline stopped the planner (what was done is kept) */
     int dirs_done, dirs_total;     /* directions finished, and planned (6, or 1) */
-    int levels_done, levels_total; /* floor levels finished, and found in the directions
-                                      started (the directions not started are not counted) */
+    int levels_done, levels_total; /* levels (floors and reach levels) finished, and found in
+                                      the directions started (the others are not counted) */
     int skipped_tools;      /* mills left out for being larger than the part */
     int dropped_unsafe;     /* passes left out because, without passes the cap left out, their
                                assembly would meet the material those passes would have taken */

@@ -14,7 +14,7 @@
 /* no NaN here: a plain max, which the compiler keeps inline (fmaxf is a libm call) */
 #define FMAX(a, b) ((a) > (b) ? (a) : (b))
 #define MAX_LEVELS 16 /* floor levels per direction */
-#define ROUGH_REACH_LEVELS 8 /* levels at the tools' depth limits per direction (add_reach_levels) */
+#define ROUGH_REACH_LEVELS 8 /* levels at the tools' depth limits a direction (add_reach_levels) */
 
 void rough_opts_default(rough_opts_t *o)
 {
@@ -908,6 +908,7 @@ typedef struct {
     const rough_tool_t *tools; /* n_mills, as radii */
     const int *order;
     int n_mills, n_path, kdir, walks;
+    int phase;                 /* 0: the direction's floor levels; 1: its reach levels */
     double vmin, r_small, deadline;
     uint8_t *reach;            /* per part-grid cell: directions whose tools could not reach it */
     int timed_out;
@@ -971,8 +972,6 @@ static void fixture_mask(const dir_t *d, const rough_tool_t *t, double z, double
     }
 }
 
-/* Every pass of one direction: levels from the top down, mills largest first (rest machining),
- * then longer tools where the assemblies of the ones used could not reach. */
 /* How deep below the material's top the tool can cut: the bottom of its lowest segment wider
  * than the cutter (neck, shank or holder, already seen ROUGH_ASSEMBLY_CLEAR_MM low); INFINITY
  * for a tool no wider than its cutter anywhere (bare cylinders, or a shank of the cutter's
@@ -986,15 +985,26 @@ static double tool_depth_limit(const rough_tool_t *t)
     return s;
 }
 
+/* A tool that may cut at a reach level: fast enough (ROUGH_REACH_MIN_MRR, or not known). */
+static int reach_tool(const rough_tool_t *t)
+{
+    return !(t->mrr > 0) || t->mrr >= ROUGH_REACH_MIN_MRR;
+}
+
 /* Reach levels (docs/training.md, "Warm start: what the machine can reach"). The levels are the
  * part's floors; a floor deeper below the material than a tool's depth limit got nothing from
  * that tool, since its holder would meet the stock around the pass: a deep slot, window or
  * through profile that no tool reaches to its floor was left whole (an MFCAD block at 100 mm:
  * its 100 mm deep notch and side window uncut from every side). One more level at each tool's
  * limit below the stock's top (and below the part's highest floor, where the part's top lies
- * lower) lets it clear the depth it reaches; the deeper floors' levels follow, and the opposite
- * direction takes the other end. Only between the part's top and its deepest floor, at least a
- * cell from the others, at most ROUGH_REACH_LEVELS. */
+ * lower) lets it clear the depth it reaches there, if it is fast enough (reach_tool). They
+ * come after the floor levels of every direction (appended to levels[0..nl), highest first, at
+ * most ROUGH_REACH_LEVELS, in rough_plan's second visit of the direction), so that they only
+ * take what no tool reached from a floor and never hold back a floor under a deadline. Taken
+ * among the floors from the top down, each became an intermediate level of every tool that
+ * reaches deeper (on the bracket sample the 25 mm mill cleared its pocket in 8 slabs instead of
+ * one pass: cycle time 24 -> 51 min). Only between the part's top and its deepest floor, at
+ * least a cell from every other level. Returns the new count. */
 static int add_reach_levels(const dir_t *d, const pdctx_t *cx, float maxht, double *levels, int nl)
 {
     double deepest = INFINITY;
@@ -1005,11 +1015,14 @@ static int add_reach_levels(const dir_t *d, const pdctx_t *cx, float maxht, doub
     double tops[2] = {d->Hz, maxht > NEG ? (double)maxht : d->Hz};
     int n0 = nl;
     for (int oi = 0; oi < cx->n_mills && nl < n0 + ROUGH_REACH_LEVELS; oi++) {
+        if (!reach_tool(&cx->tools[cx->order[oi]]))
+            continue;
         double s = tool_depth_limit(&cx->tools[cx->order[oi]]);
         for (int ti = 0; ti < 2 && isfinite(s); ti++) {
             if (ti == 1 && tops[1] > tops[0] - d->hz)
                 break; /* the part's top is the stock's */
             double z = tops[ti] - s + 0.5 * d->hz; /* the segment's bottom half a cell above */
+            /* (deepest is at or above the fixture's floor: the floors were raised to it) */
             int near = !(z > deepest + d->hz && z < tops[ti] - d->hz);
             for (int k = 0; k < nl && !near; k++)
                 near = fabs(levels[k] - z) < d->hz;
@@ -1017,9 +1030,13 @@ static int add_reach_levels(const dir_t *d, const pdctx_t *cx, float maxht, doub
                 levels[nl++] = z;
         }
     }
+    qsort(levels + n0, (size_t)(nl - n0), sizeof *levels, cmp_desc);
     return nl;
 }
 
+/* Every pass of one direction: the floor levels from the top down, then the reach levels from
+ * the top down; at each, mills largest first (rest machining), then longer tools where the
+ * assemblies of the ones used could not reach. */
 static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
 {
     const rough_tool_t *tools = cx->tools;
@@ -1085,7 +1102,6 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
     }
     if (empty)
         levels[nl++] = -d->Hz - 0.5 * d->hz;
-    nl = add_reach_levels(d, cx, maxht, levels, nl);
     if (d->fix && d->floor_axis == 2) /* the tip never below the fixture's top */
         for (int k = 0; k < nl; k++)
             levels[k] = fmax(levels[k], d->floor);
@@ -1097,14 +1113,20 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
                 levels[k++] = levels[i];
         nl = k;
     }
+    /* the reach levels after the floors, as rest machining (add_reach_levels), in a second
+     * visit of the direction (cx->phase) */
+    const int n_floor = nl;
+    if (cx->phase)
+        nl = add_reach_levels(d, cx, maxht, levels, nl);
+    const int l0 = cx->phase ? n_floor : 0;
     /* margin of 1.5 cells: a path point lies up to 0.71 cells from the tool-centre cell it was
      * planned on, and the part's surface between column centres is bounded by the floors of
      * the columns around it (0.71 cells more) */
     double mg = 1.5 * fmax(d->hx, d->hy);
-    cx->levels_total += nl;
+    cx->levels_total += nl - l0;
     int version = 1; /* bumped whenever a pass removes material */
     int dm_version[64] = {0};
-    for (int li = 0; li < nl && !cx->timed_out; li++) {
+    for (int li = l0; li < nl && !cx->timed_out; li++) {
         double z = levels[li], last_r = INFINITY, last_reach = -1, level_vol = 0;
         int level_version = 0, used = 0, all_seen = 0;
         /* where the part's floors are above z: one exact distance transform per level */
@@ -1128,6 +1150,8 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
             int slot = order[oi];
             const rough_tool_t *t = &tools[slot];
             double r = t->radius;
+            if (li >= n_floor && !reach_tool(t))
+                continue;
             if (level_version != version) { /* all the material above z, whatever reaches it */
                 level_vol = 0;
                 for (size_t k = 0; k < nc; k++)
@@ -1244,7 +1268,9 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
         if (cx->timed_out)
             continue;
         cx->levels_done++;
-        if (!cx->reach)
+        /* the floor levels mark what no assembly reaches (a reach level's slow tools are
+         * skipped, not refused: its marks would over-count; what it removes is gone either way) */
+        if (!cx->reach || li >= n_floor)
             continue;
         /* what the bare cutter of the smallest mill could reach and no assembly can: note the
          * material left there (within its radius, above z) for the report */
@@ -1379,6 +1405,26 @@ static int replay_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, cons
  * `cncnet sim` reports as holder-collision). Such a pass is left out too, and its place goes to
  * the next by value, for a few rounds; the last round's replay only drops. */
 #define ROUGH_SELECT_ROUNDS 4
+/* A stable sort of the planned passes by direction (a counting sort: 6 directions). */
+static int sort_by_dir(oplist_t *L)
+{
+    if (L->n < 2)
+        return 0;
+    planned_t *tmp = cnc_calloc((size_t)L->n, sizeof *tmp);
+    if (!tmp)
+        return CNC_ENOMEM;
+    int at[7] = {0};
+    for (int i = 0; i < L->n; i++)
+        at[L->v[i].dir + 1]++;
+    for (int k = 1; k < 7; k++)
+        at[k] += at[k - 1];
+    for (int i = 0; i < L->n; i++)
+        tmp[at[L->v[i].dir]++] = L->v[i]; /* the path's ownership moves with it */
+    memcpy(L->v, tmp, (size_t)L->n * sizeof *tmp);
+    free(tmp);
+    return 0;
+}
+
 static int select_safe(vol_t *g, const dir_t *D, const rough_tool_t *tools, const oplist_t *L,
                        int max_ops, int value_only, double deadline, uint8_t *in, int *dropped)
 {
@@ -1676,23 +1722,32 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
     pdctx_t cx = {.tools = tools, .order = order, .n_mills = n_mills, .n_path = n_path,
                   .vmin = vmin, .r_small = rsmall, .deadline = o->deadline, .reach = reach,
                   .walks = o->walks};
-    int dirs_done = 0;
+    int dirs_done = 0, n_init = 0;
     dir_t D[6];
-    for (int k = 0; k < nd && n_mills > 0 && !past_deadline(&cx); k++) {
-        dir_t *dp = &D[k], d;
-        /* the bottom is set-up 2 (the part flipped by hand), the others set-up 1 */
-        if ((rc = dir_init(&d, &g, dirs[k][0], dirs[k][1], rmax + 2 * hh, o->fixture,
-                           k == 5 ? 1 : 0)) < 0)
-            goto done;
-        cx.kdir = k;
-        int n0 = L.n;
-        if ((rc = plan_direction(&g, &d, &cx, &L)) < 0)
-            goto done;
-        for (int i = n0; i < L.n; i++)
-            L.v[i].dir = k;
-        *dp = d;
-        dirs_done += !cx.timed_out;
-    }
+    /* every direction's floor levels first, then every direction's reach levels
+     * (add_reach_levels), so that under a deadline the six directions' floors come before any
+     * reach level. The passes are then put in the order of their directions (sort_by_dir),
+     * the program's, before the sequence checks. */
+    for (int ph = 0; ph < 2; ph++)
+        for (int k = 0; k < nd && n_mills > 0 && !past_deadline(&cx); k++) {
+            if (ph == 0) { /* the bottom is set-up 2 (the part flipped by hand), the others 1 */
+                if ((rc = dir_init(&D[k], &g, dirs[k][0], dirs[k][1], rmax + 2 * hh, o->fixture,
+                                   k == 5 ? 1 : 0)) < 0)
+                    goto done;
+                n_init = k + 1;
+            } else if (k >= n_init) {
+                break;
+            }
+            cx.kdir = k;
+            cx.phase = ph;
+            int n0 = L.n;
+            if ((rc = plan_direction(&g, &D[k], &cx, &L)) < 0)
+                goto done;
+            for (int i = n0; i < L.n; i++)
+                L.v[i].dir = k;
+            if (ph == 0)
+                dirs_done += !cx.timed_out;
+        }
     if (o->report) { /* what no assembly could reach and is still there */
         rough_report_t *rp = o->report;
         rp->timed_out = cx.timed_out;
@@ -1725,6 +1780,13 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
             for (int a = 0; a < 3; a++)
                 rp->left_lo[a] = rp->left_hi[a] = 0;
     }
+    /* the passes in the order of their directions, each direction's floors before its reach
+     * levels: the order the post runs them in (set-up 1's orientations, then set-up 2), so that
+     * the sequence checks below (select_safe, the tail's replay) judge each reach pass after
+     * the passes that run before it, not after the other directions' floors it was planned
+     * after */
+    if ((rc = sort_by_dir(&L)) < 0)
+        goto done;
     /* keep the max_ops that removed the most, in the order they were planned, as a sequence
      * whose every pass is safe without the ones left out (select_safe) */
     uint8_t *in = cnc_calloc((size_t)L.n + 1, 1);
@@ -1790,6 +1852,7 @@ void rough_tool_from(const tool_t *t, const machfile_t *m, double scale, rough_t
     o->radius = 0.5 * t->diameter * scale;
     o->flute_len = t->flute_len * scale;
     o->reach = tools_reach_within(t, 0.5 * t->diameter) * scale;
+    o->mrr = t->diameter * t->max_doc * t->feed;
     for (int i = 0; i < n && o->n_seg < ROUGH_MAX_SEGS; i++) {
         if (seg[i].part == TOOL_PART_FLUTE)
             continue;

@@ -174,6 +174,11 @@ int trainer_fit(model_t *m, model_target_t *t, plan_t *best, const trainer_opts_
         if (o->progress)
             o->progress(o->ctx, pr);
     }
+    /* an interrupt that came while the loop was ending for another reason (the budget, the
+     * iterations) is still an interrupt: exit 130, as documented (train.sh under make asan on
+     * a loaded machine had the budget's break first and exit 0) */
+    if (rc == 0 && o->stop && *o->stop)
+        rc = CNC_EINTR;
     /* a last inference, so the final weights are judged too (unless they just were) */
     if ((rc == 0 || rc == CNC_EINTR) && !judged) {
         (void)judge(m, t, best, pr); /* a failure keeps the best plan so far */

@@ -166,10 +166,7 @@ grep -q '"tool":[[:space:]]*12,' "$T/pd/deep.plan.json" || no "deep pocket: the 
 awk '/^\(OP [0-9]+ MILL T12 D3.000 Z-/ { z = $6; sub(/^Z/, "", z); if (z + 0 < -22) ok = 1 }
      END { exit !ok }' "$T/pd/deep.nc" || no "deep pocket: no T12 operation below 22 mm in deep.nc"
 grep -q "^T12 M6" "$T/pd/deep.nc" || no "deep pocket: deep.nc does not change to T12"
-# the short T2 may take the top of the pocket (reach levels, docs/training.md), never below its
-# stick-out
-awk '/^\(OP [0-9]+ MILL T2 D3.000 Z-/ { z = $6; sub(/^Z/, "", z); if (z + 0 < -22) bad = 1 }
-     END { exit bad }' "$T/pd/deep.nc" || no "deep pocket: a T2 operation below its 22 mm stick-out"
+grep -q "^T2 M6" "$T/pd/deep.nc" && no "deep pocket: deep.nc uses the short T2"
 # A step of the network's own must raise the IoU to be kept (trainer.c keep_step): on this
 # generated bracket (no holes asked for) the untrained drilling decoder's first guess was a
 # 6 mm hole at A-5.3 B10.3 that cut nothing the grid saw, kept for not lowering it.

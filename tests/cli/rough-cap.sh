@@ -1,22 +1,20 @@
 #!/bin/sh
-# The roughing cap keeps a safe sequence (src/plan/rough.c select_safe): under a small cap a
-# deep pass may rely on shallower ones, which remove less, to clear room for its holder.
-# Keeping only the passes that remove the most used to put the holder of T11 into the stock
-# (the mixed sample at --rough-ops 6: 214 holder-collision errors in `cncnet sim`). The program
-# must now run clean, keep passes, and the report must say some were left out (else this check
-# tests nothing). Since the reach levels (docs/training.md) the mixed sample's deep passes no
-# longer depend on a smaller one at any cap; generated bracket 3 at --rough-ops 8 does.
+# The roughing cap keeps a safe sequence (src/plan/rough.c select_safe): with --rough-ops 6 the
+# mixed sample's deepest passes rely on shallower ones, which remove less, to clear room for
+# their holders. Keeping only the six that remove the most used to put the holder of T11 into
+# the stock (214 holder-collision errors in `cncnet sim`). The program must now run clean, keep
+# passes, and the report must say some were left out (else this check tests nothing).
 . tests/cli/preamble.inc
-"$C" gen --kind bracket --seed 3 -o "$T/gb3.stl" > /dev/null || no "gen bracket 3"
-"$C" plan "$T/gb3.stl" -o "$T" --iters 0 --rough-ops 8 --no-holes --no-finish --no-pictures --quiet \
+P=samples/mixed.stl
+"$C" plan "$P" -o "$T" --iters 0 --rough-ops 6 --no-holes --no-finish --no-pictures --quiet \
     > "$T/out" 2>&1 || no "plan failed: $(cat "$T/out")"
-"$C" sim "$T/gb3.nc" --plan "$T/gb3.plan.json" --json > "$T/sim.json" 2> "$T/sim.err"
+"$C" sim "$T/mixed.nc" --plan "$T/mixed.plan.json" --json > "$T/sim.json" 2> "$T/sim.err"
 rc=$?
 python3 - "$T" "$rc" <<'PY' || fail=1
 import json, sys
 t, rc = sys.argv[1], int(sys.argv[2])
 s = json.load(open(t + "/sim.json"))
-r = json.load(open(t + "/gb3.report.json"))
+r = json.load(open(t + "/mixed.report.json"))
 def find(o, k):
     if isinstance(o, dict):
         if k in o:
@@ -26,15 +24,15 @@ def find(o, k):
             if x is not None:
                 return x
     return None
-ops = len(json.load(open(t + "/gb3.plan.json"))["operations"])
+ops = len(json.load(open(t + "/mixed.plan.json"))["operations"])
 dropped, cand = find(r, "rough_dropped_unsafe"), find(r, "rough_candidates")
 print("ops %d of %s planned, %s left out for their holder; sim errors %d (rc %d)"
       % (ops, cand, dropped, s["errors"], rc))
 bad = 0
 if s["errors"] != 0 or rc != 0:
     print("FAIL: the capped plan's program has simulator errors"); bad = 1
-if not 3 <= ops <= 8:
-    print("FAIL: %d operations, expected 3..8 under --rough-ops 8" % ops); bad = 1
+if not 3 <= ops <= 6:
+    print("FAIL: %d operations, expected 3..6 under --rough-ops 6" % ops); bad = 1
 if not dropped:
     print("FAIL: no pass was left out: this set-up no longer tests the cap's safety"); bad = 1
 sys.exit(bad)
@@ -43,7 +41,6 @@ PY
 
 # Without --rough-ops the passes beyond the cap of 30 follow, untrained (rough_tail_t): more
 # operations than the cap, a clean program, and at least as much removed as with --no-tail.
-P=samples/mixed.stl
 for v in tail no-tail; do
     x=; [ $v = no-tail ] && x=--no-tail
     "$C" plan "$P" -o "$T/$v" --iters 0 --rough-cells 64 --res 64 --no-holes --no-finish \
