@@ -1745,7 +1745,7 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
                 goto done;
             for (int i = n0; i < L.n; i++)
                 L.v[i].dir = k;
-            if (ph == 0)
+            if (ph == 1) /* a direction is done with its reach levels (the report's count) */
                 dirs_done += !cx.timed_out;
         }
     if (o->report) { /* what no assembly could reach and is still there */
