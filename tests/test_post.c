@@ -737,6 +737,87 @@ static void test_rest_passes(void)
     tools_free(&lib);
 }
 
+/* Swept paths (rest.h) and the entry after air (docs/posts.md "Rest-aware passes", "Entry over
+ * cleared space") on three 6 mm operations in asym.json's stock, in plan order:
+ *   A, a slot along y = 0 from x = -10 to 10, 8 mm deep;
+ *   B, the same slot again to 12 mm: nothing is left above A's floor within its cutter, and
+ *     its passes start there (the rest grid's bins alone, which leave a band along A's walls,
+ *     started them at the stock's top: the wall lies within the cutter's reach and margins);
+ *   C, from inside A's slot (x = 0) out to x = 25 at A's depth: its pieces inside the slot are
+ *     air down to its final depth, so every pass comes down over them by a rapid and a plunge
+ *     in air and feeds into the material from the side (before: a ramp into it at x = 10).
+ * The exact model (eq. 9) checks B's start and C's descents. */
+static void test_rest_swept(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    asym_load(&plan, &lib, &m);
+    const double s = plan.norm.scale, half[3] = {30 * s, 20 * s, 10 * s};
+    const double a[4] = {-10, 0, 10, 0}, c[4] = {0, 0, 25, 0};
+    asym_keep(&plan, 3);
+    set_op(&plan.ops[0], s, a, 2, 10 - 8);
+    set_op(&plan.ops[1], s, a, 2, 10 - 12);
+    set_op(&plan.ops[2], s, c, 2, 10 - 8);
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    canon_prog_t p, q;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    o.rest = 0;
+    CHECK(canon_build(&plan, &lib, &m, &o, &q) == 0, "%s", cnc_last_error());
+    CHECK(fabs(p.ops[1].start + 8) < 1e-6, "B starts at Z%.4f (A's floor, Z-8)", p.ops[1].start);
+    const double fb = op_feed_mm(&p, 1), fbq = op_feed_mm(&q, 1);
+    CHECK(fb < 0.5 * fbq, "B feeds %.1f mm, %.1f without the rest stock", fb, fbq);
+    /* nothing above B's start within its cutter (radius 3, tested at 2.999) of its path */
+    int above = 0;
+    for (int i = 0; i <= 40; i++)
+        for (int j = 0; j < 24; j++)
+            for (double z = p.ops[1].start + 0.01; z <= 0; z += 0.25) {
+                const double x = -10 + 0.5 * i + 2.999 * cos(j * M_PI / 12);
+                const double y = 2.999 * sin(j * M_PI / 12);
+                const double pp[3] = {x * s, y * s, (z + 10) * s};
+                above += machine_eval_point(half, plan.ops, 1, pp) < 0;
+            }
+    CHECK(above == 0, "%d points of material above B's start", above);
+    /* C: no ramp (no descending feed that moves across); each descent inside A's slot, the
+     * column under the cutter there free of material (A and B cut before it) from the top
+     * down to where the descent ends */
+    int ramps = 0, descents = 0, solid = 0;
+    double minx = INFINITY, zmin = 0;
+    for (int i = 1; i < p.n; i++) {
+        const canon_move_t *mv = &p.m[i], *pv = &p.m[i - 1];
+        if (mv->op != 2 || isnan(pv->p[2]) || !(mv->p[2] < pv->p[2] - 1e-9))
+            continue;
+        if (mv->kind == CANON_FEED && hypot(mv->p[0] - pv->p[0], mv->p[1] - pv->p[1]) > 1e-9)
+            ramps++;
+        if (mv->p[2] >= 0)
+            continue;
+        descents++;
+        minx = fmin(minx, mv->p[0]);
+        zmin = fmin(zmin, mv->p[2]);
+        for (int j = 0; j < 24; j++)
+            for (double rr = 0; rr <= 2.999; rr += 0.75)
+                for (double z = mv->p[2] + 0.01; z <= 0; z += 0.25) {
+                    const double pp[3] = {(mv->p[0] + rr * cos(j * M_PI / 12)) * s,
+                                          (mv->p[1] + rr * sin(j * M_PI / 12)) * s,
+                                          (z + 10) * s};
+                    solid += machine_eval_point(half, plan.ops, 2, pp) < 0;
+                }
+    }
+    CHECK(ramps == 0, "C ramps %d times (its entries lie in A's slot)", ramps);
+    CHECK(descents >= 3 && minx < 10 && fabs(zmin + 8) < 1e-6,
+          "C: %d descents into the slot, at x >= %.3f, to Z%.3f", descents, minx, zmin);
+    CHECK(solid == 0, "%d points of material under C's descents", solid);
+    CHECK(p.cycle_s < q.cycle_s, "cycle %.1f s, %.1f s without", p.cycle_s, q.cycle_s);
+    printf("rest swept: B %.0f -> %.0f mm fed, C %d descents in air, cycle %.1f -> %.1f s\n",
+           fbq, fb, descents, q.cycle_s, p.cycle_s);
+    canon_free(&p);
+    canon_free(&q);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
 /* Light cuts (docs/posts.md "Light cuts"): A, T5 (6 mm, max_doc 1.5, flutes 18), clears a
  * 24 x 34 mm field 10 mm deep on rows 3 mm apart ending 0.3 mm short of x = 0; B, the same
  * tool along x = -3, takes the skin and the lane ends' cusps (under a millimetre) off the wall
@@ -2367,6 +2448,7 @@ int main(void)
     test_canon();
     test_phase_order();
     test_rest_passes();
+    test_rest_swept();
     test_light_cuts();
     test_light_two_sided();
     test_light_proved();

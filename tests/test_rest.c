@@ -30,9 +30,12 @@ static rest_stock_t *slot_stock(int columns)
                        .path = path};
     memcpy(op.R, I3, sizeof I3);
     CHECK(rest_stock_carve(rs, &op) == 0, "%s", cnc_last_error());
-    if (columns)
+    if (columns) {
         CHECK(rest_stock_carve_columns(rs, I3, zero, 1, path, 2, 0.5, 0) == 0, "%s",
               cnc_last_error());
+        CHECK(rest_stock_record_sweep(rs, I3, zero, 1, path, 2, 0.5, 0) == 0, "%s",
+              cnc_last_error());
+    }
     return rs;
 }
 
@@ -355,6 +358,55 @@ static void test_columns(void)
     }
 }
 
+/* Swept paths (rest.h): the slot of slot_stock cut again along the same line by the same cutter
+ * (radius 0.5, the reach of the cutter itself) sees nothing above the slot's floor, where the
+ * bins alone must answer the stock's top (the slot's walls lie in the band the bins cannot
+ * resolve along the sweep's edge). A path moved 0.01 towards the wall, or a reach 1e-4 wider,
+ * meets the wall's material above the floor and sees the top again; so does the grid alone and
+ * another frame. A pass along a quarter of the slot (its pieces within one recorded segment)
+ * sees the floor; a path across the slot (over its walls) sees the top. */
+static void test_swept(void)
+{
+    const double zero[3] = {0, 0, 0};
+    double same[4] = {-0.8, 0, 0.8, 0}, moved[4] = {-0.8, 0.01, 0.8, 0.01};
+    double part[6] = {-0.5, 0, -0.25, 0, 0, 0}, across[4] = {0, -0.8, 0, 0.8};
+    double h[2];
+    for (int cols = 0; cols < 2; cols++) {
+        rest_stock_t *rs = slot_stock(cols);
+        if (!rs)
+            return;
+        const double m = rest_stock_margin(rs);
+        CHECK(rest_stock_heights(rs, I3, zero, 1, same, 2, 0.5, h) == 0, "%s",
+              cnc_last_error());
+        if (cols)
+            CHECK(h[0] <= 1e-6, "the same cut again: height %.4f (the floor, 0)", h[0]);
+        else
+            CHECK(h[0] >= 1, "the grid alone: height %.4f (the stock's top, 1)", h[0]);
+        CHECK(rest_stock_heights(rs, I3, zero, 1, moved, 2, 0.5, h) == 0 && h[0] >= 1,
+              "0.01 towards the wall: height %.4f (the top, 1)", h[0]);
+        CHECK(rest_stock_heights(rs, I3, zero, 1, same, 2, 0.5001, h) == 0 && h[0] >= 1,
+              "a reach 1e-4 wider: height %.4f (the top, 1)", h[0]);
+        CHECK(rest_stock_heights(rs, I3, zero, 1, part, 3, 0.5, h) == 0, "%s",
+              cnc_last_error());
+        if (cols)
+            CHECK(h[0] <= 1e-6 && h[1] <= 1e-6, "along a quarter: heights %.4f %.4f (0)", h[0],
+                  h[1]);
+        CHECK(rest_stock_heights(rs, I3, zero, 1, across, 2, 0.2, h) == 0 && h[0] >= 1,
+              "across the slot: height %.4f (1)", h[0]);
+        const double c1[3] = {0, 0, 0.25};
+        CHECK(rest_stock_heights(rs, I3, c1, 1, same, 2, 0.5, h) == 0 && h[0] >= 1.25 - m,
+              "another frame: height %.4f (1.25)", h[0]);
+        /* the slices: none above the floor's */
+        uint64_t mk[1];
+        CHECK(rest_stock_heights_sliced(rs, I3, zero, 1, same, 2, 0.5, -1, 1, h, mk) == 0,
+              "%s", cnc_last_error());
+        if (cols)
+            CHECK(mk[0] == (mk[0] & rest_stock_slices(-1, 1, -INFINITY, 0)),
+                  "slices above the floor: mask %016llx", (unsigned long long)mk[0]);
+        rest_stock_free(rs);
+    }
+}
+
 /* The safety property with column maps: random ops in one frame, carved into the grid and the
  * frame's column map, random queries in that frame: the height is never below the exact
  * model's material top within reach, and never above the grid's own answer. */
@@ -389,7 +441,9 @@ static void test_columns_conservative(void)
                   "%s", cnc_last_error());
             /* the machine frame is the output frame w = R p: the path and depth as they are */
             CHECK(rest_stock_carve_columns(rs, R, zero, 1, ops[k].path, 4, ops[k].radius,
-                                           ops[k].depth) == 0,
+                                           ops[k].depth) == 0 &&
+                      rest_stock_record_sweep(rs, R, zero, 1, ops[k].path, 4, ops[k].radius,
+                                              ops[k].depth) == 0,
                   "%s", cnc_last_error());
         }
         for (int qi = 0; qi < 12; qi++) {
@@ -443,7 +497,7 @@ static void test_view(void)
         xy[2 * i] = -0.8 + 0.2 * i, xy[2 * i + 1] = i % 2 ? 0.55 : 0.2;
     const double reach = 0.3, zlo = 0, zhi = 1;
     rest_view_t *v = NULL;
-    CHECK(rest_view_new(rs, I3, zero, 1, xy, N, reach, zlo, zhi, &v) == 0 && v, "%s",
+    CHECK(rest_view_new(rs, I3, zero, 1, xy, N, reach, reach, zlo, zhi, &v) == 0 && v, "%s",
           cnc_last_error());
     if (!v) {
         rest_stock_free(rs);
@@ -485,6 +539,7 @@ int main(void)
     test_conservative();
     test_clearance();
     test_columns();
+    test_swept();
     test_columns_conservative();
     test_view();
     return test_report("test_rest");

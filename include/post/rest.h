@@ -81,11 +81,13 @@ int rest_stock_engagement_seg(const rest_stock_t *rs, const double M[9], const d
  * and rest_stock_engagement_seg build, built once (same arguments as theirs; zlo, zhi NAN for
  * no slices) and asked many times while the stock is not carved: an operation's heights and
  * then its engagement at several levels. Answers equal to the one-off calls'. The view copies
+ * xy. sweep_reach (at most reach; NAN: reach) is the cutter's own reach about xy as it will be
+ * cut, for the swept paths (below), where `reach` may hold a slack for moves that stray from
  * xy. 0, or CNC_ENOMEM / CNC_EINVAL. */
 typedef struct rest_view rest_view_t;
 int rest_view_new(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
-                  const double *xy, int n, double reach, double zlo, double zhi,
-                  rest_view_t **out);
+                  const double *xy, int n, double reach, double sweep_reach, double zlo,
+                  double zhi, rest_view_t **out);
 void rest_view_free(rest_view_t *v);
 /* rest_stock_heights_sliced's answer (mseg may be NULL; every bit set without slices). */
 int rest_view_heights(const rest_view_t *v, double *hseg, uint64_t *mseg);
@@ -112,6 +114,21 @@ int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op);
 #define REST_MAX_FRAMES 16
 int rest_stock_carve_columns(rest_stock_t *rs, const double M[9], const double c[3], double unit,
                              const double *xy, int n, double r, double z);
+/* Swept paths. The bins cannot see a later cutter that follows the same line with the same
+ * radius (the next level of a column the planner cuts level after level, a rest pass along a
+ * larger tool's lane): the bins along the sweep's edge are never wholly covered, and the wall
+ * beyond them lies within the later cutter's reach, so that it would feed every pass from the
+ * stock's top through the air above the earlier floor. A frame's map therefore also keeps the
+ * cuts' polylines themselves (up to 4 M bucket entries per frame; the rest are left to the
+ * bins): a query segment that lies within r - sweep_reach of one recorded segment of radius r,
+ * at both of its ends, has nothing above that cut's tip within sweep_reach of it (the stadium
+ * about the recorded segment is convex, and a disc of radius sweep_reach about a point within
+ * r - sweep_reach of it lies within r of it). Exact, to the rounding of the distances: record
+ * the polyline as it was cut and the cutter's own radius (less any stray of the moves from
+ * it), and ask with the reach of the cutter about the polyline as it will be cut.
+ * Record a cut as rest_stock_carve_columns does (same arguments and errors). */
+int rest_stock_record_sweep(rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                            const double *xy, int n, double r, double z);
 
 /* The material cells left (for tests). */
 long rest_stock_count(const rest_stock_t *rs);

@@ -853,8 +853,9 @@ static int rest_op_view(const plan_t *plan, const machfile_t *mach, const canon_
 {
     double M[9], c[3];
     CNC_TRY(rest_frame(plan, mach, opt, o, M, c));
-    return rest_view_new(rest, M, c, 1 / plan->norm.scale, xy, n, rest_reach(opt, t), zlo, zhi,
-                         view);
+    /* the pieces are the moves, but for fitted arcs' stray: the swept paths' reach (rest.h) */
+    return rest_view_new(rest, M, c, 1 / plan->norm.scale, xy, n, rest_reach(opt, t),
+                         0.5 * t->diameter + fmax(opt->arc_tol_mm, 0), zlo, zhi, view);
 }
 
 /* Operation o's path points in the work frame (xy, mm) at its depth; the depth's work z. */
@@ -1300,7 +1301,7 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
         int j = 0, whole = 1, any = 0;
         while (n_cut > 0) {
             /* the next run of pieces [j0, j1] */
-            int j0 = j, j1;
+            int j0 = j, j1, lead_in = 0;
             if (np_all == 0) {
                 if (j > 0 || pc->st[0] != PIECE_CUT)
                     break;
@@ -1338,6 +1339,15 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                 }
                 if (j0 > 0 || j1 < np_all - 1)
                     whole = 0;
+                /* A run after air: where the piece before it has nothing left within the
+                 * cutter's reach down to the final depth (rest.h), the tool comes down there,
+                 * over cleared space, and feeds into the run's material from the side instead
+                 * of ramping into it (docs/posts.md "Entry over cleared space"). */
+                if (h && j0 > j && !o->manual && pc->st[j0 - 1] == PIECE_AIR &&
+                    !(h[j0 - 1] > zc + 1e-6)) {
+                    j0--;
+                    lead_in = 1;
+                }
             }
             /* the run's level: the highest its pieces' material may reach; a ramp at the
              * cutting feed where all of them are light (it cuts no more than the ring) */
@@ -1381,7 +1391,7 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
              * first point: a finishing contour's lead-in, finish.c) where the rest stock has
              * nothing left within the cutter's reach above it */
             const int rest_clear =
-                j0 == 0 && !o->manual && !isnan(pc->h0) && !(pc->h0 > zc + 1e-6);
+                lead_in || (j0 == 0 && !o->manual && !isnan(pc->h0) && !(pc->h0 > zc + 1e-6));
             const int out_of_stock = (slope > 0 || rest_clear) &&
                                      start_in_air(plan, mach, opt->work_zero, o->ab, o->manual,
                                                   sub[0], sub[1], fmin(zc, top), zr,
@@ -2237,9 +2247,19 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
             if (rc == 0 && mop->type == MACHINE_OP_MILL && !po->skipped) {
                 double M[9], c[3];
                 const double zc = op_work_path(plan, mach, opt, o, scratch);
+                /* as emit_op merges it: the swept-path records (rest.h) then match a later
+                 * operation's pieces along the same lines segment for segment */
+                const int nm = merge_collinear(scratch, mop->n_path, opt->merge_tol_mm);
                 if ((rc = rest_frame(plan, mach, opt, o, M, c)) == 0)
-                    rc = rest_stock_carve_columns(rest, M, c, 1 / plan->norm.scale, scratch,
-                                                  mop->n_path, cut.radius * mm, zc);
+                    rc = rest_stock_carve_columns(rest, M, c, 1 / plan->norm.scale, scratch, nm,
+                                                  cut.radius * mm, zc);
+                /* the merged path is the moves emitted (lines through its points; arcs stray up
+                 * to arc_tol), the cutter the tool's own or the plan's radius if smaller */
+                const double r_swept =
+                    fmin(mop->radius * mm, 0.5 * t->diameter) - fmax(opt->arc_tol_mm, 0);
+                if (rc == 0 && r_swept > 0)
+                    rc = rest_stock_record_sweep(rest, M, c, 1 / plan->norm.scale, scratch, nm,
+                                                 r_swept, zc);
             }
         }
     }

@@ -13,10 +13,29 @@
  * the top of the material over the whole square of bin (i, j) (side b, from lo), +INFINITY
  * where nothing has been said about it. */
 typedef struct {
+    double ax, ay, bx, by; /* a segment of a recorded cut's path (output units) */
+    double r, z;           /* its cutter's radius, its tip's height */
+} cutseg_t;
+
+typedef struct {
+    int seg, next;
+} cutent_t;
+
+typedef struct {
     double M[9], c[3];
     double lo[2], b;
     int nx, ny;
     float *top;
+    /* The cuts recorded in this frame, segment by segment (rest.h "Swept paths"), in buckets of
+     * side kb over the map's extent: a segment sits in every bucket its box grown by its
+     * radius meets, so a query point's own bucket lists every segment that may contain it. */
+    cutseg_t *seg;
+    long n_seg, cap_seg;
+    cutent_t *ent;
+    long n_ent, cap_ent;
+    int *head, kx, ky;
+    double kb;
+    int full; /* a cut did not fit: its segments are left out (the answers still hold) */
 } colmap_t;
 
 struct rest_stock {
@@ -77,8 +96,12 @@ void rest_stock_free(rest_stock_t *rs)
 {
     if (!rs)
         return;
-    for (int f = 0; f < rs->n_cm; f++)
+    for (int f = 0; f < rs->n_cm; f++) {
         free(rs->cm[f].top);
+        free(rs->cm[f].seg);
+        free(rs->cm[f].ent);
+        free(rs->cm[f].head);
+    }
     free(rs->m);
     free(rs);
 }
@@ -220,6 +243,135 @@ static void colmap_box(const colmap_t *cm, const double *A, const double *B, dou
         *i0 = *i0 < 0 ? 0 : *i0, *j0 = *j0 < 0 ? 0 : *j0;
         *i1 = *i1 >= cm->nx ? cm->nx - 1 : *i1, *j1 = *j1 >= cm->ny ? cm->ny - 1 : *j1;
     }
+}
+
+/* Swept paths (rest.h): keep the cut's segments, each in the buckets its box grown by r meets.
+ * Out of memory or past REST_SWEPT_MAX_ENTRIES the cut is left out (cm->full), which only
+ * leaves the bins to answer for it. */
+#define REST_SWEPT_EPS 1e-9 /* output units: the rounding of the distances */
+#define REST_SWEPT_MAX_ENTRIES (4L * 1024 * 1024)
+#define REST_SWEPT_BUCKET 16 /* a bucket's side, in bins */
+static void record_cut(colmap_t *cm, const double *xy, int n, double r, double z)
+{
+    if (cm->full)
+        return;
+    if (!cm->head) {
+        cm->kb = cm->b * REST_SWEPT_BUCKET;
+        cm->kx = cm->nx / REST_SWEPT_BUCKET + 1, cm->ky = cm->ny / REST_SWEPT_BUCKET + 1;
+        cm->head = malloc((size_t)cm->kx * cm->ky * sizeof *cm->head);
+        if (!cm->head) {
+            cm->full = 1;
+            return;
+        }
+        for (long i = 0; i < (long)cm->kx * cm->ky; i++)
+            cm->head[i] = -1;
+    }
+    const int ns = n > 1 ? n - 1 : 1;
+    /* count first: a cut goes in whole or not at all */
+    long need = 0;
+    int (*box)[4] = malloc((size_t)ns * sizeof *box);
+    if (!box) {
+        cm->full = 1;
+        return;
+    }
+    for (int s = 0; s < ns; s++) {
+        const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
+        int *k = box[s];
+        const double g = r + REST_SWEPT_EPS;
+        k[0] = (int)floor((fmin(A[0], B[0]) - g - cm->lo[0]) / cm->kb);
+        k[1] = (int)floor((fmax(A[0], B[0]) + g - cm->lo[0]) / cm->kb);
+        k[2] = (int)floor((fmin(A[1], B[1]) - g - cm->lo[1]) / cm->kb);
+        k[3] = (int)floor((fmax(A[1], B[1]) + g - cm->lo[1]) / cm->kb);
+        k[0] = k[0] < 0 ? 0 : k[0], k[2] = k[2] < 0 ? 0 : k[2];
+        k[1] = k[1] >= cm->kx ? cm->kx - 1 : k[1], k[3] = k[3] >= cm->ky ? cm->ky - 1 : k[3];
+        if (k[1] >= k[0] && k[3] >= k[2])
+            need += (long)(k[1] - k[0] + 1) * (k[3] - k[2] + 1);
+    }
+    if (cm->n_ent + need > REST_SWEPT_MAX_ENTRIES || cm->n_seg + ns > INT32_MAX / 2) {
+        free(box);
+        cm->full = 1;
+        return;
+    }
+    if (cm->n_seg + ns > cm->cap_seg) {
+        long cap = cm->cap_seg ? 2 * cm->cap_seg : 1024;
+        while (cap < cm->n_seg + ns)
+            cap *= 2;
+        cutseg_t *g = realloc(cm->seg, (size_t)cap * sizeof *g);
+        if (!g) {
+            free(box);
+            cm->full = 1;
+            return;
+        }
+        cm->seg = g, cm->cap_seg = cap;
+    }
+    if (cm->n_ent + need > cm->cap_ent) {
+        long cap = cm->cap_ent ? 2 * cm->cap_ent : 4096;
+        while (cap < cm->n_ent + need)
+            cap *= 2;
+        cutent_t *e = realloc(cm->ent, (size_t)cap * sizeof *e);
+        if (!e) {
+            free(box);
+            cm->full = 1;
+            return;
+        }
+        cm->ent = e, cm->cap_ent = cap;
+    }
+    for (int s = 0; s < ns; s++) {
+        const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
+        const int id = (int)cm->n_seg++;
+        cm->seg[id] = (cutseg_t){A[0], A[1], B[0], B[1], r, z};
+        const int *k = box[s];
+        for (int i = k[0]; i <= k[1]; i++)
+            for (int j = k[2]; j <= k[3]; j++) {
+                int *h = &cm->head[(size_t)i * cm->ky + j];
+                cm->ent[cm->n_ent] = (cutent_t){id, *h};
+                *h = (int)cm->n_ent++;
+            }
+    }
+    free(box);
+}
+
+/* The lowest tip height among the recorded cuts whose sweep holds the whole of the disc of
+ * radius `reach` about every point of segment A-B: a segment S of radius r within r - reach +
+ * REST_SWEPT_EPS of both A and B (the stadium about S is convex, so of all of A-B, and a disc
+ * of radius reach about a point within r - reach of S lies within r of S). +INFINITY when none
+ * does. The cut left nothing above its tip there (rest.h "Swept paths"). */
+static double swept_top(const colmap_t *cm, const double *A, const double *B, double reach)
+{
+    if (!cm || !cm->head)
+        return INFINITY;
+    const double mx = 0.5 * (A[0] + B[0]), my = 0.5 * (A[1] + B[1]);
+    const int i = (int)floor((mx - cm->lo[0]) / cm->kb), j = (int)floor((my - cm->lo[1]) / cm->kb);
+    if (i < 0 || j < 0 || i >= cm->kx || j >= cm->ky)
+        return INFINITY;
+    double best = INFINITY;
+    for (int e = cm->head[(size_t)i * cm->ky + j]; e >= 0; e = cm->ent[e].next) {
+        const cutseg_t *g = &cm->seg[cm->ent[e].seg];
+        if (!(g->z < best))
+            continue;
+        const double d = g->r - reach + REST_SWEPT_EPS;
+        if (!(d >= 0))
+            continue;
+        const double P[2] = {g->ax, g->ay}, Q[2] = {g->bx, g->by};
+        if (seg_dist2(A[0], A[1], P, Q) <= d * d && seg_dist2(B[0], B[1], P, Q) <= d * d)
+            best = g->z;
+    }
+    return best;
+}
+
+int rest_stock_record_sweep(rest_stock_t *rs, const double M[9], const double c[3], double unit,
+                            const double *xy, int n, double r, double z)
+{
+    if (!(unit > 0) || !isfinite(z) || !(r >= 0) || !isfinite(r))
+        return cnc_error_set(CNC_EINVAL, "rest stock: bad swept path (unit %g, r %g, z %g)", unit,
+                             r, z);
+    for (int i = 0; i < 2 * n; i++)
+        if (!isfinite(xy[i]))
+            return cnc_error_set(CNC_EINVAL, "rest stock: path point %d is not finite", i / 2);
+    colmap_t *cm = n > 0 ? colmap_of(rs, M, c, unit, 1) : NULL;
+    if (cm)
+        record_cut(cm, xy, n, r, z);
+    return 0;
 }
 
 int rest_stock_carve_columns(rest_stock_t *rs, const double M[9], const double c[3], double unit,
@@ -434,10 +586,33 @@ static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[
     for (size_t i = 0; i < (size_t)nx * ny; i++)
         H[i] = -INFINITY;
     const int gy = rs->g.n[1], gz = rs->g.n[2];
+    /* along a row of cells (k) the map coordinates change linearly: only the k within the map
+     * (one cell more each side for the rounding) are looked at */
+    const double hz = (rs->g.hi[2] - rs->g.lo[2]) / gz;
+    const double du = M[2] * hz / b, dv = M[5] * hz / b;
     for (int i = 0; i < rs->g.n[0]; i++)
         for (int j = 0; j < gy; j++) {
             const unsigned char *row = &rs->m[((size_t)i * gy + j) * gz];
-            for (int k = 0; k < gz; k++) {
+            double p0[3];
+            grid_point(&rs->g, i, j, 0, p0);
+            const double u0 = (M[0] * p0[0] + M[1] * p0[1] + M[2] * p0[2] + c[0] - lo[0]) / b;
+            const double v0 = (M[3] * p0[0] + M[4] * p0[1] + M[5] * p0[2] + c[1] - lo[1]) / b;
+            double klo = 0, khi = gz - 1;
+            const double a0[2] = {u0, v0}, da[2] = {du, dv}, lim[2] = {nx, ny};
+            for (int q = 0; q < 2; q++) {
+                if (fabs(da[q]) < 1e-12) {
+                    if (a0[q] < -1 || a0[q] > lim[q] + 1)
+                        klo = 1, khi = 0;
+                    continue;
+                }
+                double k1 = (-1 - a0[q]) / da[q], k2 = (lim[q] + 1 - a0[q]) / da[q];
+                if (k1 > k2) {
+                    const double tmp = k1;
+                    k1 = k2, k2 = tmp;
+                }
+                klo = fmax(klo, floor(k1) - 1), khi = fmin(khi, ceil(k2) + 1);
+            }
+            for (int k = (int)klo; k <= (int)khi; k++) {
                 if (!row[k])
                     continue;
                 double p[3];
@@ -533,20 +708,22 @@ static void hm_heights(const hmap_t *hm, const double *xy, int n, double *hseg, 
 
 struct rest_view {
     hmap_t hm, fm; /* hm.H NULL: material everywhere, at any height */
+    const colmap_t *cm; /* the frame's column map and swept paths, or NULL */
     double *xy;    /* the polyline (a copy) */
     int n;
-    double reach;
+    double reach, sweep_reach;
 };
 
 int rest_view_new(const rest_stock_t *rs, const double M[9], const double c[3], double unit,
-                  const double *xy, int n, double reach, double zlo, double zhi,
-                  rest_view_t **out)
+                  const double *xy, int n, double reach, double sweep_reach, double zlo,
+                  double zhi, rest_view_t **out)
 {
     *out = NULL;
     rest_view_t *v = cnc_calloc(1, sizeof *v);
     if (!v)
         return CNC_ENOMEM;
     v->n = n > 0 ? n : 0, v->reach = reach;
+    v->sweep_reach = sweep_reach >= 0 && sweep_reach <= reach ? sweep_reach : reach;
     if (n > 0) {
         v->xy = malloc((size_t)2 * n * sizeof *v->xy);
         if (!v->xy) {
@@ -556,6 +733,7 @@ int rest_view_new(const rest_stock_t *rs, const double M[9], const double c[3], 
         memcpy(v->xy, xy, (size_t)2 * n * sizeof *v->xy);
         const double sh = isfinite(zlo) && isfinite(zhi) && zhi > zlo ? (zhi - zlo) / 64 : 0;
         const int rc = maps_build(rs, M, c, unit, v->xy, n, reach, zlo, sh, &v->hm, &v->fm);
+        v->cm = colmap_of((rest_stock_t *)rs, M, c, unit, 0);
         if (rc < 0) {
             free(v->xy);
             free(v);
@@ -617,6 +795,17 @@ int rest_view_heights(const rest_view_t *v, double *hseg, uint64_t *mseg)
         free(f);
         free(fmk);
     }
+    /* a segment inside the sweep of an earlier cut in this frame: nothing above that cut's tip
+     * (the bins cannot say so along the sweep's edge, where the cut left its wall) */
+    for (int s = 0; s < ns && v->cm; s++) {
+        const double *A = &v->xy[2 * s], *B = n > 1 ? &v->xy[2 * s + 2] : &v->xy[2 * s];
+        const double z = swept_top(v->cm, A, B, v->sweep_reach);
+        if (z < hseg[s]) {
+            hseg[s] = z;
+            if (sliced)
+                mseg[s] &= slice_bits(hm->zlo, hm->sh, -INFINITY, z);
+        }
+    }
     return 0;
 }
 
@@ -626,7 +815,8 @@ int rest_stock_heights_sliced(const rest_stock_t *rs, const double M[9], const d
 {
     rest_view_t *v;
     /* without a mask asked for, no slices to build */
-    CNC_TRY(rest_view_new(rs, M, c, unit, xy, n, reach, mseg ? zlo : NAN, mseg ? zhi : NAN, &v));
+    CNC_TRY(rest_view_new(rs, M, c, unit, xy, n, reach, reach, mseg ? zlo : NAN, mseg ? zhi : NAN,
+                          &v));
     const int rc = rest_view_heights(v, hseg, mseg);
     rest_view_free(v);
     return rc;
@@ -803,7 +993,7 @@ int rest_stock_engagement_seg(const rest_stock_t *rs, const double M[9], const d
                               double *eseg)
 {
     rest_view_t *v;
-    CNC_TRY(rest_view_new(rs, M, c, unit, xy, n, reach, NAN, NAN, &v));
+    CNC_TRY(rest_view_new(rs, M, c, unit, xy, n, reach, reach, NAN, NAN, &v));
     const int rc = rest_view_engagement(v, z, eseg);
     rest_view_free(v);
     return rc;
