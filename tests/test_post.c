@@ -1240,8 +1240,12 @@ static int program_positions(const char *text, int order_ab, const double sign[2
                        Rt[3 * i + 2] * (x[2] - P[2]);
         }
         double q[4] = {p[0], p[1], isnan(v[2]) ? NAN : p[2], hypot(hypot(v[0], v[1]), p[2])};
-        if (n > 0 && fabs(out[n - 1][0] - q[0]) < 1e-6 && fabs(out[n - 1][1] - q[1]) < 1e-6 &&
-            (isnan(q[2]) ? isnan(out[n - 1][2]) : fabs(out[n - 1][2] - q[2]) < 1e-6))
+        /* positions closer than the printed step (0.001 mm, twice for the rounding of both)
+         * are one: a move shorter than that (a closed path's end 0.4 µm from its start, and
+         * the next pass's rapid to the start) prints as none in one output and as 0.001 in
+         * the other */
+        if (n > 0 && fabs(out[n - 1][0] - q[0]) < 2e-3 && fabs(out[n - 1][1] - q[1]) < 2e-3 &&
+            (isnan(q[2]) ? isnan(out[n - 1][2]) : fabs(out[n - 1][2] - q[2]) < 2e-3))
             continue;
         if (n < max)
             memcpy(out[n], q, sizeof q);

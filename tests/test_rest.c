@@ -340,11 +340,15 @@ static void test_columns(void)
         /* a reach of 0.6 crosses the walls at 0.5: the stock's top, columns or not */
         CHECK(rest_stock_heights(rs, I3, zero, 1, mid, 2, 0.6, h) == 0 && h[0] >= 1,
               "across the walls: height %.4f (1)", h[0]);
-        /* another frame (shifted) has no column map: the grid's answer */
+        /* another frame (shifted) has no column map: the grid's answer, or with the cut's
+         * swept path (recorded in I3's frame) the floor's, 0.25 there */
         const double c1[3] = {0, 0, 0.25};
         double mid1[4] = {-0.5, 0, 0.5, 0};
-        CHECK(rest_stock_heights(rs, I3, c1, 1, mid1, 2, 0.45, h) == 0 && h[0] >= 1.25,
-              "other frame: height %.4f (1.25)", h[0]);
+        CHECK(rest_stock_heights(rs, I3, c1, 1, mid1, 2, 0.45, h) == 0, "%s", cnc_last_error());
+        if (cols)
+            CHECK(fabs(h[0] - 0.25) < 1e-6, "other frame: height %.4f (the floor, 0.25)", h[0]);
+        else
+            CHECK(h[0] >= 1.25, "other frame: height %.4f (1.25)", h[0]);
         rest_stock_free(rs);
     }
     rest_stock_t *rs = rest_stock_new(half, 0.05);
@@ -362,8 +366,8 @@ static void test_columns(void)
  * (radius 0.5, the reach of the cutter itself) sees nothing above the slot's floor, where the
  * bins alone must answer the stock's top (the slot's walls lie in the band the bins cannot
  * resolve along the sweep's edge). A path moved 0.01 towards the wall, or a reach 1e-4 wider,
- * meets the wall's material above the floor and sees the top again; so does the grid alone and
- * another frame. A pass along a quarter of the slot (its pieces within one recorded segment)
+ * meets the wall's material above the floor and sees the top again; so does the grid alone. A
+ * frame shifted by 0.25 sees the floor there (the swept paths across frames). A pass along a quarter of the slot (its pieces within one recorded segment)
  * sees the floor; a path across the slot (over its walls) sees the top. */
 static void test_swept(void)
 {
@@ -393,9 +397,13 @@ static void test_swept(void)
                   h[1]);
         CHECK(rest_stock_heights(rs, I3, zero, 1, across, 2, 0.2, h) == 0 && h[0] >= 1,
               "across the slot: height %.4f (1)", h[0]);
+        /* a frame shifted up by 0.25: the cut recorded in I3's frame holds this one's box too */
         const double c1[3] = {0, 0, 0.25};
-        CHECK(rest_stock_heights(rs, I3, c1, 1, same, 2, 0.5, h) == 0 && h[0] >= 1.25 - m,
-              "another frame: height %.4f (1.25)", h[0]);
+        CHECK(rest_stock_heights(rs, I3, c1, 1, same, 2, 0.5, h) == 0, "%s", cnc_last_error());
+        if (cols)
+            CHECK(fabs(h[0] - 0.25) < 1e-6, "another frame: height %.4f (the floor, 0.25)", h[0]);
+        else
+            CHECK(h[0] >= 1.25 - m, "another frame: height %.4f (1.25)", h[0]);
         /* the slices: none above the floor's */
         uint64_t mk[1];
         CHECK(rest_stock_heights_sliced(rs, I3, zero, 1, same, 2, 0.5, -1, 1, h, mk) == 0,
@@ -405,6 +413,105 @@ static void test_swept(void)
                   "slices above the floor: mask %016llx", (unsigned long long)mk[0]);
         rest_stock_free(rs);
     }
+}
+
+/* Swept paths across set-up orientations (rest.h): A, from the top (frame I3), clears the whole
+ * upper half of a 2 x 2 x 2 stock (a slot of radius 1.2 along x, tip at z = 0). B looks from
+ * the side (frame w = (x, -z, y): the tool along -y) along a segment whose reach of 0.2 just
+ * touches A's floor: the box of what lies within its reach above any height is inside A's cut,
+ * so nothing is left there (the stock's bottom in B's frame, -1), where the grid alone sees the
+ * floor's cells within its margin at every height up to the stock's side (1). Moved 0.01 into
+ * the floor, the same query must see that material all the way up. */
+static void test_swept_frames(void)
+{
+    const double half[3] = {1, 1, 1}, zero[3] = {0, 0, 0};
+    const double side[9] = {1, 0, 0, 0, 0, -1, 0, 1, 0};
+    double path[4] = {-2, 0, 2, 0};
+    for (int rec = 0; rec < 2; rec++) {
+        rest_stock_t *rs = rest_stock_new(half, 0.05);
+        CHECK(rs != NULL, "%s", cnc_last_error());
+        if (!rs)
+            return;
+        machine_op_t op = {.type = MACHINE_OP_MILL, .radius = 1.2, .depth = 0, .n_path = 2,
+                           .path = path};
+        memcpy(op.R, I3, sizeof I3);
+        CHECK(rest_stock_carve(rs, &op) == 0 &&
+                  rest_stock_carve_columns(rs, I3, zero, 1, path, 2, 1.2, 0) == 0,
+              "%s", cnc_last_error());
+        if (rec)
+            CHECK(rest_stock_record_sweep(rs, I3, zero, 1, path, 2, 1.2, 0) == 0, "%s",
+                  cnc_last_error());
+        double q[4] = {-0.5, -0.2, 0.5, -0.2}, h;
+        CHECK(rest_stock_heights(rs, side, zero, 1, q, 2, 0.2, &h) == 0, "%s", cnc_last_error());
+        if (rec)
+            CHECK(h <= -1 + 1e-6, "from the side, on A's floor: height %.4f (-1: none)", h);
+        else
+            CHECK(h >= 1, "grid alone: height %.4f (the floor's band, 1)", h);
+        double q2[4] = {-0.5, -0.19, 0.5, -0.19};
+        CHECK(rest_stock_heights(rs, side, zero, 1, q2, 2, 0.2, &h) == 0 && h >= 1,
+              "0.01 into the floor: height %.4f (1)", h);
+        rest_stock_free(rs);
+    }
+}
+
+/* The safety property across orientations: random ops, each in its own tilted frame, carved
+ * and recorded there; queries in every op's frame (along another op's path or at random) are
+ * never below the exact model's material top within reach. */
+static void test_swept_frames_conservative(void)
+{
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 31);
+    const double half[3] = {1.0, 0.7, 0.5}, zero[3] = {0, 0, 0};
+    int ok = 1, tested = 0, lower = 0;
+    double worst = INFINITY;
+    for (int it = 0; it < 8; it++) {
+        rest_stock_t *rs = rest_stock_new(half, 0.04), *plain = rest_stock_new(half, 0.04);
+        CHECK(rs && plain, "%s", cnc_last_error());
+        if (!rs || !plain)
+            return;
+        machine_op_t ops[4];
+        double paths[4][8];
+        const int nops = 2 + it % 3;
+        random_ops(&rng, 3, nops, 0.2, 0.9, -0.4, 0.3, ops, paths, plain);
+        for (int k = 0; k < nops; k++) {
+            CHECK(rest_stock_carve(rs, &ops[k]) == 0 &&
+                      rest_stock_carve_columns(rs, ops[k].R, zero, 1, ops[k].path, 4,
+                                               ops[k].radius, ops[k].depth) == 0 &&
+                      rest_stock_record_sweep(rs, ops[k].R, zero, 1, ops[k].path, 4,
+                                              ops[k].radius, ops[k].depth) == 0 &&
+                      rest_stock_carve_columns(plain, ops[k].R, zero, 1, ops[k].path, 4,
+                                               ops[k].radius, ops[k].depth) == 0,
+                  "%s", cnc_last_error());
+        }
+        for (int qi = 0; qi < 12; qi++) {
+            const double *R = ops[qi % nops].R;
+            double q[4], h, hp;
+            if (qi & 1)
+                memcpy(q, ops[(qi / 2 + 1) % nops].path + 2 * (qi / 2 % 3), 4 * sizeof *q);
+            else
+                for (int j = 0; j < 4; j++)
+                    q[j] = cnc_rng_range(&rng, -1, 1);
+            const double reach = cnc_rng_range(&rng, 0.05, 0.3);
+            CHECK(rest_stock_heights(rs, R, zero, 1, q, 2, reach, &h) == 0 &&
+                      rest_stock_heights(plain, R, zero, 1, q, 2, reach, &hp) == 0,
+                  "%s", cnc_last_error());
+            lower += h < hp - 0.05;
+            const double top = exact_top(half, ops, nops, R, q, reach);
+            tested++;
+            if (top > -INFINITY) {
+                worst = fmin(worst, h - top);
+                if (!(h >= top - 0.01))
+                    ok = 0;
+            }
+        }
+        rest_stock_free(rs);
+        rest_stock_free(plain);
+    }
+    CHECK(ok, "a height with swept paths %.4f below the exact material top", worst);
+    CHECK(tested == 96, "queries %d", tested);
+    CHECK(lower > 0, "the swept paths never lowered a height (%d queries)", tested);
+    printf("rest swept frames: %d queries, %d lower than without the records, closest above "
+           "the exact top %.4f\n", tested, lower, worst);
 }
 
 /* The safety property with column maps: random ops in one frame, carved into the grid and the
@@ -540,6 +647,8 @@ int main(void)
     test_clearance();
     test_columns();
     test_swept();
+    test_swept_frames();
+    test_swept_frames_conservative();
     test_columns_conservative();
     test_view();
     return test_report("test_rest");

@@ -97,7 +97,7 @@ int rest_view_engagement(const rest_view_t *v, double z, double *eseg);
 /* Remove what the operation cuts (only the cells its cut holds whole). 0, or CNC_ENOMEM. */
 int rest_stock_carve(rest_stock_t *rs, const machine_op_t *op);
 
-/* Column maps (docs/posts.md "Rest-aware passes"). The grid's cells are coarse (1/128 of the
+/* Column maps (docs/posts.md "Rest-aware passes"). The grid's cells are coarse (1/256 of the
  * stock), and a cell counts as removed only when a cut holds it whole, so along every wall a
  * cut leaves a band of cells, up to a cell deep, that may hold material at any height. The next
  * tool that follows the same wall (a smaller one cleaning its corners) finds that band within

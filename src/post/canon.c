@@ -1639,7 +1639,7 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                 seg[ns] = (canon_seg_t){.end = ns + 1, .dir = 0};
     }
     /* Rest-aware passes (docs/posts.md "Rest-aware passes"): the path cut into pieces (a
-     * straight segment into pieces of about the rest grid's resolution, an arc into the merged
+     * straight segment into pieces of about four of the rest grid's cells, an arc into the merged
      * points it spans), and hp[j], the highest material the operations before this one left
      * within the cutter's reach of piece j, as a work z; the passes start at the highest of
      * them, and each pass cuts only the runs of pieces with material above its level. */
@@ -1647,7 +1647,7 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
     light_t lc = {0, zc, 0};
     double start = top;
     if (mill) {
-        const double len = rest ? fmax(2 * rest_margin_mm, 0.5) : INFINITY;
+        const double len = rest ? fmax(4 * rest_margin_mm, 0.5) : INFINITY;
         int rc = pieces_build(&pc, scratch, n, seg, ns, len);
         pc.zlo = zc, pc.zhi = top;
         /* one view of the rest stock over the pieces for the heights and every light-cut level */
@@ -2100,13 +2100,14 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
     em_t e = {.p = prog, .tool = -1, .setup = 1};
     e.st[2] = NAN;
     /* The in-process stock, in the output order (docs/posts.md "Rest-aware passes"): a cell
-     * about 1/128 of the stock's longest side. */
+     * about 1/256 of the stock's longest side (its margin, half a cell's diagonal, is what a
+     * later cutter beside an earlier cut's wall in another orientation is asked about too). */
     if (opt->rest) {
         double half[3];
         for (int a = 0; a < 3; a++)
             half[a] = 0.5 * prog->stock_mm[a] / mm;
         const double longest = 2 * fmax(half[0], fmax(half[1], half[2]));
-        if (!(rest = rest_stock_new(half, longest / 128))) {
+        if (!(rest = rest_stock_new(half, longest / 256))) {
             rc = CNC_ENOMEM;
             goto done;
         }

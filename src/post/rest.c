@@ -176,7 +176,7 @@ static double seg_dist2(double x, double y, const double *a, const double *b)
  * and room for it (NULL: no room, or too many bins; the grid alone answers then). The map covers
  * the stock box's outline in that frame, one bin beyond, in bins of 1/REST_COLUMN_SPLIT of the
  * grid's smallest cell. */
-#define REST_COLUMN_SPLIT 6
+#define REST_COLUMN_SPLIT 3
 #define REST_COLUMN_MAX_BINS (4L * 1024 * 1024)
 #define REST_COLUMN_TOTAL_BINS (16L * 1024 * 1024) /* all frames' maps: 64 MiB */
 static colmap_t *colmap_of(rest_stock_t *rs, const double M[9], const double c[3], double unit,
@@ -435,27 +435,60 @@ static uint64_t slice_bits(double zlo, double sh, double z0, double z1)
 }
 
 /* out = the max of in (and sout the union of sin, when given) over the 2k + 1 bins about each
- * bin of an nx x ny map, along v (along_u 0) or along u. */
-static void window_max(const float *in, const uint64_t *sin, float *out, uint64_t *sout, int nx,
-                       int ny, int k, int along_u)
+ * bin of an nx x ny map, along v (along_u 0) or along u: per line, van Herk's running maxima
+ * over blocks of 2k + 1 (a bin's window spans at most two blocks: the suffix maximum of the
+ * first from its start and the prefix maximum of the second up to its end), so the cost does
+ * not grow with k; the same for the union of the slices. */
+static int window_max(const float *in, const uint64_t *sin, float *out, uint64_t *sout, int nx,
+                      int ny, int k, int along_u)
 {
-    const int n = along_u ? nx : ny;
-    for (int u = 0; u < nx; u++)
-        for (int v = 0; v < ny; v++) {
-            float m = -INFINITY;
-            uint64_t bits = 0;
-            const int at = along_u ? u : v;
-            for (int w = at - k; w <= at + k; w++)
-                if (w >= 0 && w < n) {
-                    const size_t i = along_u ? (size_t)w * ny + v : (size_t)u * ny + w;
-                    m = fmaxf(m, in[i]);
-                    if (sout)
-                        bits |= sin[i];
-                }
-            out[(size_t)u * ny + v] = m;
+    const int n = along_u ? nx : ny, lines = along_u ? ny : nx, w = 2 * k + 1;
+    /* a line padded with k empty bins each side, rounded up to whole blocks */
+    const int m = ((n + 2 * k + w - 1) / w) * w;
+    float *g = malloc((size_t)2 * m * sizeof *g), *h = g ? g + m : NULL;
+    uint64_t *gs = sout ? malloc((size_t)2 * m * sizeof *gs) : NULL, *hs = gs ? gs + m : NULL;
+    if (!g || (sout && !gs)) {
+        free(g);
+        free(gs);
+        return CNC_ENOMEM;
+    }
+    for (int l = 0; l < lines; l++) {
+        for (int t = 0; t < m; t++) {
+            const int at = t - k;
+            const int inside = at >= 0 && at < n;
+            const size_t i = along_u ? (size_t)at * ny + l : (size_t)l * ny + at;
+            g[t] = inside ? in[i] : -INFINITY;
             if (sout)
-                sout[(size_t)u * ny + v] = bits;
+                gs[t] = inside ? sin[i] : 0;
         }
+        /* h: the suffix maxima within each block; g: the prefix maxima */
+        for (int b0 = 0; b0 < m; b0 += w) {
+            h[b0 + w - 1] = g[b0 + w - 1];
+            if (sout)
+                hs[b0 + w - 1] = gs[b0 + w - 1];
+            for (int t = b0 + w - 2; t >= b0; t--) {
+                h[t] = fmaxf(g[t], h[t + 1]);
+                if (sout)
+                    hs[t] = gs[t] | hs[t + 1];
+            }
+            for (int t = b0 + 1; t < b0 + w; t++) {
+                g[t] = fmaxf(g[t], g[t - 1]);
+                if (sout)
+                    gs[t] |= gs[t - 1];
+            }
+        }
+        for (int at = 0; at < n; at++) {
+            /* the window [at - k, at + k] of the line is [at, at + 2k] of the padded one */
+            const int a = at, b = at + 2 * k;
+            const size_t i = along_u ? (size_t)at * ny + l : (size_t)l * ny + at;
+            out[i] = a % w == 0 ? g[b] : fmaxf(h[a], g[b]);
+            if (sout)
+                sout[i] = a % w == 0 ? gs[b] : hs[a] | gs[b];
+        }
+    }
+    free(g);
+    free(gs);
+    return 0;
 }
 
 /* The grid's bound on the material's top over each map bin, as a map of the height map's bins:
@@ -477,8 +510,14 @@ static float *hmap_dilate(const hmap_t *hm, double extra, uint64_t **Sd)
     }
     const int k = (int)ceil((hm->margin + 2 * hm->bin_r + extra) / hm->b);
     /* a square window, a superset of the disc: the max along v, then along u */
-    window_max(hm->H, hm->S, T, ST, hm->nx, hm->ny, k, 0);
-    window_max(T, ST, D, S, hm->nx, hm->ny, k, 1);
+    if (window_max(hm->H, hm->S, T, ST, hm->nx, hm->ny, k, 0) < 0 ||
+        window_max(T, ST, D, S, hm->nx, hm->ny, k, 1) < 0) {
+        free(D);
+        free(T);
+        free(S);
+        free(ST);
+        return NULL;
+    }
     for (size_t i = 0; i < (size_t)hm->nx * hm->ny; i++)
         if (D[i] > -INFINITY)
             D[i] += (float)hm->margin;
@@ -590,8 +629,74 @@ static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[
      * (one cell more each side for the rounding) are looked at */
     const double hz = (rs->g.hi[2] - rs->g.lo[2]) / gz;
     const double du = M[2] * hz / b, dv = M[5] * hz / b;
-    for (int i = 0; i < rs->g.n[0]; i++)
-        for (int j = 0; j < gy; j++) {
+    /* a map axis along one grid axis only (a quarter-turn frame) bounds that axis's cells to
+     * the map's window (one cell more each side) */
+    int rlo[3] = {0, 0, 0}, rhi[3] = {rs->g.n[0] - 1, gy - 1, gz - 1};
+    for (int r = 0; r < 2; r++) {
+        int axis = -1, count = 0;
+        for (int a = 0; a < 3; a++)
+            if (fabs(M[3 * r + a]) > 1e-12 * unit)
+                axis = a, count++;
+        if (count != 1 || axis == 2)
+            continue;
+        const double wlo = lo[r], whi = lo[r] + (r ? ny : nx) * b;
+        double p1 = (wlo - c[r]) / M[3 * r + axis], p2 = (whi - c[r]) / M[3 * r + axis];
+        if (p1 > p2) {
+            const double tmp = p1;
+            p1 = p2, p2 = tmp;
+        }
+        const double ha = (rs->g.hi[axis] - rs->g.lo[axis]) / rs->g.n[axis];
+        const double i1 = floor((p1 - rs->g.lo[axis]) / ha) - 1, i2 = ceil((p2 - rs->g.lo[axis]) / ha) + 1;
+        rlo[axis] = (int)fmax(rlo[axis], i1), rhi[axis] = (int)fmin(rhi[axis], i2);
+    }
+    /* The tool axis along a grid axis t (w0 and w1 do not change along it): a row of cells
+     * along t falls in one bin, and a run of material cells in it gives one span of heights,
+     * whose slices are those of its cells (their margins, half a diagonal, overlap) */
+    int ta = -1;
+    for (int a = 0; a < 3 && ta < 0; a++)
+        if (fabs(M[a]) <= 1e-12 * unit && fabs(M[3 + a]) <= 1e-12 * unit)
+            ta = a;
+    if (ta >= 0) {
+        const int a1 = ta == 0 ? 1 : 0, a2 = ta == 2 ? 1 : 2, nt = rs->g.n[ta];
+        const size_t stride[3] = {(size_t)gy * gz, (size_t)gz, 1};
+        const double ht = (rs->g.hi[ta] - rs->g.lo[ta]) / nt;
+        for (int r1 = rlo[a1]; r1 <= rhi[a1]; r1++)
+            for (int r2 = rlo[a2]; r2 <= rhi[a2]; r2++) {
+                int ix[3];
+                ix[a1] = r1, ix[a2] = r2, ix[ta] = 0;
+                double p[3];
+                grid_point(&rs->g, ix[0], ix[1], ix[2], p);
+                const double w0 = M[0] * p[0] + M[1] * p[1] + M[2] * p[2] + c[0];
+                const double w1 = M[3] * p[0] + M[4] * p[1] + M[5] * p[2] + c[1];
+                const double u = (w0 - lo[0]) / b, v = (w1 - lo[1]) / b;
+                if (!(u >= 0 && v >= 0 && u < nx && v < ny))
+                    continue;
+                const size_t bi = (size_t)(int)u * ny + (int)v;
+                const unsigned char *row =
+                    &rs->m[ix[0] * stride[0] + ix[1] * stride[1] + ix[2] * stride[2]];
+                const size_t st = stride[ta];
+                const double w2b = M[6] * p[0] + M[7] * p[1] + M[8] * p[2] + c[2] -
+                                   M[6 + ta] * p[ta];
+                for (int q = 0; q < nt; q++) {
+                    if (!row[q * st])
+                        continue;
+                    const int q0 = q;
+                    while (q + 1 < nt && row[(q + 1) * st])
+                        q++;
+                    const double za = w2b + M[6 + ta] * (rs->g.lo[ta] + (q0 + 0.5) * ht);
+                    const double zb = w2b + M[6 + ta] * (rs->g.lo[ta] + (q + 0.5) * ht);
+                    const double z0 = fmin(za, zb), z1 = fmax(za, zb);
+                    if (z1 > H[bi])
+                        H[bi] = (float)z1;
+                    if (S)
+                        S[bi] |= slice_bits(zlo, sh, z0 - hm->margin, z1 + hm->margin);
+                }
+            }
+        hm->H = H, hm->S = S, hm->nx = nx, hm->ny = ny, hm->lo[0] = lo[0], hm->lo[1] = lo[1];
+        return 0;
+    }
+    for (int i = rlo[0]; i <= rhi[0]; i++)
+        for (int j = rlo[1]; j <= rhi[1]; j++) {
             const unsigned char *row = &rs->m[((size_t)i * gy + j) * gz];
             double p0[3];
             grid_point(&rs->g, i, j, 0, p0);
@@ -709,6 +814,9 @@ static void hm_heights(const hmap_t *hm, const double *xy, int n, double *hseg, 
 struct rest_view {
     hmap_t hm, fm; /* hm.H NULL: material everywhere, at any height */
     const colmap_t *cm; /* the frame's column map and swept paths, or NULL */
+    const rest_stock_t *rs;
+    double M[9], c[3], unit;
+    double zmin, ztop; /* the stock box's lowest and highest w_z in this frame */
     double *xy;    /* the polyline (a copy) */
     int n;
     double reach, sweep_reach;
@@ -734,6 +842,17 @@ int rest_view_new(const rest_stock_t *rs, const double M[9], const double c[3], 
         const double sh = isfinite(zlo) && isfinite(zhi) && zhi > zlo ? (zhi - zlo) / 64 : 0;
         const int rc = maps_build(rs, M, c, unit, v->xy, n, reach, zlo, sh, &v->hm, &v->fm);
         v->cm = colmap_of((rest_stock_t *)rs, M, c, unit, 0);
+        v->rs = rs, v->unit = unit;
+        memcpy(v->M, M, sizeof v->M);
+        memcpy(v->c, c, sizeof v->c);
+        v->zmin = INFINITY, v->ztop = -INFINITY;
+        for (int k = 0; k < 8; k++) {
+            const double p[3] = {k & 1 ? rs->g.hi[0] : rs->g.lo[0],
+                                 k & 2 ? rs->g.hi[1] : rs->g.lo[1],
+                                 k & 4 ? rs->g.hi[2] : rs->g.lo[2]};
+            const double w = M[6] * p[0] + M[7] * p[1] + M[8] * p[2] + c[2];
+            v->zmin = fmin(v->zmin, w), v->ztop = fmax(v->ztop, w);
+        }
         if (rc < 0) {
             free(v->xy);
             free(v);
@@ -751,6 +870,100 @@ void rest_view_free(rest_view_t *v)
     maps_free(&v->hm, &v->fm);
     free(v->xy);
     free(v);
+}
+
+/* Swept paths of the other set-up orientations (rest.h "Swept paths"): a recorded cut in
+ * frame i cleared every point within r of its segment across i's tool axis and above its tip
+ * along it. The material within reach of view segment A-B above the view's height z lies in a
+ * box (the segment's stadium grown to a rectangle, from z up to the stock's top in the view's
+ * frame); when the box's 8 corners lie within such a cut (which is convex), so does the box.
+ * The lowest z at which one recorded cut holds the box (bisected: a higher box is a smaller
+ * one), or zhi when none holds it at zhi. */
+#define REST_CROSS_BISECT 24
+static int box_in_cut(const cutseg_t *g, const double lo4[4][3], const double hi4[4][3],
+                      const double d[3], double z)
+{
+    const double P[2] = {g->ax, g->ay}, Q[2] = {g->bx, g->by};
+    const double r2 = (g->r + REST_SWEPT_EPS) * (g->r + REST_SWEPT_EPS);
+    for (int k = 0; k < 8; k++) {
+        const double *b = k < 4 ? lo4[k] : hi4[k - 4];
+        const double t = k < 4 ? z : 0;
+        const double x = b[0] + t * d[0], y = b[1] + t * d[1], w = b[2] + t * d[2];
+        if (w < g->z - REST_SWEPT_EPS || seg_dist2(x, y, P, Q) > r2)
+            return 0;
+    }
+    return 1;
+}
+
+static double cross_top(const rest_view_t *v, const double *A, const double *B, double zhi)
+{
+    const rest_stock_t *rs = v->rs;
+    if (!rs || !(zhi > v->zmin) || !(zhi < INFINITY))
+        return zhi;
+    const double R = v->sweep_reach;
+    double ux = B[0] - A[0], uy = B[1] - A[1];
+    const double L = hypot(ux, uy);
+    if (L > 1e-12)
+        ux /= L, uy /= L;
+    else
+        ux = 1, uy = 0;
+    const double nx = -uy, ny = ux;
+    /* the rectangle's corners in the view's frame (xy), then in the part frame at w_z = 0
+     * (base) and along the view's tool axis (e, per unit of w_z): p = M^-1 (w - c) */
+    const double u2 = v->unit * v->unit;
+    double base[4][3], e[3];
+    for (int k = 0; k < 4; k++) {
+        const double *E = k < 2 ? A : B;
+        const double sgu = k < 2 ? -1 : 1, sgn = k & 1 ? 1 : -1;
+        const double w[3] = {E[0] + R * (sgu * ux + sgn * nx) - v->c[0],
+                             E[1] + R * (sgu * uy + sgn * ny) - v->c[1], -v->c[2]};
+        for (int a = 0; a < 3; a++)
+            base[k][a] = (v->M[a] * w[0] + v->M[3 + a] * w[1] + v->M[6 + a] * w[2]) / u2;
+    }
+    for (int a = 0; a < 3; a++)
+        e[a] = v->M[6 + a] / u2;
+    double best = zhi;
+    for (int f = 0; f < rs->n_cm; f++) {
+        const colmap_t *cm = &rs->cm[f];
+        if (cm == v->cm || !cm->head)
+            continue;
+        /* in frame i: the corners at w_z = 0 and ztop, and the axis */
+        double lo4[4][3], hi4[4][3], d[3];
+        for (int a = 0; a < 3; a++)
+            d[a] = cm->M[3 * a] * e[0] + cm->M[3 * a + 1] * e[1] + cm->M[3 * a + 2] * e[2];
+        double cx = 0, cy = 0;
+        for (int k = 0; k < 4; k++) {
+            for (int a = 0; a < 3; a++)
+                lo4[k][a] = cm->M[3 * a] * base[k][0] + cm->M[3 * a + 1] * base[k][1] +
+                            cm->M[3 * a + 2] * base[k][2] + cm->c[a];
+            for (int a = 0; a < 3; a++)
+                hi4[k][a] = lo4[k][a] + v->ztop * d[a];
+            cx += lo4[k][0] + zhi * d[0] + hi4[k][0], cy += lo4[k][1] + zhi * d[1] + hi4[k][1];
+        }
+        cx /= 8, cy /= 8;
+        /* a cut that holds the box at zhi holds its centre: that bucket lists it */
+        const int i = (int)floor((cx - cm->lo[0]) / cm->kb), j = (int)floor((cy - cm->lo[1]) / cm->kb);
+        if (i < 0 || j < 0 || i >= cm->kx || j >= cm->ky)
+            continue;
+        for (int q = cm->head[(size_t)i * cm->ky + j]; q >= 0; q = cm->ent[q].next) {
+            const cutseg_t *g = &cm->seg[cm->ent[q].seg];
+            if (!box_in_cut(g, lo4, hi4, d, best))
+                continue;
+            double a = v->zmin, b = best; /* b holds */
+            if (box_in_cut(g, lo4, hi4, d, a))
+                b = a;
+            else
+                for (int it = 0; it < REST_CROSS_BISECT && b - a > 1e-6 * (1 + fabs(b)); it++) {
+                    const double m = 0.5 * (a + b);
+                    if (box_in_cut(g, lo4, hi4, d, m))
+                        b = m;
+                    else
+                        a = m;
+                }
+            best = b;
+        }
+    }
+    return best;
 }
 
 int rest_view_heights(const rest_view_t *v, double *hseg, uint64_t *mseg)
@@ -797,9 +1010,10 @@ int rest_view_heights(const rest_view_t *v, double *hseg, uint64_t *mseg)
     }
     /* a segment inside the sweep of an earlier cut in this frame: nothing above that cut's tip
      * (the bins cannot say so along the sweep's edge, where the cut left its wall) */
-    for (int s = 0; s < ns && v->cm; s++) {
+    for (int s = 0; s < ns; s++) {
         const double *A = &v->xy[2 * s], *B = n > 1 ? &v->xy[2 * s + 2] : &v->xy[2 * s];
-        const double z = swept_top(v->cm, A, B, v->sweep_reach);
+        double z = swept_top(v->cm, A, B, v->sweep_reach);
+        z = cross_top(v, A, B, fmin(z, hseg[s]));
         if (z < hseg[s]) {
             hseg[s] = z;
             if (sliced)
