@@ -367,8 +367,9 @@ static void test_columns(void)
  * bins alone must answer the stock's top (the slot's walls lie in the band the bins cannot
  * resolve along the sweep's edge). A path moved 0.01 towards the wall, or a reach 1e-4 wider,
  * meets the wall's material above the floor and sees the top again; so does the grid alone. A
- * frame shifted by 0.25 sees the floor there (the swept paths across frames). A pass along a quarter of the slot (its pieces within one recorded segment)
- * sees the floor; a path across the slot (over its walls) sees the top. */
+ * frame shifted by 0.25 sees the floor there (the swept paths across frames). A pass along a
+ * quarter of the slot (its pieces within one recorded segment) sees the floor; a path across
+ * the slot (over its walls) sees the top. */
 static void test_swept(void)
 {
     const double zero[3] = {0, 0, 0};
@@ -450,8 +451,116 @@ static void test_swept_frames(void)
         double q2[4] = {-0.5, -0.19, 0.5, -0.19};
         CHECK(rest_stock_heights(rs, side, zero, 1, q2, 2, 0.2, &h) == 0 && h >= 1,
               "0.01 into the floor: height %.4f (1)", h);
+        /* another set-up's cuts are not trusted (rest_stock_set_group): the grid's answer */
+        rest_stock_set_group(rs, 2);
+        CHECK(rest_stock_heights(rs, side, zero, 1, q, 2, 0.2, &h) == 0 && h >= 1,
+              "set-up 2: height %.4f (the grid's, 1)", h);
         rest_stock_free(rs);
     }
+    /* A's slot of radius 0.95 leaves the stock's last 0.05 (|y| > 0.95) above its floor: the
+     * box from B's height up to the stock's face meets it, whatever the height */
+    rest_stock_t *rs = rest_stock_new(half, 0.05);
+    CHECK(rs != NULL, "%s", cnc_last_error());
+    if (!rs)
+        return;
+    machine_op_t op = {.type = MACHINE_OP_MILL, .radius = 0.95, .depth = 0, .n_path = 2,
+                       .path = path};
+    memcpy(op.R, I3, sizeof I3);
+    CHECK(rest_stock_carve(rs, &op) == 0 &&
+              rest_stock_carve_columns(rs, I3, zero, 1, path, 2, 0.95, 0) == 0 &&
+              rest_stock_record_sweep(rs, I3, zero, 1, path, 2, 0.95, 0) == 0,
+          "%s", cnc_last_error());
+    double q[4] = {-0.5, -0.2, 0.5, -0.2}, h;
+    CHECK(rest_stock_heights(rs, side, zero, 1, q, 2, 0.2, &h) == 0 && h >= 0.95,
+          "the slot 0.05 short of the stock's side: height %.4f (at least 0.95)", h);
+    rest_stock_free(rs);
+}
+
+/* The quick kernels against their naive twins (rest_stock_set_naive): the same random cuts in
+ * two stocks (with their column maps and swept paths in the cuts' own frames), one asked cell
+ * by cell and bin by bin, in the cuts' frames, quarter-turn frames (the tool along each grid
+ * axis, turned about it), frames tilted by 1e-9 (the row filter's steepest case) and by a few
+ * degrees: heights, slices and engagements equal to the bit. */
+static void test_naive_twins(void)
+{
+    cnc_rng_t rng;
+    cnc_rng_seed(&rng, 37);
+    const double half[3] = {1.0, 0.7, 0.5}, zero[3] = {0, 0, 0};
+    rest_stock_t *a = rest_stock_new(half, 0.03), *b = rest_stock_new(half, 0.03);
+    CHECK(a && b, "%s", cnc_last_error());
+    if (!a || !b) {
+        rest_stock_free(a);
+        rest_stock_free(b);
+        return;
+    }
+    rest_stock_set_naive(b, 1);
+    machine_op_t ops[4];
+    double paths[4][8];
+    random_ops(&rng, 3, 4, 0.1, 0.4, -0.3, 0.3, ops, paths, a);
+    /* the ops' own frames get column maps (the fine maps and their windows) and swept paths */
+    for (int k = 0; k < 4; k++)
+        for (int t = 0; t < 2; t++) {
+            rest_stock_t *r = t ? b : a;
+            CHECK((!t || rest_stock_carve(b, &ops[k]) == 0) &&
+                      rest_stock_carve_columns(r, ops[k].R, zero, 1, ops[k].path, 4,
+                                               ops[k].radius, ops[k].depth) == 0 &&
+                      rest_stock_record_sweep(r, ops[k].R, zero, 1, ops[k].path, 4,
+                                              ops[k].radius, ops[k].depth) == 0,
+                  "%s", cnc_last_error());
+        }
+    /* frames: w = M p, M a rotation (and a unit of 2.5 for one) */
+    double frames[12][9];
+    int nf = 0;
+    for (int k = 0; k < 4; k++)
+        memcpy(frames[nf++], ops[k].R, sizeof ops[k].R);
+    const double quarter[4][9] = {{1, 0, 0, 0, 1, 0, 0, 0, 1},
+                                  {0, 1, 0, -1, 0, 0, 0, 0, 1},
+                                  {1, 0, 0, 0, 0, -1, 0, 1, 0},
+                                  {0, 0, 1, 0, 1, 0, -1, 0, 0}};
+    for (int f = 0; f < 4; f++)
+        memcpy(frames[nf++], quarter[f], sizeof quarter[f]);
+    const double tilts[3] = {1e-9, 0.05, 0.6};
+    for (int t = 0; t < 3; t++) {
+        double R[9];
+        machine_rotation(tilts[t], 0.5 * tilts[t], R);
+        memcpy(frames[nf++], R, sizeof R);
+    }
+    for (int i = 0; i < 9; i++)
+        frames[nf][i] = 2.5 * quarter[2][i];
+    nf++;
+    int same = 1, queries = 0, met = 0;
+    for (int f = 0; f < nf; f++) {
+        const double unit = f == nf - 1 ? 2.5 : 1;
+        for (int qi = 0; qi < 6; qi++) {
+            double q[8];
+            for (int j = 0; j < 8; j++) /* in an op's frame, half the queries on its path */
+                q[j] = f < 4 && qi % 2 ? ops[f].path[j] : unit * cnc_rng_range(&rng, -1, 1);
+            const double reach = unit * cnc_rng_range(&rng, 0.05, 0.3);
+            double ha[3], hb[3], ea[3], eb[3];
+            uint64_t ma[3], mb[3];
+            const double zlo = -unit, zhi = unit;
+            CHECK(rest_stock_heights_sliced(a, frames[f], zero, unit, q, 4, reach, zlo, zhi, ha,
+                                            ma) == 0 &&
+                      rest_stock_heights_sliced(b, frames[f], zero, unit, q, 4, reach, zlo, zhi,
+                                                hb, mb) == 0 &&
+                      rest_stock_engagement_seg(a, frames[f], zero, unit, q, 4, reach, 0, ea) ==
+                          0 &&
+                      rest_stock_engagement_seg(b, frames[f], zero, unit, q, 4, reach, 0, eb) ==
+                          0,
+                  "%s", cnc_last_error());
+            for (int s = 0; s < 3; s++) {
+                same &= ha[s] == hb[s] && ma[s] == mb[s] && ea[s] == eb[s];
+                met += ha[s] > -INFINITY;
+            }
+            queries++;
+        }
+    }
+    CHECK(same, "the quick kernels' answers differ from the naive twins'");
+    CHECK(queries == 6 * nf && met > 20, "%d queries, %d segments with material", queries, met);
+    printf("rest naive twins: %d queries in %d frames, %d segments with material, all equal\n",
+           queries, nf, met);
+    rest_stock_free(a);
+    rest_stock_free(b);
 }
 
 /* The safety property across orientations: random ops, each in its own tilted frame, carved
@@ -467,8 +576,11 @@ static void test_swept_frames_conservative(void)
     for (int it = 0; it < 8; it++) {
         rest_stock_t *rs = rest_stock_new(half, 0.04), *plain = rest_stock_new(half, 0.04);
         CHECK(rs && plain, "%s", cnc_last_error());
-        if (!rs || !plain)
+        if (!rs || !plain) {
+            rest_stock_free(rs);
+            rest_stock_free(plain);
             return;
+        }
         machine_op_t ops[4];
         double paths[4][8];
         const int nops = 2 + it % 3;
@@ -649,6 +761,7 @@ int main(void)
     test_swept();
     test_swept_frames();
     test_swept_frames_conservative();
+    test_naive_twins();
     test_columns_conservative();
     test_view();
     return test_report("test_rest");

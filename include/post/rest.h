@@ -129,6 +129,14 @@ int rest_stock_carve_columns(rest_stock_t *rs, const double M[9], const double c
  * Record a cut as rest_stock_carve_columns does (same arguments and errors). */
 int rest_stock_record_sweep(rest_stock_t *rs, const double M[9], const double c[3], double unit,
                             const double *xy, int n, double r, double z);
+/* The set-up the cuts recorded and the views made from now on belong to (0 at first): a view
+ * trusts only its own set-up's swept paths. After a manual turn the part may not sit exactly
+ * where the model puts it, which the bins' margin of half a cell absorbs and the swept paths,
+ * exact, would not. */
+void rest_stock_set_group(rest_stock_t *rs, int group);
+/* The naive twins of the quick kernels, for tests: the height maps built cell by cell, their
+ * windows bin by bin; the answers are the same. */
+void rest_stock_set_naive(rest_stock_t *rs, int naive);
 
 /* The material cells left (for tests). */
 long rest_stock_count(const rest_stock_t *rs);

@@ -1639,7 +1639,7 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                 seg[ns] = (canon_seg_t){.end = ns + 1, .dir = 0};
     }
     /* Rest-aware passes (docs/posts.md "Rest-aware passes"): the path cut into pieces (a
-     * straight segment into pieces of about four of the rest grid's cells, an arc into the merged
+     * straight segment into pieces of twice a rest cell's diagonal, an arc into the merged
      * points it spans), and hp[j], the highest material the operations before this one left
      * within the cutter's reach of piece j, as a work z; the passes start at the highest of
      * them, and each pass cuts only the runs of pieces with material above its level. */
@@ -2228,6 +2228,8 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
                 }
             }
         }
+        if (rest)
+            rest_stock_set_group(rest, o->setup); /* swept paths: not across a manual turn */
         rc = emit_op(&e, plan, mach, opt, o, rest, rest_margin_mm, scratch, seg, rpts, rdist);
         if (rc == 0 && rest) {
             /* Carve what the program cuts, not the plan's op: the matched tool may be up to
@@ -2243,8 +2245,8 @@ int canon_build(const plan_t *plan_in, const tool_lib_t *lib, const machfile_t *
             else
                 cut.depth += fmax(0, tools_tip_len(t) - po->tip_mm) / mm;
             rc = rest_stock_carve(rest, &cut);
-            /* the same cut in this frame's column map, from the plan's own path (the emitted
-             * moves stray from it by no more than the radius taken off above) */
+            /* the same cut in this frame's column map, from the merged path emit_op cut (the
+             * emitted moves stray from it by no more than the radius taken off above) */
             if (rc == 0 && mop->type == MACHINE_OP_MILL && !po->skipped) {
                 double M[9], c[3];
                 const double zc = op_work_path(plan, mach, opt, o, scratch);

@@ -9,18 +9,21 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* A column map of one output frame (rest.h "column maps"): top[i * ny + j], an upper bound on
- * the top of the material over the whole square of bin (i, j) (side b, from lo), +INFINITY
- * where nothing has been said about it. */
+/* A segment of a recorded cut's path (rest.h "Swept paths"), output units. */
 typedef struct {
-    double ax, ay, bx, by; /* a segment of a recorded cut's path (output units) */
+    double ax, ay, bx, by; /* the segment */
     double r, z;           /* its cutter's radius, its tip's height */
+    int group;             /* the set-up it was cut in (rest_stock_set_group) */
 } cutseg_t;
 
+/* A bucket's list of segments: an index into the segments, the next entry (-1: none). */
 typedef struct {
     int seg, next;
 } cutent_t;
 
+/* A column map of one output frame (rest.h "column maps"): top[i * ny + j], an upper bound on
+ * the top of the material over the whole square of bin (i, j) (side b, from lo), +INFINITY
+ * where nothing has been said about it. */
 typedef struct {
     double M[9], c[3];
     double lo[2], b;
@@ -35,7 +38,8 @@ typedef struct {
     long n_ent, cap_ent;
     int *head, kx, ky;
     double kb;
-    int full; /* a cut did not fit: its segments are left out (the answers still hold) */
+    int full; /* out of room: this cut and the frame's later ones are not recorded (the bins
+               * still answer for them, which holds) */
 } colmap_t;
 
 struct rest_stock {
@@ -45,6 +49,9 @@ struct rest_stock {
     unsigned char *m;
     colmap_t cm[REST_MAX_FRAMES];
     int n_cm;
+    long n_seg, n_ent; /* the swept paths' segments and bucket entries, all frames */
+    int group;         /* the set-up being emitted (rest_stock_set_group) */
+    int naive;         /* the height maps cell by cell, the windows bin by bin (tests) */
 };
 
 rest_stock_t *rest_stock_new(const double half[3], double cell)
@@ -107,6 +114,10 @@ void rest_stock_free(rest_stock_t *rs)
 }
 
 double rest_stock_margin(const rest_stock_t *rs) { return rs->margin; }
+
+void rest_stock_set_group(rest_stock_t *rs, int group) { rs->group = group; }
+
+void rest_stock_set_naive(rest_stock_t *rs, int naive) { rs->naive = naive; }
 
 long rest_stock_count(const rest_stock_t *rs)
 {
@@ -245,13 +256,49 @@ static void colmap_box(const colmap_t *cm, const double *A, const double *B, dou
     }
 }
 
-/* Swept paths (rest.h): keep the cut's segments, each in the buckets its box grown by r meets.
- * Out of memory or past REST_SWEPT_MAX_ENTRIES the cut is left out (cm->full), which only
- * leaves the bins to answer for it. */
+/* Swept paths (rest.h): keep the cut's segments, each in the buckets within its radius (a
+ * bucket's square within r of the segment: its centre within r plus the square's
+ * half-diagonal). A cut that does not fit the budget (REST_SWEPT_MAX_SEGS segments and
+ * REST_SWEPT_MAX_ENTRIES bucket entries over all frames: 56 + 64 MiB, about the column maps'
+ * bins) or memory is left out, with the frame's later ones (cm->full): the bins still answer
+ * for them. Segments wholly outside the map are not kept (no query reaches them). */
 #define REST_SWEPT_EPS 1e-9 /* output units: the rounding of the distances */
-#define REST_SWEPT_MAX_ENTRIES (4L * 1024 * 1024)
-#define REST_SWEPT_BUCKET 16 /* a bucket's side, in bins */
-static void record_cut(colmap_t *cm, const double *xy, int n, double r, double z)
+#define REST_SWEPT_MAX_SEGS (1L * 1024 * 1024)
+#define REST_SWEPT_MAX_ENTRIES (8L * 1024 * 1024)
+/* A bucket's side, in bins (about 2 mm on a 100 mm stock): a few segments of a raster's lanes
+ * per bucket, and few buckets per segment. */
+#define REST_SWEPT_BUCKET 16
+
+/* The buckets of cm within g of segment A-B: counted, and with `insert` given segment id. */
+static long swept_buckets(colmap_t *cm, const double *A, const double *B, double g, int id,
+                          int insert)
+{
+    /* clamped in floating point before the conversion (a far segment: no bucket) */
+    const double f0 = floor((fmin(A[0], B[0]) - g - cm->lo[0]) / cm->kb);
+    const double f1 = floor((fmax(A[0], B[0]) + g - cm->lo[0]) / cm->kb);
+    const double f2 = floor((fmin(A[1], B[1]) - g - cm->lo[1]) / cm->kb);
+    const double f3 = floor((fmax(A[1], B[1]) + g - cm->lo[1]) / cm->kb);
+    const int k0 = (int)fmax(0, fmin(cm->kx, f0)), k1 = (int)fmin(cm->kx - 1, fmax(-1, f1));
+    const int k2 = (int)fmax(0, fmin(cm->ky, f2)), k3 = (int)fmin(cm->ky - 1, fmax(-1, f3));
+    const double reach = g + cm->kb * 0.70710678118654752;
+    long count = 0;
+    for (int i = k0; i <= k1; i++)
+        for (int j = k2; j <= k3; j++) {
+            const double cx = cm->lo[0] + (i + 0.5) * cm->kb, cy = cm->lo[1] + (j + 0.5) * cm->kb;
+            if (seg_dist2(cx, cy, A, B) > reach * reach)
+                continue;
+            count++;
+            if (insert) {
+                int *h = &cm->head[(size_t)i * cm->ky + j];
+                cm->ent[cm->n_ent] = (cutent_t){id, *h};
+                *h = (int)cm->n_ent++;
+            }
+        }
+    return count;
+}
+
+static void record_cut(rest_stock_t *rs, colmap_t *cm, const double *xy, int n, double r,
+                       double z)
 {
     if (cm->full)
         return;
@@ -267,42 +314,28 @@ static void record_cut(colmap_t *cm, const double *xy, int n, double r, double z
             cm->head[i] = -1;
     }
     const int ns = n > 1 ? n - 1 : 1;
+    const double g = r + REST_SWEPT_EPS;
     /* count first: a cut goes in whole or not at all */
-    long need = 0;
-    int (*box)[4] = malloc((size_t)ns * sizeof *box);
-    if (!box) {
-        cm->full = 1;
-        return;
-    }
+    long need = 0, keep = 0;
     for (int s = 0; s < ns; s++) {
         const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
-        int *k = box[s];
-        const double g = r + REST_SWEPT_EPS;
-        k[0] = (int)floor((fmin(A[0], B[0]) - g - cm->lo[0]) / cm->kb);
-        k[1] = (int)floor((fmax(A[0], B[0]) + g - cm->lo[0]) / cm->kb);
-        k[2] = (int)floor((fmin(A[1], B[1]) - g - cm->lo[1]) / cm->kb);
-        k[3] = (int)floor((fmax(A[1], B[1]) + g - cm->lo[1]) / cm->kb);
-        k[0] = k[0] < 0 ? 0 : k[0], k[2] = k[2] < 0 ? 0 : k[2];
-        k[1] = k[1] >= cm->kx ? cm->kx - 1 : k[1], k[3] = k[3] >= cm->ky ? cm->ky - 1 : k[3];
-        if (k[1] >= k[0] && k[3] >= k[2])
-            need += (long)(k[1] - k[0] + 1) * (k[3] - k[2] + 1);
+        const long c = swept_buckets(cm, A, B, g, 0, 0);
+        need += c, keep += c > 0;
     }
-    if (cm->n_ent + need > REST_SWEPT_MAX_ENTRIES || cm->n_seg + ns > INT32_MAX / 2) {
-        free(box);
+    if (rs->n_ent + need > REST_SWEPT_MAX_ENTRIES || rs->n_seg + keep > REST_SWEPT_MAX_SEGS) {
         cm->full = 1;
         return;
     }
-    if (cm->n_seg + ns > cm->cap_seg) {
+    if (cm->n_seg + keep > cm->cap_seg) {
         long cap = cm->cap_seg ? 2 * cm->cap_seg : 1024;
-        while (cap < cm->n_seg + ns)
+        while (cap < cm->n_seg + keep)
             cap *= 2;
-        cutseg_t *g = realloc(cm->seg, (size_t)cap * sizeof *g);
-        if (!g) {
-            free(box);
+        cutseg_t *sg = realloc(cm->seg, (size_t)cap * sizeof *sg);
+        if (!sg) {
             cm->full = 1;
             return;
         }
-        cm->seg = g, cm->cap_seg = cap;
+        cm->seg = sg, cm->cap_seg = cap;
     }
     if (cm->n_ent + need > cm->cap_ent) {
         long cap = cm->cap_ent ? 2 * cm->cap_ent : 4096;
@@ -310,25 +343,21 @@ static void record_cut(colmap_t *cm, const double *xy, int n, double r, double z
             cap *= 2;
         cutent_t *e = realloc(cm->ent, (size_t)cap * sizeof *e);
         if (!e) {
-            free(box);
             cm->full = 1;
             return;
         }
         cm->ent = e, cm->cap_ent = cap;
     }
+    const long e0 = cm->n_ent;
     for (int s = 0; s < ns; s++) {
         const double *A = &xy[2 * s], *B = n > 1 ? &xy[2 * s + 2] : &xy[2 * s];
+        if (swept_buckets(cm, A, B, g, 0, 0) == 0)
+            continue;
         const int id = (int)cm->n_seg++;
-        cm->seg[id] = (cutseg_t){A[0], A[1], B[0], B[1], r, z};
-        const int *k = box[s];
-        for (int i = k[0]; i <= k[1]; i++)
-            for (int j = k[2]; j <= k[3]; j++) {
-                int *h = &cm->head[(size_t)i * cm->ky + j];
-                cm->ent[cm->n_ent] = (cutent_t){id, *h};
-                *h = (int)cm->n_ent++;
-            }
+        cm->seg[id] = (cutseg_t){A[0], A[1], B[0], B[1], r, z, rs->group};
+        swept_buckets(cm, A, B, g, id, 1);
     }
-    free(box);
+    rs->n_seg += keep, rs->n_ent += cm->n_ent - e0;
 }
 
 /* The lowest tip height among the recorded cuts whose sweep holds the whole of the disc of
@@ -336,7 +365,8 @@ static void record_cut(colmap_t *cm, const double *xy, int n, double r, double z
  * REST_SWEPT_EPS of both A and B (the stadium about S is convex, so of all of A-B, and a disc
  * of radius reach about a point within r - reach of S lies within r of S). +INFINITY when none
  * does. The cut left nothing above its tip there (rest.h "Swept paths"). */
-static double swept_top(const colmap_t *cm, const double *A, const double *B, double reach)
+static double swept_top(const colmap_t *cm, const double *A, const double *B, double reach,
+                        int group)
 {
     if (!cm || !cm->head)
         return INFINITY;
@@ -347,7 +377,7 @@ static double swept_top(const colmap_t *cm, const double *A, const double *B, do
     double best = INFINITY;
     for (int e = cm->head[(size_t)i * cm->ky + j]; e >= 0; e = cm->ent[e].next) {
         const cutseg_t *g = &cm->seg[cm->ent[e].seg];
-        if (!(g->z < best))
+        if (!(g->z < best) || g->group != group)
             continue;
         const double d = g->r - reach + REST_SWEPT_EPS;
         if (!(d >= 0))
@@ -370,7 +400,7 @@ int rest_stock_record_sweep(rest_stock_t *rs, const double M[9], const double c[
             return cnc_error_set(CNC_EINVAL, "rest stock: path point %d is not finite", i / 2);
     colmap_t *cm = n > 0 ? colmap_of(rs, M, c, unit, 1) : NULL;
     if (cm)
-        record_cut(cm, xy, n, r, z);
+        record_cut(rs, cm, xy, n, r, z);
     return 0;
 }
 
@@ -421,6 +451,7 @@ typedef struct {
     int nx, ny;
     double lo[2], b, margin, bin_r, grow;
     double zlo, sh;
+    int naive; /* the naive twins (rest_stock_set_naive) */
 } hmap_t;
 
 /* The slices [zlo + s sh, zlo + (s + 1) sh] that [z0, z1] meets (the last holds all above). */
@@ -435,10 +466,33 @@ static uint64_t slice_bits(double zlo, double sh, double z0, double z1)
 }
 
 /* out = the max of in (and sout the union of sin, when given) over the 2k + 1 bins about each
- * bin of an nx x ny map, along v (along_u 0) or along u: per line, van Herk's running maxima
+ * bin of an nx x ny map, along v (along_u 0) or along u: bin by bin (the naive twin), or per
+ * line, van Herk's running maxima
  * over blocks of 2k + 1 (a bin's window spans at most two blocks: the suffix maximum of the
  * first from its start and the prefix maximum of the second up to its end), so the cost does
  * not grow with k; the same for the union of the slices. */
+static void window_max_naive(const float *in, const uint64_t *sin, float *out, uint64_t *sout,
+                             int nx, int ny, int k, int along_u)
+{
+    const int n = along_u ? nx : ny;
+    for (int u = 0; u < nx; u++)
+        for (int v = 0; v < ny; v++) {
+            float m = -INFINITY;
+            uint64_t bits = 0;
+            const int at = along_u ? u : v;
+            for (int w = at - k; w <= at + k; w++)
+                if (w >= 0 && w < n) {
+                    const size_t i = along_u ? (size_t)w * ny + v : (size_t)u * ny + w;
+                    m = fmaxf(m, in[i]);
+                    if (sout)
+                        bits |= sin[i];
+                }
+            out[(size_t)u * ny + v] = m;
+            if (sout)
+                sout[(size_t)u * ny + v] = bits;
+        }
+}
+
 static int window_max(const float *in, const uint64_t *sin, float *out, uint64_t *sout, int nx,
                       int ny, int k, int along_u)
 {
@@ -510,8 +564,11 @@ static float *hmap_dilate(const hmap_t *hm, double extra, uint64_t **Sd)
     }
     const int k = (int)ceil((hm->margin + 2 * hm->bin_r + extra) / hm->b);
     /* a square window, a superset of the disc: the max along v, then along u */
-    if (window_max(hm->H, hm->S, T, ST, hm->nx, hm->ny, k, 0) < 0 ||
-        window_max(T, ST, D, S, hm->nx, hm->ny, k, 1) < 0) {
+    if (hm->naive) {
+        window_max_naive(hm->H, hm->S, T, ST, hm->nx, hm->ny, k, 0);
+        window_max_naive(T, ST, D, S, hm->nx, hm->ny, k, 1);
+    } else if (window_max(hm->H, hm->S, T, ST, hm->nx, hm->ny, k, 0) < 0 ||
+               window_max(T, ST, D, S, hm->nx, hm->ny, k, 1) < 0) {
         free(D);
         free(T);
         free(S);
@@ -595,7 +652,7 @@ static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[
                       const double *xy, int n, double reach, double zlo, double sh, hmap_t *hm)
 {
     memset(hm, 0, sizeof *hm);
-    hm->zlo = zlo, hm->sh = sh;
+    hm->zlo = zlo, hm->sh = sh, hm->naive = rs->naive;
     if (!(unit > 0) || !(reach >= 0))
         return cnc_error_set(CNC_EINVAL, "rest stock: bad units %g or reach %g", unit, reach);
     hm->margin = rs->margin * unit;
@@ -632,7 +689,7 @@ static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[
     /* a map axis along one grid axis only (a quarter-turn frame) bounds that axis's cells to
      * the map's window (one cell more each side) */
     int rlo[3] = {0, 0, 0}, rhi[3] = {rs->g.n[0] - 1, gy - 1, gz - 1};
-    for (int r = 0; r < 2; r++) {
+    for (int r = 0; r < 2 && !rs->naive; r++) {
         int axis = -1, count = 0;
         for (int a = 0; a < 3; a++)
             if (fabs(M[3 * r + a]) > 1e-12 * unit)
@@ -646,14 +703,17 @@ static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[
             p1 = p2, p2 = tmp;
         }
         const double ha = (rs->g.hi[axis] - rs->g.lo[axis]) / rs->g.n[axis];
-        const double i1 = floor((p1 - rs->g.lo[axis]) / ha) - 1, i2 = ceil((p2 - rs->g.lo[axis]) / ha) + 1;
-        rlo[axis] = (int)fmax(rlo[axis], i1), rhi[axis] = (int)fmin(rhi[axis], i2);
+        const double i1 = floor((p1 - rs->g.lo[axis]) / ha) - 1;
+        const double i2 = ceil((p2 - rs->g.lo[axis]) / ha) + 1;
+        /* clamped in floating point before the conversion (an empty range stays empty) */
+        rlo[axis] = (int)fmin(rs->g.n[axis], fmax(rlo[axis], i1));
+        rhi[axis] = (int)fmax(-1, fmin(rhi[axis], i2));
     }
     /* The tool axis along a grid axis t (w0 and w1 do not change along it): a row of cells
      * along t falls in one bin, and a run of material cells in it gives one span of heights,
      * whose slices are those of its cells (their margins, half a diagonal, overlap) */
     int ta = -1;
-    for (int a = 0; a < 3 && ta < 0; a++)
+    for (int a = 0; a < 3 && ta < 0 && !rs->naive; a++)
         if (fabs(M[a]) <= 1e-12 * unit && fabs(M[3 + a]) <= 1e-12 * unit)
             ta = a;
     if (ta >= 0) {
@@ -704,7 +764,7 @@ static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[
             const double v0 = (M[3] * p0[0] + M[4] * p0[1] + M[5] * p0[2] + c[1] - lo[1]) / b;
             double klo = 0, khi = gz - 1;
             const double a0[2] = {u0, v0}, da[2] = {du, dv}, lim[2] = {nx, ny};
-            for (int q = 0; q < 2; q++) {
+            for (int q = 0; q < 2 && !rs->naive; q++) {
                 if (fabs(da[q]) < 1e-12) {
                     if (a0[q] < -1 || a0[q] > lim[q] + 1)
                         klo = 1, khi = 0;
@@ -717,6 +777,8 @@ static int hmap_build(const rest_stock_t *rs, const double M[9], const double c[
                 }
                 klo = fmax(klo, floor(k1) - 1), khi = fmin(khi, ceil(k2) + 1);
             }
+            if (!(klo <= khi)) /* none (klo may be far beyond the row: no conversion) */
+                continue;
             for (int k = (int)klo; k <= (int)khi; k++) {
                 if (!row[k])
                     continue;
@@ -817,6 +879,7 @@ struct rest_view {
     const rest_stock_t *rs;
     double M[9], c[3], unit;
     double zmin, ztop; /* the stock box's lowest and highest w_z in this frame */
+    int group;         /* the set-up whose swept paths it trusts (rest_stock_set_group) */
     double *xy;    /* the polyline (a copy) */
     int n;
     double reach, sweep_reach;
@@ -842,7 +905,7 @@ int rest_view_new(const rest_stock_t *rs, const double M[9], const double c[3], 
         const double sh = isfinite(zlo) && isfinite(zhi) && zhi > zlo ? (zhi - zlo) / 64 : 0;
         const int rc = maps_build(rs, M, c, unit, v->xy, n, reach, zlo, sh, &v->hm, &v->fm);
         v->cm = colmap_of((rest_stock_t *)rs, M, c, unit, 0);
-        v->rs = rs, v->unit = unit;
+        v->rs = rs, v->unit = unit, v->group = rs->group;
         memcpy(v->M, M, sizeof v->M);
         memcpy(v->c, c, sizeof v->c);
         v->zmin = INFINITY, v->ztop = -INFINITY;
@@ -875,8 +938,9 @@ void rest_view_free(rest_view_t *v)
 /* Swept paths of the other set-up orientations (rest.h "Swept paths"): a recorded cut in
  * frame i cleared every point within r of its segment across i's tool axis and above its tip
  * along it. The material within reach of view segment A-B above the view's height z lies in a
- * box (the segment's stadium grown to a rectangle, from z up to the stock's top in the view's
- * frame); when the box's 8 corners lie within such a cut (which is convex), so does the box.
+ * box (the segment's stadium grown to a rectangle, from z up to zhi, the bound already known,
+ * or the stock's top in the view's frame if lower); when the box's 8 corners lie within such a
+ * cut (which is convex), so does the box.
  * The lowest z at which one recorded cut holds the box (bisected: a higher box is a smaller
  * one), or zhi when none holds it at zhi. */
 #define REST_CROSS_BISECT 24
@@ -936,18 +1000,19 @@ static double cross_top(const rest_view_t *v, const double *A, const double *B, 
             for (int a = 0; a < 3; a++)
                 lo4[k][a] = cm->M[3 * a] * base[k][0] + cm->M[3 * a + 1] * base[k][1] +
                             cm->M[3 * a + 2] * base[k][2] + cm->c[a];
-            for (int a = 0; a < 3; a++)
-                hi4[k][a] = lo4[k][a] + v->ztop * d[a];
+            for (int a = 0; a < 3; a++) /* no material lies above zhi either */
+                hi4[k][a] = lo4[k][a] + fmin(v->ztop, zhi) * d[a];
             cx += lo4[k][0] + zhi * d[0] + hi4[k][0], cy += lo4[k][1] + zhi * d[1] + hi4[k][1];
         }
         cx /= 8, cy /= 8;
         /* a cut that holds the box at zhi holds its centre: that bucket lists it */
-        const int i = (int)floor((cx - cm->lo[0]) / cm->kb), j = (int)floor((cy - cm->lo[1]) / cm->kb);
+        const int i = (int)floor((cx - cm->lo[0]) / cm->kb);
+        const int j = (int)floor((cy - cm->lo[1]) / cm->kb);
         if (i < 0 || j < 0 || i >= cm->kx || j >= cm->ky)
             continue;
         for (int q = cm->head[(size_t)i * cm->ky + j]; q >= 0; q = cm->ent[q].next) {
             const cutseg_t *g = &cm->seg[cm->ent[q].seg];
-            if (!box_in_cut(g, lo4, hi4, d, best))
+            if (g->group != v->group || !box_in_cut(g, lo4, hi4, d, best))
                 continue;
             double a = v->zmin, b = best; /* b holds */
             if (box_in_cut(g, lo4, hi4, d, a))
@@ -1012,7 +1077,7 @@ int rest_view_heights(const rest_view_t *v, double *hseg, uint64_t *mseg)
      * (the bins cannot say so along the sweep's edge, where the cut left its wall) */
     for (int s = 0; s < ns; s++) {
         const double *A = &v->xy[2 * s], *B = n > 1 ? &v->xy[2 * s + 2] : &v->xy[2 * s];
-        double z = swept_top(v->cm, A, B, v->sweep_reach);
+        double z = swept_top(v->cm, A, B, v->sweep_reach, v->group);
         z = cross_top(v, A, B, fmin(z, hseg[s]));
         if (z < hseg[s]) {
             hseg[s] = z;
