@@ -374,11 +374,15 @@ static void check_safety(const plan_t *plan, const machfile_t *m, const canon_op
             const tool_t *tt = &p->tools[tool];
             /* a light cut (docs/posts.md "Light cuts"): deeper, never past 0.9 of the flutes,
              * and max_doc again in the floor slab */
-            const double lim = oi && oi->light_ap > 0 && mv->p[2] >= oi->light_zl - 1e-9
-                                   ? oi->light_ap
-                                   : tt->max_doc;
+            double lim = oi && oi->light_ap > 0 && mv->p[2] >= oi->light_zl - 1e-9
+                             ? oi->light_ap
+                             : tt->max_doc;
+            /* a skin's passes above light_zs (docs/posts.md "Skins") */
+            if (oi && oi->light_ap_s > 0 && mv->p[2] >= oi->light_zs - 1e-9)
+                lim = fmax(lim, oi->light_ap_s);
             if (level - mv->p[2] > lim + 1e-9 ||
-                (oi && oi->light_ap > 0.9 * tt->flute_len + 1e-9))
+                (oi && oi->light_ap > 0.9 * tt->flute_len + 1e-9) ||
+                (oi && oi->light_ap_s > 0.9 * tt->flute_len + 1e-9))
                 bad_doc++;
             level = mv->p[2];
         }
@@ -812,6 +816,53 @@ static void test_rest_swept(void)
     CHECK(p.cycle_s < q.cycle_s, "cycle %.1f s, %.1f s without", p.cycle_s, q.cycle_s);
     printf("rest swept: B %.0f -> %.0f mm fed, C %d descents in air, cycle %.1f -> %.1f s\n",
            fbq, fb, descents, q.cycle_s, p.cycle_s);
+    canon_free(&p);
+    canon_free(&q);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
+/* Skins (docs/posts.md "Skins"): A, T5 (6 mm), a slot along y = 0 from x = -10 to 10, 8 mm
+ * deep; B, T3 (4 mm, max_doc 1, flutes 12), along y = 1.02 to 12 mm: above A's floor its disc
+ * leaves A's sweep by a ring 0.02 mm wide (1.02 - (3 - 2)), so those passes may be deep
+ * (max_doc x D / the ring's engagement, at most 2 D), and below it max_doc again; no pass
+ * deeper than that (check_safety), and fewer passes than --no-light's. */
+static void test_rest_skin(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    asym_load(&plan, &lib, &m);
+    const double s = plan.norm.scale;
+    const double a[4] = {-10, 0, 10, 0}, b[4] = {-10, 1.02, 10, 1.02};
+    asym_keep(&plan, 2);
+    set_op(&plan.ops[0], s, a, 2, 10 - 8);
+    set_op(&plan.ops[1], s, b, 2, 10 - 12);
+    plan.ops[1].tool = 3, plan.ops[1].radius = 2 * s;
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    canon_prog_t p, q;
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    check_safety(&plan, &m, &o, &p, &lib);
+    o.light = 0;
+    CHECK(canon_build(&plan, &lib, &m, &o, &q) == 0, "%s", cnc_last_error());
+    const canon_opinfo_t *oi = &p.ops[1];
+    CHECK(oi->light_ap_s > 1 + 1e-9 && oi->light_ap_s <= 8 + 1e-9 && fabs(oi->light_zs + 8) < 1e-6,
+          "B's skin: passes of %.3f mm above Z%.3f (more than max_doc 1, above A's floor Z-8)",
+          oi->light_ap_s, oi->light_zs);
+    int passes_p = 0, passes_q = 0;
+    double zp = 0, zq = 0;
+    for (int i = 1; i < p.n; i++)
+        if (p.m[i].op == 1 && p.m[i].kind == CANON_FEED && p.m[i].p[2] < zp - 1e-9)
+            zp = p.m[i].p[2], passes_p++;
+    for (int i = 1; i < q.n; i++)
+        if (q.m[i].op == 1 && q.m[i].kind == CANON_FEED && q.m[i].p[2] < zq - 1e-9)
+            zq = q.m[i].p[2], passes_q++;
+    CHECK(fabs(zp + 12) < 1e-9 && fabs(zq + 12) < 1e-9, "B's floor Z%.3f / Z%.3f (Z-12)", zp, zq);
+    CHECK(p.cycle_s < q.cycle_s, "cycle %.1f s, %.1f s without light cuts", p.cycle_s, q.cycle_s);
+    printf("skin: B's passes %.2f mm deep above Z%.1f, cycle %.1f -> %.1f s\n", oi->light_ap_s,
+           oi->light_zs, q.cycle_s, p.cycle_s);
     canon_free(&p);
     canon_free(&q);
     plan_free(&plan);
@@ -2453,6 +2504,7 @@ int main(void)
     test_phase_order();
     test_rest_passes();
     test_rest_swept();
+    test_rest_skin();
     test_light_cuts();
     test_light_two_sided();
     test_light_proved();

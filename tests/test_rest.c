@@ -626,6 +626,45 @@ static void test_swept_frames_conservative(void)
            "the exact top %.4f\n", tested, lower, worst);
 }
 
+/* The swept paths' skins (rest.h): the slot of slot_stock (radius 0.5, tip at z = 0) and a
+ * cutter of radius 0.48 on a line 0.03 nearer one wall: its disc leaves the slot's sweep by a
+ * ring x = 0.03 - (0.5 - 0.48) = 0.01 wide. Above the floor its engagement is at most the
+ * ring's, max(2 x, the ring's chord 2 sqrt(R^2 - (R - x)^2)), and at least the 0.01 it truly
+ * cuts from the wall; below the floor the bins' answer (more). rest_view_swept gives the floor
+ * and x. */
+static void test_swept_skin(void)
+{
+    const double zero[3] = {0, 0, 0};
+    rest_stock_t *rs = slot_stock(1);
+    if (!rs)
+        return;
+    double q[4] = {-0.6, 0.03, 0.6, 0.03}, ae, ae_low;
+    const double R = 0.48, x = 0.01;
+    const double ring = fmax(2 * x, 2 * sqrt(R * R - (R - x) * (R - x)));
+    CHECK(fabs(rest_swept_ring_ae(R, x) - ring) < 1e-12 && rest_swept_ring_ae(R, 0) == 0 &&
+              rest_swept_ring_ae(R, 2 * R) == 2 * R,
+          "ring engagement %.6f (%.6f)", rest_swept_ring_ae(R, x), ring);
+    CHECK(rest_stock_engagement(rs, I3, zero, 1, q, 2, R, 0.2, &ae) == 0 &&
+              rest_stock_engagement(rs, I3, zero, 1, q, 2, R, -0.1, &ae_low) == 0,
+          "%s", cnc_last_error());
+    CHECK(ae <= ring + 1e-9 && ae >= x - 1e-9, "above the floor: engagement %.4f (%.4f at most, "
+          "%.2f cut)", ae, ring, x);
+    CHECK(ae_low > ring, "below the floor: engagement %.4f (the bins', above %.4f)", ae_low, ring);
+    rest_view_t *v = NULL;
+    CHECK(rest_view_new(rs, I3, zero, 1, q, 2, R, R, NAN, NAN, &v) == 0 && v, "%s",
+          cnc_last_error());
+    if (v) {
+        double zs, xs;
+        CHECK(rest_view_swept(v, 0.05, &zs, &xs) == 0 && fabs(zs) < 1e-12 &&
+                  fabs(xs - x) < 1e-9,
+              "skin: tip %.4f (0), ring %.6f (0.01)", zs, xs);
+        CHECK(rest_view_swept(v, 0.005, &zs, &xs) == 0 && zs == INFINITY,
+              "skin wider than emax: tip %g (none)", zs);
+        rest_view_free(v);
+    }
+    rest_stock_free(rs);
+}
+
 /* The safety property with column maps: random ops in one frame, carved into the grid and the
  * frame's column map, random queries in that frame: the height is never below the exact
  * model's material top within reach, and never above the grid's own answer. */
@@ -762,6 +801,7 @@ int main(void)
     test_swept_frames();
     test_swept_frames_conservative();
     test_naive_twins();
+    test_swept_skin();
     test_columns_conservative();
     test_view();
     return test_report("test_rest");

@@ -124,6 +124,9 @@ typedef struct {
     double light_ap;     /* milling: a light cut's largest pass depth above light_zl, mm (0:
                           * every pass at most max_doc; docs/posts.md "Light cuts") */
     double light_zl;     /* the floor slab's top, work frame: passes below it are max_doc */
+    double light_ap_s;   /* a skin's pass depth above light_zs, mm (0: none; docs/posts.md
+                          * "Skins"), before the light_ap / max_doc passes below it */
+    double light_zs;
 } canon_opinfo_t;
 
 typedef struct {

@@ -134,6 +134,16 @@ int rest_stock_record_sweep(rest_stock_t *rs, const double M[9], const double c[
  * where the model puts it, which the bins' margin of half a cell absorbs and the swept paths,
  * exact, would not. */
 void rest_stock_set_group(rest_stock_t *rs, int group);
+/* The swept paths' skins. Where the cutter's disc about a view's segment leaves a recorded cut's
+ * sweep (this frame, this set-up) by a ring at most x wide (a smaller mill along a larger
+ * one's wall a little nearer to it, a finishing pass along a roughing one), the material above
+ * that cut's tip within its reach lies in that ring: rest_view_engagement's bound there is at
+ * most rest_swept_ring_ae(sweep_reach, x), the larger of 2 x (both sides) and the ring's chord
+ * across the cutter (what lies ahead of it at the path's ends and corners); 0 for x <= 0.
+ * rest_view_swept gives per segment of the view the lowest such tip with x <= emax (zseg,
+ * +INFINITY where none) and its x (xseg). 0. */
+double rest_swept_ring_ae(double R, double x);
+int rest_view_swept(const rest_view_t *v, double emax, double *zseg, double *xseg);
 /* The naive twins of the quick kernels, for tests: the height maps built cell by cell, their
  * windows bin by bin; the answers are the same. */
 void rest_stock_set_naive(rest_stock_t *rs, int naive);

@@ -1020,12 +1020,15 @@ typedef struct {
     double ap;    /* the whole operation light: its passes' largest step, mm (0: not light) */
     double zl;    /* where they stop: zc, or a slab of max_doc passes above it */
     double ap_mx; /* the light pieces' largest ap (pc->ap0), mm (0: none) */
+    double ap_s;  /* a skin above zs (rest.h "The swept paths' skins"): passes of at most ap_s
+                   * from the start down to zs, then those above (0: none) */
+    double zs;
 } light_t;
 
 static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
                      pieces_t *pc, const canon_seg_t *seg, double zc, double start, light_t *lc)
 {
-    lc->ap = 0, lc->zl = zc, lc->ap_mx = 0;
+    lc->ap = 0, lc->zl = zc, lc->ap_mx = 0, lc->ap_s = 0, lc->zs = zc;
     const int np = pc->n > 1 ? pc->n - 1 : 1;
     for (int j = 0; j < np; j++)
         pc->ap[j] = 0, pc->zl[j] = zc, pc->slow[j] = 0;
@@ -1143,6 +1146,36 @@ static int light_cut(const tool_t *t, const rest_view_t *view, double ae_cap,
                 pc->ap[j] = ap, pc->zl[j] = zi;
         }
     }
+    /* Skins (rest.h "The swept paths' skins"): above the tip of an earlier cut in this frame
+     * whose sweep this cutter's disc leaves only by a thin ring, that ring is all it meets. The
+     * highest such tip among the pieces with material: where every piece's engagement (which
+     * then holds the ring's bound for those pieces, the bins' for the others) is within a
+     * ring, the whole operation's passes above it may be as deep as that ring allows. */
+    if (rc == 0 && cap > t->max_doc * (1 + 1e-9)) {
+        const double R = 0.5 * D, amx = LIGHT_MAX_AE * D;
+        const double emax = fmin(0.5 * amx, R - sqrt(fmax(0, R * R - 0.25 * amx * amx)));
+        double *zk = cnc_calloc((size_t)np, sizeof *zk), *xk = cnc_calloc((size_t)np, sizeof *xk);
+        double zskin = -INFINITY;
+        if (!zk || !xk)
+            rc = CNC_ENOMEM;
+        else
+            rc = rest_view_swept(view, emax, zk, xk);
+        for (int j = 0; rc == 0 && j < np; j++)
+            if (pc->h[j] > zc + 1e-6 && zk[j] < INFINITY)
+                zskin = fmax(zskin, zk[j]);
+        free(zk);
+        free(xk);
+        const double below = lc->ap > 0 ? lc->zl : zc;
+        if (rc == 0 && zskin > below + t->max_doc && start - zskin > t->max_doc + 1e-9 &&
+            (rc = rest_view_engagement(view, zskin + 1e-6, ae)) == 0) {
+            double amax = 0;
+            for (int j = 0; j < np; j++)
+                amax = fmax(amax, ae[j]);
+            const double ap = fmin(cap, t->max_doc * D / fmax(amax, LIGHT_MIN_AE * D));
+            if (amax <= amx && ap > fmax(lc->ap, t->max_doc) * (1 + 1e-9))
+                lc->ap_s = ap, lc->zs = zskin;
+        }
+    }
     free(ae);
     free(aw);
     free(s);
@@ -1242,19 +1275,25 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
      * max_doc (light_t). Mixed (light pieces, pc->ap, beside others): every max_doc pass in q
      * sub-steps, at which the light pieces that may wait do. */
     const double zl = !mixed && lc->ap > 0 ? lc->zl : zc;
+    /* a skin above zs (light_t): its passes first, of at most ap_s, down to zs (at least zl) */
+    const double zs = !mixed && lc->ap_s > 0 && start > fmax(lc->zs, zl) + 1e-9 ? fmax(lc->zs, zl)
+                                                                               : start;
     int levels = start > zc ? (int)ceil((start - zc) / t->max_doc - 1e-9) : 0;
     if (levels < 1)
         levels = 1;
     const int q = mixed ? LIGHT_SUBSTEPS : 1;
     const int slab = !mixed && zl > zc + 1e-9 ? (int)ceil((zl - zc) / t->max_doc - 1e-9) : 0;
+    const int n0 = zs < start ? (int)ceil((start - zs) / lc->ap_s - 1e-9) : 0;
     int nl = mixed ? levels * q
-             : start > zl ? (int)ceil((start - zl) / (lc->ap > 0 ? lc->ap : t->max_doc) - 1e-9)
-                          : 0;
-    if (nl < 1 && !slab)
+             : zs > zl ? (int)ceil((zs - zl) / (lc->ap > 0 ? lc->ap : t->max_doc) - 1e-9) : 0;
+    if (nl < 1 && !slab && !n0)
         nl = 1;
-    const int passes = nl + slab;
+    const int passes = n0 + nl + slab;
 #define PASS_Z(k)                                                                                 \
-    ((k) >= passes ? zc : (k) <= nl ? start - (k) * (start - zl) / nl : zl - ((k) - nl) * (zl - zc) / slab)
+    ((k) >= passes ? zc                                                                           \
+     : (k) <= n0   ? start - (k) * (start - zs) / n0                                              \
+     : (k) <= n0 + nl ? zs - ((k) - n0) * (zs - zl) / nl                                          \
+                      : zl - ((k) - n0 - nl) * (zl - zc) / slab)
     const int lowered = start < top - 1e-9;
     if (lowered) {
         const int full = top > zc ? (int)ceil((top - zc) / t->max_doc - 1e-9) : 1;
@@ -1357,7 +1396,8 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                 run_level = fmax(run_level, pc->lev[i]);
                 all_light &= pc->ap[i] > 0 && z >= pc->zl[i] - 1e-9;
             }
-            const int ring = all_light || (!mixed && lc->ap > 0 && k <= nl);
+            const int ring = all_light || (!mixed && ((n0 > 0 && k <= n0) ||
+                                                      (lc->ap > 0 && k > n0 && k <= n0 + nl)));
             /* a ramp into a ring that crosses a head-on piece at most at that piece's feed */
             double f_ramp = ring ? t->feed : f_full;
             for (int i = j0; i <= (np_all ? j1 : 0); i++)
@@ -1369,7 +1409,8 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
             if (ring && slope > 0) {
                 double ae = 0;
                 for (int i = j0; i <= (np_all ? j1 : 0); i++)
-                    ae = fmax(ae, t->max_doc * t->diameter / (mixed ? pc->ap[i] : lc->ap));
+                    ae = fmax(ae, t->max_doc * t->diameter /
+                                      (mixed ? pc->ap[i] : k <= n0 ? lc->ap_s : lc->ap));
                 rslope = fmin(tan(LIGHT_RAMP_MAX_DEG / DEG),
                               fmax(slope, slope * t->diameter / fmax(ae, LIGHT_MIN_AE * t->diameter)));
             }
@@ -1644,7 +1685,7 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
      * within the cutter's reach of piece j, as a work z; the passes start at the highest of
      * them, and each pass cuts only the runs of pieces with material above its level. */
     pieces_t pc = {0};
-    light_t lc = {0, zc, 0};
+    light_t lc = {0, zc, 0, 0, zc};
     double start = top;
     if (mill) {
         const double len = rest ? fmax(4 * rest_margin_mm, 0.5) : INFINITY;
@@ -1723,6 +1764,32 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
         const canon_prog_t c0 = *e->p;
         rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg, &pc,
                          rest_margin_mm, &lc, 0, &sh_whole, rpts, rdist);
+        if (rc == 0 && lc.ap_s > 0) {
+            /* the skin's deeper passes are kept only where they are quicker by the estimate:
+             * on a short path they may be slowed at its ends (corner_feed) more than they
+             * save */
+            const double z0 = isnan(e0.st[2]) ? mach->lim[MF_Z][1] : e0.st[2];
+            double t_skin = 0, t_plain = 0, pos[5] = {e0.st[0], e0.st[1], z0, e0.st[3], e0.st[4]};
+            for (int m = c0.n; m < e->p->n; m++)
+                t_skin += move_time(&e->p->m[m], pos, mach);
+            passes_rollback(e, &e0, &c0);
+            light_t plain = lc;
+            plain.ap_s = 0, plain.zs = zc;
+            int sh_plain = 0;
+            rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg, &pc,
+                             rest_margin_mm, &plain, 0, &sh_plain, rpts, rdist);
+            double pos2[5] = {e0.st[0], e0.st[1], z0, e0.st[3], e0.st[4]};
+            for (int m = c0.n; rc == 0 && m < e->p->n; m++)
+                t_plain += move_time(&e->p->m[m], pos2, mach);
+            if (rc == 0 && t_skin < t_plain) {
+                passes_rollback(e, &e0, &c0);
+                sh_whole = 0;
+                rc = emit_passes(e, mach, opt, plan, o, t, top, start, zc, zr, scratch, n, seg,
+                                 &pc, rest_margin_mm, &lc, 0, &sh_whole, rpts, rdist);
+            } else {
+                lc = plain, sh_whole = sh_plain;
+            }
+        }
         if (rc == 0 && try_mixed) {
             /* from where the tool is (z NAN: the machine's Z top, as estimate_time has it) */
             const double z0 = isnan(e0.st[2]) ? mach->lim[MF_Z][1] : e0.st[2];
@@ -1784,7 +1851,8 @@ static int emit_op(em_t *e, const plan_t *plan, const machfile_t *mach, const ca
                 po->light_zl = fmin(po->light_zl, pc.zl[j]);
     } else
         po->light_zl = lc.zl;
-    if (po->light_ap > 0) {
+    po->light_ap_s = mixed ? 0 : lc.ap_s, po->light_zs = lc.zs;
+    if (po->light_ap > 0 || po->light_ap_s > 0) {
         e->p->n_light++;
         e->p->n_light_mixed += mixed;
     }

@@ -389,6 +389,48 @@ static double swept_top(const colmap_t *cm, const double *A, const double *B, do
     return best;
 }
 
+/* Skins (rest.h "The swept paths' skins"): over the recorded cuts of the group whose bucket
+ * holds segment A-B's midpoint, how far the disc of radius reach about A-B may stick out of
+ * each one's sweep (the farthest of A and B from its segment, less its radius less reach; the
+ * stadium is convex, and a disc about a point within r - reach + x of a segment lies within r
+ * of it but for a ring at most x wide at its rim): the least such x among the cuts whose tip is
+ * at or below zmax (*xmin), and the lowest tip among those with x <= emax (*zlow, and its x).
+ * +INFINITY where there is none. */
+static void swept_skin(const colmap_t *cm, const double *A, const double *B, double reach,
+                       int group, double zmax, double emax, double *xmin, double *zlow,
+                       double *xlow)
+{
+    *xmin = INFINITY, *zlow = INFINITY, *xlow = INFINITY;
+    if (!cm || !cm->head)
+        return;
+    const double mx = 0.5 * (A[0] + B[0]), my = 0.5 * (A[1] + B[1]);
+    const int i = (int)floor((mx - cm->lo[0]) / cm->kb), j = (int)floor((my - cm->lo[1]) / cm->kb);
+    if (i < 0 || j < 0 || i >= cm->kx || j >= cm->ky)
+        return;
+    for (int e = cm->head[(size_t)i * cm->ky + j]; e >= 0; e = cm->ent[e].next) {
+        const cutseg_t *g = &cm->seg[cm->ent[e].seg];
+        if (g->group != group)
+            continue;
+        const double P[2] = {g->ax, g->ay}, Q[2] = {g->bx, g->by};
+        const double d2 = fmax(seg_dist2(A[0], A[1], P, Q), seg_dist2(B[0], B[1], P, Q));
+        double x = sqrt(d2) - (g->r - reach);
+        x = x <= REST_SWEPT_EPS ? 0 : x;
+        if (g->z <= zmax && x < *xmin)
+            *xmin = x;
+        if (x <= emax && g->z < *zlow)
+            *zlow = g->z, *xlow = x;
+    }
+}
+
+double rest_swept_ring_ae(double R, double x)
+{
+    if (!(x > 0))
+        return 0;
+    if (!(x < R))
+        return 2 * R;
+    return fmin(2 * R, fmax(2 * x, 2 * sqrt(R * R - (R - x) * (R - x))));
+}
+
 int rest_stock_record_sweep(rest_stock_t *rs, const double M[9], const double c[3], double unit,
                             const double *xy, int n, double r, double z)
 {
@@ -1263,6 +1305,31 @@ int rest_view_engagement(const rest_view_t *v, double z, double *eseg)
         for (int s = 0; s < ns; s++)
             eseg[s] = fmin(eseg[s], e[s]);
         free(e);
+    }
+    /* Above the tip of a recorded cut (this frame, this set-up) whose sweep the cutter's disc
+     * leaves by a ring at most x wide, the material within its reach lies in that ring
+     * (rest.h "The swept paths' skins") */
+    for (int s = 0; s < ns && v->cm; s++) {
+        const double *A = &v->xy[2 * s], *B = n > 1 ? &v->xy[2 * s + 2] : &v->xy[2 * s];
+        double x, zl, xl;
+        swept_skin(v->cm, A, B, v->sweep_reach, v->group, z, -INFINITY, &x, &zl, &xl);
+        if (x < INFINITY)
+            eseg[s] = fmin(eseg[s], rest_swept_ring_ae(v->sweep_reach, x));
+    }
+    return 0;
+}
+
+int rest_view_swept(const rest_view_t *v, double emax, double *zseg, double *xseg)
+{
+    const int n = v->n, ns = n > 1 ? n - 1 : 1;
+    for (int s = 0; s < ns; s++) {
+        zseg[s] = INFINITY, xseg[s] = INFINITY;
+        if (n < 1)
+            continue;
+        const double *A = &v->xy[2 * s], *B = n > 1 ? &v->xy[2 * s + 2] : &v->xy[2 * s];
+        double xm;
+        swept_skin(v->cm, A, B, v->sweep_reach, v->group, -INFINITY, emax, &xm, &zseg[s],
+                   &xseg[s]);
     }
     return 0;
 }
