@@ -477,8 +477,8 @@ static void test_swept_frames(void)
 }
 
 /* The quick kernels against their naive twins (rest_stock_set_naive): the same random cuts in
- * two stocks (with their column maps and swept paths in the cuts' own frames), one asked cell
- * by cell and bin by bin, in the cuts' frames, quarter-turn frames (the tool along each grid
+ * two stocks (with their column maps and swept paths in the cuts' own frames), one carved and
+ * asked cell by cell and bin by bin, in the cuts' frames, quarter-turn frames (the tool along each grid
  * axis, turned about it), frames tilted by 1e-9 (the row filter's steepest case) and by a few
  * degrees: heights, slices and engagements equal to the bit. */
 static void test_naive_twins(void)
@@ -494,11 +494,13 @@ static void test_naive_twins(void)
         return;
     }
     rest_stock_set_naive(b, 1);
-    machine_op_t ops[4];
-    double paths[4][8];
+    machine_op_t ops[6];
+    double paths[6][8];
     random_ops(&rng, 3, 4, 0.1, 0.4, -0.3, 0.3, ops, paths, a);
+    /* and two untilted ones: the carve column by column (the tool along a grid axis) */
+    random_ops(&rng, 0, 2, 0.1, 0.4, -0.3, 0.3, ops + 4, paths + 4, a);
     /* the ops' own frames get column maps (the fine maps and their windows) and swept paths */
-    for (int k = 0; k < 4; k++)
+    for (int k = 0; k < 6; k++)
         for (int t = 0; t < 2; t++) {
             rest_stock_t *r = t ? b : a;
             CHECK((!t || rest_stock_carve(b, &ops[k]) == 0) &&
@@ -556,6 +558,8 @@ static void test_naive_twins(void)
         }
     }
     CHECK(same, "the quick kernels' answers differ from the naive twins'");
+    CHECK(rest_stock_count(a) == rest_stock_count(b), "cells left %ld, %ld by the naive carve",
+          rest_stock_count(a), rest_stock_count(b));
     CHECK(queries == 6 * nf && met > 20, "%d queries, %d segments with material", queries, met);
     printf("rest naive twins: %d queries in %d frames, %d segments with material, all equal\n",
            queries, nf, met);

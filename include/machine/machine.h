@@ -111,6 +111,14 @@ void machine_reach_free(machine_reach_t *rx);
  * point. */
 int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *rx, const double p[3],
                          double *value, machine_hit_t *hit);
+/* Eq. 4's lateral term for the column through p along the tool, which does not change along
+ * it (machine_op_eval_band's value is the larger of it and the depth term, op->depth less the
+ * tool-axis height): 1 and *lat, or 0 where the column lies beyond the reach (O >= tau all
+ * along). machine_op_grid_axis: the part-frame grid axis the tool lies along when op->R is a
+ * signed permutation (a quarter-turn set-up), else -1. For column-wise carving. */
+int machine_op_lateral(const machine_op_t *op, const machine_reach_t *rx, const double p[3],
+                       double *lat);
+int machine_op_grid_axis(const machine_op_t *op);
 /* The part-frame box of the points where O_s can be < tau, clipped to [lo, hi]. */
 void machine_reach_bounds(const machine_op_t *op, const machine_reach_t *rx, const double lo[3],
                           const double hi[3], double blo[3], double bhi[3]);

@@ -481,6 +481,21 @@ int machine_op_eval_band(const machine_op_t *op, const machine_reach_t *ix, cons
     return eval_band(op, ix, p, value, hit, 0);
 }
 
+static int tool_grid_axis(const double R[9]);
+
+int machine_op_lateral(const machine_op_t *op, const machine_reach_t *ix, const double p[3],
+                       double *lat)
+{
+    if (ix->none)
+        return 0;
+    double q[3], bu;
+    int bs;
+    rotate(op->R, p, q);
+    return op_lateral(op, ix, q[0], q[1], lat, &bs, &bu);
+}
+
+int machine_op_grid_axis(const machine_op_t *op) { return tool_grid_axis(op->R); }
+
 void machine_reach_bounds(const machine_op_t *op, const machine_reach_t *ix, const double lo[3],
                           const double hi[3], double blo[3], double bhi[3])
 {

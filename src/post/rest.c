@@ -154,7 +154,34 @@ static int clear_cells(rest_stock_t *rs, const machine_op_t *op)
     double blo[3], bhi[3];
     int ilo[3], ihi[3];
     machine_reach_bounds(op, ix, rs->g.lo, rs->g.hi, blo, bhi);
-    if (cell_range(rs, blo, bhi, ilo, ihi)) {
+    const int az = rs->naive ? -1 : machine_op_grid_axis(op);
+    if (az >= 0 && cell_range(rs, blo, bhi, ilo, ihi)) {
+        /* the tool along a grid axis: the lateral term once per column along it, the depth
+         * term per cell (the same values as machine_op_eval_band's, cell by cell below) */
+        const int ny = rs->g.n[1], nz = rs->g.n[2];
+        const size_t st[3] = {(size_t)ny * nz, (size_t)nz, 1};
+        const int au = az == 0 ? 1 : 0, av = az == 2 ? 1 : 2;
+        for (int u = ilo[au]; u <= ihi[au]; u++)
+            for (int v = ilo[av]; v <= ihi[av]; v++) {
+                int c[3];
+                c[au] = u, c[av] = v, c[az] = ilo[az];
+                double p[3], lat;
+                grid_point(&rs->g, c[0], c[1], c[2], p);
+                if (!machine_op_lateral(op, ix, p, &lat) || !(lat < 0))
+                    continue;
+                for (int t = ilo[az]; t <= ihi[az]; t++) {
+                    c[az] = t;
+                    unsigned char *cell = &rs->m[c[0] * st[0] + c[1] * st[1] + c[2] * st[2]];
+                    if (!*cell)
+                        continue;
+                    grid_point(&rs->g, c[0], c[1], c[2], p);
+                    const double dep =
+                        op->depth - (op->R[6] * p[0] + op->R[7] * p[1] + op->R[8] * p[2]);
+                    if (dep < 1e-12 && fmax(lat, dep) < 0)
+                        *cell = 0;
+                }
+            }
+    } else if (cell_range(rs, blo, bhi, ilo, ihi)) {
         const int ny = rs->g.n[1], nz = rs->g.n[2];
         for (int i = ilo[0]; i <= ihi[0]; i++)
             for (int j = ilo[1]; j <= ihi[1]; j++)
