@@ -471,7 +471,9 @@ int cmd_plan(int argc, char **argv)
         printf("%s: %d ops after %ld iterations (%.0f s): iou %.4f f1 %.4f cd %.4f nc %.4f -> %s\n",
                job.part_path, r.n_ops, r.iters, r.train_seconds, r.mt.iou, r.mt.f1, r.mt.cd,
                r.mt.nc, job.dir);
-    if (r.interrupted) {
+    /* an interrupt after the training (in the post, the check or the pictures, which run to
+     * their end) is still one: exit 130 with everything written */
+    if (r.interrupted || stop_flag) {
         fprintf(stderr, "cncnet plan: interrupted; the best plan so far is written\n");
         return 130;
     }
