@@ -387,35 +387,6 @@ static void record_cut(rest_stock_t *rs, colmap_t *cm, const double *xy, int n, 
     rs->n_seg += keep, rs->n_ent += cm->n_ent - e0;
 }
 
-/* The lowest tip height among the recorded cuts whose sweep holds the whole of the disc of
- * radius `reach` about every point of segment A-B: a segment S of radius r within r - reach +
- * REST_SWEPT_EPS of both A and B (the stadium about S is convex, so of all of A-B, and a disc
- * of radius reach about a point within r - reach of S lies within r of S). +INFINITY when none
- * does. The cut left nothing above its tip there (rest.h "Swept paths"). */
-static double swept_top(const colmap_t *cm, const double *A, const double *B, double reach,
-                        int group)
-{
-    if (!cm || !cm->head)
-        return INFINITY;
-    const double mx = 0.5 * (A[0] + B[0]), my = 0.5 * (A[1] + B[1]);
-    const int i = (int)floor((mx - cm->lo[0]) / cm->kb), j = (int)floor((my - cm->lo[1]) / cm->kb);
-    if (i < 0 || j < 0 || i >= cm->kx || j >= cm->ky)
-        return INFINITY;
-    double best = INFINITY;
-    for (int e = cm->head[(size_t)i * cm->ky + j]; e >= 0; e = cm->ent[e].next) {
-        const cutseg_t *g = &cm->seg[cm->ent[e].seg];
-        if (!(g->z < best) || g->group != group)
-            continue;
-        const double d = g->r - reach + REST_SWEPT_EPS;
-        if (!(d >= 0))
-            continue;
-        const double P[2] = {g->ax, g->ay}, Q[2] = {g->bx, g->by};
-        if (seg_dist2(A[0], A[1], P, Q) <= d * d && seg_dist2(B[0], B[1], P, Q) <= d * d)
-            best = g->z;
-    }
-    return best;
-}
-
 /* Skins (rest.h "The swept paths' skins"): over the recorded cuts of the group whose bucket
  * holds segment A-B's midpoint, how far the disc of radius reach about A-B may stick out of
  * each one's sweep (the farthest of A and B from its segment, less its radius less reach; the
@@ -447,6 +418,17 @@ static void swept_skin(const colmap_t *cm, const double *A, const double *B, dou
         if (x <= emax && g->z < *zlow)
             *zlow = g->z, *xlow = x;
     }
+}
+
+/* The lowest tip among the recorded cuts whose sweep holds the whole disc of radius reach
+ * about every point of A-B (swept_skin's x <= 0): the cut left nothing above it there (rest.h
+ * "Swept paths"). +INFINITY when none does. */
+static double swept_top(const colmap_t *cm, const double *A, const double *B, double reach,
+                        int group)
+{
+    double xmin, z, x;
+    swept_skin(cm, A, B, reach, group, -INFINITY, 0, &xmin, &z, &x);
+    return z;
 }
 
 double rest_swept_ring_ae(double R, double x)
