@@ -173,7 +173,7 @@ static int same_machine(const machfile_t *a, const machfile_t *b)
            !memcmp(a->has_axis, b->has_axis, sizeof a->has_axis) &&
            !memcmp(a->sign, b->sign, sizeof a->sign) && a->pivot_at_part == b->pivot_at_part &&
            !memcmp(a->pivot, b->pivot, sizeof a->pivot) && !memcmp(a->lim, b->lim, sizeof a->lim) &&
-           a->rapid_xyz == b->rapid_xyz && a->rapid_ab == b->rapid_ab &&
+           a->rapid_xyz == b->rapid_xyz && a->rapid_ab == b->rapid_ab && a->link_feed == b->link_feed &&
            a->tool_change_s == b->tool_change_s && a->index_s == b->index_s &&
            a->clearance_mm == b->clearance_mm && a->rapid_clear_mm == b->rapid_clear_mm &&
            !memcmp(a->rot_letter, b->rot_letter, sizeof a->rot_letter) &&
@@ -286,6 +286,9 @@ static void test_parse(void)
         {"rapid_xyz 0\n", "m:1: rapid_xyz: expected one number > 0"},
         {"clearance_mm 1e300\n", "m:1: clearance_mm: expected a number at most 1e+06"},
         {"index_s -1\n", "m:1: index_s: expected one number >= 0"},
+        {"link_feed -1\n", "m:1: link_feed: expected one number >= 0"},
+        {"link_feed 12000\n", "m:1: link_feed: link_feed 12000 mm/min must be at most rapid_xyz 10000 mm/min"},
+        {"link_feed 4000\nrapid_xyz 3000\n", "m:2: rapid_xyz: link_feed 4000 mm/min must be at most rapid_xyz 3000"},
         {"pivot 1 2\n", "m:1: pivot:"},
         {"kinematics head-head\n", "m:1: kinematics: only 'table-table'"},
         {"fixture clamp\n", "m:1: fixture: expected vise, plate or none"},
@@ -313,6 +316,12 @@ static void test_parse(void)
               cnc_last_error());
         CHECK(!strchr(cnc_last_error(), '\n'), "bad %zu: one line", i);
     }
+    /* the default link feed (5000) on a machine whose rapids are slower: the rapid rate; an
+     * explicit 0 links at the cutting feed */
+    CHECK(machfile_parse("rapid_xyz 3000\n", "m", &m) == 0 && m.link_feed == 3000, "%s %g",
+          cnc_last_error(), m.link_feed);
+    CHECK(machfile_parse("link_feed 0\n", "m", &m) == 0 && m.link_feed == 0, "%s",
+          cnc_last_error());
 }
 
 /* ---- the index solver ------------------------------------------------------------------------ */

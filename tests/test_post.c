@@ -741,6 +741,77 @@ static void test_rest_passes(void)
     tools_free(&lib);
 }
 
+/* Links at depth (docs/posts.md "Links at depth") on two 6 mm operations in asym.json's stock:
+ *   A, a pocket x -8..8, y -10..10 (rows 4 mm apart), 8 mm deep;
+ *   B, a line y = 0 across the stock, x -28..28, 6 mm deep: every pass has material at both
+ *     ends and A's pocket between, which it feeds through at the machine's link feed.
+ * The exact model (eq. 9, A alone) checks that nothing lies within the cutter over any link;
+ * with link_feed 0 the same gap is fed at the cutting feed, and the program is slower. */
+static void test_rest_links(void)
+{
+    plan_t plan;
+    tool_lib_t lib;
+    machfile_t m;
+    asym_load(&plan, &lib, &m);
+    const double s = plan.norm.scale, half[3] = {30 * s, 20 * s, 10 * s};
+    double a[2 * 12];
+    int na = 0;
+    for (int r = 0; r < 6; r++) {
+        const double y = -10 + r * 4.0;
+        a[2 * na] = r & 1 ? 8 : -8, a[2 * na + 1] = y, na++;
+        a[2 * na] = r & 1 ? -8 : 8, a[2 * na + 1] = y, na++;
+    }
+    const double b[4] = {-28, 0, 28, 0};
+    asym_keep(&plan, 2);
+    set_op(&plan.ops[0], s, a, na, 10 - 8);
+    set_op(&plan.ops[1], s, b, 2, 10 - 6);
+    canon_opts_t o;
+    canon_opts_default(&o);
+    o.keep_order = 1;
+    canon_prog_t p, q;
+    CHECK(m.link_feed == 5000, "the default link feed %g", m.link_feed);
+    CHECK(canon_build(&plan, &lib, &m, &o, &p) == 0, "%s", cnc_last_error());
+    check_safety(&plan, &m, &o, &p, &lib);
+    int links = 0, near = 0;
+    double link_mm = 0;
+    for (int i = 1; i < p.n; i++) {
+        const canon_move_t *a0 = &p.m[i - 1], *mv = &p.m[i];
+        if (mv->kind != CANON_FEED || !(mv->f >= m.link_feed))
+            continue;
+        links++;
+        CHECK(mv->op == 1 && fabs(mv->p[2] - a0->p[2]) < 1e-9, "link %d: op %d, Z%.3f to Z%.3f",
+              i, mv->op, a0->p[2], mv->p[2]);
+        const double L = hypot(mv->p[0] - a0->p[0], mv->p[1] - a0->p[1]);
+        link_mm += L;
+        for (int k = 0; k <= 32; k++)
+            for (int j = 0; j < 16; j++) {
+                const double u = k / 32.0, ang = j * M_PI / 8, rr = 2.99;
+                const double x = a0->p[0] + u * (mv->p[0] - a0->p[0]) + rr * cos(ang);
+                const double y = a0->p[1] + u * (mv->p[1] - a0->p[1]) + rr * sin(ang);
+                for (double z = mv->p[2] + 0.01; z <= 0; z += 0.1) {
+                    const double pp[3] = {x * s, y * s, (z + 10) * s};
+                    near += machine_eval_point(half, plan.ops, 1, pp) < 0;
+                }
+            }
+    }
+    CHECK(links >= 3 && link_mm > 3 * 8, "%d links, %.1f mm (B's passes through A's pocket)",
+          links, link_mm);
+    CHECK(near == 0, "%d points of material within the cutter over a link", near);
+    m.link_feed = 0;
+    CHECK(canon_build(&plan, &lib, &m, &o, &q) == 0, "%s", cnc_last_error());
+    int fast = 0;
+    for (int i = 0; i < q.n; i++)
+        fast += q.m[i].kind == CANON_FEED && q.m[i].f > 2000;
+    CHECK(fast == 0 && q.cycle_s > p.cycle_s, "link_feed 0: %d fast feeds, cycle %.1f s (%.1f)",
+          fast, q.cycle_s, p.cycle_s);
+    printf("rest links: %d links, %.1f mm; cycle %.1f s, %.1f s without\n", links, link_mm,
+           p.cycle_s, q.cycle_s);
+    canon_free(&p);
+    canon_free(&q);
+    plan_free(&plan);
+    tools_free(&lib);
+}
+
 /* Swept paths (rest.h) and the entry after air (docs/posts.md "Rest-aware passes", "Entry over
  * cleared space") on three 6 mm operations in asym.json's stock, in plan order:
  *   A, a slot along y = 0 from x = -10 to 10, 8 mm deep;
@@ -2503,6 +2574,7 @@ int main(void)
     test_canon();
     test_phase_order();
     test_rest_passes();
+    test_rest_links();
     test_rest_swept();
     test_rest_skin();
     test_light_cuts();

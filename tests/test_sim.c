@@ -174,6 +174,26 @@ static int run_fix(const char *prog, const tool_lib_t *lib, double sx, double sy
     return rc;
 }
 
+/* run_fix without a fixture, on a machine whose link feed is `link` mm/min (0: none). */
+static int run_link(const char *prog, const tool_lib_t *lib, double link, sim_result_t *r)
+{
+    gc_prog_t p;
+    sim_opts_t so;
+    sim_opts_default(&so);
+    so.mach.fix.kind = MF_FIX_NONE;
+    so.mach.link_feed = link;
+    so.stock_mm[0] = 40, so.stock_mm[1] = 20, so.stock_mm[2] = 10;
+    so.tools = lib->t;
+    so.n_tools = lib->n;
+    gcode_opts_t go;
+    sim_gcode_opts(&so, &go);
+    int rc = gcode_parse(prog, strlen(prog), "k.nc", &go, &p);
+    if (rc == 0)
+        rc = sim_run(&p, &so, r);
+    gcode_free(&p);
+    return rc;
+}
+
 static int run(const char *prog, const tool_lib_t *lib, double sx, double sy, double sz,
                sim_result_t *r)
 {
@@ -671,6 +691,44 @@ static void test_fuzz(const tool_lib_t *lib)
     free(l);
 }
 
+/* Links (docs/sim.md "Links"): a straight feed at the machine's link feed that removes nothing
+ * is a link, apart from air; one that removes material is a "link-cut" finding. Known answers
+ * from the program's geometry, with the link feed at 5000 mm/min and with none. */
+static void test_links(const tool_lib_t *lib)
+{
+    const char *prog = START                  /* lines 1-3 */
+        "T1 M6\nG43 H1\nS12000 M3\n"          /* 4-6 */
+        "G0 X-25 Y0\nZ2\n"                     /* 7-8: outside the stock (x -20..20) */
+        "G1 Z-1 F200\n"                         /* 9: down beside the stock: air, 3 mm */
+        "X15 F800\n"                            /* 10: a slot 1 mm deep, cutting */
+        "X-25 F5000\n"                          /* 11: back along it: a link, 40 mm */
+        "Y3\n"                                  /* 12: beside the stock: a link, 3 mm */
+        "X0\n"                                  /* 13: into the stock at 5000: a link-cut */
+        "G0 Z2\nM5\nG53 G0 Z0\nM30\n";         /* 14-17 */
+    sim_result_t r;
+    CHECK(run_link(prog, lib, 5000, &r) == 0, "%s", cnc_last_error());
+    CHECK_NEAR(r.link_mm, 43, 1e-9, "link length");
+    CHECK_NEAR(r.link_s, 43.0 / 5000 * 60, 1e-9, "link time");
+    CHECK_NEAR(r.air_mm, 3, 1e-9, "air length (the links apart)");
+    CHECK(r.n_link_cuts == 1 && has_finding(&r, "link-cut", 13) && !has_finding(&r, "link-cut", 11),
+          "link-cuts %d (line 13)", r.n_link_cuts);
+    CHECK(r.n_errors == 0, "%d errors", r.n_errors);
+    if (r.n_tools == 1)
+        CHECK_NEAR(r.tool[0].link_mm, 43, 1e-9, "T1 link length");
+    sim_free(&r);
+    /* a link feed the F word rounds below (an inch program's F197 is 5003.8 mm/min, F196
+     * 4978.4): within the rounding, the same links */
+    CHECK(run_link(prog, lib, 5010, &r) == 0, "%s", cnc_last_error());
+    CHECK_NEAR(r.link_mm, 43, 1e-9, "link length (link feed 5010)");
+    sim_free(&r);
+    /* no link feed: the same moves are air, and line 13 a cut like any other */
+    CHECK(run_link(prog, lib, 0, &r) == 0, "%s", cnc_last_error());
+    CHECK(r.link_mm == 0 && r.n_link_cuts == 0, "links %g mm, %d link-cuts", r.link_mm,
+          r.n_link_cuts);
+    CHECK_NEAR(r.air_mm, 3 + 43, 1e-9, "air length (no link feed)");
+    sim_free(&r);
+}
+
 /* Plunges and air (docs/sim.md "Plunges", "Air"): known answers from the program's geometry. */
 static void test_plunge_air(const tool_lib_t *lib)
 {
@@ -1057,6 +1115,7 @@ int main(void)
     test_known_answers(&lib);
     test_findings(&lib);
     test_plunge_air(&lib);
+    test_links(&lib);
     test_overload();
     test_plan_hash();
     test_chain();

@@ -59,6 +59,7 @@ typedef struct {
     double cut_mm;         /* feed length with this tool */
     double feed_s;         /* time at feed */
     double air_mm, air_s;  /* the part of it that removed nothing (docs/sim.md "Air") */
+    double link_mm, link_s; /* ... at the machine's link feed: links, not air ("Links") */
     double rapid_s;        /* rapids with this tool in the spindle */
     double tool_change_s;  /* the changes that loaded it */
     int n_plunges;         /* straight plunges into material (an end mill's) */
@@ -95,6 +96,9 @@ typedef struct {
     double cycle_s, feed_s, rapid_s, tool_change_s, index_s, dwell_s;
     double feed_mm, rapid_mm;
     double air_mm, air_s;  /* feed moves (parts of moves, for arcs' chords) that removed nothing */
+    double link_mm, link_s; /* straight feed moves at or above the machine's link_feed that
+                               removed nothing: links over cleared space, apart from air */
+    int n_link_cuts;       /* "link-cut" findings: such a move that removed material */
     int n_plunges;         /* "plunge" findings: an end mill fed straight down into material */
     int n_overloads;       /* "overload" findings: an end mill's section over max_doc x D */
     double max_load;       /* the largest window section / (max_doc x D) (0: no window judged) */

@@ -210,6 +210,8 @@ typedef struct {
                                 slots in degrees (±MF_CONTINUOUS: continuous) */
     double rapid_xyz;        /* linear rapid rate, mm/min */
     double rapid_ab;         /* rotary rapid rate, deg/min */
+    double link_feed;        /* G1 feed through cleared space at depth, mm/min (0: the cutting
+                                feed); at most rapid_xyz */
     double tool_change_s;    /* time of one tool change, s */
     double spindle_max_rpm;  /* the spindle's top speed, rev/min (materials_cut_data stays below) */
     double index_s;          /* extra time of one index (unclamp, settle, clamp), s */

@@ -891,6 +891,7 @@ typedef struct {
     double *ap0, *zl0; /* light_cut's own figures, before light_classes groups them */
     double *lev;     /* emit_passes: the level piece j's material is cut down to */
     unsigned char *st; /* emit_passes: piece j's state at the pass (PIECE_*) */
+    unsigned char *lk; /* emit_passes: piece j may be a link (piece_feed): over the stock */
     unsigned char *slow; /* light_cut: piece j is light by a proved band where the cutter may
                           * meet material ahead across its width (head-on): its feed scales
                           * down with the pass's depth (emit_passes, corner_feed) */
@@ -909,6 +910,7 @@ static void pieces_free(pieces_t *pc)
     free(pc->zl0);
     free(pc->lev);
     free(pc->st);
+    free(pc->lk);
     free(pc->slow);
     free(pc->of);
     free(pc->ramp);
@@ -941,11 +943,12 @@ static int pieces_build(pieces_t *pc, const double *xy, int n, const canon_seg_t
     pc->zl0 = cnc_calloc(cap, sizeof *pc->zl0);
     pc->lev = cnc_calloc(cap, sizeof *pc->lev);
     pc->st = cnc_calloc(cap, sizeof *pc->st);
+    pc->lk = cnc_calloc(cap, sizeof *pc->lk);
     pc->slow = cnc_calloc(cap, sizeof *pc->slow);
     pc->of = cnc_calloc(cap, sizeof *pc->of);
     pc->ramp = cnc_calloc(cap, 2 * sizeof *pc->ramp);
     if (!pc->xy || !pc->h || !pc->mask || !pc->ap || !pc->zl || !pc->ap0 || !pc->zl0 || !pc->lev ||
-        !pc->st || !pc->slow || !pc->of || !pc->ramp) {
+        !pc->st || !pc->lk || !pc->slow || !pc->of || !pc->ramp) {
         pieces_free(pc);
         return CNC_ENOMEM;
     }
@@ -1261,6 +1264,22 @@ static double corner_feed(const tool_t *t, const pieces_t *pc, int i, double top
     return t->feed * t->max_doc / ap;
 }
 
+/* The feed of piece i (of np) in a run at depth z. A straight piece with nothing left above z
+ * within the cutter's reach (PIECE_AIR: the rest stock's conservative heights), over the stock
+ * (pc->lk: space the program has cleared, not beside a blank that may be larger than modelled,
+ * nor after a manual turn), and followed by another such piece (the last one before material
+ * is fed at the cutting feed, so that the tool meets it at that feed whatever the control's
+ * deceleration) is a link: at the machine's link feed, a G1, which stays on the path on every
+ * control (docs/posts.md "Links at depth"). */
+static double piece_feed(const machfile_t *mach, const tool_t *t, const pieces_t *pc,
+                         const canon_seg_t *seg, int i, int np, double top, double z)
+{
+    const double f = corner_feed(t, pc, i, top, z);
+    const int link = pc->st[i] == PIECE_AIR && pc->lk[i] && !seg[pc->of[i]].dir &&
+                     i + 1 < np && pc->st[i + 1] == PIECE_AIR && pc->lk[i + 1];
+    return link && mach->link_feed > f ? mach->link_feed : f;
+}
+
 static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                        const plan_t *plan, const opinfo_t *o, const tool_t *t, double top,
                        double start, double zc, double zr, const double *scratch, int n,
@@ -1312,6 +1331,23 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
     const double *h = pc->h;
     for (int j = 0; j < np; j++)
         pc->lev[j] = start;
+    /* the pieces that may be links: both ends' cutter columns meet the stock box */
+    for (int j = 0; j < np; j++)
+        pc->lk[j] = j < np_all && h && mach->link_feed > 0 && !o->manual;
+    int over_prev = -1; /* whether point j is over the stock (-1: not known yet) */
+    for (int j = 0; j < np_all; j++) {
+        if (!pc->lk[j]) {
+            over_prev = -1;
+            continue;
+        }
+        const int a = over_prev >= 0 ? over_prev
+                                     : !start_in_air(plan, mach, opt->work_zero, o->ab, 0,
+                                                     pc->xy[2 * j], pc->xy[2 * j + 1], zc, top,
+                                                     0.5 * t->diameter);
+        over_prev = !start_in_air(plan, mach, opt->work_zero, o->ab, 0, pc->xy[2 * j + 2],
+                                  pc->xy[2 * j + 3], zc, top, 0.5 * t->diameter);
+        pc->lk[j] = a && over_prev;
+    }
     int prev_whole = 1; /* the previous pass cut all of the path */
     for (int k = 1; k <= passes; k++) {
         const double z = PASS_Z(k), zn = k == passes ? -INFINITY : PASS_Z(k + 1);
@@ -1356,17 +1392,18 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                     while (g < np_all && pc->st[g] == PIECE_CUT)
                         g++;
                     j1 = g - 1; /* the run's last piece to cut */
-                    double gap = 0;
+                    double gap = 0, t_feed = 0;
                     while (g < np_all && pc->st[g] != PIECE_CUT) {
-                        gap += hypot(pc->xy[2 * g + 2] - pc->xy[2 * g],
-                                     pc->xy[2 * g + 3] - pc->xy[2 * g + 1]);
+                        const double L = hypot(pc->xy[2 * g + 2] - pc->xy[2 * g],
+                                               pc->xy[2 * g + 3] - pc->xy[2 * g + 1]);
+                        gap += L;
+                        t_feed += L / piece_feed(mach, t, pc, seg, g, np_all, pc->lev[g], z);
                         g++;
                     }
                     if (g >= np_all)
                         break; /* trailing air: the run ends */
                     /* feed through the gap (a waiting light piece in it is cut within its ap),
                      * or lift out and enter again: the time of each */
-                    const double t_feed = gap / t->feed;
                     const double t_lift = (2 * (zr - z) + gap) / mach->rapid_xyz +
                                           (slope > 0 ? (pc->lev[g] - z) / slope / f_full : 0) +
                                           1.0 / 60;
@@ -1502,10 +1539,11 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                 double f_move = INFINITY;
                 for (int i = j0; i <= j1; i++) {
                     const int s = pc->of[i];
-                    f_move = fmin(f_move, corner_feed(t, pc, i, fmin(pc->lev[i], zt), zi));
+                    f_move = fmin(f_move,
+                                  piece_feed(mach, t, pc, seg, i, np_all, fmin(pc->lev[i], zt), zi));
                     if (i < j1 && pc->of[i + 1] == s &&
-                        (seg[s].dir ||
-                         corner_feed(t, pc, i + 1, fmin(pc->lev[i + 1], zt), zi) == f_move))
+                        (seg[s].dir || piece_feed(mach, t, pc, seg, i + 1, np_all,
+                                                  fmin(pc->lev[i + 1], zt), zi) == f_move))
                         continue;
                     const double f_cut = f_move;
                     f_move = INFINITY;

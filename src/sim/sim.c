@@ -1375,7 +1375,7 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
     /* the machine starts homed: at its Z top (the program's first move starts there) */
     double pos[5] = {0, 0, o->mach.lim[MF_Z][1], 0, 0};
     int at_top = 1, spindle = 0, tool = -1, tu = -1;
-    double radius = 0;
+    double radius = 0, tool_feed = 0; /* the loaded tool's; its feed from the table (0: none) */
     int have_tool = 0, warned_notool = 0, mill = 0;
     assembly_t as;
     memset(&as, 0, sizeof as);
@@ -1516,7 +1516,14 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                 r->tool[tu].feed_s += t;
             }
             double prev[3] = {pos[0], pos[1], pos[2]};
-            int spindle_noted = 0;
+            int spindle_noted = 0, link_noted = 0;
+            /* a link: a straight feed at the machine's link feed, to within the F word's
+             * rounding (an inch program's whole in/min: 12.7 mm/min), and faster than the
+             * tool's own feed where its table gives one (docs/sim.md "Links") */
+            const double link_tol = fmax(13, 0.005 * o->mach.link_feed);
+            const int link = m->kind == GC_FEED && o->mach.link_feed > 0 &&
+                             m->f >= o->mach.link_feed - link_tol &&
+                             !(tool_feed > 0 && m->f <= tool_feed * (1 + 1e-9));
             /* A straight plunge: an end mill fed down steeper than SIM_PLUNGE_DEG into material
              * (deeper than SIM_PLUNGE_TOL_MM: a descent onto the stock's top, rounded to the
              * program's decimals, is none). Drills plunge; mills ramp (docs/sim.md "Plunges"). */
@@ -1573,12 +1580,24 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
                         cuts = load_chord(&c, cur, prev, q, radius, m->line, &lw, &ld) > 0;
                     else
                         sweep(&c, cur, prev, q, radius, m->line, 0, NULL, NULL);
-                    /* air: the chord removed nothing */
-                    if (!cuts) {
+                    /* air: the chord removed nothing; at the link feed, a link */
+                    if (!cuts && link) {
+                        const double la = len / nseg, ta = t / nseg;
+                        r->link_mm += la, r->link_s += ta;
+                        if (tu >= 0)
+                            r->tool[tu].link_mm += la, r->tool[tu].link_s += ta;
+                    } else if (!cuts) {
                         const double la = len / nseg, ta = t / nseg;
                         r->air_mm += la, r->air_s += ta;
                         if (tu >= 0)
                             r->tool[tu].air_mm += la, r->tool[tu].air_s += ta;
+                    } else if (link && !link_noted) {
+                        link_noted = 1;
+                        r->n_link_cuts++;
+                        TRY(note(r, mpk, m->line, GC_NOTE_WARNING, "link-cut", q, 0, 0,
+                                 "T%d removes material at F%.0f, at or above the machine's link "
+                                 "feed (%.0f mm/min): a link through stock that is not cleared",
+                                 tool, m->f, o->mach.link_feed));
                     }
                     if (!spindle && !spindle_noted && cuts) {
                         spindle_noted = 1;
@@ -1601,6 +1620,7 @@ int sim_run(const gc_prog_t *prog, const sim_opts_t *o, sim_result_t *r)
             const tool_t *tl = find_tool(tools, n_tools, tool);
             have_tool = tl != NULL;
             radius = tl ? 0.5 * tl->diameter : 0;
+            tool_feed = tl && tl->feed > 0 ? tl->feed : 0;
             /* A drill cuts with its cone: the full diameter only tools_tip_len above its tip
              * (docs/sim.md "Cutting"). */
             c.cone = tl && radius > 0 ? tools_tip_len(tl) / radius : 0;

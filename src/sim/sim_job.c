@@ -219,11 +219,15 @@ char *sim_report_json(const sim_job_t *job, const sim_report_t *rep)
     cJSON_AddNumberToObject(tb, "index", r->index_s);
     cJSON_AddNumberToObject(tb, "dwell", r->dwell_s);
     cJSON_AddNumberToObject(tb, "air", r->air_s);
-    cJSON_AddNumberToObject(tb, "cutting", r->feed_s - r->air_s);
+    cJSON_AddNumberToObject(tb, "link", r->link_s);
+    cJSON_AddNumberToObject(tb, "cutting", r->feed_s - r->air_s - r->link_s);
     cJSON_AddNumberToObject(j, "feed_mm", r->feed_mm);
     cJSON_AddNumberToObject(j, "air_mm", r->air_mm);
-    /* the share of the feed length that removed nothing */
-    cJSON_AddNumberToObject(j, "air_fraction", r->feed_mm > 0 ? r->air_mm / r->feed_mm : 0);
+    cJSON_AddNumberToObject(j, "link_mm", r->link_mm);
+    /* the share of the feed length below the link feed that removed nothing */
+    const double fed = r->feed_mm - r->link_mm;
+    cJSON_AddNumberToObject(j, "air_fraction", fed > 0 ? r->air_mm / fed : 0);
+    cJSON_AddNumberToObject(j, "link_cuts", r->n_link_cuts);
     cJSON_AddNumberToObject(j, "plunges", r->n_plunges);
     cJSON_AddNumberToObject(j, "overloads", r->n_overloads);
     /* the heaviest window against its tool's max_doc x D (null: no end mill with a max_doc cut) */
@@ -240,9 +244,12 @@ char *sim_report_json(const sim_job_t *job, const sim_report_t *rep)
         cJSON_AddNumberToObject(t, "diameter_mm", r->tool[i].diameter);
         cJSON_AddNumberToObject(t, "cut_length_mm", r->tool[i].cut_mm);
         cJSON_AddNumberToObject(t, "feed_time_s", r->tool[i].feed_s);
-        cJSON_AddNumberToObject(t, "cutting_time_s", r->tool[i].feed_s - r->tool[i].air_s);
+        cJSON_AddNumberToObject(t, "cutting_time_s",
+                                r->tool[i].feed_s - r->tool[i].air_s - r->tool[i].link_s);
         cJSON_AddNumberToObject(t, "air_time_s", r->tool[i].air_s);
         cJSON_AddNumberToObject(t, "air_length_mm", r->tool[i].air_mm);
+        cJSON_AddNumberToObject(t, "link_time_s", r->tool[i].link_s);
+        cJSON_AddNumberToObject(t, "link_length_mm", r->tool[i].link_mm);
         cJSON_AddNumberToObject(t, "rapid_time_s", r->tool[i].rapid_s);
         cJSON_AddNumberToObject(t, "tool_change_time_s", r->tool[i].tool_change_s);
         cJSON_AddNumberToObject(t, "plunges", r->tool[i].n_plunges);
@@ -283,18 +290,22 @@ void sim_report_print(FILE *f, const sim_job_t *job, const sim_report_t *rep)
                "index %.1f s, dwell %.1f s\n",
             r->cycle_s, r->cycle_s / 60, r->feed_s, r->rapid_s, r->tool_change_s, r->index_s,
             r->dwell_s);
-    fprintf(f, "feed %.1f s = cutting %.1f s + air %.1f s; air %.1f of %.1f mm fed (air fraction "
-               "%.1f %%); %d straight plunges of an end mill into material\n",
-            r->feed_s, r->feed_s - r->air_s, r->air_s, r->air_mm, r->feed_mm,
-            r->feed_mm > 0 ? 100 * r->air_mm / r->feed_mm : 0.0, r->n_plunges);
+    const double fed = r->feed_mm - r->link_mm;
+    fprintf(f, "feed %.1f s = cutting %.1f s + air %.1f s + links %.1f s; links %.1f mm, %d "
+               "cutting; air %.1f of %.1f mm fed below the link feed (air fraction %.1f %%); %d "
+               "straight plunges of an end mill into material\n",
+            r->feed_s, r->feed_s - r->air_s - r->link_s, r->air_s, r->link_s, r->link_mm,
+            r->n_link_cuts, r->air_mm, fed, fed > 0 ? 100 * r->air_mm / fed : 0.0, r->n_plunges);
     if (r->max_load > 0)
         fprintf(f, "%d overloads; heaviest section %.2f x max_doc x D (line %d)\n",
                 r->n_overloads, r->max_load, r->max_load_line);
     for (int i = 0; i < r->n_tools; i++)
-        fprintf(f, "  T%d (D%.3f): cut length %.1f mm, %.1f s at feed (cutting %.1f s, air %.1f s), "
+        fprintf(f, "  T%d (D%.3f): cut length %.1f mm, %.1f s at feed (cutting %.1f s, air %.1f s, "
+                   "links %.1f s), "
                    "rapids %.1f s, tool changes %.1f s, %d plunges, %d overloads\n",
                 r->tool[i].number, r->tool[i].diameter, r->tool[i].cut_mm, r->tool[i].feed_s,
-                r->tool[i].feed_s - r->tool[i].air_s, r->tool[i].air_s, r->tool[i].rapid_s,
+                r->tool[i].feed_s - r->tool[i].air_s - r->tool[i].link_s, r->tool[i].air_s,
+                r->tool[i].link_s, r->tool[i].rapid_s,
                 r->tool[i].tool_change_s, r->tool[i].n_plunges, r->tool[i].n_overloads);
     fprintf(f, "removed %.1f mm³ of %.1f mm³ stock (grid %d x %d x %d, cell %.4f mm)\n",
             r->removed_mm3, r->stock_mm3, r->g.n[0], r->g.n[1], r->g.n[2], r->h);

@@ -35,6 +35,9 @@ void machfile_default(machfile_t *m)
     m->lim[MF_B][1] = 360;
     m->rapid_xyz = 10000;
     m->rapid_ab = 5400;
+    /* A link at depth over space the program has cleared is a G1 (straight on every control,
+     * where a G0 may dogleg) at a "high feed", half the rapid rate as CAM systems default to. */
+    m->link_feed = 5000;
     m->tool_change_s = 6;
     m->spindle_max_rpm = 24000; /* a high-speed SK40 spindle */
     m->index_s = 2;
@@ -169,6 +172,7 @@ static const struct {
 } mf_nums[] = {
     {"rapid_xyz", offsetof(machfile_t, rapid_xyz), 0, 1},
     {"rapid_ab", offsetof(machfile_t, rapid_ab), 0, 1},
+    {"link_feed", offsetof(machfile_t, link_feed), 0, 0},
     {"tool_change_s", offsetof(machfile_t, tool_change_s), 0, 0},
     {"spindle_max_rpm", offsetof(machfile_t, spindle_max_rpm), 0, 1},
     {"index_s", offsetof(machfile_t, index_s), 0, 0},
@@ -390,12 +394,24 @@ int machfile_parse(const char *text, const char *name, machfile_t *m)
         m->order_ab = n_has < 2 || order[0] == m->rot_letter[0];
     }
 
+    const char *key;
+    /* A link feed past the rapid rate is not a feed the axes have. */
+    const int ll = num_line[num_index("link_feed")], lr = num_line[num_index("rapid_xyz")];
+    if (!ll && m->link_feed > m->rapid_xyz)
+        m->link_feed = m->rapid_xyz; /* the default, on a machine slower than it */
+    if (m->link_feed > m->rapid_xyz) {
+        int l = later(ll, "link_feed", lr, "rapid_xyz", &key);
+        char msg[128];
+        snprintf(msg, sizeof msg, "link_feed %g mm/min must be at most rapid_xyz %g mm/min",
+                 m->link_feed, m->rapid_xyz);
+        return mf_err(name, l, key, msg);
+    }
+
     /* Workholding that cannot be built. The jaws must stand above the grip (a grip as deep as the
      * jaws leaves nothing holding the part's side), and their part below the stock sits inside
      * the vise body: deeper, they would go through the table. */
     int lj = num_line[num_index("jaw_height")], lg = num_line[num_index("grip_depth")],
         lvh = num_line[num_index("vise_height")];
-    const char *key;
     if (!(m->fix.grip_depth < m->fix.jaw_height)) {
         int l = later(lg, "grip_depth", lj, "jaw_height", &key);
         char msg[128];
