@@ -1267,16 +1267,18 @@ static double corner_feed(const tool_t *t, const pieces_t *pc, int i, double top
 /* The feed of piece i (of np) in a run at depth z. A straight piece with nothing left above z
  * within the cutter's reach (PIECE_AIR: the rest stock's conservative heights), over the stock
  * (pc->lk: space the program has cleared, not beside a blank that may be larger than modelled,
- * nor after a manual turn), and followed by another such piece (the last one before material
- * is fed at the cutting feed, so that the tool meets it at that feed whatever the control's
- * deceleration) is a link: at the machine's link feed, a G1, which stays on the path on every
+ * nor after a manual turn), between two other such pieces (the first after material and the
+ * last before it are fed at the cutting feed: the tool meets material at that feed whatever the
+ * control's deceleration, and a piece's margin on either side of a link holds the simulator's
+ * own rounding of the cuts beside it) is a link: at the machine's link feed, a G1, which stays on the path on every
  * control (docs/posts.md "Links at depth"). */
 static double piece_feed(const machfile_t *mach, const tool_t *t, const pieces_t *pc,
                          const canon_seg_t *seg, int i, int np, double top, double z)
 {
     const double f = corner_feed(t, pc, i, top, z);
     const int link = pc->st[i] == PIECE_AIR && pc->lk[i] && !seg[pc->of[i]].dir &&
-                     i + 1 < np && pc->st[i + 1] == PIECE_AIR && pc->lk[i + 1];
+                     i + 1 < np && pc->st[i + 1] == PIECE_AIR && pc->lk[i + 1] && i > 0 &&
+                     pc->st[i - 1] == PIECE_AIR && pc->lk[i - 1];
     return link && mach->link_feed > f ? mach->link_feed : f;
 }
 
