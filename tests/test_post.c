@@ -804,6 +804,19 @@ static void test_rest_links(void)
         fast += q.m[i].kind == CANON_FEED && q.m[i].f > 2000;
     CHECK(fast == 0 && q.cycle_s > p.cycle_s, "link_feed 0: %d fast feeds, cycle %.1f s (%.1f)",
           fast, q.cycle_s, p.cycle_s);
+    /* the set-up sheet says so (and not with link_feed 0) */
+    post_buf_t sb = {0}, sb0 = {0};
+    post_writer_t w = {post_buf_write, &sb}, w0 = {post_buf_write, &sb0};
+    m.link_feed = 5000;
+    CHECK(post_setup_sheet(&p, &plan, &m, NULL, &w) == 0 && sb.data &&
+              strstr(sb.data, "| links at depth | 4 feed moves at F5000 mm/min"),
+          "set-up sheet: %s", cnc_last_error());
+    m.link_feed = 0;
+    CHECK(post_setup_sheet(&q, &plan, &m, NULL, &w0) == 0 && sb0.data &&
+              !strstr(sb0.data, "links at depth"),
+          "set-up sheet with link_feed 0");
+    post_buf_free(&sb);
+    post_buf_free(&sb0);
     printf("rest links: %d links, %.1f mm; cycle %.1f s, %.1f s without\n", links, link_mm,
            p.cycle_s, q.cycle_s);
     canon_free(&p);

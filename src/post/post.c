@@ -896,6 +896,18 @@ int post_setup_sheet(const canon_prog_t *p, const plan_t *plan, const machfile_t
                "where only a ring of the cutter meets the modelled stock (docs/posts.md "
                "\"Light cuts\"); for an oversize blank post with `--no-light` |\n",
            p->n_light);
+    if (m && m->link_feed > 0) {
+        /* the program's links at depth (docs/posts.md "Links at depth"): feeds at the link feed */
+        int nl = 0;
+        for (int i = 0; i < p->n; i++)
+            nl += p->m[i].kind == CANON_FEED && p->m[i].f >= m->link_feed;
+        if (nl)
+            sh(&s, "| links at depth | %d feed moves at F%.0f mm/min (the machine's `link_feed`) "
+                   "through space the program has cleared inside its passes (docs/posts.md "
+                   "\"Links at depth\"); a machine file with `link_feed 0` feeds them at the "
+                   "cutting feed |\n",
+               nl, m->link_feed);
+    }
     sh(&s, "| set-ups | %d |\n", p->n_setups);
     sh(&s, "| operations | %d, %d orientations (snapped within %g deg: %d operations) |\n",
        p->n_ops, p->n_orientations, p->angle_tol_deg, p->n_snapped);
