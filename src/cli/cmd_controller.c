@@ -196,8 +196,12 @@ int cmd_controller(int argc, char **argv)
     }
     if (machine_path && (rc = machfile_read(machine_path, &so.mach)) < 0)
         return cli_fail(C, rc);
-    if (rapid > 0)
+    if (rapid > 0) {
         so.mach.rapid_xyz = rapid;
+        /* a link feed is never above the rapid rate (machine files, "link_feed") */
+        if (so.mach.link_feed > rapid)
+            so.mach.link_feed = rapid;
+    }
     if (tools_path) {
         if ((rc = tools_read(tools_path, &lib)) < 0)
             return cli_fail(C, rc);
