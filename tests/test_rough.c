@@ -70,6 +70,7 @@ int main(void)
         double min_iou;
     } cases[] = {{"pocket", 3, 0.95}, {"boss", 4, 0.92}, {"step", 5, 0.95}, {"side", 6, 0.90},
                  {"slot", 7, 0.93},   {"bracket", 8, 0.9}, {"mixed", 9, 0.90}};
+    double edge_len[2] = {0, 0}; /* top-side paths without and with the edge lanes left out */
     for (size_t ci = 0; ci < sizeof cases / sizeof cases[0]; ci++) {
         mesh_t part = {0};
         norm_t nm;
@@ -160,6 +161,47 @@ int main(void)
         o.rotations = 0;
         rough_ops_free(ops, n);
         free(slots);
+        {
+            /* the lanes on a pass's first and last rows that cut nothing the others do not are
+             * left out (edge_lanes): top side, no cap; the cells the plan with them removes
+             * that the plan without them leaves, and both plans' path lengths */
+            double len[2] = {0, 0};
+            long cut[2] = {0, 0}, lost = 0;
+            grid_t g2;
+            rough_grid(nm.half, o.cells, &g2);
+            const size_t n2 = grid_count(&g2);
+            float *f2[2] = {calloc(n2, sizeof(float)), calloc(n2, sizeof(float))};
+            for (int e = 0; e < 2; e++) {
+                rough_opts_t oe = o;
+                oe.max_ops = 400;
+                oe.edge_lanes = e;
+                machine_op_t *eo = NULL;
+                int *es = NULL, en = 0;
+                CHECK(rough_plan(&part, nm.half, radii, 5, &oe, 50, &eo, &es, &en) == 0, "%s",
+                      cnc_last_error());
+                for (int i = 0; i < en; i++)
+                    for (int k = 1; k < eo[i].n_path; k++)
+                        len[e] += hypot(eo[i].path[2 * k] - eo[i].path[2 * k - 2],
+                                        eo[i].path[2 * k + 1] - eo[i].path[2 * k - 1]);
+                machine_carve_grid(nm.half, eo, en, &g2, SIGN_TAU, f2[e]);
+                rough_ops_free(eo, en);
+                free(es);
+            }
+            for (size_t i = 0; i < n2; i++) {
+                cut[0] += f2[0][i] >= 0, cut[1] += f2[1][i] >= 0;
+                lost += f2[0][i] >= 0 && f2[1][i] < 0; /* cut without, left with */
+            }
+            printf("         edge lanes left out: path %.3f -> %.3f, cells cut %ld -> %ld, %ld "
+                   "of those left\n",
+                   len[0], len[1], cut[0], cut[1], lost);
+            CHECK(lost == 0, "%s: leaving out the edge lanes leaves %ld cells the plan cut",
+                  cases[ci].kind, lost);
+            CHECK(len[1] <= len[0] * 1.01, "%s: the path grows %.3f -> %.3f", cases[ci].kind,
+                  len[0], len[1]);
+            edge_len[0] += len[0], edge_len[1] += len[1];
+            free(f2[0]);
+            free(f2[1]);
+        }
         CHECK(rough_plan(&part, nm.half, radii, 5, &o, 50, &ops, &slots, &n) == 0, "no rotation");
         for (int i = 0; i < n; i++)
             CHECK(ops[i].theta[0] == 0 && ops[i].theta[1] == 0, "op %d rotates", i);
@@ -167,6 +209,10 @@ int main(void)
         free(slots);
         mesh_free(&part);
     }
+
+    /* step, bracket and mixed: 25-34 % shorter; pocket, side and slot about the same */
+    CHECK(edge_len[1] < 0.85 * edge_len[0], "edge lanes: the top-side paths %.3f -> %.3f",
+          edge_len[0], edge_len[1]);
 
     /* The walks along the lanes' ends (docs/training.md "Warm start"): one 25 mm mill on the
      * bracket sample (a wall standing on a base); with and without them it cuts nothing of the

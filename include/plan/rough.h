@@ -139,6 +139,9 @@ typedef struct {
     double min_volume;  /* skip a pass removing less than this fraction of the stock (2e-4) */
     int walks;          /* 1 (default): walk each zig-zag chain's sides along its lanes' ends
                            (docs/training.md "Warm start"); 0: the chains alone (for tests) */
+    int edge_lanes;     /* 1 (default): a lane on a pass's first or last row that cuts nothing
+                           the other lanes do not is left out (docs/training.md "Warm start");
+                           0: kept (for tests) */
     const rough_tool_t *tools;   /* n_mills assemblies, as mill_radii (NULL: bare cylinders) */
     const rough_fixture_t *fixture; /* NULL: floating part */
     double deadline;    /* cnc_now() time after which no pass, level or direction is begun

@@ -24,6 +24,7 @@ void rough_opts_default(rough_opts_t *o)
     o->rotations = 1;
     o->min_volume = 2e-4;
     o->walks = 1;
+    o->edge_lanes = 1;
     o->tools = NULL;
     o->fixture = NULL;
     o->deadline = 0;
@@ -655,7 +656,8 @@ out:
 /* Lanes over U, chained boustrophedon while the links stay in A; each chain becomes one or more
  * operations at depth z with tool `slot`. */
 static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *U, double r, int slot,
-                     double z, int n_path, double vmin_op, int walks, float *mt, oplist_t *out)
+                     double z, int n_path, double vmin_op, int walks, int edge_lanes, float *mt,
+                     oplist_t *out)
 {
     int NX = d->NX, NY = d->NY, rc = 0;
     int ls = (int)floor(1.5 * r / d->hy);
@@ -734,6 +736,57 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
             }
             ln[nln++] = (lane_t){Y, f, l, 0, run0, run1};
         }
+    }
+    /* A lane on the first or last row that cuts nothing the others do not (every cell of
+     * material above z within r of it lies within r of another lane: the first row lies where
+     * a centre first reaches material, a radius out along an open edge, and nicks a sliver that
+     * the next lane, 1.5 r on, cuts too) is left out: the others cover what lanes_reach made
+     * them cover, less nothing. */
+    if (edge_lanes && nln > 1) {
+        const size_t nc = (size_t)NX * NY;
+        uint8_t *mk = cnc_calloc(nc, 1);
+        double *dd = cnc_calloc(nc, sizeof *dd);
+        if (!mk || !dd) {
+            free(mk);
+            free(dd);
+            rc = CNC_ENOMEM;
+            goto done;
+        }
+        for (int i = 0; i < nln; i++)
+            for (int x = ln[i].x0; x <= ln[i].x1; x++)
+                mk[(size_t)ln[i].Y * NX + x] = 1;
+        const double r2 = r * r;
+        const int wx = (int)ceil(r / d->hx), wy = (int)ceil(r / d->hy);
+        for (int i = 0; i < nln && rc == 0; i++) {
+            if (ln[i].Y != ymin && ln[i].Y != ymax)
+                continue;
+            for (int x = ln[i].x0; x <= ln[i].x1; x++)
+                mk[(size_t)ln[i].Y * NX + x] = 0;
+            if ((rc = rough_sq_distance(mk, dd, NX, NY, d->hx, d->hy)) < 0)
+                break;
+            int alone = 0;
+            for (int y = ln[i].Y - wy; y <= ln[i].Y + wy && !alone; y++)
+                for (int x = ln[i].x0 - wx; x <= ln[i].x1 + wx && !alone; x++) {
+                    if (y < 0 || y >= NY || x < 0 || x >= NX)
+                        continue;
+                    const size_t k = (size_t)y * NX + x;
+                    if (!(mt[k] > z + 0.5 * d->hz))
+                        continue;
+                    const double ex = x < ln[i].x0 ? (ln[i].x0 - x) * d->hx
+                                      : x > ln[i].x1 ? (x - ln[i].x1) * d->hx : 0;
+                    const double ey = (y - ln[i].Y) * d->hy;
+                    alone = ex * ex + ey * ey <= r2 && !(dd[k] <= r2);
+                }
+            if (alone)
+                for (int x = ln[i].x0; x <= ln[i].x1; x++)
+                    mk[(size_t)ln[i].Y * NX + x] = 1;
+            else
+                ln[i].used = 1; /* left out: the chains skip it */
+        }
+        free(mk);
+        free(dd);
+        if (rc < 0)
+            goto done;
     }
     /* room for a chain (two points a lane) */
     verts = cnc_calloc((size_t)(2 * nln + 2) * 2, sizeof *verts);
@@ -907,7 +960,7 @@ static int cmp_desc(const void *a, const void *b)
 typedef struct {
     const rough_tool_t *tools; /* n_mills, as radii */
     const int *order;
-    int n_mills, n_path, kdir, walks;
+    int n_mills, n_path, kdir, walks, edge_lanes;
     int phase;                 /* 0: the direction's floor levels; 1: its reach levels */
     double vmin, r_small, deadline;
     uint8_t *reach;            /* per part-grid cell: directions whose tools could not reach it */
@@ -1256,7 +1309,8 @@ static int plan_direction(vol_t *g, const dir_t *d, pdctx_t *cx, oplist_t *out)
                     vol += (mt[k] - z) / d->hz;
             if (vol < vmin)
                 continue;
-            if ((rc = plan_pass(g, d, A, U, r, slot, z, n_path, 0.25 * vmin, cx->walks, mt, out)) < 0)
+            if ((rc = plan_pass(g, d, A, U, r, slot, z, n_path, 0.25 * vmin, cx->walks,
+                                cx->edge_lanes, mt, out)) < 0)
                 goto done;
             for (size_t k = 0; k < nc; k++)
                 Aused[k] |= A[k];
@@ -1721,7 +1775,7 @@ int rough_plan(const mesh_t *part_unit, const double half[3], const double *mill
     double vmin = o->min_volume * (double)nv;
     pdctx_t cx = {.tools = tools, .order = order, .n_mills = n_mills, .n_path = n_path,
                   .vmin = vmin, .r_small = rsmall, .deadline = o->deadline, .reach = reach,
-                  .walks = o->walks};
+                  .walks = o->walks, .edge_lanes = o->edge_lanes};
     int dirs_done = 0, n_init = 0;
     dir_t D[6];
     /* every direction's floor levels first, then every direction's reach levels
