@@ -179,6 +179,7 @@ int main(void)
                 int *es = NULL, en = 0;
                 CHECK(rough_plan(&part, nm.half, radii, 5, &oe, 50, &eo, &es, &en) == 0, "%s",
                       cnc_last_error());
+                CHECK(en < oe.max_ops, "%s: %d operations: the cap binds", cases[ci].kind, en);
                 for (int i = 0; i < en; i++)
                     for (int k = 1; k < eo[i].n_path; k++)
                         len[e] += hypot(eo[i].path[2 * k] - eo[i].path[2 * k - 2],

@@ -737,11 +737,13 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
             ln[nln++] = (lane_t){Y, f, l, 0, run0, run1};
         }
     }
-    /* A lane on the first or last row that cuts nothing the others do not (every cell of
-     * material above z within r of it lies within r of another lane: the first row lies where
-     * a centre first reaches material, a radius out along an open edge, and nicks a sliver that
-     * the next lane, 1.5 r on, cuts too) is left out: the others cover what lanes_reach made
-     * them cover, less nothing. */
+    /* A lane on the first or last row that cuts nothing the other lanes' intervals do not
+     * (every cell of material above z within r of it lies within r of another interval: the
+     * first row lies where a centre first reaches material, a radius out along an open edge,
+     * and nicks a sliver that the next lane, 1.5 r on, cuts too) is left out. A lone safe
+     * centre (one cell, its run of A no longer) is not counted on: a chain of it alone is not
+     * emitted. As for every chain, emit_chain may still drop a remaining one that removes less
+     * than vmin_op. */
     if (edge_lanes && nln > 1) {
         const size_t nc = (size_t)NX * NY;
         uint8_t *mk = cnc_calloc(nc, 1);
@@ -753,12 +755,13 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
             goto done;
         }
         for (int i = 0; i < nln; i++)
-            for (int x = ln[i].x0; x <= ln[i].x1; x++)
-                mk[(size_t)ln[i].Y * NX + x] = 1;
+            if (!(ln[i].x0 == ln[i].x1 && ln[i].a0 == ln[i].a1))
+                for (int x = ln[i].x0; x <= ln[i].x1; x++)
+                    mk[(size_t)ln[i].Y * NX + x] = 1;
         const double r2 = r * r;
         const int wx = (int)ceil(r / d->hx), wy = (int)ceil(r / d->hy);
         for (int i = 0; i < nln && rc == 0; i++) {
-            if (ln[i].Y != ymin && ln[i].Y != ymax)
+            if ((ln[i].Y != ymin && ln[i].Y != ymax) || (ln[i].x0 == ln[i].x1 && ln[i].a0 == ln[i].a1))
                 continue;
             for (int x = ln[i].x0; x <= ln[i].x1; x++)
                 mk[(size_t)ln[i].Y * NX + x] = 0;
@@ -775,7 +778,8 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
                     const double ex = x < ln[i].x0 ? (ln[i].x0 - x) * d->hx
                                       : x > ln[i].x1 ? (x - ln[i].x1) * d->hx : 0;
                     const double ey = (y - ln[i].Y) * d->hy;
-                    alone = ex * ex + ey * ey <= r2 && !(dd[k] <= r2);
+                    /* the safe side of both roundings: within r of it, not within r of another */
+                    alone = ex * ex + ey * ey <= r2 * (1 + 1e-9) && !(dd[k] <= r2 * (1 - 1e-9));
                 }
             if (alone)
                 for (int x = ln[i].x0; x <= ln[i].x1; x++)
