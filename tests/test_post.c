@@ -663,6 +663,19 @@ static double op_feed_mm(const canon_prog_t *p, int op)
     return L;
 }
 
+/* A zig-zag of `rows` lanes from y0 to y1, the first from xs to xe, the next back: 2 rows
+ * points into a (x, y pairs, mm). Returns the number of points. */
+static int zigzag(double *a, int rows, double y0, double y1, double xs, double xe)
+{
+    int n = 0;
+    for (int r = 0; r < rows; r++) {
+        const double y = y0 + r * (y1 - y0) / (rows - 1);
+        a[2 * n] = r & 1 ? xe : xs, a[2 * n + 1] = y, n++;
+        a[2 * n] = r & 1 ? xs : xe, a[2 * n + 1] = y, n++;
+    }
+    return n;
+}
+
 static void test_rest_passes(void)
 {
     plan_t plan;
@@ -672,12 +685,8 @@ static void test_rest_passes(void)
     const double s = plan.norm.scale, half[3] = {30 * s, 20 * s, 10 * s};
     /* the part centre is 10 mm below the stock's top: c_z = 10 - depth below the top */
     double a[2 * 20];
-    int na = 0;
-    for (int r = 0; r < 10; r++) { /* rows y = -17 .. 17 (the stock's +-20 less the radius) */
-        const double y = -17 + r * 34.0 / 9;
-        a[2 * na] = r & 1 ? -3 : -30, a[2 * na + 1] = y, na++;
-        a[2 * na] = r & 1 ? -30 : -3, a[2 * na + 1] = y, na++;
-    }
+    /* rows y = -17 .. 17 (the stock's +-20 less the radius) */
+    const int na = zigzag(a, 10, -17, 17, -30, -3);
     const double b[10] = {-20, -8, -12, -8, -12, 8, -20, 8, -20, -8};
     const double c[4] = {-22, 0, -10, 0};
     const double d[4] = {-28, 0, 28, 0};
@@ -755,12 +764,7 @@ static void test_rest_links(void)
     asym_load(&plan, &lib, &m);
     const double s = plan.norm.scale, half[3] = {30 * s, 20 * s, 10 * s};
     double a[2 * 12];
-    int na = 0;
-    for (int r = 0; r < 6; r++) {
-        const double y = -10 + r * 4.0;
-        a[2 * na] = r & 1 ? 8 : -8, a[2 * na + 1] = y, na++;
-        a[2 * na] = r & 1 ? -8 : 8, a[2 * na + 1] = y, na++;
-    }
+    const int na = zigzag(a, 6, -10, 10, -8, 8);
     const double b[4] = {-28, 0, 28, 0};
     asym_keep(&plan, 2);
     set_op(&plan.ops[0], s, a, na, 10 - 8);
@@ -985,12 +989,7 @@ static void test_light_cuts(void)
     asym_load(&plan, &lib, &m);
     const double s = plan.norm.scale;
     double a[2 * 24];
-    int na = 0;
-    for (int r = 0; r < 12; r++) { /* rows y = -17 .. 16 */
-        const double y = -17 + r * 3.0;
-        a[2 * na] = r & 1 ? -3.3 : -27, a[2 * na + 1] = y, na++;
-        a[2 * na] = r & 1 ? -27 : -3.3, a[2 * na + 1] = y, na++;
-    }
+    const int na = zigzag(a, 12, -17, 16, -27, -3.3); /* rows y = -17 .. 16, 3 mm apart */
     const double b[4] = {-3, -14, -3, 13}; /* ends inside what A cleared */
     asym_keep(&plan, 2);
     set_op(&plan.ops[0], s, a, na, 10 - 10);
@@ -1191,12 +1190,7 @@ static void test_rest_skip_setup(void)
     asym_load(&plan, &lib, &m);
     const double s = plan.norm.scale;
     double a[2 * 20];
-    int na = 0;
-    for (int r = 0; r < 10; r++) {
-        const double y = -17 + r * 34.0 / 9;
-        a[2 * na] = r & 1 ? -3 : -30, a[2 * na + 1] = y, na++;
-        a[2 * na] = r & 1 ? -30 : -3, a[2 * na + 1] = y, na++;
-    }
+    const int na = zigzag(a, 10, -17, 17, -30, -3);
     const double b[4] = {-20, 0, -12, 0}, c[4] = {10, 0, 20, 0};
     asym_keep(&plan, 3);
     set_op(&plan.ops[0], s, a, na, -10.5);

@@ -150,13 +150,25 @@ static void test_interpreter(const tool_lib_t *lib)
 
 /* ---- the simulator ------------------------------------------------------------------------- */
 
+/* Parse prog and simulate it with the options so. */
+static int run_opts(const char *prog, sim_opts_t *so, sim_result_t *r)
+{
+    gc_prog_t p;
+    gcode_opts_t go;
+    sim_gcode_opts(so, &go);
+    int rc = gcode_parse(prog, strlen(prog), "k.nc", &go, &p);
+    if (rc == 0)
+        rc = sim_run(&p, so, r);
+    gcode_free(&p);
+    return rc;
+}
+
 /* fix: the machine's workholding (MF_FIX_VISE is the default; MF_FIX_NONE where a test is about
  * something else and its cut would legitimately reach the vise); lib NULL: the program's own
  * tool list */
 static int run_fix(const char *prog, const tool_lib_t *lib, double sx, double sy, double sz,
                    int fix, sim_result_t *r)
 {
-    gc_prog_t p;
     sim_opts_t so;
     sim_opts_default(&so);
     so.mach.fix.kind = (mf_fixture_kind_t)fix;
@@ -165,19 +177,12 @@ static int run_fix(const char *prog, const tool_lib_t *lib, double sx, double sy
         so.tools = lib->t;
         so.n_tools = lib->n;
     }
-    gcode_opts_t go;
-    sim_gcode_opts(&so, &go);
-    int rc = gcode_parse(prog, strlen(prog), "k.nc", &go, &p);
-    if (rc == 0)
-        rc = sim_run(&p, &so, r);
-    gcode_free(&p);
-    return rc;
+    return run_opts(prog, &so, r);
 }
 
 /* run_fix without a fixture, on a machine whose link feed is `link` mm/min (0: none). */
 static int run_link(const char *prog, const tool_lib_t *lib, double link, sim_result_t *r)
 {
-    gc_prog_t p;
     sim_opts_t so;
     sim_opts_default(&so);
     so.mach.fix.kind = MF_FIX_NONE;
@@ -185,13 +190,7 @@ static int run_link(const char *prog, const tool_lib_t *lib, double link, sim_re
     so.stock_mm[0] = 40, so.stock_mm[1] = 20, so.stock_mm[2] = 10;
     so.tools = lib->t;
     so.n_tools = lib->n;
-    gcode_opts_t go;
-    sim_gcode_opts(&so, &go);
-    int rc = gcode_parse(prog, strlen(prog), "k.nc", &go, &p);
-    if (rc == 0)
-        rc = sim_run(&p, &so, r);
-    gcode_free(&p);
-    return rc;
+    return run_opts(prog, &so, r);
 }
 
 static int run(const char *prog, const tool_lib_t *lib, double sx, double sy, double sz,

@@ -380,6 +380,9 @@ typedef struct {
     int a0, a1; /* the run of A (safe centres) the interval lies in */
 } lane_t;
 
+/* A lone safe centre: one cell, its run of A no longer (plan_pass emits no chain of it alone). */
+static int lane_lone(const lane_t *c) { return c->x0 == c->x1 && c->a0 == c->a1; }
+
 static int push_op(oplist_t *L, const planned_t *p)
 {
     if (L->n == L->cap) {
@@ -755,13 +758,13 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
             goto done;
         }
         for (int i = 0; i < nln; i++)
-            if (!(ln[i].x0 == ln[i].x1 && ln[i].a0 == ln[i].a1))
+            if (!lane_lone(&ln[i]))
                 for (int x = ln[i].x0; x <= ln[i].x1; x++)
                     mk[(size_t)ln[i].Y * NX + x] = 1;
         const double r2 = r * r;
         const int wx = (int)ceil(r / d->hx), wy = (int)ceil(r / d->hy);
         for (int i = 0; i < nln && rc == 0; i++) {
-            if ((ln[i].Y != ymin && ln[i].Y != ymax) || (ln[i].x0 == ln[i].x1 && ln[i].a0 == ln[i].a1))
+            if ((ln[i].Y != ymin && ln[i].Y != ymax) || lane_lone(&ln[i]))
                 continue;
             for (int x = ln[i].x0; x <= ln[i].x1; x++)
                 mk[(size_t)ln[i].Y * NX + x] = 0;

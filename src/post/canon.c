@@ -1282,6 +1282,13 @@ static double piece_feed(const machfile_t *mach, const tool_t *t, const pieces_t
     return link && mach->link_feed > f ? mach->link_feed : f;
 }
 
+/* Does the cutter's column over work point xy, tip from zlo up to zhi, meet the stock box? */
+static int over_stock(const plan_t *plan, const machfile_t *mach, const canon_opts_t *opt,
+                      const opinfo_t *o, const double *xy, double zlo, double zhi, double d)
+{
+    return !start_in_air(plan, mach, opt->work_zero, o->ab, 0, xy[0], xy[1], zlo, zhi, 0.5 * d);
+}
+
 static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
                        const plan_t *plan, const opinfo_t *o, const tool_t *t, double top,
                        double start, double zc, double zr, const double *scratch, int n,
@@ -1334,21 +1341,15 @@ static int emit_passes(em_t *e, const machfile_t *mach, const canon_opts_t *opt,
     for (int j = 0; j < np; j++)
         pc->lev[j] = start;
     /* the pieces that may be links: both ends' cutter columns meet the stock box */
-    for (int j = 0; j < np; j++)
-        pc->lk[j] = j < np_all && h && mach->link_feed > 0 && !o->manual;
-    int over_prev = -1; /* whether point j is over the stock (-1: not known yet) */
-    for (int j = 0; j < np_all; j++) {
-        if (!pc->lk[j]) {
-            over_prev = -1;
-            continue;
+    memset(pc->lk, 0, (size_t)np);
+    if (h && mach->link_feed > 0 && !o->manual && np_all > 0) {
+        int over_a = over_stock(plan, mach, opt, o, pc->xy, zc, top, t->diameter);
+        for (int j = 0; j < np_all; j++) {
+            const int over_b = over_stock(plan, mach, opt, o, pc->xy + 2 * (j + 1), zc, top,
+                                          t->diameter);
+            pc->lk[j] = over_a && over_b;
+            over_a = over_b;
         }
-        const int a = over_prev >= 0 ? over_prev
-                                     : !start_in_air(plan, mach, opt->work_zero, o->ab, 0,
-                                                     pc->xy[2 * j], pc->xy[2 * j + 1], zc, top,
-                                                     0.5 * t->diameter);
-        over_prev = !start_in_air(plan, mach, opt->work_zero, o->ab, 0, pc->xy[2 * j + 2],
-                                  pc->xy[2 * j + 3], zc, top, 0.5 * t->diameter);
-        pc->lk[j] = a && over_prev;
     }
     int prev_whole = 1; /* the previous pass cut all of the path */
     for (int k = 1; k <= passes; k++) {
