@@ -534,6 +534,59 @@ static void test_plan_holes(void)
     tools_free(&lib);
 }
 
+/* Rotations off (cncnet plan --no-rotation, rough_holes_opts_t.top_only): every hole
+ * operation along +Z, none from below or a side (a through hole's lower end would be a second
+ * set-up the plan may not have). With rotations the same parts have such operations, so the
+ * check can fail. */
+static void test_top_only(void)
+{
+    tool_lib_t lib;
+    CHECK(tools_read("posts/default.tools", &lib) == 0, "default.tools: %s", cnc_last_error());
+    machfile_t mach;
+    machfile_default(&mach);
+    static const struct {
+        const char *kind;
+        unsigned long long seed;
+    } parts[] = {{"side", 1}, {"holes", 3}, {"mixed", 4}};
+    int other_rot = 0, other_top = 0, made_top = 0, ops_top = 0;
+    for (size_t pi = 0; pi < sizeof parts / sizeof *parts; pi++)
+        for (int top = 0; top < 2; top++) {
+            mesh_t m = {0};
+            gen_info_t info;
+            CHECK(gen_part_info(parts[pi].kind, parts[pi].seed, &m, &info) == 0, "gen");
+            plan_t p;
+            memset(&p, 0, sizeof p);
+            CHECK(plan_init_for_mesh(&p, &m, "", 1, 0) == 0, "plan init");
+            rough_fixture_t fx;
+            rough_fixture_from(&mach, p.stock_half, p.norm.scale, &fx);
+            rough_holes_opts_t ho = {.lib = &lib, .mach = &mach, .fixture = &fx,
+                                     .use_drill = 1, .use_mill = 1, .top_only = top};
+            rough_hole_t *hr = NULL;
+            int nh = 0;
+            CHECK(rough_plan_holes(&m, &ho, &p, &hr, &nh) == 0, "%s: %s", parts[pi].kind,
+                  cnc_last_error());
+            for (int k = 0; k < p.n_ops; k++) {
+                const int up = p.ops[k].R[8] > 1 - 1e-9;
+                if (top)
+                    other_top += !up;
+                else
+                    other_rot += !up;
+            }
+            for (int i = 0; top && i < nh; i++)
+                made_top += hr[i].action == ROUGH_HOLE_DRILLED || hr[i].action == ROUGH_HOLE_MILLED;
+            ops_top += top ? p.n_ops : 0;
+            free(hr);
+            plan_free(&p);
+            mesh_free(&m);
+        }
+    printf("top only: %d operations off +Z with rotations, %d without; %d holes made from the "
+           "top in %d operations\n", other_rot, other_top, made_top, ops_top);
+    CHECK(other_rot > 0, "no operation off +Z even with rotations: the check cannot fail");
+    CHECK(other_top == 0, "%d hole operations off +Z with rotations off", other_top);
+    CHECK(made_top > 0 && ops_top > 0, "no hole made from the top with rotations off");
+    tools_free(&lib);
+}
+
 /* The drilling warm start (rough_drill_priors) against the generator's own features: each
  * drill on a round feature's axis (within 1e-3 deg and 0.05 mm), with the widest drill that
  * fits it, at the full diameter's depth the docs give (a flat floor: the point touching it; a
@@ -687,6 +740,7 @@ int main(void)
     test_plan_holes();
     test_coarse_hole();
     test_orbit();
+    test_top_only();
     test_drill_priors();
     return test_report("test_holes");
 }

@@ -249,6 +249,8 @@ typedef struct {
     const machfile_t *mach;        /* reach (machfile_setup_for) */
     const rough_fixture_t *fixture;/* the floor per set-up (NULL: none) */
     int use_drill, use_mill;
+    int top_only;                  /* rotations off (--no-rotation): every hole from +Z, as the
+                                    * roughing's one direction, or not at all */
     const holes_opts_t *find;      /* NULL: holes_opts_default */
 } rough_holes_opts_t;
 

@@ -979,7 +979,8 @@ static int plan_holes(run_t *r)
     tool_lib_t lib;
     CNC_TRY(tools_read(r->tools_path, &lib));
     rough_holes_opts_t ho = {.lib = &lib, .mach = &r->mach, .fixture = &r->fixture,
-                             .use_drill = r->mc.use_drill, .use_mill = r->mc.use_mill};
+                             .use_drill = r->mc.use_drill, .use_mill = r->mc.use_mill,
+                             .top_only = !r->mc.use_rot};
     rough_hole_t *hr = NULL;
     int nh = 0, n0 = r->best.n_ops;
     int rc = rough_plan_holes(&r->part, &ho, &r->best, &hr, &nh);

@@ -439,13 +439,15 @@ typedef struct {
     const rough_tool_t *t;
     const rough_fixture_t *fx;
     double zp, r, flute, slack, hmin;
+    double rdeep;             /* material outside the band must lie this far from the centre */
     double mat_in;            /* material counts as taken this far inside the cutter's edge */
     int naive;                /* the brute-force disk scans (the maps' twin) */
     /* the maps (pass_maps): squared distances from each column centre to the nearest column
-     * whose material the cutter may not meet (bad), may take (mat), or a wider assembly
-     * segment may not meet (seg) */
+     * whose material the cutter may not meet (bad: above the flutes), may meet only at its
+     * edge (deep: outside the band), may take (mat), or a wider assembly segment may not meet
+     * (seg) */
     uint8_t *ob;
-    double *d2bad, *d2mat, *d2seg[ROUGH_MAX_SEGS];
+    double *d2bad, *d2deep, *d2mat, *d2seg[ROUGH_MAX_SEGS];
     float hmax;               /* the highest material of the sliver zone */
 } pass_t;
 
@@ -453,8 +455,9 @@ static int pass_alloc(pass_t *P, size_t nc)
 {
     P->ob = cnc_calloc(nc, 1);
     P->d2bad = cnc_calloc(nc, sizeof(double));
+    P->d2deep = cnc_calloc(nc, sizeof(double));
     P->d2mat = cnc_calloc(nc, sizeof(double));
-    int ok = P->ob && P->d2bad && P->d2mat;
+    int ok = P->ob && P->d2bad && P->d2deep && P->d2mat;
     for (int s = 0; s < ROUGH_MAX_SEGS; s++)
         ok &= (P->d2seg[s] = cnc_calloc(nc, sizeof(double))) != NULL;
     return ok ? 0 : CNC_ENOMEM;
@@ -464,6 +467,7 @@ static void pass_release(pass_t *P)
 {
     free(P->ob);
     free(P->d2bad);
+    free(P->d2deep);
     free(P->d2mat);
     for (int s = 0; s < ROUGH_MAX_SEGS; s++)
         free(P->d2seg[s]);
@@ -477,11 +481,14 @@ static int pass_maps(pass_t *P)
     P->hmax = NEG;
     for (size_t k = 0; k < nc; k++) {
         float tp = P->top[k];
-        P->ob[k] = tp > P->zp && !P->inS[k] && (!P->inSw[k] || tp > P->zp + P->flute);
+        P->ob[k] = tp > P->zp && !P->inS[k] && tp > P->zp + P->flute;
         if (tp > P->zp && !P->inS[k] && P->inSw[k] && tp > P->hmax)
             P->hmax = tp;
     }
     CNC_TRY(rough_sq_distance(P->ob, P->d2bad, d->nx, d->ny, d->hx, d->hy));
+    for (size_t k = 0; k < nc; k++)
+        P->ob[k] = P->top[k] > P->zp && !P->inS[k] && !P->inSw[k];
+    CNC_TRY(rough_sq_distance(P->ob, P->d2deep, d->nx, d->ny, d->hx, d->hy));
     for (size_t k = 0; k < nc; k++)
         P->ob[k] = P->top[k] > P->zp && !P->inS[k];
     CNC_TRY(rough_sq_distance(P->ob, P->d2mat, d->nx, d->ny, d->hx, d->hy));
@@ -558,8 +565,8 @@ static int sample_ok_naive(const pass_t *P, double x, double y, int *mat)
             }
             if (d2 > rc2 || P->inS[k])
                 continue; /* the part's own columns: the contour keeps r + tol from them */
-            if (!P->inSw[k] || tp > P->zp + P->flute)
-                return 0; /* deeper than a sliver, or above the flutes */
+            if (tp > P->zp + P->flute || (!P->inSw[k] && d2 < P->rdeep * P->rdeep))
+                return 0; /* above the flutes, or deeper than a sliver */
             if (d2 <= rin2)
                 *mat = 1;
         }
@@ -581,6 +588,9 @@ static int sample_ok(const pass_t *P, double x, double y, int *mat)
     size_t k = col_of(d, x, y, &e);
     double rb = P->r + P->slack + e;
     if (P->d2bad[k] <= rb * rb)
+        return 0;
+    const double rd = P->rdeep + e;
+    if (P->d2deep[k] < rd * rd)
         return 0;
     for (int s = 0; s < P->t->n_seg && s < ROUGH_MAX_SEGS; s++) {
         double rs = P->t->seg_r[s] + P->slack + e;
@@ -750,8 +760,9 @@ static int emit_one(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const
                         path, m));
     F->plan->ops[F->plan->n_ops - 1].tool = F->o->tool_numbers ? F->o->tool_numbers[slot] : 0;
     F->plan->ops[F->plan->n_ops - 1].phase = MACHINE_PHASE_FINISH;
-    /* all the material its disk meets lies within the band of the shadow (item 4): that is
-     * its radial engagement, which the post's light cuts may use (canon.c light_cut) */
+    /* all the material its disk meets lies within the band of the shadow (item 4), or beyond
+     * it no deeper than min(band, r/2) inside the cutter's edge: that bounds its radial
+     * engagement, which the post's light cuts may use (canon.c light_cut) */
     F->plan->ops[F->plan->n_ops - 1].ae_max = fmin(F->o->band, 2 * op.radius);
     F->rep->ops++;
     for (int i = 0; i + 1 < m; i++)
@@ -1211,6 +1222,13 @@ static int finish_direction(fctx_t *F, vol_t *v, double tx, double ty, const int
             P.t = t;
             P.zp = zL;
             P.r = r;
+            /* Material beyond the band (item 4) is met only at the cutter's edge, at most
+             * min(band, r/2) inside it: the radial depth a sliver of the band would give. An
+             * inside corner keeps more than the band from its walls where the roughing's disk
+             * turned (its margin along both walls), and asking for the band there left every
+             * corner to the larger tool before (cgal_cross: 78 mm^3 of a 12 mm mill's corner
+             * in each of four inside corners that the 6 mm mill's contour stopped short of). */
+            P.rdeep = fmax(r - o->band, 0.5 * r);
             P.flute = INFINITY;
             if (top_z != zL) /* carve_op keeps it up to date at its depth */
                 top_map(v, &d, top_z = zL, top, 0, d.nx, 0, d.ny);

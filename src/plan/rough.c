@@ -699,21 +699,40 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
         rc = CNC_ENOMEM;
         goto done;
     }
-    for (int Y = ymin; Y <= ymax; Y++)
-        for (int X = 0; X < NX; X++) {
-            if (!U[(size_t)Y * NX + X])
-                continue;
-            int best = -1;
-            for (int dy = 0; dy <= cov && best < 0; dy++)
-                for (int sg = -1; sg <= 1 && best < 0; sg += 2) {
-                    const int Yy = Y + sg * dy;
-                    if (Yy >= 0 && Yy < NY && lane[Yy] && A[(size_t)Yy * NX + X])
-                        best = Yy;
-                }
-            if (best < 0)
-                lane[best = Y] = 1; /* U lies in A */
-            need[(size_t)best * NX + X] = 1;
-        }
+    /* First the regular lanes (1.5 r apart) take what they can; then a cell none of them can
+     * take goes to the nearest lane row added so far, or adds its own row. Added in one pass,
+     * a row added for a few cells past a slanted edge took its next row's cells along the whole
+     * lane, and the next row's its own: full lanes a cell apart over what the regular lane had
+     * cut (nist_ctc_01: 50 mm rows of a 25 mm cutter through air, 0.39 mm apart). */
+    uint8_t *took = cnc_calloc((size_t)NX * NY + NY, 1);
+    if (!took) {
+        rc = CNC_ENOMEM;
+        goto done;
+    }
+    uint8_t *lane0 = took + (size_t)NX * NY;
+    memcpy(lane0, lane, (size_t)NY);
+    for (int pass = 0; pass < 2; pass++)
+        for (int Y = ymin; Y <= ymax; Y++)
+            for (int X = 0; X < NX; X++) {
+                const size_t k = (size_t)Y * NX + X;
+                if (!U[k] || took[k])
+                    continue;
+                const uint8_t *ln_ok = pass ? lane : lane0;
+                int best = -1;
+                for (int dy = 0; dy <= cov && best < 0; dy++)
+                    for (int sg = -1; sg <= 1 && best < 0; sg += 2) {
+                        const int Yy = Y + sg * dy;
+                        if (Yy >= 0 && Yy < NY && ln_ok[Yy] && A[(size_t)Yy * NX + X])
+                            best = Yy;
+                    }
+                if (best < 0 && pass == 0)
+                    continue;
+                if (best < 0)
+                    lane[best = Y] = 1; /* U lies in A */
+                need[(size_t)best * NX + X] = 1;
+                took[k] = 1;
+            }
+    free(took);
     /* The lanes must reach the material, not only the centres: every cell whose material lies
      * above z within r of a centre of U (what this pass could cut) must lie within r of a lane's
      * interval. Where one does not, a lane reaches out to the nearest safe centre within r on

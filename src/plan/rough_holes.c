@@ -158,7 +158,9 @@ static void entry_init(const hctx_t *c, entry_t *e, const double p_mm[3], const 
     const plan_t *p = c->plan;
     norm_to_unit(&p->norm, p_mm, e->p0);
     memcpy(e->a, a, sizeof e->a);
-    e->setup = machfile_setup_for(c->o->mach, a);
+    /* without rotations the plan has one orientation: an entry along any axis but +Z would
+     * be a second set-up (a through hole's lower end turned up) that the plan may not have */
+    e->setup = c->o->top_only && !(a[2] > 1 - 1e-9) ? 0 : machfile_setup_for(c->o->mach, a);
     e->floor_t = INFINITY;
     e->out_t = INFINITY;
     for (int i = 0; i < 3; i++)
@@ -375,7 +377,10 @@ static int make_with(hctx_t *c, const hole_t *h, const tool_t *tl, int emit_ops,
         if (done >= L - 1e-9 * sc)
             break;
         if (en->setup == 0) {
-            snprintf(why, nwhy, "the machine cannot index to the hole's axis from this side");
+            snprintf(why, nwhy, "%s", c->o->top_only
+                                          ? "rotations are off: only from the top"
+                                          : "the machine cannot index to the hole's axis from "
+                                            "this side");
             continue;
         }
         /* the tip above the floor, and only the flutes below the stock's surface along the axis:
