@@ -567,6 +567,54 @@ static void test_finish_sequence(void)
           2 * rmin / sc, between);
     CHECK(after == 0, "after finishing %d of %d wall probes 0.05 mm out are in material", after,
           np);
+    /* every finishing operation records an engagement, at most the diameter (plan.c refuses
+     * more) */
+    for (int i = n_rough; i < p.n_ops; i++)
+        CHECK(p.ops[i].ae_max > 0 && p.ops[i].ae_max <= 2 * p.ops[i].radius + 1e-12,
+              "finishing op %d: ae_max %g for radius %g", i, p.ops[i].ae_max, p.ops[i].radius);
+    plan_free(&p);
+    mesh_free(&part);
+    mesh_free(&unit);
+}
+
+/* Inside corners (finish.c, rdeep): with 8 and 6 mm mills on the pocket block the roughing's
+ * 6 mm disk turns each pocket corner at its margin from both walls, which leaves the corner
+ * material more than the band from either wall (0.29 r + margin > band for r above about 2 mm
+ * here). Only the cutter's edge meets it, and the finishing takes it: the corners end rounded
+ * to the 6 mm mill's radius, 1.24 mm of material along the diagonal, not the 8 mm mill's 1.66
+ * or the roughing's 2.2. Probes 1.5 mm along the four diagonals at three heights are cut; with
+ * the band alone (rdeep = r + slack) all 12 are left. */
+static void test_finish_corners(void)
+{
+    mesh_t part = {0}, unit = {0};
+    plan_t p;
+    const double d_mm[2] = {8, 6};
+    pocket_plan(&part, &unit, &p, d_mm, 2);
+    CHECK(rough_into(&p, &unit, 96) == 0, "%s", cnc_last_error());
+    int n_rough = p.n_ops;
+    double cp[3 * 12];
+    int nc = 0;
+    for (int c = 0; c < 4; c++)
+        for (int h = 0; h < 3; h++) {
+            const double sx = c & 1 ? -1 : 1, sy = c & 2 ? -1 : 1, t = 1.5 * 0.70710678118654752;
+            cp[3 * nc] = (c & 1 ? 45 : 15) + sx * t;
+            cp[3 * nc + 1] = (c & 2 ? 30 : 10) + sy * t;
+            cp[3 * nc + 2] = 11 + 4 * h;
+            nc++;
+        }
+    int before = count_material(&p, cp, nc);
+    finish_opts_t fo;
+    finish_opts_default(&fo, &p, 96);
+    finish_report_t fr;
+    CHECK(finish_plan(&unit, &p, &fo, &fr) == 0, "%s", cnc_last_error());
+    int after = count_material(&p, cp, nc);
+    printf("inside corners: %d roughing ops, %d finishing ops; probes 1.5 mm into the corners in "
+           "material %d -> %d of %d\n", n_rough, p.n_ops - n_rough, before, after, nc);
+    CHECK(before == nc, "the roughing left %d of %d corner probes (all expected)", before, nc);
+    CHECK(after == 0, "%d of %d probes 1.5 mm into the pocket's corners left", after, nc);
+    for (int i = n_rough; i < p.n_ops; i++)
+        CHECK(p.ops[i].ae_max > 0 && p.ops[i].ae_max <= 2 * p.ops[i].radius + 1e-12,
+              "finishing op %d: ae_max %g for radius %g", i, p.ops[i].ae_max, p.ops[i].radius);
     plan_free(&p);
     mesh_free(&part);
     mesh_free(&unit);
@@ -580,5 +628,6 @@ int main(void)
     test_generated();
     test_wall_past_levels();
     test_finish_sequence();
+    test_finish_corners();
     return test_report("test_finish");
 }

@@ -46,8 +46,9 @@ typedef struct {
                       * training judge their passes on the stock the earlier phases leave, so
                       * the post keeps the phases in order within each set-up. */
     double ae_max;   /* the largest radial engagement the planner proved for this operation
-                      * (normalised; 0: none proved): a finishing contour meets only the
-                      * band of material its stage checked (docs/finishing.md), which the
+                      * (normalised; 0: none proved): a finishing contour meets the band of
+                      * material its stage checked, and beyond it only at the cutter's edge
+                      * (docs/finishing.md item 4), which the
                       * post's light cuts may trust over its own coarser rest stock. The
                       * carver ignores it. */
 } machine_op_t;

@@ -440,6 +440,7 @@ typedef struct {
     const rough_fixture_t *fx;
     double zp, r, flute, slack, hmin;
     double rdeep;             /* material outside the band must lie this far from the centre */
+    int run_deep;             /* the run being emitted meets such material (emit_one's ae_max) */
     double mat_in;            /* material counts as taken this far inside the cutter's edge */
     int naive;                /* the brute-force disk scans (the maps' twin) */
     /* the maps (pass_maps): squared distances from each column centre to the nearest column
@@ -538,7 +539,7 @@ static int mat_scan(const pass_t *P, double x, double y, double rin)
 }
 
 /* The brute-force twin of sample_ok: every column within reach scanned. */
-static int sample_ok_naive(const pass_t *P, double x, double y, int *mat)
+static int sample_ok_naive(const pass_t *P, double x, double y, int *mat, int *deep)
 {
     const fdir_t *d = P->d;
     double rho = P->r + P->slack, rin = P->r - P->mat_in;
@@ -567,6 +568,8 @@ static int sample_ok_naive(const pass_t *P, double x, double y, int *mat)
                 continue; /* the part's own columns: the contour keeps r + tol from them */
             if (tp > P->zp + P->flute || (!P->inSw[k] && d2 < P->rdeep * P->rdeep))
                 return 0; /* above the flutes, or deeper than a sliver */
+            if (!P->inSw[k])
+                *deep = 1;
             if (d2 <= rin2)
                 *mat = 1;
         }
@@ -574,16 +577,17 @@ static int sample_ok_naive(const pass_t *P, double x, double y, int *mat)
     return 1;
 }
 
-/* Is the cutter at (x, y) usable (1), and does it take material (*mat)? The maps' distances
- * are from column centres, so each bound is widened by the distance e from (x, y) to its
- * column's centre (the triangle inequality). */
-static int sample_ok(const pass_t *P, double x, double y, int *mat)
+/* Is the cutter at (x, y) usable (1), does it take material (*mat), and does its disk meet
+ * material beyond the band (*deep, at its edge)? The maps' distances are from column centres,
+ * so each bound is widened by the distance e from (x, y) to its column's centre (the triangle
+ * inequality). */
+static int sample_ok(const pass_t *P, double x, double y, int *mat, int *deep)
 {
     const fdir_t *d = P->d;
     if (!rough_assembly_clear(P->fx, d->th[0], d->th[1], d->setup, P->t, P->zp, x, y, P->slack))
         return 0;
     if (P->naive)
-        return sample_ok_naive(P, x, y, mat);
+        return sample_ok_naive(P, x, y, mat, deep);
     double e;
     size_t k = col_of(d, x, y, &e);
     double rb = P->r + P->slack + e;
@@ -592,6 +596,8 @@ static int sample_ok(const pass_t *P, double x, double y, int *mat)
     const double rd = P->rdeep + e;
     if (P->d2deep[k] < rd * rd)
         return 0;
+    if (P->d2deep[k] <= rb * rb)
+        *deep = 1;
     for (int s = 0; s < P->t->n_seg && s < ROUGH_MAX_SEGS; s++) {
         double rs = P->t->seg_r[s] + P->slack + e;
         if (P->t->seg_r[s] > P->r && P->d2seg[s][k] <= rs * rs)
@@ -632,7 +638,7 @@ static int air_at(const pass_t *P, double x, double y)
 typedef struct {
     double *xy;     /* samples along the ring */
     double *tx;     /* unit tangent at each */
-    uint8_t *ok, *mat;
+    uint8_t *ok, *mat, *deep;
     int n, cap;
 } samples_t;
 
@@ -659,7 +665,10 @@ static int sample_ring(const double *p, int n, double hs, samples_t *S)
             uint8_t *mat = realloc(S->mat, (size_t)cap);
             if (mat)
                 S->mat = mat;
-            if (!xy || !tx || !ok || !mat)
+            uint8_t *dp = realloc(S->deep, (size_t)cap);
+            if (dp)
+                S->deep = dp;
+            if (!xy || !tx || !ok || !mat || !dp)
                 return CNC_ENOMEM;
             S->cap = cap;
         }
@@ -760,10 +769,14 @@ static int emit_one(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const
                         path, m));
     F->plan->ops[F->plan->n_ops - 1].tool = F->o->tool_numbers ? F->o->tool_numbers[slot] : 0;
     F->plan->ops[F->plan->n_ops - 1].phase = MACHINE_PHASE_FINISH;
-    /* all the material its disk meets lies within the band of the shadow (item 4), or beyond
-     * it no deeper than min(band, r/2) inside the cutter's edge: that bounds its radial
-     * engagement, which the post's light cuts may use (canon.c light_cut) */
-    F->plan->ops[F->plan->n_ops - 1].ae_max = fmin(F->o->band, 2 * op.radius);
+    /* the material its disk meets lies within the band of the shadow (item 4): the band bounds
+     * its radial engagement, which the post's light cuts may use (canon.c light_cut). A run
+     * that meets material beyond the band (an inside corner's, at the cutter's edge, up to
+     * r - rdeep inside it and a column's half-diagonal more) may meet it on either side of the
+     * path, on top of the band's: that is added */
+    const double hd = 0.71 * fmax(d->hx, d->hy);
+    F->plan->ops[F->plan->n_ops - 1].ae_max =
+        fmin(F->o->band + (P->run_deep ? P->r - P->rdeep + hd : 0), 2 * op.radius);
     F->rep->ops++;
     for (int i = 0; i + 1 < m; i++)
         F->rep->length += hypot(path[2 * i + 2] - path[2 * i], path[2 * i + 3] - path[2 * i + 1]);
@@ -837,8 +850,9 @@ static int entry_at(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const
         double L = k * (F->o->band + P->hmin);
         double q[2] = {c[0] + L * nl[0], c[1] + L * nl[1]}, mid[2] = {0.5 * (q[0] + c[0]), 0.5 * (q[1] + c[1])};
         int mat = 0;
-        if (!air_at(P, q[0], q[1]) || !sample_ok(P, q[0], q[1], &mat) ||
-            !sample_ok(P, mid[0], mid[1], &mat) || !move_clear(F, d, P, slot, q, c))
+        int deep = 0;
+        if (!air_at(P, q[0], q[1]) || !sample_ok(P, q[0], q[1], &mat, &deep) ||
+            !sample_ok(P, mid[0], mid[1], &mat, &deep) || !move_clear(F, d, P, slot, q, c))
             continue;
         p0[0] = q[0];
         p0[1] = q[1];
@@ -871,10 +885,12 @@ static int run_piece(fctx_t *F, const fdir_t *d, pass_t *P, int slot, const samp
         pts[1] = p0[1];
         np = 1;
     }
+    P->run_deep = 0;
     for (int k = found; k <= e && np < *bufcap; k++) {
         int j = (a + k) % N;
         pts[2 * np] = S->xy[2 * j];
         pts[2 * np + 1] = S->xy[2 * j + 1];
+        P->run_deep |= S->deep[j];
         np++;
     }
     int rc = emit(F, d, P, slot, pts, np);
@@ -894,9 +910,10 @@ static int run_ring(fctx_t *F, const fdir_t *d, pass_t *P, int slot, const doubl
     if (N < 2)
         return 0;
     for (int j = 0; j < N; j++) {
-        int mat = 0;
-        S->ok[j] = (uint8_t)sample_ok(P, S->xy[2 * j], S->xy[2 * j + 1], &mat);
+        int mat = 0, deep = 0;
+        S->ok[j] = (uint8_t)sample_ok(P, S->xy[2 * j], S->xy[2 * j + 1], &mat, &deep);
         S->mat[j] = (uint8_t)(S->ok[j] && mat);
+        S->deep[j] = (uint8_t)(S->ok[j] && deep);
         nok += S->ok[j];
         nmat += S->mat[j];
     }
@@ -1284,6 +1301,7 @@ done:
     free(S.tx);
     free(S.ok);
     free(S.mat);
+    free(S.deep);
     free(xs);
     free(buf);
     free(top);

@@ -690,10 +690,10 @@ static int plan_pass(vol_t *g, const dir_t *d, const uint8_t *A, const uint8_t *
     lane[ymax] = 1;
     /* Every U cell is cut from a lane within `cov` rows (0.75 r: the disk covers its centre)
      * that passes through its column: need[] marks the lane cells that must be on a lane's
-     * interval. The nearest lane row whose cell there is a safe centre (A) takes it, so that a
-     * lane reaches past its own row's U cells to the ends of its neighbours' (a ragged edge,
-     * a wedge); only a cell with no such lane adds its own row (trimming the lanes to their
-     * own rows' U cells added a lane at every row along a slanted edge: lanes a cell apart). */
+     * interval. A lane row whose cell there is a safe centre (A) takes it, so that a lane
+     * reaches past its own row's U cells to the ends of its neighbours' (a ragged edge, a
+     * wedge); trimming the lanes to their own rows' U cells added a lane at every row along a
+     * slanted edge: lanes a cell apart. */
     need = cnc_calloc((size_t)NX * NY, 1);
     if (!need) {
         rc = CNC_ENOMEM;

@@ -178,5 +178,19 @@ for o in json.load(open(sys.argv[1]))["operations"]:
     r = o["rotation"]
     assert o["type"] != "drill" or (r["theta_x_deg"] % 90 == 0 and r["theta_y_deg"] % 90 == 0), o
 ' "$T/pg/gb.plan.json" || no "bracket --iters 2: a drill at a compound angle"
+
+# --no-rotation: one orientation for every operation, the hole stage's included (a side part's
+# holes open only on its sides: before, they were milled at the trunnion's tilts and a through
+# hole's lower end in set-up 2); the program has no second set-up
+"$C" gen --kind side --seed 1 -o "$T/side.stl" > /dev/null || no "gen side"
+"$C" plan "$T/side.stl" -o "$T/norot" --iters 0 --res 32 --no-finish --no-pictures --quiet \
+    --no-rotation 2> "$T/err" || no "plan --no-rotation: $(cat "$T/err")"
+python3 - "$T/norot/side.plan.json" <<'PY' || no "--no-rotation: an operation off +Z"
+import json, sys
+ops = json.load(open(sys.argv[1]))["operations"]
+off = [i for i, o in enumerate(ops) if o["rotation"]["theta_x"] or o["rotation"]["theta_y"]]
+sys.exit(1 if off or not ops else 0)
+PY
+grep -q "SETUP N=2" "$T/norot/side.nc" && no "--no-rotation: the program has a set-up 2"
 [ $fail -eq 0 ] && echo "plan.sh: all passed"
 exit $fail
