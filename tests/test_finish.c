@@ -612,9 +612,19 @@ static void test_finish_corners(void)
            "material %d -> %d of %d\n", n_rough, p.n_ops - n_rough, before, after, nc);
     CHECK(before == nc, "the roughing left %d of %d corner probes (all expected)", before, nc);
     CHECK(after == 0, "%d of %d probes 1.5 mm into the pocket's corners left", after, nc);
-    for (int i = n_rough; i < p.n_ops; i++)
-        CHECK(p.ops[i].ae_max > 0 && p.ops[i].ae_max <= 2 * p.ops[i].radius + 1e-12,
-              "finishing op %d: ae_max %g for radius %g", i, p.ops[i].ae_max, p.ops[i].radius);
+    /* the corner runs record the depth the rule allows beyond the band (the post's light cuts
+     * trust ae_max), and no run more than the band, what the rule allows and a cell */
+    const double side = 2 * fmax(p.stock_half[0], fmax(p.stock_half[1], p.stock_half[2]));
+    int above_band = 0;
+    for (int i = n_rough; i < p.n_ops; i++) {
+        const double r = p.ops[i].radius, cap = fo.band + fmin(fo.band, 0.5 * r) +
+                                                0.71 * 1.01 * side / fo.cells;
+        above_band += p.ops[i].ae_max > fo.band * (1 + 1e-9);
+        CHECK(p.ops[i].ae_max > 0 && p.ops[i].ae_max <= fmin(cap, 2 * r) + 1e-12,
+              "finishing op %d: ae_max %g for radius %g (at most %g)", i, p.ops[i].ae_max, r,
+              fmin(cap, 2 * r));
+    }
+    CHECK(above_band > 0, "no corner run records more engagement than the band %g", fo.band);
     plan_free(&p);
     mesh_free(&part);
     mesh_free(&unit);

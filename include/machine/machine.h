@@ -48,7 +48,7 @@ typedef struct {
     double ae_max;   /* the largest radial engagement the planner proved for this operation
                       * (normalised; 0: none proved): a finishing contour meets the band of
                       * material its stage checked, and beyond it only at the cutter's edge
-                      * (docs/finishing.md item 4), which the
+                      * (docs/finishing.md items 4 and 5), which the
                       * post's light cuts may trust over its own coarser rest stock. The
                       * carver ignores it. */
 } machine_op_t;

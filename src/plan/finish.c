@@ -839,10 +839,11 @@ static int move_clear(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, con
  * material (the plunge cuts air); 1 and *lead = 1 with the point p0 if a lead-in along the
  * outward normal (to the left of the travel: the part is on the right) starts in air; else 0. */
 static int entry_at(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const samples_t *S,
-                    int j, int *lead, double p0[2])
+                    int j, int *lead, int *lead_deep, double p0[2])
 {
     const double *c = S->xy + 2 * j, *t = S->tx + 2 * j;
     *lead = 0;
+    *lead_deep = 0;
     if (air_at(P, c[0], c[1]))
         return 1;
     double nl[2] = {-t[1], t[0]};
@@ -857,6 +858,7 @@ static int entry_at(fctx_t *F, const fdir_t *d, const pass_t *P, int slot, const
         p0[0] = q[0];
         p0[1] = q[1];
         *lead = 1;
+        *lead_deep = deep; /* the lead-in is part of the run's path */
         return 1;
     }
     return 0;
@@ -871,10 +873,10 @@ static int run_piece(fctx_t *F, const fdir_t *d, pass_t *P, int slot, const samp
 {
     /* the entry: the first of up to 32 samples from s on where the plunge or a lead-in
      * is in air */
-    int step = (e - s) / 32 > 1 ? (e - s) / 32 : 1, lead = 0, found = -1;
+    int step = (e - s) / 32 > 1 ? (e - s) / 32 : 1, lead = 0, lead_deep = 0, found = -1;
     double p0[2] = {0, 0};
     for (int k = s; k < e && found < 0; k += step)
-        if (entry_at(F, d, P, slot, S, (a + k) % N, &lead, p0))
+        if (entry_at(F, d, P, slot, S, (a + k) % N, &lead, &lead_deep, p0))
             found = k;
     if (found < 0)
         return 0;
@@ -885,7 +887,7 @@ static int run_piece(fctx_t *F, const fdir_t *d, pass_t *P, int slot, const samp
         pts[1] = p0[1];
         np = 1;
     }
-    P->run_deep = 0;
+    P->run_deep = lead && lead_deep;
     for (int k = found; k <= e && np < *bufcap; k++) {
         int j = (a + k) % N;
         pts[2 * np] = S->xy[2 * j];

@@ -191,6 +191,7 @@ ops = json.load(open(sys.argv[1]))["operations"]
 off = [i for i, o in enumerate(ops) if o["rotation"]["theta_x"] or o["rotation"]["theta_y"]]
 sys.exit(1 if off or not ops else 0)
 PY
+[ -s "$T/norot/side.nc" ] || no "--no-rotation: no program"
 grep -q "SETUP N=2" "$T/norot/side.nc" && no "--no-rotation: the program has a set-up 2"
 [ $fail -eq 0 ] && echo "plan.sh: all passed"
 exit $fail
