@@ -410,6 +410,26 @@ static void test_orbit(void)
     tools_free(&lib);
 }
 
+/* A generated part's holes planned with lib on mach's vise (top_only: as cncnet plan
+ * --no-rotation sets it): rough_plan_holes' result. */
+static int plan_gen(const char *kind, unsigned long long seed, const tool_lib_t *lib,
+                    const machfile_t *mach, int top_only, mesh_t *m, plan_t *p,
+                    rough_hole_t **hr, int *nh)
+{
+    memset(m, 0, sizeof *m);
+    memset(p, 0, sizeof *p);
+    gen_info_t info;
+    CHECK(gen_part_info(kind, seed, m, &info) == 0, "gen %s %llu", kind, seed);
+    CHECK(plan_init_for_mesh(p, m, "", 1, 0) == 0, "plan init");
+    rough_fixture_t fx;
+    rough_fixture_from(mach, p->stock_half, p->norm.scale, &fx);
+    rough_holes_opts_t ho = {.lib = lib, .mach = mach, .fixture = &fx, .use_drill = 1,
+                             .use_mill = 1, .top_only = top_only};
+    *hr = NULL;
+    *nh = 0;
+    return rough_plan_holes(m, &ho, p, hr, nh);
+}
+
 static void test_plan_holes(void)
 {
     tool_lib_t lib;
@@ -426,19 +446,10 @@ static void test_plan_holes(void)
     int made = 0, total = 0, drilled = 0;
     for (size_t pi = 0; pi < sizeof parts / sizeof *parts; pi++) {
         mesh_t m;
-        memset(&m, 0, sizeof m);
-        gen_info_t info;
-        CHECK(gen_part_info(parts[pi].kind, parts[pi].seed, &m, &info) == 0, "gen");
         plan_t p;
-        memset(&p, 0, sizeof p);
-        CHECK(plan_init_for_mesh(&p, &m, "", 1, 0) == 0, "plan init");
-        rough_fixture_t fx;
-        rough_fixture_from(&mach, p.stock_half, p.norm.scale, &fx);
-        rough_holes_opts_t ho = {.lib = &lib, .mach = &mach, .fixture = &fx, .use_drill = 1,
-                                 .use_mill = 1};
-        rough_hole_t *hr = NULL;
-        int nh = 0;
-        rc = rough_plan_holes(&m, &ho, &p, &hr, &nh);
+        rough_hole_t *hr;
+        int nh;
+        rc = plan_gen(parts[pi].kind, parts[pi].seed, &lib, &mach, 0, &m, &p, &hr, &nh);
         CHECK(rc == 0, "%s %llu: %s", parts[pi].kind, parts[pi].seed, cnc_last_error());
         CHECK(plan_validate(&p) == 0, "%s %llu: plan: %s", parts[pi].kind, parts[pi].seed,
               cnc_last_error());
@@ -551,20 +562,13 @@ static void test_top_only(void)
     int other_rot = 0, other_top = 0, made_top = 0, ops_top = 0;
     for (size_t pi = 0; pi < sizeof parts / sizeof *parts; pi++)
         for (int top = 0; top < 2; top++) {
-            mesh_t m = {0};
-            gen_info_t info;
-            CHECK(gen_part_info(parts[pi].kind, parts[pi].seed, &m, &info) == 0, "gen");
+            mesh_t m;
             plan_t p;
-            memset(&p, 0, sizeof p);
-            CHECK(plan_init_for_mesh(&p, &m, "", 1, 0) == 0, "plan init");
-            rough_fixture_t fx;
-            rough_fixture_from(&mach, p.stock_half, p.norm.scale, &fx);
-            rough_holes_opts_t ho = {.lib = &lib, .mach = &mach, .fixture = &fx,
-                                     .use_drill = 1, .use_mill = 1, .top_only = top};
-            rough_hole_t *hr = NULL;
-            int nh = 0;
-            CHECK(rough_plan_holes(&m, &ho, &p, &hr, &nh) == 0, "%s: %s", parts[pi].kind,
-                  cnc_last_error());
+            rough_hole_t *hr;
+            int nh;
+            CHECK(plan_gen(parts[pi].kind, parts[pi].seed, &lib, &mach, top, &m, &p, &hr,
+                           &nh) == 0,
+                  "%s: %s", parts[pi].kind, cnc_last_error());
             for (int k = 0; k < p.n_ops; k++) {
                 const int up = p.ops[k].R[8] > 1 - 1e-9;
                 if (top)

@@ -29,6 +29,9 @@ typedef struct {
     int nsub;
 } hctx_t;
 
+/* +Z, the one direction of a plan without rotations (the roughing plan's, rough.c) */
+static int from_top(const double a[3]) { return a[2] > 1 - 1e-9; }
+
 static double dot3(const double a[3], const double b[3])
 {
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
@@ -160,7 +163,7 @@ static void entry_init(const hctx_t *c, entry_t *e, const double p_mm[3], const 
     memcpy(e->a, a, sizeof e->a);
     /* without rotations the plan has one orientation: an entry along any axis but +Z would
      * be a second set-up (a through hole's lower end turned up) that the plan may not have */
-    e->setup = c->o->top_only && !(a[2] > 1 - 1e-9) ? 0 : machfile_setup_for(c->o->mach, a);
+    e->setup = c->o->top_only && !from_top(a) ? 0 : machfile_setup_for(c->o->mach, a);
     e->floor_t = INFINITY;
     e->out_t = INFINITY;
     for (int i = 0; i < 3; i++)
@@ -639,10 +642,10 @@ int rough_drill_priors(const mesh_t *part_mm, const norm_t *nm, const double *ra
         }
         /* a direction the plan may use: +Z only without rotations (as the roughing plan's),
          * else one the machine reaches in a set-up; a through hole may take its other end */
-        int ok = rotations ? (!mach || machfile_setup_for(mach, a) > 0) : a[2] > 1 - 1e-9;
+        int ok = rotations ? (!mach || machfile_setup_for(mach, a) > 0) : from_top(a);
         if (!ok && H->through) {
             double b[3] = {-a[0], -a[1], -a[2]};
-            if (rotations ? (!mach || machfile_setup_for(mach, b) > 0) : b[2] > 1 - 1e-9) {
+            if (rotations ? (!mach || machfile_setup_for(mach, b) > 0) : from_top(b)) {
                 for (int q = 0; q < 3; q++) {
                     e_mm[q] -= H->depth * a[q];
                     a[q] = b[q];
